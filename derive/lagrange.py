@@ -1,0 +1,200 @@
+"""Symbolic equations of motion of a planar chain by Lagrange's equations (paper eqs. 2-6, 20-43).
+
+Everything here is SymPy; numbers enter only as parameter symbols.  The mass matrix H, the
+Coriolis/centrifugal vector and the gravity vector G are kept separate; H is never inverted
+symbolically (forward dynamics is a numeric linear solve, see :mod:`derive.casadi_model`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import sympy as sp
+
+from .spec import ModelSpec
+
+__all__ = ["SymbolicModel", "derive"]
+
+
+@dataclass
+class SymbolicModel:
+    """The derived model of one :class:`ModelSpec`.
+
+    Attributes (all SymPy, N = n_links)
+    ----------
+    q, qd, qdd : Matrix (N, 1)   absolute link angles [rad] and their derivatives
+    params : dict name -> Symbol  every parameter (including ``fixed`` ones)
+    x, z : Matrix (N, 1)   COM positions of the links [m], ankle at the origin
+    H : Matrix (N, N)      inertia matrix of eq. 6
+    bias : Matrix (N, 1)   C(q, q') q' of eq. 6
+    Cp : Matrix (N, N)     the appendix's coefficient matrix: bias_i = sum_j Cp_ij q'_j^2
+    G : Matrix (N, 1)      gravity vector dV/dq
+    """
+
+    spec: ModelSpec
+    q: sp.Matrix
+    qd: sp.Matrix
+    qdd: sp.Matrix
+    params: dict
+    x: sp.Matrix
+    z: sp.Matrix
+    H: sp.Matrix
+    bias: sp.Matrix
+    Cp: sp.Matrix
+    G: sp.Matrix
+
+    @property
+    def n(self) -> int:
+        return self.spec.n_links
+
+    def p(self, name: str) -> sp.Symbol:
+        return self.params[name]
+
+    def runtime_params(self) -> list[sp.Symbol]:
+        return [self.params[n] for n in self.spec.param_names()]
+
+    def fixed_subs(self) -> dict:
+        return {self.params[k]: sp.Float(v) if isinstance(v, float) else sp.Integer(v)
+                for k, v in self.spec.fixed.items()}
+
+    # derived quantities ---------------------------------------------------------------------------
+    def time_derivative(self, expr):
+        """d/dt of an expression in (q, q') by the chain rule."""
+        expr = sp.sympify(expr)
+        return sum((sp.diff(expr, self.q[k]) * self.qd[k] + sp.diff(expr, self.qd[k]) * self.qdd[k]
+                    for k in range(self.n)), sp.Integer(0))
+
+    @cached_property
+    def masses(self) -> list[sp.Symbol]:
+        return [self.p(f"m_{i + 1}") for i in range(self.n)]
+
+    @cached_property
+    def inertias(self) -> list:
+        return [self.p(f"I_{i + 1}") if self.spec.inertia else sp.Integer(0) for i in range(self.n)]
+
+    @cached_property
+    def xd(self) -> sp.Matrix:
+        return self.x.applyfunc(self.time_derivative)
+
+    @cached_property
+    def zd(self) -> sp.Matrix:
+        return self.z.applyfunc(self.time_derivative)
+
+    @cached_property
+    def xdd(self) -> sp.Matrix:
+        return self.xd.applyfunc(self.time_derivative)
+
+    @cached_property
+    def zdd(self) -> sp.Matrix:
+        return self.zd.applyfunc(self.time_derivative)
+
+    @cached_property
+    def total_mass(self):
+        return sp.Add(*self.masses)
+
+    @cached_property
+    def tau(self) -> sp.Matrix:
+        """Generalised forces of eq. 6: H q'' + C q' + G (conjugate to the absolute angles)."""
+        return self.H * self.qdd + self.bias + self.G
+
+    @cached_property
+    def joint_torques(self) -> sp.Matrix:
+        """Motor torques u = A^T tau (u_i = sum_{j >= i} tau_j), see conventions.md."""
+        return sp.Matrix([sp.Add(*self.tau[i:]) for i in range(self.n)])
+
+    @cached_property
+    def com(self) -> tuple:
+        """Whole-body centre of mass (x, z) [m] and its velocity (x', z') [m/s]."""
+        m, big_m = self.masses, self.total_mass
+        xc = sp.Add(*[mi * xi for mi, xi in zip(m, self.x)]) / big_m
+        zc = sp.Add(*[mi * zi for mi, zi in zip(m, self.z)]) / big_m
+        return xc, zc, self.time_derivative(xc), self.time_derivative(zc)
+
+    @cached_property
+    def ground_force(self) -> tuple:
+        """Ground reaction force (F_x, F_z) [N]: the rate of change of the total linear momentum
+        plus the weight.  F_z <= 0 means the feet would lift and the ZMP does not exist."""
+        g = self.p("g")
+        fx = sp.Add(*[mi * a for mi, a in zip(self.masses, self.xdd)])
+        fz = sp.Add(*[mi * (a + g) for mi, a in zip(self.masses, self.zdd)])
+        return fx, fz
+
+    @cached_property
+    def zmp(self):
+        """Sagittal ZMP of eq. 1 [m, forward of the ankle], heights measured from the sole.
+
+        The sole is h below the ankle, so each z_i of eq. 1 becomes z_i + h.  With inertias the
+        I_iy * alpha_iy term uses alpha_i = q_i''.  Defined only where F_z > 0.
+        """
+        g, h = self.p("g"), self.p("h")
+        m, x, z = self.masses, self.x, self.z
+        num = (sp.Add(*[m[i] * x[i] * (self.zdd[i] + g) for i in range(self.n)])
+               - sp.Add(*[m[i] * self.xdd[i] * (z[i] + h) for i in range(self.n)])
+               - sp.Add(*[self.inertias[i] * self.qdd[i] for i in range(self.n)]))
+        return num / self.ground_force[1]
+
+    def energy(self) -> tuple:
+        """Kinetic and potential energy (T, V) [J]."""
+        qd = self.qd
+        t = (qd.T * self.H * qd)[0, 0] / 2
+        v = self.p("g") * sp.Add(*[mi * zi for mi, zi in zip(self.masses, self.z)])
+        return t, v
+
+
+def _compact(expr):
+    """Fold sin(a)sin(b) + cos(a)cos(b) into cos(a - b) etc. term by term (cheap trigsimp)."""
+    expr = sp.expand(expr)
+    terms = sp.collect(expr, [s for s in expr.free_symbols if s.name.startswith(("m_", "I_"))],
+                       evaluate=False)
+    return sp.Add(*[k * sp.trigsimp(sp.factor_terms(v)) for k, v in terms.items()])
+
+
+def derive(spec: ModelSpec) -> SymbolicModel:
+    """Derive the equations of motion of ``spec`` by Lagrange's equations (eq. 2).
+
+    Kinematics follow eqs. 20-29 (with c_i in place of l_i for the last link of each COM when the
+    model has COM offsets), L = T - V (eqs. 3-5, plus 1/2 I_i q_i'^2 with inertias), and the
+    Euler-Lagrange expression d/dt dL/dq' - dL/dq is split into H q'' + C q' + G.
+    """
+    n = spec.n_links
+    q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
+    qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
+    qdd = sp.Matrix(sp.symbols(f"qdd1:{n + 1}", real=True))
+    params = {name: sp.Symbol(name, positive=True) if name[0] in "mlg" else sp.Symbol(name, nonnegative=True)
+              for name in spec._all_param_names()}
+    m = [params[f"m_{i + 1}"] for i in range(n)]
+    l_ = [params[f"l_{i + 1}"] for i in range(n)]
+    c = [params[f"c_{i + 1}"] for i in range(n)] if spec.com_offset else l_
+    inertia = [params[f"I_{i + 1}"] for i in range(n)] if spec.inertia else [0] * n
+    g = params["g"]
+
+    x = sp.Matrix([sp.Add(*[l_[j] * sp.sin(q[j]) for j in range(i)]) + c[i] * sp.sin(q[i]) for i in range(n)])
+    z = sp.Matrix([sp.Add(*[l_[j] * sp.cos(q[j]) for j in range(i)]) + c[i] * sp.cos(q[i]) for i in range(n)])
+
+    def ddt(expr):
+        return sum((sp.diff(expr, q[k]) * qd[k] + sp.diff(expr, qd[k]) * qdd[k] for k in range(n)),
+                   sp.Integer(0))
+
+    xd = x.applyfunc(ddt)
+    zd = z.applyfunc(ddt)
+    kinetic = sp.Add(*[m[i] * (xd[i] ** 2 + zd[i] ** 2) / 2 + inertia[i] * qd[i] ** 2 / 2 for i in range(n)])
+    potential = sp.Add(*[m[i] * g * z[i] for i in range(n)])
+    lagrangian = kinetic - potential
+
+    eom = sp.Matrix([ddt(sp.diff(lagrangian, qd[i])) - sp.diff(lagrangian, q[i]) for i in range(n)])
+    eom = eom.applyfunc(sp.expand)
+    zero_acc = {s: 0 for s in qdd}
+    zero_vel = {s: 0 for s in qd}
+    H = eom.jacobian(qdd).applyfunc(_compact)
+    G = eom.subs(zero_acc).subs(zero_vel).applyfunc(_compact)
+    bias_raw = (eom.subs(zero_acc) - eom.subs(zero_acc).subs(zero_vel)).applyfunc(sp.expand)
+    # For absolute angles of a planar chain the velocity terms are pure squares q'_j^2: the
+    # appendix's matrix form (eq. 31).  Extract its coefficients, and keep any remainder (none
+    # is expected; a test checks) in the bias so nothing is silently dropped.
+    squares = qd.applyfunc(lambda v: v ** 2)
+    coeffs = sp.Matrix(n, n, lambda i, j: sp.diff(bias_raw[i], qd[j], 2) / 2)
+    remainder = (bias_raw - coeffs * squares).applyfunc(sp.expand)
+    Cp = coeffs.applyfunc(_compact)
+    bias = Cp * squares + remainder
+    return SymbolicModel(spec=spec, q=q, qd=qd, qdd=qdd, params=params, x=x, z=z, H=H, bias=bias,
+                         Cp=Cp, G=G)

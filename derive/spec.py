@@ -1,0 +1,168 @@
+"""Structural description of a planar chain model: what needs regeneration when it changes.
+
+A :class:`ModelSpec` holds only *structure* (number of links, which optional terms exist, names).
+Numbers that describe a body (masses, lengths, inertias, g, ankle height) are runtime parameters of
+every generated function, laid out by :meth:`ModelSpec.param_names`; changing them needs no
+regeneration.  The exception is ``fixed``: parameters a user chooses to bake in as constants.
+"""
+from __future__ import annotations
+
+import keyword
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["ModelSpec", "SpecError", "load_specs", "C_KEYWORDS"]
+
+_C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if inline "
+    "int long register restrict return short signed sizeof static struct switch typedef union unsigned "
+    "void volatile while _Bool _Complex _Imaginary".split()
+)
+_SPEC_KEYS = {"name", "n_links", "link_names", "com_offset", "inertia", "fixed", "description"}
+
+
+class SpecError(ValueError):
+    """A model definition that cannot be derived or generated; the message names the field."""
+
+
+def _check_identifier(value: object, what: str) -> str:
+    if not isinstance(value, str) or not _C_IDENT.match(value):
+        raise SpecError(f"{what} = {value!r} is not a valid C identifier "
+                        "(letters, digits and '_', not starting with a digit)")
+    if value in C_KEYWORDS or keyword.iskeyword(value):
+        raise SpecError(f"{what} = {value!r} is a reserved word in C or Python")
+    return value
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A planar N-link chain in absolute angles (see ``docs/conventions.md``).
+
+    ::
+
+             o  m3 (trunk point mass)          q_i: angle of link i from vertical,
+            /                                        positive leaning forward (+x)
+           o  hip (joint 3)                   link i: joint i -> joint i+1, length l_i
+            \\                                 mass m_i at distance c_i from joint i
+             o  knee (joint 2)                        (c_i = l_i: point mass at the tip,
+            /                                          the paper's FATIP)
+           o  ankle (joint 1) = origin        I_i: rotational inertia about the COM
+        ___|___  sole, h below the ankle
+
+    Parameters
+    ----------
+    name : str
+        Model prefix of every generated C symbol and macro (``fatip3_id``, ``FATIP3_NQ``).
+    n_links : int
+        Number of links N >= 1 (the paper: 3).
+    link_names : tuple of str, optional
+        One C identifier per link (used in macro names); default ``link1..linkN``.
+    com_offset : bool
+        If True each link has a COM distance parameter c_i; otherwise the mass is at the tip.
+    inertia : bool
+        If True each link has a rotational inertia I_i about its COM (adds I*alpha to eq. 1).
+    fixed : dict
+        Parameters baked in as numeric constants (e.g. ``{"g": 9.80665}``); a structural change.
+    """
+
+    name: str = "fatip3"
+    n_links: int = 3
+    link_names: tuple[str, ...] = ()
+    com_offset: bool = False
+    inertia: bool = False
+    fixed: dict = field(default_factory=dict)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        _check_identifier(self.name, "name")
+        if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 1:
+            raise SpecError(f"n_links = {self.n_links!r}: a chain needs an integer number of links >= 1")
+        names = tuple(self.link_names) or tuple(f"link{i + 1}" for i in range(self.n_links))
+        if len(names) != self.n_links:
+            raise SpecError(f"link_names has {len(names)} entries but n_links = {self.n_links}")
+        for i, n in enumerate(names):
+            _check_identifier(n, f"link_names[{i}]")
+        if len(set(names)) != len(names):
+            raise SpecError(f"link_names {names} are not unique")
+        object.__setattr__(self, "link_names", names)
+        for flag in ("com_offset", "inertia"):
+            if not isinstance(getattr(self, flag), bool):
+                raise SpecError(f"{flag} = {getattr(self, flag)!r} must be true or false")
+        all_params = self._all_param_names()
+        for key, value in dict(self.fixed).items():
+            if key not in all_params:
+                raise SpecError(f"fixed.{key}: unknown parameter; known: {', '.join(all_params)}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise SpecError(f"fixed.{key} = {value!r} must be a number")
+            lower = key.split("_")[0]
+            if lower in ("m", "l", "g") and not value > 0:
+                raise SpecError(f"fixed.{key} = {value!r}: masses, lengths and g must be > 0")
+            if lower in ("c", "I", "h") and not value >= 0:
+                raise SpecError(f"fixed.{key} = {value!r}: COM offsets, inertias and h must be >= 0")
+        object.__setattr__(self, "fixed", dict(sorted(self.fixed.items())))
+
+    # parameter layout --------------------------------------------------------------------------
+    def _all_param_names(self) -> list[str]:
+        n = range(1, self.n_links + 1)
+        names = ["g", "h"] + [f"m_{i}" for i in n] + [f"l_{i}" for i in n]
+        if self.com_offset:
+            names += [f"c_{i}" for i in n]
+        if self.inertia:
+            names += [f"I_{i}" for i in n]
+        return names
+
+    def param_names(self) -> list[str]:
+        """Runtime parameter vector p of every generated function, in order (fixed ones removed)."""
+        return [p for p in self._all_param_names() if p not in self.fixed]
+
+    @property
+    def n_params(self) -> int:
+        return len(self.param_names())
+
+    def param_units(self) -> dict[str, str]:
+        unit = {"g": "m/s^2", "h": "m", "m": "kg", "l": "m", "c": "m", "I": "kg m^2"}
+        return {p: unit[p.split("_")[0]] for p in self._all_param_names()}
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "n_links": self.n_links, "link_names": list(self.link_names),
+                "com_offset": self.com_offset, "inertia": self.inertia, "fixed": dict(self.fixed)}
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "model") -> "ModelSpec":
+        unknown = set(data) - _SPEC_KEYS
+        if unknown:
+            raise SpecError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
+                            f"allowed: {', '.join(sorted(_SPEC_KEYS))}")
+        try:
+            return cls(**{k: (tuple(v) if k == "link_names" else v) for k, v in data.items()})
+        except SpecError as exc:
+            raise SpecError(f"{where}: {exc}") from None
+
+
+def load_specs(path: str | Path) -> list[ModelSpec]:
+    """Read the models to generate from a TOML file with one ``[[model]]`` table each."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SpecError(f"{path}: no such model file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    if set(data) - {"model"}:
+        raise SpecError(f"{path}: unknown top-level key(s) {sorted(set(data) - {'model'})}; "
+                        "expected only [[model]] tables")
+    models = data.get("model", [])
+    if not isinstance(models, list) or not models:
+        raise SpecError(f"{path}: needs at least one [[model]] table")
+    specs = [ModelSpec.from_dict(m, f"{path}: model[{i}]") for i, m in enumerate(models)]
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise SpecError(f"{path}: model names {names} are not unique")
+    return specs

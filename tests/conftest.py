@@ -1,0 +1,53 @@
+import functools
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+
+
+@functools.lru_cache(maxsize=None)
+def derived(**kw):
+    from derive import ModelSpec, casadi_functions, derive
+    spec = ModelSpec(**kw)
+    sym = derive(spec)
+    return spec, sym, casadi_functions(sym)
+
+
+def random_params(spec, rng):
+    n = spec.n_links
+    vals = {"g": 9.80665, "h": rng.uniform(0.0, 0.08), "m": rng.uniform(0.3, 5.0, n),
+            "l": rng.uniform(0.05, 0.5, n)}
+    if spec.com_offset:
+        vals["c"] = rng.uniform(0.0, 1.0, n) * vals["l"]
+    if spec.inertia:
+        vals["I"] = rng.uniform(0.0, 0.05, n)
+    from derive import pack_params
+    return pack_params(spec, vals)
+
+
+def random_states(n, k, rng):
+    return (rng.uniform(-1.6, 1.6, (k, n)), rng.uniform(-4, 4, (k, n)), rng.uniform(-30, 30, (k, n)))
+
+
+def rel_err(a, b):
+    """Largest |a - b| relative to the largest |b| of the same vector (per row)."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    scale = np.maximum(np.max(np.abs(b), axis=-1, keepdims=True), 1e-300)
+    return float(np.max(np.abs(a - b) / scale))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20131015)
+
+
+def need_shared():
+    if not SHARED.is_dir():
+        if os.environ.get("CI"):
+            pytest.fail(f"{SHARED} is missing but CI is set: the shared data must be present in CI")
+        pytest.skip(f"needs the shared data folder {SHARED} (absent in a user's fresh clone)")
+    return SHARED

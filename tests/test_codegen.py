@@ -1,0 +1,276 @@
+"""The generated C: strict compilation, no heap, numbers equal to CasADi and SymPy, staleness check."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import generated
+from derive import ModelSpec, SpecError, casadi_functions, derive, load_specs
+from derive.codegen import check_generated, model_hash, render_all, write_generated
+from conftest import ROOT, random_params, random_states, rel_err
+
+HARNESS = ROOT / "tests" / "c" / "generated_harness.c"
+K = 1000
+
+
+def gcc(args, **kw):
+    proc = subprocess.run(["gcc", *map(str, args)], capture_output=True, text=True, **kw)
+    assert proc.returncode == 0, f"gcc {' '.join(map(str, args))}\n{proc.stderr}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def variant_root(tmp_path_factory):
+    """A structurally different model (4 links, COM offsets, inertias) generated into a temp folder."""
+    root = tmp_path_factory.mktemp("gen")
+    write_generated([ModelSpec(name="chain4", n_links=4, com_offset=True, inertia=True)], root)
+    return root
+
+
+def build_harness(name, root, out, flags):
+    man = generated.manifest(name, root)
+    exe = out / f"harness_{name}_{abs(hash(tuple(flags)))}"
+    gcc([*generated.STRICT_CFLAGS, *flags, f"-I{generated.model_dir(name, root)}", f"-DMODEL={name}",
+         f'-DMODEL_H="{name}.h"', f"-DNQ={man['spec']['n_links']}", f"-DNP={len(man['params'])}",
+         HARNESS, *generated.sources(name, root), "-o", exe, "-lm"])
+    return exe
+
+
+def run_harness(exe, spec, rng, k=K):
+    n = spec.n_links
+    q, qd, qdd = random_states(n, k, rng)
+    tau = rng.uniform(-10, 10, (k, n))
+    p = np.array([random_params(spec, rng) for _ in range(k)])
+    text = "\n".join(" ".join(f"{v:.17g}" for v in row) for row in np.hstack([q, qd, qdd, tau, p]))
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=1", UBSAN_OPTIONS="halt_on_error=1")
+    proc = subprocess.run([str(exe)], input=text + "\n", capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    rows = np.array([[float(v) for v in line.split()] for line in proc.stdout.splitlines()])
+    assert rows.shape[0] == k
+    sizes = [("status", 7), ("tau", n), ("u", n), ("qdd", n), ("x_zmp", 1), ("f", 2), ("com", 2),
+             ("com_vel", 2), ("H", n * n), ("bias", n), ("G", n), ("A", 4 * n * n), ("B", 2 * n * n)]
+    out, c = {}, 0
+    for key, size in sizes:
+        out[key] = rows[:, c:c + size]
+        c += size
+    assert c == rows.shape[1]
+    return (q, qd, qdd, tau, p), out
+
+
+def casadi_reference(fns, inputs):
+    q, qd, qdd, tau, p = inputs
+    k, n = q.shape
+    x = np.empty((k, 2 * n))
+    x[:, 0::2], x[:, 1::2] = q, qd
+
+    def ev(key, *args):
+        res = fns[key].map(k)(*[a.T for a in args])
+        res = res if isinstance(res, (list, tuple)) else [res]
+        return [np.asarray(v).T for v in res]
+
+    def matrix(key, out, *args):     # row-major flattening of a matrix output, state by state
+        return np.stack([np.asarray(fns[key](*[a[i] for a in args])[out]).reshape(-1) for i in range(k)])
+
+    ref = {}
+    ref["tau"], ref["u"] = ev("id", q, qd, qdd, p)
+    ref["qdd"], = ev("fd", q, qd, tau, p)
+    ref["x_zmp"], ref["f"] = ev("zmp", q, qd, qdd, p)
+    ref["com"], ref["com_vel"] = ev("com", q, qd, p)
+    _, ref["bias"], ref["G"] = ev("terms", q, qd, p)
+    ref["H"] = matrix("terms", 0, q, qd, p)
+    ref["A"] = matrix("lin", 0, x, tau, p)
+    ref["B"] = matrix("lin", 1, x, tau, p)
+    return ref
+
+
+def sympy_reference(sym, inputs):
+    q, qd, qdd, tau, p = inputs
+    args = [*sym.q, *sym.qd, *sym.qdd, *sym.runtime_params()]
+    cols = [*q.T, *qd.T, *qdd.T, *p.T]
+
+    def lam(exprs):
+        exprs = list(exprs) if isinstance(exprs, sp.MatrixBase) else [exprs]
+        return np.column_stack([np.broadcast_to(sp.lambdify(args, e, "numpy")(*cols), (q.shape[0],))
+                                for e in exprs])
+
+    xc, zc, xcd, zcd = sym.com
+    return {"tau": lam(sym.tau), "u": lam(sym.joint_torques), "x_zmp": lam(sym.zmp),
+            "f": lam(sp.Matrix(sym.ground_force)), "com": lam(sp.Matrix([xc, zc])),
+            "com_vel": lam(sp.Matrix([xcd, zcd])), "H": lam(sym.H), "bias": lam(sym.bias), "G": lam(sym.G)}
+
+
+@pytest.mark.parametrize("which", ["fatip3", "chain4"])
+def test_generated_c_matches_casadi_and_sympy(which, variant_root, tmp_path, rng):
+    if which == "fatip3":
+        spec, root = load_specs(ROOT / "derive" / "models.toml")[0], generated.ROOT
+    else:
+        spec, root = ModelSpec(name="chain4", n_links=4, com_offset=True, inertia=True), variant_root
+    exe = build_harness(which, root, tmp_path, ["-O2"])
+    inputs, c_out = run_harness(exe, spec, rng)
+    sym = derive(spec)
+    fns = casadi_functions(sym)
+    ok_zmp = c_out["f"][:, 1] > 0
+    assert np.all(c_out["status"][:, [0, 1, 3, 4, 5]] == 0)
+    assert np.all(c_out["status"][:, 6] == -1)          # every random parameter set is valid
+    assert np.array_equal(c_out["status"][:, 2] == 0, ok_zmp) and np.all(c_out["status"][~ok_zmp, 2] == 2)
+    assert np.all(np.isnan(c_out["x_zmp"][~ok_zmp]))
+    assert 0 < ok_zmp.sum() < K                         # both branches exercised
+    ref = casadi_reference(fns, inputs)
+    for key, val in ref.items():
+        mask = ok_zmp if key == "x_zmp" else slice(None)
+        assert rel_err(c_out[key][mask], val[mask]) <= 1e-12, key
+    sref = sympy_reference(sym, inputs)
+    for key, val in sref.items():
+        mask = ok_zmp if key == "x_zmp" else slice(None)
+        assert rel_err(c_out[key][mask], val[mask]) <= 1e-12, key
+
+
+def test_generated_c_clean_under_address_and_undefined_sanitizers(tmp_path, rng):
+    spec = load_specs(ROOT / "derive" / "models.toml")[0]
+    exe = build_harness(spec.name, generated.ROOT, tmp_path,
+                        ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"])
+    _, out = run_harness(exe, spec, rng, k=200)
+    assert np.all(out["status"][:, [0, 1, 3, 4, 5]] == 0)
+
+
+def test_no_dynamic_memory_in_generated_objects(tmp_path):
+    for name in generated.models():
+        for src in generated.sources(name):
+            obj = tmp_path / (src.stem + ".o")
+            gcc([*generated.STRICT_CFLAGS, "-O2", "-c", src, "-o", obj])
+            syms = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout
+            undefined = {line.split()[-1] for line in syms.splitlines() if line.strip()}
+            assert not undefined & {"malloc", "calloc", "realloc", "free", "aligned_alloc"}, src
+            assert undefined <= {"sin", "cos", "sincos", "sqrt", "tan", "exp", "log", "fabs", "pow"} | \
+                {s for s in undefined if s.startswith(f"{name}_")}, undefined
+            defined = subprocess.run(["nm", "--defined-only", "-g", str(obj)], capture_output=True, text=True,
+                                     check=True).stdout
+            for line in defined.splitlines():
+                assert line.split()[-1].startswith(f"{name}_"), f"unprefixed symbol in {src}: {line}"
+
+
+def test_public_header_macros_are_prefixed():
+    for name in generated.models():
+        text = (generated.model_dir(name) / f"{name}.h").read_text()
+        for line in text.splitlines():
+            if line.startswith("#define"):
+                assert line.split()[1].startswith(name.upper() + "_"), line
+
+
+def test_ctypes_api_and_error_codes():
+    lib = generated.load("fatip3")
+    p = np.array([9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264])
+    q = np.radians([27.5, -53.3, 11.5])
+    status, (tau, u) = lib.call("id", q, np.zeros(3), np.zeros(3), p)
+    assert status == 0 and u[0] == pytest.approx(tau.sum())
+    # free fall faster than g: no contact, no number
+    status, (xz, f) = lib.call("zmp", q, np.zeros(3), np.full(3, -200.0), p)
+    assert status == 2 and np.isnan(xz[0]) and f[1] <= 0
+    assert lib.check_params(p) == -1
+    for idx, bad in [(2, 0.0), (5, -0.1), (0, np.nan), (1, -1e-3), (7, np.inf)]:
+        pb = p.copy()
+        pb[idx] = bad
+        assert lib.check_params(pb) == idx
+    with pytest.raises(ValueError, match="input q needs 3 values"):
+        lib.call("id", [0.0, 1.0], np.zeros(3), np.zeros(3), p)
+
+
+def test_committed_generated_is_up_to_date():
+    report = check_generated(load_specs(ROOT / "derive" / "models.toml"), generated.ROOT)
+    assert report.ok, str(report)
+
+
+def test_check_names_stale_missing_and_extra_files(tmp_path):
+    specs = load_specs(ROOT / "derive" / "models.toml")
+    root = tmp_path / "gen"
+    shutil.copytree(generated.ROOT, root, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    cli = [sys.executable, "-m", "derive", "--out", str(root), "--check"]
+    assert subprocess.run(cli, capture_output=True, text=True, cwd=ROOT).returncode == 0
+    src = root / "fatip3" / "fatip3_casadi.c"
+    src.write_text(src.read_text().replace("cos(", "sin(", 1))
+    (root / "fatip3" / "fatip3.json").unlink()
+    (root / "fatip3" / "old_model.h").write_text("/* left over */\n")
+    proc = subprocess.run(cli, capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 1
+    assert "stale: fatip3/fatip3_casadi.c" in proc.stderr
+    assert "missing: fatip3/fatip3.json" in proc.stderr
+    assert "fatip3/old_model.h" in proc.stderr
+    report = check_generated(specs, root)
+    assert report.changed == ["fatip3/fatip3_casadi.c"] and report.missing == ["fatip3/fatip3.json"]
+    write_generated(specs, root)                          # regeneration repairs all three
+    assert check_generated(specs, root).ok
+
+
+def test_every_file_records_hash_and_versions():
+    import casadi as ca
+    spec = load_specs(ROOT / "derive" / "models.toml")[0]
+    digest = model_hash(spec)
+    for path in generated.model_dir(spec.name).iterdir():
+        if path.suffix in (".c", ".h"):
+            first = path.read_text().splitlines()[0]
+            assert digest[:16] in first and f"sympy {sp.__version__}" in first and f"casadi {ca.__version__}" in first
+    assert generated.manifest(spec.name)["hash"] == digest
+    # the hash moves with the model definition
+    assert model_hash(ModelSpec(name=spec.name, n_links=3, link_names=spec.link_names, inertia=True)) != digest
+
+
+def test_generation_is_deterministic_across_hash_seeds(tmp_path):
+    code = ("import hashlib,sys; from derive.codegen import render_all; from derive import load_specs; "
+            "f=render_all(load_specs('derive/models.toml')); "
+            "print(hashlib.sha256(''.join(k+v for k,v in sorted(f.items())).encode()).hexdigest())")
+    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True,
+                           env=dict(os.environ, PYTHONHASHSEED=seed)).stdout for seed in ("1", "12345")}
+    assert len(outs) == 1
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(n_links=0), "n_links = 0"),
+    (dict(n_links=-2), "n_links = -2"),
+    (dict(name="3link"), "not a valid C identifier"),
+    (dict(name="my-model"), "not a valid C identifier"),
+    (dict(name="double"), "reserved word"),
+    (dict(link_names=("shank", "thigh", "trunk!")), "link_names\\[2\\]"),
+    (dict(fixed={"m_1": -0.5}), "fixed.m_1 = -0.5"),
+    (dict(fixed={"l_2": 0.0}), "fixed.l_2 = 0.0"),
+    (dict(fixed={"mass": 1.0}), "fixed.mass: unknown parameter"),
+])
+def test_bad_model_definitions_are_refused(kw, msg):
+    with pytest.raises(SpecError, match=msg):
+        ModelSpec(**kw)
+
+
+def test_bad_models_file_refused_before_anything_is_written(tmp_path):
+    bad = tmp_path / "models.toml"
+    bad.write_text('[[model]]\nname = "fatip3"\nn_links = 3\n\n[[model]]\nname = "two"\nn_links = 2\n'
+                   'fixed = { m_2 = -1.0 }\n')
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "derive", "--models", str(bad), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2
+    assert "model[1]" in proc.stderr and "fixed.m_2 = -1.0" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+    bad.write_text('[[model]]\nname = "x"\nn_link = 3\n')
+    proc = subprocess.run([sys.executable, "-m", "derive", "--models", str(bad), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and "unknown key(s) n_link" in proc.stderr
+
+
+def test_fixed_parameters_are_baked_in(tmp_path, rng):
+    spec = ModelSpec(name="fixg", n_links=3, fixed={"g": 9.81, "h": 0.0})
+    assert spec.param_names()[:1] == ["m_1"] and spec.n_params == 6
+    write_generated([spec], tmp_path)
+    lib = generated.load("fixg", root=tmp_path, out_dir=tmp_path)
+    free = ModelSpec(name="free", n_links=3)
+    f = casadi_functions(derive(free))
+    p6 = np.array([0.5, 0.5, 3.9, 0.17, 0.26, 0.26])
+    q, qd, qdd = (r[0] for r in random_states(3, 1, rng))
+    _, (tau, _) = lib.call("id", q, qd, qdd, p6)
+    ref = np.asarray(f["id"](q, qd, qdd, np.concatenate([[9.81, 0.0], p6]))[0]).ravel()
+    assert rel_err(tau, ref) < 1e-13
