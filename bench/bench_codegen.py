@@ -1,0 +1,86 @@
+"""Speed of the generated C and of the derivation (issue: foundation).
+
+    .venv/bin/python bench/bench_codegen.py [--quick]
+
+1. inverse dynamics + ZMP for the committed fatip3, compiled -O2, timed in a C loop; the same pair of
+   evaluations through a CasADi Function call and through SymPy lambdify (numpy), per call.
+2. derivation + code generation time and generated C size for N = 2..8 links.
+Medians over repeats (the machine is shared and noisy).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import generated  # noqa: E402
+from derive import ModelSpec, casadi_functions, derive, load_specs  # noqa: E402
+from derive.codegen import render_model  # noqa: E402
+
+
+def bench_c(tmp: Path) -> float:
+    exe = tmp / "bench_id_zmp"
+    d = generated.model_dir("fatip3")
+    subprocess.run(["gcc", *generated.STRICT_CFLAGS, "-O2", f"-I{d}", str(ROOT / "bench/c/bench_id_zmp.c"),
+                    *map(str, generated.sources("fatip3")), "-o", str(exe), "-lm"], check=True)
+    out = subprocess.run([str(exe), "2000000", "9"], capture_output=True, text=True, check=True).stdout
+    return statistics.median(float(v) for v in out.split())
+
+
+def bench_python() -> tuple[float, float]:
+    spec = load_specs(ROOT / "derive/models.toml")[0]
+    sym = derive(spec)
+    fns = casadi_functions(sym)
+    p = np.array([9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264])
+    q, qd, qdd = np.array([0.4, -0.9, 0.2]), np.array([0.1, 0.3, -0.2]), np.array([1.0, 2.0, -3.0])
+    fid, fz = fns["id"], fns["zmp"]
+    t_cas = min(timeit.repeat(lambda: (fid(q, qd, qdd, p), fz(q, qd, qdd, p)), number=2000, repeat=7)) / 2000
+    args = [*sym.q, *sym.qd, *sym.qdd, *sym.runtime_params()]
+    lam = sp.lambdify(args, [*sym.tau, *sym.joint_torques, sym.zmp], "numpy")
+    vals = [*q, *qd, *qdd, *p]
+    t_sym = min(timeit.repeat(lambda: lam(*vals), number=2000, repeat=7)) / 2000
+    return t_cas, t_sym
+
+
+def bench_derivation(ns, repeats: int) -> list[tuple[int, float, int]]:
+    rows = []
+    for n in ns:
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            files = render_model(ModelSpec(name=f"chain{n}", n_links=n))
+            times.append(time.perf_counter() - t0)
+        size = sum(len(v) for k, v in files.items() if k.endswith(".c"))
+        rows.append((n, statistics.median(times), size))
+        print(f"  N = {n}: derive + generate {rows[-1][1]:6.2f} s, generated C {size / 1024:7.1f} KiB", flush=True)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="N = 2..6 only, one repeat")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        c_ns = bench_c(Path(tmp))
+    t_cas, t_sym = bench_python()
+    print("inverse dynamics + ZMP, fatip3, per call (median of repeats):")
+    print(f"  generated C (-O2, C loop):  {c_ns:8.1f} ns   (target <= 150 ns)")
+    print(f"  CasADi Function call:       {t_cas * 1e9:8.0f} ns   ({t_cas * 1e9 / c_ns:,.0f}x the C)")
+    print(f"  SymPy lambdify (numpy):     {t_sym * 1e9:8.0f} ns   ({t_sym * 1e9 / c_ns:,.0f}x the C)")
+    print("derivation + code generation (median):")
+    bench_derivation(range(2, 7) if args.quick else range(2, 9), 1 if args.quick else 3)
+
+
+if __name__ == "__main__":
+    main()
