@@ -1,0 +1,92 @@
+"""Foot force sensors to ZMP: the calibration of HOAP-3 #0035 (``fsr.toml``), per foot and combined."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["FootZMP", "FSRCalibration", "load_calibration", "foot_zmp", "combine_feet", "FSR_TOML"]
+
+FSR_TOML = Path(__file__).resolve().parent / "fsr.toml"
+
+
+@dataclass(frozen=True)
+class FSRCalibration:
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    L: np.ndarray
+    LX: float   # [m]
+    LY: float
+    MX: float
+    MY: float
+    kgf: float
+    threshold: float
+
+
+def load_calibration(foot: str, path=FSR_TOML) -> FSRCalibration:
+    data = tomllib.loads(Path(path).read_text())
+    if foot not in ("left", "right"):
+        raise ValueError(f"foot = {foot!r}: must be 'left' or 'right'")
+    d = data[foot]
+    return FSRCalibration(*(np.array(d[k], dtype=float) for k in ("a", "b", "c", "L")),
+                          *(d[k] / 1000.0 for k in ("LX_mm", "LY_mm", "MX_mm", "MY_mm")),
+                          kgf=data["kgf"], threshold=data["force_threshold"])
+
+
+@dataclass
+class FootZMP:
+    """ZMP of one foot (or both combined), per sample: lateral x, sagittal y [m] about the ankle axis
+    (y forward), force F (the calibration's unit).  x, y are NaN where F is below the threshold."""
+    x: np.ndarray
+    y: np.ndarray
+    force: np.ndarray
+
+    @property
+    def valid(self) -> np.ndarray:
+        return np.isfinite(self.y)
+
+
+def foot_zmp(raw, cal: FSRCalibration, mask_below_threshold: bool = True) -> FootZMP:
+    """Raw FSR channels CH0..CH3 (K, 4) -> that foot's ZMP, by the calibration polynomials."""
+    s = np.asarray(raw, dtype=float)
+    if s.ndim != 2 or s.shape[1] != 4:
+        raise ValueError(f"raw FSR values must be (K, 4), got {s.shape}")
+    p = cal.a * s**2 + cal.b * s + cal.c
+    r = p.sum(axis=1)
+    L0, L1, L2 = cal.L
+    qn = L0 * p**3 + L1 * p**2 + L2 * p
+    force = (L0 * r**3 + L1 * r**2 + L2 * r) * cal.kgf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (qn[:, 0] + qn[:, 2]) * cal.LX * cal.kgf / force - cal.MX
+        y = (qn[:, 0] + qn[:, 1]) * cal.LY * cal.kgf / force - cal.MY
+    if mask_below_threshold:
+        low = ~(force >= cal.threshold)
+        x, y = np.where(low, np.nan, x), np.where(low, np.nan, y)
+    return FootZMP(x, y, force)
+
+
+def combine_feet(left: FootZMP, right: FootZMP, mode: str = "force_weighted") -> FootZMP:
+    """Whole-body sagittal ZMP from both feet.
+
+    ``force_weighted`` (default, physically right: the centre of pressure of two contacts) uses the
+    feet that carry force; ``mean`` is the original code's plain mean and needs both feet.
+    """
+    if mode == "mean":
+        return FootZMP((left.x + right.x) / 2, (left.y + right.y) / 2, left.force + right.force)
+    if mode != "force_weighted":
+        raise ValueError(f"mode = {mode!r}: use 'force_weighted' or 'mean'")
+    wl = np.where(left.valid, left.force, 0.0)
+    wr = np.where(right.valid, right.force, 0.0)
+    total = wl + wr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (wl * np.nan_to_num(left.x) + wr * np.nan_to_num(right.x)) / total
+        y = (wl * np.nan_to_num(left.y) + wr * np.nan_to_num(right.y)) / total
+    none = total <= 0
+    return FootZMP(np.where(none, np.nan, x), np.where(none, np.nan, y), left.force + right.force)
