@@ -1,0 +1,390 @@
+"""Reward matching as a direct-collocation optimal control problem (paper eq. 18 subject to eq. 19).
+
+States x = (q, q') (absolute angles), controls a = q'' (accelerations: the dynamics become linear and
+the joint torques u = ID(q, q', a) are explicit, no forward-dynamics solve); at every collocation point
+the constraints of eq. 19 hold: |u_i| <= u_max_i, relative joint angles inside their ranges, the ZMP
+inside the sole from seat-off on (before it the chair carries weight, which the pendulum does not
+model), and a vertical ground force of at least 5 % of the weight.  Start seated and end standing,
+both at rest (q' = q'' = 0).
+
+Objective: KL(target, robot reward) on normalised time (``ocp.kl``) + reg * int |q''|^2 ds, a small
+regularisation for the directions the reward does not see.
+
+Transcriptions: ``trapezoidal`` (points = the N + 1 nodes) and ``hermite_simpson`` (separated form:
+nodes and interval midpoints, 2N + 1 points).  The NLP is built once; the target profile and the
+model parameters are NLP parameters, postures and limits are bounds: all change without a rebuild.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .evaluate import CONTACT_MARGIN, evaluate_trajectory, model_functions
+from .kl import DEFAULT_VARIANT, kl_divergence
+from .problem import ProblemError, StandupProblem, relative_angles
+from .result import StandupResult
+from .reward import total_reward
+
+__all__ = ["OCPConfig", "StandupOCP", "precheck", "interpolate_solution"]
+
+_ZMP_SCALE = 0.1  # m: the ZMP constraint rows are x_zmp / 0.1 m, of order one
+
+
+@dataclass(frozen=True)
+class OCPConfig:
+    n_intervals: int = 100
+    transcription: str = "trapezoidal"
+    free_time: bool = False
+    duration_bounds: tuple = (1.0, 6.0)
+    kl_variant: str = DEFAULT_VARIANT
+    regularisation: float = 1e-4
+    tol: float = 1e-8
+    max_iter: int = 500
+    print_level: int = 0
+    ipopt: dict = field(default_factory=lambda: {"ipopt.mu_strategy": "monotone"})
+
+    def __post_init__(self):
+        if self.transcription not in ("trapezoidal", "hermite_simpson"):
+            raise ValueError(f"transcription = {self.transcription!r}: use 'trapezoidal' or 'hermite_simpson'")
+        if not (isinstance(self.n_intervals, int) and self.n_intervals >= 2):
+            raise ValueError(f"n_intervals = {self.n_intervals!r}: need an integer >= 2")
+        if self.regularisation < 0:
+            raise ValueError("regularisation must be >= 0")
+
+    @property
+    def n_points(self) -> int:
+        return 2 * self.n_intervals + 1 if self.transcription == "hermite_simpson" else self.n_intervals + 1
+
+    def point_s(self) -> np.ndarray:
+        return np.linspace(0.0, 1.0, self.n_points)
+
+
+def precheck(problem: StandupProblem) -> None:
+    """Refuse problems that provably have no solution, naming the constraint, where and by how much:
+    postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
+    the standing ZMP (= centre of mass) outside the sole."""
+    f = model_functions()
+    names = ("ankle", "knee", "hip")
+    lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
+    z3 = np.zeros(3)
+    for label, q in (("seated (start)", problem.q_start), ("standing (end)", problem.q_end)):
+        th = relative_angles(q)
+        for j in range(3):
+            if not lo[j] <= th[j] <= hi[j]:
+                side = lo[j] - th[j] if th[j] < lo[j] else th[j] - hi[j]
+                raise ProblemError(f"infeasible: {label} posture violates the {names[j]} joint limit by "
+                                   f"{np.degrees(side):.2f} deg ({np.degrees(th[j]):+.2f} deg, range "
+                                   f"[{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg)")
+        u = np.asarray(f["id"](q, z3, z3, problem.params)[1]).ravel()
+        for j in range(3):
+            if abs(u[j]) > problem.u_max[j]:
+                raise ProblemError(f"infeasible: holding the {label} posture at rest needs {names[j]} torque "
+                                   f"|u| = {abs(u[j]):.3f} N m, above its limit {problem.u_max[j]:.3f} N m by "
+                                   f"{abs(u[j]) - problem.u_max[j]:.3f} N m")
+        xz = float(f["zmp"](q, z3, z3, problem.params)[0])
+        need = label.startswith("standing") or problem.seat_off == 0.0
+        if need and not problem.support[0] <= xz <= problem.support[1]:
+            side = problem.support[0] - xz if xz < problem.support[0] else xz - problem.support[1]
+            raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
+                               f"{xz * 1e3:+.1f} mm, outside the sole [{problem.support[0] * 1e3:+.1f}, "
+                               f"{problem.support[1] * 1e3:+.1f}] mm by {side * 1e3:.1f} mm")
+
+
+def _min_jerk(s):
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def interpolate_solution(t_pts, q, qd, a, transcription: str, t_fine):
+    """The transcription's own interpolants between its points, sampled at ``t_fine``.
+
+    Hermite-Simpson: q'' quadratic through node, midpoint, node, q' its integral, q cubic through the
+    node and midpoint velocities (Betts); trapezoidal: q'' linear, q' and q quadratic (Betts).
+    """
+    step = 2 if transcription == "hermite_simpson" else 1
+    nodes = np.arange(0, t_pts.size, step)
+    out_q, out_qd, out_a = (np.empty((t_fine.size, 3)) for _ in range(3))
+    idx = np.clip(np.searchsorted(t_pts[nodes], t_fine, side="right") - 1, 0, nodes.size - 2)
+    for i in range(nodes.size - 1):
+        sel = idx == i
+        if not np.any(sel):
+            continue
+        k0, k1 = nodes[i], nodes[i + 1]
+        h = t_pts[k1] - t_pts[k0]
+        tau = (t_fine[sel] - t_pts[k0])[:, None]
+        if transcription == "hermite_simpson":
+            km = k0 + 1
+            # a(tau) quadratic through (0, a0), (h/2, am), (h, a1)
+            a0, am, a1 = a[k0], a[km], a[k1]
+            c0, c1, c2 = a0, (-3 * a0 + 4 * am - a1) / h, (2 * a0 - 4 * am + 2 * a1) / h**2
+            # q'(tau) quadratic through node and midpoint velocities (HS uses the Simpson quadrature)
+            v0, vm, v1 = qd[k0], qd[km], qd[k1]
+            d0, d1, d2 = v0, (-3 * v0 + 4 * vm - v1) / h, (2 * v0 - 4 * vm + 2 * v1) / h**2
+            out_a[sel] = c0 + c1 * tau + c2 * tau**2
+            out_qd[sel] = qd[k0] + c0 * tau + c1 * tau**2 / 2 + c2 * tau**3 / 3
+            out_q[sel] = q[k0] + d0 * tau + d1 * tau**2 / 2 + d2 * tau**3 / 3
+        else:
+            # Betts: controls linear, states quadratic (x_k + f_k tau + (f_k+1 - f_k) tau^2 / 2h)
+            a0, a1 = a[k0], a[k1]
+            out_a[sel] = a0 + (a1 - a0) * tau / h
+            out_qd[sel] = qd[k0] + a0 * tau + (a1 - a0) * tau**2 / (2 * h)
+            out_q[sel] = q[k0] + qd[k0] * tau + (qd[k1] - qd[k0]) * tau**2 / (2 * h)
+    return out_q, out_qd, out_a
+
+
+class StandupOCP:
+    """The reward-matching OCP, built once for a mesh and transcription; :meth:`solve` any problem."""
+
+    def __init__(self, config: OCPConfig = OCPConfig()):
+        t0 = time.perf_counter()
+        self.config = cfg = config
+        f = model_functions()
+        N, K = cfg.n_intervals, cfg.n_points
+        s_pts = cfg.point_s()
+        nx = 6
+        # states: RELATIVE joint angles and rates (theta, theta'), so joint limits are plain bounds;
+        # q = A theta (cumulative sum) feeds the model.  Controls: theta''.
+        Xn = ca.SX.sym("Xn", nx, N + 1)
+        An = ca.SX.sym("An", 3, N + 1)
+        if cfg.transcription == "hermite_simpson":
+            Xm = ca.SX.sym("Xm", nx, N)
+            Am = ca.SX.sym("Am", 3, N)
+        T = ca.SX.sym("T")
+        p_target = ca.SX.sym("target", K)
+        p_model = ca.SX.sym("params", 8)
+        h = T / N
+
+        def fdyn(x, a):
+            return ca.vertcat(x[3:6], a)
+
+        eqs = []
+        if cfg.transcription == "hermite_simpson":
+            # separated Hermite-Simpson: midpoint states are variables (sparser than the compressed form)
+            for k in range(N):
+                fk, fk1, fm = fdyn(Xn[:, k], An[:, k]), fdyn(Xn[:, k + 1], An[:, k + 1]), fdyn(Xm[:, k], Am[:, k])
+                eqs.append(Xm[:, k] - (Xn[:, k] + Xn[:, k + 1]) / 2 - h / 8 * (fk - fk1))
+                eqs.append(Xn[:, k + 1] - Xn[:, k] - h / 6 * (fk + 4 * fm + fk1))
+            cols_x, cols_a = [Xn[:, 0]], [An[:, 0]]
+            for k in range(N):
+                cols_x += [Xm[:, k], Xn[:, k + 1]]
+                cols_a += [Am[:, k], An[:, k + 1]]
+            Xp, Ap = ca.horzcat(*cols_x), ca.horzcat(*cols_a)
+        else:
+            for k in range(N):
+                eqs.append(Xn[:, k + 1] - Xn[:, k] - h / 2 * (fdyn(Xn[:, k], An[:, k]) + fdyn(Xn[:, k + 1], An[:, k + 1])))
+            Xp, Ap = Xn, An
+        Lc = ca.DM(np.tril(np.ones((3, 3))))
+        Xp = ca.vertcat(ca.mtimes(Lc, Xp[0:3, :]), ca.mtimes(Lc, Xp[3:6, :]))
+        Ap = ca.mtimes(Lc, Ap)
+        Q, QD = Xp[0:3, :], Xp[3:6, :]
+        P = ca.repmat(p_model, 1, K)
+        zmp, force = f["zmp"].map(K)(Q, QD, Ap, P)
+        _, U = f["id"].map(K)(Q, QD, Ap, P)
+        weight = ca.sum1(p_model[2:5]) * p_model[0]
+        fz = force[1, :]
+        # support and u_max enter the reward, so they are parameters too (limits proper are bounds)
+        p_support = ca.SX.sym("support", 2)
+        p_umax = ca.SX.sym("u_max", 3)
+        self._s = s_pts
+        reward = self._reward_expr(s_pts, zmp, U, p_support, p_umax)
+        kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
+        from .kl import trapezoid_weights
+        wq = ca.DM(trapezoid_weights(s_pts))
+        reg = cfg.regularisation * ca.dot(wq, ca.sum1(Ap**2).T)
+        g_dyn = ca.vertcat(*eqs)
+        g_u = ca.vec(U)
+        g_z = ca.vec(zmp) / _ZMP_SCALE
+        g_c = ca.vec(fz) / weight
+        g = ca.vertcat(g_dyn, g_u, g_z, g_c)
+        self._slices = {}
+        off = 0
+        for name, expr in (("dynamics", g_dyn), ("torque", g_u), ("zmp", g_z), ("contact", g_c)):
+            self._slices[name] = slice(off, off + expr.shape[0])
+            off += expr.shape[0]
+        parts = [ca.vec(Xn), ca.vec(An)]
+        if cfg.transcription == "hermite_simpson":
+            parts += [ca.vec(Xm), ca.vec(Am)]
+        parts.append(T)
+        w = ca.vertcat(*parts)
+        self._nw = w.shape[0]
+        self._layout = {"Xn": (nx, N + 1), "An": (3, N + 1)}
+        if cfg.transcription == "hermite_simpson":
+            self._layout.update({"Xm": (nx, N), "Am": (3, N)})
+        pvec = ca.vertcat(p_target, p_model, p_support, p_umax)
+        self._np = pvec.shape[0]
+        opts = {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
+                "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
+                **cfg.ipopt}
+        self.solver = ca.nlpsol("standup", "ipopt", {"x": w, "f": kl + reg, "g": g, "p": pvec}, opts)
+        self._diag = ca.Function("diag", [w, pvec], [kl, reg, zmp, U, reward, Q, QD, Ap])
+        self._warm = None
+        self.build_time = time.perf_counter() - t0
+
+    @staticmethod
+    def _reward_expr(s_pts, zmp, U, support, u_max):
+        from .reward import RewardWeights, base_reward, w_zmp_cubic
+        s = ca.DM(s_pts).T
+        rz = base_reward(zmp, support[0], support[1])
+        rt = (base_reward(U[0, :], -u_max[0], u_max[0]) + base_reward(U[1, :], -u_max[1], u_max[1])
+              + base_reward(U[2, :], -u_max[2], u_max[2])) / 3
+        return ca.vec((w_zmp_cubic(s) * rz + rt) / 2)
+
+    # layout helpers -------------------------------------------------------------------------------
+    def _pack(self, parts: dict, T: float) -> np.ndarray:
+        out = []
+        for key in self._layout:
+            out.append(np.asarray(parts[key], dtype=float).reshape(-1, order="F"))
+        out.append([T])
+        return np.concatenate(out)
+
+    def _unpack(self, w) -> tuple[dict, float]:
+        w = np.asarray(w).ravel()
+        parts, off = {}, 0
+        for key, shape in self._layout.items():
+            n = shape[0] * shape[1]
+            parts[key] = w[off:off + n].reshape(shape, order="F")
+            off += n
+        return parts, float(w[off])
+
+    def initial_guess(self, problem: StandupProblem) -> np.ndarray:
+        """Minimum-jerk motion between the postures over the problem's duration."""
+        N, T = self.config.n_intervals, problem.duration
+        th0, th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
+        dq = th1 - th0
+
+        def at(s):
+            q = th0[:, None] + dq[:, None] * _min_jerk(s)[None, :]
+            qd = dq[:, None] * (30 * s**2 - 60 * s**3 + 30 * s**4)[None, :] / T
+            a = dq[:, None] * (60 * s - 180 * s**2 + 120 * s**3)[None, :] / T**2
+            return np.vstack([q, qd]), a
+
+        sn = np.linspace(0, 1, N + 1)
+        parts = {}
+        parts["Xn"], parts["An"] = at(sn)
+        if self.config.transcription == "hermite_simpson":
+            parts["Xm"], parts["Am"] = at((sn[:-1] + sn[1:]) / 2)
+        return self._pack(parts, T)
+
+    def _bounds(self, problem: StandupProblem):
+        cfg = self.config
+        N, K = cfg.n_intervals, cfg.n_points
+        lbx, ubx = np.full(self._nw, -np.inf), np.full(self._nw, np.inf)
+        lo_parts, hi_parts = self._unpack(lbx)[0], self._unpack(ubx)[0]
+        for key in ("Xn", "Xm"):
+            if key in lo_parts:
+                lo_parts[key][0:3, :] = problem.theta_limits[:, :1]
+                hi_parts[key][0:3, :] = problem.theta_limits[:, 1:]
+        for parts, src in ((lo_parts, None), (hi_parts, None)):
+            parts["Xn"][:, 0] = np.r_[relative_angles(problem.q_start), 0, 0, 0]
+            parts["Xn"][:, -1] = np.r_[relative_angles(problem.q_end), 0, 0, 0]
+            parts["An"][:, 0] = 0.0
+            parts["An"][:, -1] = 0.0
+        if cfg.free_time:
+            T_lo, T_hi = cfg.duration_bounds
+        else:
+            T_lo = T_hi = problem.duration
+        lbx, ubx = self._pack(lo_parts, T_lo), self._pack(hi_parts, T_hi)
+        sl = self._slices
+        ng = sl["contact"].stop
+        lbg, ubg = np.zeros(ng), np.zeros(ng)
+        lbg[sl["torque"]] = -np.tile(problem.u_max, K)
+        ubg[sl["torque"]] = np.tile(problem.u_max, K)
+        after = self._s >= problem.seat_off
+        lbg[sl["zmp"]] = np.where(after, problem.support[0] / _ZMP_SCALE, -np.inf)
+        ubg[sl["zmp"]] = np.where(after, problem.support[1] / _ZMP_SCALE, np.inf)
+        lbg[sl["contact"]] = CONTACT_MARGIN
+        ubg[sl["contact"]] = np.inf
+        return lbx, ubx, lbg, ubg
+
+    def parameters(self, problem: StandupProblem) -> np.ndarray:
+        return np.concatenate([problem.target_at(self._s), problem.params, problem.support, problem.u_max])
+
+    def solve(self, problem: StandupProblem, warm_start: bool | np.ndarray = False, verify: bool = True) -> StandupResult:
+        """Solve ``problem`` (cold from a minimum-jerk guess, or warm from the last solution / given w)."""
+        precheck(problem)
+        t0 = time.perf_counter()
+        if isinstance(warm_start, np.ndarray):
+            w0 = warm_start
+        elif warm_start and self._warm is not None:
+            w0 = self._warm
+        else:
+            w0 = self.initial_guess(problem)
+        lbx, ubx, lbg, ubg = self._bounds(problem)
+        pv = self.parameters(problem)
+        sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+        wall = time.perf_counter() - t0
+        stats = self.solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        kl, reg, zmp, U, reward, Q, QD, A = (np.asarray(v) for v in self._diag(w, pv))
+        _, T = self._unpack(w)
+        t_pts = self._s * T
+        q, qd, a = Q.T, QD.T, A.T
+        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6)
+        nlp_worst = self._nlp_violation(np.asarray(sol["g"]).ravel(), lbg, ubg, t_pts)
+        if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
+            ev.violations["dynamics"] = nlp_worst
+        success = bool(stats["success"]) and ev.max_violation <= 1e-6
+        if success:
+            self._warm = w
+            message = f"{stats['return_status']}"
+        else:
+            worst = ev.worst()
+            message = (f"{stats['return_status']}: " + (f"cannot meet {worst}" if worst else
+                                                        "the solver stopped without converging"))
+        res = StandupResult("ocp_" + self.config.transcription, t_pts, q, qd, a, ev.u, ev.zmp, self._s.copy(),
+                            ev.reward, float(ev.kl), float(sol["f"]), ev.max_violation, success,
+                            stats["return_status"], message, int(stats["iter_count"]),
+                            int(stats["n_call_nlp_f"]), wall, T, ev.violations,
+                            {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
+                             "build_time_s": self.build_time, "w": w})
+        if verify:
+            res.extra.update(self.verify(problem, res))
+        return res
+
+    def _nlp_violation(self, g, lbg, ubg, t_pts):
+        """Worst violated NLP constraint row, named by its group and point (None if all hold to 1e-6)."""
+        exc = np.maximum(lbg - g, g - ubg)
+        exc = np.where(np.isfinite(exc), exc, 0.0)
+        worst = None
+        for name, sl in self._slices.items():
+            e = exc[sl]
+            if e.size and e.max() > 1e-6 and (worst is None or e.max() > worst[1]):
+                worst = (name, float(e.max()), int(np.argmax(e)))
+        if worst is None:
+            return None
+        name, amount, row = worst
+        if name == "dynamics":
+            k = row // 6
+            step = 2 if self.config.transcription == "hermite_simpson" else 1
+            from .evaluate import Violation
+            return Violation("dynamics (collocation defect)", amount, "rad or rad/s", float(t_pts[min(k * step, t_pts.size - 1)]),
+                             f"interval {k}")
+        return None
+
+    def verify(self, problem: StandupProblem, res: StandupResult, refine: int = 10) -> dict:
+        """Re-check the constraints on a grid ``refine`` x finer than the mesh (the transcription's own
+        interpolants), and re-simulate open loop: integrate the forward dynamics under the solution's
+        torques (interpolated) and report the drift of the final posture."""
+        from scipy.integrate import solve_ivp
+        f = model_functions()
+        t_fine = np.linspace(0, res.duration, self.config.n_intervals * refine + 1)
+        q, qd, a = interpolate_solution(res.t, res.q, res.qd, res.qdd, self.config.transcription, t_fine)
+        fine = evaluate_trajectory(problem, t_fine, q, qd, a, self.config.kl_variant)
+        _, u_f = f["id"].map(t_fine.size)(q.T, qd.T, a.T, np.tile(problem.params[:, None], (1, t_fine.size)))
+        u_f = np.asarray(u_f).T
+
+        def rhs(t, y):
+            u = np.array([np.interp(t, t_fine, u_f[:, j]) for j in range(3)])
+            tau = np.array([u[0] - u[1], u[1] - u[2], u[2]])
+            return np.concatenate([y[3:], np.asarray(f["fd"](y[:3], y[3:], tau, problem.params)).ravel()])
+
+        sim = solve_ivp(rhs, (0, res.duration), np.r_[problem.q_start, 0, 0, 0], rtol=1e-9, atol=1e-9,
+                        t_eval=t_fine, max_step=res.duration / (2 * self.config.n_intervals))
+        drift = np.degrees(np.abs(sim.y[:3].T - q)).max(axis=1) if sim.success else np.array([np.inf])
+        return {"fine_grid_max_violation": fine.max_violation,
+                "fine_grid_worst": str(fine.worst()) if fine.worst() else "none",
+                "fine_grid_kl": float(fine.kl),
+                "resim_drift_final_deg": float(drift[-1]), "resim_drift_max_deg": float(drift.max()),
+                "resim_drift_at_half_deg": float(drift[drift.size // 2])}

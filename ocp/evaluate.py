@@ -1,0 +1,113 @@
+"""Evaluate a trajectory against a problem: ZMP, torques, reward, KL and every constraint's worst
+violation (with where and by how much).  Shared by the OCP, the DE baseline and the verification."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from derive import casadi_functions, derive
+from .kl import DEFAULT_VARIANT, kl_divergence
+from .problem import SPEC, StandupProblem, relative_angles
+from .reward import total_reward
+
+__all__ = ["model_functions", "TrajectoryEval", "evaluate_trajectory", "Violation", "CONTACT_MARGIN"]
+
+#: the pendulum's vertical ground force must stay above this fraction of its weight (feet stay down)
+CONTACT_MARGIN = 0.05
+_FNS: dict = {}
+
+
+def model_functions() -> dict:
+    """The CasADi functions of the fatip3 model (built once per process)."""
+    if not _FNS:
+        _FNS.update(casadi_functions(derive(SPEC)))
+    return _FNS
+
+
+@dataclass
+class Violation:
+    constraint: str
+    amount: float      # > 0 is a violation, in the constraint's unit
+    unit: str
+    t: float
+    detail: str
+
+    def __str__(self):
+        return f"{self.constraint}: violated by {self.amount:.3g} {self.unit} at t = {self.t:.3f} s ({self.detail})"
+
+
+@dataclass
+class TrajectoryEval:
+    t: np.ndarray
+    s: np.ndarray
+    zmp: np.ndarray
+    fz: np.ndarray
+    u: np.ndarray
+    reward: np.ndarray
+    kl: float
+    violations: dict = field(default_factory=dict)   # constraint -> Violation (worst)
+
+    @property
+    def max_violation(self) -> float:
+        return max([0.0] + [v.amount for v in self.violations.values()])
+
+    def worst(self) -> Violation | None:
+        if not self.violations:
+            return None
+        return max(self.violations.values(), key=lambda v: v.amount)
+
+
+def _worst(name, excess, t, unit, detail_fn):
+    k = int(np.argmax(excess))
+    return Violation(name, float(excess[k]), unit, float(t[k]), detail_fn(k)) if excess[k] > 0 else None
+
+
+def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str = DEFAULT_VARIANT,
+                        tol: float = 0.0, boundary_tol_deg: float = 0.0) -> TrajectoryEval:
+    """ZMP, torques, reward (on s = t / T) and KL of a sampled trajectory, plus the worst violation of
+    each constraint of eq. 19 (violations <= tol are not reported; the start/end postures and rest
+    are checked to ``boundary_tol_deg``, for trajectories that only track them)."""
+    t = np.asarray(t, dtype=float)
+    T = t[-1] - t[0]
+    s = (t - t[0]) / T
+    k = t.size
+    f = model_functions()
+    P = np.tile(problem.params[:, None], (1, k))
+    xz, force = (np.asarray(v) for v in f["zmp"].map(k)(q.T, qd.T, qdd.T, P))
+    _, u = f["id"].map(k)(q.T, qd.T, qdd.T, P)
+    u = np.asarray(u).T
+    xz, fz = xz.ravel(), force[1]
+    weight = problem.total_mass * problem.params[0]
+    with np.errstate(invalid="ignore"):
+        r = total_reward(s, np.where(fz > 0, xz, np.nan), u, problem.support, problem.u_max, problem.weights)
+    p = problem.target_at(s)
+    kl = kl_divergence(p, r, s, kl_variant) if np.all(np.isfinite(r)) else float("inf")
+    v = {}
+    names = ("ankle", "knee", "hip")
+    exc = np.abs(u) - problem.u_max
+    jj = np.argmax(exc, axis=1)
+    v["torque"] = _worst("torque limit |u| <= u_max", exc.max(axis=1) - tol, t, "N m",
+                         lambda i: f"{names[jj[i]]} u = {u[i, jj[i]]:+.3f} N m, limit {problem.u_max[jj[i]]:.3f}")
+    th = relative_angles(q)
+    lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
+    exc = np.maximum(lo - th, th - hi)
+    jj = np.argmax(exc, axis=1)
+    v["joint"] = _worst("joint limit", np.degrees(exc.max(axis=1)) - tol, t, "deg",
+                        lambda i: f"{names[jj[i]]} angle {np.degrees(th[i, jj[i]]):+.2f} deg, range "
+                                  f"[{np.degrees(lo[jj[i]]):+.1f}, {np.degrees(hi[jj[i]]):+.1f}]")
+    v["contact"] = _worst("vertical ground force F_z >= 5 % of weight", CONTACT_MARGIN * weight - fz - tol, t, "N",
+                          lambda i: f"F_z = {fz[i]:.3f} N")
+    after = s >= problem.seat_off
+    with np.errstate(invalid="ignore"):
+        exc = np.where(after, np.maximum(problem.support[0] - xz, xz - problem.support[1]), -np.inf)
+    exc = np.where(np.isnan(exc), np.inf, exc)
+    v["zmp"] = _worst("ZMP inside the sole after seat-off", exc * 1e3 - tol, t, "mm",
+                      lambda i: f"ZMP {xz[i] * 1e3:+.1f} mm, sole [{problem.support[0] * 1e3:+.0f}, "
+                                f"{problem.support[1] * 1e3:+.0f}] mm")
+    bnd = np.concatenate([np.degrees(np.abs(q[0] - problem.q_start)), np.degrees(np.abs(q[-1] - problem.q_end)),
+                          np.degrees(np.abs(qd[0])), np.degrees(np.abs(qd[-1]))])
+    v["boundary"] = _worst("start/end postures at rest", np.array([bnd.max() - tol - boundary_tol_deg]), t[[0]],
+                           "deg or deg/s",
+                           lambda i: "start seated and end standing, both at rest")
+    return TrajectoryEval(t, s, xz, fz, u, r, kl, {k_: x for k_, x in v.items() if x is not None})
