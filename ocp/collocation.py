@@ -7,8 +7,9 @@ inside the sole from seat-off on (before it the chair carries weight, which the 
 model), and a vertical ground force of at least 5 % of the weight.  Start seated and end standing,
 both at rest (q' = q'' = 0).
 
-Objective: KL(target, robot reward) on normalised time (``ocp.kl``) + reg * int |q''|^2 ds, a small
-regularisation for the directions the reward does not see.
+Objective: KL(target, robot reward) on normalised time (``ocp.kl``) + reg * int |d q''/ds|^2 ds, a
+small regularisation for the directions the reward does not see (it stops the accelerations from
+chattering between collocation points).
 
 Transcriptions: ``trapezoidal`` (points = the N + 1 nodes) and ``hermite_simpson`` (separated form:
 nodes and interval midpoints, 2N + 1 points).  The NLP is built once; the target profile and the
@@ -40,7 +41,7 @@ class OCPConfig:
     free_time: bool = False
     duration_bounds: tuple = (1.0, 6.0)
     kl_variant: str = DEFAULT_VARIANT
-    regularisation: float = 1e-4
+    regularisation: float = 1e-7
     tol: float = 1e-8
     max_iter: int = 500
     print_level: int = 0
@@ -191,8 +192,11 @@ class StandupOCP:
         reward = self._reward_expr(s_pts, zmp, U, p_support, p_umax)
         kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
         from .kl import trapezoid_weights
-        wq = ca.DM(trapezoid_weights(s_pts))
-        reg = cfg.regularisation * ca.dot(wq, ca.sum1(Ap**2).T)
+        # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
+        # control chattering between points that neither the reward nor the constraints see
+        ds = np.diff(s_pts)
+        dA = (Ap[:, 1:] - Ap[:, :-1])
+        reg = cfg.regularisation * ca.dot(ca.DM(1.0 / ds), ca.sum1(dA**2).T)
         g_dyn = ca.vertcat(*eqs)
         g_u = ca.vec(U)
         g_z = ca.vec(zmp) / _ZMP_SCALE
@@ -363,28 +367,26 @@ class StandupOCP:
                              f"interval {k}")
         return None
 
-    def verify(self, problem: StandupProblem, res: StandupResult, refine: int = 10) -> dict:
+    def verify(self, problem: StandupProblem, res: StandupResult, refine: int = 10, dt: float = 0.001) -> dict:
         """Re-check the constraints on a grid ``refine`` x finer than the mesh (the transcription's own
-        interpolants), and re-simulate open loop: integrate the forward dynamics under the solution's
-        torques (interpolated) and report the drift of the final posture."""
-        from scipy.integrate import solve_ivp
-        f = model_functions()
+        interpolants), and re-simulate: the pendulum's forward dynamics at 1 kHz driven by the baseline's
+        PD + feed-forward tracking controller (``ocp/c/rollout.c``) with the solution as reference;
+        report how far the simulated motion drifts from the plan.  (An open-loop re-simulation of
+        an inverted pendulum diverges whatever the accuracy of the plan, so it measures nothing.)"""
+        from .baseline import BaselineConfig
+        from .rollout import run_rollout
         t_fine = np.linspace(0, res.duration, self.config.n_intervals * refine + 1)
         q, qd, a = interpolate_solution(res.t, res.q, res.qd, res.qdd, self.config.transcription, t_fine)
         fine = evaluate_trajectory(problem, t_fine, q, qd, a, self.config.kl_variant)
-        _, u_f = f["id"].map(t_fine.size)(q.T, qd.T, a.T, np.tile(problem.params[:, None], (1, t_fine.size)))
-        u_f = np.asarray(u_f).T
-
-        def rhs(t, y):
-            u = np.array([np.interp(t, t_fine, u_f[:, j]) for j in range(3)])
-            tau = np.array([u[0] - u[1], u[1] - u[2], u[2]])
-            return np.concatenate([y[3:], np.asarray(f["fd"](y[:3], y[3:], tau, problem.params)).ravel()])
-
-        sim = solve_ivp(rhs, (0, res.duration), np.r_[problem.q_start, 0, 0, 0], rtol=1e-9, atol=1e-9,
-                        t_eval=t_fine, max_step=res.duration / (2 * self.config.n_intervals))
-        drift = np.degrees(np.abs(sim.y[:3].T - q)).max(axis=1) if sim.success else np.array([np.inf])
+        t_sim = np.arange(0.0, res.duration + dt / 2, dt)
+        qs, qds, qdds = interpolate_solution(res.t, res.q, res.qd, res.qdd, self.config.transcription, t_sim)
+        cfg = BaselineConfig()
+        ro = run_rollout(problem.params, np.asarray(cfg.kp), np.asarray(cfg.kd), problem.q_start, np.zeros(3),
+                         relative_angles(qs), relative_angles(qds), relative_angles(qdds), dt, True)
+        drift = np.degrees(np.max(np.abs(relative_angles(ro.q) - relative_angles(qs)), axis=1)) \
+            if ro.status == 0 else np.array([np.inf])
         return {"fine_grid_max_violation": fine.max_violation,
                 "fine_grid_worst": str(fine.worst()) if fine.worst() else "none",
                 "fine_grid_kl": float(fine.kl),
-                "resim_drift_final_deg": float(drift[-1]), "resim_drift_max_deg": float(drift.max()),
-                "resim_drift_at_half_deg": float(drift[drift.size // 2])}
+                "tracking_drift_max_deg": float(drift.max()), "tracking_drift_final_deg": float(drift[-1]),
+                "tracking_max_abs_u": np.max(np.abs(ro.u), axis=0).tolist() if ro.status == 0 else None}

@@ -1,0 +1,119 @@
+"""The reward-matching OCP and the DE baseline on HOAP-3's real postures."""
+import numpy as np
+import pytest
+
+from ocp.baseline import Baseline, BaselineConfig, solve_baseline
+from ocp.collocation import OCPConfig, StandupOCP
+from ocp.problem import ProblemError, hoap3_problem, relative_angles
+from hoap3 import load_robot
+from humans import build_cohort
+from conftest import need_shared
+
+
+@pytest.fixture(scope="module")
+def target():
+    return build_cohort(n_trials=5).target
+
+
+@pytest.fixture(scope="module")
+def problem(target):
+    return hoap3_problem(target.s, target.mean)
+
+
+@pytest.fixture(scope="module")
+def ocp_trap():
+    return StandupOCP(OCPConfig(n_intervals=60, transcription="trapezoidal"))
+
+
+@pytest.fixture(scope="module")
+def solved(ocp_trap, problem):
+    return ocp_trap.solve(problem)
+
+
+def test_default_postures_are_the_recorded_ones():
+    from hoap3.files import read_sequence
+    from ocp.problem import robot_postures
+    seq = read_sequence(need_shared() / "data" / "hoap3" / "identification" / "levantate.csv")
+    seated, standing = robot_postures(load_robot())
+    assert seated == pytest.approx(seq.q[0], abs=1e-12) and standing == pytest.approx(seq.q[-1], abs=1e-12)
+
+
+def test_solution_is_feasible_on_nodes_and_fine_grid(solved, problem):
+    r = solved
+    assert r.success, r.message
+    assert r.max_violation == 0.0
+    assert r.nit <= 60
+    assert r.q[0] == pytest.approx(problem.q_start, abs=1e-9) and r.q[-1] == pytest.approx(problem.q_end, abs=1e-9)
+    assert np.all(np.abs(r.u) <= problem.u_max * (1 + 1e-6))
+    after = r.s >= problem.seat_off
+    assert np.all((r.zmp[after] >= problem.support[0] - 1e-8) & (r.zmp[after] <= problem.support[1] + 1e-8))
+    assert r.zmp[0] < problem.support[0]             # it really starts seated: ZMP behind the heel
+    assert r.extra["fine_grid_max_violation"] < 1.0    # worst between nodes: under 1 mm of ZMP / 1 N m
+    assert r.extra["tracking_drift_max_deg"] < 0.5
+    assert abs(r.extra["fine_grid_kl"] - r.kl) < 0.5 * r.kl
+
+
+def test_transcriptions_agree(problem, solved):
+    hs = StandupOCP(OCPConfig(n_intervals=60, transcription="hermite_simpson")).solve(problem)
+    assert hs.success
+    assert hs.kl == pytest.approx(solved.kl, rel=0.3)
+    # the angles need not agree (the problem is flat in directions the reward does not see and has
+    # several local optima); what the objective determines, the reward profile, must
+    ri = np.interp(solved.s, hs.s, hs.reward)
+    assert np.max(np.abs(ri - solved.reward)) < 0.1
+
+
+def test_resolve_without_rebuild_with_warm_start(ocp_trap, problem, solved, target):
+    solver = ocp_trap.solver
+    other = problem.with_(target=np.clip(target.mean * 1.05, 1e-3, 1.0))
+    warm = ocp_trap.solve(other, warm_start=solved.extra["w"], verify=False)
+    cold = ocp_trap.solve(other, verify=False)
+    assert ocp_trap.solver is solver
+    assert warm.success and cold.success
+    assert warm.nit < cold.nit
+    assert warm.kl == pytest.approx(cold.kl, rel=0.05)
+    tighter = ocp_trap.solve(problem.with_(u_max=np.array([8.0, 8.0, 5.5])), verify=False)
+    assert tighter.success and np.all(np.abs(tighter.u) <= np.array([8.0, 8.0, 5.5]) * (1 + 1e-6))
+    # (no ordering of the KLs: the problem is non-convex and each solve finds a local optimum)
+
+
+def test_recovers_an_achievable_profile(ocp_trap, problem, solved):
+    """Target = the reward profile of a feasible robot motion: the OCP must match it (KL ~ 0)."""
+    own = problem.with_(target_s=solved.s, target=solved.reward)
+    res = ocp_trap.solve(own, verify=False)
+    assert res.success and res.kl < 0.1 * solved.kl
+    assert np.max(np.abs(res.reward - solved.reward)) < 0.1     # the regularisation keeps it off 0
+
+
+@pytest.mark.parametrize("change, words", [
+    (dict(u_max=np.array([9.0, 5.0, 6.0])), "holding the seated (start) posture at rest needs knee torque"),
+    (dict(support=(0.02, 0.068)), "standing (end) posture the ZMP"),
+    (dict(q_end=np.radians([27.7, -17.6, 70.0])), "standing (end) posture violates the hip joint limit"),
+])
+def test_provably_infeasible_problems_name_the_constraint(ocp_trap, problem, change, words):
+    with pytest.raises(ProblemError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        ocp_trap.solve(problem.with_(**change))
+
+
+def test_infeasible_by_the_solver_is_reported_with_the_constraint(ocp_trap, problem):
+    """Too short a rise for the torque limits: no precheck can tell; the solver's failure is named."""
+    res = ocp_trap.solve(problem.with_(duration=0.25), verify=False)
+    assert not res.success
+    assert "cannot meet" in res.message or "stopped without converging" in res.message
+    assert "Traceback" not in res.message and "EXIT" not in res.message
+
+
+def test_baseline_rollout_speed_independent_and_feasible(problem):
+    base = Baseline(problem)
+    x = np.r_[relative_angles((problem.q_start + problem.q_end) / 2), 0.5]
+    kl, viol = base.evaluate(x)
+    ro = base.rollout(x)
+    th, _, _ = base.reference(x)
+    assert ro.status == 0 and np.degrees(np.max(np.abs(relative_angles(ro.q) - th))) < 1.0
+    assert np.isfinite(kl) and viol.shape == (5,)
+
+
+def test_baseline_de_is_feasible_and_ocp_is_no_worse(problem, solved):
+    de = solve_baseline(problem, BaselineConfig(popsize=8, maxiter=25, seed=2))
+    assert de.max_violation == 0.0 and set(de.summary()) >= {"kl", "max_violation", "success", "wall_time_s"}
+    assert solved.kl <= de.kl
