@@ -43,6 +43,7 @@ class TrialProfile:
     r_zmp: np.ndarray
     r_tau: np.ndarray
     duration: float
+    support: tuple = ()
 
 
 def trial_profile(t, q, qd, qdd, onset_t, end_t, pend: dict, support, u_max,
@@ -55,7 +56,7 @@ def trial_profile(t, q, qd, qdd, onset_t, end_t, pend: dict, support, u_max,
     ui = np.column_stack([np.interp(s_grid, s, u[:, j]) for j in range(3)])
     rz, rt = reward_terms(s_grid, zi, ui, support, u_max)
     r = total_reward(s_grid, zi, ui, support, u_max, weights)
-    return TrialProfile(s_grid, zi, ui, r, rz, rt, float(end_t - onset_t))
+    return TrialProfile(s_grid, zi, ui, r, rz, rt, float(end_t - onset_t), tuple(support))
 
 
 @dataclass

@@ -1,7 +1,13 @@
 """``standup``: the command line of the toolchain.
 
-Stages grow with the project; today: ``derive`` (regenerate / check the C code) and ``run`` (the main
-job on built-in defaults).  Exit codes: 0 success, 1 a check failed, 2 bad input or configuration.
+Stages: ``derive`` (regenerate / check the C code), ``demonstrations`` (the built-in human cohort and
+its target profile), ``identify`` (the pendulum from the HOAP-3 recording), ``solve`` (the OCP),
+``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``run`` (the main job: all of
+them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
+``standup/default.toml``) and writes into a run folder under ``--runs`` (default ``runs/``).
+
+Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input or configuration;
+130 interrupted.
 """
 from __future__ import annotations
 
@@ -11,101 +17,116 @@ import time
 from pathlib import Path
 
 
+def _say(args):
+    return (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, **k, flush=True))
+
+
 def _cmd_derive(args) -> int:
     from derive.__main__ import DEFAULT_MODELS, default_out, run
     return run(args.models or DEFAULT_MODELS, args.out or default_out(), check=args.check, quiet=args.quiet)
 
 
-def _cmd_run(args) -> int:
-    import numpy as np
+def _context(args, name):
+    """A run folder for a single stage (written directly; ``run`` writes atomically)."""
+    from .config import dumps_toml, load_config
+    from .pipeline import SHARED_DEFAULT, RunContext
+    cfg = load_config(args.config)
+    out = Path(args.runs) / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(dumps_toml(cfg))
+    data = Path(args.data) if getattr(args, "data", None) else (SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None)
+    return cfg, RunContext(cfg, out, _say(args), args.verbose, data)
 
-    import generated
-    from derive import load_specs, pack_params
-    from derive.__main__ import DEFAULT_MODELS
-    from derive.codegen import check_generated
-    from hoap3 import load_robot
 
-    say = (lambda *a: None) if args.quiet else print
-    specs = load_specs(DEFAULT_MODELS)
-    report = check_generated(specs, generated.ROOT)
-    if not report.ok:
-        print(f"error: {report}", file=sys.stderr)
-        return 1
-    say(f"[1/2] generated C code is up to date with derive/ ({', '.join(s.name for s in specs)})")
-    t0 = time.perf_counter()
-    lib = generated.load("fatip3")
-    say(f"[2/2] compiled generated/fatip3 with gcc -O2 in {time.perf_counter() - t0:.2f} s")
-    robot = load_robot()
-    spec = next(s for s in specs if s.name == "fatip3")
-    p = pack_params(spec, robot.params(), where="hoap3/robot.toml [pendulum.table1]")
-    q = np.radians([27.5, -53.3, 11.5])     # HOAP-3 seated (first line of levantate.csv)
-    _, (tau, u) = lib.call("id", q, np.zeros(3), np.zeros(3), p)
-    status, (xz, _f) = lib.call("zmp", q, np.zeros(3), np.zeros(3), p)
-    say("HOAP-3 pendulum (paper Table I), seated posture q = (27.5, -53.3, 11.5) deg, at rest:")
-    say(f"  joint torques u = ({', '.join(f'{v:+.3f}' for v in u)}) N m  "
-        f"(limits +-{', +-'.join(f'{v:.1f}' for v in robot.torque_limit_peak)})")
-    say(f"  ZMP = {xz[0] * 1000:+.1f} mm from the ankle (sole: {robot.support[0] * 1000:+.0f} .. "
-        f"{robot.support[1] * 1000:+.0f} mm)")
-    say("The OCP, the demonstrations and the report are not implemented yet (see `issues`).")
+def _cmd_demonstrations(args) -> int:
+    from .pipeline import stage_cohort
+    cfg, ctx = _context(args, "demonstrations")
+    cohort = stage_cohort(ctx)
+    from ocp.plots import plot_rewards
+    plot_rewards(ctx.out / "fig5_human_rewards.png", cohort.target, [], cohort.subjects,
+                 title="Human reward profiles (paper Fig. 5)")
+    ctx.save_json("results.json", ctx.results)
+    ctx.say(f"wrote {ctx.out}")
     return 0
 
 
-def _shared_data(args) -> Path | None:
-    d = Path(args.data) if getattr(args, "data", None) else Path(__file__).resolve().parents[1].parent / "shared" / "data" / "hoap3"
-    return d if d.is_dir() else None
-
-
 def _cmd_identify(args) -> int:
-    import json
-
-    import numpy as np
-
-    from hoap3 import load_robot
-    from hoap3.files import HoapFileError
-    from hoap3.identify import (bootstrap, identifiability, identify_de, identify_lsq, load_identification_data,
-                                plot_fit, rmse)
-
-    say = (lambda *a: None) if args.quiet else print
-    data_dir = _shared_data(args)
-    if data_dir is None:
-        print(f"error: no HOAP-3 recording found (looked in {args.data or '../shared/data/hoap3'}); "
-              "pass --data DIR", file=sys.stderr)
+    from .pipeline import stage_identify
+    cfg, ctx = _context(args, "identify")
+    if ctx.data_dir is None:
+        print(f"error: no HOAP-3 recording (looked in {args.data or '../shared/data/hoap3'}); pass --data DIR",
+              file=sys.stderr)
         return 2
-    robot = load_robot()
-    try:
-        data = load_identification_data(data_dir, robot, angles=args.angles, combine=args.combine,
-                                        window="all" if args.whole_run else "after_seat_off")
-    except (HoapFileError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    table1 = np.r_[robot.length, robot.mass]
-    say(f"identification data: {data.description}")
-    ls = identify_lsq(data, zmp_mode=args.zmp)
-    say(f"least squares (Ipopt): RMSE {ls.rmse * 1e3:.2f} mm in {ls.wall_time:.2f} s; {ls.message}")
-    results = {"data": data.description, "zmp_mode": args.zmp,
-               "table1": {"theta": table1.tolist(), "rmse_mm": rmse(data, table1, args.zmp) * 1e3},
-               "least_squares": ls.as_dict()}
     if args.de:
-        def progress(r):
-            if args.verbose:
-                print(f"  DE generation: best RMSE {r.fun:.3f} mm", flush=True)
-        de = identify_de(data, zmp_mode=args.zmp, maxiter=args.de_maxiter, seed=args.seed, progress=progress)
-        say(f"differential evolution: RMSE {de.rmse * 1e3:.2f} mm in {de.wall_time:.1f} s ({de.nit} generations)")
-        results["differential_evolution"] = de.as_dict()
-    results["identifiability"] = identifiability(data, ls.theta, args.zmp)
-    results["bootstrap"] = bootstrap(data, ls.theta, n=args.bootstrap, seed=args.seed, zmp_mode=args.zmp)
-    fig = plot_fit(data, {"Table I (paper)": table1, "least squares (this tool)": ls.theta}, out / "fig2_zmp.png",
-                   robot, args.zmp)
-    tmp = out / "identification.json.tmp"
-    tmp.write_text(json.dumps(results, indent=2))
-    tmp.replace(out / "identification.json")
-    say(f"Table I: RMSE {results['table1']['rmse_mm']:.2f} mm on the same window")
-    std = results["bootstrap"].get("std", {})
-    say("parameters (bootstrap std): " + ", ".join(f"{k} = {v:.3f} (+-{std.get(k, float('nan')):.3f})"
-                                                   for k, v in zip(("l1", "l2", "l3", "m1", "m2", "m3"), ls.theta)))
-    say(f"wrote {out / 'identification.json'} and {fig}")
+        from hoap3.identify import identify_de, load_identification_data
+        i = cfg["identification"]
+        data = load_identification_data(ctx.data_dir, angles=i["angles"], combine=i["combine"],
+                                        window="all" if i["whole_run"] else "after_seat_off")
+        de = identify_de(data, zmp_mode=i["zmp"], maxiter=args.de_maxiter, seed=cfg["baseline"]["seed"])
+        ctx.results["identification_de"] = de.as_dict()
+        ctx.step(f"DE identification: RMSE {de.rmse * 1e3:.2f} mm, {de.nit} generations, {de.wall_time:.1f} s")
+    stage_identify(ctx)
+    ctx.save_json("results.json", ctx.results)
+    ctx.say(f"wrote {ctx.out}")
+    return 0
+
+
+def _solve_common(args, name, with_ocp=True, with_de=False):
+    from .pipeline import stage_baseline, stage_cohort, stage_compare, stage_export, stage_identify, stage_problem, \
+        stage_solve
+    cfg, ctx = _context(args, name)
+    cohort = stage_cohort(ctx)
+    params, _ = stage_identify(ctx)
+    problem = stage_problem(ctx, cohort.target, params)
+    results = []
+    if with_ocp:
+        results.append(stage_solve(ctx, problem))
+    if with_de:
+        results.append(stage_baseline(ctx, problem, full=getattr(args, "full", False)))
+    stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
+    if with_ocp and results[0].success and getattr(args, "export", False):
+        stage_export(ctx, results[0])
+    ctx.results["summaries"] = [r.summary() for r in results]
+    ctx.save_json("results.json", ctx.results)
+    ctx.say(f"wrote {ctx.out}")
+    return 0 if all(r.success for r in results) else 1
+
+
+def _cmd_solve(args) -> int:
+    return _solve_common(args, "solve", True, False)
+
+
+def _cmd_baseline(args) -> int:
+    return _solve_common(args, "baseline", False, True)
+
+
+def _cmd_compare(args) -> int:
+    return _solve_common(args, "compare", True, True)
+
+
+def _cmd_run(args) -> int:
+    from .config import load_config
+    from .pipeline import run_main_job
+    cfg = load_config(args.config)
+    say = _say(args)
+    say("standup: the main job on built-in defaults (see standup/default.toml)")
+    run_main_job(cfg, Path(args.runs), say=say, verbose=args.verbose, data_dir=args.data, full_baseline=args.full)
+    return 0
+
+
+def _cmd_report(args) -> int:
+    import json
+    from .config import load_config
+    from .pipeline import RunContext
+    from .report import write_report
+    run = Path(args.run_dir)
+    if not (run / "results.json").is_file():
+        print(f"error: {run} is not a run folder (no results.json)", file=sys.stderr)
+        return 2
+    ctx = RunContext(load_config(run / "config.toml"), run, _say(args))
+    ctx.results = json.loads((run / "results.json").read_text())
+    path = write_report(ctx)
+    ctx.say(f"wrote {path}")
     return 0
 
 
@@ -113,29 +134,42 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="standup", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    ap.add_argument("-v", "--verbose", action="store_true", help="print solver iterations and every DE generation")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+
     d = sub.add_parser("derive", help="regenerate generated/ from derive/models.toml (or --check it)")
     d.add_argument("--models", type=Path, help="model definitions (default: derive/models.toml)")
     d.add_argument("--out", type=Path, help="output folder (default: the generated/ package)")
     d.add_argument("--check", action="store_true", help="write nothing; exit 1 naming stale files")
     d.set_defaults(func=_cmd_derive)
-    i = sub.add_parser("identify", help="identify the pendulum from the shared HOAP-3 recording (Table I)")
-    i.add_argument("--data", help="folder of the HOAP-3 recordings (default: ../shared/data/hoap3)")
-    i.add_argument("--out", default="runs/identify", help="output folder (default: %(default)s)")
-    i.add_argument("--angles", choices=["commanded", "encoders"], default="commanded")
-    i.add_argument("--combine", choices=["force_weighted", "mean"], default="force_weighted",
-                   help="how the two feet's ZMP combine (default: %(default)s)")
-    i.add_argument("--zmp", choices=["eq1", "paper"], default="eq1",
-                   help="eq1 (default) or the author's MATLAB formula ('paper')")
-    i.add_argument("--whole-run", action="store_true", help="fit the seated part too (default: after seat-off)")
-    i.add_argument("--de", action="store_true", help="also run Differential Evolution (the paper's method)")
-    i.add_argument("--de-maxiter", type=int, default=300)
-    i.add_argument("--bootstrap", type=int, default=10, help="bootstrap refits (default: %(default)s)")
-    i.add_argument("--seed", type=int, default=1)
-    i.add_argument("-v", "--verbose", action="store_true")
-    i.set_defaults(func=_cmd_identify)
-    r = sub.add_parser("run", help="the main job on built-in defaults")
-    r.set_defaults(func=_cmd_run)
+
+    def common(p):
+        p.add_argument("--config", type=Path, help="TOML overriding standup/default.toml")
+        p.add_argument("--runs", default="runs", help="folder of run folders (default: %(default)s)")
+        p.add_argument("--data", help="HOAP-3 recordings (default: ../shared/data/hoap3 when present)")
+        return p
+
+    s = common(sub.add_parser("demonstrations", help="the built-in (SYNTHETIC) cohort -> target reward profile"))
+    s.set_defaults(func=_cmd_demonstrations)
+    s = common(sub.add_parser("identify", help="identify the pendulum from the HOAP-3 recording (Table I)"))
+    s.add_argument("--de", action="store_true", help="also run Differential Evolution (the paper's method)")
+    s.add_argument("--de-maxiter", type=int, default=300)
+    s.set_defaults(func=_cmd_identify)
+    s = common(sub.add_parser("solve", help="the reward-matching OCP (Ipopt)"))
+    s.add_argument("--export", action="store_true", help="also write the HOAP-3 sequence file")
+    s.set_defaults(func=_cmd_solve)
+    s = common(sub.add_parser("baseline", help="the paper's method: spline + PD + Differential Evolution"))
+    s.add_argument("--full", action="store_true", help="the full DE budget ([baseline] full_maxiter)")
+    s.set_defaults(func=_cmd_baseline)
+    s = common(sub.add_parser("compare", help="OCP and DE on the same problem: table and figures"))
+    s.add_argument("--full", action="store_true", help="the full DE budget")
+    s.set_defaults(func=_cmd_compare)
+    s = common(sub.add_parser("run", help="the main job: every stage, the export and the report"))
+    s.add_argument("--full", action="store_true", help="the full DE budget")
+    s.set_defaults(func=_cmd_run)
+    s = sub.add_parser("report", help="re-write the HTML report of a run folder")
+    s.add_argument("run_dir")
+    s.set_defaults(func=_cmd_report)
     return ap
 
 
@@ -145,10 +179,21 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         ap.print_help()
         return 2
+    from derive.spec import SpecError
+    from hoap3.export import ExportError
+    from hoap3.files import HoapFileError
+    from ocp.problem import ProblemError
+    from .config import ConfigError
     try:
         return args.func(args)
+    except (ConfigError, SpecError, FileNotFoundError, HoapFileError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (ProblemError, ExportError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("interrupted: no run folder was left behind", file=sys.stderr)
         return 130
 
 

@@ -1,22 +1,69 @@
-"""The command line: exit codes and messages a script can rely on."""
+"""The command line: the main job, exit codes and messages a script can rely on."""
+import json
 import subprocess
 import sys
 
-from conftest import ROOT
+import numpy as np
+
+from conftest import ROOT, need_shared
 
 
-def standup(*args):
-    return subprocess.run([sys.executable, "-m", "standup.cli", *args], capture_output=True, text=True, cwd=ROOT)
+def standup(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "standup.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd)
 
 
-def test_run_main_job_prints_summary():
-    proc = standup("run")
+def test_main_job_writes_a_complete_run_folder(tmp_path):
+    need_shared()
+    proc = standup("run", "--runs", tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert "generated C code is up to date" in proc.stdout
-    assert "ZMP =" in proc.stdout
+    runs = [p for p in tmp_path.iterdir()]
+    assert len(runs) == 1 and not runs[0].name.startswith(".partial")
+    run = runs[0]
+    for name in ("report.html", "results.json", "config.toml", "versions.json", "comparison.csv",
+                 "standup_sequence.csv", "fig5_rewards.png", "fig2_zmp.png", "fig4_torques.png", "fig6_snapshots.png",
+                 "animation.gif", "fig3_human_zmp.png", "fig2_identification_zmp.png", "target_profile.csv"):
+        assert (run / name).is_file(), name
+    res = json.loads((run / "results.json").read_text())
+    assert res["ocp"]["success"] and res["ocp"]["max_violation"] == 0.0
+    assert res["identification"]["used"] == "identified"
+    assert res["ocp"]["kl"] <= res["baseline"]["kl"]
+    assert "SYNTHETIC" in res["cohort"]["label"] and "SYNTHETIC" in (run / "report.html").read_text()
+    assert str(run / "report.html") in proc.stdout
+    from hoap3.files import read_sequence
+    seq = read_sequence(run / "standup_sequence.csv")
+    q = np.load(run / "trajectory_ocp_trapezoidal.npz")["q"]
+    assert np.degrees(np.abs(seq.q[0] - q[0])).max() < 0.01 and np.degrees(np.abs(seq.q[-1] - q[-1])).max() < 0.01
+    report = standup("report", run)
+    assert report.returncode == 0 and (run / "report.html").stat().st_size > 2000
+
+
+def test_bad_configuration_names_the_key(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[ocp]\nn_interval = 50\n")
+    proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 2 and "unknown key [ocp] n_interval" in proc.stderr and "Traceback" not in proc.stderr
+    cfg.write_text("[ocp]\nn_intervals = 'fifty'\n")
+    proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 2 and "[ocp] n_intervals = 'fifty': expected int" in proc.stderr
+    cfg.write_text("[ocp]\nkl_variant = 'kl'\n")
+    proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 2 and "choose one of literal, normalised, generalised" in proc.stderr
+
+
+def test_infeasible_main_job_leaves_no_run_folder(tmp_path):
+    cfg = tmp_path / "avg.toml"
+    cfg.write_text('[robot]\ntorque_limits = "average"\nparameters = "table1"\n[cohort]\ntrials = 3\n')
+    proc = standup("run", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 1
+    assert "infeasible: holding the seated (start) posture at rest needs knee torque" in proc.stderr
+    assert list((tmp_path / "runs").iterdir()) == []
 
 
 def test_derive_check_passes_and_no_command_is_usage_error():
     assert standup("derive", "--check").returncode == 0
     proc = standup()
     assert proc.returncode == 2 and "usage" in proc.stdout
+    for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "run", "report"):
+        h = standup(sub, "--help")
+        assert h.returncode == 0 and "usage: standup " + sub in h.stdout

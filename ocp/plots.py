@@ -1,0 +1,137 @@
+"""Figures of a comparison, after the paper: Fig. 5 (reward profiles), Fig. 2-style ZMP with the sole's
+limits, Fig. 4 (joint torques with limits), joint angles, and a stick-figure strip (Fig. 6)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_rewards", "plot_zmp", "plot_torques", "plot_angles", "plot_snapshots", "COLORS"]
+
+COLORS = {"ocp": "tab:blue", "de": "k", "human": "tab:red"}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _style(res):
+    return ("OCP (Ipopt)", COLORS["ocp"], "-") if res.method.startswith("ocp") else \
+        ("DE baseline (spline + PD)", COLORS["de"], ":")
+
+
+def plot_rewards(path, target, results, subjects=None, title="Reward profiles (paper Fig. 5)"):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for sp in subjects or []:
+        ax.plot(sp.s, sp.mean, color="tab:blue", lw=0.6, alpha=0.35)
+    ax.plot(target.s, target.mean, color=COLORS["human"], lw=2.5, label="humans: mean of subject means")
+    ax.fill_between(target.s, target.mean - target.std, target.mean + target.std, color=COLORS["human"], alpha=0.15,
+                    label="humans: +- 1 std")
+    for res in results:
+        label, color, ls = _style(res)
+        ax.plot(res.s, res.reward, ls, color=color, lw=2, label=f"{label}: KL {res.kl:.4f}")
+    ax.set_xlabel("normalised time s = t / T")
+    ax.set_ylabel("reward r(s), eq. 17")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(title + (" - SYNTHETIC human cohort" if "SYNTHETIC" in getattr(target, "label", "") else ""))
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_zmp(path, problem, results, title="ZMP with the sole's limits"):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for res in results:
+        label, color, ls = _style(res)
+        ax.plot(res.t, res.zmp * 1e3, ls, color=color, lw=1.8, label=label)
+    for lim in problem.support:
+        ax.axhline(lim * 1e3, color="m", ls=":", lw=1.2)
+    t_off = problem.seat_off * max(r.duration for r in results)
+    ax.axvspan(0, t_off, color="0.9", zorder=-1)
+    ax.text(t_off, problem.support[1] * 1e3, " ZMP constrained from here (seat-off)", fontsize=8, va="bottom")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("sagittal ZMP from the ankle (mm)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_torques(path, problem, results, title="Joint torques with limits (paper Fig. 4)"):
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for j, name in enumerate(("ankle", "knee", "hip")):
+        ax = axes[j]
+        for res in results:
+            label, color, ls = _style(res)
+            ax.plot(res.t, res.u[:, j], ls, color=color, lw=1.6, label=label)
+        for sgn in (-1, 1):
+            ax.axhline(sgn * problem.u_max[j], color="m", ls=":", lw=1.2)
+        ax.set_ylabel(f"{name} u (N m)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_angles(path, problem, results, title="Relative joint angles with limits"):
+    from .problem import relative_angles
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for j, name in enumerate(("ankle", "knee", "hip")):
+        ax = axes[j]
+        for res in results:
+            label, color, ls = _style(res)
+            ax.plot(res.t, np.degrees(relative_angles(res.q)[:, j]), ls, color=color, lw=1.6, label=label)
+        for lim in problem.theta_limits[j]:
+            ax.axhline(np.degrees(lim), color="m", ls=":", lw=1.2)
+        ax.set_ylabel(f"{name} (deg)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def stick_points(q, lengths):
+    """Joint positions (ankle, knee, hip, chest) in x-z [m] of absolute angles q (3,)."""
+    pts = [np.zeros(2)]
+    for qi, li in zip(q, lengths):
+        pts.append(pts[-1] + li * np.array([np.sin(qi), np.cos(qi)]))
+    return np.array(pts)
+
+
+def plot_snapshots(path, problem, res, n: int = 8, title="The robot's pendulum standing up (paper Fig. 6)"):
+    plt = _plt()
+    lengths = problem.params[5:8]
+    fig, axes = plt.subplots(1, n, figsize=(1.6 * n, 3.0), sharey=True)
+    idx = np.linspace(0, res.t.size - 1, n).astype(int)
+    for ax, k in zip(axes, idx):
+        pts = stick_points(res.q[k], lengths)
+        ax.plot([problem.support[0], problem.support[1]], [-problem.params[1]] * 2, color="0.3", lw=4)
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:blue", lw=2.5, ms=4)
+        ax.plot(res.zmp[k], -problem.params[1], "r^", ms=7)
+        ax.set_aspect("equal")
+        ax.set_xlim(-0.35, 0.25)
+        ax.set_ylim(-0.06, float(np.sum(lengths)) + 0.05)
+        ax.set_title(f"t = {res.t[k]:.2f} s", fontsize=8)
+        ax.axis("off")
+    fig.suptitle(title + " (red: ZMP)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

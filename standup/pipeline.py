@@ -1,0 +1,280 @@
+"""The main job, stage by stage: cohort -> target profile -> identification -> OCP -> DE baseline ->
+comparison -> export -> report, into one run folder written atomically."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import dumps_toml
+
+__all__ = ["RunContext", "run_main_job", "stage_cohort", "stage_identify", "stage_problem", "stage_solve",
+           "stage_baseline", "stage_compare", "stage_export", "SHARED_DEFAULT", "versions"]
+
+PROJECT = Path(__file__).resolve().parents[1]
+SHARED_DEFAULT = PROJECT.parent / "shared" / "data" / "hoap3"
+
+
+@dataclass
+class RunContext:
+    cfg: dict
+    out: Path
+    say: callable = print
+    verbose: bool = False
+    data_dir: Path | None = None
+    results: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)
+    t0: float = field(default_factory=time.perf_counter)
+
+    def step(self, msg: str) -> None:
+        self.say(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}")
+
+    def save_json(self, name: str, data) -> Path:
+        path = self.out / name
+        path.write_text(json.dumps(data, indent=2, default=_jsonable))
+        self.files[name] = path
+        return path
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+def versions() -> dict:
+    import casadi
+    import matplotlib
+    import scipy
+    import sympy
+    import generated
+    out = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+           "casadi": casadi.__version__, "sympy": sympy.__version__, "matplotlib": matplotlib.__version__,
+           "generated_fatip3_hash": generated.manifest("fatip3")["hash"]}
+    try:
+        out["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT, capture_output=True,
+                                           text=True, timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        out["git_commit"] = "unknown"
+    return out
+
+
+def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
+    h = hashlib.sha256(dumps_toml(cfg).encode())
+    import generated
+    h.update(generated.manifest("fatip3")["hash"].encode())
+    if data_dir is not None:
+        for p in sorted(Path(data_dir).rglob("*")):
+            if p.is_file() and p.name != "README.md":
+                h.update(p.name.encode())
+                h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+# stages ---------------------------------------------------------------------------------------------
+def stage_cohort(ctx: RunContext):
+    from humans import build_cohort
+    from humans.plots import plot_subject_zmp
+    from ocp.reward import RewardWeights
+    c = ctx.cfg["cohort"]
+    ctx.step(f"building the SYNTHETIC human cohort: 8 participants x {c['trials']} trials (seed {c['seed']})")
+
+    def progress(subject, n):
+        if ctx.verbose:
+            ctx.say(f"           {subject}: {n} trials processed")
+
+    cohort = build_cohort(seed=c["seed"], n_trials=c["trials"], weights=RewardWeights(c["w_zmp"], c["halve"]),
+                          progress=progress)
+    tg = cohort.target
+    np.savetxt(ctx.out / "target_profile.csv", np.column_stack([tg.s, tg.mean, tg.std]), delimiter=",",
+               header=f"{tg.label}\ns,mean_reward,std_reward", comments="# ")
+    ctx.files["target_profile.csv"] = ctx.out / "target_profile.csv"
+    np.savez(ctx.out / "subject_profiles.npz", s=tg.s, subjects=np.array([sp.subject for sp in cohort.subjects]),
+             mean=np.array([sp.mean for sp in cohort.subjects]), std=np.array([sp.std for sp in cohort.subjects]))
+    ctx.files["fig3_human_zmp.png"] = plot_subject_zmp(ctx.out / "fig3_human_zmp.png", cohort.subjects[-1])
+    ctx.results["cohort"] = {"label": tg.label, "subjects": len(cohort.subjects), "wall_time_s": cohort.wall_time}
+    ctx.step(f"target reward profile from {len(cohort.subjects)} subjects in {cohort.wall_time:.1f} s")
+    return cohort
+
+
+def stage_identify(ctx: RunContext):
+    """Pendulum parameters: identified from the shared recording when present, else Table I."""
+    from derive import pack_params
+    from hoap3 import load_robot
+    from hoap3.identify import bootstrap, identifiability, identify_lsq, load_identification_data, plot_fit, rmse
+    from ocp.problem import SPEC
+    robot = load_robot()
+    table1 = np.r_[robot.length, robot.mass]
+    icfg = ctx.cfg["identification"]
+    use = ctx.cfg["robot"]["parameters"]
+    if use == "table1" or not icfg["enabled"] or ctx.data_dir is None:
+        why = ("configured" if use == "table1" or not icfg["enabled"] else
+               f"no HOAP-3 recording at {ctx.data_dir or SHARED_DEFAULT}")
+        ctx.step(f"pendulum parameters: the paper's Table I ({why})")
+        ctx.results["identification"] = {"used": "table1", "reason": why}
+        return pack_params(SPEC, robot.params()), "Table I"
+    ctx.step(f"identifying the pendulum from {ctx.data_dir} (least squares, Ipopt)")
+    data = load_identification_data(ctx.data_dir, robot, angles=icfg["angles"], combine=icfg["combine"],
+                                    window="all" if icfg["whole_run"] else "after_seat_off")
+    ls = identify_lsq(data, zmp_mode=icfg["zmp"])
+    info = identifiability(data, ls.theta, icfg["zmp"])
+    boot = bootstrap(data, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"])
+    ref = rmse(data, table1, icfg["zmp"])
+    ctx.files["fig2_identification_zmp.png"] = plot_fit(
+        data, {"Table I (paper)": table1, "least squares (this tool)": ls.theta},
+        ctx.out / "fig2_identification_zmp.png", robot, icfg["zmp"])
+    ctx.results["identification"] = {"used": "identified" if ls.success else "table1", "data": data.description,
+                                     "least_squares": ls.as_dict(), "table1_rmse_mm": ref * 1e3,
+                                     "identifiability": info, "bootstrap": boot}
+    ctx.step(f"identified: ZMP RMSE {ls.rmse * 1e3:.2f} mm (Table I: {ref * 1e3:.2f} mm) in {ls.wall_time:.2f} s")
+    if not ls.success:
+        ctx.step(f"identification failed ({ls.message}); using Table I")
+        return pack_params(SPEC, robot.params()), "Table I"
+    p = pack_params(SPEC, robot.params(mass=ls.theta[3:], length=ls.theta[:3]))
+    return p, "identified"
+
+
+def stage_problem(ctx: RunContext, target, params):
+    from ocp.problem import hoap3_problem
+    from ocp.reward import RewardWeights
+    c = ctx.cfg
+    return hoap3_problem(target.s, target.mean, params=params, torque=c["robot"]["torque_limits"],
+                         seat_off=c["problem"]["seat_off"], duration=c["problem"]["duration_s"],
+                         weights=RewardWeights(c["cohort"]["w_zmp"], c["cohort"]["halve"]))
+
+
+def stage_solve(ctx: RunContext, problem):
+    from ocp.collocation import OCPConfig, StandupOCP
+    o = ctx.cfg["ocp"]
+    cfg = OCPConfig(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
+                    duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
+                    regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
+                    print_level=5 if ctx.verbose else 0)
+    ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']})")
+    ocp = StandupOCP(cfg)
+    ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt")
+    res = ocp.solve(problem)
+    ctx.step(f"OCP: {res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s; worst violation "
+             f"between nodes {res.extra['fine_grid_max_violation']:.3g}")
+    return res
+
+
+def stage_baseline(ctx: RunContext, problem, full: bool = False):
+    from ocp.baseline import BaselineConfig, solve_baseline
+    b = ctx.cfg["baseline"]
+    maxiter = b["full_maxiter"] if full else b["maxiter"]
+    cfg = BaselineConfig(kp=tuple(b["kp_Nm_per_rad"]), kd=tuple(b["kd_Nms_per_rad"]), feedforward=b["feedforward"],
+                         kl_variant=ctx.cfg["ocp"]["kl_variant"], popsize=b["popsize"], maxiter=maxiter,
+                         tol=b["tol"], seed=b["seed"])
+    ctx.step(f"DE baseline (spline + PD, paper's method): up to {maxiter} generations"
+             + ("" if full else " (short budget; --full for the full one)"))
+
+    def progress(gen, r):
+        if ctx.verbose or gen % 10 == 0:
+            ctx.say(f"           DE generation {gen}: best KL {r.fun:.5f}")
+
+    res = solve_baseline(problem, cfg, progress=progress)
+    ctx.step(f"DE: {res.message}; KL {res.kl:.5f}, {res.nit} generations, {res.nfev} evaluations, "
+             f"{res.wall_time:.1f} s")
+    return res
+
+
+def stage_compare(ctx: RunContext, problem, target, results, subjects=None):
+    from ocp.plots import plot_angles, plot_rewards, plot_snapshots, plot_torques, plot_zmp
+    rows = []
+    for r in results:
+        rows.append({"method": r.method, "kl": r.kl, "max_violation": r.max_violation,
+                     "fine_grid_max_violation": r.extra.get("fine_grid_max_violation", r.max_violation),
+                     "success": r.success, "wall_time_s": r.wall_time, "iterations": r.nit, "evaluations": r.nfev})
+    header = "method,kl,max_violation,fine_grid_max_violation,success,wall_time_s,iterations,evaluations"
+    (ctx.out / "comparison.csv").write_text(header + "\n" + "\n".join(
+        ",".join(str(row[k]) for k in header.split(",")) for row in rows) + "\n")
+    ctx.files["comparison.csv"] = ctx.out / "comparison.csv"
+    ctx.results["comparison"] = rows
+    for name, fn in (("fig5_rewards.png", lambda p: plot_rewards(p, target, results, subjects)),
+                     ("fig2_zmp.png", lambda p: plot_zmp(p, problem, results)),
+                     ("fig4_torques.png", lambda p: plot_torques(p, problem, results)),
+                     ("joint_angles.png", lambda p: plot_angles(p, problem, results)),
+                     ("fig6_snapshots.png", lambda p: plot_snapshots(p, problem, results[0]))):
+        ctx.files[name] = fn(ctx.out / name)
+    for r in results:
+        np.savez(ctx.out / f"trajectory_{r.method}.npz", t=r.t, q=r.q, qd=r.qd, qdd=r.qdd, u=r.u, zmp=r.zmp,
+                 s=r.s, reward=r.reward)
+        ctx.files[f"trajectory_{r.method}.npz"] = ctx.out / f"trajectory_{r.method}.npz"
+    return rows
+
+
+def stage_export(ctx: RunContext, res, config_key="export"):
+    from hoap3.export import export_sequence
+    from ocp.collocation import interpolate_solution
+    e = ctx.cfg[config_key]
+    t = np.arange(0.0, res.duration + 1e-9, 0.001)
+    transcription = res.method.replace("ocp_", "")
+    q, _, _ = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t)
+    path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
+                           max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
+    ctx.files["standup_sequence.csv"] = path
+    ctx.step(f"exported the OCP trajectory as a HOAP-3 sequence file ({e['line_period_ms']} ms per line)")
+    return path
+
+
+def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=None, full_baseline=False) -> Path:
+    """Everything, into ``runs_dir/<time>-<inputs hash>``; returns that folder."""
+    from .report import write_report
+    data_dir = Path(data_dir) if data_dir else (SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None)
+    if data_dir is not None and not data_dir.is_dir():
+        raise FileNotFoundError(f"{data_dir}: no such data folder")
+    runs_dir = Path(runs_dir)
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    digest = inputs_hash(cfg, data_dir)
+    name = time.strftime("%Y%m%d-%H%M%S") + f"-{digest[:8]}"
+    tmp = runs_dir / f".partial-{name}"
+    tmp.mkdir()
+    ctx = RunContext(cfg, tmp, say, verbose, data_dir)
+    try:
+        (tmp / "config.toml").write_text(dumps_toml(cfg))
+        ctx.save_json("versions.json", {**versions(), "inputs_sha256": digest,
+                                        "data_dir": str(data_dir) if data_dir else None})
+        cohort = stage_cohort(ctx)
+        params, source = stage_identify(ctx)
+        problem = stage_problem(ctx, cohort.target, params)
+        ocp_res = stage_solve(ctx, problem)
+        results = [ocp_res]
+        if cfg["baseline"]["enabled"]:
+            results.append(stage_baseline(ctx, problem, full=full_baseline))
+        stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
+        if ocp_res.success:
+            stage_export(ctx, ocp_res)
+        ctx.results["problem"] = {"parameters_source": source, "params": problem.params, "u_max": problem.u_max,
+                                  "support": problem.support, "seat_off": problem.seat_off,
+                                  "duration_s": problem.duration, "q_start_deg": np.degrees(problem.q_start),
+                                  "q_end_deg": np.degrees(problem.q_end)}
+        ctx.results["ocp"] = {k: v for k, v in ocp_res.summary().items()}
+        ctx.results["ocp"].update({k: v for k, v in ocp_res.extra.items() if k != "w"})
+        if len(results) > 1:
+            ctx.results["baseline"] = results[1].summary()
+        ctx.save_json("results.json", ctx.results)
+        from .report import write_animation
+        ctx.files["animation.gif"] = write_animation(tmp / "animation.gif", problem, ocp_res)
+        write_report(ctx)
+        final = runs_dir / name
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    ctx.say(f"[{time.perf_counter() - ctx.t0:6.1f} s] done: {final}")
+    for key in ("report.html", "results.json", "comparison.csv", "standup_sequence.csv"):
+        if key in ctx.files:
+            ctx.say(f"           {key}: {final / key}")
+    return final

@@ -1,0 +1,115 @@
+"""One HTML page per run: the paper's figures re-made from the run, the OCP-vs-DE table, the
+identification with its uncertainty, and where every number came from."""
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report", "write_animation"]
+
+
+def write_animation(path, problem, res, frames: int = 40):
+    """A GIF of the pendulum standing up, with the ZMP on the sole."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from ocp.plots import stick_points
+    lengths = problem.params[5:8]
+    fig, ax = plt.subplots(figsize=(3.2, 3.6))
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.35, 0.25)
+    ax.set_ylim(-0.06, float(np.sum(lengths)) + 0.05)
+    ax.plot(problem.support, [-problem.params[1]] * 2, color="0.3", lw=4)
+    line, = ax.plot([], [], "-o", color="tab:blue", lw=2.5)
+    dot, = ax.plot([], [], "r^", ms=8)
+    title = ax.set_title("")
+    idx = np.linspace(0, res.t.size - 1, frames).astype(int)
+
+    def draw(i):
+        k = idx[i]
+        pts = stick_points(res.q[k], lengths)
+        line.set_data(pts[:, 0], pts[:, 1])
+        dot.set_data([res.zmp[k]], [-problem.params[1]])
+        title.set_text(f"t = {res.t[k]:.2f} s")
+        return line, dot, title
+
+    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    anim.save(path, writer=PillowWriter(fps=12))
+    plt.close(fig)
+    return Path(path)
+
+
+def _table(rows, cols):
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c))}</td>" for c in cols) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def write_report(ctx) -> Path:
+    out = ctx.out
+    res = ctx.results
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>standup run</title><style>"
+             "body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
+             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 8px;font-size:90%}"
+             "img{max-width:100%;border:1px solid #eee;margin:0.5em 0}.warn{background:#fff3cd;padding:0.6em}"
+             "</style></head><body>",
+             "<h1>HOAP-3 stand-up by imitation in reward space</h1>",
+             f"<p class='warn'>The human demonstrations of this run are <b>{html.escape(res['cohort']['label'])}</b>."
+             " The paper's recordings are not public.</p>"]
+    comp = res.get("comparison", [])
+    parts.append("<h2>OCP vs the paper's method (DE)</h2>")
+    parts.append(_table(comp, ["method", "kl", "max_violation", "fine_grid_max_violation", "success", "wall_time_s",
+                               "iterations", "evaluations"]))
+    parts.append("<p>KL: the " + html.escape(ctx.cfg["ocp"]["kl_variant"]) + " variant of eq. 18 against the "
+                 "humans' mean profile, each on its own samples (OCP: collocation points; DE: 1 kHz rollout). "
+                 "max_violation: worst constraint violation on those samples (mm of ZMP, N m, deg); fine grid: "
+                 "the OCP re-checked 10x finer than its mesh.</p>")
+    for name, caption in (("fig5_rewards.png", "Fig. 5: reward profiles, humans (mean, std, each subject), DE, OCP"),
+                          ("fig2_zmp.png", "Fig. 2 (robot): ZMP of both trajectories with the sole's limits"),
+                          ("fig4_torques.png", "Fig. 4: joint torques with the limits"),
+                          ("joint_angles.png", "Joint angles with the limits"),
+                          ("fig6_snapshots.png", "Fig. 6: snapshots of the OCP stand-up"),
+                          ("animation.gif", "Animation of the OCP stand-up"),
+                          ("fig3_human_zmp.png", "Fig. 3: ZMP of one subject's 20 trials"),
+                          ("fig2_identification_zmp.png", "Fig. 2: measured vs pendulum ZMP (identification)")):
+        if (out / name).exists():
+            parts.append(f"<figure><img src='{name}' alt='{html.escape(caption)}'><figcaption>{html.escape(caption)}"
+                         "</figcaption></figure>")
+    ident = res.get("identification", {})
+    parts.append("<h2>Pendulum identification</h2>")
+    if ident.get("least_squares"):
+        ls = ident["least_squares"]
+        boot = ident.get("bootstrap", {})
+        rows = [{"parameter": k, "value": ls[k], "bootstrap std": boot.get("std", {}).get(k),
+                 "5 %": boot.get("p05", {}).get(k), "95 %": boot.get("p95", {}).get(k)}
+                for k in ("l1", "l2", "l3", "m1", "m2", "m3")]
+        parts.append(_table(rows, ["parameter", "value", "bootstrap std", "5 %", "95 %"]))
+        info = ident["identifiability"]
+        parts.append(f"<p>ZMP RMSE {ls['rmse_mm']:.2f} mm (Table I on the same window: {ident['table1_rmse_mm']:.2f} mm)."
+                     f" Total mass fixed at {ls['total_mass_kg']:.3f} kg: the ZMP does not see the mass scale "
+                     f"(smallest singular value {info['singular_values'][-1]:.1e}, direction = mass scaling to "
+                     f"{info['scale_direction_cosine']:.6f}). With the scale fixed the condition number is "
+                     f"{info['condition_scale_fixed']:.0f}: a 1 % rise of the RMSE allows moves of "
+                     f"{info['weak_range_1pct'][0]:+.2f}..{info['weak_range_1pct'][1]:+.2f} in log-parameters along "
+                     "the weakest direction.</p>")
+    else:
+        parts.append(f"<p>Not identified: {html.escape(str(ident.get('reason', '')))}; the paper's Table I is used.</p>")
+    parts.append("<h2>Problem</h2><pre>" + html.escape(json.dumps(res.get("problem", {}), indent=1,
+                                                                   default=lambda o: np.asarray(o).tolist())) + "</pre>")
+    parts.append("<h2>Provenance</h2><p>Configuration: <a href='config.toml'>config.toml</a>; versions and input "
+                 "hash: <a href='versions.json'>versions.json</a>; all numbers: <a href='results.json'>results.json"
+                 "</a>.</p></body></html>")
+    path = out / "report.html"
+    path.write_text("\n".join(parts))
+    ctx.files["report.html"] = path
+    return path
