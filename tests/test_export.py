@@ -43,9 +43,10 @@ def test_refusals_name_joint_time_and_value():
     fast = q.copy()
     fast[:, 0] = 0.48 + 0.2 * t                       # 11.5 deg/s: 0.023 deg per 2 ms line is fine
     trajectory_to_sequence(t, fast)
-    jump = q.copy()
-    jump[50:, 0] += np.radians(3)                     # 3 deg in one line
-    with pytest.raises(ExportError, match="ankle pitch at t = 0.50. s: a step of 3.0.. deg"):
-        trajectory_to_sequence(t, jump)
+    tf = np.linspace(0, 1, 1001)
+    jump = np.column_stack([0.48 + 0 * tf, -0.93 + 0 * tf, 0.2 + 0 * tf])
+    jump[501:, 0] += np.radians(3)                    # 3 deg within 1 ms
+    with pytest.raises(ExportError, match=r"ankle pitch at t = 0.50. s: a step of [123]\.\d+ deg in one 2 ms line"):
+        trajectory_to_sequence(tf, jump)
     with pytest.raises(ExportError, match="line period 0 ms"):
         trajectory_to_sequence(t, q, period_ms=0)
