@@ -1,0 +1,110 @@
+"""Speed and robustness of the reward-matching OCP against the DE baseline (issue: OCP + baseline).
+
+    .venv/bin/python bench/bench_ocp.py [--quick]
+
+On the default problem (built-in cohort target, HOAP-3 Table I, real seated/standing postures):
+build time, cold solve time and iterations (N = 100, both transcriptions), warm re-solve, one DE
+fitness evaluation (a 1 kHz rollout), DE run to scipy's convergence criterion (tol 0.01) over 3
+seeds, the KL of both, the effect of the regularisation, and a sweep of 18 problems.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from humans import build_cohort  # noqa: E402
+from ocp.baseline import Baseline, BaselineConfig, solve_baseline  # noqa: E402
+from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
+from ocp.problem import ProblemError, hoap3_problem, relative_angles, absolute_angles  # noqa: E402
+
+
+def med(xs):
+    return statistics.median(xs)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    cohort = build_cohort()
+    tg = cohort.target
+    prob = hoap3_problem(tg.s, tg.mean)
+    reps = 3 if args.quick else 7
+    print("== OCP, default problem (Table I, real postures, N = 100)")
+    ocps = {}
+    for tr in ("trapezoidal", "hermite_simpson"):
+        builds = []
+        for _ in range(3):
+            o = StandupOCP(OCPConfig(transcription=tr))
+            builds.append(o.build_time)
+        ocps[tr] = o
+        sols = [o.solve(prob, verify=False) for _ in range(reps)]
+        v = o.solve(prob)
+        warm = [o.solve(prob.with_(target=np.clip(tg.mean * 1.03, 1e-3, 1)), warm_start=True, verify=False)
+                for _ in range(reps)]
+        print(f"{tr:16s} build {med(builds):.2f} s | cold solve {med(s.wall_time for s in sols) * 1e3:.0f} ms, "
+              f"{sols[0].nit} iterations, KL {sols[0].kl:.5f}, success {sols[0].success} | warm re-solve (new target) "
+              f"{med(w.wall_time for w in warm) * 1e3:.0f} ms, {warm[0].nit} it | fine-grid worst "
+              f"{v.extra['fine_grid_max_violation']:.3g} ({v.extra['fine_grid_worst'][:40]}), tracking drift "
+              f"{v.extra['tracking_drift_max_deg']:.3f} deg")
+    o = ocps["trapezoidal"]
+    print("== regularisation effect (trapezoidal)")
+    for reg in (1e-6, 1e-7, 1e-8, 1e-9):
+        r = StandupOCP(OCPConfig(regularisation=reg)).solve(prob, verify=False)
+        print(f"  reg {reg:.0e}: KL {r.kl:.5f}, regularisation term {r.extra['regularisation_term']:.2e}, "
+              f"{r.nit} it, success {r.success}")
+    print("== DE baseline")
+    base = Baseline(prob)
+    x = np.r_[relative_angles((prob.q_start + prob.q_end) / 2), 0.5]
+    times = []
+    for i in range(200):
+        xi = x + 1e-7 * i
+        t0 = time.perf_counter()
+        base.evaluate(xi)
+        times.append(time.perf_counter() - t0)
+    print(f"  one fitness evaluation (3001-step 1 kHz rollout + reward + KL): median {med(times) * 1e3:.2f} ms")
+    des = [solve_baseline(prob, BaselineConfig(maxiter=300, seed=s)) for s in (1, 2, 3)]
+    for d in des:
+        print(f"  seed: KL {d.kl:.5f}, {d.nit} generations, {d.nfev} evaluations ({d.extra['rollouts']} rollouts), "
+              f"{d.wall_time:.1f} s, {d.message}")
+    ocp_t = med(s.wall_time for s in [o.solve(prob, verify=False) for _ in range(reps)])
+    ocp_kl = o.solve(prob, verify=False).kl
+    print(f"  DE median {med(d.wall_time for d in des):.1f} s vs OCP {ocp_t * 1e3:.0f} ms: "
+          f"{med(d.wall_time for d in des) / ocp_t:.0f}x; KL DE best {min(d.kl for d in des):.5f} vs OCP {ocp_kl:.5f}")
+    print("== robustness sweep")
+    problems = [("cohort mean", prob)]
+    for sp in cohort.subjects:
+        problems.append((f"target {sp.subject}", prob.with_(target=sp.mean)))
+    for f in (0.9, 1.2, 1.5):
+        problems.append((f"torque limits x{f}", prob.with_(u_max=prob.u_max * f)))
+    for d in (-3.0, 3.0):
+        th = relative_angles(prob.q_start)
+        th[1] += np.radians(d)
+        problems.append((f"seated knee {d:+.0f} deg", prob.with_(q_start=absolute_angles(th))))
+    for so in (0.15, 0.35):
+        problems.append((f"seat-off {so}", prob.with_(seat_off=so)))
+    problems.append(("duration 2.5 s", prob.with_(duration=2.5)))
+    ok = feasible = 0
+    for name, p in problems:
+        try:
+            r = o.solve(p, verify=False)
+        except ProblemError as exc:
+            print(f"  {name:22s} refused as infeasible: {exc}")
+            continue
+        feasible += 1
+        ok += r.success
+        print(f"  {name:22s} success {r.success}, KL {r.kl:.5f}, {r.nit} it, {r.wall_time * 1e3:.0f} ms"
+              + ("" if r.success else f" ({r.message})"))
+    print(f"  solved {ok} of {feasible} feasible problems ({len(problems)} posed)")
+
+
+if __name__ == "__main__":
+    main()
