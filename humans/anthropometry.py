@@ -16,7 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Subject", "DEMPSTER_WINTER", "pendulum_from_subject", "COHORT", "cohort"]
+__all__ = ["Subject", "DEMPSTER_WINTER", "pendulum_from_subject", "COHORT", "cohort", "FOOT", "support_from_foot_length"]
+
+#: where the foot's landmarks lie, as fractions of foot length: the heel 0.20 behind the lateral
+#: malleolus and the toe tip 0.80 in front of it; the metatarsal heads (mean of MT1 and MT5 markers)
+#: 0.525 in front.  Used both to place synthetic markers and to estimate a foot from real ones.
+FOOT = {"heel": 0.20, "toe": 0.80, "metatarsals": 0.525}
+
+
+def support_from_foot_length(foot_length: float) -> tuple[float, float]:
+    """Sagittal support interval (heel, toe) [m] about the ankle of a foot of that length."""
+    return (-FOOT["heel"] * foot_length, FOOT["toe"] * foot_length)
 
 DEMPSTER_WINTER = {
     "source": "Dempster via Winter 2009, Table 4.1 / Fig. 4.1",

@@ -1,36 +1,32 @@
-"""The built-in cohort: 8 participants x 20 seeded SYNTHETIC trials -> reward profiles -> the target.
+"""Demonstrations to the OCP's target: a folder of trials (C3D or the documented CSV) plus a subject
+table -> per-trial reward profiles -> per-subject means -> the all-subject mean and std (Fig. 5).
 
-This is the pendulum-level path (angles -> ZMP, torques -> rewards).  Trials are smoothed and
-differentiated like recorded data (zero-lag 4th-order Butterworth low-pass, then Savitzky-Golay
-derivatives), movement onset and end are detected from the angles, and per subject the torque range of
-eq. 16 is the largest |u_i| over that subject's trials (paper: "we used (6) to obtain the maximum and
-minimum torque"), symmetric about zero so that zero torque is the best reward.
+The built-in cohort (:func:`build_cohort`) writes the SYNTHETIC trials of ``humans.synthetic`` as real
+C3D files and runs this same reading path on them.  Per subject the torque range of eq. 16 is the
+largest |u_i| over that subject's trials (paper: "we used (6) to obtain the maximum and minimum
+torque"), symmetric about zero so that zero torque is the best reward.
 """
 from __future__ import annotations
 
+import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from hoap3.signals import smooth_derivatives
 from ocp.reward import RewardWeights
-from .anthropometry import COHORT, Subject, pendulum_from_subject
-from .profiles import S_GRID, SubjectProfile, TargetProfile, subject_profile, trial_dynamics, trial_profile
-from .synthetic import SYNTHETIC_LABEL, synthetic_pendulum_trials
+from .anthropometry import COHORT, Subject
+from .c3d import read_markers
+from .markers import load_marker_table
+from .profiles import SubjectProfile, TargetProfile, subject_profile, target_profile, trial_dynamics, trial_profile
+from .reader import fit_subject_pendulum, read_markers_csv, read_subject_table, sagittal_trial, trial_files
+from .synthetic import SYNTHETIC_LABEL, write_synthetic_cohort
 
-__all__ = ["CohortResult", "build_cohort", "lowpass", "detect_onset_end", "human_support"]
+__all__ = ["CohortResult", "build_cohort", "process_folder", "detect_onset_end", "ONSET_SPEED"]
 
-CUTOFF_HZ = 6.0          # Butterworth cut-off for sit-to-stand kinematics (Winter's habit: 4-8 Hz)
 ONSET_SPEED = np.radians(5.0)   # rad/s: movement starts/ends when the fastest link passes this speed
-
-
-def lowpass(t, x, cutoff_hz: float = CUTOFF_HZ, order: int = 4):
-    """Zero-lag (forward-backward) Butterworth low-pass along axis 0."""
-    fs = 1.0 / float(np.median(np.diff(t)))
-    b, a = butter(order // 2, cutoff_hz / (fs / 2))   # filtfilt doubles the order: 4th order overall
-    return filtfilt(b, a, x, axis=0)
 
 
 def detect_onset_end(t, qd, threshold: float = ONSET_SPEED) -> tuple[float, float]:
@@ -42,51 +38,62 @@ def detect_onset_end(t, qd, threshold: float = ONSET_SPEED) -> tuple[float, floa
     return float(t[idx[0]]), float(t[idx[-1]])
 
 
-def human_support(pend: dict) -> tuple[float, float]:
-    """Sagittal support of a human foot about the ankle: heel 20 % and toe 80 % of the foot length
-    (the lateral malleolus sits about a fifth of the foot length in front of the heel)."""
-    fl = pend["foot_length"]
-    return (-0.2 * fl, 0.8 * fl)
-
-
 @dataclass
 class CohortResult:
     target: TargetProfile
     subjects: list[SubjectProfile]
+    pendulums: dict
     wall_time: float
-    label: str = SYNTHETIC_LABEL
+    label: str = ""
+    trials: dict = field(default_factory=dict)   # file name -> (t, q, onset, end)
 
 
-def build_cohort(seed: int = 2013, n_trials: int = 20, subjects: tuple[Subject, ...] = COHORT,
-                 weights: RewardWeights = RewardWeights(), progress=None) -> CohortResult:
-    """The target reward profile of the built-in synthetic cohort (paper Fig. 5)."""
+def process_folder(folder, subjects: list[Subject] | None = None, table=None,
+                   weights: RewardWeights = RewardWeights(), progress=None, label: str = "") -> CohortResult:
+    """Target reward profile of the trials in ``folder`` (``subjects.csv`` there unless given)."""
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    profiles = []
+    folder = Path(folder)
+    subjects = subjects or read_subject_table(folder / "subjects.csv")
+    table = table or load_marker_table()
+    profiles, pendulums, trials_out = [], {}, {}
     for subj in subjects:
-        pend = pendulum_from_subject(subj)
-        support = human_support(pend)
-        trials = synthetic_pendulum_trials(subj.id, n_trials, rng)
+        sag = []
+        for f in trial_files(folder, subj):
+            md = read_markers(f) if f.suffix == ".c3d" else read_markers_csv(f, table.frame_rate_hz)
+            sag.append(sagittal_trial(md, table))
+        pend = fit_subject_pendulum(subj, sag)
+        pendulums[subj.id] = pend
         prepared = []
-        for tr in trials:
-            qf = lowpass(tr.t, tr.q)
-            q, qd, qdd = smooth_derivatives(tr.t, qf, 0.05, 3)
+        for tr in sag:
+            q, qd, qdd = smooth_derivatives(tr.t, tr.angles(), 0.05, 3)
             onset, end = detect_onset_end(tr.t, qd)
             prepared.append((tr, q, qd, qdd, onset, end))
+            trials_out[Path(tr.path).name] = (tr.t, q, onset, end)
         u_max = np.zeros(3)
         for tr, q, qd, qdd, onset, end in prepared:
             sel = (tr.t >= onset) & (tr.t <= end)
-            _, _, u = trial_dynamics(q[sel], qd[sel], qdd[sel], pend["m"], pend["l"], pend["ankle_height"])
+            _, _, u = trial_dynamics(q[sel], qd[sel], qdd[sel], pend.m, pend.l, pend.ankle_height)
             u_max = np.maximum(u_max, np.abs(u).max(axis=0))
-        tps = [trial_profile(tr.t, q, qd, qdd, onset, end, pend, support, u_max, weights)
+        tps = [trial_profile(tr.t, q, qd, qdd, onset, end, pend.as_dict(), pend.support, u_max, weights)
                for tr, q, qd, qdd, onset, end in prepared]
         profiles.append(subject_profile(subj.id, tps))
         if progress:
             progress(subj.id, len(tps))
-    target = target_profile_from(profiles)
-    return CohortResult(target, profiles, time.perf_counter() - t0)
+    if not label:
+        descs = {tr.description for tr in sag}
+        label = SYNTHETIC_LABEL if any("SYNTHETIC" in d for d in descs) else f"recorded trials in {folder}"
+    return CohortResult(target_profile(profiles, label=label), profiles, pendulums, time.perf_counter() - t0, label,
+                        trials_out)
 
 
-def target_profile_from(profiles):
-    from .profiles import target_profile
-    return target_profile(profiles, label=SYNTHETIC_LABEL)
+def build_cohort(seed: int = 2013, n_trials: int = 20, subjects: tuple[Subject, ...] = COHORT,
+                 weights: RewardWeights = RewardWeights(), progress=None, folder=None) -> CohortResult:
+    """The built-in SYNTHETIC cohort: written as C3D files (into ``folder``, or a temporary one) and
+    read back through :func:`process_folder`."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        where = Path(folder) if folder else Path(tmp)
+        write_synthetic_cohort(where, seed=seed, n_trials=n_trials, subjects=subjects)
+        res = process_folder(where, list(subjects), weights=weights, progress=progress, label=SYNTHETIC_LABEL)
+    res.wall_time = time.perf_counter() - t0
+    return res

@@ -12,6 +12,9 @@ Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -26,37 +29,57 @@ def _cmd_derive(args) -> int:
     return run(args.models or DEFAULT_MODELS, args.out or default_out(), check=args.check, quiet=args.quiet)
 
 
+@contextlib.contextmanager
 def _context(args, name):
-    """A run folder for a single stage (written directly; ``run`` writes atomically)."""
+    """A run folder for one stage, written as ``.partial-*`` and renamed only when the stage succeeded:
+    no half-written result ever looks complete."""
     from .config import dumps_toml, load_config
     from .pipeline import SHARED_DEFAULT, RunContext
     cfg = load_config(args.config)
-    out = Path(args.runs) / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(dumps_toml(cfg))
+    if getattr(args, "trials", None):
+        cfg["cohort"]["folder"] = str(args.trials)
+    runs = Path(args.runs)
+    runs.mkdir(parents=True, exist_ok=True)
+    final = runs / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
+    tmp = runs / f".partial-{final.name}"
+    tmp.mkdir()
     data = Path(args.data) if getattr(args, "data", None) else (SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None)
-    return cfg, RunContext(cfg, out, _say(args), args.verbose, data)
+    ctx = RunContext(cfg, tmp, _say(args), args.verbose, data)
+    try:
+        (tmp / "config.toml").write_text(dumps_toml(cfg))
+        yield cfg, ctx
+        os.replace(tmp, final)
+        ctx.out = final
+        ctx.say(f"wrote {final}")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def _cmd_demonstrations(args) -> int:
     from .pipeline import stage_cohort
-    cfg, ctx = _context(args, "demonstrations")
-    cohort = stage_cohort(ctx)
-    from ocp.plots import plot_rewards
-    plot_rewards(ctx.out / "fig5_human_rewards.png", cohort.target, [], cohort.subjects,
-                 title="Human reward profiles (paper Fig. 5)")
-    ctx.save_json("results.json", ctx.results)
-    ctx.say(f"wrote {ctx.out}")
+    with _context(args, "demonstrations") as (cfg, ctx):
+        cohort = stage_cohort(ctx)
+        from ocp.plots import plot_rewards
+        plot_rewards(ctx.out / "fig5_human_rewards.png", cohort.target, [], cohort.subjects,
+                     title="Human reward profiles (paper Fig. 5)")
+        ctx.save_json("results.json", ctx.results)
     return 0
 
 
 def _cmd_identify(args) -> int:
-    from .pipeline import stage_identify
-    cfg, ctx = _context(args, "identify")
-    if ctx.data_dir is None:
-        print(f"error: no HOAP-3 recording (looked in {args.data or '../shared/data/hoap3'}); pass --data DIR",
+    from .pipeline import SHARED_DEFAULT
+    if not (Path(args.data) if args.data else SHARED_DEFAULT).is_dir():
+        print(f"error: no HOAP-3 recording (looked in {args.data or SHARED_DEFAULT}); pass --data DIR",
               file=sys.stderr)
         return 2
+    with _context(args, "identify") as (cfg, ctx):
+        _identify(args, cfg, ctx)
+    return 0
+
+
+def _identify(args, cfg, ctx):
+    from .pipeline import stage_identify
     if args.de:
         from hoap3.identify import identify_de, load_identification_data
         i = cfg["identification"]
@@ -67,28 +90,25 @@ def _cmd_identify(args) -> int:
         ctx.step(f"DE identification: RMSE {de.rmse * 1e3:.2f} mm, {de.nit} generations, {de.wall_time:.1f} s")
     stage_identify(ctx)
     ctx.save_json("results.json", ctx.results)
-    ctx.say(f"wrote {ctx.out}")
-    return 0
 
 
 def _solve_common(args, name, with_ocp=True, with_de=False):
     from .pipeline import stage_baseline, stage_cohort, stage_compare, stage_export, stage_identify, stage_problem, \
         stage_solve
-    cfg, ctx = _context(args, name)
-    cohort = stage_cohort(ctx)
-    params, _ = stage_identify(ctx)
-    problem = stage_problem(ctx, cohort.target, params)
-    results = []
-    if with_ocp:
-        results.append(stage_solve(ctx, problem))
-    if with_de:
-        results.append(stage_baseline(ctx, problem, full=getattr(args, "full", False)))
-    stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
-    if with_ocp and results[0].success and getattr(args, "export", False):
-        stage_export(ctx, results[0])
-    ctx.results["summaries"] = [r.summary() for r in results]
-    ctx.save_json("results.json", ctx.results)
-    ctx.say(f"wrote {ctx.out}")
+    with _context(args, name) as (cfg, ctx):
+        cohort = stage_cohort(ctx)
+        params, _ = stage_identify(ctx)
+        problem = stage_problem(ctx, cohort.target, params)
+        results = []
+        if with_ocp:
+            results.append(stage_solve(ctx, problem))
+        if with_de:
+            results.append(stage_baseline(ctx, problem, full=getattr(args, "full", False)))
+        stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
+        if with_ocp and results[0].success and getattr(args, "export", False):
+            stage_export(ctx, results[0])
+        ctx.results["summaries"] = [r.summary() for r in results]
+        ctx.save_json("results.json", ctx.results)
     return 0 if all(r.success for r in results) else 1
 
 
@@ -149,7 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--data", help="HOAP-3 recordings (default: ../shared/data/hoap3 when present)")
         return p
 
-    s = common(sub.add_parser("demonstrations", help="the built-in (SYNTHETIC) cohort -> target reward profile"))
+    s = common(sub.add_parser("demonstrations", help="human trials -> target reward profile (built-in SYNTHETIC "
+                                                     "cohort unless --trials)"))
+    s.add_argument("--trials", type=Path, help="folder of C3D (or marker CSV) trials <id>_*.c3d plus subjects.csv "
+                                              "(id,mass_kg,height_m); labels mapped by humans/markers.toml")
     s.set_defaults(func=_cmd_demonstrations)
     s = common(sub.add_parser("identify", help="identify the pendulum from the HOAP-3 recording (Table I)"))
     s.add_argument("--de", action="store_true", help="also run Differential Evolution (the paper's method)")
@@ -182,11 +205,12 @@ def main(argv=None) -> int:
     from derive.spec import SpecError
     from hoap3.export import ExportError
     from hoap3.files import HoapFileError
+    from humans.c3d import C3DError
     from ocp.problem import ProblemError
     from .config import ConfigError
     try:
         return args.func(args)
-    except (ConfigError, SpecError, FileNotFoundError, HoapFileError) as exc:
+    except (ConfigError, SpecError, FileNotFoundError, HoapFileError, C3DError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except (ProblemError, ExportError) as exc:

@@ -85,17 +85,23 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
 # stages ---------------------------------------------------------------------------------------------
 def stage_cohort(ctx: RunContext):
     from humans import build_cohort
+    from humans.cohort import process_folder
     from humans.plots import plot_subject_zmp
     from ocp.reward import RewardWeights
     c = ctx.cfg["cohort"]
-    ctx.step(f"building the SYNTHETIC human cohort: 8 participants x {c['trials']} trials (seed {c['seed']})")
 
     def progress(subject, n):
-        if ctx.verbose:
-            ctx.say(f"           {subject}: {n} trials processed")
+        ctx.say(f"           {subject}: {n} trials processed")
 
-    cohort = build_cohort(seed=c["seed"], n_trials=c["trials"], weights=RewardWeights(c["w_zmp"], c["halve"]),
-                          progress=progress)
+    weights = RewardWeights(c["w_zmp"], c["halve"])
+    if c["folder"]:
+        ctx.step(f"reading the human trials in {c['folder']}")
+        cohort = process_folder(c["folder"], weights=weights, progress=progress)
+    else:
+        ctx.step(f"building the SYNTHETIC human cohort: 8 participants x {c['trials']} trials as C3D files "
+                 f"(seed {c['seed']}), read back")
+        cohort = build_cohort(seed=c["seed"], n_trials=c["trials"], weights=weights,
+                              progress=progress if ctx.verbose else None)
     tg = cohort.target
     np.savetxt(ctx.out / "target_profile.csv", np.column_stack([tg.s, tg.mean, tg.std]), delimiter=",",
                header=f"{tg.label}\ns,mean_reward,std_reward", comments="# ")

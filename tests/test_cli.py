@@ -67,3 +67,20 @@ def test_derive_check_passes_and_no_command_is_usage_error():
     for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "run", "report"):
         h = standup(sub, "--help")
         assert h.returncode == 0 and "usage: standup " + sub in h.stdout
+
+
+def test_demonstrations_from_a_folder_and_a_bad_file_leaves_nothing(tmp_path):
+    from humans.synthetic import write_synthetic_cohort
+    from humans import COHORT
+    trials = tmp_path / "trials"
+    write_synthetic_cohort(trials, n_trials=2, subjects=COHORT[:2])
+    (trials / "subjects.csv").write_text("id,mass_kg,height_m\nP1,68.3,1.79\nP2,60.9,1.68\n")
+    ok = standup("demonstrations", "--trials", trials, "--runs", tmp_path / "runs")
+    assert ok.returncode == 0, ok.stderr
+    (run,) = list((tmp_path / "runs").iterdir())
+    assert (run / "target_profile.csv").is_file() and (run / "fig3_human_zmp.png").is_file()
+    data = (trials / "P2_02.c3d").read_bytes()
+    (trials / "P2_02.c3d").write_bytes(data[:2000])
+    bad = standup("demonstrations", "--trials", trials, "--runs", tmp_path / "runs2")
+    assert bad.returncode == 2 and "P2_02.c3d: truncated" in bad.stderr and "Traceback" not in bad.stderr
+    assert list((tmp_path / "runs2").iterdir()) == []

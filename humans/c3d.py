@@ -1,0 +1,111 @@
+"""C3D files (what Qualisys and every other motion-capture system exports), through ezc3d."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["C3DError", "MarkerData", "read_markers", "write_markers"]
+
+_UNITS = {"mm": 1e-3, "m": 1.0}
+
+
+class C3DError(ValueError):
+    """A C3D file that cannot be used; the message names the file, the marker and the frames."""
+
+
+@dataclass
+class MarkerData:
+    """Marker positions (K, 3) [m] by label, the frame rate [Hz] and the file they came from."""
+    points: dict
+    rate: float
+    path: str
+    description: str = ""
+
+    @property
+    def n_frames(self) -> int:
+        return next(iter(self.points.values())).shape[0]
+
+
+def write_markers(path, points: dict, rate: float, description: str = "") -> Path:
+    """Write markers (K, 3) [m] as a C3D file in millimetres; NaN marks a missing sample."""
+    import ezc3d
+    labels = list(points)
+    k = next(iter(points.values())).shape[0]
+    arr = np.ones((4, len(labels), k))
+    for j, lab in enumerate(labels):
+        arr[:3, j, :] = points[lab].T * 1000.0
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [float(rate)]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    if description:
+        c.add_parameter("SUBJECTS", "DESCRIPTION", [description])
+    c["data"]["points"] = arr
+    path = Path(path)
+    tmp = path.with_name(path.stem + ".partial.c3d")     # ezc3d insists on the .c3d ending
+    c.write(str(tmp))
+    tmp.replace(path)
+    return path
+
+
+def _check_complete(path: Path) -> None:
+    """Refuse a truncated file: ezc3d reads whatever frames are there without complaint.
+
+    The C3D header (first 512 bytes, 16-bit words) gives the parameter block, the number of 3D points,
+    analog samples per frame, first and last frame, the scale (negative: float storage) and the first
+    data block; the file must hold all those frames.  Checked for Intel byte order (what Qualisys,
+    Vicon and ezc3d write); other processor types are left to ezc3d.
+    """
+    raw = path.read_bytes()
+    if len(raw) < 512 or raw[1] != 0x50:
+        raise C3DError(f"{path}: not a readable C3D file (no C3D header)")
+    w = np.frombuffer(raw[:20], dtype="<i2")
+    n_points, n_analog, first, last = int(w[1]), int(w[2]), int(w[3]), int(w[4])
+    scale = float(np.frombuffer(raw[12:16], dtype="<f4")[0])
+    data_start = int(np.frombuffer(raw[16:18], dtype="<u2")[0])
+    param_start = (raw[0] - 1) * 512
+    if len(raw) < param_start + 4 or raw[param_start + 3] != 84:       # 84: Intel
+        return
+    frames = last - first + 1
+    width = 4 if scale < 0 else 2
+    need = (data_start - 1) * 512 + frames * (4 * n_points + n_analog) * width
+    if frames > 0 and len(raw) < need:
+        have = max(0, (len(raw) - (data_start - 1) * 512) // max(1, (4 * n_points + n_analog) * width))
+        raise C3DError(f"{path}: truncated: the header announces {frames} frames, the file holds {have}")
+
+
+def read_markers(path) -> MarkerData:
+    """Read every labelled marker of a C3D file into metres; refuse unknown units and truncated files."""
+    import ezc3d
+    path = Path(path)
+    if not path.is_file():
+        raise C3DError(f"{path}: no such C3D file")
+    _check_complete(path)
+    try:
+        c = ezc3d.c3d(str(path))
+    except Exception as exc:                     # ezc3d raises plain RuntimeError/IOError on bad files
+        raise C3DError(f"{path}: not a readable C3D file ({exc})") from None
+    pts = c["data"]["points"]
+    labels = list(c["parameters"]["POINT"]["LABELS"]["value"])
+    units = c["parameters"]["POINT"].get("UNITS", {}).get("value", [""])
+    unit = (units[0] if len(units) else "").strip().lower()
+    if unit not in _UNITS:
+        raise C3DError(f"{path}: POINT:UNITS = {unit!r}; this tool reads 'mm' or 'm'")
+    rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
+    if pts.shape[2] == 0:
+        raise C3DError(f"{path}: no frames")
+    resid = c["data"]["meta_points"]["residuals"]
+    out = {}
+    for j, lab in enumerate(labels):
+        xyz = pts[:3, j, :].T * _UNITS[unit]
+        bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0)
+        xyz[bad] = np.nan
+        out[lab] = xyz
+    desc = ""
+    try:
+        desc = " ".join(c["parameters"]["SUBJECTS"]["DESCRIPTION"]["value"])
+    except (KeyError, TypeError):
+        pass
+    return MarkerData(out, rate, str(path), desc)
