@@ -90,3 +90,31 @@ def combine_feet(left: FootZMP, right: FootZMP, mode: str = "force_weighted") ->
         y = (wl * np.nan_to_num(left.y) + wr * np.nan_to_num(right.y)) / total
     none = total <= 0
     return FootZMP(np.where(none, np.nan, x), np.where(none, np.nan, y), left.force + right.force)
+
+
+def raw_from_zmp(cal: FSRCalibration, force: float, x: float, y: float) -> np.ndarray:
+    """Raw FSR values CH0..CH3 whose calibration gives (about) this foot force and ZMP: the inverse of
+    :func:`foot_zmp`, for simulating the sensors.  Loads are split as q0 = Q a b, q1 = Q a (1 - b),
+    q2 = Q (1 - a) b, q3 = Q (1 - a)(1 - b) with a = (y + MY) / LY (front share), b = (x + MX) / LX,
+    Q = F / kgf, then the load and channel polynomials are inverted (Newton, then the quadratic)."""
+    Q = force / cal.kgf
+    a = (y + cal.MY) / cal.LY
+    b = (x + cal.MX) / cal.LX
+    qn = Q * np.array([a * b, a * (1 - b), (1 - a) * b, (1 - a) * (1 - b)])
+    L0, L1, L2 = cal.L
+    p = qn / L2
+    for _ in range(30):
+        f = L0 * p**3 + L1 * p**2 + L2 * p - qn
+        p = p - f / (3 * L0 * p**2 + 2 * L1 * p + L2)
+    raw = np.empty(4)
+    for i in range(4):
+        A, B, C = cal.a[i], cal.b[i], cal.c[i] - p[i]
+        if abs(A) < 1e-15:
+            raw[i] = -C / B
+            continue
+        disc = B * B - 4 * A * C
+        if disc < 0:
+            raise ValueError(f"no raw FSR value gives load {p[i]:.1f} on channel {i}")
+        roots = np.array([(-B + np.sqrt(disc)) / (2 * A), (-B - np.sqrt(disc)) / (2 * A)])
+        raw[i] = roots[np.argmin(np.abs(roots - 400.0))]        # the root in the sensor's working range
+    return raw
