@@ -253,6 +253,7 @@ def _existing(root: Path) -> set[str]:
 
 
 def check_generated(specs: list[ModelSpec], root: str | Path) -> StaleReport:
+    """Compare ``root`` with what the derivation produces now (in memory); nothing is written."""
     root = Path(root)
     want = render_all(specs)
     have = _existing(root) if root.exists() else set()

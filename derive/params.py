@@ -55,6 +55,7 @@ def pack_params(spec: ModelSpec, values: Mapping, where: str = "parameters") -> 
 
 
 def unpack_params(spec: ModelSpec, p) -> dict[str, float]:
+    """Named values {name: value} of a parameter vector p (inverse of :func:`pack_params`)."""
     p = np.asarray(p, dtype=float).reshape(-1)
     names = spec.param_names()
     if p.size != len(names):

@@ -33,6 +33,7 @@ class BuildError(RuntimeError):
 
 
 def models(root: Path = ROOT) -> list[str]:
+    """Names of the generated models under ``root``."""
     return sorted(p.parent.name for p in Path(root).glob("*/*.json"))
 
 
@@ -51,6 +52,7 @@ def manifest(name: str, root: Path = ROOT) -> dict:
 
 
 def sources(name: str, root: Path = ROOT) -> list[Path]:
+    """The C files to compile for model ``name`` (public API and CasADi code)."""
     d = model_dir(name, root)
     return [d / f"{name}.c", d / f"{name}_casadi.c"]
 

@@ -46,6 +46,7 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model_hash: str | None = None) -> 
 
 
 def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model_hash=None) -> Path:
+    """:func:`trajectory_blob` written to ``path`` (atomically)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(trajectory_blob(t, q, qd, qdd, dt, model_hash))
@@ -61,6 +62,7 @@ class ScCalibration(ctypes.Structure):
 
 
 class ScConfig(ctypes.Structure):
+    """ctypes mirror of ``sc_config`` (standup_controller.h); layout checked against the C sizeof."""
     _fields_ = [("period_s", ctypes.c_double), ("params", ctypes.c_double * 8),
                 ("theta_lo", ctypes.c_double * 3), ("theta_hi", ctypes.c_double * 3),
                 ("max_step_deg", ctypes.c_double), ("support_lo", ctypes.c_double), ("support_hi", ctypes.c_double),
@@ -71,6 +73,7 @@ class ScConfig(ctypes.Structure):
 
 
 class ScDiagnostics(ctypes.Structure):
+    """ctypes mirror of ``sc_diagnostics``."""
     _fields_ = [("t", ctypes.c_double), ("state", ctypes.c_int), ("fault", ctypes.c_int),
                 ("zmp_model", ctypes.c_double), ("u_model", ctypes.c_double * 3),
                 ("zmp_measured", ctypes.c_double), ("zmp_right", ctypes.c_double), ("zmp_left", ctypes.c_double),

@@ -73,6 +73,7 @@ def trajectory_to_sequence(t, q, period_ms: int = 2, max_step_deg: float = 1.0, 
 
 
 def export_sequence(path, t, q, **kw) -> Path:
+    """:func:`trajectory_to_sequence` written to ``path`` (atomically)."""
     seq = trajectory_to_sequence(t, q, **kw)
     write_sequence(path, seq)
     return Path(path)

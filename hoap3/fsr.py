@@ -31,6 +31,7 @@ class FSRCalibration:
 
 
 def load_calibration(foot: str, path=FSR_TOML) -> FSRCalibration:
+    """The FSR calibration of one foot (``left`` or ``right``) from ``fsr.toml``, lengths in metres."""
     data = tomllib.loads(Path(path).read_text())
     if foot not in ("left", "right"):
         raise ValueError(f"foot = {foot!r}: must be 'left' or 'right'")

@@ -45,6 +45,7 @@ class Robot:
 
 
 def load_robot(path: str | Path = ROBOT_TOML) -> Robot:
+    """HOAP-3's numbers from ``robot.toml`` in the pendulum's conventions."""
     path = Path(path)
     data = tomllib.loads(path.read_text())
     joints, torque, foot = data["joints"], data["torque"], data["foot"]

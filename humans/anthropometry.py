@@ -58,6 +58,7 @@ COHORT = tuple(Subject(f"P{i + 1}", m, h) for i, (m, h) in enumerate(
 
 
 def cohort() -> tuple[Subject, ...]:
+    """The 8 participants of IJHR 2014, Table 2."""
     return COHORT
 
 

@@ -29,6 +29,7 @@ class MarkerTable:
 
 
 def load_marker_table(path=MARKERS_TOML) -> MarkerTable:
+    """Read a marker table (label mapping and lab settings); every one of the 21 markers must be mapped."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())

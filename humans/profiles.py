@@ -79,11 +79,13 @@ class TargetProfile:
 
 
 def subject_profile(subject: str, trials: list[TrialProfile]) -> SubjectProfile:
+    """Mean and std over a subject's trial profiles (paper Fig. 5, thin blue)."""
     r = np.array([tp.reward for tp in trials])
     return SubjectProfile(subject, trials[0].s, r.mean(0), r.std(0, ddof=1) if len(r) > 1 else 0 * r[0], trials)
 
 
 def target_profile(subjects: list[SubjectProfile], label: str = "") -> TargetProfile:
+    """Mean and std over the subjects' mean profiles: the OCP's target (paper Fig. 5, thick red)."""
     means = np.array([sp.mean for sp in subjects])
     return TargetProfile(subjects[0].s, means.mean(0), means.std(0, ddof=1) if len(means) > 1 else 0 * means[0],
                          subjects, label)

@@ -105,6 +105,7 @@ class SagittalTrial:
 
 
 def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> SagittalTrial:
+    """Checked, filled and filtered markers -> sagittal joint centres (L/R averaged) of one trial."""
     table = table or load_marker_table()
     m = prepare_markers(md, table)
     s = {n: _sagittal(v, table.forward_axis) for n, v in m.items()}
@@ -195,6 +196,7 @@ def read_subject_table(path) -> list[Subject]:
 
 
 def trial_files(folder, subject: Subject) -> list[Path]:
+    """The trial files ``<id>_*.c3d`` / ``<id>_*.csv`` of a subject in ``folder``."""
     files = sorted(Path(folder).glob(f"{subject.id}_*.c3d")) + sorted(Path(folder).glob(f"{subject.id}_*.csv"))
     if not files:
         raise ValueError(f"{folder}: no trial files {subject.id}_*.c3d or {subject.id}_*.csv for subject {subject.id}")

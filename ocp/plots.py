@@ -24,6 +24,7 @@ def _style(res):
 
 
 def plot_rewards(path, target, results, subjects=None, title="Reward profiles (paper Fig. 5)"):
+    """Paper Fig. 5: the target (mean +- std, each subject thin) and each result's reward profile."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for sp in subjects or []:
@@ -46,6 +47,7 @@ def plot_rewards(path, target, results, subjects=None, title="Reward profiles (p
 
 
 def plot_zmp(path, problem, results, title="ZMP with the sole's limits"):
+    """ZMP of each result against time with the sole's limits (paper Fig. 2 style)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 3.8))
     for res in results:
@@ -67,6 +69,7 @@ def plot_zmp(path, problem, results, title="ZMP with the sole's limits"):
 
 
 def plot_torques(path, problem, results, title="Joint torques with limits (paper Fig. 4)"):
+    """Paper Fig. 4: joint torques u of each result with the limits."""
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for j, name in enumerate(("ankle", "knee", "hip")):
@@ -87,6 +90,7 @@ def plot_torques(path, problem, results, title="Joint torques with limits (paper
 
 
 def plot_angles(path, problem, results, title="Relative joint angles with limits"):
+    """Relative joint angles of each result with the joint ranges."""
     from .problem import relative_angles
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
@@ -116,6 +120,7 @@ def stick_points(q, lengths):
 
 
 def plot_snapshots(path, problem, res, n: int = 8, title="The robot's pendulum standing up (paper Fig. 6)"):
+    """Paper Fig. 6: a strip of stick figures of the pendulum with its ZMP on the sole."""
     plt = _plt()
     lengths = problem.params[5:8]
     fig, axes = plt.subplots(1, n, figsize=(1.6 * n, 3.0), sharey=True)

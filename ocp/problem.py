@@ -28,6 +28,7 @@ def relative_angles(q):
 
 
 def absolute_angles(theta):
+    """q = cumulative sum of theta (inverse of :func:`relative_angles`)."""
     return np.cumsum(np.asarray(theta, dtype=float), axis=-1)
 
 

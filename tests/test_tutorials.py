@@ -1,0 +1,44 @@
+"""The three tutorials of docs/tutorials are executable scripts: run each as a user would."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+TUT = ROOT / "docs" / "tutorials"
+
+
+def run(script, *args):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, str(TUT / script), *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=600)
+
+
+def test_tutorial_1_change_the_model(tmp_path):
+    proc = run("01_change_model.py", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "C and CasADi agree" in proc.stdout
+    assert (tmp_path / "chain4i" / "chain4i.h").is_file() and (tmp_path / "CMakeLists.txt").is_file()
+
+
+def test_tutorial_2_own_ocp(tmp_path):
+    proc = run("02_custom_ocp.py", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Solve_Succeeded" in proc.stdout and "refused: infeasible" in proc.stdout
+    assert (tmp_path / "rewards.png").is_file() and (tmp_path / "zmp.png").is_file()
+
+
+def test_tutorial_3_firmware_build(tmp_path):
+    proc = run("03_embed_in_firmware.py", tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "state 2 (done)" in proc.stdout and (tmp_path / "firmware").is_file()
+
+
+def test_api_reference_is_up_to_date_and_complete():
+    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "make_api.py"), "--check"], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout
+    text = (ROOT / "docs" / "api.md").read_text()
+    assert "(no docstring)" not in text and "### `solve_baseline(" in text
