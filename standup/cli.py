@@ -2,8 +2,8 @@
 
 Stages: ``derive`` (regenerate / check the C code), ``demonstrations`` (the built-in human cohort and
 its target profile), ``identify`` (the pendulum from the HOAP-3 recording), ``solve`` (the OCP),
-``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``run`` (the main job: all of
-them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
+``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``export`` (deployment files
+from a run), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
 ``standup/default.toml``) and writes into a run folder under ``--runs`` (default ``runs/``).
 
 Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input or configuration;
@@ -134,6 +134,35 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    """Deployment files from a run folder's OCP trajectory: the HOAP-3 sequence file and the
+    controller's trajectory blob."""
+    import numpy as np
+    from hoap3.controller import write_trajectory_blob
+    from hoap3.export import export_sequence
+    from ocp.collocation import interpolate_solution
+    from .config import load_config
+    run = Path(args.run_dir)
+    trajs = sorted(run.glob("trajectory_ocp_*.npz"))
+    if not trajs:
+        print(f"error: {run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first",
+              file=sys.stderr)
+        return 2
+    cfg = load_config(run / "config.toml") if (run / "config.toml").is_file() else load_config(None)
+    e = cfg["export"]
+    data = np.load(trajs[0])
+    transcription = trajs[0].stem.replace("trajectory_ocp_", "")
+    t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
+    q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
+    out = Path(args.out) if args.out else run
+    out.mkdir(parents=True, exist_ok=True)
+    seq = export_sequence(out / "standup_sequence.csv", t, q, period_ms=args.period_ms or e["line_period_ms"],
+                          max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
+    blob = write_trajectory_blob(out / "standup_trajectory.bin", t, q, qd, qdd, dt=0.001)
+    _say(args)(f"wrote {seq} (sendseq) and {blob} (controller, 1 kHz, model {blob.stat().st_size} bytes)")
+    return 0
+
+
 def _cmd_report(args) -> int:
     import json
     from .config import load_config
@@ -190,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = common(sub.add_parser("run", help="the main job: every stage, the export and the report"))
     s.add_argument("--full", action="store_true", help="the full DE budget")
     s.set_defaults(func=_cmd_run)
+    s = sub.add_parser("export", help="deployment files from a run folder: HOAP-3 sequence + controller blob")
+    s.add_argument("run_dir")
+    s.add_argument("--out", help="output folder (default: the run folder)")
+    s.add_argument("--period-ms", type=int, help="sequence line period (default: [export] line_period_ms)")
+    s.set_defaults(func=_cmd_export)
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")
     s.set_defaults(func=_cmd_report)

@@ -231,7 +231,12 @@ def stage_export(ctx: RunContext, res, config_key="export"):
     path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
                            max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
     ctx.files["standup_sequence.csv"] = path
-    ctx.step(f"exported the OCP trajectory as a HOAP-3 sequence file ({e['line_period_ms']} ms per line)")
+    from hoap3.controller import write_trajectory_blob
+    t1 = np.arange(0.0, res.duration + 1e-9, 0.001)
+    q1, qd1, qdd1 = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t1)
+    ctx.files["standup_trajectory.bin"] = write_trajectory_blob(ctx.out / "standup_trajectory.bin", t1, q1, qd1, qdd1)
+    ctx.step(f"exported the OCP trajectory: HOAP-3 sequence file ({e['line_period_ms']} ms per line) and the "
+             "controller's 1 kHz trajectory blob")
     return path
 
 

@@ -36,6 +36,13 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     assert np.degrees(np.abs(seq.q[0] - q[0])).max() < 0.01 and np.degrees(np.abs(seq.q[-1] - q[-1])).max() < 0.01
     report = standup("report", run)
     assert report.returncode == 0 and (run / "report.html").stat().st_size > 2000
+    assert (run / "standup_trajectory.bin").is_file()
+    exp = standup("export", run, "--out", tmp_path / "deploy", "--period-ms", 5)
+    assert exp.returncode == 0, exp.stderr
+    assert read_sequence(tmp_path / "deploy" / "standup_sequence.csv").period[0] == 0.005
+    from hoap3.controller import Controller, default_config
+    res_p = np.array(res["problem"]["params"])
+    Controller((tmp_path / "deploy" / "standup_trajectory.bin").read_bytes(), default_config(res_p), seq.joints[0])
 
 
 def test_bad_configuration_names_the_key(tmp_path):
@@ -64,7 +71,7 @@ def test_derive_check_passes_and_no_command_is_usage_error():
     assert standup("derive", "--check").returncode == 0
     proc = standup()
     assert proc.returncode == 2 and "usage" in proc.stdout
-    for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "run", "report"):
+    for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "export", "run", "report"):
         h = standup(sub, "--help")
         assert h.returncode == 0 and "usage: standup " + sub in h.stdout
 

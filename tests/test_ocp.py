@@ -117,3 +117,12 @@ def test_baseline_de_is_feasible_and_ocp_is_no_worse(problem, solved):
     de = solve_baseline(problem, BaselineConfig(popsize=8, maxiter=25, seed=2))
     assert de.max_violation == 0.0 and set(de.summary()) >= {"kl", "max_violation", "success", "wall_time_s"}
     assert solved.kl <= de.kl
+
+
+def test_free_final_time(problem):
+    ocp = StandupOCP(OCPConfig(n_intervals=40, free_time=True, duration_bounds=(1.5, 4.0)))
+    res = ocp.solve(problem, verify=False)
+    assert res.success, res.message
+    assert 1.5 - 1e-9 <= res.duration <= 4.0 + 1e-9
+    assert res.t[-1] == pytest.approx(res.duration)
+    assert np.all(np.abs(res.u) <= problem.u_max * (1 + 1e-6))
