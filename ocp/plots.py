@@ -68,18 +68,18 @@ def plot_zmp(path, problem, results, title="ZMP with the sole's limits"):
     return Path(path)
 
 
-def plot_torques(path, problem, results, title="Joint torques with limits (paper Fig. 4)"):
-    """Paper Fig. 4: joint torques u of each result with the limits."""
+def _per_joint(path, results, values, limits, unit, title):
+    """Three stacked panels (ankle, knee, hip) of values(res) (K, 3) against time, limits dotted."""
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for j, name in enumerate(("ankle", "knee", "hip")):
         ax = axes[j]
         for res in results:
             label, color, ls = _style(res)
-            ax.plot(res.t, res.u[:, j], ls, color=color, lw=1.6, label=label)
-        for sgn in (-1, 1):
-            ax.axhline(sgn * problem.u_max[j], color="m", ls=":", lw=1.2)
-        ax.set_ylabel(f"{name} u (N m)")
+            ax.plot(res.t, values(res)[:, j], ls, color=color, lw=1.6, label=label)
+        for lim in limits[j]:
+            ax.axhline(lim, color="m", ls=":", lw=1.2)
+        ax.set_ylabel(f"{name} ({unit})")
     axes[0].legend(fontsize=8)
     axes[0].set_title(title)
     axes[-1].set_xlabel("time (s)")
@@ -87,28 +87,18 @@ def plot_torques(path, problem, results, title="Joint torques with limits (paper
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def plot_torques(path, problem, results, title="Joint torques with limits (paper Fig. 4)"):
+    """Paper Fig. 4: joint torques u of each result with the limits."""
+    return _per_joint(path, results, lambda r: r.u, [(-m, m) for m in problem.u_max], "N m", title)
 
 
 def plot_angles(path, problem, results, title="Relative joint angles with limits"):
     """Relative joint angles of each result with the joint ranges."""
     from .problem import relative_angles
-    plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
-    for j, name in enumerate(("ankle", "knee", "hip")):
-        ax = axes[j]
-        for res in results:
-            label, color, ls = _style(res)
-            ax.plot(res.t, np.degrees(relative_angles(res.q)[:, j]), ls, color=color, lw=1.6, label=label)
-        for lim in problem.theta_limits[j]:
-            ax.axhline(np.degrees(lim), color="m", ls=":", lw=1.2)
-        ax.set_ylabel(f"{name} (deg)")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _per_joint(path, results, lambda r: np.degrees(relative_angles(r.q)), np.degrees(problem.theta_limits),
+                      "deg", title)
 
 
 def stick_points(q, lengths):
