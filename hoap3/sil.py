@@ -17,7 +17,7 @@ from .controller import Controller, default_config, trajectory_blob
 from .files import SAGITTAL, counts_to_q
 from .fsr import load_calibration, raw_from_zmp
 
-__all__ = ["SILResult", "run_sil"]
+__all__ = ["SILResult", "run_sil", "plot_sil"]
 
 _FNS: dict = {}
 
@@ -43,6 +43,21 @@ class SILResult:
     tracking_max_deg: float
     torque_peak: np.ndarray
     zmp_after_seat_off: tuple
+    seat_off_s: float = 0.0
+
+    def summary(self, problem) -> dict:
+        """Pass/fail against the deployment criteria: no controller fault, final posture within 1 deg,
+        torques within the limits, the plant's ZMP inside the sole after seat-off."""
+        faults = sorted({int(f) for f in self.faults if f})
+        from .controller import FAULTS
+        lo, hi = self.zmp_after_seat_off
+        ok_zmp = problem.support[0] <= lo and hi <= problem.support[1]
+        ok_u = bool(np.all(self.torque_peak <= problem.u_max + 1e-9))
+        return {"success": (not faults) and self.final_error_deg <= 1.0 and ok_u and ok_zmp,
+                "fault": ", ".join(FAULTS[f] for f in faults) or "none",
+                "final_error_deg": self.final_error_deg, "tracking_rms_deg": self.tracking_rms_deg,
+                "tracking_max_deg": self.tracking_max_deg, "torque_peak_Nm": self.torque_peak.tolist(),
+                "zmp_after_seat_off_mm": [lo * 1e3, hi * 1e3], "zmp_inside_sole": ok_zmp, "torques_within_limits": ok_u}
 
 
 def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: float, hold_counts,
@@ -83,9 +98,12 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
         cnt = q_to_counts(q)[0] + rng.integers(-encoder_noise, encoder_noise + 1, 3)
         enc[SAGITTAL["r_hip_pitch"]], enc[SAGITTAL["r_knee"]], enc[SAGITTAL["r_ankle_pitch"]] = cnt
         enc[SAGITTAL["l_hip_pitch"]], enc[SAGITTAL["l_knee"]], enc[SAGITTAL["l_ankle_pitch"]] = -cnt
+        # a foot's centre of pressure cannot leave the foot: the sensors see at most the sole's edge
+        # (plus 2 cm of calibration slack, as the recording shows while seated)
+        y_cop = float(np.clip(xz[0], support[0] - 0.02, support[1] + 0.02))
         try:
-            raw_r = raw_from_zmp(cal_r, force[1] / 2, 0.0, float(xz[0])) + rng.normal(0, fsr_noise, 4)
-            raw_l = raw_from_zmp(cal_l, force[1] / 2, 0.0, float(xz[0])) + rng.normal(0, fsr_noise, 4)
+            raw_r = raw_from_zmp(cal_r, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
+            raw_l = raw_from_zmp(cal_l, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
             last_raw = (raw_r, raw_l)
         except ValueError:
             raw_r, raw_l = last_raw
@@ -103,4 +121,35 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
     return SILResult(t, Q, qr, np.array(out["u"]), zmp, np.array(out["zm"]), np.array(out["st"]),
                      np.array(out["fa"]), float(th_err[-1].max()), float(np.sqrt(np.mean(th_err ** 2))),
                      float(th_err.max()), np.abs(np.array(out["u"])).max(axis=0),
-                     (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan))
+                     (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan),
+                     seat_off_s)
+
+
+def plot_sil(path, sil: SILResult, problem):
+    """The closed loop: planned vs simulated joint angles, and the plant's and the measured ZMP."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    th = np.column_stack([sil.q[:, 0], np.diff(sil.q, axis=1)])
+    thr = np.column_stack([sil.q_ref[:, 0], np.diff(sil.q_ref, axis=1)])
+    for j, (name, c) in enumerate(zip(("ankle", "knee", "hip"), ("tab:blue", "tab:orange", "tab:green"))):
+        a1.plot(sil.t, np.degrees(thr[:, j]), ":", color=c, lw=1.5)
+        a1.plot(sil.t, np.degrees(th[:, j]), "-", color=c, lw=1.2, label=f"{name} (dotted: plan)")
+    a1.set_ylabel("joint angle (deg)")
+    a1.legend(fontsize=8)
+    a1.set_title("Software in the loop: C controller + simulated pendulum with position servos")
+    a2.plot(sil.t, sil.zmp * 1e3, lw=1.2, label="plant ZMP")
+    a2.plot(sil.t, sil.zmp_measured * 1e3, lw=0.8, alpha=0.7, label="measured by the controller (FSR)")
+    for lim in problem.support:
+        a2.axhline(lim * 1e3, color="m", ls=":")
+    a2.axvline(sil.seat_off_s, color="k", ls="--", lw=0.8)
+    a2.set_ylim(-150, 120)
+    a2.set_ylabel("ZMP (mm)")
+    a2.set_xlabel("time (s)")
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)

@@ -96,10 +96,11 @@ class Baseline:
         if ro.status != 0:
             out = (1e3, np.full(5, 1e3))
         else:
-            exc_u = float(np.max(np.abs(ro.u) - pr.u_max))
+            exc_u = float(np.max(np.abs(ro.u) - pr.u_max_planned))
+            lo, hi = pr.support_planned
             with np.errstate(invalid="ignore"):
                 z = np.where(ro.fz > 0, ro.zmp, np.nan)
-                ez = np.maximum(pr.support[0] - z, z - pr.support[1])
+                ez = np.maximum(lo - z, z - hi)
             ez = np.where(np.isnan(ez), 1.0, ez)
             exc_z = float(np.max(np.where(self.after, ez, -np.inf))) * 1e3
             exc_c = float(np.max(CONTACT_MARGIN * self.weight - ro.fz))

@@ -41,7 +41,7 @@ class OCPConfig:
     free_time: bool = False
     duration_bounds: tuple = (1.0, 6.0)
     kl_variant: str = DEFAULT_VARIANT
-    regularisation: float = 1e-7
+    regularisation: float = 1e-5
     tol: float = 1e-8
     max_iter: int = 500
     print_level: int = 0
@@ -80,18 +80,20 @@ def precheck(problem: StandupProblem) -> None:
                                    f"{np.degrees(side):.2f} deg ({np.degrees(th[j]):+.2f} deg, range "
                                    f"[{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg)")
         u = np.asarray(f["id"](q, z3, z3, problem.params)[1]).ravel()
+        umax = problem.u_max_planned
         for j in range(3):
-            if abs(u[j]) > problem.u_max[j]:
+            if abs(u[j]) > umax[j]:
                 raise ProblemError(f"infeasible: holding the {label} posture at rest needs {names[j]} torque "
-                                   f"|u| = {abs(u[j]):.3f} N m, above its limit {problem.u_max[j]:.3f} N m by "
-                                   f"{abs(u[j]) - problem.u_max[j]:.3f} N m")
+                                   f"|u| = {abs(u[j]):.3f} N m, above its limit {umax[j]:.3f} N m by "
+                                   f"{abs(u[j]) - umax[j]:.3f} N m")
         xz = float(f["zmp"](q, z3, z3, problem.params)[0])
         need = label.startswith("standing") or problem.seat_off == 0.0
-        if need and not problem.support[0] <= xz <= problem.support[1]:
-            side = problem.support[0] - xz if xz < problem.support[0] else xz - problem.support[1]
+        zlo, zhi = problem.support_planned
+        if need and not zlo <= xz <= zhi:
+            side = zlo - xz if xz < zlo else xz - zhi
             raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
-                               f"{xz * 1e3:+.1f} mm, outside the sole [{problem.support[0] * 1e3:+.1f}, "
-                               f"{problem.support[1] * 1e3:+.1f}] mm by {side * 1e3:.1f} mm")
+                               f"{xz * 1e3:+.1f} mm, outside the sole [{zlo * 1e3:+.1f}, "
+                               f"{zhi * 1e3:+.1f}] mm (less the margin) by {side * 1e3:.1f} mm")
 
 
 def _min_jerk(s):
@@ -221,7 +223,9 @@ class StandupOCP:
         opts = {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
                 "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
                 **cfg.ipopt}
-        self.solver = ca.nlpsol("standup", "ipopt", {"x": w, "f": kl + reg, "g": g, "p": pvec}, opts)
+        self._nlp, self._opts = {"x": w, "f": kl + reg, "g": g, "p": pvec}, opts
+        self.solver = ca.nlpsol("standup", "ipopt", self._nlp, opts)
+        self._warm_solver = None
         self._diag = ca.Function("diag", [w, pvec], [kl, reg, zmp, U, reward, Q, QD, Ap])
         self._warm = None
         self.build_time = time.perf_counter() - t0
@@ -293,11 +297,12 @@ class StandupOCP:
         sl = self._slices
         ng = sl["contact"].stop
         lbg, ubg = np.zeros(ng), np.zeros(ng)
-        lbg[sl["torque"]] = -np.tile(problem.u_max, K)
-        ubg[sl["torque"]] = np.tile(problem.u_max, K)
+        lbg[sl["torque"]] = -np.tile(problem.u_max_planned, K)
+        ubg[sl["torque"]] = np.tile(problem.u_max_planned, K)
         after = self._s >= problem.seat_off
-        lbg[sl["zmp"]] = np.where(after, problem.support[0] / _ZMP_SCALE, -np.inf)
-        ubg[sl["zmp"]] = np.where(after, problem.support[1] / _ZMP_SCALE, np.inf)
+        lo, hi = problem.support_planned
+        lbg[sl["zmp"]] = np.where(after, lo / _ZMP_SCALE, -np.inf)
+        ubg[sl["zmp"]] = np.where(after, hi / _ZMP_SCALE, np.inf)
         lbg[sl["contact"]] = CONTACT_MARGIN
         ubg[sl["contact"]] = np.inf
         return lbx, ubx, lbg, ubg
@@ -305,21 +310,33 @@ class StandupOCP:
     def parameters(self, problem: StandupProblem) -> np.ndarray:
         return np.concatenate([problem.target_at(self._s), problem.params, problem.support, problem.u_max])
 
-    def solve(self, problem: StandupProblem, warm_start: bool | np.ndarray = False, verify: bool = True) -> StandupResult:
-        """Solve ``problem`` (cold from a minimum-jerk guess, or warm from the last solution / given w)."""
+    def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True) -> StandupResult:
+        """Solve ``problem``: cold from a minimum-jerk guess, or warm (``True``: from this OCP's last
+        successful solution; or a result's ``extra["w"]``: its primal point and multipliers)."""
         precheck(problem)
         t0 = time.perf_counter()
-        if isinstance(warm_start, np.ndarray):
-            w0 = warm_start
-        elif warm_start and self._warm is not None:
-            w0 = self._warm
-        else:
-            w0 = self.initial_guess(problem)
         lbx, ubx, lbg, ubg = self._bounds(problem)
         pv = self.parameters(problem)
-        sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+        warm = None
+        if isinstance(warm_start, dict):
+            warm = warm_start
+        elif warm_start is True and self._warm is not None:
+            warm = self._warm
+        if warm is not None:
+            # a warm start of an interior-point method needs the multipliers too, and a small mu
+            if self._warm_solver is None:
+                self._warm_solver = ca.nlpsol("standup_warm", "ipopt", self._nlp,
+                                              {**self._opts, "ipopt.warm_start_init_point": "yes",
+                                               "ipopt.warm_start_bound_push": 1e-6,
+                                               "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-5})
+            solver = self._warm_solver
+            sol = solver(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], lbx=lbx, ubx=ubx, lbg=lbg,
+                         ubg=ubg, p=pv)
+        else:
+            solver = self.solver
+            sol = solver(x0=self.initial_guess(problem), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
         wall = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         kl, reg, zmp, U, reward, Q, QD, A = (np.asarray(v) for v in self._diag(w, pv))
         _, T = self._unpack(w)
@@ -330,8 +347,9 @@ class StandupOCP:
         if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
             ev.violations["dynamics"] = nlp_worst
         success = bool(stats["success"]) and ev.max_violation <= 1e-6
+        warm_point = {"x": w, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
         if success:
-            self._warm = w
+            self._warm = warm_point
             message = f"{stats['return_status']}"
         else:
             worst = ev.worst()
@@ -342,7 +360,7 @@ class StandupOCP:
                             stats["return_status"], message, int(stats["iter_count"]),
                             int(stats["n_call_nlp_f"]), wall, T, ev.violations,
                             {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
-                             "build_time_s": self.build_time, "w": w})
+                             "build_time_s": self.build_time, "w": warm_point})
         if verify:
             res.extra.update(self.verify(problem, res))
         return res

@@ -85,10 +85,11 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     kl = kl_divergence(p, r, s, kl_variant) if np.all(np.isfinite(r)) else float("inf")
     v = {}
     names = ("ankle", "knee", "hip")
-    exc = np.abs(u) - problem.u_max
+    umax = problem.u_max_planned
+    exc = np.abs(u) - umax
     jj = np.argmax(exc, axis=1)
     v["torque"] = _worst("torque limit |u| <= u_max", exc.max(axis=1) - tol, t, "N m",
-                         lambda i: f"{names[jj[i]]} u = {u[i, jj[i]]:+.3f} N m, limit {problem.u_max[jj[i]]:.3f}")
+                         lambda i: f"{names[jj[i]]} u = {u[i, jj[i]]:+.3f} N m, limit {umax[jj[i]]:.3f}")
     th = relative_angles(q)
     lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
     exc = np.maximum(lo - th, th - hi)
@@ -99,12 +100,13 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     v["contact"] = _worst("vertical ground force F_z >= 5 % of weight", CONTACT_MARGIN * weight - fz - tol, t, "N",
                           lambda i: f"F_z = {fz[i]:.3f} N")
     after = s >= problem.seat_off
+    lo, hi = problem.support_planned
     with np.errstate(invalid="ignore"):
-        exc = np.where(after, np.maximum(problem.support[0] - xz, xz - problem.support[1]), -np.inf)
+        exc = np.where(after, np.maximum(lo - xz, xz - hi), -np.inf)
     exc = np.where(np.isnan(exc), np.inf, exc)
     v["zmp"] = _worst("ZMP inside the sole after seat-off", exc * 1e3 - tol, t, "mm",
-                      lambda i: f"ZMP {xz[i] * 1e3:+.1f} mm, sole [{problem.support[0] * 1e3:+.0f}, "
-                                f"{problem.support[1] * 1e3:+.0f}] mm")
+                      lambda i: f"ZMP {xz[i] * 1e3:+.1f} mm, sole [{lo * 1e3:+.0f}, {hi * 1e3:+.0f}] mm"
+                                + (" (less the margin)" if problem.zmp_margin else ""))
     bnd = np.concatenate([np.degrees(np.abs(q[0] - problem.q_start)), np.degrees(np.abs(q[-1] - problem.q_end)),
                           np.degrees(np.abs(qd[0])), np.degrees(np.abs(qd[-1]))])
     v["boundary"] = _worst("start/end postures at rest", np.array([bnd.max() - tol - boundary_tol_deg]), t[[0]],

@@ -45,6 +45,10 @@ class StandupProblem:
     seat_off : fraction of the movement from which the ZMP must lie inside the sole (the chair
         carries weight before; the pendulum does not model it)
     duration : movement time T [s] (for a fixed-time problem; the initial guess for a free one)
+    zmp_margin : [m] the plan keeps its ZMP this far inside the sole (constraints only; the reward
+        uses the whole sole)
+    torque_margin : the plan's torques stay within this fraction of u_max (constraints only), leaving
+        the servos headroom for feedback
     """
     q_start: np.ndarray
     q_end: np.ndarray
@@ -58,6 +62,8 @@ class StandupProblem:
     duration: float = 3.0
     weights: RewardWeights = field(default_factory=RewardWeights)
     name: str = "standup"
+    zmp_margin: float = 0.0
+    torque_margin: float = 1.0
 
     def __post_init__(self):
         for name, shape in (("q_start", (3,)), ("q_end", (3,)), ("params", (SPEC.n_params,)), ("u_max", (3,)),
@@ -84,6 +90,20 @@ class StandupProblem:
             raise ProblemError(f"{self.name}: seat_off = {self.seat_off} must be in [0, 1)")
         if not self.duration > 0:
             raise ProblemError(f"{self.name}: duration = {self.duration} s must be > 0")
+        if not 0.0 <= self.zmp_margin < (hi - lo) / 2:
+            raise ProblemError(f"{self.name}: zmp_margin = {self.zmp_margin} m must be >= 0 and leave part of the sole")
+        if not 0.0 < self.torque_margin <= 1.0:
+            raise ProblemError(f"{self.name}: torque_margin = {self.torque_margin} must be in (0, 1]")
+
+    @property
+    def support_planned(self) -> tuple:
+        """The sole less the ZMP margin: what the plan's ZMP constraint uses."""
+        return (self.support[0] + self.zmp_margin, self.support[1] - self.zmp_margin)
+
+    @property
+    def u_max_planned(self) -> np.ndarray:
+        """u_max times the torque margin: what the plan's torque constraint uses."""
+        return self.u_max * self.torque_margin
 
     def with_(self, **kw) -> "StandupProblem":
         return replace(self, **kw)

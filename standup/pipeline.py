@@ -157,7 +157,8 @@ def stage_problem(ctx: RunContext, target, params):
     c = ctx.cfg
     return hoap3_problem(target.s, target.mean, params=params, torque=c["robot"]["torque_limits"],
                          seat_off=c["problem"]["seat_off"], duration=c["problem"]["duration_s"],
-                         weights=RewardWeights(c["cohort"]["w_zmp"], c["cohort"]["halve"]))
+                         weights=RewardWeights(c["cohort"]["w_zmp"], c["cohort"]["halve"]),
+                         zmp_margin=c["problem"]["zmp_margin_m"], torque_margin=c["problem"]["torque_margin"])
 
 
 def stage_solve(ctx: RunContext, problem):
@@ -240,6 +241,28 @@ def stage_export(ctx: RunContext, res, config_key="export"):
     return path
 
 
+def stage_sil(ctx: RunContext, problem, res):
+    """Software in the loop: the compiled controller drives the simulated pendulum (hoap3/sil.py)."""
+    from hoap3.export import template_sequence
+    from hoap3.sil import run_sil, plot_sil
+    from ocp.collocation import interpolate_solution
+    c = ctx.cfg["sil"]
+    t = np.arange(0.0, res.duration + 1e-9, 0.001)
+    q, qd, qdd = interpolate_solution(res.t, res.q, res.qd, res.qdd, res.method.replace("ocp_", ""), t)
+    ctx.step("software in the loop: the C controller drives the simulated robot (1 kHz, servo model, "
+             f"{c['delay_cycles']} cycle delay, sensor noise)")
+    sil = run_sil(t, q, qd, qdd, problem.params, problem.u_max, problem.support, problem.seat_off * res.duration,
+                  template_sequence().joints[0], kp=tuple(c["servo_kp_Nm_per_rad"]),
+                  kd=tuple(c["servo_kd_Nms_per_rad"]), delay_cycles=c["delay_cycles"], seed=c["seed"])
+    summary = sil.summary(problem)
+    ctx.results["sil"] = summary
+    ctx.files["sil.png"] = plot_sil(ctx.out / "sil.png", sil, problem)
+    ctx.step(f"SIL: {'stood up' if summary['success'] else 'FAILED'}; final posture error "
+             f"{summary['final_error_deg']:.2f} deg, tracking RMS {summary['tracking_rms_deg']:.2f} deg, torque peaks "
+             f"{', '.join(f'{v:.2f}' for v in summary['torque_peak_Nm'])} N m, faults: {summary['fault']}")
+    return sil
+
+
 def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=None, full_baseline=False) -> Path:
     """Everything, into ``runs_dir/<time>-<inputs hash>``; returns that folder."""
     from .report import write_report
@@ -267,6 +290,8 @@ def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=N
         stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
         if ocp_res.success:
             stage_export(ctx, ocp_res)
+            if cfg["sil"]["enabled"]:
+                stage_sil(ctx, problem, ocp_res)
         ctx.results["problem"] = {"parameters_source": source, "params": problem.params, "u_max": problem.u_max,
                                   "support": problem.support, "seat_off": problem.seat_off,
                                   "duration_s": problem.duration, "q_start_deg": np.degrees(problem.q_start),

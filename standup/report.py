@@ -80,11 +80,15 @@ def write_report(ctx) -> Path:
                           ("joint_angles.png", "Joint angles with the limits"),
                           ("fig6_snapshots.png", "Fig. 6: snapshots of the OCP stand-up"),
                           ("animation.gif", "Animation of the OCP stand-up"),
+                          ("sil.png", "Software in the loop: the compiled controller on the simulated robot"),
                           ("fig3_human_zmp.png", "Fig. 3: ZMP of one subject's 20 trials"),
                           ("fig2_identification_zmp.png", "Fig. 2: measured vs pendulum ZMP (identification)")):
         if (out / name).exists():
             parts.append(f"<figure><img src='{name}' alt='{html.escape(caption)}'><figcaption>{html.escape(caption)}"
                          "</figcaption></figure>")
+    if res.get("sil"):
+        parts.append("<h2>Software in the loop</h2>")
+        parts.append(_table([res["sil"]], list(res["sil"].keys())))
     ident = res.get("identification", {})
     parts.append("<h2>Pendulum identification</h2>")
     if ident.get("least_squares"):

@@ -107,27 +107,35 @@ def test_blob_for_another_model_is_refused():
         Controller(bytes(bad), default_config(p), np.zeros(23))
 
 
-def test_software_in_the_loop_mechanics():
-    """The compiled controller drives the simulated pendulum (servo PD, 1-cycle delay, sensor noise).
-    With the ZMP watchdog out of the way (seat-off after the end) the plant reaches the standing
-    posture; with it, the watchdog stops the motion and holds the posture.  (That the OCP's plan keeps
-    the measured ZMP in the sole in this loop is NOT yet true: see the issue notes.)"""
+def test_software_in_the_loop_stands_up():
+    """The compiled controller drives the simulated pendulum (stiff position servos, 1 cycle of delay,
+    encoder and FSR noise) from the seated to the standing posture with the OCP's plan made with the
+    deployment margins of standup/default.toml: final posture within 1 deg, torques within the limits,
+    ZMP inside the sole after seat-off, no controller fault."""
     from humans import build_cohort
     from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution
     from ocp.problem import hoap3_problem
     from hoap3.export import template_sequence
     from hoap3.sil import run_sil
-    tg = build_cohort(n_trials=3).target
-    prob = hoap3_problem(tg.s, tg.mean)
-    r = StandupOCP(OCPConfig(n_intervals=60)).solve(prob, verify=False)
+    tg = build_cohort(n_trials=5).target
+    prob = hoap3_problem(tg.s, tg.mean, zmp_margin=0.015, torque_margin=0.85)
+    r = StandupOCP(OCPConfig(n_intervals=100)).solve(prob, verify=False)
+    assert r.success
     t = np.arange(0, r.duration + 1e-9, 0.001)
     q, qd, qdd = interpolate_solution(r.t, r.q, r.qd, r.qdd, "trapezoidal", t)
     hold = template_sequence().joints[0]
-    free = run_sil(t, q, qd, qdd, prob.params, prob.u_max, prob.support, 99.0, hold)
-    assert set(free.faults) == {0} and free.states[-1] == 2
-    assert free.final_error_deg < 1.0
-    assert np.all(free.torque_peak <= prob.u_max + 1e-9)
-    guarded = run_sil(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * r.duration, hold)
-    if guarded.faults.any():
-        k = int(np.argmax(guarded.faults > 0))
-        assert guarded.faults[k] in (2, 6) and guarded.states[-1] == 3
+    sil = run_sil(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * r.duration, hold,
+                  kp=(2000.0, 2000.0, 1200.0), kd=(25.0, 25.0, 15.0), delay_cycles=1, seed=3)
+    summary = sil.summary(prob)
+    assert summary["success"], summary
+    assert sil.final_error_deg < 1.0 and sil.tracking_rms_deg < 1.0
+    # the watchdog: the same plan without its margins drives the plant's ZMP out of the sole and the
+    # controller stops the motion, holding the posture
+    bare = StandupOCP(OCPConfig(n_intervals=100, regularisation=1e-7)).solve(
+        hoap3_problem(tg.s, tg.mean), verify=False)
+    qb, qdb, qddb = interpolate_solution(bare.t, bare.q, bare.qd, bare.qdd, "trapezoidal", t)
+    stopped = run_sil(t, qb, qdb, qddb, prob.params, prob.u_max, prob.support, prob.seat_off * bare.duration,
+                      hold, kp=(2000.0, 2000.0, 1200.0), kd=(25.0, 25.0, 15.0))
+    if not stopped.summary(prob)["success"]:
+        k = int(np.argmax(stopped.faults > 0))
+        assert stopped.faults.any() and stopped.states[-1] == 3 and stopped.faults[k] == 6
