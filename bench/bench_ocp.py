@@ -57,7 +57,7 @@ def main():
               f"{v.extra['tracking_drift_max_deg']:.3f} deg")
     o = ocps["trapezoidal"]
     print("== regularisation effect (trapezoidal)")
-    for reg in (1e-6, 1e-7, 1e-8, 1e-9):
+    for reg in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
         r = StandupOCP(OCPConfig(regularisation=reg)).solve(prob, verify=False)
         print(f"  reg {reg:.0e}: KL {r.kl:.5f}, regularisation term {r.extra['regularisation_term']:.2e}, "
               f"{r.nit} it, success {r.success}")

@@ -120,13 +120,23 @@ class Baseline:
         return out
 
 
+class _Objective:
+    """Picklable fitness (scipy's ``workers`` > 1 sends it to other processes)."""
+
+    def __init__(self, base, index):
+        self.base, self.index = base, index
+
+    def __call__(self, x):
+        return self.base.evaluate(x)[self.index]
+
+
 def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineConfig(), progress=None) -> StandupResult:
     """Differential Evolution over the via point; returns the same result type as the OCP."""
     from scipy.optimize import NonlinearConstraint, differential_evolution
 
     t0 = time.perf_counter()
     base = Baseline(problem, config)
-    cons = NonlinearConstraint(lambda x: base.evaluate(x)[1], -np.inf, 0.0)
+    cons = NonlinearConstraint(_Objective(base, 1), -np.inf, 0.0)
     kw = {"rng": config.seed} if "rng" in inspect.signature(differential_evolution).parameters else {"seed": config.seed}
     gens = [0]
 
@@ -135,7 +145,7 @@ def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineCon
         if progress:
             progress(gens[0], intermediate_result)
 
-    res = differential_evolution(lambda x: base.evaluate(x)[0], base.bounds(), constraints=cons,
+    res = differential_evolution(_Objective(base, 0), base.bounds(), constraints=cons,
                                  popsize=config.popsize, maxiter=config.maxiter, tol=config.tol,
                                  mutation=(0.5, 1.0), recombination=0.7, polish=False, init="sobol",
                                  callback=cb, workers=config.workers, updating="deferred" if config.workers != 1

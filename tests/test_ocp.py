@@ -126,3 +126,8 @@ def test_free_final_time(problem):
     assert 1.5 - 1e-9 <= res.duration <= 4.0 + 1e-9
     assert res.t[-1] == pytest.approx(res.duration)
     assert np.all(np.abs(res.u) <= problem.u_max * (1 + 1e-6))
+
+
+def test_baseline_runs_in_parallel_workers(problem):
+    de = solve_baseline(problem, BaselineConfig(popsize=5, maxiter=5, seed=4, workers=2))
+    assert de.nit == 5 and np.isfinite(de.kl) and de.method == "de_spline_pd"
