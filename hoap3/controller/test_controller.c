@@ -22,6 +22,8 @@ static unsigned fnv(const unsigned char *p, size_t n) {
   unsigned h = 2166136261u; size_t i; for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; } return h;
 }
 
+static double knee_extra = 0.0;     /* added to q2 at the end: drives the knee past its limit */
+
 static size_t make_blob(int n, double dt) {
   size_t k, j, len = SC_BLOB_HEADER_BYTES + (size_t)n * 72;
   memset(blob, 0, sizeof blob);
@@ -31,7 +33,7 @@ static size_t make_blob(int n, double dt) {
   memcpy(blob + 20, "0123456789abcdef", 16);
   for (k = 0; k < (size_t)n; ++k) {
     double s = (double)k / (n - 1), q[3];
-    q[0] = 0.48; q[1] = -0.93 + 0.6 * s; q[2] = 0.20 - 0.2 * s;
+    q[0] = 0.48; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
     for (j = 0; j < 3; ++j) {
       wr_f64(blob + SC_BLOB_HEADER_BYTES + (k * 9 + j) * 8, q[j]);
       wr_f64(blob + SC_BLOB_HEADER_BYTES + (k * 9 + 3 + j) * 8, 0.0);
@@ -140,6 +142,18 @@ int main(void) {
       (void)before;
     }
   }
+  /* clamp: a reference past the knee's range (theta2 = q2 - q1 > 0) is commanded at the limit (0) */
+  knee_extra = 1.2;
+  len = make_blob(400, 0.002);
+  sc_load_trajectory(blob, len, NULL, &traj);
+  g.max_step_deg = 90.0;
+  sc_init(&c, &g, &traj, hold);
+  for (k = 0; k < 400; ++k) {
+    for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
+    fr[0] = 400 + (k % 2);
+    st = sc_step(&c, enc, fr, fl, cmd, &d);
+  }
+  CHECK(c.fault == SC_FAULT_NONE && cmd[SC_R_KNEE] == 0 && d.theta_cmd[1] == g.theta_hi[1], "clamped to the knee range");
   printf("%d passed, %d failed\n", passed, failed);
   return failed != 0;
 }
