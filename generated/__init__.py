@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import os
 import json
 import shutil
 import subprocess
@@ -74,7 +75,7 @@ def build_shared(name: str, out_dir: str | Path | None = None, cflags=("-O2",), 
         return lib
     if shutil.which(cc) is None:
         raise BuildError(f"C compiler {cc!r} not found on PATH")
-    tmp = lib.with_suffix(".so.tmp")
+    tmp = lib.with_name(f"{lib.stem}.{os.getpid()}.tmp.so")      # concurrent builds never share a file
     cmd = [cc, *flags, *map(str, srcs), "-o", str(tmp), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:

@@ -1,6 +1,6 @@
-"""Human demonstrations: anthropometry, the built-in SYNTHETIC cohort and reward profiles (paper
-sections II and IV-B).  Reading a lab's own motion-capture files is issue 3 (in progress)."""
+"""Human demonstrations (paper sections II and IV-B): C3D / CSV marker trials, the pendulum fitted per
+subject, reward profiles and the target profile; the built-in SYNTHETIC cohort written as C3D files."""
 from .anthropometry import COHORT, Subject, pendulum_from_subject
-from .cohort import CohortResult, build_cohort
+from .cohort import CohortResult, build_cohort, process_folder
 
-__all__ = ["COHORT", "Subject", "pendulum_from_subject", "CohortResult", "build_cohort"]
+__all__ = ["COHORT", "Subject", "pendulum_from_subject", "CohortResult", "build_cohort", "process_folder"]

@@ -1,2 +1,4 @@
-"""Reward functions (eqs. 16-17), the KL fitness (eq. 18) and the reward-matching optimal control
-problem (eq. 19) with the paper's DE method as baseline.  Not implemented yet: see issue 8."""
+"""Reward matching as optimal control: the rewards (eqs. 16-17, ``ocp.reward``), the KL fitness (eq. 18,
+``ocp.kl``), the stand-up problem (``ocp.problem``), its direct-collocation OCP solved by Ipopt
+(``ocp.collocation``), the paper's spline + PD + Differential Evolution method as baseline
+(``ocp.baseline``), evaluation and plots."""
