@@ -60,7 +60,6 @@ class Baseline:
         self.s = self.t / T
         self.p = problem.target_at(self.s)
         self.w = trapezoid_weights(self.s)
-        self.wz = problem.weights.w_zmp(self.s)
         self.th0, self.th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
         self.after = self.s >= problem.seat_off
         self.kp, self.kd = np.asarray(config.kp, float), np.asarray(config.kd, float)

@@ -191,7 +191,9 @@ class StandupOCP:
         p_support = ca.SX.sym("support", 2)
         p_umax = ca.SX.sym("u_max", 3)
         self._s = s_pts
-        reward = self._reward_expr(s_pts, zmp, U, p_support, p_umax)
+        p_wz = ca.SX.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
+        p_half = ca.SX.sym("factor")
+        reward = self._reward_expr(zmp, U, p_support, p_umax, p_wz, p_half)
         kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
         from .kl import trapezoid_weights
         # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
@@ -218,7 +220,7 @@ class StandupOCP:
         self._layout = {"Xn": (nx, N + 1), "An": (3, N + 1)}
         if cfg.transcription == "hermite_simpson":
             self._layout.update({"Xm": (nx, N), "Am": (3, N)})
-        pvec = ca.vertcat(p_target, p_model, p_support, p_umax)
+        pvec = ca.vertcat(p_target, p_model, p_support, p_umax, p_wz, p_half)
         self._np = pvec.shape[0]
         opts = {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
                 "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
@@ -231,13 +233,13 @@ class StandupOCP:
         self.build_time = time.perf_counter() - t0
 
     @staticmethod
-    def _reward_expr(s_pts, zmp, U, support, u_max):
-        from .reward import RewardWeights, base_reward, w_zmp_cubic
-        s = ca.DM(s_pts).T
-        rz = base_reward(zmp, support[0], support[1])
-        rt = (base_reward(U[0, :], -u_max[0], u_max[0]) + base_reward(U[1, :], -u_max[1], u_max[1])
-              + base_reward(U[2, :], -u_max[2], u_max[2])) / 3
-        return ca.vec((w_zmp_cubic(s) * rz + rt) / 2)
+    def _reward_expr(zmp, U, support, u_max, w_zmp, factor):
+        """Eq. 17 at the points, with ``ocp.reward``'s base function; weights and factor are parameters."""
+        from .reward import base_reward
+        rz = ca.vec(base_reward(zmp, support[0], support[1]))
+        rt = ca.vec((base_reward(U[0, :], -u_max[0], u_max[0]) + base_reward(U[1, :], -u_max[1], u_max[1])
+                     + base_reward(U[2, :], -u_max[2], u_max[2])) / 3)
+        return (w_zmp * rz + rt) * factor
 
     # layout helpers -------------------------------------------------------------------------------
     def _pack(self, parts: dict, T: float) -> np.ndarray:
@@ -308,7 +310,9 @@ class StandupOCP:
         return lbx, ubx, lbg, ubg
 
     def parameters(self, problem: StandupProblem) -> np.ndarray:
-        return np.concatenate([problem.target_at(self._s), problem.params, problem.support, problem.u_max])
+        w = problem.weights
+        return np.concatenate([problem.target_at(self._s), problem.params, problem.support, problem.u_max,
+                               w.w_zmp(self._s), [0.5 if w.halve else 1.0]])
 
     def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True) -> StandupResult:
         """Solve ``problem``: cold from a minimum-jerk guess, or warm (``True``: from this OCP's last

@@ -131,3 +131,16 @@ def test_free_final_time(problem):
 def test_baseline_runs_in_parallel_workers(problem):
     de = solve_baseline(problem, BaselineConfig(popsize=5, maxiter=5, seed=4, workers=2))
     assert de.nit == 5 and np.isfinite(de.kl) and de.method == "de_spline_pd"
+
+
+def test_reward_weights_reach_the_ocp(ocp_trap, problem):
+    """The OCP's own reward equals ocp.reward's for the problem's weights (not a hard-coded copy)."""
+    from ocp.reward import RewardWeights, total_reward
+    for w in (RewardWeights(), RewardWeights(zmp="one", halve=False)):
+        p = problem.with_(weights=w, target=np.clip(problem.target * (1 if w.halve else 2), 1e-3, 2))
+        res = ocp_trap.solve(p, verify=False)
+        ref = total_reward(res.s, res.zmp, res.u, p.support, p.u_max, w)
+        assert res.success and np.allclose(res.reward, ref, rtol=1e-9)
+        pv = ocp_trap.parameters(p)
+        own = np.asarray(ocp_trap._diag(res.extra["w"]["x"], pv)[4]).ravel()
+        assert np.allclose(own, ref, rtol=1e-9)
