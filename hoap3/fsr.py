@@ -93,15 +93,12 @@ def combine_feet(left: FootZMP, right: FootZMP, mode: str = "force_weighted") ->
     return FootZMP(np.where(none, np.nan, x), np.where(none, np.nan, y), left.force + right.force)
 
 
-def raw_from_zmp(cal: FSRCalibration, force: float, x: float, y: float) -> np.ndarray:
-    """Raw FSR values CH0..CH3 whose calibration gives (about) this foot force and ZMP: the inverse of
-    :func:`foot_zmp`, for simulating the sensors.  Loads are split as q0 = Q a b, q1 = Q a (1 - b),
-    q2 = Q (1 - a) b, q3 = Q (1 - a)(1 - b) with a = (y + MY) / LY (front share), b = (x + MX) / LX,
-    Q = F / kgf, then the load and channel polynomials are inverted (Newton, then the quadratic)."""
-    Q = force / cal.kgf
-    a = (y + cal.MY) / cal.LY
-    b = (x + cal.MX) / cal.LX
-    qn = Q * np.array([a * b, a * (1 - b), (1 - a) * b, (1 - a) * (1 - b)])
+def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
+    """Raw FSR values CH0..CH3 for per-channel loads [N]: inverts q_i = L0 p^3 + L1 p^2 + L2 p with
+    q_i = load_i / kgf (Newton), then p_i = a s^2 + b s + c (the root in the sensor's working range).
+    For simulating the sensors; the total force the calibration then reports matches sum(loads) to
+    the load linearisation's curvature (well under 1 % here)."""
+    qn = np.asarray(loads, dtype=float) / cal.kgf
     L0, L1, L2 = cal.L
     p = qn / L2
     for _ in range(30):
@@ -117,5 +114,14 @@ def raw_from_zmp(cal: FSRCalibration, force: float, x: float, y: float) -> np.nd
         if disc < 0:
             raise ValueError(f"no raw FSR value gives load {p[i]:.1f} on channel {i}")
         roots = np.array([(-B + np.sqrt(disc)) / (2 * A), (-B - np.sqrt(disc)) / (2 * A)])
-        raw[i] = roots[np.argmin(np.abs(roots - 400.0))]        # the root in the sensor's working range
+        raw[i] = roots[np.argmin(np.abs(roots - 400.0))]
     return raw
+
+
+def raw_from_zmp(cal: FSRCalibration, force: float, x: float, y: float) -> np.ndarray:
+    """Raw FSR values CH0..CH3 whose calibration gives (about) this foot force and ZMP: loads split as
+    q0 = Q a b, q1 = Q a (1 - b), q2 = Q (1 - a) b, q3 = Q (1 - a)(1 - b) with a = (y + MY) / LY (front
+    share), b = (x + MX) / LX, then :func:`raw_from_loads`."""
+    a = (y + cal.MY) / cal.LY
+    b = (x + cal.MX) / cal.LX
+    return raw_from_loads(cal, force * np.array([a * b, a * (1 - b), (1 - a) * b, (1 - a) * (1 - b)]))
