@@ -45,6 +45,8 @@ class OCPConfig:
     tol: float = 1e-8
     max_iter: int = 500
     print_level: int = 0
+    chair: bool = False
+    friction: float = 0.5
     ipopt: dict = field(default_factory=lambda: {"ipopt.mu_strategy": "monotone"})
 
     def __post_init__(self):
@@ -184,16 +186,27 @@ class StandupOCP:
         Q, QD = Xp[0:3, :], Xp[3:6, :]
         P = ca.repmat(p_model, 1, K)
         zmp, force = f["zmp"].map(K)(Q, QD, Ap, P)
-        _, U = f["id"].map(K)(Q, QD, Ap, P)
+        TAU, U = f["id"].map(K)(Q, QD, Ap, P)
         weight = ca.sum1(p_model[2:5]) * p_model[0]
         fz = force[1, :]
+        reward_zmp = zmp
+        if cfg.chair:
+            # the chair's force (f_x, f_z) on the hip before seat-off: controls; u = A^T (ID - J_hip^T f)
+            Fs = ca.SX.sym("Fs", 2, K)
+            l1, l2 = p_model[5], p_model[6]
+            JTf = ca.vertcat(l1 * (ca.cos(Q[0, :]) * Fs[0, :] - ca.sin(Q[0, :]) * Fs[1, :]),
+                             l2 * (ca.cos(Q[1, :]) * Fs[0, :] - ca.sin(Q[1, :]) * Fs[1, :]), ca.SX.zeros(1, K))
+            TC = TAU - JTf
+            U = ca.vertcat(TC[0, :] + TC[1, :] + TC[2, :], TC[1, :] + TC[2, :], TC[2, :])
+            fz = force[1, :] - Fs[1, :]
+            zmp = -(U[0, :] + p_model[1] * (force[0, :] - Fs[0, :])) / fz      # the feet's centre of pressure
         # support and u_max enter the reward, so they are parameters too (limits proper are bounds)
         p_support = ca.SX.sym("support", 2)
         p_umax = ca.SX.sym("u_max", 3)
         self._s = s_pts
         p_wz = ca.SX.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
         p_half = ca.SX.sym("factor")
-        reward = self._reward_expr(zmp, U, p_support, p_umax, p_wz, p_half)
+        reward = self._reward_expr(reward_zmp, U, p_support, p_umax, p_wz, p_half)
         kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
         from .kl import trapezoid_weights
         # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
@@ -205,21 +218,29 @@ class StandupOCP:
         g_u = ca.vec(U)
         g_z = ca.vec(zmp) / _ZMP_SCALE
         g_c = ca.vec(fz) / weight
-        g = ca.vertcat(g_dyn, g_u, g_z, g_c)
+        groups = [("dynamics", g_dyn), ("torque", g_u), ("zmp", g_z), ("contact", g_c)]
+        if cfg.chair:
+            mu = cfg.friction
+            groups.append(("friction", ca.vertcat(ca.vec(Fs[0, :] - mu * Fs[1, :]), ca.vec(-Fs[0, :] - mu * Fs[1, :]))))
+        g = ca.vertcat(*[e for _, e in groups])
         self._slices = {}
         off = 0
-        for name, expr in (("dynamics", g_dyn), ("torque", g_u), ("zmp", g_z), ("contact", g_c)):
+        for name, expr in groups:
             self._slices[name] = slice(off, off + expr.shape[0])
             off += expr.shape[0]
         parts = [ca.vec(Xn), ca.vec(An)]
         if cfg.transcription == "hermite_simpson":
             parts += [ca.vec(Xm), ca.vec(Am)]
+        if cfg.chair:
+            parts.append(ca.vec(Fs))
         parts.append(T)
         w = ca.vertcat(*parts)
         self._nw = w.shape[0]
         self._layout = {"Xn": (nx, N + 1), "An": (3, N + 1)}
         if cfg.transcription == "hermite_simpson":
             self._layout.update({"Xm": (nx, N), "Am": (3, N)})
+        if cfg.chair:
+            self._layout["Fs"] = (2, K)
         pvec = ca.vertcat(p_target, p_model, p_support, p_umax, p_wz, p_half)
         self._np = pvec.shape[0]
         opts = {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
@@ -275,6 +296,8 @@ class StandupOCP:
         parts["Xn"], parts["An"] = at(sn)
         if self.config.transcription == "hermite_simpson":
             parts["Xm"], parts["Am"] = at((sn[:-1] + sn[1:]) / 2)
+        if self.config.chair:
+            parts["Fs"] = np.zeros((2, self.config.n_points))
         return self._pack(parts, T)
 
     def _bounds(self, problem: StandupProblem):
@@ -295,18 +318,28 @@ class StandupOCP:
             T_lo, T_hi = cfg.duration_bounds
         else:
             T_lo = T_hi = problem.duration
+        if cfg.chair:
+            seated = self._s < problem.seat_off
+            cap = 3 * problem.total_mass * problem.params[0]
+            lo_parts["Fs"][0, :] = np.where(seated, -cap, 0.0)
+            hi_parts["Fs"][0, :] = np.where(seated, cap, 0.0)
+            lo_parts["Fs"][1, :] = 0.0
+            hi_parts["Fs"][1, :] = np.where(seated, cap, 0.0)
         lbx, ubx = self._pack(lo_parts, T_lo), self._pack(hi_parts, T_hi)
         sl = self._slices
-        ng = sl["contact"].stop
+        ng = max(v.stop for v in sl.values())
         lbg, ubg = np.zeros(ng), np.zeros(ng)
         lbg[sl["torque"]] = -np.tile(problem.u_max_planned, K)
         ubg[sl["torque"]] = np.tile(problem.u_max_planned, K)
-        after = self._s >= problem.seat_off
+        after = self._s >= problem.seat_off if not cfg.chair else np.ones(K, dtype=bool)
         lo, hi = problem.support_planned
         lbg[sl["zmp"]] = np.where(after, lo / _ZMP_SCALE, -np.inf)
         ubg[sl["zmp"]] = np.where(after, hi / _ZMP_SCALE, np.inf)
         lbg[sl["contact"]] = CONTACT_MARGIN
         ubg[sl["contact"]] = np.inf
+        if cfg.chair:
+            lbg[sl["friction"]] = -np.inf
+            ubg[sl["friction"]] = 0.0
         return lbx, ubx, lbg, ubg
 
     def parameters(self, problem: StandupProblem) -> np.ndarray:
@@ -343,10 +376,11 @@ class StandupOCP:
         stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         kl, reg, zmp, U, reward, Q, QD, A = (np.asarray(v) for v in self._diag(w, pv))
-        _, T = self._unpack(w)
+        parts_sol, T = self._unpack(w)
         t_pts = self._s * T
         q, qd, a = Q.T, QD.T, A.T
-        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6)
+        seat = parts_sol["Fs"].T if self.config.chair else None
+        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6, seat=seat)
         nlp_worst = self._nlp_violation(np.asarray(sol["g"]).ravel(), lbg, ubg, t_pts)
         if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
             ev.violations["dynamics"] = nlp_worst
@@ -364,7 +398,8 @@ class StandupOCP:
                             stats["return_status"], message, int(stats["iter_count"]),
                             int(stats["n_call_nlp_f"]), wall, T, ev.violations,
                             {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
-                             "build_time_s": self.build_time, "w": warm_point})
+                             "build_time_s": self.build_time, "w": warm_point,
+                             **({"seat_force": seat} if seat is not None else {})})
         if verify:
             res.extra.update(self.verify(problem, res))
         return res
@@ -399,7 +434,16 @@ class StandupOCP:
         from .rollout import run_rollout
         t_fine = np.linspace(0, res.duration, self.config.n_intervals * refine + 1)
         q, qd, a = interpolate_solution(res.t, res.q, res.qd, res.qdd, self.config.transcription, t_fine)
-        fine = evaluate_trajectory(problem, t_fine, q, qd, a, self.config.kl_variant)
+        seat = None
+        if self.config.chair:
+            sf = res.extra["seat_force"]
+            seat = np.column_stack([np.interp(t_fine, res.t, sf[:, j]) for j in range(2)])
+        fine = evaluate_trajectory(problem, t_fine, q, qd, a, self.config.kl_variant, seat=seat)
+        if self.config.chair:       # the 1 kHz tracking re-simulation has no chair: not applicable
+            return {"fine_grid_max_violation": fine.max_violation,
+                    "fine_grid_worst": str(fine.worst()) if fine.worst() else "none", "fine_grid_kl": float(fine.kl),
+                    "tracking_drift_max_deg": float("nan"), "tracking_drift_final_deg": float("nan"),
+                    "tracking_max_abs_u": None}
         t_sim = np.arange(0.0, res.duration + dt / 2, dt)
         qs, qds, qdds = interpolate_solution(res.t, res.q, res.qd, res.qdd, self.config.transcription, t_sim)
         cfg = BaselineConfig()

@@ -63,11 +63,23 @@ def _worst(name, excess, t, unit, detail_fn):
     return Violation(name, float(excess[k]), unit, float(t[k]), detail_fn(k)) if excess[k] > 0 else None
 
 
+def seat_generalised_force(q, seat, params):
+    """J_hip(q)^T f: the generalised force (K, 3) of a seat force f = (f_x, f_z) (K, 2) [N] at the hip."""
+    l1, l2 = params[5], params[6]
+    fx, fz = seat[:, 0], seat[:, 1]
+    return np.column_stack([l1 * (np.cos(q[:, 0]) * fx - np.sin(q[:, 0]) * fz),
+                            l2 * (np.cos(q[:, 1]) * fx - np.sin(q[:, 1]) * fz), 0 * fx])
+
+
 def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str = DEFAULT_VARIANT,
-                        tol: float = 0.0, boundary_tol_deg: float = 0.0) -> TrajectoryEval:
+                        tol: float = 0.0, boundary_tol_deg: float = 0.0, seat=None) -> TrajectoryEval:
     """ZMP, torques, reward (on s = t / T) and KL of a sampled trajectory, plus the worst violation of
     each constraint of eq. 19 (violations <= tol are not reported; the start/end postures and rest
-    are checked to ``boundary_tol_deg``, for trajectories that only track them)."""
+    are checked to ``boundary_tol_deg``, for trajectories that only track them).
+
+    ``seat`` (K, 2): the chair's force on the hip [N] (chair model): the joint torques then carry it,
+    ``zmp`` is the feet's centre of pressure and it must lie in the sole for the whole motion.  The
+    reward keeps the pendulum's chair-less ZMP, the quantity the human profiles are made of."""
     t = np.asarray(t, dtype=float)
     T = t[-1] - t[0]
     s = (t - t[0]) / T
@@ -75,12 +87,20 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     f = model_functions()
     P = np.tile(problem.params[:, None], (1, k))
     xz, force = (np.asarray(v) for v in f["zmp"].map(k)(q.T, qd.T, qdd.T, P))
-    _, u = f["id"].map(k)(q.T, qd.T, qdd.T, P)
-    u = np.asarray(u).T
+    tau, u = (np.asarray(v).T for v in f["id"].map(k)(q.T, qd.T, qdd.T, P))
     xz, fz = xz.ravel(), force[1]
+    xz_reward = xz
+    if seat is not None:
+        seat = np.asarray(seat, dtype=float)
+        tau = tau - seat_generalised_force(q, seat, problem.params)
+        u = np.cumsum(tau[:, ::-1], axis=1)[:, ::-1]
+        fz = force[1] - seat[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xz = -(u[:, 0] + problem.params[1] * (force[0] - seat[:, 0])) / fz
     weight = problem.total_mass * problem.params[0]
     with np.errstate(invalid="ignore"):
-        r = total_reward(s, np.where(fz > 0, xz, np.nan), u, problem.support, problem.u_max, problem.weights)
+        r = total_reward(s, np.where(force[1] > 0, xz_reward, np.nan), u, problem.support, problem.u_max,
+                         problem.weights)
     p = problem.target_at(s)
     kl = kl_divergence(p, r, s, kl_variant) if np.all(np.isfinite(r)) else float("inf")
     v = {}
@@ -99,7 +119,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
                                   f"[{np.degrees(lo[jj[i]]):+.1f}, {np.degrees(hi[jj[i]]):+.1f}]")
     v["contact"] = _worst("vertical ground force F_z >= 5 % of weight", CONTACT_MARGIN * weight - fz - tol, t, "N",
                           lambda i: f"F_z = {fz[i]:.3f} N")
-    after = s >= problem.seat_off
+    after = s >= problem.seat_off if seat is None else np.ones_like(s, dtype=bool)
     lo, hi = problem.support_planned
     with np.errstate(invalid="ignore"):
         exc = np.where(after, np.maximum(lo - xz, xz - hi), -np.inf)

@@ -144,3 +144,18 @@ def test_reward_weights_reach_the_ocp(ocp_trap, problem):
         pv = ocp_trap.parameters(p)
         own = np.asarray(ocp_trap._diag(res.extra["w"]["x"], pv)[4]).ravel()
         assert np.allclose(own, ref, rtol=1e-9)
+
+
+def test_chair_model_keeps_the_feet_centre_of_pressure_in_the_sole(problem):
+    """OCPConfig(chair=True): the seat pushes on the hip before seat-off (friction cone), the joint
+    torques carry that force, and the feet's centre of pressure stays in the sole for the whole motion."""
+    ocp = StandupOCP(OCPConfig(n_intervals=60, chair=True))
+    res = ocp.solve(problem)
+    assert res.success, res.message
+    seat = res.extra["seat_force"]
+    before = res.s < problem.seat_off
+    assert np.all(seat[~before] == 0.0) and np.all(seat[:, 1] >= -1e-9)
+    assert np.all(np.abs(seat[:, 0]) <= 0.5 * seat[:, 1] + 1e-6)
+    assert seat[0, 1] > 1.0                                   # the chair does carry weight at the start
+    assert np.all((res.zmp >= problem.support[0] - 1e-8) & (res.zmp <= problem.support[1] + 1e-8))
+    assert res.extra["fine_grid_max_violation"] < 1.0
