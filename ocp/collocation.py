@@ -222,6 +222,8 @@ class StandupOCP:
         if cfg.chair:
             mu = cfg.friction
             groups.append(("friction", ca.vertcat(ca.vec(Fs[0, :] - mu * Fs[1, :]), ca.vec(-Fs[0, :] - mu * Fs[1, :]))))
+            # the hip cannot sink into the seat: its height stays at or above the seated one until seat-off
+            groups.append(("seat", ca.vec(p_model[5] * ca.cos(Q[0, :]) + p_model[6] * ca.cos(Q[1, :]))))
         g = ca.vertcat(*[e for _, e in groups])
         self._slices = {}
         off = 0
@@ -340,6 +342,10 @@ class StandupOCP:
         if cfg.chair:
             lbg[sl["friction"]] = -np.inf
             ubg[sl["friction"]] = 0.0
+            p_ = problem.params
+            z_seat = p_[5] * np.cos(problem.q_start[0]) + p_[6] * np.cos(problem.q_start[1])
+            lbg[sl["seat"]] = np.where(self._s < problem.seat_off, z_seat - 1e-4, -np.inf)
+            ubg[sl["seat"]] = np.inf
         return lbx, ubx, lbg, ubg
 
     def parameters(self, problem: StandupProblem) -> np.ndarray:

@@ -58,7 +58,9 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
                      kp=(2000.0, 2000.0, 1200.0), kd=(25.0, 25.0, 15.0), plant_params=None, settle_s=0.5,
                      dt=0.001, contact: str = "fsr", foot_mass: float = 0.3) -> SimResult:
     """Run the stand-up; ``plant_params`` (default: ``params``) lets the simulated robot differ from the
-    controller's model (robustness studies)."""
+    controller's model (robustness studies).  ``summary["stood_up"]``: seat contact lost, final posture
+    within 2 deg, no foot lift (< 2 mm) or tip (< 1 deg), no controller fault; the ZMP from the pads and
+    the torque peaks are reported beside it."""
     import mujoco
     rng = np.random.default_rng(seed)
     plant = np.asarray(plant_params if plant_params is not None else params, dtype=float)
@@ -135,10 +137,15 @@ def _summary(r: SimResult, u_max, support, q_end) -> dict:
     lift = float(np.max(np.abs(r.foot[:, 1])))
     tip = float(np.degrees(np.max(np.abs(r.foot[:, 2]))))
     faults = sorted({int(f) for f in r.faults if f})
-    zmp_ok = bool(np.all(np.isfinite(z)) and np.all((z >= support[0]) & (z <= support[1]))) if z.size else False
-    ok = (np.isfinite(r.seat_off_t) and final_err <= 2.0 and lift < 0.002 and tip < 1.0 and not faults and zmp_ok)
+    # the pads sit at the sole's edges: a centre of pressure there means the foot pivots on that edge
+    span = support[1] - support[0]
+    edge = (z <= support[0] + 0.02 * span) | (z >= support[1] - 0.02 * span) | ~np.isfinite(z)
+    ok = (np.isfinite(r.seat_off_t) and r.seat_off_t > 0 and final_err <= 2.0 and lift < 0.002 and tip < 1.0
+          and not faults)
     return {"stood_up": bool(ok), "seat_off_s": r.seat_off_t, "final_error_deg": final_err,
             "foot_lift_mm": lift * 1e3, "foot_tip_deg": tip, "faults": faults,
             "zmp_after_seat_off_mm": [float(np.nanmin(z) * 1e3), float(np.nanmax(z) * 1e3)] if z.size else None,
-            "zmp_inside_sole": zmp_ok, "torque_peak_Nm": np.abs(r.u).max(axis=0).tolist(),
+            "zmp_at_sole_edge_fraction": float(edge.mean()) if z.size else 1.0,
+            "torque_peak_Nm": np.abs(r.u).max(axis=0).tolist(),
+            "torques_within_limits": bool(np.all(np.abs(r.u).max(axis=0) <= np.asarray(u_max) + 1e-9)),
             "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean((r.theta - r.theta_ref) ** 2))))}

@@ -46,3 +46,26 @@ def test_recorded_trajectory_in_the_loop_reaches_the_standing_posture():
                          contact="sole", foot_mass=1.5)
     assert s.summary["final_error_deg"] < 1.0 and s.summary["faults"] == []
     assert s.summary["foot_lift_mm"] < 2.0
+
+
+def test_ocp_plan_with_the_chair_model_stands_up_in_mujoco():
+    """The OCP with the chair model (seat force before seat-off, hip kept on the seat, feet CoP in the
+    sole throughout) and the deployment margins, played by the C controller on the MuJoCo robot
+    (identified pendulum, 1.5 kg lumped feet): seat contact lost, final posture within 2 deg, no foot
+    lift or tip, no fault, torques within the limits."""
+    from humans import build_cohort
+    from hoap3.export import template_sequence
+    from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution
+    from ocp.problem import hoap3_problem
+    r = load_robot()
+    p = pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
+    tg = build_cohort(n_trials=5).target
+    prob = hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=0.015, torque_margin=0.85)
+    plan = StandupOCP(OCPConfig(chair=True)).solve(prob, verify=False)
+    assert plan.success
+    t = np.arange(0, plan.duration + 1e-9, 0.001)
+    q, qd, qdd = interpolate_solution(plan.t, plan.q, plan.qd, plan.qdd, "trapezoidal", t)
+    s = simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration,
+                         template_sequence().joints[0], contact="sole", foot_mass=1.5)
+    assert s.summary["stood_up"], s.summary
+    assert s.summary["torques_within_limits"]
