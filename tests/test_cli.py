@@ -91,3 +91,19 @@ def test_demonstrations_from_a_folder_and_a_bad_file_leaves_nothing(tmp_path):
     bad = standup("demonstrations", "--trials", trials, "--runs", tmp_path / "runs2")
     assert bad.returncode == 2 and "P2_02.c3d: truncated" in bad.stderr and "Traceback" not in bad.stderr
     assert list((tmp_path / "runs2").iterdir()) == []
+
+
+def test_interrupt_leaves_no_run_folder(tmp_path):
+    import signal
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "standup.cli", "run", "--runs", str(tmp_path / "runs")],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (tmp_path / "runs").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: no run folder was left behind" in err
+    assert list((tmp_path / "runs").iterdir()) == []
