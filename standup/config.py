@@ -14,6 +14,7 @@ __all__ = ["ConfigError", "load_config", "DEFAULT_TOML", "dumps_toml"]
 DEFAULT_TOML = Path(__file__).resolve().parent / "default.toml"
 
 _CHOICES = {
+    ("robot", "model"): ("fatip3",),
     ("robot", "torque_limits"): ("peak", "average"),
     ("robot", "parameters"): ("identified", "table1"),
     ("cohort", "w_zmp"): ("cubic", "one"),

@@ -156,6 +156,7 @@ def stage_problem(ctx: RunContext, target, params):
     from ocp.reward import RewardWeights
     c = ctx.cfg
     return hoap3_problem(target.s, target.mean, params=params, torque=c["robot"]["torque_limits"],
+                         q_start=np.radians(c["problem"]["q_start_deg"]), q_end=np.radians(c["problem"]["q_end_deg"]),
                          seat_off=c["problem"]["seat_off"], duration=c["problem"]["duration_s"],
                          weights=RewardWeights(c["cohort"]["w_zmp"], c["cohort"]["halve"]),
                          zmp_margin=c["problem"]["zmp_margin_m"], torque_margin=c["problem"]["torque_margin"])

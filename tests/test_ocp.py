@@ -159,3 +159,12 @@ def test_chair_model_keeps_the_feet_centre_of_pressure_in_the_sole(problem):
     assert seat[0, 1] > 1.0                                   # the chair does carry weight at the start
     assert np.all((res.zmp >= problem.support[0] - 1e-8) & (res.zmp <= problem.support[1] + 1e-8))
     assert res.extra["fine_grid_max_violation"] < 1.0
+
+
+def test_config_postures_are_the_recorded_ones():
+    from standup.config import load_config
+    from ocp.problem import robot_postures
+    cfg = load_config()["problem"]
+    seated, standing = robot_postures(load_robot())
+    assert np.degrees(seated) == pytest.approx(cfg["q_start_deg"], abs=1e-7)
+    assert np.degrees(standing) == pytest.approx(cfg["q_end_deg"], abs=1e-7)
