@@ -5,7 +5,6 @@ on the replay of the real run (issue: deploy).  Target: median <= 20 us.
 """
 from __future__ import annotations
 
-import ctypes
 import subprocess
 import sys
 import tempfile

@@ -115,7 +115,7 @@ def _header(spec: ModelSpec, digest: str) -> str:
         args = [f"const double *{a}" for a in ins] + [f"double *{a}" for a in outs]
         lines.append(f"int {spec.name}_{cname}({', '.join(args)});")
         lines.append("")
-    lines += [f"/* Index of the first invalid entry of p (mass, length or g not > 0, h/offset/inertia < 0,",
+    lines += ["/* Index of the first invalid entry of p (mass, length or g not > 0, h/offset/inertia < 0,",
               " * or not finite), or -1 when all are valid. */",
               f"int {spec.name}_check_params(const double *p);", "",
               "#ifdef __cplusplus", "}", "#endif", f"#endif /* {up}_H */", ""]

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import COUNTS_PER_DEG, JOINTS, SAGITTAL, Sequence, q_to_counts, read_sequence, write_sequence
+from .files import COUNTS_PER_DEG, SAGITTAL, Sequence, q_to_counts, read_sequence, write_sequence
 from .robot import Robot, load_robot
 
 __all__ = ["ExportError", "trajectory_to_sequence", "export_sequence", "template_sequence"]

@@ -17,7 +17,7 @@ Rules (docs/method.md):
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
 from .anthropometry import DEMPSTER_WINTER, FOOT, Subject, support_from_foot_length
-from .c3d import C3DError, MarkerData, read_markers
+from .c3d import C3DError, MarkerData
 from .markers import MARKERS, MarkerTable, load_marker_table
 
 __all__ = ["SagittalTrial", "prepare_markers", "sagittal_trial", "fit_subject_pendulum", "read_markers_csv",

@@ -27,7 +27,6 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory, model_functions
 from .kl import DEFAULT_VARIANT, kl_divergence
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
-from .reward import total_reward
 
 __all__ = ["OCPConfig", "StandupOCP", "precheck", "interpolate_solution"]
 
@@ -208,7 +207,6 @@ class StandupOCP:
         p_half = ca.SX.sym("factor")
         reward = self._reward_expr(reward_zmp, U, p_support, p_umax, p_wz, p_half)
         kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
-        from .kl import trapezoid_weights
         # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
         # control chattering between points that neither the reward nor the constraints see
         ds = np.diff(s_pts)
@@ -304,7 +302,7 @@ class StandupOCP:
 
     def _bounds(self, problem: StandupProblem):
         cfg = self.config
-        N, K = cfg.n_intervals, cfg.n_points
+        K = cfg.n_points
         lbx, ubx = np.full(self._nw, -np.inf), np.full(self._nw, np.inf)
         lo_parts, hi_parts = self._unpack(lbx)[0], self._unpack(ubx)[0]
         for key in ("Xn", "Xm"):

@@ -14,7 +14,7 @@ import numpy as np
 from hoap3.controller import Controller, default_config, trajectory_blob
 from hoap3.files import SAGITTAL, counts_to_q, q_to_counts
 from hoap3.fsr import load_calibration, raw_from_loads
-from .mjcf import FSR_X, PAD_CHANNELS, build_mjcf
+from .mjcf import FSR_X, build_mjcf
 
 __all__ = ["SimResult", "simulate_standup"]
 

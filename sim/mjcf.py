@@ -41,7 +41,6 @@ def build_mjcf(params, q_start, support=(-0.040, 0.068), sole_width=0.073, u_max
     g, h = params[0], params[1]
     m, L = params[2:5], params[5:8]
     q = np.asarray(q_start, dtype=float)
-    theta = np.r_[q[0], np.diff(q)]
     hip = np.array([L[0] * np.sin(q[0]) + L[1] * np.sin(q[1]), h + L[0] * np.cos(q[0]) + L[1] * np.cos(q[1])])
     r_hip = 0.03
     chair_top = hip[1] - r_hip + chair_offset

@@ -3,7 +3,6 @@ import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ import sympy as sp
 
 import generated
 from derive import ModelSpec, SpecError, casadi_functions, derive, load_specs
-from derive.codegen import check_generated, model_hash, render_all, write_generated
+from derive.codegen import check_generated, model_hash, write_generated
 from conftest import ROOT, random_params, random_states, rel_err
 
 HARNESS = ROOT / "tests" / "c" / "generated_harness.c"

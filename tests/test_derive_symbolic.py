@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from derive import ModelSpec, derive, pack_params
+from derive import pack_params
 from conftest import derived, random_params, random_states, rel_err
 
 
@@ -152,7 +152,6 @@ def test_h_is_symmetric_positive_definite(rng):
 
 
 def test_linearisation_matches_finite_differences(rng):
-    from derive import interleave
     spec, sym, f = derived(name="m", n_links=3)
     n = 3
     for _ in range(20):

@@ -4,13 +4,13 @@ import pytest
 
 from hoap3.signals import smooth_derivatives
 from humans import COHORT, build_cohort
-from humans.anthropometry import pendulum_from_subject, support_from_foot_length
+from humans.anthropometry import pendulum_from_subject
 from humans.bodymodel import marker_trajectories
 from humans.c3d import C3DError, read_markers, write_markers
 from humans.cohort import detect_onset_end, process_folder
-from humans.markers import MARKERS, load_marker_table
+from humans.markers import MARKERS
 from humans.profiles import trial_dynamics
-from humans.reader import fit_subject_pendulum, read_markers_csv, sagittal_trial
+from humans.reader import read_markers_csv, sagittal_trial
 from humans.synthetic import synthetic_pendulum_trials, write_synthetic_cohort
 
 
