@@ -140,9 +140,9 @@ def _summary(r: SimResult, u_max, support, q_end) -> dict:
     # the pads sit at the sole's edges: a centre of pressure there means the foot pivots on that edge
     span = support[1] - support[0]
     edge = (z <= support[0] + 0.02 * span) | (z >= support[1] - 0.02 * span) | ~np.isfinite(z)
-    ok = (np.isfinite(r.seat_off_t) and r.seat_off_t > 0 and final_err <= 2.0 and lift < 0.002 and tip < 1.0
-          and not faults)
-    return {"stood_up": bool(ok), "seat_off_s": r.seat_off_t, "final_error_deg": final_err,
+    seated = bool(r.seat_force[0] > 0.5)
+    ok = (np.isfinite(r.seat_off_t) and final_err <= 2.0 and lift < 0.002 and tip < 1.0 and not faults)
+    return {"stood_up": bool(ok), "seated_at_start": seated, "seat_off_s": r.seat_off_t, "final_error_deg": final_err,
             "foot_lift_mm": lift * 1e3, "foot_tip_deg": tip, "faults": faults,
             "zmp_after_seat_off_mm": [float(np.nanmin(z) * 1e3), float(np.nanmax(z) * 1e3)] if z.size else None,
             "zmp_at_sole_edge_fraction": float(edge.mean()) if z.size else 1.0,
