@@ -5,7 +5,7 @@
 On the default problem (built-in cohort target, HOAP-3 Table I, real seated/standing postures):
 build time, cold solve time and iterations (N = 100, both transcriptions), warm re-solve, one DE
 fitness evaluation (a 1 kHz rollout), DE run to scipy's convergence criterion (tol 0.01) over 3
-seeds, the KL of both, the effect of the regularisation, and a sweep of 18 problems.
+seeds, the KL of both, the effect of the regularisation, and a sweep of 17 problems.
 """
 from __future__ import annotations
 
