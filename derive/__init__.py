@@ -13,10 +13,10 @@ Regenerate the C code with ``python -m derive`` (``--check`` to verify it is up 
 """
 from .spec import ModelSpec, SpecError, load_specs
 from .lagrange import SymbolicModel, derive
-from .casadi_model import FUNCTION_IO, casadi_functions, interleave
+from .casadi_model import FUNCTION_IO, cached_derive, cached_functions, casadi_functions, interleave
 from .params import ParamError, pack_params, unpack_params
 from .linearize import OperatingPoint, linearize, max_acceleration_point
 
 __all__ = ["ModelSpec", "SpecError", "load_specs", "SymbolicModel", "derive", "FUNCTION_IO",
-           "casadi_functions", "interleave", "ParamError", "pack_params", "unpack_params",
+           "casadi_functions", "cached_derive", "cached_functions", "interleave", "ParamError", "pack_params", "unpack_params",
            "OperatingPoint", "linearize", "max_acceleration_point"]

@@ -26,7 +26,7 @@ import sympy as sp
 from .lagrange import SymbolicModel
 from .translate import to_casadi
 
-__all__ = ["casadi_functions", "FUNCTION_IO", "interleave"]
+__all__ = ["casadi_functions", "FUNCTION_IO", "interleave", "cached_derive", "cached_functions"]
 
 #: (inputs, outputs) of each generated function, by suffix.
 FUNCTION_IO = {
@@ -93,3 +93,28 @@ def casadi_functions(sym: SymbolicModel, prefix: str | None = None) -> dict[str,
                                ins, outnames,
                                {"cse": True})
     return fns
+
+
+_CACHE: dict = {}
+
+
+def _key(spec) -> str:
+    import json
+    return json.dumps(spec.as_dict(), sort_keys=True)
+
+
+def cached_derive(spec) -> SymbolicModel:
+    """:func:`derive.derive` of ``spec``, computed once per process (the SymPy derivation is the slow part)."""
+    from .lagrange import derive
+    k = ("sym", _key(spec))
+    if k not in _CACHE:
+        _CACHE[k] = derive(spec)
+    return _CACHE[k]
+
+
+def cached_functions(spec) -> dict[str, ca.Function]:
+    """:func:`casadi_functions` of ``spec`` (default names), built once per process."""
+    k = ("fns", _key(spec))
+    if k not in _CACHE:
+        _CACHE[k] = casadi_functions(cached_derive(spec))
+    return _CACHE[k]

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from derive import ModelSpec, casadi_functions, derive
+from derive import ModelSpec, cached_functions
 from .files import read_sensors, read_sequence
 from .fsr import combine_feet, foot_zmp, load_calibration
 from .robot import Robot, load_robot
@@ -105,7 +105,7 @@ def zmp_function(mode: str = "eq1", h: float = 0.040, g: float = 9.80665) -> ca.
     th = ca.SX.sym("theta", 6)
     l_, m = th[0:3], th[3:6]
     if mode == "eq1":
-        fz = casadi_functions(_sym())["zmp"]
+        fz = cached_functions(_SPEC)["zmp"]
         p = ca.vertcat(g, h, m, l_)
         out = fz(q, qd, qdd, p)[0]
     elif mode == "paper":
@@ -122,19 +122,12 @@ def zmp_function(mode: str = "eq1", h: float = 0.040, g: float = 9.80665) -> ca.
     return ca.Function(f"zmp_{mode}", [q, qd, qdd, th], [out], ["q", "qd", "qdd", "theta"], ["x_zmp"])
 
 
-_SYM_CACHE: dict = {}
-
-
-def _sym():
-    if "fatip3" not in _SYM_CACHE:
-        _SYM_CACHE["fatip3"] = derive(_SPEC)
-    return _SYM_CACHE["fatip3"]
 
 
 def _torque_function(g: float) -> ca.Function:
     q, qd, qdd = (ca.SX.sym(s, 3) for s in ("q", "qd", "qdd"))
     th = ca.SX.sym("theta", 6)
-    u = casadi_functions(_sym())["id"](q, qd, qdd, ca.vertcat(g, 0.0, th[3:6], th[0:3]))[1]
+    u = cached_functions(_SPEC)["id"](q, qd, qdd, ca.vertcat(g, 0.0, th[3:6], th[0:3]))[1]
     return ca.Function("u_of_theta", [q, qd, qdd, th], [u])
 
 

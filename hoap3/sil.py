@@ -12,20 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derive import ModelSpec, casadi_functions, derive
+from derive import ModelSpec, cached_functions
 from .controller import Controller, default_config, trajectory_blob
 from .files import SAGITTAL, counts_to_q
 from .fsr import load_calibration, raw_from_zmp
 
 __all__ = ["SILResult", "run_sil", "plot_sil"]
 
-_FNS: dict = {}
-
-
 def _fns():
-    if not _FNS:
-        _FNS.update(casadi_functions(derive(ModelSpec(name="fatip3", n_links=3))))
-    return _FNS
+    return cached_functions(ModelSpec(name="fatip3", n_links=3))
 
 
 @dataclass

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derive import ModelSpec, casadi_functions, derive, pack_params
+from derive import ModelSpec, cached_functions, pack_params
 from ocp.reward import RewardWeights, reward_terms, total_reward
 
 __all__ = ["TrialProfile", "SubjectProfile", "TargetProfile", "trial_dynamics", "trial_profile",
@@ -13,13 +13,8 @@ __all__ = ["TrialProfile", "SubjectProfile", "TargetProfile", "trial_dynamics", 
 
 #: the common normalised-time grid of all profiles
 S_GRID = np.linspace(0.0, 1.0, 101)
-_FNS: dict = {}
-
-
 def _fns():
-    if not _FNS:
-        _FNS.update(casadi_functions(derive(ModelSpec(name="fatip3", n_links=3))))
-    return _FNS
+    return cached_functions(ModelSpec(name="fatip3", n_links=3))
 
 
 def trial_dynamics(q, qd, qdd, m, l_, h, g=9.80665):

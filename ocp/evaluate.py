@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from derive import casadi_functions, derive
+from derive import cached_functions
 from .kl import DEFAULT_VARIANT, kl_divergence
 from .problem import SPEC, StandupProblem, relative_angles
 from .reward import total_reward
@@ -15,14 +15,9 @@ __all__ = ["model_functions", "TrajectoryEval", "evaluate_trajectory", "Violatio
 
 #: the pendulum's vertical ground force must stay above this fraction of its weight (feet stay down)
 CONTACT_MARGIN = 0.05
-_FNS: dict = {}
-
-
 def model_functions() -> dict:
     """The CasADi functions of the fatip3 model (built once per process)."""
-    if not _FNS:
-        _FNS.update(casadi_functions(derive(SPEC)))
-    return _FNS
+    return cached_functions(SPEC)
 
 
 @dataclass

@@ -223,19 +223,16 @@ def stage_compare(ctx: RunContext, problem, target, results, subjects=None):
 
 
 def stage_export(ctx: RunContext, res, config_key="export"):
+    from hoap3.controller import write_trajectory_blob
     from hoap3.export import export_sequence
     from ocp.collocation import interpolate_solution
     e = ctx.cfg[config_key]
     t = np.arange(0.0, res.duration + 1e-9, 0.001)
-    transcription = res.method.replace("ocp_", "")
-    q, _, _ = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t)
+    q, qd, qdd = interpolate_solution(res.t, res.q, res.qd, res.qdd, res.method.replace("ocp_", ""), t)
     path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
                            max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
     ctx.files["standup_sequence.csv"] = path
-    from hoap3.controller import write_trajectory_blob
-    t1 = np.arange(0.0, res.duration + 1e-9, 0.001)
-    q1, qd1, qdd1 = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t1)
-    ctx.files["standup_trajectory.bin"] = write_trajectory_blob(ctx.out / "standup_trajectory.bin", t1, q1, qd1, qdd1)
+    ctx.files["standup_trajectory.bin"] = write_trajectory_blob(ctx.out / "standup_trajectory.bin", t, q, qd, qdd)
     ctx.step(f"exported the OCP trajectory: HOAP-3 sequence file ({e['line_period_ms']} ms per line) and the "
              "controller's 1 kHz trajectory blob")
     return path
