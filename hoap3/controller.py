@@ -69,7 +69,7 @@ class ScConfig(ctypes.Structure):
                 ("seat_off_s", ctypes.c_double), ("zmp_out_time_s", ctypes.c_double),
                 ("tracking_limit_deg", ctypes.c_double), ("stale_time_s", ctypes.c_double),
                 ("fsr_min", ctypes.c_double), ("fsr_max", ctypes.c_double), ("encoder_limit", ctypes.c_int32),
-                ("fsr_right", ScCalibration), ("fsr_left", ScCalibration)]
+                ("fsr_right", ScCalibration), ("fsr_left", ScCalibration), ("start_blend_s", ctypes.c_double)]
 
 
 class ScDiagnostics(ctypes.Structure):
@@ -89,17 +89,19 @@ def _cal(foot: str) -> ScCalibration:
 
 def default_config(params, robot: Robot | None = None, period_s: float = 0.001, seat_off_s: float = 0.5,
                    max_step_deg: float = 0.5, zmp_out_time_s: float = 0.1, tracking_limit_deg: float = 10.0,
-                   stale_time_s: float = 0.05) -> ScConfig:
+                   stale_time_s: float = 0.05, start_blend_s: float = 0.3) -> ScConfig:
     """The controller's configuration for HOAP-3 #0035 (limits from robot.toml, FSR calibration from
     fsr.toml) and pendulum parameters ``params``.  Documented defaults: slew 0.5 deg per 1 ms period
     (500 deg/s), ZMP outside the sole for 0.1 s after seat-off stops, encoders 10 deg off their
-    command or foot sensors frozen for 50 ms are faults."""
+    command or foot sensors frozen for 50 ms are faults; the commands start at the measured posture
+    (``hold``) and blend into the plan over ``start_blend_s`` = 0.3 s (a robot seated a little off the
+    plan's first posture, e.g. on a higher chair, is not jerked to it)."""
     robot = robot or load_robot()
     lim = robot.theta_limits
     return ScConfig(period_s, (ctypes.c_double * 8)(*params), (ctypes.c_double * 3)(*lim[:, 0]),
                     (ctypes.c_double * 3)(*lim[:, 1]), max_step_deg, robot.support[0], robot.support[1],
                     seat_off_s, zmp_out_time_s, tracking_limit_deg, stale_time_s, 0.0, 4095.0, 209 * 200,
-                    _cal("right"), _cal("left"))
+                    _cal("right"), _cal("left"), start_blend_s)
 
 
 _LIB: dict = {}

@@ -93,6 +93,11 @@ int sc_init(sc_controller *c, const sc_config *cfg, const sc_trajectory *traj, c
   c->state = SC_RUNNING;
   for (i = 0; i < SC_N_JOINTS; ++i) c->hold[i] = c->last_cmd[i] = hold[i];
   for (i = 0; i < 8; ++i) c->last_fsr[i] = NAN;
+  if (!(cfg->start_blend_s >= 0.0)) return SC_ERR_ARG;
+  /* theta = -DH; right counts: ankle +209 DH, knee +209 DH, hip -209 DH */
+  c->start_offset[0] = -hold[SC_R_ANKLE] / SC_COUNTS_PER_DEG * DEG - traj->q[0][0];
+  c->start_offset[1] = -hold[SC_R_KNEE] / SC_COUNTS_PER_DEG * DEG - (traj->q[0][1] - traj->q[0][0]);
+  c->start_offset[2] = hold[SC_R_HIP] / SC_COUNTS_PER_DEG * DEG - (traj->q[0][2] - traj->q[0][1]);
   return SC_OK;
 }
 
@@ -163,6 +168,10 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
 
   /* commands: clamp to the joint ranges, then the slew limit */
   th[0] = q[0]; th[1] = q[1] - q[0]; th[2] = q[2] - q[1];
+  if (g->start_blend_s > 0.0 && t < g->start_blend_s) {
+    double x = t / g->start_blend_s, w = 1.0 - x * x * (3.0 - 2.0 * x);
+    for (j = 0; j < 3; ++j) th[j] += w * c->start_offset[j];
+  }
   for (j = 0; j < 3; ++j) th[j] = clampd(th[j], g->theta_lo[j], g->theta_hi[j]);
   /* theta = -DH; right counts: ankle +209 DH, knee +209 DH, hip -209 DH */
   want[0] = (int32_t)lround(-th[0] / DEG * SC_COUNTS_PER_DEG);   /* right ankle pitch */

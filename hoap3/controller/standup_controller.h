@@ -68,6 +68,8 @@ typedef struct {
   double fsr_min, fsr_max;      /* plausible raw FSR range */
   int32_t encoder_limit;        /* |counts| above this on any joint is out of range */
   sc_fsr_calibration fsr_right, fsr_left;
+  double start_blend_s;         /* the commands start at the measured posture (hold) and blend into the
+                                   plan over this time (smoothstep); 0: start at the plan's first sample */
 } sc_config;
 
 typedef struct {
@@ -94,11 +96,13 @@ typedef struct {
   int32_t last_cmd[SC_N_JOINTS];
   double last_fsr[8];
   double stale_timer, zmp_out_timer;
+  double start_offset[3];       /* measured start posture minus the plan's first sample [rad] */
 } sc_controller;
 
 /* Parse and check a trajectory blob (magic, version, sizes, model hash prefix, FNV-1a checksum). */
 int sc_load_trajectory(const unsigned char *blob, size_t len, const char *model_hash16, sc_trajectory *out);
-/* hold: the 23 counts of the robot's current posture (non-sagittal joints are held there). */
+/* hold: the 23 counts of the robot's current posture (non-sagittal joints are held there; with
+ * cfg->start_blend_s > 0 the sagittal commands start from it and blend into the plan). */
 int sc_init(sc_controller *c, const sc_config *cfg, const sc_trajectory *traj, const int32_t *hold);
 /* One control period: measured encoders (23 counts) and raw FSR values (right CH0..3, left CH0..3)
  * in; commands (23 counts) out.  Returns the state. */

@@ -1,6 +1,7 @@
 /* Unit tests of the controller in C (run by ctest and by tests/test_controller.py, also under
  * -fsanitize=address,undefined).  Prints "N passed, N failed". */
 #include <math.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -111,6 +112,34 @@ int main(void) {
   for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = hold[i];
   sc_step(&c, enc, fr, fl, cmd, &d);
   CHECK(cmd[SC_R_KNEE] == 209, "slew limit: one degree per period");
+
+  /* start blend: commands start at the measured posture (3 deg of knee off the plan) and meet the
+   * plan after start_blend_s; without the blend the slew limit moves them at once */
+  {
+    sc_controller c2;
+    sc_config g2 = g;
+    int32_t cmd2[SC_N_JOINTS], off = 3 * 209, start_ok = 0, joined = 1, smooth = 1, prev = 0;
+    hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209) + off;
+    g2.start_blend_s = 0.2;
+    CHECK(sc_init(&c, &g, &traj, hold) == SC_OK && sc_init(&c2, &g2, &traj, hold) == SC_OK, "init blend");
+    for (k = 0; k < 200; ++k) {
+      fr[k % 4] += (k % 2) ? 0.5 : -0.5;
+      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
+      sc_step(&c, enc, fr, fl, cmd, &d);
+      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c2.last_cmd[i];
+      sc_step(&c2, enc, fr, fl, cmd2, &d);
+      if (k == 0) start_ok = abs(cmd2[SC_R_KNEE] - hold[SC_R_KNEE]) <= 1 && cmd[SC_R_KNEE] != cmd2[SC_R_KNEE];
+      if (k > 0 && abs(cmd2[SC_R_KNEE] - prev) > 40) smooth = 0;
+      prev = cmd2[SC_R_KNEE];
+      if (k * g.period_s >= 0.2 && memcmp(cmd, cmd2, sizeof cmd) != 0) joined = 0;
+    }
+    CHECK(start_ok, "blend starts at the measured posture");
+    CHECK(smooth, "blend moves smoothly (< 0.2 deg per period)");
+    CHECK(joined && c.state == SC_RUNNING && c2.state == SC_RUNNING, "blend meets the plan at start_blend_s");
+    g2.start_blend_s = -1.0;
+    CHECK(sc_init(&c2, &g2, &traj, hold) == SC_ERR_ARG, "negative blend time refused");
+    hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209);
+  }
 
   /* each fault, and it holds the last safe posture */
   {
