@@ -220,8 +220,12 @@ class StandupOCP:
         if cfg.chair:
             mu = cfg.friction
             groups.append(("friction", ca.vertcat(ca.vec(Fs[0, :] - mu * Fs[1, :]), ca.vec(-Fs[0, :] - mu * Fs[1, :]))))
-            # the hip cannot sink into the seat: its height stays at or above the seated one until seat-off
-            groups.append(("seat", ca.vec(p_model[5] * ca.cos(Q[0, :]) + p_model[6] * ca.cos(Q[1, :]))))
+            # a rigid seat carries the hip only where the hip rests on it: until seat-off the hip stays
+            # where it sat (height and, without sliding, place); with the feet on the floor the legs
+            # therefore keep their posture and only the trunk moves, as in a human's flexion phase;
+            # after seat-off the hip may rise but not sink into the seat
+            groups.append(("seat", ca.vertcat(ca.vec(p_model[5] * ca.cos(Q[0, :]) + p_model[6] * ca.cos(Q[1, :])),
+                                              ca.vec(p_model[5] * ca.sin(Q[0, :]) + p_model[6] * ca.sin(Q[1, :])))))
         g = ca.vertcat(*[e for _, e in groups])
         self._slices = {}
         off = 0
@@ -342,8 +346,12 @@ class StandupOCP:
             ubg[sl["friction"]] = 0.0
             p_ = problem.params
             z_seat = p_[5] * np.cos(problem.q_start[0]) + p_[6] * np.cos(problem.q_start[1])
-            lbg[sl["seat"]] = np.where(self._s < problem.seat_off, z_seat - 1e-4, -np.inf)
-            ubg[sl["seat"]] = np.inf
+            x_seat = p_[5] * np.sin(problem.q_start[0]) + p_[6] * np.sin(problem.q_start[1])
+            on = self._s < problem.seat_off
+            tol = 1e-4
+            # after seat-off the chair is still there: the hip may rise, not sink into it
+            lbg[sl["seat"]] = np.r_[np.full(K, z_seat - tol), np.where(on, x_seat - tol, -np.inf)]
+            ubg[sl["seat"]] = np.r_[np.where(on, z_seat + tol, np.inf), np.where(on, x_seat + tol, np.inf)]
         return lbx, ubx, lbg, ubg
 
     def parameters(self, problem: StandupProblem) -> np.ndarray:
