@@ -89,17 +89,26 @@ def _cal(foot: str) -> ScCalibration:
 
 def default_config(params, robot: Robot | None = None, period_s: float = 0.001, seat_off_s: float = 0.5,
                    max_step_deg: float = 0.5, zmp_out_time_s: float = 0.1, tracking_limit_deg: float = 10.0,
-                   stale_time_s: float = 0.05, start_blend_s: float = 0.3) -> ScConfig:
+                   stale_time_s: float = 0.05, start_blend_s: float = 0.3, zmp_window=None) -> ScConfig:
     """The controller's configuration for HOAP-3 #0035 (limits from robot.toml, FSR calibration from
     fsr.toml) and pendulum parameters ``params``.  Documented defaults: slew 0.5 deg per 1 ms period
     (500 deg/s), ZMP outside the sole for 0.1 s after seat-off stops, encoders 10 deg off their
     command or foot sensors frozen for 50 ms are faults; the commands start at the measured posture
     (``hold``) and blend into the plan over ``start_blend_s`` = 0.3 s (a robot seated a little off the
-    plan's first posture, e.g. on a higher chair, is not jerked to it)."""
+    plan's first posture, e.g. on a higher chair, is not jerked to it).
+
+    ``zmp_window`` (lo, hi) [m]: the watchdog's ZMP interval.  Default: the sole (-40 .. +68 mm) inset
+    by 2 mm: a centre of pressure on the sole's edge means the foot is pivoting on its heel or toe,
+    and the MuJoCo study shows a watchdog at the very edge missing a fall (the measured ZMP flickers
+    just inside it).  The recorded real run peaks at +65.3 mm (both feet, force-weighted): inside."""
     robot = robot or load_robot()
     lim = robot.theta_limits
+    if zmp_window is None:
+        zmp_window = (robot.support[0] + 0.002, robot.support[1] - 0.002)
+    if not zmp_window[0] < zmp_window[1]:
+        raise ValueError(f"zmp_window {zmp_window}: need lo < hi [m]")
     return ScConfig(period_s, (ctypes.c_double * 8)(*params), (ctypes.c_double * 3)(*lim[:, 0]),
-                    (ctypes.c_double * 3)(*lim[:, 1]), max_step_deg, robot.support[0], robot.support[1],
+                    (ctypes.c_double * 3)(*lim[:, 1]), max_step_deg, zmp_window[0], zmp_window[1],
                     seat_off_s, zmp_out_time_s, tracking_limit_deg, stale_time_s, 0.0, 4095.0, 209 * 200,
                     _cal("right"), _cal("left"), start_blend_s)
 

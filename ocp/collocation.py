@@ -46,6 +46,8 @@ class OCPConfig:
     print_level: int = 0
     chair: bool = False
     friction: float = 0.5
+    seat_clearance_m: float = 0.005     # chair model: the hip clears the seat by this much ...
+    seat_clearance_after: float = 0.05  # ... from this fraction of T after seat-off (a clean lift-off)
     ipopt: dict = field(default_factory=lambda: {"ipopt.mu_strategy": "monotone"})
 
     def __post_init__(self):
@@ -55,6 +57,8 @@ class OCPConfig:
             raise ValueError(f"n_intervals = {self.n_intervals!r}: need an integer >= 2")
         if self.regularisation < 0:
             raise ValueError("regularisation must be >= 0")
+        if self.seat_clearance_m < 0 or not 0 <= self.seat_clearance_after <= 1:
+            raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
 
     @property
     def n_points(self) -> int:
@@ -188,7 +192,9 @@ class StandupOCP:
         TAU, U = f["id"].map(K)(Q, QD, Ap, P)
         weight = ca.sum1(p_model[2:5]) * p_model[0]
         fz = force[1, :]
-        reward_zmp = zmp
+        # the reward is made of the chair-less pendulum's ZMP and torques, the quantities the human
+        # profiles are computed from; the chair model changes the constraints, not the reward
+        reward_zmp, reward_U = zmp, U
         if cfg.chair:
             # the chair's force (f_x, f_z) on the hip before seat-off: controls; u = A^T (ID - J_hip^T f)
             Fs = ca.SX.sym("Fs", 2, K)
@@ -205,7 +211,7 @@ class StandupOCP:
         self._s = s_pts
         p_wz = ca.SX.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
         p_half = ca.SX.sym("factor")
-        reward = self._reward_expr(reward_zmp, U, p_support, p_umax, p_wz, p_half)
+        reward = self._reward_expr(reward_zmp, reward_U, p_support, p_umax, p_wz, p_half)
         kl = kl_divergence(p_target, reward, s_pts, cfg.kl_variant)
         # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
         # control chattering between points that neither the reward nor the constraints see
@@ -350,7 +356,9 @@ class StandupOCP:
             on = self._s < problem.seat_off
             tol = 1e-4
             # after seat-off the chair is still there: the hip may rise, not sink into it
-            lbg[sl["seat"]] = np.r_[np.full(K, z_seat - tol), np.where(on, x_seat - tol, -np.inf)]
+            lifted = self._s >= problem.seat_off + cfg.seat_clearance_after
+            z_lo = np.where(lifted, z_seat + cfg.seat_clearance_m, z_seat - tol)
+            lbg[sl["seat"]] = np.r_[z_lo, np.where(on, x_seat - tol, -np.inf)]
             ubg[sl["seat"]] = np.r_[np.where(on, z_seat + tol, np.inf), np.where(on, x_seat + tol, np.inf)]
         return lbx, ubx, lbg, ubg
 

@@ -74,7 +74,8 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
 
     ``seat`` (K, 2): the chair's force on the hip [N] (chair model): the joint torques then carry it,
     ``zmp`` is the feet's centre of pressure and it must lie in the sole for the whole motion.  The
-    reward keeps the pendulum's chair-less ZMP, the quantity the human profiles are made of."""
+    reward keeps the pendulum's chair-less ZMP and joint torques, the quantities the human profiles
+    are made of (their inverse dynamics has no chair either)."""
     t = np.asarray(t, dtype=float)
     T = t[-1] - t[0]
     s = (t - t[0]) / T
@@ -84,7 +85,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     xz, force = (np.asarray(v) for v in f["zmp"].map(k)(q.T, qd.T, qdd.T, P))
     tau, u = (np.asarray(v).T for v in f["id"].map(k)(q.T, qd.T, qdd.T, P))
     xz, fz = xz.ravel(), force[1]
-    xz_reward = xz
+    xz_reward, u_reward = xz, u
     if seat is not None:
         seat = np.asarray(seat, dtype=float)
         tau = tau - seat_generalised_force(q, seat, problem.params)
@@ -94,7 +95,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
             xz = -(u[:, 0] + problem.params[1] * (force[0] - seat[:, 0])) / fz
     weight = problem.total_mass * problem.params[0]
     with np.errstate(invalid="ignore"):
-        r = total_reward(s, np.where(force[1] > 0, xz_reward, np.nan), u, problem.support, problem.u_max,
+        r = total_reward(s, np.where(force[1] > 0, xz_reward, np.nan), u_reward, problem.support, problem.u_max,
                          problem.weights)
     p = problem.target_at(s)
     kl = kl_divergence(p, r, s, kl_variant) if np.all(np.isfinite(r)) else float("inf")

@@ -1,9 +1,10 @@
 """The stand-up in MuJoCo with the compiled controller in the loop at 1 kHz.
 
-Each control period: the simulated encoders (joint angles -> counts, +-noise) and the four pads'
-contact forces (-> raw FSR values by inverting the calibration, each foot taking half of the lumped
-foot's load) go into the C controller (``hoap3.controller``); its commands (counts) become the
-position servos' targets after ``delay_cycles`` periods.
+Each control period: the simulated encoders (joint angles -> counts, +-noise) and the four FSRs of each
+foot (the sole plate's measured wrench split onto the sensors at their real positions, each foot
+carrying half of the lumped foot's load, turned into raw values by inverting the calibration, +-noise)
+go into the C controller (``hoap3.controller``); its commands (counts) become the position servos'
+targets after ``delay_cycles`` periods.
 """
 from __future__ import annotations
 
@@ -14,9 +15,20 @@ import numpy as np
 from hoap3.controller import Controller, default_config, trajectory_blob
 from hoap3.files import SAGITTAL, counts_to_q, q_to_counts
 from hoap3.fsr import load_calibration, raw_from_loads
-from .mjcf import FSR_X, build_mjcf
+from .mjcf import R_HIP, _hip, build_mjcf, fsr_loads, seated_posture
 
-__all__ = ["SimResult", "simulate_standup"]
+__all__ = ["SimResult", "simulate_standup", "default_foot_mass", "measured_rewards", "read_foot_sensors",
+           "FAULT_NAMES"]
+
+FALLEN_TIP = np.radians(30.0)     # the run stops when the foot tips this far ...
+FALLEN_LIFT = 0.03                # ... or lifts this high [m]: the robot has fallen
+FAULT_NAMES = {1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking", 6: "ZMP"}
+
+
+def default_foot_mass() -> float:
+    """Both feet lumped [kg], from hoap3/robot.toml [simulation] (see its source line)."""
+    from hoap3 import load_robot
+    return float(load_robot().raw["simulation"]["feet_mass_kg"])
 
 
 @dataclass
@@ -24,107 +36,162 @@ class SimResult:
     """Time series of a MuJoCo stand-up (1 kHz) and its pass/fail ``summary``."""
     t: np.ndarray
     theta: np.ndarray          # joint angles (K, 3) [rad]
-    theta_ref: np.ndarray
-    u: np.ndarray              # servo torques (K, 3)
-    zmp: np.ndarray            # from the pads, about the ankle axis [m] (NaN without load)
-    zmp_measured: np.ndarray   # what the controller computed from the raw FSR values
-    fz: np.ndarray             # total pad force [N]
-    seat_force: np.ndarray     # [N]
+    theta_ref: np.ndarray      # the plan's joint angles at the same times
+    u: np.ndarray              # servo torques (K, 3) [N m]
+    cop: np.ndarray            # the floor's centre of pressure under the sole, about the ankle axis [m]
+    zmp_measured: np.ndarray   # what the controller computed from the raw FSR values [m] (NaN: no load)
+    fz: np.ndarray             # normal force the sole plate passes to the foot (the sensors' total) [N]
+    fsr_loads: np.ndarray      # (K, 2) front / back row loads [N] (lumped foot)
+    seat_force: np.ndarray     # normal force of the seat on the hip [N]
+    seat_xz: np.ndarray        # (K, 2) the seat's force on the hip, world x and z [N]
     foot: np.ndarray           # (K, 3) foot x, z [m], pitch [rad]
     states: np.ndarray
     faults: np.ndarray
-    seat_off_t: float
+    seat_off_t: float          # last seat contact (inf: never lost; 0: never seated)
+    q_start: np.ndarray        # the simulated robot's seated posture (absolute angles)
+    t_end: float               # the planned end of the run (plan + settling) [s]
     summary: dict = field(default_factory=dict)
 
+    @property
+    def q(self) -> np.ndarray:
+        """Measured absolute angles (K, 3)."""
+        return np.cumsum(self.theta, axis=1)
 
-def _contact_forces(m, d, mujoco, pad_ids, seat_id, hip_id):
-    pads = np.zeros(4)
-    seat = 0.0
+
+def read_foot_sensors(m, d, cal: dict, rng=None, noise: float = 0.0):
+    """The FSRs of both feet in the simulation: the sole plate's wrench (MuJoCo force/torque sensor),
+    split onto the sensor rows (:func:`sim.mjcf.fsr_loads`), each foot taking half of the lumped foot's
+    load and each row's load shared by its two sensors, then raw values by inverting each channel's
+    calibration (``cal``: {"right": ..., "left": ...}), plus Gaussian noise [raw units].
+    Returns (raw_right (4,), raw_left (4,), normal force [N], (front, back) row loads [N])."""
+    sf, st = m.sensor("sole_force").adr[0], m.sensor("sole_torque").adr[0]
+    fz, my = -d.sensordata[sf + 2], -d.sensordata[st + 1]      # what the plate passes to the foot
+    front, back = fsr_loads(fz, my)
+    loads = np.array([front / 4, front / 4, back / 4, back / 4])     # per foot, per channel
+    raw = []
+    for foot in ("right", "left"):
+        r = raw_from_loads(cal[foot], loads)
+        raw.append(r + (rng.normal(0, noise, 4) if rng is not None and noise else 0.0))
+    return raw[0], raw[1], fz, (front, back)
+
+
+def _contacts(m, d, mujoco, floor_id, seat_id, hip_id):
+    """Seat's normal force on the hip [N], its (x, z) force on the hip [N] and the floor's centre of
+    pressure [m, world x]."""
+    seat, fz, mx = 0.0, 0.0, 0.0
+    sxz = np.zeros(2)
     f6 = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
-        mujoco.mj_contactForce(m, d, i, f6)
-        g = {c.geom1, c.geom2}
-        for k, pid in enumerate(pad_ids):
-            if pid in g:
-                pads[k] += f6[0]
-        if seat_id in g and hip_id in g:
-            seat += f6[0]
-    return pads, seat
+        g = (c.geom1, c.geom2)
+        if floor_id in g or (seat_id in g and hip_id in g):
+            mujoco.mj_contactForce(m, d, i, f6)
+            fw = f6[:3] @ c.frame.reshape(3, 3)
+            if floor_id in g:
+                fz += abs(fw[2])
+                mx += abs(fw[2]) * c.pos[0]
+            else:
+                seat += f6[0]
+                sxz += np.sign(fw[2]) * fw[[0, 2]]       # the force on the hip points up
+    return seat, sxz, (mx / fz if fz > 1e-6 else np.nan)
 
 
-def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts,
+def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts=None,
                      chair_offset=0.0, delay_cycles=1, encoder_noise=1, fsr_noise=1.0, seed=0,
                      kp=(2000.0, 2000.0, 1200.0), kd=(25.0, 25.0, 15.0), plant_params=None, settle_s=0.5,
-                     dt=0.001, contact: str = "fsr", foot_mass: float = 0.3) -> SimResult:
-    """Run the stand-up; ``plant_params`` (default: ``params``) lets the simulated robot differ from the
-    controller's model (robustness studies).  ``summary["stood_up"]``: seat contact lost, final posture
-    within 2 deg, no foot lift (< 2 mm) or tip (< 1 deg), no controller fault; the ZMP from the pads and
-    the torque peaks are reported beside it."""
+                     dt=0.001, contact: str = "sole", foot_mass: float | None = None,
+                     start_blend_s: float = 0.3, mjcf_options: dict | None = None, replan=None) -> SimResult:
+    """Seat the simulated robot on its chair, then run the stand-up through the C controller.
+
+    ``plant_params`` (default: ``params``) lets the simulated robot differ from the controller's model
+    (robustness studies); the chair carries the simulated robot's hip at the plan's first posture, and
+    ``chair_offset`` [m] raises (+) or lowers it: the robot then sits in the posture that seat gives it
+    (:func:`sim.mjcf.seated_posture`) and the controller blends from there into the plan.
+    ``hold_counts``: the 23 joint counts of the joints the plan does not drive (default: the recorded
+    HOAP-3 sequence's first line).  ``summary["stood_up"]``: seat contact lost, final posture within 2 deg,
+    no foot lift (>= 2 mm) or tip (>= 1 deg), no controller fault; the ZMP measured by the foot sensors,
+    the floor's centre of pressure and the torque peaks are reported beside it.
+
+    ``replan``: a callable ``f(q_seated) -> (t, q, qd, qdd)`` called once the robot sits, with the
+    seated posture its encoders measure (absolute angles); the controller then plays what it returns
+    (e.g. the OCP re-solved from that posture, ~0.1 s) instead of the given plan."""
     import mujoco
+    if delay_cycles < 1:
+        raise ValueError(f"delay_cycles must be >= 1 (the command reaches the servos the next period), got {delay_cycles}")
     rng = np.random.default_rng(seed)
     plant = np.asarray(plant_params if plant_params is not None else params, dtype=float)
-    sm = build_mjcf(plant, q_ref[0], support, u_max=u_max, kp=kp, kd=kd, chair_offset=chair_offset,
-                    contact=contact, foot_mass=foot_mass)
-    cx = FSR_X if contact == "fsr" else (support[1], support[0])
+    foot_mass = default_foot_mass() if foot_mass is None else foot_mass
+    q0 = seated_posture(plant, q_ref[0], chair_offset)
+    chair_top = _hip(plant, q_ref[0])[1] - R_HIP + chair_offset
+    sm = build_mjcf(plant, q0, support, u_max=u_max, kp=kp, kd=kd, chair_top=chair_top, contact=contact,
+                    foot_mass=foot_mass, **(mjcf_options or {}))
     m = mujoco.MjModel.from_xml_string(sm.xml)
     d = mujoco.MjData(m)
-    theta0 = np.r_[q_ref[0][0], np.diff(q_ref[0])]
+    theta0 = np.r_[q0[0], np.diff(q0)]
     d.qpos[3:6] = theta0
     d.ctrl[:] = theta0
     mujoco.mj_forward(m, d)
-    pad_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"fsr{k}") for k in range(4)]
-    seat_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "seat")
-    hip_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "hip_mass")
+    ids = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "seat", "hip_mass")}
     substeps = int(round(dt / m.opt.timestep))
     # settle on the chair with the servos holding the seated posture
     for _ in range(int(0.2 / m.opt.timestep)):
         mujoco.mj_step(m, d)
-    cfg = default_config(params, period_s=dt, seat_off_s=seat_off_s)
-    ctl = Controller(trajectory_blob(t_ref, q_ref, qd_ref, qdd_ref, dt), cfg, hold_counts)
-    cal = {"right": load_calibration("right"), "left": load_calibration("left")}
-    n = int(round((t_ref[-1] + settle_s) / dt)) + 1
-    queue = [theta0.copy()] * delay_cycles
+    if hold_counts is None:
+        from hoap3.export import template_sequence
+        hold_counts = template_sequence().joints[0]
     enc = np.asarray(hold_counts, dtype=np.int64).copy()
-    rec = {k: [] for k in ("th", "u", "zmp", "zm", "fz", "seat", "foot", "st", "fa")}
-    last_raw = None
-    for k in range(n):
-        th = d.qpos[3:6].copy()
-        q = np.cumsum(th)
-        cnt = q_to_counts(q)[0] + rng.integers(-encoder_noise, encoder_noise + 1, 3)
+
+    def encoders():
+        cnt = q_to_counts(np.cumsum(d.qpos[3:6]))[0] + rng.integers(-encoder_noise, encoder_noise + 1, 3)
         for side, sign in (("r_", 1), ("l_", -1)):
             enc[SAGITTAL[side + "hip_pitch"]], enc[SAGITTAL[side + "knee"]], enc[SAGITTAL[side + "ankle_pitch"]] = \
                 sign * cnt
-        pads, seat = _contact_forces(m, d, mujoco, pad_ids, seat_id, hip_id)
-        front, back = pads[0] + pads[1], pads[2] + pads[3]
-        loads = np.array([front / 4, front / 4, back / 4, back / 4])     # per foot, per channel
+        return enc
+
+    if replan is not None:
+        e0 = encoders()
+        q_meas = counts_to_q(e0[SAGITTAL["r_hip_pitch"]], e0[SAGITTAL["r_knee"]], e0[SAGITTAL["r_ankle_pitch"]])
+        t_ref, q_ref, qd_ref, qdd_ref = replan(q_meas)
+    cfg = default_config(params, period_s=dt, seat_off_s=seat_off_s, start_blend_s=start_blend_s)
+    ctl = Controller(trajectory_blob(t_ref, q_ref, qd_ref, qdd_ref, dt), cfg, encoders().copy())
+    cal = {"right": load_calibration("right"), "left": load_calibration("left")}
+    n = int(round((t_ref[-1] + settle_s) / dt)) + 1
+    queue = [theta0.copy()] * delay_cycles
+    rec = {k: [] for k in ("th", "u", "cop", "zm", "fz", "ld", "seat", "sxz", "foot", "st", "fa")}
+    last_raw = None
+    for k in range(n):
+        e = encoders()
+        fz = front = back = np.nan
         try:
-            raw_r = raw_from_loads(cal["right"], loads) + rng.normal(0, fsr_noise, 4)
-            raw_l = raw_from_loads(cal["left"], loads) + rng.normal(0, fsr_noise, 4)
+            raw_r, raw_l, fz, (front, back) = read_foot_sensors(m, d, cal, rng, fsr_noise)
             last_raw = (raw_r, raw_l)
-        except ValueError:
+        except ValueError:           # a load beyond the sensors' calibrated range: they saturate
             raw_r, raw_l = last_raw if last_raw is not None else (np.full(4, 400.0), np.full(4, 400.0))
-        step = ctl.step(enc, raw_r, raw_l)
+        step = ctl.step(e, raw_r, raw_l)
         c = step.cmd
         qc = counts_to_q(c[SAGITTAL["r_hip_pitch"]], c[SAGITTAL["r_knee"]], c[SAGITTAL["r_ankle_pitch"]])
         queue.append(np.r_[qc[0], np.diff(qc)])
         d.ctrl[:] = queue.pop(0)
-        total = pads.sum()
-        zmp = (cx[0] * front + cx[1] * back) / total if total > 1e-6 else np.nan
-        rec["th"].append(th); rec["u"].append(d.actuator_force.copy()); rec["zmp"].append(zmp)
-        rec["zm"].append(step.diag.zmp_measured); rec["fz"].append(total); rec["seat"].append(seat)
+        seat, sxz, cop = _contacts(m, d, mujoco, ids["floor"], ids["seat"], ids["hip_mass"])
+        rec["th"].append(d.qpos[3:6].copy()); rec["u"].append(d.actuator_force.copy())
+        rec["cop"].append(cop - d.qpos[0]); rec["zm"].append(step.diag.zmp_measured); rec["fz"].append(fz)
+        rec["ld"].append((front, back)); rec["seat"].append(seat)
+        rec["sxz"].append(sxz)
         rec["foot"].append(d.qpos[0:3].copy()); rec["st"].append(step.state); rec["fa"].append(step.diag.fault)
         for _ in range(substeps):
             mujoco.mj_step(m, d)
+        if abs(d.qpos[2]) > FALLEN_TIP or d.qpos[1] > FALLEN_LIFT:      # fallen: nothing more to learn
+            break
+    n = len(rec["th"])
     t = np.arange(n) * dt
     th_ref = np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(3)])
     th_ref = np.column_stack([th_ref[:, 0], np.diff(th_ref, axis=1)])
     seat = np.array(rec["seat"])
-    off = np.flatnonzero(seat > 0.5)
-    seat_off_t = float(t[off[-1] + 1]) if off.size and off[-1] + 1 < t.size else (0.0 if not off.size else np.inf)
-    res = SimResult(t, np.array(rec["th"]), th_ref, np.array(rec["u"]), np.array(rec["zmp"]), np.array(rec["zm"]),
-                    np.array(rec["fz"]), seat, np.array(rec["foot"]), np.array(rec["st"]), np.array(rec["fa"]),
-                    seat_off_t)
+    on = np.flatnonzero(seat > 0.5)
+    seat_off_t = (0.0 if not on.size else float(t[on[-1] + 1]) if on[-1] + 1 < t.size else np.inf)
+    res = SimResult(t, np.array(rec["th"]), th_ref, np.array(rec["u"]), np.array(rec["cop"]), np.array(rec["zm"]),
+                    np.array(rec["fz"]), np.array(rec["ld"]), seat, np.array(rec["sxz"]), np.array(rec["foot"]), np.array(rec["st"]),
+                    np.array(rec["fa"]), seat_off_t, q0, float(round((t_ref[-1] + settle_s) / dt) * dt))
     res.summary = _summary(res, u_max, support, q_ref[-1])
     return res
 
@@ -133,19 +200,64 @@ def _summary(r: SimResult, u_max, support, q_end) -> dict:
     th_end = np.r_[q_end[0], np.diff(q_end)]
     final_err = float(np.degrees(np.abs(r.theta[-1] - th_end)).max())
     after = r.t > r.seat_off_t + 0.05
-    z = r.zmp[after]
+    z, zm = r.cop[after], r.zmp_measured[after]
     lift = float(np.max(np.abs(r.foot[:, 1])))
     tip = float(np.degrees(np.max(np.abs(r.foot[:, 2]))))
     faults = sorted({int(f) for f in r.faults if f})
-    # the pads sit at the sole's edges: a centre of pressure there means the foot pivots on that edge
+    # a centre of pressure within 2 % of the sole's length of its edge: the foot pivots on that edge
     span = support[1] - support[0]
     edge = (z <= support[0] + 0.02 * span) | (z >= support[1] - 0.02 * span) | ~np.isfinite(z)
     seated = bool(r.seat_force[0] > 0.5)
-    ok = (np.isfinite(r.seat_off_t) and final_err <= 2.0 and lift < 0.002 and tip < 1.0 and not faults)
-    return {"stood_up": bool(ok), "seated_at_start": seated, "seat_off_s": r.seat_off_t, "final_error_deg": final_err,
-            "foot_lift_mm": lift * 1e3, "foot_tip_deg": tip, "faults": faults,
-            "zmp_after_seat_off_mm": [float(np.nanmin(z) * 1e3), float(np.nanmax(z) * 1e3)] if z.size else None,
-            "zmp_at_sole_edge_fraction": float(edge.mean()) if z.size else 1.0,
-            "torque_peak_Nm": np.abs(r.u).max(axis=0).tolist(),
-            "torques_within_limits": bool(np.all(np.abs(r.u).max(axis=0) <= np.asarray(u_max) + 1e-9)),
+    peaks = np.abs(r.u).max(axis=0)
+    fallen = r.t[-1] < r.t_end - 1e-9
+    ok = (not fallen and seated and np.isfinite(r.seat_off_t) and final_err <= 2.0 and lift < 0.002 and tip < 1.0 and not faults)
+    why = [f"fell at {r.t[-1]:.2f} s"] if fallen else []
+    if not seated:
+        why.append("not seated at the start")
+    if not np.isfinite(r.seat_off_t):
+        why.append("never left the seat")
+    if final_err > 2.0:
+        why.append(f"final posture {final_err:.1f} deg off")
+    if lift >= 0.002:
+        why.append(f"foot lifted {lift * 1e3:.1f} mm")
+    if tip >= 1.0:
+        why.append(f"foot tipped {tip:.1f} deg")
+    if faults:
+        why.append("controller fault: " + ", ".join(FAULT_NAMES.get(f, str(f)) for f in faults))
+    rng = (lambda x: [float(np.nanmin(x) * 1e3), float(np.nanmax(x) * 1e3)] if np.isfinite(x).any() else None)
+    fault_at = float(r.t[np.argmax(r.faults != 0)]) if faults else None
+    return {"stood_up": bool(ok), "why_not": "; ".join(why), "fell": bool(fallen), "fault_at_s": fault_at,
+            "seated_at_start": seated, "seat_off_s": r.seat_off_t,
+            "final_error_deg": final_err, "foot_lift_mm": lift * 1e3, "foot_tip_deg": tip, "faults": faults,
+            "zmp_measured_after_seat_off_mm": rng(zm) if zm.size else None,
+            "zmp_measured_inside_sole": bool(zm.size and np.all((zm >= support[0]) & (zm <= support[1]))),
+            "cop_after_seat_off_mm": rng(z) if z.size else None,
+            "cop_at_sole_edge_fraction": float(edge.mean()) if z.size else 1.0,
+            "torque_peak_Nm": peaks.tolist(), "torque_limit_Nm": np.asarray(u_max, float).tolist(),
+            "torques_within_limits": bool(np.all(peaks <= np.asarray(u_max) + 1e-9)),
             "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean((r.theta - r.theta_ref) ** 2))))}
+
+
+def measured_rewards(sim: SimResult, problem, duration: float) -> dict:
+    """The reward profile (eq. 17) of the simulated motion over the plan's duration, two ways:
+
+    ``sensors``: what the robot itself measures: the ZMP from the foot FSRs and the servo torques;
+    ``model``: the pendulum's reward of the measured joint angles (Savitzky-Golay derivatives), with the
+    simulated seat force carried by the joint torques, as the plan's reward is computed.  Both with
+    their KL to the problem's target (``kl_sensors``, ``kl_model``); the sensors' ZMP is undefined
+    (NaN, KL inf) where the feet carry less than the sensors' threshold."""
+    from hoap3.signals import smooth_derivatives
+    from ocp.evaluate import evaluate_trajectory
+    from ocp.kl import kl_divergence
+    from ocp.reward import total_reward
+    k = sim.t <= duration + 1e-9
+    t = sim.t[k]
+    s = t / duration
+    zm = sim.zmp_measured[k]
+    with np.errstate(invalid="ignore"):
+        r_sens = total_reward(s, zm, sim.u[k], problem.support, problem.u_max, problem.weights)
+    p = problem.target_at(s)
+    kl_s = kl_divergence(p, r_sens, s) if np.all(np.isfinite(r_sens)) else float("inf")
+    q, qd, qdd = smooth_derivatives(t, sim.q[k], 0.05, 3)
+    ev = evaluate_trajectory(problem, t, q, qd, qdd, seat=sim.seat_xz[k])
+    return {"s": s, "sensors": r_sens, "model": ev.reward, "kl_sensors": float(kl_s), "kl_model": float(ev.kl)}

@@ -1,4 +1,5 @@
-"""MuJoCo model and closed loop (experimental, issue 7): what already holds."""
+"""MuJoCo validation (issue 7): the sagittal HOAP-3 with feet, sole-plate force sensors and a chair,
+the C controller in the loop at 1 kHz.  Short versions of bench/bench_sim.py (<= 60 s here)."""
 import numpy as np
 import pytest
 
@@ -8,11 +9,24 @@ mujoco = pytest.importorskip("mujoco", reason="MuJoCo is the optional extra [sim
 
 from derive import pack_params  # noqa: E402
 from hoap3 import load_robot  # noqa: E402
+from hoap3.fsr import combine_feet, foot_zmp, load_calibration  # noqa: E402
 from ocp.problem import SPEC, robot_postures  # noqa: E402
-from sim.closed_loop import simulate_standup  # noqa: E402
-from sim.mjcf import build_mjcf  # noqa: E402
+from sim.closed_loop import read_foot_sensors, simulate_standup  # noqa: E402
+from sim.mjcf import FSR_X, R_HIP, _hip, build_mjcf, fsr_loads, seated_posture  # noqa: E402
 
 IDENTIFIED = np.array([0.12703, 0.25715, 0.31582, 1.81358, 0.50000, 2.59247])   # bench/bench_identify.py
+
+
+def _params():
+    r = load_robot()
+    return r, pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
+
+
+def _hold(m, d, th, seconds):
+    d.qpos[3:6] = th
+    d.ctrl[:] = th
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, d)
 
 
 def test_seated_robot_rests_on_the_chair():
@@ -22,50 +36,138 @@ def test_seated_robot_rests_on_the_chair():
     m = mujoco.MjModel.from_xml_string(build_mjcf(p, seated).xml)
     d = mujoco.MjData(m)
     th = np.r_[seated[0], np.diff(seated)]
-    d.qpos[3:6] = th
-    d.ctrl[:] = th
-    for _ in range(4000):                      # 2 s with the servos holding the seated posture
-        mujoco.mj_step(m, d)
+    _hold(m, d, th, 1.0)                       # 1 s with the servos holding the seated posture
     assert np.abs(d.qpos[:3]).max() < 1e-3     # the foot neither slides, lifts nor tips
     assert np.degrees(np.abs(d.qpos[3:6] - th)).max() < 0.5
     names = {(m.geom(c.geom1).name, m.geom(c.geom2).name) for c in d.contact[:d.ncon]}
     assert ("hip_mass", "seat") in names or ("seat", "hip_mass") in names
 
 
+def test_foot_sensors_measure_weight_and_static_zmp_of_the_standing_robot():
+    """Standing still without a chair, the raw FSR values of both feet, read back through the robot's
+    own calibration (hoap3.fsr), give the weight above the sole plates and a ZMP at the robot's centre
+    of mass (statics), for a posture leaning forward and one leaning back."""
+    r, p = _params()
+    _, standing = robot_postures(r)
+    cal = {"right": load_calibration("right"), "left": load_calibration("left")}
+    for lean in (0.0, 0.12, -0.12):
+        q = standing + np.array([0.0, 0.0, lean])          # the trunk leans: the ZMP moves with the COM
+        m = mujoco.MjModel.from_xml_string(build_mjcf(p, q, chair_top=0.01, foot_mass=1.5).xml)
+        d = mujoco.MjData(m)
+        _hold(m, d, np.r_[q[0], np.diff(q)], 1.0)
+        raw_r, raw_l, fz, _ = read_foot_sensors(m, d, cal)
+        zmp = combine_feet(foot_zmp(raw_l[None], cal["left"]), foot_zmp(raw_r[None], cal["right"]))
+        com_x = d.subtree_com[m.body("foot").id][0] - d.qpos[0]
+        weight = (IDENTIFIED[3:].sum() + 1.5) * p[0]
+        assert fz == pytest.approx(weight, rel=0.005)                  # the plate passes the weight
+        # the calibration's foot force L(sum p_i) is not the sum of its channels' loads sum L(p_i)
+        # (L1 > 0): it reads ~2 % high, and the ZMP (q0 + q1) LY / F - MY about 1 mm behind
+        assert zmp.force[0] == pytest.approx(weight, rel=0.03)
+        assert abs(zmp.y[0] - com_x) < 2e-3, (lean, zmp.y[0], com_x)
+
+
+def test_fsr_loads_split_like_a_rigid_plate():
+    f, b = fsr_loads(10.0, -10.0 * FSR_X[1])          # centre of pressure on the back row
+    assert f == pytest.approx(0.0, abs=1e-12) and b == pytest.approx(10.0)
+    mid = (FSR_X[0] + FSR_X[1]) / 2
+    assert fsr_loads(10.0, -10.0 * mid) == pytest.approx((5.0, 5.0))
+    f, b = fsr_loads(10.0, -10.0 * 0.068)             # at the toe, beyond the front row: preloaded back reads < 0
+    assert b < 0 and f > 10.0 and f + b == pytest.approx(10.0)
+    assert fsr_loads(10.0, -10.0 * 0.068, clip=True)[1] == 0.0
+    assert fsr_loads(0.0, 0.0) == (0.0, 0.0)
+
+
+def test_seated_posture_on_a_higher_or_lower_chair():
+    r, p = _params()
+    seated, _ = robot_postures(r)
+    for dz in (0.01, -0.01, 0.02):
+        q = seated_posture(p, seated, dz)
+        assert _hip(p, q) == pytest.approx(_hip(p, seated) + [0.0, dz], abs=1e-9)   # hip on the seat, feet kept
+        assert q[2] == seated[2]
+    with pytest.raises(ValueError, match="chair offset"):
+        seated_posture(p, seated, 0.5)
+    with pytest.raises(ValueError, match="contact"):
+        build_mjcf(p, seated, contact="wheels")
+
+
 def test_recorded_trajectory_in_the_loop_reaches_the_standing_posture():
-    """The real robot's own stand-up, played through the C controller on the MuJoCo robot (identified
-    pendulum, 1.5 kg lumped feet, sole contact): it ends within 1 deg of the standing posture, no
-    controller fault, feet kept (lift < 2 mm)."""
+    """The real robot's own stand-up, played through the C controller on the MuJoCo robot: it ends
+    within 1 deg of the standing posture, no controller fault, feet kept (lift < 2 mm)."""
     from hoap3.files import read_sequence
     from hoap3.signals import smooth_derivatives
-    r = load_robot()
+    r, p = _params()
     seq = read_sequence(need_shared() / "data" / "hoap3" / "identification" / "levantate.csv")
     q, qd, qdd = smooth_derivatives(seq.t, seq.q, 0.1, 3)
-    p = pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
-    s = simulate_standup(seq.t, q, qd, qdd, p, r.torque_limit_peak, r.support, 0.6, seq.joints[0],
-                         contact="sole", foot_mass=1.5)
-    assert s.summary["final_error_deg"] < 1.0 and s.summary["faults"] == []
+    s = simulate_standup(seq.t, q, qd, qdd, p, r.torque_limit_peak, r.support, 0.6, seq.joints[0])
+    assert s.summary["final_error_deg"] < 1.0 and s.summary["faults"] == [], s.summary
     assert s.summary["foot_lift_mm"] < 2.0
 
 
-def test_ocp_plan_with_the_chair_model_stands_up_in_mujoco():
-    """The OCP with the chair model (seat force before seat-off, hip kept on the seat, feet CoP in the
-    sole throughout) and the deployment margins, played by the C controller on the MuJoCo robot
-    (identified pendulum, 1.5 kg lumped feet): seat contact lost, final posture within 2 deg, no foot
-    lift or tip, no fault, torques within the limits."""
+@pytest.fixture(scope="module")
+def plans():
+    """The chair-model OCP plan (deployment margins) and the chair-less one, identified pendulum."""
     from humans import build_cohort
-    from hoap3.export import template_sequence
     from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution
     from ocp.problem import hoap3_problem
-    r = load_robot()
-    p = pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
+    r, p = _params()
     tg = build_cohort(n_trials=5).target
-    prob = hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=0.015, torque_margin=0.85)
-    plan = StandupOCP(OCPConfig(chair=True)).solve(prob, verify=False)
-    assert plan.success
-    t = np.arange(0, plan.duration + 1e-9, 0.001)
-    q, qd, qdd = interpolate_solution(plan.t, plan.q, plan.qd, plan.qdd, "trapezoidal", t)
-    s = simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration,
-                         template_sequence().joints[0], contact="sole", foot_mass=1.5)
+    prob = hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=0.025, torque_margin=0.85)
+    ocp = StandupOCP(OCPConfig(chair=True))
+    out = {"problem": prob, "ocp": ocp, "target": tg}
+    for name, o in (("chair", ocp), ("chairless", StandupOCP())):
+        plan = o.solve(prob, verify=False)
+        assert plan.success, plan.message
+        t = np.arange(0, plan.duration + 1e-9, 0.001)
+        out[name] = (plan, t, *interpolate_solution(plan.t, plan.q, plan.qd, plan.qdd, "trapezoidal", t))
+    return out
+
+
+def test_chair_model_plan_stands_up_and_its_measured_rewards_follow_the_plan(plans):
+    """Seat contact lost near the planned seat-off, final posture within 2 deg, no foot lift or tip, no
+    fault, torques within the limits, the ZMP the foot sensors measure inside the sole after seat-off;
+    the reward of the simulated motion (pendulum of the measured angles) within 0.01 of the plan's KL."""
+    from sim.closed_loop import measured_rewards
+    prob = plans["problem"]
+    plan, t, q, qd, qdd = plans["chair"]
+    s = simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration)
+    sm = s.summary
+    assert sm["stood_up"], sm
+    assert sm["torques_within_limits"] and sm["zmp_measured_inside_sole"]
+    assert abs(sm["seat_off_s"] - prob.seat_off * plan.duration) < 0.1
+    mr = measured_rewards(s, prob, plan.duration)
+    assert abs(mr["kl_model"] - plan.kl) < 0.01, (mr["kl_model"], plan.kl)
+    assert np.isfinite(mr["kl_sensors"])
+
+
+def test_chairless_plan_is_stopped_by_the_zmp_watchdog_before_a_fall(plans):
+    """The pendulum-only plan moves the legs while the hip is on the seat: the foot pivots; the
+    controller's ZMP watchdog (sole inset 2 mm) stops it and the robot does not fall."""
+    prob = plans["problem"]
+    plan, t, q, qd, qdd = plans["chairless"]
+    sm = simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration).summary
+    assert not sm["stood_up"] and 6 in sm["faults"] and not sm["fell"], sm
+
+
+def test_higher_chair_needs_a_replan_from_the_measured_posture(plans):
+    """On a chair 1 cm higher the nominal plan (blended from the seated posture) pushes the hip into
+    the seat and is stopped; re-solving the OCP from the posture the encoders measure stands up."""
+    from ocp.collocation import interpolate_solution
+    from ocp.problem import hoap3_problem
+    prob, tg = plans["problem"], plans["target"]
+    plan, t, q, qd, qdd = plans["chair"]
+    args = (prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration)
+    seen = []
+
+    def replan(q_seated):
+        seen.append(q_seated)
+        pr = hoap3_problem(tg.s, tg.mean, params=prob.params, zmp_margin=0.025, torque_margin=0.85, q_start=q_seated)
+        pl = plans["ocp"].solve(pr, verify=False)
+        assert pl.success
+        tt = np.arange(0, pl.duration + 1e-9, 0.001)
+        return (tt, *interpolate_solution(pl.t, pl.q, pl.qd, pl.qdd, "trapezoidal", tt))
+
+    s = simulate_standup(t, q, qd, qdd, *args, chair_offset=0.01, replan=replan)
     assert s.summary["stood_up"], s.summary
-    assert s.summary["torques_within_limits"]
+    assert np.degrees(np.abs(seen[0] - s.q_start)).max() < 0.1          # the encoders' posture
+    assert np.degrees(np.abs(seen[0] - q[0])).max() > 1.5                # not the nominal one
+    assert R_HIP > 0
