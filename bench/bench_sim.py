@@ -1,15 +1,21 @@
-"""Robustness of the stand-up in MuJoCo with the C controller in the loop (issue: physics engine).
+"""The stand-up in MuJoCo with the C controller in the loop (issue 7): the OCP plan (chair model,
+deployment margins) and the DE baseline's trajectory, their figures, and the robustness study.
 
-    .venv/bin/python bench/bench_sim.py [--runs 5]
+    .venv/bin/python bench/bench_sim.py [--runs 5] [--out bench/out/sim]
 
-The plan: the OCP with the chair model and the deployment margins, for the identified pendulum.
-Perturbations of the simulated robot (the controller and plan keep the nominal model): masses and
-lengths +-10 % (random per link), sensor noise x5, 1-5 cycles of command delay, the chair 1 cm higher
-or lower.  Success = seat contact lost, final posture within 2 deg, no foot lift or tip, no fault.
+Plans (identified pendulum, built-in target): the OCP with the chair model and a 25 mm ZMP margin
+(what the main job deploys), the same with the 15 mm margin, the chair-less OCP, and the DE baseline
+(spline + PD, the paper's method; short budget).  Perturbations of the simulated robot (the controller
+and plan keep the nominal model): masses and lengths +-10 % (random per link), sensor noise x5, 1-5
+cycles of command delay, the chair 1 cm higher or lower (nominal plan blended from the seated posture,
+and re-planned from the posture the encoders measure), the feet's mass.  Success = seat contact lost,
+final posture within 2 deg, no foot lift or tip, no fault.  Prints success rates and writes Fig. 2 and
+Fig. 5-style figures of each plan's nominal run.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -21,55 +27,125 @@ sys.path.insert(0, str(ROOT))
 
 from derive import pack_params  # noqa: E402
 from hoap3 import load_robot  # noqa: E402
-from hoap3.export import template_sequence  # noqa: E402
 from humans import build_cohort  # noqa: E402
+from ocp.baseline import BaselineConfig, solve_baseline  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution  # noqa: E402
 from ocp.problem import SPEC, hoap3_problem  # noqa: E402
-from sim.closed_loop import simulate_standup  # noqa: E402
+from sim.closed_loop import measured_rewards, simulate_standup  # noqa: E402
+from sim.plots import plot_sim, plot_sim_rewards  # noqa: E402
 
-IDENTIFIED = np.array([0.12703, 0.25715, 0.31582, 1.81358, 0.50000, 2.59247])
+IDENTIFIED = np.array([0.12703, 0.25715, 0.31582, 1.81358, 0.50000, 2.59247])   # bench/bench_identify.py
+
+
+def sampled(res):
+    t = np.arange(0, res.duration + 1e-9, 0.001)
+    if res.method.startswith("ocp"):
+        return (t, *interpolate_solution(res.t, res.q, res.qd, res.qdd, res.method.replace("ocp_", ""), t))
+    return res.t, res.q, res.qd, res.qdd
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="seeded runs per perturbation")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "out" / "sim"), help="folder for the figures and JSON")
+    ap.add_argument("--de-maxiter", type=int, default=40, help="DE generations (the main job's short budget)")
     args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     r = load_robot()
     p = pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
     tg = build_cohort().target
-    prob = hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=0.015, torque_margin=0.85)
-    plan = StandupOCP(OCPConfig(chair=True)).solve(prob, verify=False)
-    t = np.arange(0, plan.duration + 1e-9, 0.001)
-    q, qd, qdd = interpolate_solution(plan.t, plan.q, plan.qd, plan.qdd, "trapezoidal", t)
-    hold = template_sequence().joints[0]
-    print(f"plan: {plan.message}, KL {plan.kl:.4f}")
+    probs = {m: hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=m, torque_margin=0.85) for m in (0.015, 0.025)}
+    chair_ocp = StandupOCP(OCPConfig(chair=True))
+    plans = {}
+    t0 = time.perf_counter()
+    plans["OCP chair model, margin 25 mm"] = (probs[0.025], chair_ocp.solve(probs[0.025], verify=False))
+    plans["OCP chair model, margin 15 mm"] = (probs[0.015], chair_ocp.solve(probs[0.015], verify=False))
+    plans["OCP chair-less, margin 15 mm"] = (probs[0.015], StandupOCP().solve(probs[0.015], verify=False))
+    plans["DE baseline, margin 15 mm"] = (probs[0.015], solve_baseline(probs[0.015], BaselineConfig(maxiter=args.de_maxiter)))
+    print(f"plans in {time.perf_counter() - t0:.1f} s")
+    report = {"plans": {}, "robustness": {}}
 
-    def run(seed, **kw):
-        return simulate_standup(t, q, qd, qdd, p, prob.u_max, prob.support, prob.seat_off * plan.duration, hold,
-                                contact="sole", foot_mass=1.5, seed=seed, **kw).summary
+    def run(prob, res, traj=None, seed=0, **kw):
+        t, q, qd, qdd = traj or sampled(res)
+        return simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * res.duration,
+                                seed=seed, **kw)
 
-    studies = {"nominal": lambda s: run(s)}
-    def masses(s):
-        g = np.random.default_rng(100 + s)
-        pp = p.copy()
+    curves = []
+    for k, (name, (prob, res)) in enumerate(plans.items()):
+        t1 = time.perf_counter()
+        s = run(prob, res)
+        wall = time.perf_counter() - t1
+        mr = measured_rewards(s, prob, res.duration)
+        sm = s.summary
+        slug = name.split(",")[0].lower().replace(" ", "_").replace("-", "")
+        slug += "_" + name.split("margin ")[1].replace(" ", "")
+        plot_sim(out / f"sim_{slug}.png", s, res.t, res.zmp, prob.support, prob.u_max, prob.seat_off * res.duration,
+                 title=name)
+        curves.append((f"{name}: plan, KL {res.kl:.4f}", res.s, res.reward, ["k--", "b--", "g--", "m--"][k]))
+        curves.append((f"{name}: MuJoCo (model of measured angles), KL {mr['kl_model']:.4f}", mr["s"], mr["model"],
+                       ["k-", "b-", "g-", "m-"][k]))
+        report["plans"][name] = {"plan_kl": res.kl, "plan_message": res.message, "sim_kl_model": mr["kl_model"],
+                                 "sim_kl_sensors": mr["kl_sensors"], "sim_wall_s": wall, **sm}
+        print(f"{name:32s} plan KL {res.kl:.4f} ({res.message}); MuJoCo: "
+              f"{'STOOD UP' if sm['stood_up'] else 'failed: ' + sm['why_not']}; seat-off {sm['seat_off_s']:.3f} s "
+              f"(plan {prob.seat_off * res.duration:.2f}); final error {sm['final_error_deg']:.2f} deg; lift "
+              f"{sm['foot_lift_mm']:.2f} mm, tip {sm['foot_tip_deg']:.2f} deg; measured ZMP after seat-off "
+              f"{sm['zmp_measured_after_seat_off_mm']} mm; torque peaks "
+              f"{', '.join(f'{v:.2f}' for v in sm['torque_peak_Nm'])} N m (limits 9, 9, 6); reward KL in MuJoCo "
+              f"{mr['kl_model']:.4f} (model of measured angles) / {mr['kl_sensors']:.4f} (FSR ZMP + servo torques); "
+              f"{wall:.1f} s wall")
+    plot_sim_rewards(out / "sim_rewards.png", tg, [c for c in curves if "chair model, margin 25" in c[0]
+                                                   or "DE" in c[0]])
+    plot_sim_rewards(out / "sim_rewards_all.png", tg, curves)
+
+    prob, plan = plans["OCP chair model, margin 25 mm"]
+    prob15, plan15 = plans["OCP chair model, margin 15 mm"]
+    traj, traj15 = sampled(plan), sampled(plan)
+    traj15 = sampled(plan15)
+
+    def masses(seed):
+        g = np.random.default_rng(100 + seed)
+        pp = prob.params.copy()
         pp[2:8] *= 1 + g.uniform(-0.1, 0.1, 6)
-        return run(s, plant_params=pp)
-    studies["mass/length +-10 %"] = masses
-    studies["sensor noise x5"] = lambda s: run(s, encoder_noise=5, fsr_noise=5.0)
+        return pp
+
+    def replan_for(pr_base):
+        def replan(q_seated):
+            pr = hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=pr_base.zmp_margin, torque_margin=0.85,
+                               q_start=q_seated)
+            pl = chair_ocp.solve(pr, verify=False)
+            return sampled(pl)
+        return replan
+
+    studies = {
+        "nominal": lambda s: run(prob, plan, traj, s),
+        "mass/length +-10 %": lambda s: run(prob, plan, traj, s, plant_params=masses(s)),
+        "mass/length +-10 %, 15 mm margin": lambda s: run(prob15, plan15, traj15, s, plant_params=masses(s)),
+        "sensor noise x5": lambda s: run(prob, plan, traj, s, encoder_noise=5, fsr_noise=5.0),
+    }
     for dly in (1, 3, 5):
-        studies[f"delay {dly} cycles"] = (lambda d: lambda s: run(s, delay_cycles=d))(dly)
-    for dz in (-0.01, 0.01):
-        studies[f"chair {dz * 100:+.0f} cm"] = (lambda z: lambda s: run(s, chair_offset=z))(dz)
+        studies[f"delay {dly} cycles"] = (lambda d: lambda s: run(prob, plan, traj, s, delay_cycles=d))(dly)
+    for dz in (0.01, -0.01):
+        studies[f"chair {dz * 100:+.0f} cm"] = (lambda z: lambda s: run(prob, plan, traj, s, chair_offset=z))(dz)
+        studies[f"chair {dz * 100:+.0f} cm, re-planned"] = (
+            lambda z: lambda s: run(prob, plan, traj, s, chair_offset=z, replan=replan_for(prob)))(dz)
+    for fm in (0.6, 1.0, 2.0):
+        studies[f"feet {fm} kg (plan: 1.5)"] = (lambda f: lambda s: run(prob, plan, traj, s, foot_mass=f))(fm)
     for name, fn in studies.items():
-        t0 = time.perf_counter()
-        res = [fn(s) for s in range(args.runs)]
+        t1 = time.perf_counter()
+        res = [fn(s).summary for s in range(args.runs)]
         ok = sum(x["stood_up"] for x in res)
-        seated = sum(x["seated_at_start"] for x in res)
-        worst = max(x["final_error_deg"] for x in res)
+        why = sorted({x["why_not"].split(";")[0] for x in res if not x["stood_up"]})
         peaks = np.max([x["torque_peak_Nm"] for x in res], axis=0)
-        print(f"{name:22s} stood up {ok}/{len(res)} (seated at the start {seated}/{len(res)}); worst final error "
-              f"{worst:.2f} deg; torque peaks "
-              f"{', '.join(f'{v:.2f}' for v in peaks)} N m; {time.perf_counter() - t0:.0f} s")
+        worst = max(x["final_error_deg"] for x in res)
+        report["robustness"][name] = {"stood_up": ok, "runs": len(res), "failures": why, "torque_peaks_Nm": peaks,
+                                      "worst_final_error_deg": worst}
+        print(f"{name:36s} stood up {ok}/{len(res)}; worst final error {worst:.2f} deg; torque peaks "
+              f"{', '.join(f'{v:.2f}' for v in peaks)} N m; {time.perf_counter() - t1:.0f} s"
+              + (f"; failures: {', '.join(why)}" if why else ""))
+    (out / "bench_sim.json").write_text(json.dumps(report, indent=1, default=lambda o: np.asarray(o).tolist()))
+    print(f"figures and JSON in {out}")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 Stages: ``derive`` (regenerate / check the C code), ``demonstrations`` (the built-in human cohort and
 its target profile), ``identify`` (the pendulum from the HOAP-3 recording), ``solve`` (the OCP),
 ``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``export`` (deployment files
-from a run), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
+from a run), ``simulate`` (a run's plan on the MuJoCo robot), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
 ``standup/default.toml``) and writes into a run folder under ``--runs`` (default ``runs/``).
 
 Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input or configuration;
@@ -134,6 +134,70 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _run_trajectory(run: Path):
+    """The run's deployed OCP trajectory file (results.json "deployed", else the only OCP one) and its
+    transcription."""
+    import json
+    method = None
+    if (run / "results.json").is_file():
+        method = json.loads((run / "results.json").read_text()).get("deployed", {}).get("method")
+    path = run / f"trajectory_{method}.npz" if method else None
+    if path is None or not path.is_file():
+        trajs = sorted(run.glob("trajectory_ocp_*.npz"))
+        if not trajs:
+            raise FileNotFoundError(f"{run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first")
+        path = trajs[0]
+    return path, path.stem.replace("trajectory_ocp_", "").replace("chair_", "")
+
+
+def _cmd_simulate(args) -> int:
+    """Play a run's deployed trajectory through the C controller on the MuJoCo robot."""
+    import json
+    import numpy as np
+    from ocp.collocation import interpolate_solution
+    run = Path(args.run_dir)
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        print("error: the physics-engine check needs the optional package mujoco: pip install -e '.[sim]'",
+              file=sys.stderr)
+        return 2
+    try:
+        path, transcription = _run_trajectory(run)
+        res = json.loads((run / "results.json").read_text())
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from sim.closed_loop import simulate_standup
+    from sim.plots import plot_sim
+    pr = res["problem"]
+    data = np.load(path)
+    t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
+    q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
+    seat_off = pr["seat_off"] * float(data["t"][-1])
+    params = np.array(pr["params"])
+    plant = params.copy()
+    plant[2:5] *= 1 + args.mass_error / 100
+    plant[5:8] *= 1 + args.length_error / 100
+    try:
+        sim = simulate_standup(t, q, qd, qdd, params, np.array(pr["u_max"]), tuple(pr["support"]), seat_off,
+                               chair_offset=args.chair_offset_cm / 100, delay_cycles=args.delay_cycles,
+                               seed=args.seed, plant_params=plant)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else run
+    out.mkdir(parents=True, exist_ok=True)
+    fig = plot_sim(out / "mujoco_simulate.png", sim, data["t"], data["zmp"], pr["support"], pr["u_max"], seat_off,
+                   title=f"MuJoCo: {path.stem}")
+    sm = sim.summary
+    (out / "mujoco_simulate.json").write_text(json.dumps(sm, indent=1, default=float))
+    _say(args)(f"{'STOOD UP' if sm['stood_up'] else 'FAILED: ' + sm['why_not']}; final error "
+               f"{sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip {sm['foot_tip_deg']:.2f} "
+               f"deg, torque peaks {', '.join(f'{v:.2f}' for v in sm['torque_peak_Nm'])} N m; {fig}")
+    return 0 if sm["stood_up"] else 1
+
+
 def _cmd_export(args) -> int:
     """Deployment files from a run folder's OCP trajectory: the HOAP-3 sequence file and the
     controller's trajectory blob."""
@@ -143,15 +207,14 @@ def _cmd_export(args) -> int:
     from ocp.collocation import interpolate_solution
     from .config import load_config
     run = Path(args.run_dir)
-    trajs = sorted(run.glob("trajectory_ocp_*.npz"))
-    if not trajs:
-        print(f"error: {run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first",
-              file=sys.stderr)
+    try:
+        path, transcription = _run_trajectory(run)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     cfg = load_config(run / "config.toml") if (run / "config.toml").is_file() else load_config(None)
     e = cfg["export"]
-    data = np.load(trajs[0])
-    transcription = trajs[0].stem.replace("trajectory_ocp_", "")
+    data = np.load(path)
     t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
     q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
     out = Path(args.out) if args.out else run
@@ -224,6 +287,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (default: the run folder)")
     s.add_argument("--period-ms", type=int, help="sequence line period (default: [export] line_period_ms)")
     s.set_defaults(func=_cmd_export)
+    s = sub.add_parser("simulate", help="play a run's deployed trajectory on the MuJoCo robot (C controller "
+                                        "in the loop); exit 1 if it does not stand up")
+    s.add_argument("run_dir", help="a run folder (standup run / solve)")
+    s.add_argument("--out", help="folder for mujoco_simulate.png/.json (default: the run folder)")
+    s.add_argument("--chair-offset-cm", type=float, default=0.0, help="seat higher (+) or lower than planned")
+    s.add_argument("--delay-cycles", type=int, default=1, help="command delay in 1 ms periods (>= 1)")
+    s.add_argument("--mass-error", type=float, default=0.0, help="simulated robot's masses off by this many %%")
+    s.add_argument("--length-error", type=float, default=0.0, help="simulated robot's lengths off by this many %%")
+    s.add_argument("--seed", type=int, default=0, help="sensor noise seed")
+    s.set_defaults(func=_cmd_simulate)
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")
     s.set_defaults(func=_cmd_report)

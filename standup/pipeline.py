@@ -33,6 +33,8 @@ class RunContext:
     results: dict = field(default_factory=dict)
     files: dict = field(default_factory=dict)
     t0: float = field(default_factory=time.perf_counter)
+    problem_compared: object = None     # the problem OCP and DE were compared on
+    target: object = None               # the human target profile
 
     def step(self, msg: str) -> None:
         self.say(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}")
@@ -222,13 +224,83 @@ def stage_compare(ctx: RunContext, problem, target, results, subjects=None):
     return rows
 
 
+def stage_deploy_plan(ctx: RunContext, problem, comparison_res):
+    """The plan to deploy: the OCP with the chair model and the deployment ZMP margin, or the
+    compared (chair-less) OCP itself when [deploy] chair_model = false."""
+    from dataclasses import replace
+    from ocp.collocation import OCPConfig, StandupOCP
+    dep = ctx.cfg["deploy"]
+    if not dep["chair_model"]:
+        return problem, comparison_res
+    o = ctx.cfg["ocp"]
+    cfg = OCPConfig(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
+                    duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
+                    regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
+                    print_level=5 if ctx.verbose else 0, chair=True)
+    prob = replace(problem, zmp_margin=dep["zmp_margin_m"])
+    res = StandupOCP(cfg).solve(prob)
+    res.method = "ocp_chair_" + o["transcription"]
+    ctx.step(f"deployable plan (OCP with the chair model, ZMP margin {dep['zmp_margin_m'] * 1e3:.0f} mm): "
+             f"{res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s")
+    np.savez(ctx.out / f"trajectory_{res.method}.npz", t=res.t, q=res.q, qd=res.qd, qdd=res.qdd, u=res.u,
+             zmp=res.zmp, s=res.s, reward=res.reward, seat_force=res.extra.get("seat_force"))
+    ctx.files[f"trajectory_{res.method}.npz"] = ctx.out / f"trajectory_{res.method}.npz"
+    return prob, res
+
+
+def _sampled(res):
+    from ocp.collocation import interpolate_solution
+    if not res.method.startswith("ocp"):
+        return res.t, res.q, res.qd, res.qdd
+    t = np.arange(0.0, res.duration + 1e-9, 0.001)
+    method = res.method.replace("ocp_chair_", "").replace("ocp_", "")
+    return (t, *interpolate_solution(res.t, res.q, res.qd, res.qdd, method, t))
+
+
+def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
+    """The physics-engine check: the C controller plays the deployed plan (and the DE baseline's
+    trajectory) on the MuJoCo robot with feet, sole-plate FSRs and a chair (sim/)."""
+    c = ctx.cfg["mujoco"]
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        ctx.results["mujoco"] = {"skipped": "the optional package mujoco is not installed (pip install -e '.[sim]')"}
+        ctx.step("MuJoCo check skipped: the optional package mujoco is not installed (pip install -e '.[sim]')")
+        return None
+    from sim.closed_loop import measured_rewards, simulate_standup
+    from sim.plots import plot_sim, plot_sim_rewards
+    out = {}
+    curves = []
+    plays = [("deployed", problem, deployed)]
+    if baseline is not None and c["baseline"]:
+        plays.append(("baseline", ctx.problem_compared, baseline))
+    for key, prob, res in plays:
+        t, q, qd, qdd = _sampled(res)
+        sim = simulate_standup(t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * res.duration,
+                               delay_cycles=c["delay_cycles"], seed=c["seed"])
+        mr = measured_rewards(sim, prob, res.duration)
+        label = "deployed OCP plan" if key == "deployed" else "DE baseline"
+        ctx.files[f"mujoco_{key}.png"] = plot_sim(ctx.out / f"mujoco_{key}.png", sim, res.t, res.zmp, prob.support,
+                                                  prob.u_max, prob.seat_off * res.duration, title=f"MuJoCo: {label}")
+        style = ("k", "tab:blue") if key == "deployed" else ("tab:gray", "tab:purple")
+        curves += [(f"{label}: plan, KL {res.kl:.4f}", res.s, res.reward, "--"),
+                   (f"{label}: in MuJoCo, KL {mr['kl_model']:.4f}", mr["s"], mr["model"], "-")]
+        out[key] = {"method": res.method, **sim.summary, "reward_kl_plan": res.kl,
+                    "reward_kl_measured_model": mr["kl_model"], "reward_kl_measured_sensors": mr["kl_sensors"]}
+        sm = sim.summary
+        ctx.step(f"MuJoCo, {label}: {'STOOD UP' if sm['stood_up'] else 'FAILED (' + sm['why_not'] + ')'}; "
+                 f"final error {sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip "
+                 f"{sm['foot_tip_deg']:.2f} deg, reward KL {mr['kl_model']:.4f} (plan {res.kl:.4f})")
+    ctx.files["mujoco_rewards.png"] = plot_sim_rewards(ctx.out / "mujoco_rewards.png", ctx.target, curves)
+    ctx.results["mujoco"] = out
+    return out
+
+
 def stage_export(ctx: RunContext, res, config_key="export"):
     from hoap3.controller import write_trajectory_blob
     from hoap3.export import export_sequence
-    from ocp.collocation import interpolate_solution
     e = ctx.cfg[config_key]
-    t = np.arange(0.0, res.duration + 1e-9, 0.001)
-    q, qd, qdd = interpolate_solution(res.t, res.q, res.qd, res.qdd, res.method.replace("ocp_", ""), t)
+    t, q, qd, qdd = _sampled(res)
     path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
                            max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
     ctx.files["standup_sequence.csv"] = path
@@ -242,10 +314,8 @@ def stage_sil(ctx: RunContext, problem, res):
     """Software in the loop: the compiled controller drives the simulated pendulum (hoap3/sil.py)."""
     from hoap3.export import template_sequence
     from hoap3.sil import run_sil, plot_sil
-    from ocp.collocation import interpolate_solution
     c = ctx.cfg["sil"]
-    t = np.arange(0.0, res.duration + 1e-9, 0.001)
-    q, qd, qdd = interpolate_solution(res.t, res.q, res.qd, res.qdd, res.method.replace("ocp_", ""), t)
+    t, q, qd, qdd = _sampled(res)
     ctx.step("software in the loop: the C controller drives the simulated robot (1 kHz, servo model, "
              f"{c['delay_cycles']} cycle delay, sensor noise)")
     sil = run_sil(t, q, qd, qdd, problem.params, problem.u_max, problem.support, problem.seat_off * res.duration,
@@ -285,10 +355,19 @@ def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=N
         if cfg["baseline"]["enabled"]:
             results.append(stage_baseline(ctx, problem, full=full_baseline))
         stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
-        if ocp_res.success:
-            stage_export(ctx, ocp_res)
+        ctx.problem_compared, ctx.target = problem, cohort.target
+        dep_problem, dep_res = stage_deploy_plan(ctx, problem, ocp_res)
+        ctx.results["deployed"] = {"method": dep_res.method, "kl": dep_res.kl, "success": dep_res.success,
+                                   "message": dep_res.message, "zmp_margin_m": dep_problem.zmp_margin,
+                                   "wall_time_s": dep_res.wall_time}
+        if dep_res.success:
+            stage_export(ctx, dep_res)
             if cfg["sil"]["enabled"]:
-                stage_sil(ctx, problem, ocp_res)
+                stage_sil(ctx, dep_problem, dep_res)
+            if cfg["mujoco"]["enabled"]:
+                stage_mujoco(ctx, dep_problem, dep_res, results[1] if len(results) > 1 else None)
+        else:
+            ctx.step(f"the deployable plan failed ({dep_res.message}): nothing exported")
         ctx.results["problem"] = {"parameters_source": source, "params": problem.params, "u_max": problem.u_max,
                                   "support": problem.support, "seat_off": problem.seat_off,
                                   "duration_s": problem.duration, "q_start_deg": np.degrees(problem.q_start),

@@ -49,9 +49,19 @@ def _table(rows, cols):
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def _table_t(columns: dict, rows):
+    """A transposed table: one column per entry of ``columns`` (name -> dict), one row per key."""
+    head = "<th></th>" + "".join(f"<th>{html.escape(n)}</th>" for n in columns)
+    body = "".join(f"<tr><th>{html.escape(k)}</th>" + "".join(f"<td>{_fmt(c.get(k))}</td>" for c in columns.values())
+                   + "</tr>" for k in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
 def _fmt(v):
     if isinstance(v, float):
         return f"{v:.4g}"
+    if isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v):
+        return ", ".join(_fmt(float(x)) for x in v)
     return html.escape(str(v))
 
 
@@ -86,9 +96,39 @@ def write_report(ctx) -> Path:
         if (out / name).exists():
             parts.append(f"<figure><img src='{name}' alt='{html.escape(caption)}'><figcaption>{html.escape(caption)}"
                          "</figcaption></figure>")
+    dep = res.get("deployed")
+    if dep:
+        parts.append("<h2>The deployed plan</h2>")
+        parts.append(f"<p>{html.escape(dep['method'])}: {html.escape(dep['message'])}; KL {dep['kl']:.4f}, ZMP margin "
+                     f"{dep['zmp_margin_m'] * 1e3:.0f} mm. "
+                     + ("The chair model solves a stricter problem than the comparison above (the legs keep their "
+                        "posture while the hip is on the seat, the feet's centre of pressure stays in the sole "
+                        "throughout), so its KL is higher; it is the plan that stands up in MuJoCo."
+                        if dep["method"].startswith("ocp_chair") else "") + "</p>")
     if res.get("sil"):
         parts.append("<h2>Software in the loop</h2>")
-        parts.append(_table([res["sil"]], list(res["sil"].keys())))
+        parts.append(_table_t({"deployed plan": res["sil"]}, list(res["sil"].keys())))
+    mj = res.get("mujoco")
+    if mj:
+        parts.append("<h2>Physics engine (MuJoCo): feet, sole-plate FSRs, chair; the C controller in the loop</h2>")
+        if "skipped" in mj:
+            parts.append(f"<p class='warn'>Skipped: {html.escape(mj['skipped'])}.</p>")
+        else:
+            cols = ["method", "stood_up", "why_not", "seat_off_s", "final_error_deg", "foot_lift_mm", "foot_tip_deg",
+                    "zmp_measured_after_seat_off_mm", "torque_peak_Nm", "reward_kl_plan", "reward_kl_measured_model",
+                    "reward_kl_measured_sensors"]
+            names = {"deployed": "deployed OCP plan", "baseline": "DE baseline"}
+            parts.append(_table_t({names.get(k, k): v for k, v in mj.items()}, cols))
+            parts.append("<p>Reward KL measured: the pendulum's reward of the simulated joint angles (model) and "
+                         "the reward of what the robot measures (FSR ZMP, servo torques). Robustness study: "
+                         "<code>python bench/bench_sim.py</code> (docs/simulation.md).</p>")
+            for name, caption in (("mujoco_deployed.png", "MuJoCo, deployed plan: ZMP planned / measured by the FSRs "
+                                   "with the sole's limits (Fig. 2 style), joint angles, torques, seat force"),
+                                  ("mujoco_baseline.png", "MuJoCo, DE baseline's trajectory"),
+                                  ("mujoco_rewards.png", "Reward profiles planned and measured in MuJoCo (Fig. 5 style)")):
+                if (out / name).exists():
+                    parts.append(f"<figure><img src='{name}' alt='{html.escape(caption)}'><figcaption>"
+                                 f"{html.escape(caption)}</figcaption></figure>")
     ident = res.get("identification", {})
     parts.append("<h2>Pendulum identification</h2>")
     if ident.get("least_squares"):

@@ -22,7 +22,8 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     run = runs[0]
     for name in ("report.html", "results.json", "config.toml", "versions.json", "comparison.csv",
                  "standup_sequence.csv", "fig5_rewards.png", "fig2_zmp.png", "fig4_torques.png", "fig6_snapshots.png",
-                 "animation.gif", "fig3_human_zmp.png", "fig2_identification_zmp.png", "target_profile.csv"):
+                 "animation.gif", "fig3_human_zmp.png", "fig2_identification_zmp.png", "target_profile.csv",
+                 "mujoco_deployed.png", "mujoco_baseline.png", "mujoco_rewards.png", "sil.png"):
         assert (run / name).is_file(), name
     res = json.loads((run / "results.json").read_text())
     assert res["ocp"]["success"] and res["ocp"]["max_violation"] == 0.0
@@ -32,8 +33,20 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     assert str(run / "report.html") in proc.stdout
     from hoap3.files import read_sequence
     seq = read_sequence(run / "standup_sequence.csv")
-    q = np.load(run / "trajectory_ocp_trapezoidal.npz")["q"]
-    assert np.degrees(np.abs(seq.q[0] - q[0])).max() < 0.01 and np.degrees(np.abs(seq.q[-1] - q[-1])).max() < 0.01
+    # the deployed plan is the chair-model OCP: it stands up in MuJoCo; the exported sequence is it
+    assert res["deployed"]["method"] == "ocp_chair_trapezoidal" and res["deployed"]["success"]
+    assert res["mujoco"]["deployed"]["stood_up"], res["mujoco"]["deployed"]
+    assert res["sil"]["success"]
+    dep = np.load(run / "trajectory_ocp_chair_trapezoidal.npz")
+    k = len(dep["t"]) // 2
+    mid = int(round(dep["t"][k] / seq.period[0]))
+    assert np.degrees(np.abs(seq.q[mid] - dep["q"][k])).max() < 0.05
+    assert np.degrees(np.abs(seq.q[-1] - dep["q"][-1])).max() < 0.01
+    sim = standup("simulate", run, "--out", tmp_path / "sim")
+    assert sim.returncode == 0 and "STOOD UP" in sim.stdout, sim.stdout + sim.stderr
+    assert (tmp_path / "sim" / "mujoco_simulate.png").is_file()
+    bad = standup("simulate", run, "--chair-offset-cm", 50)
+    assert bad.returncode == 2 and "hip cannot reach the seat" in bad.stderr and "Traceback" not in bad.stderr
     report = standup("report", run)
     assert report.returncode == 0 and (run / "report.html").stat().st_size > 2000
     assert (run / "standup_trajectory.bin").is_file()
@@ -71,7 +84,8 @@ def test_derive_check_passes_and_no_command_is_usage_error():
     assert standup("derive", "--check").returncode == 0
     proc = standup()
     assert proc.returncode == 2 and "usage" in proc.stdout
-    for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "export", "run", "report"):
+    for sub in ("derive", "demonstrations", "identify", "solve", "baseline", "compare", "export", "simulate", "run",
+                "report"):
         h = standup(sub, "--help")
         assert h.returncode == 0 and "usage: standup " + sub in h.stdout
 
