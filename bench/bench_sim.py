@@ -83,7 +83,8 @@ def main():
         plot_sim(out / f"sim_{slug}.png", s, res.t, res.zmp, prob.support, prob.u_max, prob.seat_off * res.duration,
                  title=name)
         curves.append((f"{name}: plan, KL {res.kl:.4f}", res.s, res.reward, ["k--", "b--", "g--", "m--"][k]))
-        curves.append((f"{name}: MuJoCo (model of measured angles), KL {mr['kl_model']:.4f}", mr["s"], mr["model"],
+        kl_txt = f"KL {mr['kl_model']:.4f}" if mr["complete"] else f"fell at {s.t[-1]:.2f} s (partial)"
+        curves.append((f"{name}: MuJoCo (model of measured angles), {kl_txt}", mr["s"], mr["model"],
                        ["k-", "b-", "g-", "m-"][k]))
         report["plans"][name] = {"plan_kl": res.kl, "plan_message": res.message, "sim_kl_model": mr["kl_model"],
                                  "sim_kl_sensors": mr["kl_sensors"], "sim_wall_s": wall, **sm}
@@ -131,7 +132,7 @@ def main():
         studies[f"chair {dz * 100:+.0f} cm, re-planned"] = (
             lambda z: lambda s: run(prob, plan, traj, s, chair_offset=z, replan=replan_for(prob)))(dz)
     for fm in (0.6, 1.0, 2.0):
-        studies[f"feet {fm} kg (plan: 1.5)"] = (lambda f: lambda s: run(prob, plan, traj, s, foot_mass=f))(fm)
+        studies[f"feet {fm} kg (default 1.5)"] = (lambda f: lambda s: run(prob, plan, traj, s, foot_mass=f))(fm)
     for name, fn in studies.items():
         t1 = time.perf_counter()
         res = [fn(s).summary for s in range(args.runs)]

@@ -245,7 +245,8 @@ def measured_rewards(sim: SimResult, problem, duration: float) -> dict:
     ``model``: the pendulum's reward of the measured joint angles (Savitzky-Golay derivatives), with the
     simulated seat force carried by the joint torques, as the plan's reward is computed.  Both with
     their KL to the problem's target (``kl_sensors``, ``kl_model``); the sensors' ZMP is undefined
-    (NaN, KL inf) where the feet carry less than the sensors' threshold."""
+    (NaN, KL inf) where the feet carry less than the sensors' threshold.  A run that ended early (the
+    robot fell) has a partial profile and NaN KLs (``complete`` False)."""
     from hoap3.signals import smooth_derivatives
     from ocp.evaluate import evaluate_trajectory
     from ocp.kl import kl_divergence
@@ -260,4 +261,10 @@ def measured_rewards(sim: SimResult, problem, duration: float) -> dict:
     kl_s = kl_divergence(p, r_sens, s) if np.all(np.isfinite(r_sens)) else float("inf")
     q, qd, qdd = smooth_derivatives(t, sim.q[k], 0.05, 3)
     ev = evaluate_trajectory(problem, t, q, qd, qdd, seat=sim.seat_xz[k])
-    return {"s": s, "sensors": r_sens, "model": ev.reward, "kl_sensors": float(kl_s), "kl_model": float(ev.kl)}
+    complete = bool(sim.t[-1] >= duration - 1e-9)
+    if not complete:
+        kl_s = kl_m = float("nan")
+    else:
+        kl_m = float(ev.kl)
+    return {"s": s, "sensors": r_sens, "model": ev.reward, "kl_sensors": float(kl_s), "kl_model": kl_m,
+            "complete": complete}

@@ -35,8 +35,9 @@ def plot_sim(path, sim, plan_t, plan_zmp, support, u_max, seat_off_s, title="MuJ
     a.set_ylabel("ZMP [mm]")
     a.set_ylim(support[0] * 1e3 - 15, support[1] * 1e3 + 15)
     a.legend(fontsize=7, loc="lower right")
-    a.set_title(f"{title}: {'STOOD UP' if sim.summary.get('stood_up') else 'FAILED: ' + sim.summary.get('why_not', '')}",
-                fontsize=10)
+    import textwrap
+    verdict = "STOOD UP" if sim.summary.get("stood_up") else "FAILED: " + sim.summary.get("why_not", "")
+    a.set_title("\n".join(textwrap.wrap(f"{title}: {verdict}", 100)), fontsize=9)
     names = ("ankle", "knee", "hip")
     for j, c in enumerate(("tab:blue", "tab:orange", "tab:green")):
         ax[1].plot(sim.t, np.degrees(sim.theta_ref[:, j]), "--", color=c, lw=1.2)
@@ -62,7 +63,7 @@ def plot_sim(path, sim, plan_t, plan_zmp, support, u_max, seat_off_s, title="MuJ
 def plot_sim_rewards(path, target, curves, title="Reward profiles in simulation (paper Fig. 5 style)"):
     """The humans' profile (mean +- std) and ``curves``: (label, s, reward, style) tuples."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = plt.subplots(figsize=(11, 4.2))
     ax.plot(target.s, target.mean, color="tab:red", lw=2.5, label="humans: mean of subject means")
     ax.fill_between(target.s, target.mean - target.std, target.mean + target.std, color="tab:red", alpha=0.15,
                     label="humans: +- 1 std")
@@ -73,7 +74,7 @@ def plot_sim_rewards(path, target, curves, title="Reward profiles in simulation 
     ax.set_ylim(0, 1.05)
     ax.set_title(title + (" - SYNTHETIC human cohort" if "SYNTHETIC" in getattr(target, "label", "") else ""),
                  fontsize=10)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -282,9 +282,9 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
         label = "deployed OCP plan" if key == "deployed" else "DE baseline"
         ctx.files[f"mujoco_{key}.png"] = plot_sim(ctx.out / f"mujoco_{key}.png", sim, res.t, res.zmp, prob.support,
                                                   prob.u_max, prob.seat_off * res.duration, title=f"MuJoCo: {label}")
-        style = ("k", "tab:blue") if key == "deployed" else ("tab:gray", "tab:purple")
         curves += [(f"{label}: plan, KL {res.kl:.4f}", res.s, res.reward, "--"),
-                   (f"{label}: in MuJoCo, KL {mr['kl_model']:.4f}", mr["s"], mr["model"], "-")]
+                   (f"{label}: in MuJoCo, " + (f"KL {mr['kl_model']:.4f}" if mr["complete"] else
+                                                f"fell at {sim.t[-1]:.2f} s (partial)"), mr["s"], mr["model"], "-")]
         out[key] = {"method": res.method, **sim.summary, "reward_kl_plan": res.kl,
                     "reward_kl_measured_model": mr["kl_model"], "reward_kl_measured_sensors": mr["kl_sensors"]}
         sm = sim.summary

@@ -1,4 +1,4 @@
-"""The three tutorials of docs/tutorials are executable scripts: run each as a user would."""
+"""The tutorials of docs/tutorials are executable scripts: run each as a user would."""
 import os
 import subprocess
 import sys
@@ -33,6 +33,15 @@ def test_tutorial_3_firmware_build(tmp_path):
     proc = run("03_embed_in_firmware.py", tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "state 2 (done)" in proc.stdout and (tmp_path / "firmware").is_file()
+
+
+def test_tutorial_4_check_in_mujoco_and_replan(tmp_path):
+    import pytest
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional extra [sim] (installed with [test])")
+    proc = run("04_check_in_mujoco.py", tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "MuJoCo: stood up" in proc.stdout and "chair +1 cm, nominal plan: FAILED" in proc.stdout
+    assert "chair +1 cm, re-planned: stood up" in proc.stdout and (tmp_path / "mujoco.png").is_file()
 
 
 def test_api_reference_is_up_to_date_and_complete():
