@@ -34,7 +34,6 @@ from ocp.problem import SPEC, hoap3_problem  # noqa: E402
 from sim.closed_loop import measured_rewards, simulate_standup  # noqa: E402
 from sim.plots import plot_sim, plot_sim_rewards  # noqa: E402
 
-IDENTIFIED = np.array([0.12703, 0.25715, 0.31582, 1.81358, 0.50000, 2.59247])   # bench/bench_identify.py
 
 
 def sampled(res):
@@ -53,7 +52,7 @@ def main():
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     r = load_robot()
-    p = pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
+    p = pack_params(SPEC, r.params(*r.identified()))
     tg = build_cohort().target
     probs = {m: hoap3_problem(tg.s, tg.mean, params=p, zmp_margin=m, torque_margin=0.85) for m in (0.015, 0.025)}
     chair_ocp = StandupOCP(OCPConfig(chair=True))

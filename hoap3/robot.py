@@ -38,6 +38,11 @@ class Robot:
     counts_per_deg: float
     raw: dict
 
+    def identified(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mass, length) of the recorded least-squares identification (robot.toml [pendulum.identified])."""
+        ident = self.raw["pendulum"]["identified"]
+        return np.array(ident["mass_kg"], dtype=float), np.array(ident["length_m"], dtype=float)
+
     def params(self, mass=None, length=None) -> dict:
         """Named parameters for :func:`derive.pack_params` (Table I unless given)."""
         return {"g": self.g, "h": self.ankle_height,

@@ -46,6 +46,8 @@ def test_lsq_fit_is_no_worse_than_table1_and_respects_constraints(window_data, t
     assert l.sum() <= 0.70 + 1e-9 and np.all(m >= 0.5 - 1e-7)
     assert m.sum() == pytest.approx(table1[3:].sum(), rel=1e-9)   # the documented scale
     assert res.max_abs_u <= 9.0
+    mass, length = load_robot().identified()                      # what robot.toml records
+    assert np.abs(res.theta - np.r_[length, mass]).max() < 1e-5
 
 
 def test_torque_limit_is_enforced_when_active(window_data):

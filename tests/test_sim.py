@@ -14,12 +14,11 @@ from ocp.problem import SPEC, robot_postures  # noqa: E402
 from sim.closed_loop import read_foot_sensors, simulate_standup  # noqa: E402
 from sim.mjcf import FSR_X, R_HIP, _hip, build_mjcf, fsr_loads, seated_posture  # noqa: E402
 
-IDENTIFIED = np.array([0.12703, 0.25715, 0.31582, 1.81358, 0.50000, 2.59247])   # bench/bench_identify.py
 
 
 def _params():
     r = load_robot()
-    return r, pack_params(SPEC, r.params(mass=IDENTIFIED[3:], length=IDENTIFIED[:3]))
+    return r, pack_params(SPEC, r.params(*r.identified()))
 
 
 def _hold(m, d, th, seconds):
@@ -58,7 +57,7 @@ def test_foot_sensors_measure_weight_and_static_zmp_of_the_standing_robot():
         raw_r, raw_l, fz, _ = read_foot_sensors(m, d, cal)
         zmp = combine_feet(foot_zmp(raw_l[None], cal["left"]), foot_zmp(raw_r[None], cal["right"]))
         com_x = d.subtree_com[m.body("foot").id][0] - d.qpos[0]
-        weight = (IDENTIFIED[3:].sum() + 1.5) * p[0]
+        weight = (r.identified()[0].sum() + 1.5) * p[0]
         assert fz == pytest.approx(weight, rel=0.005)                  # the plate passes the weight
         # the calibration's foot force L(sum p_i) is not the sum of its channels' loads sum L(p_i)
         # (L1 > 0): it reads ~2 % high, and the ZMP (q0 + q1) LY / F - MY about 1 mm behind
