@@ -150,6 +150,44 @@ def _run_trajectory(run: Path):
     return path, path.stem.replace("trajectory_ocp_", "").replace("chair_", "")
 
 
+def _replanner(run: Path, params, duration: float, say=print):
+    """f(q_seated) -> 1 kHz plan: the run's deployed OCP (its config, target profile and pendulum)
+    re-solved from the seated posture the encoders measure; None (with a message) if the run lacks
+    what it needs."""
+    import numpy as np
+    from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution
+    from .config import load_config
+    from .pipeline import RunContext, stage_problem
+    from dataclasses import replace
+    tp = run / "target_profile.csv"
+    if not tp.is_file() or not (run / "config.toml").is_file():
+        print(f"error: {run} lacks target_profile.csv or config.toml, needed to re-plan", file=sys.stderr)
+        return None
+    cfg = load_config(run / "config.toml")
+    tab = np.loadtxt(tp, delimiter=",", comments="#")
+
+    class _Target:
+        s, mean = tab[:, 0], tab[:, 1]
+
+    problem = stage_problem(RunContext(cfg, run, say), _Target, np.asarray(params, float))
+    if cfg["deploy"]["chair_model"]:
+        problem = replace(problem, zmp_margin=cfg["deploy"]["zmp_margin_m"])
+    o = cfg["ocp"]
+    ocp = StandupOCP(OCPConfig(n_intervals=o["n_intervals"], transcription="trapezoidal", kl_variant=o["kl_variant"],
+                               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
+                               chair=cfg["deploy"]["chair_model"]))
+
+    def replan(q_seated):
+        res = ocp.solve(problem.with_(q_start=q_seated, duration=duration), verify=False)
+        say(f"re-planned from the measured seated posture {np.degrees(q_seated).round(2).tolist()} deg: "
+            f"{res.message}, KL {res.kl:.4f}, {res.wall_time:.2f} s")
+        if not res.success:
+            raise ValueError(f"re-plan from the measured seated posture failed: {res.message}")
+        t = np.arange(0.0, res.duration + 1e-9, 0.001)
+        return (t, *interpolate_solution(res.t, res.q, res.qd, res.qdd, "trapezoidal", t))
+    return replan
+
+
 def _cmd_simulate(args) -> int:
     """Play a run's deployed trajectory through the C controller on the MuJoCo robot."""
     import json
@@ -179,10 +217,15 @@ def _cmd_simulate(args) -> int:
     plant = params.copy()
     plant[2:5] *= 1 + args.mass_error / 100
     plant[5:8] *= 1 + args.length_error / 100
+    replan = None
+    if args.replan:
+        replan = _replanner(run, params, float(data["t"][-1]), say=_say(args))
+        if replan is None:
+            return 2
     try:
         sim = simulate_standup(t, q, qd, qdd, params, np.array(pr["u_max"]), tuple(pr["support"]), seat_off,
                                chair_offset=args.chair_offset_cm / 100, delay_cycles=args.delay_cycles,
-                               seed=args.seed, plant_params=plant)
+                               seed=args.seed, plant_params=plant, replan=replan)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -296,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mass-error", type=float, default=0.0, help="simulated robot's masses off by this many %%")
     s.add_argument("--length-error", type=float, default=0.0, help="simulated robot's lengths off by this many %%")
     s.add_argument("--seed", type=int, default=0, help="sensor noise seed")
+    s.add_argument("--replan", action="store_true",
+                   help="once seated, re-solve the run's OCP from the posture the encoders measure (what to do "
+                        "on a chair of another height)")
     s.set_defaults(func=_cmd_simulate)
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")

@@ -290,7 +290,8 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
         sm = sim.summary
         ctx.step(f"MuJoCo, {label}: {'STOOD UP' if sm['stood_up'] else 'FAILED (' + sm['why_not'] + ')'}; "
                  f"final error {sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip "
-                 f"{sm['foot_tip_deg']:.2f} deg, reward KL {mr['kl_model']:.4f} (plan {res.kl:.4f})")
+                 f"{sm['foot_tip_deg']:.2f} deg, reward KL "
+                 + (f"{mr['kl_model']:.4f}" if mr["complete"] else "n/a (fell)") + f" (plan {res.kl:.4f})")
     ctx.files["mujoco_rewards.png"] = plot_sim_rewards(ctx.out / "mujoco_rewards.png", ctx.target, curves)
     ctx.results["mujoco"] = out
     return out

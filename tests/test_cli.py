@@ -45,6 +45,8 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     sim = standup("simulate", run, "--out", tmp_path / "sim")
     assert sim.returncode == 0 and "STOOD UP" in sim.stdout, sim.stdout + sim.stderr
     assert (tmp_path / "sim" / "mujoco_simulate.png").is_file()
+    sim = standup("simulate", run, "--out", tmp_path / "sim", "--chair-offset-cm", 1, "--replan")
+    assert sim.returncode == 0 and "re-planned from the measured seated posture" in sim.stdout, sim.stdout + sim.stderr
     bad = standup("simulate", run, "--chair-offset-cm", 50)
     assert bad.returncode == 2 and "hip cannot reach the seat" in bad.stderr and "Traceback" not in bad.stderr
     report = standup("report", run)
