@@ -170,3 +170,20 @@ def test_higher_chair_needs_a_replan_from_the_measured_posture(plans):
     assert np.degrees(np.abs(seen[0] - s.q_start)).max() < 0.1          # the encoders' posture
     assert np.degrees(np.abs(seen[0] - q[0])).max() > 1.5                # not the nominal one
     assert R_HIP > 0
+
+
+def test_deployed_plan_survives_model_error_and_delay(plans):
+    """Short robustness check (bench/bench_sim.py has the study): masses and lengths of the simulated
+    robot +-10 % (one seeded draw) and five cycles of command delay; the plan keeps the nominal model."""
+    prob = plans["problem"]
+    plan, t, q, qd, qdd = plans["chair"]
+    args = (prob.params, prob.u_max, prob.support, prob.seat_off * plan.duration)
+    plant = prob.params.copy()
+    plant[2:8] *= 1 + np.random.default_rng(103).uniform(-0.1, 0.1, 6)
+    assert np.abs(plant[2:8] / prob.params[2:8] - 1).max() > 0.05         # a real error, not a no-op
+    sm = simulate_standup(t, q, qd, qdd, *args, plant_params=plant, seed=3).summary
+    assert sm["stood_up"], sm
+    sm = simulate_standup(t, q, qd, qdd, *args, delay_cycles=5).summary
+    assert sm["stood_up"], sm
+    with pytest.raises(ValueError, match="delay_cycles"):
+        simulate_standup(t, q, qd, qdd, *args, delay_cycles=0)
