@@ -6,7 +6,7 @@ deployment margins) and the DE baseline's trajectory, their figures, and the rob
 Plans (identified pendulum, built-in target): the OCP with the chair model and a 25 mm ZMP margin
 (what the main job deploys), the same with the 15 mm margin, the chair-less OCP, and the DE baseline
 (spline + PD, the paper's method; short budget).  Perturbations of the simulated robot (the controller
-and plan keep the nominal model): masses and lengths +-10 % (random per link), sensor noise x5, 1-5
+and plan keep the nominal model): masses and lengths +-10 % (random per link, and all together), sensor noise x5, 1-5
 cycles of command delay, the chair 1 cm higher or lower (nominal plan blended from the seated posture,
 and re-planned from the posture the encoders measure), the feet's mass.  Success = seat contact lost,
 final posture within 2 deg, no foot lift or tip, no fault.  Prints success rates and writes Fig. 2 and
@@ -124,7 +124,14 @@ def main():
         "mass/length +-10 %, 15 mm margin": lambda s: run(prob15, plan15, traj15, s, plant_params=masses(s)),
         "sensor noise x5": lambda s: run(prob, plan, traj, s, encoder_noise=5, fsr_noise=5.0),
     }
-    for dly in (1, 3, 5):
+    for what, sl in (("masses", slice(2, 5)), ("lengths", slice(5, 8))):
+        for sign in (+1, -1):
+            def fn(seed, sl=sl, sign=sign):
+                pp = prob.params.copy()
+                pp[sl] *= 1 + sign * 0.1
+                return run(prob, plan, traj, seed, plant_params=pp)
+            studies[f"all {what} {sign * 10:+d} %"] = fn
+    for dly in (1, 2, 3, 4, 5):
         studies[f"delay {dly} cycles"] = (lambda d: lambda s: run(prob, plan, traj, s, delay_cycles=d))(dly)
     for dz in (0.01, -0.01):
         studies[f"chair {dz * 100:+.0f} cm"] = (lambda z: lambda s: run(prob, plan, traj, s, chair_offset=z))(dz)
