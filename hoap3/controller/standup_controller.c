@@ -146,10 +146,17 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
       fault(c, SC_FAULT_TRACKING);
   }
 
-  /* ZMP watchdog after seat-off */
-  if (t >= g->seat_off_s && c->state == SC_RUNNING) {
-    int inside = isfinite(zmp) && zmp >= g->support_lo && zmp <= g->support_hi;
-    c->zmp_out_timer = inside ? 0.0 : c->zmp_out_timer + g->period_s;
+  /* ZMP watchdog.  After seat-off the measured ZMP must stay in the window.  Before it the chair
+   * carries weight and the feet's ZMP may lie anywhere behind the toe (HOAP-3 seated: about -60 mm),
+   * but a foot pivoting on its toe still shows as a ZMP past the window's front edge (a rocking foot
+   * unloads now and then: an undefined ZMP then neither starts nor resets the timer). */
+  if (c->state == SC_RUNNING) {
+    if (t >= g->seat_off_s) {
+      int inside = isfinite(zmp) && zmp >= g->support_lo && zmp <= g->support_hi;
+      c->zmp_out_timer = inside ? 0.0 : c->zmp_out_timer + g->period_s;
+    } else if (isfinite(zmp)) {
+      c->zmp_out_timer = zmp > g->support_hi ? c->zmp_out_timer + g->period_s : 0.0;
+    }
     if (c->zmp_out_timer > g->zmp_out_time_s) fault(c, SC_FAULT_ZMP);
   }
 

@@ -43,7 +43,8 @@ enum sc_fault {
   SC_FAULT_SENSOR_STALE = 3,    /* both feet's sensors unchanged for stale_time_s */
   SC_FAULT_ENCODER_RANGE = 4,   /* an encoder count outside the joint's range */
   SC_FAULT_TRACKING = 5,        /* a sagittal encoder farther than tracking_limit_deg from its command */
-  SC_FAULT_ZMP = 6              /* after seat-off, measured ZMP outside the sole for > zmp_out_time_s */
+  SC_FAULT_ZMP = 6              /* measured ZMP outside the window for > zmp_out_time_s: after seat-off
+                                   either side, before it past the front edge (a foot pivoting on its toe) */
 };
 enum sc_error { SC_OK = 0, SC_ERR_ARG = -1, SC_ERR_BLOB = -2, SC_ERR_HASH = -3, SC_ERR_SIZE = -4 };
 

@@ -141,6 +141,30 @@ int main(void) {
     hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209);
   }
 
+  /* seated (before seat-off): a ZMP behind the heel is the chair's doing, not a fault; one past the
+   * toe for longer than zmp_out_time_s is a foot pivoting on its toe (raw values: front rows 1.2 x and
+   * back rows -0.2 x the foot force, y = +72 mm; and -0.4 / 1.4 x, y = -61 mm, by the calibration) */
+  {
+    sc_controller c3;
+    sc_config g3 = g;
+    double toe[4] = {378.6, 360.3, 235.7, 215.1}, heel[4] = {185.2, 207.0, 415.4, 379.7};
+    g3.seat_off_s = 100.0;
+    CHECK(sc_init(&c3, &g3, &traj, hold) == SC_OK, "init seated");
+    for (k = 0; k < 100; ++k) {
+      heel[k % 4] += (k % 2) ? 0.5 : -0.5;
+      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c3.last_cmd[i];
+      sc_step(&c3, enc, heel, heel, cmd, &d);
+    }
+    CHECK(c3.state == SC_RUNNING && c3.fault == SC_FAULT_NONE && d.zmp_measured < g.support_lo,
+          "seated: a ZMP behind the heel is no fault");
+    for (k = 0; k < 100; ++k) {
+      toe[k % 4] += (k % 2) ? 0.5 : -0.5;
+      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c3.last_cmd[i];
+      sc_step(&c3, enc, toe, toe, cmd, &d);
+    }
+    CHECK(c3.fault == SC_FAULT_ZMP && d.zmp_measured > g.support_hi, "seated: a ZMP past the toe is a fault");
+  }
+
   /* each fault, and it holds the last safe posture */
   {
     static const int faults[6] = {SC_FAULT_SENSOR_NAN, SC_FAULT_SENSOR_RANGE, SC_FAULT_SENSOR_STALE,
