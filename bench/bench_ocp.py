@@ -5,7 +5,8 @@
 On the default problem (built-in cohort target, HOAP-3 Table I, real seated/standing postures):
 build time, cold solve time and iterations (N = 100, both transcriptions), warm re-solve, one DE
 fitness evaluation (a 1 kHz rollout), DE run to scipy's convergence criterion (tol 0.01) over 3
-seeds, the KL of both, the effect of the regularisation, and a sweep of 17 problems.
+seeds, the KL of both, the effect of the regularisation, and a sweep of 17 problems, each also solved
+from 8 starting points (the main job's multi-start).
 """
 from __future__ import annotations
 
@@ -93,6 +94,7 @@ def main():
         problems.append((f"seat-off {so}", prob.with_(seat_off=so)))
     problems.append(("duration 2.5 s", prob.with_(duration=2.5)))
     ok = feasible = 0
+    gains, ms_times = [], []
     for name, p in problems:
         try:
             r = o.solve(p, verify=False)
@@ -101,9 +103,17 @@ def main():
             continue
         feasible += 1
         ok += r.success
+        m = o.solve_multistart(p, starts=8, verify=False)        # the main job's default ([ocp] starts)
+        ms_times.append(m.wall_time)
+        if r.success and m.success:
+            gains.append(m.kl / r.kl)
         print(f"  {name:22s} success {r.success}, KL {r.kl:.5f}, {r.nit} it, {r.wall_time * 1e3:.0f} ms"
-              + ("" if r.success else f" ({r.message})"))
+              + ("" if r.success else f" ({r.message})")
+              + f" | 8 starts: KL {m.kl:.5f} ({m.wall_time:.2f} s)")
     print(f"  solved {ok} of {feasible} feasible problems ({len(problems)} posed)")
+    g = np.array(gains)
+    print(f"  multi-start (8): KL lower than the single start on {int(np.sum(g < 0.999))} of {g.size} problems; "
+          f"KL ratio best/single median {np.median(g):.3f}, min {g.min():.3f}; median {med(ms_times):.2f} s per problem")
 
 
 if __name__ == "__main__":

@@ -289,16 +289,21 @@ class StandupOCP:
             off += n
         return parts, float(w[off])
 
-    def initial_guess(self, problem: StandupProblem) -> np.ndarray:
-        """Minimum-jerk motion between the postures over the problem's duration."""
+    def initial_guess(self, problem: StandupProblem, bump=None) -> np.ndarray:
+        """Minimum-jerk motion between the postures over the problem's duration; ``bump`` (3,) [rad]
+        adds b_j sin^2(pi s) to each relative joint angle (zero value and slope at both ends, with
+        consistent rates and accelerations): the other starting points of :meth:`solve_multistart`."""
         N, T = self.config.n_intervals, problem.duration
         th0, th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
         dq = th1 - th0
+        b = np.zeros(3) if bump is None else np.asarray(bump, dtype=float).reshape(3)
 
         def at(s):
-            q = th0[:, None] + dq[:, None] * _min_jerk(s)[None, :]
-            qd = dq[:, None] * (30 * s**2 - 60 * s**3 + 30 * s**4)[None, :] / T
-            a = dq[:, None] * (60 * s - 180 * s**2 + 120 * s**3)[None, :] / T**2
+            q = th0[:, None] + dq[:, None] * _min_jerk(s)[None, :] + b[:, None] * np.sin(np.pi * s)[None, :] ** 2
+            qd = (dq[:, None] * (30 * s**2 - 60 * s**3 + 30 * s**4)[None, :]
+                  + b[:, None] * np.pi * np.sin(2 * np.pi * s)[None, :]) / T
+            a = (dq[:, None] * (60 * s - 180 * s**2 + 120 * s**3)[None, :]
+                 + b[:, None] * 2 * np.pi**2 * np.cos(2 * np.pi * s)[None, :]) / T**2
             return np.vstack([q, qd]), a
 
         sn = np.linspace(0, 1, N + 1)
@@ -367,9 +372,39 @@ class StandupOCP:
         return np.concatenate([problem.target_at(self._s), problem.params, problem.support, problem.u_max,
                                w.w_zmp(self._s), [0.5 if w.halve else 1.0]])
 
-    def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True) -> StandupResult:
-        """Solve ``problem``: cold from a minimum-jerk guess, or warm (``True``: from this OCP's last
-        successful solution; or a result's ``extra["w"]``: its primal point and multipliers)."""
+    def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0,
+                         seed: int = 0, verify: bool = True) -> StandupResult:
+        """The problem is not convex: solve it from the minimum-jerk guess and ``starts - 1`` others
+        (seeded random bumps of up to ``amplitude_deg`` on each joint, :meth:`initial_guess`) and
+        return the successful solution of lowest KL, with every start's outcome in
+        ``extra["multistart"]`` (the wall time is the sum).  If none succeeds, the first start's
+        result (with its message) is returned."""
+        if not (isinstance(starts, int) and starts >= 1):
+            raise ValueError(f"starts = {starts!r}: need an integer >= 1")
+        rng = np.random.default_rng(seed)
+        runs, best = [], None
+        t0 = time.perf_counter()
+        for k in range(starts):
+            bump = None if k == 0 else np.radians(rng.uniform(-amplitude_deg, amplitude_deg, 3))
+            res = self.solve(problem, verify=False, initial_guess=self.initial_guess(problem, bump))
+            runs.append({"start": k, "bump_deg": [0.0] * 3 if bump is None else np.degrees(bump).tolist(),
+                         "success": res.success, "kl": res.kl, "iterations": res.nit, "wall_time_s": res.wall_time})
+            if k == 0 or (res.success and (not best.success or res.kl < best.kl)):
+                best = res
+        if verify and best.success:
+            best.extra.update(self.verify(problem, best))
+        best.wall_time = time.perf_counter() - t0
+        best.extra["multistart"] = runs
+        best.extra["multistart_best_start"] = int(next(r["start"] for r in runs if r["kl"] == best.kl))
+        if best.success:                      # the next warm start continues from the best one
+            self._warm = best.extra["w"]
+        return best
+
+    def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
+              initial_guess=None) -> StandupResult:
+        """Solve ``problem``: cold from a minimum-jerk guess (or ``initial_guess``, a packed decision
+        vector as :meth:`initial_guess` returns), or warm (``True``: from this OCP's last successful
+        solution; or a result's ``extra["w"]``: its primal point and multipliers)."""
         precheck(problem)
         t0 = time.perf_counter()
         lbx, ubx, lbg, ubg = self._bounds(problem)
@@ -391,7 +426,10 @@ class StandupOCP:
                          ubg=ubg, p=pv)
         else:
             solver = self.solver
-            sol = solver(x0=self.initial_guess(problem), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+            x0 = self.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
+            if x0.shape != (self._nw,):
+                raise ValueError(f"initial_guess has {x0.size} entries; this OCP has {self._nw} decision variables")
+            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
         wall = time.perf_counter() - t0
         stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()

@@ -30,6 +30,12 @@ class ConfigError(ValueError):
     """A configuration key that is unknown, of the wrong type or out of range."""
 
 
+#: numeric keys with a lower bound
+_MINIMUM = {("ocp", "starts"): 1, ("ocp", "n_intervals"): 2, ("ocp", "start_amplitude_deg"): 0.0,
+            ("mujoco", "delay_cycles"): 1, ("sil", "delay_cycles"): 1, ("deploy", "zmp_margin_m"): 0.0,
+            ("problem", "zmp_margin_m"): 0.0}
+
+
 def _type_ok(default, value) -> bool:
     if isinstance(default, bool):
         return isinstance(value, bool)
@@ -69,6 +75,9 @@ def load_config(path: str | Path | None = None) -> dict:
             choices = _CHOICES.get((section, key))
             if choices and value not in choices:
                 raise ConfigError(f"{path}: [{section}] {key} = {value!r}: choose one of {', '.join(choices)}")
+            lo = _MINIMUM.get((section, key))
+            if lo is not None and value < lo:
+                raise ConfigError(f"{path}: [{section}] {key} = {value!r}: must be >= {lo}")
             out[section][key] = value
     return out
 

@@ -172,11 +172,28 @@ def stage_solve(ctx: RunContext, problem):
                     print_level=5 if ctx.verbose else 0)
     ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']})")
     ocp = StandupOCP(cfg)
-    ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt")
-    res = ocp.solve(problem)
+    ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt"
+             + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
+    res = _solve(ocp, problem, o)
     ctx.step(f"OCP: {res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s; worst violation "
-             f"between nodes {res.extra['fine_grid_max_violation']:.3g}")
+             f"between nodes {res.extra['fine_grid_max_violation']:.3g}" + _starts_text(res))
     return res
+
+
+def _solve(ocp, problem, o):
+    if o["starts"] > 1:
+        return ocp.solve_multistart(problem, starts=o["starts"], amplitude_deg=o["start_amplitude_deg"],
+                                    seed=o["start_seed"])
+    return ocp.solve(problem)
+
+
+def _starts_text(res) -> str:
+    runs = res.extra.get("multistart")
+    if not runs:
+        return ""
+    kls = [r["kl"] for r in runs if r["success"]]
+    return (f"; best of {len(runs)} starts ({len(kls)} converged; KL {min(kls):.4f}..{max(kls):.4f}, "
+            f"first start {runs[0]['kl']:.4f})") if kls else ""
 
 
 def stage_baseline(ctx: RunContext, problem, full: bool = False):
@@ -238,10 +255,10 @@ def stage_deploy_plan(ctx: RunContext, problem, comparison_res):
                     regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
                     print_level=5 if ctx.verbose else 0, chair=True)
     prob = replace(problem, zmp_margin=dep["zmp_margin_m"])
-    res = StandupOCP(cfg).solve(prob)
+    res = _solve(StandupOCP(cfg), prob, o)
     res.method = "ocp_chair_" + o["transcription"]
     ctx.step(f"deployable plan (OCP with the chair model, ZMP margin {dep['zmp_margin_m'] * 1e3:.0f} mm): "
-             f"{res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s")
+             f"{res.message}; KL {res.kl:.5f}, {res.wall_time:.3f} s" + _starts_text(res))
     np.savez(ctx.out / f"trajectory_{res.method}.npz", t=res.t, q=res.q, qd=res.qd, qdd=res.qdd, u=res.u,
              zmp=res.zmp, s=res.s, reward=res.reward, seat_force=res.extra.get("seat_force"))
     ctx.files[f"trajectory_{res.method}.npz"] = ctx.out / f"trajectory_{res.method}.npz"

@@ -159,6 +159,35 @@ def test_chair_model_keeps_the_feet_centre_of_pressure_in_the_sole(problem):
     assert seat[0, 1] > 1.0                                   # the chair does carry weight at the start
     assert np.all((res.zmp >= problem.support[0] - 1e-8) & (res.zmp <= problem.support[1] + 1e-8))
     assert res.extra["fine_grid_max_violation"] < 1.0
+    # a rigid seat: the hip stays where it sat until seat-off, then rises and clears it by 5 mm
+    l1, l2 = problem.params[5], problem.params[6]
+    hip = np.column_stack([l1 * np.sin(res.q[:, 0]) + l2 * np.sin(res.q[:, 1]),
+                           l1 * np.cos(res.q[:, 0]) + l2 * np.cos(res.q[:, 1])])
+    assert np.abs(hip[before] - hip[0]).max() < 1.5e-4
+    lifted = res.s >= problem.seat_off + 0.05
+    assert np.all(hip[lifted, 1] >= hip[0, 1] + 0.005 - 1e-6) and np.all(hip[:, 1] >= hip[0, 1] - 1.5e-4)
+
+
+def test_multistart_keeps_the_best_feasible_local_optimum(target):
+    """The OCP is non-convex: on the main job's problem (identified pendulum, deployment margins) eight
+    seeded starts find a lower KL than the minimum-jerk start alone, every reported best is feasible,
+    and the outcome of each start is reported."""
+    r = load_robot()
+    from derive import pack_params
+    from ocp.problem import SPEC
+    prob = hoap3_problem(target.s, target.mean, params=pack_params(SPEC, r.params(*r.identified())),
+                         zmp_margin=0.015, torque_margin=0.85)
+    ocp = StandupOCP(OCPConfig(n_intervals=60))
+    res = ocp.solve_multistart(prob, starts=8, seed=0)
+    runs = res.extra["multistart"]
+    assert len(runs) == 8 and runs[0]["bump_deg"] == [0.0, 0.0, 0.0]
+    assert res.success and res.max_violation <= 1e-6 and res.extra["fine_grid_max_violation"] < 1.0
+    assert res.kl == min(x["kl"] for x in runs if x["success"])
+    assert res.kl < runs[0]["kl"] - 1e-4, runs                 # the first start is not the best here
+    with pytest.raises(ValueError, match="starts"):
+        ocp.solve_multistart(prob, starts=0)
+    with pytest.raises(ValueError, match="initial_guess"):
+        ocp.solve(prob, initial_guess=np.zeros(3))
 
 
 def test_config_postures_are_the_recorded_ones():
