@@ -29,7 +29,9 @@ int main(int argc, char **argv) {
   for (i = 0; i < FATIP3_NP; ++i) cfg.params[i] = p[i];
   cfg.theta_lo[0] = -1.047; cfg.theta_hi[0] = 1.047; cfg.theta_lo[1] = -2.251; cfg.theta_hi[1] = 0.0;
   cfg.theta_lo[2] = -1.222; cfg.theta_hi[2] = 1.414;
-  cfg.max_step_deg = 0.5; cfg.support_lo = -0.040; cfg.support_hi = 0.068; cfg.seat_off_s = 100.0;
+  /* the ZMP watchdog's window: the sole (-40 .. +68 mm) inset by 2 mm, as hoap3.controller.default_config */
+  cfg.max_step_deg = 0.5; cfg.support_lo = -0.038; cfg.support_hi = 0.066; cfg.seat_off_s = 100.0;
+  cfg.start_blend_s = 0.3;             /* start from the measured posture (hold), blend into the plan */
   cfg.zmp_out_time_s = 0.1; cfg.tracking_limit_deg = 10.0; cfg.stale_time_s = 0.05;
   cfg.fsr_max = 4095.0; cfg.encoder_limit = 209 * 200;
   cfg.fsr_right.L[2] = cfg.fsr_left.L[2] = 1.0; cfg.fsr_right.kgf = cfg.fsr_left.kgf = 1.0;
