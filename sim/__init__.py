@@ -1,3 +1,3 @@
-"""Physics-engine validation in MuJoCo: feet that can slide, lift and tip, a chair, contacts, and the C
-controller in the loop.  EXPERIMENTAL (issue 7 is open): the model and the loop run; the OCP's plans
-do not yet stand up in it (the plan ignores the chair's reaction before seat-off), see the notes."""
+"""Physics-engine validation in MuJoCo: a foot that can slide, lift and tip on a sole plate carried by
+HOAP-3's four FSRs per foot, servos with torque limits, a chair, and the compiled C controller in the
+loop at 1 kHz (docs/simulation.md).  ``mujoco`` is the optional extra ``[sim]``."""
