@@ -126,3 +126,20 @@ def test_interrupt_leaves_no_run_folder(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted: no run folder was left behind" in err
     assert list((tmp_path / "runs").iterdir()) == []
+
+
+def test_mujoco_stage_is_skipped_and_said_so_without_the_extra(tmp_path, monkeypatch):
+    """With a plain `pip install -e .` (no [sim]) the main job's physics-engine check is skipped,
+    the step says how to get it, and the report carries the reason."""
+    from standup.config import load_config
+    from standup.pipeline import RunContext, stage_mujoco
+    monkeypatch.setitem(sys.modules, "mujoco", None)          # `import mujoco` now raises ImportError
+    said = []
+    ctx = RunContext(load_config(), tmp_path, say=said.append)
+    assert stage_mujoco(ctx, None, None) is None
+    assert "pip install -e '.[sim]'" in ctx.results["mujoco"]["skipped"]
+    assert any("MuJoCo check skipped" in s for s in said)
+    from standup.report import write_report
+    ctx.results.setdefault("cohort", {"label": "test"})
+    html = write_report(ctx).read_text()
+    assert "Skipped: the optional package mujoco is not installed" in html
