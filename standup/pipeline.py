@@ -34,6 +34,7 @@ class RunContext:
     files: dict = field(default_factory=dict)
     t0: float = field(default_factory=time.perf_counter)
     problem_compared: object = None     # the problem OCP and DE were compared on
+    deploy_ocp: object = None           # the StandupOCP the deployed plan came from (for re-plans)
     target: object = None               # the human target profile
 
     def step(self, msg: str) -> None:
@@ -255,7 +256,8 @@ def stage_deploy_plan(ctx: RunContext, problem, comparison_res):
                     regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
                     print_level=5 if ctx.verbose else 0, chair=True)
     prob = replace(problem, zmp_margin=dep["zmp_margin_m"])
-    res = _solve(StandupOCP(cfg), prob, o)
+    ctx.deploy_ocp = StandupOCP(cfg)
+    res = _solve(ctx.deploy_ocp, prob, o)
     res.method = "ocp_chair_" + o["transcription"]
     ctx.step(f"deployable plan (OCP with the chair model, ZMP margin {dep['zmp_margin_m'] * 1e3:.0f} mm): "
              f"{res.message}; KL {res.kl:.5f}, {res.wall_time:.3f} s" + _starts_text(res))
@@ -311,7 +313,54 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
                  + (f"{mr['kl_model']:.4f}" if mr["complete"] else "n/a (fell)") + f" (plan {res.kl:.4f})")
     ctx.files["mujoco_rewards.png"] = plot_sim_rewards(ctx.out / "mujoco_rewards.png", ctx.target, curves)
     ctx.results["mujoco"] = out
+    if c["robustness"]:
+        out["robustness"] = _mujoco_robustness(ctx, problem, deployed)
     return out
+
+
+def _mujoco_robustness(ctx: RunContext, problem, res):
+    """A short robustness check of the deployed plan (bench/bench_sim.py has the full study): the
+    simulated robot off the model, slower commands, noisier sensors, and a chair of another height
+    with the plan re-solved from the seated posture the encoders measure."""
+    from sim.closed_loop import simulate_standup
+    c = ctx.cfg["mujoco"]
+    t, q, qd, qdd = _sampled(res)
+    args = (problem.params, problem.u_max, problem.support, problem.seat_off * res.duration)
+
+    def replan(q_seated):
+        ocp = ctx.deploy_ocp
+        pl = ocp.solve(problem.with_(q_start=q_seated), verify=False) if ocp is not None else None
+        if pl is None or not pl.success:
+            raise ValueError("re-plan from the measured seated posture failed"
+                             + (f": {pl.message}" if pl is not None else " (no OCP to re-solve)"))
+        return _sampled(pl)
+
+    def plant(sl, f):
+        pp = problem.params.copy()
+        pp[sl] *= f
+        return pp
+    cases = {"all masses +10 %": {"plant_params": plant(slice(2, 5), 1.1)},
+             "all masses -10 %": {"plant_params": plant(slice(2, 5), 0.9)},
+             "all lengths +10 %": {"plant_params": plant(slice(5, 8), 1.1)},
+             "all lengths -10 %": {"plant_params": plant(slice(5, 8), 0.9)},
+             "command delay 5 cycles": {"delay_cycles": 5},
+             "sensor noise x5": {"encoder_noise": 5, "fsr_noise": 5.0}}
+    if ctx.deploy_ocp is not None:
+        cases["chair +1 cm, re-planned"] = {"chair_offset": 0.01, "replan": replan}
+        cases["chair -1 cm, re-planned"] = {"chair_offset": -0.01, "replan": replan}
+    rows = {}
+    for name, kw in cases.items():
+        kw = {"delay_cycles": c["delay_cycles"], "seed": c["seed"], **kw}
+        try:
+            sm = simulate_standup(t, q, qd, qdd, *args, **kw).summary
+        except ValueError as exc:
+            rows[name] = {"stood_up": False, "why_not": str(exc)}
+            continue
+        rows[name] = {k: sm[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg", "torque_peak_Nm")}
+    ok = sum(r["stood_up"] for r in rows.values())
+    ctx.step(f"MuJoCo robustness of the deployed plan: stood up in {ok} of {len(rows)} perturbed cases"
+             + "".join(f"; {n}: {r['why_not']}" for n, r in rows.items() if not r["stood_up"]))
+    return rows
 
 
 def stage_export(ctx: RunContext, res, config_key="export"):

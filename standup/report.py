@@ -118,7 +118,11 @@ def write_report(ctx) -> Path:
                     "zmp_measured_after_seat_off_mm", "torque_peak_Nm", "reward_kl_plan", "reward_kl_measured_model",
                     "reward_kl_measured_sensors"]
             names = {"deployed": "deployed OCP plan", "baseline": "DE baseline"}
-            parts.append(_table_t({names.get(k, k): v for k, v in mj.items()}, cols))
+            parts.append(_table_t({names.get(k, k): v for k, v in mj.items() if k != "robustness"}, cols))
+            if mj.get("robustness"):
+                parts.append("<h3>Robustness of the deployed plan (the simulated robot differs from the plan's model)</h3>")
+                parts.append(_table([{"case": k, **v} for k, v in mj["robustness"].items()],
+                                    ["case", "stood_up", "why_not", "final_error_deg", "foot_tip_deg", "torque_peak_Nm"]))
             parts.append("<p>Reward KL measured: the pendulum's reward of the simulated joint angles (model) and "
                          "the reward of what the robot measures (FSR ZMP, servo torques). Robustness study: "
                          "<code>python bench/bench_sim.py</code> (docs/simulation.md).</p>")

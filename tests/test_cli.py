@@ -36,6 +36,9 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     # the deployed plan is the chair-model OCP: it stands up in MuJoCo; the exported sequence is it
     assert res["deployed"]["method"] == "ocp_chair_trapezoidal" and res["deployed"]["success"]
     assert res["mujoco"]["deployed"]["stood_up"], res["mujoco"]["deployed"]
+    rob = res["mujoco"]["robustness"]
+    assert len(rob) == 8 and all(r["stood_up"] for r in rob.values()), rob
+    assert "Robustness of the deployed plan" in (run / "report.html").read_text()
     assert res["sil"]["success"]
     dep = np.load(run / "trajectory_ocp_chair_trapezoidal.npz")
     k = len(dep["t"]) // 2
