@@ -101,8 +101,7 @@ def main():
 
     prob, plan = plans["OCP chair model, margin 25 mm"]
     prob15, plan15 = plans["OCP chair model, margin 15 mm"]
-    traj, traj15 = sampled(plan), sampled(plan)
-    traj15 = sampled(plan15)
+    traj, traj15 = sampled(plan), sampled(plan15)
 
     def masses(seed):
         g = np.random.default_rng(100 + seed)

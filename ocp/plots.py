@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_rewards", "plot_zmp", "plot_torques", "plot_angles", "plot_snapshots", "COLORS"]
+__all__ = ["reward_axes", "plot_rewards", "plot_zmp", "plot_torques", "plot_angles", "plot_snapshots", "COLORS"]
 
 COLORS = {"ocp": "tab:blue", "de": "k", "human": "tab:red"}
 
@@ -23,22 +23,29 @@ def _style(res):
         ("DE baseline (spline + PD)", COLORS["de"], ":")
 
 
+def reward_axes(ax, target, title, fontsize=None):
+    """The humans' profile (mean +- std) on reward axes of normalised time, with the title (marked
+    when the cohort is synthetic): the common ground of every Fig. 5-style figure."""
+    ax.plot(target.s, target.mean, color=COLORS["human"], lw=2.5, label="humans: mean of subject means")
+    ax.fill_between(target.s, target.mean - target.std, target.mean + target.std, color=COLORS["human"], alpha=0.15,
+                    label="humans: +- 1 std")
+    ax.set_xlabel("normalised time s = t / T")
+    ax.set_ylabel("reward r(s), eq. 17")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(title + (" - SYNTHETIC human cohort" if "SYNTHETIC" in getattr(target, "label", "") else ""),
+                 fontsize=fontsize)
+
+
 def plot_rewards(path, target, results, subjects=None, title="Reward profiles (paper Fig. 5)"):
     """Paper Fig. 5: the target (mean +- std, each subject thin) and each result's reward profile."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for sp in subjects or []:
         ax.plot(sp.s, sp.mean, color="tab:blue", lw=0.6, alpha=0.35)
-    ax.plot(target.s, target.mean, color=COLORS["human"], lw=2.5, label="humans: mean of subject means")
-    ax.fill_between(target.s, target.mean - target.std, target.mean + target.std, color=COLORS["human"], alpha=0.15,
-                    label="humans: +- 1 std")
+    reward_axes(ax, target, title)
     for res in results:
         label, color, ls = _style(res)
         ax.plot(res.s, res.reward, ls, color=color, lw=2, label=f"{label}: KL {res.kl:.4f}")
-    ax.set_xlabel("normalised time s = t / T")
-    ax.set_ylabel("reward r(s), eq. 17")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(title + (" - SYNTHETIC human cohort" if "SYNTHETIC" in getattr(target, "label", "") else ""))
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

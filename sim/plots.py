@@ -7,14 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ocp.plots import _plt, reward_axes
+
 __all__ = ["plot_sim", "plot_sim_rewards"]
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def plot_sim(path, sim, plan_t, plan_zmp, support, u_max, seat_off_s, title="MuJoCo stand-up"):
@@ -64,16 +59,9 @@ def plot_sim_rewards(path, target, curves, title="Reward profiles in simulation 
     """The humans' profile (mean +- std) and ``curves``: (label, s, reward, style) tuples."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(11, 4.2))
-    ax.plot(target.s, target.mean, color="tab:red", lw=2.5, label="humans: mean of subject means")
-    ax.fill_between(target.s, target.mean - target.std, target.mean + target.std, color="tab:red", alpha=0.15,
-                    label="humans: +- 1 std")
+    reward_axes(ax, target, title, fontsize=10)
     for label, s, r, style in curves:
         ax.plot(s, r, style, lw=1.6, label=label)
-    ax.set_xlabel("normalised time s = t / T")
-    ax.set_ylabel("reward r(s), eq. 17")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(title + (" - SYNTHETIC human cohort" if "SYNTHETIC" in getattr(target, "label", "") else ""),
-                 fontsize=10)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -155,9 +155,9 @@ def _replanner(run: Path, params, duration: float, say=print):
     re-solved from the seated posture the encoders measure; None (with a message) if the run lacks
     what it needs."""
     import numpy as np
-    from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution
+    from ocp.collocation import StandupOCP, interpolate_solution
     from .config import load_config
-    from .pipeline import RunContext, stage_problem
+    from .pipeline import RunContext, ocp_config, stage_problem
     from dataclasses import replace
     tp = run / "target_profile.csv"
     if not tp.is_file() or not (run / "config.toml").is_file():
@@ -172,10 +172,7 @@ def _replanner(run: Path, params, duration: float, say=print):
     problem = stage_problem(RunContext(cfg, run, say), _Target, np.asarray(params, float))
     if cfg["deploy"]["chair_model"]:
         problem = replace(problem, zmp_margin=cfg["deploy"]["zmp_margin_m"])
-    o = cfg["ocp"]
-    ocp = StandupOCP(OCPConfig(n_intervals=o["n_intervals"], transcription="trapezoidal", kl_variant=o["kl_variant"],
-                               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
-                               chair=cfg["deploy"]["chair_model"]))
+    ocp = StandupOCP(ocp_config(cfg, transcription="trapezoidal", free_time=False, chair=cfg["deploy"]["chair_model"]))
 
     def replan(q_seated):
         res = ocp.solve(problem.with_(q_start=q_seated, duration=duration), verify=False)

@@ -164,13 +164,21 @@ def stage_problem(ctx: RunContext, target, params):
                          zmp_margin=c["problem"]["zmp_margin_m"], torque_margin=c["problem"]["torque_margin"])
 
 
+def ocp_config(cfg: dict, verbose: bool = False, **overrides):
+    """The OCPConfig of the configuration's [ocp] section (``overrides``: any OCPConfig field)."""
+    from ocp.collocation import OCPConfig
+    o = cfg["ocp"]
+    kw = dict(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
+              duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
+              regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
+              print_level=5 if verbose else 0)
+    return OCPConfig(**{**kw, **overrides})
+
+
 def stage_solve(ctx: RunContext, problem):
-    from ocp.collocation import OCPConfig, StandupOCP
+    from ocp.collocation import StandupOCP
     o = ctx.cfg["ocp"]
-    cfg = OCPConfig(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
-                    duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
-                    regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
-                    print_level=5 if ctx.verbose else 0)
+    cfg = ocp_config(ctx.cfg, verbose=ctx.verbose)
     ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']})")
     ocp = StandupOCP(cfg)
     ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt"
@@ -246,15 +254,12 @@ def stage_deploy_plan(ctx: RunContext, problem, comparison_res):
     """The plan to deploy: the OCP with the chair model and the deployment ZMP margin, or the
     compared (chair-less) OCP itself when [deploy] chair_model = false."""
     from dataclasses import replace
-    from ocp.collocation import OCPConfig, StandupOCP
+    from ocp.collocation import StandupOCP
     dep = ctx.cfg["deploy"]
     if not dep["chair_model"]:
         return problem, comparison_res
     o = ctx.cfg["ocp"]
-    cfg = OCPConfig(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
-                    duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
-                    regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
-                    print_level=5 if ctx.verbose else 0, chair=True)
+    cfg = ocp_config(ctx.cfg, verbose=ctx.verbose, chair=True)
     prob = replace(problem, zmp_margin=dep["zmp_margin_m"])
     ctx.deploy_ocp = StandupOCP(cfg)
     res = _solve(ctx.deploy_ocp, prob, o)

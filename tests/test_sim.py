@@ -12,7 +12,7 @@ from hoap3 import load_robot  # noqa: E402
 from hoap3.fsr import combine_feet, foot_zmp, load_calibration  # noqa: E402
 from ocp.problem import SPEC, robot_postures  # noqa: E402
 from sim.closed_loop import read_foot_sensors, simulate_standup  # noqa: E402
-from sim.mjcf import FSR_X, R_HIP, _hip, build_mjcf, fsr_loads, seated_posture  # noqa: E402
+from sim.mjcf import FSR_X, _hip, build_mjcf, fsr_loads, seated_posture  # noqa: E402
 
 
 
@@ -169,7 +169,6 @@ def test_higher_chair_needs_a_replan_from_the_measured_posture(plans):
     assert s.summary["stood_up"], s.summary
     assert np.degrees(np.abs(seen[0] - s.q_start)).max() < 0.1          # the encoders' posture
     assert np.degrees(np.abs(seen[0] - q[0])).max() > 1.5                # not the nominal one
-    assert R_HIP > 0
 
 
 def test_deployed_plan_survives_model_error_and_delay(plans):
