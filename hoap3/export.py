@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import COUNTS_PER_DEG, SAGITTAL, Sequence, q_to_counts, read_sequence, write_sequence
+from .atomic import write_atomic
 from .robot import Robot, load_robot
 
 __all__ = ["ExportError", "trajectory_to_sequence", "export_sequence", "template_sequence"]
@@ -32,16 +33,36 @@ def trajectory_to_sequence(t, q, period_ms: int = 2, max_step_deg: float = 1.0, 
     """Sample the absolute angles q(t) (K, 3) every ``period_ms`` and write the sagittal joints of both
     legs (right leg by the README's signs, left mirrored); hold every other joint at the template.
 
-    Refused with :class:`ExportError`: a period under 1 ms (sendseq), any relative joint angle outside
+    Refused with :class:`ExportError`: a period under robot.toml's minimum (sendseq: 1 ms) or longer
+    than the movement (fewer than 2 lines), a non-finite or non-increasing trajectory, a speed limit
+    that is not a finite number > 0, any relative joint angle outside
     the manual's ranges less the 1 deg margin (give or take ``range_tolerance_deg``, which must stay
     below that margin), any step between lines above ``max_step_deg``.
     """
     robot = robot or load_robot()
     template = template or template_sequence(robot)
-    if not (isinstance(period_ms, int) and period_ms >= 1):
-        raise ExportError(f"line period {period_ms!r} ms: sendseq needs an integer >= 1 ms")
+    min_ms = robot.raw["control"]["sequence_min_period_ms"]
+    if not (isinstance(period_ms, (int, np.integer)) and not isinstance(period_ms, bool) and period_ms >= min_ms):
+        raise ExportError(f"line period {period_ms!r} ms: sendseq needs an integer >= {min_ms} ms "
+                          "(robot.toml [control] sequence_min_period_ms)")
+    if not (isinstance(max_step_deg, (int, float)) and max_step_deg > 0 and np.isfinite(max_step_deg)):
+        raise ExportError(f"max_step_deg = {max_step_deg!r}: the speed limit must be a finite number > 0 deg per line")
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
+    if t.ndim != 1 or t.size < 2 or q.shape != (t.size, 3):
+        raise ExportError(f"a trajectory is t (K,) and q (K, 3) with K >= 2 samples; got t {t.shape}, q {q.shape}")
+    for name, a in (("t", t), ("q", q)):
+        if not np.all(np.isfinite(a)):
+            k = int(np.flatnonzero(~np.isfinite(a.reshape(t.size, -1)).any(axis=1))[0])
+            raise ExportError(f"the trajectory's {name} is not finite at sample {k} (t = {t[k]:.3f} s): "
+                              f"{a[k]}; nothing exported")
+    if not np.all(np.diff(t) > 0):
+        k = int(np.flatnonzero(~(np.diff(t) > 0))[0])
+        raise ExportError(f"the trajectory's time must increase: t[{k + 1}] = {t[k + 1]:.6f} s after "
+                          f"t[{k}] = {t[k]:.6f} s")
     tl = np.arange(0.0, t[-1] + 1e-9, period_ms / 1000.0)
+    if tl.size < 2:
+        raise ExportError(f"line period {period_ms} ms: the {t[-1]:.3f} s trajectory would be a "
+                          f"{tl.size}-line sequence; the period must be at most the movement time")
     ql = np.column_stack([np.interp(tl, t, q[:, j]) for j in range(3)])
     theta = np.column_stack([ql[:, 0], np.diff(ql, axis=1)])
     names = ("ankle pitch", "knee", "hip pitch")
@@ -57,7 +78,7 @@ def trajectory_to_sequence(t, q, period_ms: int = 2, max_step_deg: float = 1.0, 
                           f"joint range [{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg (manual less 1 deg)")
     counts = q_to_counts(ql)                        # right hip pitch, knee, ankle pitch
     step = np.abs(np.diff(counts, axis=0)) / COUNTS_PER_DEG
-    if step.size and step.max() > max_step_deg:
+    if not np.all(step <= max_step_deg):
         k, j = np.unravel_index(np.argmax(step), step.shape)
         joint = ("hip pitch", "knee", "ankle pitch")[j]
         raise ExportError(f"{joint} at t = {tl[k + 1]:.3f} s: a step of {step[k, j]:.3f} deg in one "
@@ -75,5 +96,4 @@ def trajectory_to_sequence(t, q, period_ms: int = 2, max_step_deg: float = 1.0, 
 def export_sequence(path, t, q, **kw) -> Path:
     """:func:`trajectory_to_sequence` written to ``path`` (atomically)."""
     seq = trajectory_to_sequence(t, q, **kw)
-    write_sequence(path, seq)
-    return Path(path)
+    return write_atomic(path, lambda tmp: write_sequence(tmp, seq))

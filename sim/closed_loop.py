@@ -114,8 +114,52 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
 
     ``replan``: a callable ``f(q_seated) -> (t, q, qd, qdd)`` called once the robot sits, with the
     seated posture its encoders measure (absolute angles); the controller then plays what it returns
-    (e.g. the OCP re-solved from that posture, ~0.1 s) instead of the given plan."""
+    (e.g. the OCP re-solved from that posture, ~0.1 s) instead of the given plan.
+
+    Refused with ``ValueError`` before anything is simulated: a plan that is not finite or whose time
+    does not increase, parameters (model or plant) that are not finite or not positive.  MuJoCo's
+    warnings go to ``summary["mujoco_warnings"]``, not to a ``MUJOCO_LOG.TXT`` in the working folder."""
     import mujoco
+    _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params)
+    warnings = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(warnings.append)        # MuJoCo's default writes MUJOCO_LOG.TXT into the cwd
+    try:
+        res = _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts,
+                        chair_offset, delay_cycles, encoder_noise, fsr_noise, seed, kp, kd, plant_params, settle_s,
+                        dt, contact, foot_mass, start_blend_s, mjcf_options, replan)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    res.summary["mujoco_warnings"] = warnings
+    return res
+
+
+def _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params) -> None:
+    t = np.asarray(t_ref, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"the plan's time must be a vector of >= 2 samples, got shape {t.shape}")
+    for name, a in (("q", q_ref), ("qd", qd_ref), ("qdd", qdd_ref)):
+        a = np.asarray(a, dtype=float)
+        if a.shape != (t.size, 3):
+            raise ValueError(f"the plan's {name} must be ({t.size}, 3) like its time, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            k = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+            raise ValueError(f"the plan's {name} is not finite at sample {k} (t = {t[k]:.3f} s): {a[k]}")
+    if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+        k = int(np.flatnonzero(~(np.isfinite(t[1:]) & (np.diff(t) > 0)))[0])
+        raise ValueError(f"the plan's time must be finite and increase: t[{k + 1}] = {t[k + 1]} s after "
+                         f"t[{k}] = {t[k]} s")
+    for name, p in (("params", params), ("plant_params", plant_params)):
+        if p is None:
+            continue
+        p = np.asarray(p, dtype=float)
+        if not np.all(np.isfinite(p)) or not np.all(p[2:] > 0):
+            raise ValueError(f"{name} = {p.tolist()}: the masses and lengths must be finite and > 0")
+
+
+def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts, chair_offset,
+              delay_cycles, encoder_noise, fsr_noise, seed, kp, kd, plant_params, settle_s, dt, contact, foot_mass,
+              start_blend_s, mjcf_options, replan) -> SimResult:
     if delay_cycles < 1:
         raise ValueError(f"delay_cycles must be >= 1 (the command reaches the servos the next period), got {delay_cycles}")
     rng = np.random.default_rng(seed)

@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
-import shutil
+import json
+import math
 import sys
-import time
 from pathlib import Path
 
 
@@ -29,31 +28,29 @@ def _cmd_derive(args) -> int:
     return run(args.models or DEFAULT_MODELS, args.out or default_out(), check=args.check, quiet=args.quiet)
 
 
+def _data_dir(args):
+    """The HOAP-3 recording folder: ``--data`` (which must be a folder) or the shared default if present."""
+    from .pipeline import SHARED_DEFAULT, InputError
+    if getattr(args, "data", None):
+        d = Path(args.data)
+        if not d.is_dir():
+            raise InputError(f"--data {d}: " + ("not a folder" if d.exists() else "no such data folder"))
+        return d
+    return SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None
+
+
 @contextlib.contextmanager
 def _context(args, name):
     """A run folder for one stage, written as ``.partial-*`` and renamed only when the stage succeeded:
-    no half-written result ever looks complete."""
-    from .config import dumps_toml, load_config
-    from .pipeline import SHARED_DEFAULT, RunContext
+    no half-written result ever looks complete (:func:`standup.pipeline.run_folder`)."""
+    from .config import load_config
+    from .pipeline import run_folder
     cfg = load_config(args.config)
     if getattr(args, "trials", None):
         cfg["cohort"]["folder"] = str(args.trials)
-    runs = Path(args.runs)
-    runs.mkdir(parents=True, exist_ok=True)
-    final = runs / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
-    tmp = runs / f".partial-{final.name}"
-    tmp.mkdir()
-    data = Path(args.data) if getattr(args, "data", None) else (SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None)
-    ctx = RunContext(cfg, tmp, _say(args), args.verbose, data)
-    try:
-        (tmp / "config.toml").write_text(dumps_toml(cfg))
+    with run_folder(cfg, args.runs, name, _say(args), args.verbose, _data_dir(args)) as ctx:
         yield cfg, ctx
-        os.replace(tmp, final)
-        ctx.out = final
-        ctx.say(f"wrote {final}")
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    ctx.say(f"wrote {ctx.out}")
 
 
 def _cmd_demonstrations(args) -> int:
@@ -69,9 +66,8 @@ def _cmd_demonstrations(args) -> int:
 
 def _cmd_identify(args) -> int:
     from .pipeline import SHARED_DEFAULT
-    if not (Path(args.data) if args.data else SHARED_DEFAULT).is_dir():
-        print(f"error: no HOAP-3 recording (looked in {args.data or SHARED_DEFAULT}); pass --data DIR",
-              file=sys.stderr)
+    if _data_dir(args) is None:
+        print(f"error: no HOAP-3 recording (looked in {SHARED_DEFAULT}); pass --data DIR", file=sys.stderr)
         return 2
     with _context(args, "identify") as (cfg, ctx):
         _identify(args, cfg, ctx)
@@ -93,8 +89,8 @@ def _identify(args, cfg, ctx):
 
 
 def _solve_common(args, name, with_ocp=True, with_de=False):
-    from .pipeline import stage_baseline, stage_cohort, stage_compare, stage_export, stage_identify, stage_problem, \
-        stage_solve
+    from .pipeline import _check, export_checked, failed_checks, stage_baseline, stage_cohort, stage_compare, \
+        stage_identify, stage_problem, stage_solve
     with _context(args, name) as (cfg, ctx):
         cohort = stage_cohort(ctx)
         params, _ = stage_identify(ctx)
@@ -105,11 +101,20 @@ def _solve_common(args, name, with_ocp=True, with_de=False):
         if with_de:
             results.append(stage_baseline(ctx, problem, full=getattr(args, "full", False)))
         stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
+        for r in results:
+            _check(ctx, r.method, r.success, r.message)
         if with_ocp and results[0].success and getattr(args, "export", False):
-            stage_export(ctx, results[0])
+            export_checked(ctx, results[0])
         ctx.results["summaries"] = [r.summary() for r in results]
         ctx.save_json("results.json", ctx.results)
-    return 0 if all(r.success for r in results) else 1
+    return _verdict(failed_checks(ctx.results))
+
+
+def _verdict(failed) -> int:
+    """Exit 1 naming every failed check (the run folder is written all the same), else 0."""
+    for f in failed:
+        print(f"FAILED check: {f}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _cmd_solve(args) -> int:
@@ -126,28 +131,13 @@ def _cmd_compare(args) -> int:
 
 def _cmd_run(args) -> int:
     from .config import load_config
-    from .pipeline import run_main_job
+    from .pipeline import failed_checks, run_main_job
     cfg = load_config(args.config)
     say = _say(args)
     say("standup: the main job on built-in defaults (see standup/default.toml)")
-    run_main_job(cfg, Path(args.runs), say=say, verbose=args.verbose, data_dir=args.data, full_baseline=args.full)
-    return 0
-
-
-def _run_trajectory(run: Path):
-    """The run's deployed OCP trajectory file (results.json "deployed", else the only OCP one) and its
-    transcription."""
-    import json
-    method = None
-    if (run / "results.json").is_file():
-        method = json.loads((run / "results.json").read_text()).get("deployed", {}).get("method")
-    path = run / f"trajectory_{method}.npz" if method else None
-    if path is None or not path.is_file():
-        trajs = sorted(run.glob("trajectory_ocp_*.npz"))
-        if not trajs:
-            raise FileNotFoundError(f"{run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first")
-        path = trajs[0]
-    return path, path.stem.replace("trajectory_ocp_", "").replace("chair_", "")
+    final = run_main_job(cfg, Path(args.runs), say=say, verbose=args.verbose, data_dir=_data_dir(args),
+                         full_baseline=args.full)
+    return _verdict(failed_checks(json.loads((final / "results.json").read_text())))
 
 
 def _replanner(run: Path, params, duration: float, say=print):
@@ -164,7 +154,13 @@ def _replanner(run: Path, params, duration: float, say=print):
         print(f"error: {run} lacks target_profile.csv or config.toml, needed to re-plan", file=sys.stderr)
         return None
     cfg = load_config(run / "config.toml")
-    tab = np.loadtxt(tp, delimiter=",", comments="#")
+    from .pipeline import InputError
+    try:
+        tab = np.loadtxt(tp, delimiter=",", comments="#", ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{tp}: not a table of numbers ({exc})") from None
+    if tab.shape[0] < 2 or tab.shape[1] < 2 or not np.all(np.isfinite(tab[:, :2])):
+        raise InputError(f"{tp}: expected finite rows s,mean_reward[,std], got shape {tab.shape}")
 
     class _Target:
         s, mean = tab[:, 0], tab[:, 1]
@@ -187,30 +183,26 @@ def _replanner(run: Path, params, duration: float, say=print):
 
 def _cmd_simulate(args) -> int:
     """Play a run's deployed trajectory through the C controller on the MuJoCo robot."""
-    import json
     import numpy as np
+    from hoap3.atomic import write_atomic
     from ocp.collocation import interpolate_solution
-    run = Path(args.run_dir)
+    from .runfiles import load_problem, load_results, load_trajectory, run_dir
+    run = run_dir(args.run_dir)
     try:
         import mujoco  # noqa: F401
     except ImportError:
         print("error: the physics-engine check needs the optional package mujoco: pip install -e '.[sim]'",
               file=sys.stderr)
         return 2
-    try:
-        path, transcription = _run_trajectory(run)
-        res = json.loads((run / "results.json").read_text())
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    res = load_results(run)
+    path, transcription, data = load_trajectory(run, res)
+    pr = load_problem(run, res)
     from sim.closed_loop import simulate_standup
     from sim.plots import plot_sim
-    pr = res["problem"]
-    data = np.load(path)
     t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
     q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
     seat_off = pr["seat_off"] * float(data["t"][-1])
-    params = np.array(pr["params"])
+    params = pr["params"]
     plant = params.copy()
     plant[2:5] *= 1 + args.mass_error / 100
     plant[5:8] *= 1 + args.length_error / 100
@@ -220,66 +212,99 @@ def _cmd_simulate(args) -> int:
         if replan is None:
             return 2
     try:
-        sim = simulate_standup(t, q, qd, qdd, params, np.array(pr["u_max"]), tuple(pr["support"]), seat_off,
+        sim = simulate_standup(t, q, qd, qdd, params, pr["u_max"], tuple(pr["support"]), seat_off,
                                chair_offset=args.chair_offset_cm / 100, delay_cycles=args.delay_cycles,
                                seed=args.seed, plant_params=plant, replan=replan)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else run
-    out.mkdir(parents=True, exist_ok=True)
-    fig = plot_sim(out / "mujoco_simulate.png", sim, data["t"], data["zmp"], pr["support"], pr["u_max"], seat_off,
-                   title=f"MuJoCo: {path.stem}")
+    out = _out_dir(args.out, run)
+    fig = write_atomic(out / "mujoco_simulate.png", lambda p: plot_sim(
+        p, sim, data["t"], data["zmp"], pr["support"], pr["u_max"], seat_off, title=f"MuJoCo: {path.stem}"))
     sm = sim.summary
-    (out / "mujoco_simulate.json").write_text(json.dumps(sm, indent=1, default=float))
+    write_atomic(out / "mujoco_simulate.json", json.dumps(sm, indent=1, default=float))
     _say(args)(f"{'STOOD UP' if sm['stood_up'] else 'FAILED: ' + sm['why_not']}; final error "
                f"{sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip {sm['foot_tip_deg']:.2f} "
                f"deg, torque peaks {', '.join(f'{v:.2f}' for v in sm['torque_peak_Nm'])} N m; {fig}")
     return 0 if sm["stood_up"] else 1
 
 
+def _out_dir(out, run: Path) -> Path:
+    from .pipeline import InputError
+    out = Path(out) if out else run
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
+    return out
+
+
 def _cmd_export(args) -> int:
     """Deployment files from a run folder's OCP trajectory: the HOAP-3 sequence file and the
     controller's trajectory blob."""
     import numpy as np
+    from hoap3.atomic import write_atomic
     from hoap3.controller import write_trajectory_blob
-    from hoap3.export import export_sequence
+    from hoap3.export import ExportError, export_sequence
     from ocp.collocation import interpolate_solution
     from .config import load_config
-    run = Path(args.run_dir)
-    try:
-        path, transcription = _run_trajectory(run)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from .pipeline import InputError
+    from .runfiles import load_results, load_trajectory, run_dir
+    run = run_dir(args.run_dir)
+    path, transcription, data = load_trajectory(run, load_results(run, required=False))
     cfg = load_config(run / "config.toml") if (run / "config.toml").is_file() else load_config(None)
     e = cfg["export"]
-    data = np.load(path)
+    period = e["line_period_ms"] if args.period_ms is None else args.period_ms
     t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
     q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
-    out = Path(args.out) if args.out else run
-    out.mkdir(parents=True, exist_ok=True)
-    seq = export_sequence(out / "standup_sequence.csv", t, q, period_ms=args.period_ms or e["line_period_ms"],
-                          max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
-    blob = write_trajectory_blob(out / "standup_trajectory.bin", t, q, qd, qdd, dt=0.001)
+    out = _out_dir(args.out, run)
+    try:
+        seq = export_sequence(out / "standup_sequence.csv", t, q, period_ms=period, max_step_deg=e["max_step_deg"],
+                              range_tolerance_deg=e["range_tolerance_deg"])
+    except ExportError as exc:
+        if args.period_ms is not None and "line period" in str(exc):
+            raise InputError(f"--period-ms {args.period_ms}: {exc}") from None
+        raise
+    try:
+        blob = write_atomic(out / "standup_trajectory.bin", lambda p: write_trajectory_blob(p, t, q, qd, qdd, dt=0.001))
+    except ValueError as exc:           # the controller refuses the plan (too long, not finite)
+        raise ExportError(f"controller blob: {exc}") from None
     _say(args)(f"wrote {seq} (sendseq) and {blob} (controller, 1 kHz, model {blob.stat().st_size} bytes)")
     return 0
 
 
 def _cmd_report(args) -> int:
-    import json
     from .config import load_config
-    from .pipeline import RunContext
+    from .pipeline import InputError, RunContext
     from .report import write_report
-    run = Path(args.run_dir)
-    if not (run / "results.json").is_file():
-        print(f"error: {run} is not a run folder (no results.json)", file=sys.stderr)
-        return 2
+    from .runfiles import load_results, run_dir
+    run = run_dir(args.run_dir)
+    results = load_results(run)
     ctx = RunContext(load_config(run / "config.toml"), run, _say(args))
-    ctx.results = json.loads((run / "results.json").read_text())
-    path = write_report(ctx)
+    ctx.results = results
+    try:
+        path = write_report(ctx)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise InputError(f"{run / 'results.json'}: a field the report needs is missing or malformed "
+                         f"({type(exc).__name__}: {exc})") from None
     ctx.say(f"wrote {path}")
     return 0
+
+
+def _number(lo=None, hi=None, kind=float, what=""):
+    """An argparse type: a finite ``kind`` in [lo, hi] (NaN and inf refused)."""
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not (math.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi)):
+            rng = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+            raise argparse.ArgumentTypeError(f"{text} is not a finite number in {rng}{what}")
+        return v
+    return conv
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -308,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_demonstrations)
     s = common(sub.add_parser("identify", help="identify the pendulum from the HOAP-3 recording (Table I)"))
     s.add_argument("--de", action="store_true", help="also run Differential Evolution (the paper's method)")
-    s.add_argument("--de-maxiter", type=int, default=300)
+    s.add_argument("--de-maxiter", type=_number(1, kind=int), default=300)
     s.set_defaults(func=_cmd_identify)
     s = common(sub.add_parser("solve", help="the reward-matching OCP (Ipopt)"))
     s.add_argument("--export", action="store_true", help="also write the HOAP-3 sequence file")
@@ -325,17 +350,21 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("export", help="deployment files from a run folder: HOAP-3 sequence + controller blob")
     s.add_argument("run_dir")
     s.add_argument("--out", help="output folder (default: the run folder)")
-    s.add_argument("--period-ms", type=int, help="sequence line period (default: [export] line_period_ms)")
+    s.add_argument("--period-ms", type=_number(1, kind=int), help="sequence line period (default: [export] "
+                   "line_period_ms; >= robot.toml's minimum, at most the movement time)")
     s.set_defaults(func=_cmd_export)
     s = sub.add_parser("simulate", help="play a run's deployed trajectory on the MuJoCo robot (C controller "
                                         "in the loop); exit 1 if it does not stand up")
     s.add_argument("run_dir", help="a run folder (standup run / solve)")
     s.add_argument("--out", help="folder for mujoco_simulate.png/.json (default: the run folder)")
-    s.add_argument("--chair-offset-cm", type=float, default=0.0, help="seat higher (+) or lower than planned")
-    s.add_argument("--delay-cycles", type=int, default=1, help="command delay in 1 ms periods (>= 1)")
-    s.add_argument("--mass-error", type=float, default=0.0, help="simulated robot's masses off by this many %%")
-    s.add_argument("--length-error", type=float, default=0.0, help="simulated robot's lengths off by this many %%")
-    s.add_argument("--seed", type=int, default=0, help="sensor noise seed")
+    s.add_argument("--chair-offset-cm", type=_number(-20, 20), default=0.0, help="seat higher (+) or lower than "
+                   "planned [-20, 20]")
+    s.add_argument("--delay-cycles", type=_number(1, 1000, int), default=1, help="command delay in 1 ms periods (>= 1)")
+    s.add_argument("--mass-error", type=_number(-90, 100, what=" %% (masses stay > 0)"), default=0.0,
+                   help="simulated robot's masses off by this many %% [-90, 100]")
+    s.add_argument("--length-error", type=_number(-90, 100, what=" %% (lengths stay > 0)"), default=0.0,
+                   help="simulated robot's lengths off by this many %% [-90, 100]")
+    s.add_argument("--seed", type=_number(0, kind=int), default=0, help="sensor noise seed (>= 0)")
     s.add_argument("--replan", action="store_true",
                    help="once seated, re-solve the run's OCP from the posture the encoders measure (what to do "
                         "on a chair of another height)")
@@ -347,28 +376,67 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    if not getattr(args, "func", None):
-        ap.print_help()
-        return 2
-    from derive.spec import SpecError
-    from hoap3.export import ExportError
-    from hoap3.files import HoapFileError
-    from humans.c3d import C3DError
-    from ocp.problem import ProblemError
-    from .config import ConfigError
+    from . import interrupt
+    interrupt.install()
+    rc = _main(argv)
+    if interrupt.interrupted() and rc != 130:     # an interrupt swallowed somewhere (CasADi, ctypes)
+        print("interrupted: no run folder was left behind", file=sys.stderr)
+        return 130
+    return rc
+
+
+def _main(argv) -> int:
+    from . import interrupt
     try:
-        return args.func(args)
-    except (ConfigError, SpecError, FileNotFoundError, HoapFileError, C3DError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except (ProblemError, ExportError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        ap = build_parser()
+        args = ap.parse_args(argv)
+        if not getattr(args, "func", None):
+            ap.print_help()
+            return 2
+        from derive.spec import SpecError
+        from hoap3.export import ExportError
+        from hoap3.files import HoapFileError
+        from humans.c3d import C3DError
+        from ocp.problem import ProblemError
+        from .config import ConfigError
+        from .pipeline import InputError
+        try:
+            rc = args.func(args)
+            interrupt.check()
+            return rc
+        except (ConfigError, SpecError, InputError, FileNotFoundError, HoapFileError, C3DError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except (ProblemError, ExportError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        except ValueError as exc:
+            if _is_reader_error(exc):
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            raise
+        except OSError as exc:     # a folder given as a file, an unreadable file, a full disk
+            if interrupt.interrupted():
+                raise KeyboardInterrupt from None
+            where = f"{exc.filename}: " if exc.filename else ""
+            print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+            return 2
     except KeyboardInterrupt:
         print("interrupted: no run folder was left behind", file=sys.stderr)
         return 130
+    except BaseException:
+        if interrupt.interrupted():            # the interrupt surfaced as another exception (CasADi)
+            print("interrupted: no run folder was left behind", file=sys.stderr)
+            return 130
+        raise
+
+
+def _is_reader_error(exc) -> bool:
+    """The readers of humans/ and hoap3's files raise ValueError subclasses whose message names the file
+    and line: bad input (exit 2)."""
+    mod = type(exc).__module__
+    return type(exc) is not ValueError and (mod.startswith("humans") or mod in ("hoap3.files", "hoap3.identify",
+                                                                                "hoap3.fsr"))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,16 @@
-"""The main job's configuration: ``default.toml`` merged with a user's TOML, checked key by key."""
+"""The main job's configuration: ``default.toml`` merged with a user's TOML, checked key by key.
+
+:data:`SCHEMA` is the one place where each key's type, allowed range and meaning are defined; the
+defaults live in ``default.toml``.  :func:`load_config` checks a user's file against it and
+:func:`validate` checks a whole configuration (every table and key present, every value in range)
+before the first stage runs, so a bad value is refused naming its ``[table] key`` and its range.
+"""
 from __future__ import annotations
 
 import copy
+import math
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 try:
@@ -9,56 +18,229 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ConfigError", "load_config", "DEFAULT_TOML", "dumps_toml"]
+__all__ = ["ConfigError", "Field", "SCHEMA", "load_config", "validate", "check_paths", "check_value", "DEFAULT_TOML", "dumps_toml"]
 
 DEFAULT_TOML = Path(__file__).resolve().parent / "default.toml"
 
-_CHOICES = {
-    ("robot", "model"): ("fatip3",),
-    ("robot", "torque_limits"): ("peak", "average"),
-    ("robot", "parameters"): ("identified", "table1"),
-    ("cohort", "w_zmp"): ("cubic", "one"),
-    ("ocp", "transcription"): ("trapezoidal", "hermite_simpson"),
-    ("ocp", "kl_variant"): ("literal", "normalised", "generalised"),
-    ("identification", "angles"): ("commanded", "encoders"),
-    ("identification", "combine"): ("force_weighted", "mean"),
-    ("identification", "zmp"): ("eq1", "paper"),
-}
-
 
 class ConfigError(ValueError):
-    """A configuration key that is unknown, of the wrong type or out of range."""
+    """A configuration key that is unknown, missing, of the wrong type or out of range."""
 
 
-#: numeric keys with a lower bound
-_MINIMUM = {("ocp", "starts"): 1, ("ocp", "n_intervals"): 2, ("ocp", "start_amplitude_deg"): 0.0,
-            ("mujoco", "delay_cycles"): 1, ("sil", "delay_cycles"): 1, ("deploy", "zmp_margin_m"): 0.0,
-            ("problem", "zmp_margin_m"): 0.0}
+@dataclass(frozen=True)
+class Field:
+    """One configuration key: ``kind`` is bool, int, float, str, choice or folder (a string naming a
+    folder, or empty); numbers must lie in [lo, hi] (``lo_open`` / ``hi_open``: the bound itself is
+    excluded); ``length``: a list of that many numbers (``increasing``: strictly)."""
+    kind: str
+    meaning: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple = ()
+    length: int = 0
+    increasing: bool = False
+
+    def range_text(self) -> str:
+        if self.kind == "choice":
+            return "one of " + ", ".join(self.choices)
+        if self.lo is not None and self.hi is not None:
+            return f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        if self.lo is not None:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        if self.hi is not None:
+            return f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        return "any finite number"
 
 
-def _type_ok(default, value) -> bool:
-    if isinstance(default, bool):
-        return isinstance(value, bool)
-    if isinstance(default, float):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if isinstance(default, list):
-        return isinstance(value, list) and len(value) == len(default) and all(_type_ok(d, v) for d, v in zip(default, value))
-    return isinstance(value, type(default))
+def _robot_numbers():
+    """The bounds that come from the robot's data (hoap3/robot.toml), not from this module."""
+    raw = tomllib.loads((Path(__file__).resolve().parents[1] / "hoap3" / "robot.toml").read_text())
+    return float(raw["control"]["sequence_min_period_ms"]), float(raw["joints"]["margin_deg"])
+
+
+_MIN_PERIOD_MS, _JOINT_MARGIN_DEG = _robot_numbers()
+
+_F = Field
+#: every key of default.toml: type, range, meaning (one place)
+SCHEMA: dict[tuple[str, str], Field] = {
+    ("robot", "model"): _F("choice", "the generated model the pipeline uses", choices=("fatip3",)),
+    ("robot", "torque_limits"): _F("choice", "HOAP-3 manual Table 6.5-1 limits", choices=("peak", "average")),
+    ("robot", "parameters"): _F("choice", "pendulum parameters", choices=("identified", "table1")),
+    ("cohort", "folder"): _F("folder", "a folder of C3D trials + subjects.csv; empty: the SYNTHETIC cohort"),
+    ("cohort", "seed"): _F("int", "seed of the SYNTHETIC cohort", lo=0),
+    ("cohort", "trials"): _F("int", "SYNTHETIC trials per participant", lo=1, hi=1000),
+    ("cohort", "w_zmp"): _F("choice", "ZMP weight over time", choices=("cubic", "one")),
+    ("cohort", "halve"): _F("bool", "eq. 17 divided by 2"),
+    ("problem", "q_start_deg"): _F("float", "seated absolute link angles [deg]", lo=-180, hi=180, length=3),
+    ("problem", "q_end_deg"): _F("float", "standing absolute link angles [deg]", lo=-180, hi=180, length=3),
+    ("problem", "duration_s"): _F("float", "movement time T [s]", lo=0, hi=60, lo_open=True),
+    ("problem", "seat_off"): _F("float", "fraction of T from which the ZMP lies in the sole", lo=0, hi=1, hi_open=True),
+    ("problem", "zmp_margin_m"): _F("float", "ZMP margin inside the sole [m]", lo=0, hi=0.05, hi_open=True),
+    ("problem", "torque_margin"): _F("float", "fraction of the torque limits the plan may use", lo=0, hi=1,
+                                     lo_open=True),
+    ("ocp", "n_intervals"): _F("int", "collocation intervals", lo=2, hi=5000),
+    ("ocp", "transcription"): _F("choice", "collocation scheme", choices=("trapezoidal", "hermite_simpson")),
+    ("ocp", "free_time"): _F("bool", "the movement time is a decision variable"),
+    ("ocp", "duration_bounds_s"): _F("float", "bounds of a free movement time [s]", lo=0, hi=60, lo_open=True,
+                                     length=2, increasing=True),
+    ("ocp", "kl_variant"): _F("choice", "KL variant of eq. 18", choices=("literal", "normalised", "generalised")),
+    ("ocp", "regularisation"): _F("float", "weight of the jerk regularisation", lo=0),
+    ("ocp", "tol"): _F("float", "Ipopt tolerance", lo=0, hi=1, lo_open=True),
+    ("ocp", "max_iter"): _F("int", "Ipopt iterations", lo=1),
+    ("ocp", "starts"): _F("int", "multi-start: number of starting points", lo=1, hi=1000),
+    ("ocp", "start_amplitude_deg"): _F("float", "multi-start: bump of each joint [deg]", lo=0, hi=90),
+    ("ocp", "start_seed"): _F("int", "multi-start: seed", lo=0),
+    ("baseline", "enabled"): _F("bool", "run the DE baseline"),
+    ("baseline", "popsize"): _F("int", "scipy DE population = popsize x 4 parameters", lo=2, hi=1000),
+    ("baseline", "maxiter"): _F("int", "DE generations (short budget)", lo=1),
+    ("baseline", "full_maxiter"): _F("int", "DE generations (--full)", lo=1),
+    ("baseline", "tol"): _F("float", "scipy DE convergence criterion", lo=0),
+    ("baseline", "seed"): _F("int", "DE seed", lo=0),
+    ("baseline", "kp_Nm_per_rad"): _F("float", "PD gains [N m/rad]", lo=0, length=3),
+    ("baseline", "kd_Nms_per_rad"): _F("float", "PD gains [N m s/rad]", lo=0, length=3),
+    ("baseline", "feedforward"): _F("bool", "inverse-dynamics feedforward"),
+    ("identification", "enabled"): _F("bool", "identify the pendulum when the recording exists"),
+    ("identification", "angles"): _F("choice", "joint angles used", choices=("commanded", "encoders")),
+    ("identification", "combine"): _F("choice", "how both feet's ZMP combine", choices=("force_weighted", "mean")),
+    ("identification", "zmp"): _F("choice", "ZMP formula", choices=("eq1", "paper")),
+    ("identification", "whole_run"): _F("bool", "fit the whole run (false: after seat-off)"),
+    ("identification", "bootstrap"): _F("int", "bootstrap refits", lo=2, hi=10000),
+    ("sil", "enabled"): _F("bool", "software-in-the-loop check"),
+    ("sil", "servo_kp_Nm_per_rad"): _F("float", "joint servo stiffness [N m/rad]", lo=0, lo_open=True, length=3),
+    ("sil", "servo_kd_Nms_per_rad"): _F("float", "joint servo damping [N m s/rad]", lo=0, length=3),
+    ("sil", "delay_cycles"): _F("int", "command delay [1 ms periods]", lo=1, hi=1000),
+    ("sil", "seed"): _F("int", "sensor noise seed", lo=0),
+    ("deploy", "chair_model"): _F("bool", "deploy the OCP with the chair model"),
+    ("deploy", "zmp_margin_m"): _F("float", "deployed plan's ZMP margin [m]", lo=0, hi=0.05, hi_open=True),
+    ("mujoco", "enabled"): _F("bool", "the MuJoCo check"),
+    ("mujoco", "baseline"): _F("bool", "also play the DE baseline in MuJoCo"),
+    ("mujoco", "robustness"): _F("bool", "the short robustness check in MuJoCo"),
+    ("mujoco", "delay_cycles"): _F("int", "command delay [1 ms periods]", lo=1, hi=1000),
+    ("mujoco", "seed"): _F("int", "sensor noise seed", lo=0),
+    ("export", "line_period_ms"): _F("int", "HOAP-3 sequence line period [ms] (robot.toml [control])",
+                                     lo=_MIN_PERIOD_MS, hi=1000),
+    ("export", "max_step_deg"): _F("float", "largest step between lines [deg]", lo=0, hi=180, lo_open=True),
+    ("export", "range_tolerance_deg"): _F("float", "joint-range tolerance between nodes [deg] (below the "
+                                          "manual's margin, robot.toml [joints])", lo=0, hi=_JOINT_MARGIN_DEG,
+                                          hi_open=True),
+}
+del _F
+
+
+def _where(source, section, key) -> str:
+    return f"{source}: [{section}] {key}"
+
+
+def _check_number(f: Field, where: str, value, shown) -> None:
+    if f.kind == "int":
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ConfigError(f"{where} = {shown!r}: expected int ({f.meaning})")
+    elif not (isinstance(value, (int, float)) and not isinstance(value, bool)):
+        raise ConfigError(f"{where} = {shown!r}: expected float ({f.meaning})")
+    if not math.isfinite(value):
+        raise ConfigError(f"{where} = {shown!r}: must be a finite number {f.range_text()} ({f.meaning})")
+    # written so that NaN fails every comparison (it is refused above anyway)
+    ok_lo = f.lo is None or (value > f.lo if f.lo_open else value >= f.lo)
+    ok_hi = f.hi is None or (value < f.hi if f.hi_open else value <= f.hi)
+    if not (ok_lo and ok_hi):
+        raise ConfigError(f"{where} = {shown!r}: must be {f.range_text()} ({f.meaning})")
+
+
+def check_value(section: str, key: str, value, source="configuration"):
+    """``value`` checked against :data:`SCHEMA`; returns it (ints given for floats as floats)."""
+    f = SCHEMA.get((section, key))
+    where = _where(source, section, key)
+    if f is None:
+        known = ", ".join(k for s, k in SCHEMA if s == section)
+        raise ConfigError(f"{source}: unknown key [{section}] {key}; known: {known}")
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r}: expected bool (true or false) ({f.meaning})")
+        return value
+    if f.kind in ("str", "choice", "folder"):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} = {value!r}: expected str ({f.meaning})")
+        if f.kind == "choice" and value not in f.choices:
+            raise ConfigError(f"{where} = {value!r}: choose one of {', '.join(f.choices)}")
+        return value
+    if f.length:
+        if not (isinstance(value, list) and len(value) == f.length):
+            raise ConfigError(f"{where} = {value!r}: expected a list of {f.length} {f.kind} ({f.meaning})")
+        for v in value:
+            _check_number(f, where, v, value)
+        if f.increasing and not all(a < b for a, b in zip(value, value[1:])):
+            raise ConfigError(f"{where} = {value!r}: must be increasing (lower, upper) ({f.meaning})")
+        return [float(v) if f.kind == "float" else v for v in value]
+    _check_number(f, where, value, value)
+    return float(value) if f.kind == "float" else value
+
+
+def validate(cfg: dict, source="configuration") -> dict:
+    """Every table and key of :data:`SCHEMA` present in ``cfg``, nothing else, every value in range."""
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{source}: a configuration is a set of tables, got {type(cfg).__name__}")
+    sections = list(dict.fromkeys(s for s, _ in SCHEMA))
+    for section, table in cfg.items():
+        if section not in sections:
+            raise ConfigError(f"{source}: unknown section [{section}]; known: {', '.join(sections)}")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: {section} must be a table [{section}]")
+        for key, value in table.items():
+            check_value(section, key, value, source)
+    for section, key in SCHEMA:
+        if section not in cfg:
+            raise ConfigError(f"{source}: missing table [{section}]")
+        if key not in cfg[section]:
+            raise ConfigError(f"{source}: missing key [{section}] {key}")
+    return cfg
+
+
+def check_paths(cfg: dict, source="configuration") -> None:
+    """The folders the configuration names exist (checked when a run starts, not when a finished run's
+    ``config.toml`` is read back)."""
+    for (section, key), f in SCHEMA.items():
+        value = cfg[section][key]
+        if f.kind == "folder" and value and not Path(value).is_dir():
+            what = "no such folder" if not Path(value).exists() else "not a folder"
+            raise ConfigError(f"{_where(source, section, key)} = {value!r}: {what} ({f.meaning})")
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, not a configuration file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the configuration file ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8-sig")        # a UTF-8 byte-order mark (Windows editors) is accepted
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start}: {data[exc.start:exc.start + 1]!r}); "
+                          "a configuration is TOML text") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        if m:
+            raise ConfigError(f"{path}:{m.group(1)}: not valid TOML: {msg[:m.start()].strip()} "
+                              f"(column {m.group(2)})") from None
+        raise ConfigError(f"{path}: not valid TOML: {msg}") from None
 
 
 def load_config(path: str | Path | None = None) -> dict:
+    """``default.toml`` with the keys of ``path`` (a TOML file) replacing its values; every value
+    checked (:func:`validate`)."""
     cfg = tomllib.loads(DEFAULT_TOML.read_text())
+    validate(cfg, str(DEFAULT_TOML))
     if path is None:
         return cfg
     path = Path(path)
-    try:
-        user = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such configuration file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    user = _read_toml(path)
     out = copy.deepcopy(cfg)
     for section, table in user.items():
         if section not in cfg:
@@ -66,35 +248,11 @@ def load_config(path: str | Path | None = None) -> dict:
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: {section} must be a table [{section}]")
         for key, value in table.items():
-            if key not in cfg[section]:
-                raise ConfigError(f"{path}: unknown key [{section}] {key}; known: {', '.join(cfg[section])}")
-            default = cfg[section][key]
-            if not _type_ok(default, value):
-                raise ConfigError(f"{path}: [{section}] {key} = {value!r}: expected {type(default).__name__}"
-                                  + (f" of length {len(default)}" if isinstance(default, list) else ""))
-            choices = _CHOICES.get((section, key))
-            if choices and value not in choices:
-                raise ConfigError(f"{path}: [{section}] {key} = {value!r}: choose one of {', '.join(choices)}")
-            lo = _MINIMUM.get((section, key))
-            if lo is not None and value < lo:
-                raise ConfigError(f"{path}: [{section}] {key} = {value!r}: must be >= {lo}")
-            out[section][key] = value
-    return out
+            out[section][key] = check_value(section, key, value, str(path))
+    return validate(out, str(path))
 
 
 def dumps_toml(cfg: dict) -> str:
-    """The resolved configuration as TOML (for the run folder)."""
-    def val(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace('"', '\\"') + '"'
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-    lines = []
-    for section, table in cfg.items():
-        lines.append(f"[{section}]")
-        lines += [f"{k} = {val(v)}" for k, v in table.items()]
-        lines.append("")
-    return "\n".join(lines)
+    """The resolved configuration as TOML (for the run folder); :func:`load_config` reads it back."""
+    import tomli_w
+    return tomli_w.dumps(cfg)

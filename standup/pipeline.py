@@ -2,6 +2,8 @@
 comparison -> export -> report, into one run folder written atomically."""
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -14,13 +16,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import dumps_toml
+from hoap3.atomic import write_atomic
+from . import interrupt
+from .config import check_paths, dumps_toml
 
-__all__ = ["RunContext", "run_main_job", "stage_cohort", "stage_identify", "stage_problem", "stage_solve",
+__all__ = ["RunContext", "InputError", "run_folder", "run_main_job", "failed_checks", "stage_cohort", "stage_identify", "stage_problem", "stage_solve",
            "stage_baseline", "stage_compare", "stage_export", "SHARED_DEFAULT", "versions"]
 
 PROJECT = Path(__file__).resolve().parents[1]
 SHARED_DEFAULT = PROJECT.parent / "shared" / "data" / "hoap3"
+
+
+class InputError(ValueError):
+    """A file or folder given to the command line that cannot be used (the message names it)."""
 
 
 @dataclass
@@ -38,11 +46,19 @@ class RunContext:
     target: object = None               # the human target profile
 
     def step(self, msg: str) -> None:
+        interrupt.check()
         self.say(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}")
 
     def save_json(self, name: str, data) -> Path:
-        path = self.out / name
-        path.write_text(json.dumps(data, indent=2, default=_jsonable))
+        interrupt.check()
+        path = write_atomic(self.out / name, json.dumps(data, indent=2, default=_jsonable))
+        self.files[name] = path
+        return path
+
+    def save(self, name: str, writer) -> Path:
+        """``writer(path)`` writes the run folder's file ``name`` (atomically); recorded in ``files``."""
+        interrupt.check()
+        path = write_atomic(self.out / name, writer)
         self.files[name] = path
         return path
 
@@ -73,15 +89,93 @@ def versions() -> dict:
 
 
 def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
+    """SHA-256 of everything a run depends on: the configuration, the generated model, the HOAP-3
+    recording (``data_dir``) and the human trials (``[cohort] folder``), file names and contents."""
     h = hashlib.sha256(dumps_toml(cfg).encode())
     import generated
     h.update(generated.manifest("fatip3")["hash"].encode())
-    if data_dir is not None:
-        for p in sorted(Path(data_dir).rglob("*")):
+    for label, folder in (("data", data_dir), ("trials", cfg["cohort"]["folder"] or None)):
+        if folder is None:
+            continue
+        h.update(label.encode())
+        for p in sorted(Path(folder).rglob("*")):
             if p.is_file() and p.name != "README.md":
-                h.update(p.name.encode())
-                h.update(hashlib.sha256(p.read_bytes()).digest())
+                h.update(str(p.relative_to(folder)).encode() + b"\0")
+                try:
+                    h.update(hashlib.sha256(p.read_bytes()).digest())
+                except OSError as exc:
+                    raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
     return h.hexdigest()
+
+
+def _runs_dir(runs_dir) -> Path:
+    runs_dir = Path(runs_dir)
+    if runs_dir.exists() and not runs_dir.is_dir():
+        raise InputError(f"--runs {runs_dir}: not a folder")
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--runs {runs_dir}: cannot create the folder ({exc.strerror or exc})") from None
+    if not os.access(runs_dir, os.W_OK | os.X_OK):
+        raise InputError(f"--runs {runs_dir}: the folder is not writable")
+    return runs_dir
+
+
+def _new_partial(runs_dir: Path, base: str) -> tuple[Path, str]:
+    """``runs_dir/.partial-<name>`` created, ``name`` = ``base`` or ``base-2``, ``base-3``, ... (the first
+    free one: two runs started in the same second with the same inputs do not collide)."""
+    for n in range(1, 10000):
+        name = base if n == 1 else f"{base}-{n}"
+        if (runs_dir / name).exists():
+            continue
+        try:
+            (runs_dir / f".partial-{name}").mkdir()
+        except FileExistsError:
+            continue
+        return runs_dir / f".partial-{name}", name
+    raise InputError(f"{runs_dir}: no free run folder name for {base}")
+
+
+def _rename_final(tmp: Path, runs_dir: Path, name: str) -> Path:
+    base = name
+    for n in range(1, 10000):
+        final = runs_dir / (name if n == 1 else f"{base}-{n}")
+        if final.exists():
+            continue
+        try:
+            os.rename(tmp, final)           # fails if another run took the name meanwhile
+            return final
+        except OSError as exc:
+            if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                raise
+    raise InputError(f"{runs_dir}: no free run folder name for {base}")
+
+
+@contextlib.contextmanager
+def run_folder(cfg: dict, runs_dir, label: str | None = None, say=print, verbose=False, data_dir=None):
+    """A :class:`RunContext` writing into ``runs_dir/.partial-<name>``, renamed ``<name>`` when the block
+    ends without an exception (``<time>-<label>``, or ``<time>-<inputs hash>`` without a label) and
+    removed on any exception or interrupt.  It starts with ``config.toml`` and ``versions.json``."""
+    check_paths(cfg)
+    runs_dir = _runs_dir(runs_dir)
+    digest = inputs_hash(cfg, data_dir)
+    tmp, name = _new_partial(runs_dir, time.strftime("%Y%m%d-%H%M%S") + f"-{label or digest[:8]}")
+    ctx = RunContext(cfg, tmp, say, verbose, data_dir)
+    try:
+        ctx.save("config.toml", dumps_toml(cfg))
+        ctx.save_json("versions.json", {**versions(), "inputs_sha256": digest,
+                                        "data_dir": str(data_dir) if data_dir else None,
+                                        "trials_dir": cfg["cohort"]["folder"] or None})
+        yield ctx
+        with interrupt.deferred():
+            interrupt.check()
+            ctx.out = _rename_final(tmp, runs_dir, name)
+    except BaseException:
+        with interrupt.deferred():
+            shutil.rmtree(tmp, ignore_errors=True)
+            if ctx.out != tmp and interrupt.interrupted():
+                shutil.rmtree(ctx.out, ignore_errors=True)
+        raise
 
 
 # stages ---------------------------------------------------------------------------------------------
@@ -105,12 +199,12 @@ def stage_cohort(ctx: RunContext):
         cohort = build_cohort(seed=c["seed"], n_trials=c["trials"], weights=weights,
                               progress=progress if ctx.verbose else None)
     tg = cohort.target
-    np.savetxt(ctx.out / "target_profile.csv", np.column_stack([tg.s, tg.mean, tg.std]), delimiter=",",
-               header=f"{tg.label}\ns,mean_reward,std_reward", comments="# ")
-    ctx.files["target_profile.csv"] = ctx.out / "target_profile.csv"
-    np.savez(ctx.out / "subject_profiles.npz", s=tg.s, subjects=np.array([sp.subject for sp in cohort.subjects]),
-             mean=np.array([sp.mean for sp in cohort.subjects]), std=np.array([sp.std for sp in cohort.subjects]))
-    ctx.files["fig3_human_zmp.png"] = plot_subject_zmp(ctx.out / "fig3_human_zmp.png", cohort.subjects[-1])
+    ctx.save("target_profile.csv", lambda p: np.savetxt(p, np.column_stack([tg.s, tg.mean, tg.std]), delimiter=",",
+                                                        header=f"{tg.label}\ns,mean_reward,std_reward", comments="# "))
+    ctx.save("subject_profiles.npz", lambda p: np.savez(
+        p, s=tg.s, subjects=np.array([sp.subject for sp in cohort.subjects]),
+        mean=np.array([sp.mean for sp in cohort.subjects]), std=np.array([sp.std for sp in cohort.subjects])))
+    ctx.save("fig3_human_zmp.png", lambda p: plot_subject_zmp(p, cohort.subjects[-1]))
     ctx.results["cohort"] = {"label": tg.label, "subjects": len(cohort.subjects), "wall_time_s": cohort.wall_time}
     ctx.step(f"target reward profile from {len(cohort.subjects)} subjects in {cohort.wall_time:.1f} s")
     return cohort
@@ -139,9 +233,8 @@ def stage_identify(ctx: RunContext):
     info = identifiability(data, ls.theta, icfg["zmp"])
     boot = bootstrap(data, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"])
     ref = rmse(data, table1, icfg["zmp"])
-    ctx.files["fig2_identification_zmp.png"] = plot_fit(
-        data, {"Table I (paper)": table1, "least squares (this tool)": ls.theta},
-        ctx.out / "fig2_identification_zmp.png", robot, icfg["zmp"])
+    ctx.save("fig2_identification_zmp.png", lambda p: plot_fit(
+        data, {"Table I (paper)": table1, "least squares (this tool)": ls.theta}, p, robot, icfg["zmp"]))
     ctx.results["identification"] = {"used": "identified" if ls.success else "table1", "data": data.description,
                                      "least_squares": ls.as_dict(), "table1_rmse_mm": ref * 1e3,
                                      "identifiability": info, "bootstrap": boot}
@@ -233,20 +326,18 @@ def stage_compare(ctx: RunContext, problem, target, results, subjects=None):
                      "fine_grid_max_violation": r.extra.get("fine_grid_max_violation", r.max_violation),
                      "success": r.success, "wall_time_s": r.wall_time, "iterations": r.nit, "evaluations": r.nfev})
     header = "method,kl,max_violation,fine_grid_max_violation,success,wall_time_s,iterations,evaluations"
-    (ctx.out / "comparison.csv").write_text(header + "\n" + "\n".join(
+    ctx.save("comparison.csv", header + "\n" + "\n".join(
         ",".join(str(row[k]) for k in header.split(",")) for row in rows) + "\n")
-    ctx.files["comparison.csv"] = ctx.out / "comparison.csv"
     ctx.results["comparison"] = rows
     for name, fn in (("fig5_rewards.png", lambda p: plot_rewards(p, target, results, subjects)),
                      ("fig2_zmp.png", lambda p: plot_zmp(p, problem, results)),
                      ("fig4_torques.png", lambda p: plot_torques(p, problem, results)),
                      ("joint_angles.png", lambda p: plot_angles(p, problem, results)),
                      ("fig6_snapshots.png", lambda p: plot_snapshots(p, problem, results[0]))):
-        ctx.files[name] = fn(ctx.out / name)
+        ctx.save(name, fn)
     for r in results:
-        np.savez(ctx.out / f"trajectory_{r.method}.npz", t=r.t, q=r.q, qd=r.qd, qdd=r.qdd, u=r.u, zmp=r.zmp,
-                 s=r.s, reward=r.reward)
-        ctx.files[f"trajectory_{r.method}.npz"] = ctx.out / f"trajectory_{r.method}.npz"
+        ctx.save(f"trajectory_{r.method}.npz", lambda p, r=r: np.savez(
+            p, t=r.t, q=r.q, qd=r.qd, qdd=r.qdd, u=r.u, zmp=r.zmp, s=r.s, reward=r.reward))
     return rows
 
 
@@ -266,9 +357,9 @@ def stage_deploy_plan(ctx: RunContext, problem, comparison_res):
     res.method = "ocp_chair_" + o["transcription"]
     ctx.step(f"deployable plan (OCP with the chair model, ZMP margin {dep['zmp_margin_m'] * 1e3:.0f} mm): "
              f"{res.message}; KL {res.kl:.5f}, {res.wall_time:.3f} s" + _starts_text(res))
-    np.savez(ctx.out / f"trajectory_{res.method}.npz", t=res.t, q=res.q, qd=res.qd, qdd=res.qdd, u=res.u,
-             zmp=res.zmp, s=res.s, reward=res.reward, seat_force=res.extra.get("seat_force"))
-    ctx.files[f"trajectory_{res.method}.npz"] = ctx.out / f"trajectory_{res.method}.npz"
+    ctx.save(f"trajectory_{res.method}.npz", lambda p: np.savez(
+        p, t=res.t, q=res.q, qd=res.qd, qdd=res.qdd, u=res.u, zmp=res.zmp, s=res.s, reward=res.reward,
+        seat_force=res.extra.get("seat_force")))
     return prob, res
 
 
@@ -304,8 +395,8 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
                                delay_cycles=c["delay_cycles"], seed=c["seed"])
         mr = measured_rewards(sim, prob, res.duration)
         label = "deployed OCP plan" if key == "deployed" else "DE baseline"
-        ctx.files[f"mujoco_{key}.png"] = plot_sim(ctx.out / f"mujoco_{key}.png", sim, res.t, res.zmp, prob.support,
-                                                  prob.u_max, prob.seat_off * res.duration, title=f"MuJoCo: {label}")
+        ctx.save(f"mujoco_{key}.png", lambda p: plot_sim(p, sim, res.t, res.zmp, prob.support, prob.u_max,
+                                                        prob.seat_off * res.duration, title=f"MuJoCo: {label}"))
         curves += [(f"{label}: plan, KL {res.kl:.4f}", res.s, res.reward, "--"),
                    (f"{label}: in MuJoCo, " + (f"KL {mr['kl_model']:.4f}" if mr["complete"] else
                                                 f"fell at {sim.t[-1]:.2f} s (partial)"), mr["s"], mr["model"], "-")]
@@ -316,7 +407,7 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
                  f"final error {sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip "
                  f"{sm['foot_tip_deg']:.2f} deg, reward KL "
                  + (f"{mr['kl_model']:.4f}" if mr["complete"] else "n/a (fell)") + f" (plan {res.kl:.4f})")
-    ctx.files["mujoco_rewards.png"] = plot_sim_rewards(ctx.out / "mujoco_rewards.png", ctx.target, curves)
+    ctx.save("mujoco_rewards.png", lambda p: plot_sim_rewards(p, ctx.target, curves))
     ctx.results["mujoco"] = out
     if c["robustness"]:
         out["robustness"] = _mujoco_robustness(ctx, problem, deployed)
@@ -376,7 +467,7 @@ def stage_export(ctx: RunContext, res, config_key="export"):
     path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
                            max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
     ctx.files["standup_sequence.csv"] = path
-    ctx.files["standup_trajectory.bin"] = write_trajectory_blob(ctx.out / "standup_trajectory.bin", t, q, qd, qdd)
+    ctx.save("standup_trajectory.bin", lambda p: write_trajectory_blob(p, t, q, qd, qdd))
     ctx.step(f"exported the OCP trajectory: HOAP-3 sequence file ({e['line_period_ms']} ms per line) and the "
              "controller's 1 kHz trajectory blob")
     return path
@@ -395,34 +486,51 @@ def stage_sil(ctx: RunContext, problem, res):
                   kd=tuple(c["servo_kd_Nms_per_rad"]), delay_cycles=c["delay_cycles"], seed=c["seed"])
     summary = sil.summary(problem)
     ctx.results["sil"] = summary
-    ctx.files["sil.png"] = plot_sil(ctx.out / "sil.png", sil, problem)
+    ctx.save("sil.png", lambda p: plot_sil(p, sil, problem))
     ctx.step(f"SIL: {'stood up' if summary['success'] else 'FAILED'}; final posture error "
              f"{summary['final_error_deg']:.2f} deg, tracking RMS {summary['tracking_rms_deg']:.2f} deg, torque peaks "
              f"{', '.join(f'{v:.2f}' for v in summary['torque_peak_Nm'])} N m, faults: {summary['fault']}")
     return sil
 
 
+def _check(ctx: RunContext, name: str, passed: bool, detail: str) -> bool:
+    """Record the verdict of one check in ``results["checks"]`` (a failed check exits 1, the run folder
+    is still written: it is the result)."""
+    ctx.results.setdefault("checks", {})[name] = {"passed": bool(passed), "detail": detail}
+    if not passed:
+        ctx.step(f"CHECK FAILED: {name}: {detail}")
+    return bool(passed)
+
+
+def failed_checks(results: dict) -> list[str]:
+    """``name: detail`` of every failed check recorded in a run's results."""
+    return [f"{k}: {v['detail']}" for k, v in results.get("checks", {}).items() if not v["passed"]]
+
+
+def export_checked(ctx: RunContext, res) -> bool:
+    """:func:`stage_export`, its refusal (the plan breaks a limit of the robot) recorded as a failed check."""
+    from hoap3.export import ExportError
+    try:
+        stage_export(ctx, res)
+    except ExportError as exc:
+        return _check(ctx, "export", False, f"the plan cannot be sent to the robot: {exc}")
+    return _check(ctx, "export", True, "sequence file and controller blob written")
+
+
 def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=None, full_baseline=False) -> Path:
-    """Everything, into ``runs_dir/<time>-<inputs hash>``; returns that folder."""
-    from .report import write_report
+    """Everything, into ``runs_dir/<time>-<inputs hash>``; returns that folder.  The verdicts of its
+    checks (OCP, deployed plan, export, SIL, MuJoCo) are in ``results.json`` "checks"
+    (:func:`failed_checks`)."""
+    from .report import write_animation, write_report
     data_dir = Path(data_dir) if data_dir else (SHARED_DEFAULT if SHARED_DEFAULT.is_dir() else None)
     if data_dir is not None and not data_dir.is_dir():
-        raise FileNotFoundError(f"{data_dir}: no such data folder")
-    runs_dir = Path(runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    digest = inputs_hash(cfg, data_dir)
-    name = time.strftime("%Y%m%d-%H%M%S") + f"-{digest[:8]}"
-    tmp = runs_dir / f".partial-{name}"
-    tmp.mkdir()
-    ctx = RunContext(cfg, tmp, say, verbose, data_dir)
-    try:
-        (tmp / "config.toml").write_text(dumps_toml(cfg))
-        ctx.save_json("versions.json", {**versions(), "inputs_sha256": digest,
-                                        "data_dir": str(data_dir) if data_dir else None})
+        raise InputError(f"--data {data_dir}: " + ("not a folder" if data_dir.exists() else "no such data folder"))
+    with run_folder(cfg, runs_dir, None, say, verbose, data_dir) as ctx:
         cohort = stage_cohort(ctx)
         params, source = stage_identify(ctx)
         problem = stage_problem(ctx, cohort.target, params)
         ocp_res = stage_solve(ctx, problem)
+        _check(ctx, "ocp", ocp_res.success, f"the compared OCP: {ocp_res.message}")
         results = [ocp_res]
         if cfg["baseline"]["enabled"]:
             results.append(stage_baseline(ctx, problem, full=full_baseline))
@@ -432,12 +540,20 @@ def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=N
         ctx.results["deployed"] = {"method": dep_res.method, "kl": dep_res.kl, "success": dep_res.success,
                                    "message": dep_res.message, "zmp_margin_m": dep_problem.zmp_margin,
                                    "wall_time_s": dep_res.wall_time}
-        if dep_res.success:
-            stage_export(ctx, dep_res)
+        if _check(ctx, "deployed plan", dep_res.success, f"{dep_res.method}: {dep_res.message}"):
+            export_checked(ctx, dep_res)
             if cfg["sil"]["enabled"]:
                 stage_sil(ctx, dep_problem, dep_res)
+                sm = ctx.results["sil"]
+                _check(ctx, "sil", sm["success"], f"final posture error {sm['final_error_deg']:.2f} deg, faults: "
+                       f"{sm['fault']}, ZMP inside the sole: {sm['zmp_inside_sole']}, torques within the limits: "
+                       f"{sm['torques_within_limits']}")
             if cfg["mujoco"]["enabled"]:
-                stage_mujoco(ctx, dep_problem, dep_res, results[1] if len(results) > 1 else None)
+                mj = stage_mujoco(ctx, dep_problem, dep_res, results[1] if len(results) > 1 else None)
+                if mj is not None:
+                    d = mj["deployed"]
+                    _check(ctx, "mujoco", d["stood_up"], "the deployed plan " + (
+                        "stood up" if d["stood_up"] else f"did not stand up: {d['why_not']}"))
         else:
             ctx.step(f"the deployable plan failed ({dep_res.message}): nothing exported")
         ctx.results["problem"] = {"parameters_source": source, "params": problem.params, "u_max": problem.u_max,
@@ -449,14 +565,9 @@ def run_main_job(cfg: dict, runs_dir: Path, say=print, verbose=False, data_dir=N
         if len(results) > 1:
             ctx.results["baseline"] = results[1].summary()
         ctx.save_json("results.json", ctx.results)
-        from .report import write_animation
-        ctx.files["animation.gif"] = write_animation(tmp / "animation.gif", problem, ocp_res)
+        ctx.save("animation.gif", lambda p: write_animation(p, problem, ocp_res))
         write_report(ctx)
-        final = runs_dir / name
-        os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    final = ctx.out
     ctx.say(f"[{time.perf_counter() - ctx.t0:6.1f} s] done: {final}")
     for key in ("report.html", "results.json", "comparison.csv", "standup_sequence.csv"):
         if key in ctx.files:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hoap3.atomic import write_atomic
+
 __all__ = ["write_report", "write_animation"]
 
 
@@ -76,6 +78,13 @@ def write_report(ctx) -> Path:
              "<h1>HOAP-3 stand-up by imitation in reward space</h1>",
              f"<p class='warn'>The human demonstrations of this run are <b>{html.escape(res['cohort']['label'])}</b>."
              " The paper's recordings are not public.</p>"]
+    checks = res.get("checks", {})
+    if checks:
+        failed = [k for k, v in checks.items() if not v["passed"]]
+        parts.append("<h2>Checks</h2>" + (f"<p class='warn'><b>FAILED: {html.escape(', '.join(failed))}</b> "
+                                           "(the command exited 1)</p>" if failed else "<p>All checks passed.</p>"))
+        parts.append(_table([{"check": k, "passed": v["passed"], "detail": v["detail"]} for k, v in checks.items()],
+                            ["check", "passed", "detail"]))
     comp = res.get("comparison", [])
     parts.append("<h2>OCP vs the paper's method (DE)</h2>")
     parts.append(_table(comp, ["method", "kl", "max_violation", "fine_grid_max_violation", "success", "wall_time_s",
@@ -157,7 +166,6 @@ def write_report(ctx) -> Path:
     parts.append("<h2>Provenance</h2><p>Configuration: <a href='config.toml'>config.toml</a>; versions and input "
                  "hash: <a href='versions.json'>versions.json</a>; all numbers: <a href='results.json'>results.json"
                  "</a>.</p></body></html>")
-    path = out / "report.html"
-    path.write_text("\n".join(parts))
+    path = write_atomic(out / "report.html", "\n".join(parts))
     ctx.files["report.html"] = path
     return path

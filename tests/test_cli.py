@@ -76,7 +76,7 @@ def test_bad_configuration_names_the_key(tmp_path):
     assert proc.returncode == 2 and "choose one of literal, normalised, generalised" in proc.stderr
     cfg.write_text("[ocp]\nstarts = 0\n")
     proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
-    assert proc.returncode == 2 and "[ocp] starts = 0: must be >= 1" in proc.stderr
+    assert proc.returncode == 2 and "[ocp] starts = 0: must be in [1, 1000]" in proc.stderr
 
 
 def test_infeasible_main_job_leaves_no_run_folder(tmp_path):

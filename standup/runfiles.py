@@ -1,0 +1,127 @@
+"""Reading a finished run folder back (``standup report``, ``simulate``, ``export``): every file and
+field checked, so a truncated, empty or wrongly shaped file is refused naming the file and the field
+(:class:`standup.pipeline.InputError`, exit 2) instead of failing deep inside a stage."""
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .pipeline import InputError
+
+__all__ = ["run_dir", "load_results", "load_trajectory", "load_problem"]
+
+
+def run_dir(path) -> Path:
+    run = Path(path)
+    if not run.exists():
+        raise InputError(f"{run}: no such run folder")
+    if not run.is_dir():
+        raise InputError(f"{run}: not a run folder (a file, not a folder)")
+    return run
+
+
+def load_results(run: Path, required: bool = True) -> dict | None:
+    """``run/results.json`` as a dict (None if absent and not ``required``)."""
+    path = run / "results.json"
+    if not path.exists():
+        if required:
+            raise InputError(f"{run} is not a run folder (no results.json)")
+        return None
+    try:
+        text = path.read_text(encoding="utf-8")
+    except IsADirectoryError:
+        raise InputError(f"{path}: a folder, not a file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text (binary?)") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if not text.strip():
+        raise InputError(f"{path}: empty file")
+    try:
+        res = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg}; truncated?)") from None
+    if not isinstance(res, dict):
+        raise InputError(f"{path}: expected a JSON object of results, got {type(res).__name__}")
+    return res
+
+
+def _vector(path, res, key, n, positive=False, increasing=False):
+    v = res.get(key)
+    if not (isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        and math.isfinite(x) for x in v)):
+        raise InputError(f"{path}: \"problem\" field {key!r} must be {n} finite numbers, got {v!r}")
+    if positive and not all(x > 0 for x in v):
+        raise InputError(f"{path}: \"problem\" field {key!r} = {v}: must be > 0")
+    if increasing and not all(a < b for a, b in zip(v, v[1:])):
+        raise InputError(f"{path}: \"problem\" field {key!r} = {v}: must increase")
+    return np.array(v, dtype=float)
+
+
+def load_problem(run: Path, res: dict) -> dict:
+    """The fields of results.json "problem" that a re-play needs: params (8), u_max (3, > 0),
+    support (2, increasing), seat_off in [0, 1)."""
+    from ocp.problem import SPEC
+    path = run / "results.json"
+    pr = res.get("problem")
+    if not isinstance(pr, dict):
+        raise InputError(f"{path}: no \"problem\" object (the run did not finish its OCP stage?)")
+    out = {"params": _vector(path, pr, "params", SPEC.n_params),
+           "u_max": _vector(path, pr, "u_max", 3, positive=True),
+           "support": _vector(path, pr, "support", 2, increasing=True)}
+    so = pr.get("seat_off")
+    if not (isinstance(so, (int, float)) and not isinstance(so, bool) and 0 <= so < 1):
+        raise InputError(f"{path}: \"problem\" field 'seat_off' = {so!r}: must be a number in [0, 1)")
+    out["seat_off"] = float(so)
+    if not np.all(out["params"][2:] > 0):
+        raise InputError(f"{path}: \"problem\" field 'params' = {out['params'].tolist()}: masses and lengths must be > 0")
+    return out
+
+
+def load_trajectory(run: Path, res: dict | None):
+    """The run's deployed OCP trajectory (results.json "deployed", else the only OCP one): its path,
+    transcription and arrays t (K,), q, qd, qdd (K, 3), zmp (K,), checked."""
+    method = None
+    if res is not None:
+        dep = res.get("deployed")
+        method = dep.get("method") if isinstance(dep, dict) else None
+        if method is not None and not (isinstance(method, str) and method.replace("_", "").isalnum()):
+            raise InputError(f"{run / 'results.json'}: \"deployed\" method {method!r} is not a trajectory name")
+    path = run / f"trajectory_{method}.npz" if method else None
+    if path is None or not path.is_file():
+        trajs = sorted(run.glob("trajectory_ocp_*.npz"))
+        if not trajs:
+            raise InputError(f"{run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first")
+        path = trajs[0]
+    transcription = path.stem.replace("trajectory_ocp_", "").replace("chair_", "")
+    if transcription not in ("trapezoidal", "hermite_simpson"):
+        raise InputError(f"{path}: unknown transcription {transcription!r} in the file name")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: np.asarray(z[k], dtype=float) for k in ("t", "q", "qd", "qdd", "zmp") if k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{path}: not a readable .npz trajectory ({type(exc).__name__}: {exc}; truncated?)") from None
+    missing = [k for k in ("t", "q", "qd", "qdd", "zmp") if k not in data]
+    if missing:
+        raise InputError(f"{path}: missing array(s) {', '.join(missing)}")
+    t = data["t"]
+    if t.ndim != 1 or t.size < 3:
+        raise InputError(f"{path}: t must be a vector of >= 3 samples, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0) or not t[0] == 0.0:
+        raise InputError(f"{path}: t must start at 0 s, be finite and increase")
+    if transcription == "hermite_simpson" and t.size % 2 == 0:
+        raise InputError(f"{path}: a Hermite-Simpson trajectory has an odd number of points, got {t.size}")
+    for k in ("q", "qd", "qdd"):
+        if data[k].shape != (t.size, 3):
+            raise InputError(f"{path}: {k} must have shape ({t.size}, 3) like t, got {data[k].shape}")
+        bad = ~np.isfinite(data[k]).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"{path}: {k} is not finite at sample {i} (t = {t[i]:.3f} s)")
+    if data["zmp"].shape != t.shape:
+        raise InputError(f"{path}: zmp must have shape {t.shape} like t, got {data['zmp'].shape}")
+    return path, transcription, data
