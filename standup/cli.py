@@ -377,8 +377,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from . import interrupt
-    interrupt.install()
-    rc = _main(argv)
+    previous = interrupt.install()
+    try:
+        rc = _main(argv)
+    finally:
+        interrupt.restore(previous)
     if interrupt.interrupted() and rc != 130:     # an interrupt swallowed somewhere (CasADi, ctypes)
         print("interrupted: no run folder was left behind", file=sys.stderr)
         return 130

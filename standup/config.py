@@ -136,9 +136,9 @@ def _where(source, section, key) -> str:
 def _check_number(f: Field, where: str, value, shown) -> None:
     if f.kind == "int":
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            raise ConfigError(f"{where} = {shown!r}: expected int ({f.meaning})")
+            raise ConfigError(f"{where} = {shown!r}: expected int {f.range_text()} ({f.meaning})")
     elif not (isinstance(value, (int, float)) and not isinstance(value, bool)):
-        raise ConfigError(f"{where} = {shown!r}: expected float ({f.meaning})")
+        raise ConfigError(f"{where} = {shown!r}: expected float {f.range_text()} ({f.meaning})")
     if not math.isfinite(value):
         raise ConfigError(f"{where} = {shown!r}: must be a finite number {f.range_text()} ({f.meaning})")
     # written so that NaN fails every comparison (it is refused above anyway)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import signal
 
-__all__ = ["install", "interrupted", "check", "deferred", "SIGNALS"]
+__all__ = ["install", "restore", "interrupted", "check", "deferred", "SIGNALS"]
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _received: list[int] = []
@@ -21,11 +21,16 @@ def _handler(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def install() -> None:
-    """Handle SIGINT and SIGTERM this way (the command line does it once, at start)."""
+def install() -> dict:
+    """Handle SIGINT and SIGTERM this way (the command line does it once, at start); returns the
+    previous handlers (for :func:`restore`)."""
     _received.clear()
-    for s in SIGNALS:
-        signal.signal(s, _handler)
+    return {s: signal.signal(s, _handler) for s in SIGNALS}
+
+
+def restore(previous: dict) -> None:
+    for s, h in previous.items():
+        signal.signal(s, h)
 
 
 def interrupted() -> bool:
