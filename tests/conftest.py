@@ -51,3 +51,16 @@ def need_shared():
             pytest.fail(f"{SHARED} is missing but CI is set: the shared data must be present in CI")
         pytest.skip(f"needs the shared data folder {SHARED} (absent in a user's fresh clone)")
     return SHARED
+
+
+def need_module(name: str, why: str = ""):
+    """``import name``, or skip with a message; in CI (``CI`` set) a missing or broken optional
+    component the tests need fails instead of skipping silently (as :func:`need_shared` does)."""
+    import importlib
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            pytest.fail(f"the module {name} is missing or broken but CI is set: {exc}")
+        pytest.skip(f"needs the optional module {name}" + (f" ({why})" if why else "") + f": {exc}",
+                    allow_module_level=True)

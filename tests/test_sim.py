@@ -3,9 +3,9 @@ the C controller in the loop at 1 kHz.  Short versions of bench/bench_sim.py (<=
 import numpy as np
 import pytest
 
-from conftest import need_shared
+from conftest import need_module, need_shared
 
-mujoco = pytest.importorskip("mujoco", reason="MuJoCo is the optional extra [sim] (installed with [test])")
+mujoco = need_module("mujoco", "the optional extra [sim], installed with [test]")
 
 from derive import pack_params  # noqa: E402
 from hoap3 import load_robot  # noqa: E402
