@@ -392,7 +392,10 @@ def _main(argv) -> int:
     from . import interrupt
     try:
         ap = build_parser()
-        args = ap.parse_args(argv)
+        try:
+            args = ap.parse_args(argv)
+        except SystemExit as exc:          # argparse: usage error (2, message printed) or --help (0)
+            return exc.code if isinstance(exc.code, int) else 2
         if not getattr(args, "func", None):
             ap.print_help()
             return 2
