@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import ROOT, need_shared
 
@@ -115,20 +116,72 @@ def test_demonstrations_from_a_folder_and_a_bad_file_leaves_nothing(tmp_path):
     assert list((tmp_path / "runs2").iterdir()) == []
 
 
-def test_interrupt_leaves_no_run_folder(tmp_path):
+# a main job of ~15 s: 2 trials per participant, Table I, one OCP start, no DE, no MuJoCo; SIL on
+FAST = ('[cohort]\ntrials = 2\n[identification]\nenabled = false\n[ocp]\nstarts = 1\nn_intervals = 40\n'
+        '[baseline]\nenabled = false\n[mujoco]\nenabled = false\n')
+STAGES = {"cohort": ("building the SYNTHETIC human cohort", 0.3), "solve": ("solving with Ipopt", 0.0),
+          "sil": ("software in the loop:", 1.0)}
+
+
+def _interrupt_at(tmp_path, stage, sig):
+    """Start `standup run`, wait for the log line of ``stage``, send ``sig``; (exit code, stderr, what
+    is left in the runs folder)."""
     import signal
+    import threading
     import time
-    proc = subprocess.Popen([sys.executable, "-m", "standup.cli", "run", "--runs", str(tmp_path / "runs")],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while not (tmp_path / "runs").exists() and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "interrupted: no run folder was left behind" in err
-    assert list((tmp_path / "runs").iterdir()) == []
+    marker, delay = STAGES[stage]
+    work = tmp_path / f"{stage}-{sig}"
+    work.mkdir()
+    (work / "fast.toml").write_text(FAST)
+    proc = subprocess.Popen([sys.executable, "-m", "standup.cli", "run", "--config", str(work / "fast.toml"),
+                             "--runs", str(work / "runs")], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    watchdog = threading.Timer(120, proc.kill)
+    watchdog.start()
+    seen = []
+    try:
+        for line in proc.stdout:
+            seen.append(line)
+            if marker in line:
+                time.sleep(delay)
+                proc.send_signal(getattr(signal, sig))
+                break
+        out, err = proc.communicate(timeout=120)
+    finally:
+        watchdog.cancel()
+    assert any(marker in line for line in seen), "".join(seen) + err
+    return proc.returncode, err, sorted(p.name for p in (work / "runs").iterdir())
+
+
+@pytest.mark.parametrize("stage", list(STAGES))
+def test_sigint_and_sigterm_at_every_stage_exit_130_and_leave_no_run_folder(tmp_path, stage):
+    """Ctrl-C used to be swallowed in the SIL stage (CasADi calls in a loop) and SIGTERM left a
+    .partial folder: each signal, at each stage, now ends with exit 130 and nothing in runs/."""
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(2) as pool:
+        for sig, (rc, err, left) in zip(("SIGINT", "SIGTERM"),
+                                        pool.map(lambda s: _interrupt_at(tmp_path, stage, s), ("SIGINT", "SIGTERM"))):
+            assert rc == 130, (sig, rc, err)
+            assert "interrupted: no run folder was left behind" in err and "Traceback" not in err, (sig, err)
+            assert left == [], (sig, left)
+
+
+def test_a_failed_check_exits_1_names_it_and_still_writes_the_run_folder(tmp_path):
+    """Servos 100x softer than HOAP-3's: the SIL check fails (tracking fault); the README: a failed
+    check exits 1, and the run folder (the result) is written, saying which check failed."""
+    cfg = tmp_path / "soft.toml"
+    cfg.write_text(FAST + "[sil]\nservo_kp_Nm_per_rad = [20.0, 20.0, 12.0]\n")
+    proc = standup("run", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 1, proc.stderr
+    assert "FAILED check: sil: " in proc.stderr and "faults: tracking" in proc.stderr
+    (run,) = list((tmp_path / "runs").iterdir())
+    assert not run.name.startswith(".partial")
+    res = json.loads((run / "results.json").read_text())
+    assert res["checks"]["sil"]["passed"] is False and res["sil"]["success"] is False
+    assert res["checks"]["ocp"]["passed"] and res["checks"]["deployed plan"]["passed"] and res["checks"]["export"]["passed"]
+    assert "FAILED: sil" in (run / "report.html").read_text()
+    for name in ("config.toml", "versions.json", "standup_sequence.csv", "sil.png", "report.html"):
+        assert (run / name).is_file(), name
 
 
 def test_mujoco_stage_is_skipped_and_said_so_without_the_extra(tmp_path, monkeypatch):
