@@ -64,3 +64,20 @@ def need_module(name: str, why: str = ""):
             pytest.fail(f"the module {name} is missing or broken but CI is set: {exc}")
         pytest.skip(f"needs the optional module {name}" + (f" ({why})" if why else "") + f": {exc}",
                     allow_module_level=True)
+
+
+def assert_png(path, size=None, min_ink: float = 0.02, min_colours: int = 3):
+    """A figure that is really there: the file decodes as an image (matplotlib.image.imread), has the
+    expected ``size`` (width, height) in pixels if given, and is not blank (at least ``min_ink`` of the
+    pixels differ from the background colour, at least ``min_colours`` colours)."""
+    import matplotlib.image as mpimg
+    img = mpimg.imread(str(path))
+    assert img.ndim == 3 and img.shape[2] in (3, 4), (path, img.shape)
+    if size is not None:
+        assert (img.shape[1], img.shape[0]) == tuple(size), (path, img.shape)
+    rgb = img[..., :3]
+    ink = np.any(np.abs(rgb - rgb[0, 0]) > 0.05, axis=-1).mean()
+    assert ink >= min_ink, f"{path}: only {ink:.1%} of the pixels differ from the background"
+    colours = np.unique((rgb.reshape(-1, 3) * 255).astype(np.uint8), axis=0).shape[0]
+    assert colours >= min_colours, f"{path}: {colours} colour(s)"
+    return img
