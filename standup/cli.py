@@ -357,8 +357,8 @@ def build_parser() -> argparse.ArgumentParser:
                                         "in the loop); exit 1 if it does not stand up")
     s.add_argument("run_dir", help="a run folder (standup run / solve)")
     s.add_argument("--out", help="folder for mujoco_simulate.png/.json (default: the run folder)")
-    s.add_argument("--chair-offset-cm", type=_number(-20, 20), default=0.0, help="seat higher (+) or lower than "
-                   "planned [-20, 20]")
+    s.add_argument("--chair-offset-cm", type=_number(-100, 100), default=0.0, help="seat higher (+) or lower than "
+                   "planned [-100, 100]")
     s.add_argument("--delay-cycles", type=_number(1, 1000, int), default=1, help="command delay in 1 ms periods (>= 1)")
     s.add_argument("--mass-error", type=_number(-90, 100, what=" %% (masses stay > 0)"), default=0.0,
                    help="simulated robot's masses off by this many %% [-90, 100]")

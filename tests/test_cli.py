@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT, need_shared
+from conftest import ROOT, assert_png, need_shared
 
 
 def standup(*args, cwd=ROOT):
@@ -22,11 +22,17 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     assert len(runs) == 1 and not runs[0].name.startswith(".partial")
     run = runs[0]
     for name in ("report.html", "results.json", "config.toml", "versions.json", "comparison.csv",
-                 "standup_sequence.csv", "fig5_rewards.png", "fig2_zmp.png", "fig4_torques.png", "fig6_snapshots.png",
-                 "animation.gif", "fig3_human_zmp.png", "fig2_identification_zmp.png", "target_profile.csv",
-                 "mujoco_deployed.png", "mujoco_baseline.png", "mujoco_rewards.png", "sil.png"):
+                 "standup_sequence.csv", "animation.gif", "target_profile.csv"):
         assert (run / name).is_file(), name
+    report_html = (run / "report.html").read_text()
+    for name in ("fig5_rewards.png", "fig2_zmp.png", "fig4_torques.png", "fig6_snapshots.png", "fig3_human_zmp.png",
+                 "fig2_identification_zmp.png", "mujoco_deployed.png", "mujoco_baseline.png", "mujoco_rewards.png",
+                 "sil.png"):
+        assert_png(run / name)
+        assert f"<img src='{name}'" in report_html, name
     res = json.loads((run / "results.json").read_text())
+    assert all(c["passed"] for c in res["checks"].values()), res["checks"]
+    assert f"{res['comparison'][0]['kl']:.4g}" in report_html and "All checks passed." in report_html
     assert res["ocp"]["success"] and res["ocp"]["max_violation"] == 0.0
     assert res["identification"]["used"] == "identified"
     assert res["ocp"]["kl"] <= res["baseline"]["kl"]
@@ -48,13 +54,17 @@ def test_main_job_writes_a_complete_run_folder(tmp_path):
     assert np.degrees(np.abs(seq.q[-1] - dep["q"][-1])).max() < 0.01
     sim = standup("simulate", run, "--out", tmp_path / "sim")
     assert sim.returncode == 0 and "STOOD UP" in sim.stdout, sim.stdout + sim.stderr
-    assert (tmp_path / "sim" / "mujoco_simulate.png").is_file()
+    assert_png(tmp_path / "sim" / "mujoco_simulate.png")
+    assert json.loads((tmp_path / "sim" / "mujoco_simulate.json").read_text())["stood_up"] is True
     sim = standup("simulate", run, "--out", tmp_path / "sim", "--chair-offset-cm", 1, "--replan")
     assert sim.returncode == 0 and "re-planned from the measured seated posture" in sim.stdout, sim.stdout + sim.stderr
     bad = standup("simulate", run, "--chair-offset-cm", 50)
     assert bad.returncode == 2 and "hip cannot reach the seat" in bad.stderr and "Traceback" not in bad.stderr
     report = standup("report", run)
-    assert report.returncode == 0 and (run / "report.html").stat().st_size > 2000
+    import re
+    again = (run / "report.html").read_text()
+    assert report.returncode == 0 and "All checks passed." in again
+    assert re.findall(r"<img src='([^']+)'", again) == re.findall(r"<img src='([^']+)'", report_html)
     assert (run / "standup_trajectory.bin").is_file()
     exp = standup("export", run, "--out", tmp_path / "deploy", "--period-ms", 5)
     assert exp.returncode == 0, exp.stderr
@@ -108,7 +118,9 @@ def test_demonstrations_from_a_folder_and_a_bad_file_leaves_nothing(tmp_path):
     ok = standup("demonstrations", "--trials", trials, "--runs", tmp_path / "runs")
     assert ok.returncode == 0, ok.stderr
     (run,) = list((tmp_path / "runs").iterdir())
-    assert (run / "target_profile.csv").is_file() and (run / "fig3_human_zmp.png").is_file()
+    assert_png(run / "fig3_human_zmp.png")
+    tab = np.loadtxt(run / "target_profile.csv", delimiter=",")
+    assert tab.shape[1] == 3 and tab[0, 0] == 0.0 and tab[-1, 0] == 1.0 and np.all((tab[:, 1] > 0) & (tab[:, 1] <= 1))
     data = (trials / "P2_02.c3d").read_bytes()
     (trials / "P2_02.c3d").write_bytes(data[:2000])
     bad = standup("demonstrations", "--trials", trials, "--runs", tmp_path / "runs2")
