@@ -194,7 +194,12 @@ def main(argv=None) -> int:
         killed = counts["killed"] + counts["timeout"]
         src = (ROOT / module).read_text().splitlines()
         survivors = []
-        for name, st in sorted(status.items(), key=lambda kv: (int(kv[0].rsplit("_", 1)[-1]) if kv[0].rsplit("_", 1)[-1].isdigit() else 0, kv[0])):
+        def order(name):
+            func, _, num = name.rpartition("__mutmut_")
+            return func, int(num) if num.isdigit() else 0
+
+        for name in sorted(status, key=order):
+            st = status[name]
             if st in ("survived", "no tests", "suspicious"):
                 diff = subprocess.run([exe, "show", name], cwd=proj, capture_output=True, text=True).stdout
                 body = "\n".join(line for line in diff.splitlines()[1:] if line.startswith(("+", "-", "@"))
