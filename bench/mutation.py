@@ -10,6 +10,10 @@ folder: the working tree is never written to (mutmut itself writes its mutated c
 so it runs in the copy).  The copy sees the shared data folder through a symbolic link, so the
 tests that need ``../shared`` run as they do here.
 
+Every mutant runs the whole test selection (stopping at its first failure); ``--per-function`` uses
+mutmut's own map of which tests execute which function instead (faster, but blind to tests that reach
+a function through a module-scoped fixture: see _DRIVER below).
+
 Prints killed / survived / timeout / no tests / not checked, the score and every surviving mutant (its
 name, line and diff).  Score = (killed + timeout) / (mutants checked): a timeout means the planted
 bug made the tests hang, which a test run would notice too.  A mutant no selected test executes
@@ -105,6 +109,31 @@ def prepare_copy(dest: Path, module: str, tests: list[str]) -> Path:
     return proj
 
 
+# mutmut runs, for each mutant, only the tests it saw execute the mutated function; it attributes a
+# call to the test in whose teardown it looks, so a function called while a module-scoped fixture is
+# built counts for the first test using the fixture only, and a mutant there that a later test would
+# catch "survives".  By default every mutant therefore runs the whole selection (still stopping at
+# the first failure, -x): the driver widens mutmut's map from functions to tests after collecting it.
+_DRIVER = """
+import sys
+import mutmut.__main__ as mm
+
+_collect = mm.collect_or_load_stats
+
+
+def _widened(runner, **kw):
+    _collect(runner, **kw)
+    by_fn = mm.state().tests_by_mangled_function_name
+    every = set().union(*by_fn.values()) if by_fn else set()
+    for name in list(by_fn):
+        by_fn[name] = set(every)
+
+
+mm.collect_or_load_stats = _widened
+mm.cli(sys.argv[1:])
+"""
+
+
 def _run_bounded(cmd, cwd: Path, max_seconds: float | None, log) -> tuple[int, bool]:
     """Run ``cmd`` in its own process group; on time-out interrupt it (mutmut saves what it has)."""
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1"}
@@ -149,6 +178,9 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", nargs="+", help="test files or node ids (default: the module's row of the table)")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this many seconds")
     ap.add_argument("--jobs", type=int, default=1, help="parallel mutant workers (default 1: a shared machine)")
+    ap.add_argument("--per-function", action="store_true",
+                    help="run for each mutant only the tests mutmut saw execute its function (faster; misses "
+                         "tests that reach it through a module-scoped fixture); default: the whole selection")
     ap.add_argument("--keep", action="store_true", help="keep the temporary project (its path is printed)")
     ap.add_argument("--json", type=Path, help="also write the counts and survivors to this JSON file")
     ap.add_argument("--list", action="store_true", help="print the table of default test selections")
@@ -179,8 +211,14 @@ def main(argv=None) -> int:
         proj = prepare_copy(tmp, module, list(tests))
         t0 = time.perf_counter()
         log_path = tmp / "mutmut.log"
+        if a.per_function:
+            cmd = [exe, "run", "--max-children", str(a.jobs)]
+        else:
+            driver = tmp / "mutmut_whole_selection.py"
+            driver.write_text(_DRIVER)
+            cmd = [sys.executable, str(driver), "run", "--max-children", str(a.jobs)]
         with open(log_path, "w") as log:
-            rc, timed_out = _run_bounded([exe, "run", "--max-children", str(a.jobs)], proj, a.max_seconds, log)
+            rc, timed_out = _run_bounded(cmd, proj, a.max_seconds, log)
         wall = time.perf_counter() - t0
         status = collect(proj, exe, module)
         if not status:
@@ -206,7 +244,9 @@ def main(argv=None) -> int:
                                  and not line.startswith(("+++", "---")))
                 survivors.append({"name": name, "status": st, "line": _line_of(diff, src), "diff": body})
         shared = "linked" if (proj / "shared").exists() else "absent: the tests that need it skipped"
-        print(f"module {module}  tests {' '.join(tests)}  ({wall:.0f} s, {a.jobs} worker(s); ../shared {shared})")
+        mode = "tests per function" if a.per_function else "whole selection per mutant"
+        print(f"module {module}  tests {' '.join(tests)}  ({wall:.0f} s, {a.jobs} worker(s), {mode}; "
+              f"../shared {shared})")
         print("  " + "  ".join(f"{k} {v}" for k, v in counts.items() if v or k in ("killed", "survived", "timeout")))
         print(f"  total {len(status)}")
         score = killed / checked if checked else float("nan")
@@ -217,7 +257,7 @@ def main(argv=None) -> int:
         if a.json:
             tmpj = a.json.with_name(f".{a.json.name}.tmp")
             tmpj.write_text(json.dumps({"module": module, "tests": list(tests), "counts": counts, "total": len(status),
-                                        "score": score, "wall_s": wall, "timed_out": timed_out,
+                                        "score": score, "wall_s": wall, "timed_out": timed_out, "whole_selection": not a.per_function,
                                         "survivors": survivors}, indent=1))
             os.replace(tmpj, a.json)
         if rc not in (0, None) and not timed_out and not counts["killed"]:
