@@ -3,54 +3,141 @@ fsr.toml, the trajectory blob the tool writes, and a ctypes binding for tests an
 from __future__ import annotations
 
 import ctypes
+import math
+import operator
+import os
+import re
 import struct
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import generated
+from .files import _ANY_RANGE
 from .fsr import load_calibration
 from .robot import Robot, load_robot
 
 __all__ = ["CONTROLLER_DIR", "write_trajectory_blob", "trajectory_blob", "default_config", "Controller",
-           "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics"]
+           "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics", "MAX_SAMPLES", "joint_ranges_counts",
+           "error_name"]
 
 CONTROLLER_DIR = Path(__file__).resolve().parent / "controller"
-MAGIC = b"SUTRAJ01"
-HEADER = 64
 FAULTS = {0: "none", 1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking",
-          6: "ZMP outside the sole"}
+          6: "ZMP outside the sole", 7: "reference not finite"}
 SC_STATES = {0: "idle", 1: "running", 2: "done", 3: "fault"}
 
 
-def _fnv1a(data: bytes) -> int:
-    h = 2166136261
+def _header_macros() -> dict:
+    """The blob layout and capacity as the C header defines them (one place: standup_controller.h)."""
+    text = (CONTROLLER_DIR / "standup_controller.h").read_text()
+    out = {}
+    for name, val in re.findall(r"^#define (SC_\w+) (\S+)", text, re.M):
+        if val.startswith('"'):
+            out[name] = val.strip('"').encode()
+        elif re.fullmatch(r"\d+", val):
+            out[name] = int(val)
+        elif re.fullmatch(r"[\d.e+-]+", val):
+            out[name] = float(val)
+    return out
+
+
+_H = _header_macros()
+MAGIC = _H["SC_BLOB_MAGIC"]
+HEADER = _H["SC_BLOB_HEADER_BYTES"]
+SAMPLE_BYTES = _H["SC_BLOB_SAMPLE_BYTES"]
+#: the most samples an sc_trajectory holds (SC_MAX_SAMPLES)
+MAX_SAMPLES = _H["SC_MAX_SAMPLES"]
+N_JOINTS = _H["SC_N_JOINTS"]
+
+
+def _fnv1a(data: bytes, h: int = 2166136261) -> int:
     for b in data:
         h = ((h ^ b) * 16777619) & 0xFFFFFFFF
     return h
 
 
+def _finite_array(name, a, shape) -> np.ndarray:
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: not an array of numbers") from None
+    if a.shape != shape:
+        raise ValueError(f"{name}: shape {a.shape}, need {shape}")
+    bad = np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).all(axis=1)) if a.size else []
+    if len(bad):
+        raise ValueError(f"{name}: sample {bad[0]} is not finite ({a[bad[0]]})")
+    return a
+
+
 def trajectory_blob(t, q, qd, qdd, dt: float, model_hash: str | None = None) -> bytes:
-    """Resample (q, qd, qdd)(t) every ``dt`` seconds into the controller's checked binary format:
-    magic, sample count, dt, the model hash's first 16 characters, an FNV-1a checksum, then
-    n x (q[3], qd[3], qdd[3]) little-endian doubles."""
+    """Resample (q, qd, qdd)(t) every ``dt`` seconds (from t = 0, linear interpolation) into the
+    controller's checked binary format (standup_controller.h: magic, count, sizes, dt, the model
+    hash's first 16 characters, then n x (q[3], qd[3], qdd[3]) little-endian doubles, and an FNV-1a
+    checksum over all of it).
+
+    ``dt`` must be the controller's period (it refuses a blob of any other).  Raises ValueError,
+    naming the argument, for a non-finite or non-positive ``dt``, ``t`` not 1-D, not finite, not
+    starting at 0 or not strictly increasing, arrays not of shape (len(t), 3) or not finite, and a
+    plan that needs more than :data:`MAX_SAMPLES` samples."""
     model_hash = model_hash or generated.manifest("fatip3")["hash"]
+    if not (isinstance(model_hash, str) and len(model_hash) >= 16 and model_hash[:16].isascii()):
+        raise ValueError(f"model_hash {model_hash!r}: need at least 16 ASCII characters")
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"dt {dt!r}: not a number") from None
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt}: the sample interval must be finite and > 0 [s]")
     t = np.asarray(t, dtype=float)
-    tg = np.arange(0.0, t[-1] + 1e-9, dt)
-    cols = [np.column_stack([np.interp(tg, t, a[:, j]) for j in range(3)]) for a in (q, qd, qdd)]
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"t: shape {t.shape}, need at least 2 times")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"t: time {int(np.flatnonzero(~np.isfinite(t))[0])} is not finite")
+    if not abs(t[0]) <= 1e-9:
+        raise ValueError(f"t[0] = {t[0]}: the plan must start at t = 0")
+    steps = np.diff(t)
+    if not np.all(steps > 0):
+        k = int(np.flatnonzero(~(steps > 0))[0])
+        raise ValueError(f"t is not strictly increasing: t[{k}] = {t[k]}, t[{k + 1}] = {t[k + 1]}")
+    arrays = [_finite_array(name, a, (t.size, 3)) for name, a in (("q", q), ("qd", qd), ("qdd", qdd))]
+    n = int(math.floor(t[-1] / dt + 1e-9)) + 1
+    if n > MAX_SAMPLES:
+        raise ValueError(f"plan of {t[-1]:.3g} s needs {n} samples at dt = {dt:g} s; the controller holds at most "
+                         f"{MAX_SAMPLES} ({(MAX_SAMPLES - 1) * dt:.2f} s at {1 / dt:g} Hz)")
+    tg = np.arange(n) * dt
+    cols = [np.column_stack([np.interp(tg, t, a[:, j]) for j in range(3)]) for a in arrays]
     payload = np.hstack(cols).astype("<f8").tobytes()
-    n = tg.size
-    head = MAGIC + struct.pack("<Id", n, dt) + model_hash[:16].encode() + struct.pack("<I", _fnv1a(payload))
-    return head + b"\0" * (HEADER - len(head)) + payload
+    head = bytearray(HEADER)
+    head[:8] = MAGIC
+    struct.pack_into("<II", head, _H["SC_BLOB_AT_COUNT"], n, SAMPLE_BYTES)
+    struct.pack_into("<d", head, _H["SC_BLOB_AT_DT"], dt)
+    head[_H["SC_BLOB_AT_HASH"]:_H["SC_BLOB_AT_HASH"] + 16] = model_hash[:16].encode()
+    struct.pack_into("<I", head, _H["SC_BLOB_AT_HEADER_BYTES"], HEADER)
+    at = _H["SC_BLOB_AT_CHECKSUM"]
+    struct.pack_into("<I", head, at, _fnv1a(payload, _fnv1a(bytes(head[:at]))))
+    return bytes(head) + payload
 
 
 def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model_hash=None) -> Path:
-    """:func:`trajectory_blob` written to ``path`` (atomically)."""
+    """:func:`trajectory_blob` written to ``path`` atomically (a temporary file in the same folder,
+    then renamed): on any error ``path`` is left as it was."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(trajectory_blob(t, q, qd, qdd, dt, model_hash))
-    tmp.replace(path)
+    data = trajectory_blob(t, q, qd, qdd, dt, model_hash)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
     return path
 
 
@@ -69,6 +156,7 @@ class ScConfig(ctypes.Structure):
                 ("seat_off_s", ctypes.c_double), ("zmp_out_time_s", ctypes.c_double),
                 ("tracking_limit_deg", ctypes.c_double), ("stale_time_s", ctypes.c_double),
                 ("fsr_min", ctypes.c_double), ("fsr_max", ctypes.c_double), ("encoder_limit", ctypes.c_int32),
+                ("joint_lo", ctypes.c_int32 * 6), ("joint_hi", ctypes.c_int32 * 6),
                 ("fsr_right", ScCalibration), ("fsr_left", ScCalibration), ("start_blend_s", ctypes.c_double)]
 
 
@@ -87,30 +175,90 @@ def _cal(foot: str) -> ScCalibration:
                          (ctypes.c_double * 3)(*c.L), c.LX, c.LY, c.MX, c.MY, c.kgf, c.threshold)
 
 
+#: the sagittal joints in the order of sc_config.joint_lo/hi (SC_N_SAGITTAL)
+SAGITTAL_ORDER = ("r_hip_pitch", "r_knee", "r_ankle_pitch", "l_hip_pitch", "l_knee", "l_ankle_pitch")
+
+
+def joint_ranges_counts(robot: Robot | None = None) -> tuple[list[int], list[int]]:
+    """Encoder ranges [counts] of the six sagittal joints (order :data:`SAGITTAL_ORDER`), from
+    robot.toml: the manual's DH ranges ``[joints]`` times ``[encoder]`` counts per degree and right-leg
+    signs; the left leg mirrored.  The manual's ranges themselves (no margin): an encoder beyond them
+    is a broken sensor or a joint past its stop."""
+    robot = robot or load_robot()
+    joints, enc = robot.raw["joints"], robot.raw["encoder"]
+    lo, hi = [], []
+    for name in SAGITTAL_ORDER:
+        kind = name[2:]
+        sign = enc[f"right_{kind}_sign"] * (1 if name.startswith("r_") else -1)
+        ends = sorted(sign * robot.counts_per_deg * v for v in joints[f"{kind}_deg"])
+        lo.append(int(round(ends[0])))
+        hi.append(int(round(ends[1])))
+    return lo, hi
+
+
+def _number(name, v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {v!r}: not a number") from None
+
+
 def default_config(params, robot: Robot | None = None, period_s: float = 0.001, seat_off_s: float = 0.5,
                    max_step_deg: float = 0.5, zmp_out_time_s: float = 0.1, tracking_limit_deg: float = 10.0,
-                   stale_time_s: float = 0.05, start_blend_s: float = 0.3, zmp_window=None) -> ScConfig:
+                   stale_time_s: float = 0.05, start_blend_s: float = 0.3, zmp_window=None,
+                   fsr_range=(0.0, 4095.0)) -> ScConfig:
     """The controller's configuration for HOAP-3 #0035 (limits from robot.toml, FSR calibration from
     fsr.toml) and pendulum parameters ``params``.  Documented defaults: slew 0.5 deg per 1 ms period
     (500 deg/s), ZMP outside the sole for 0.1 s after seat-off stops, encoders 10 deg off their
-    command or foot sensors frozen for 50 ms are faults; the commands start at the measured posture
+    command or a foot's sensors frozen for 50 ms are faults; the commands start at the measured posture
     (``hold``) and blend into the plan over ``start_blend_s`` = 0.3 s (a robot seated a little off the
     plan's first posture, e.g. on a higher chair, is not jerked to it).
 
     ``zmp_window`` (lo, hi) [m]: the watchdog's ZMP interval.  Default: the sole (-40 .. +68 mm) inset
     by 2 mm: a centre of pressure on the sole's edge means the foot is pivoting on its heel or toe,
     and the MuJoCo study shows a watchdog at the very edge missing a fall (the measured ZMP flickers
-    just inside it).  The recorded real run peaks at +65.3 mm (both feet, force-weighted): inside."""
+    just inside it).  The recorded real run peaks at +65.3 mm (both feet, force-weighted): inside.
+    ``fsr_range`` (min, max): plausible raw FSR values (the 12-bit converter's 0..4095).
+
+    Every value is checked by the controller's own sc_check_config (the ranges live in one place,
+    standup_controller.h); an invalid one raises ValueError naming the argument and the rule."""
     robot = robot or load_robot()
     lim = robot.theta_limits
     if zmp_window is None:
         zmp_window = (robot.support[0] + 0.002, robot.support[1] - 0.002)
-    if not zmp_window[0] < zmp_window[1]:
-        raise ValueError(f"zmp_window {zmp_window}: need lo < hi [m]")
-    return ScConfig(period_s, (ctypes.c_double * 8)(*params), (ctypes.c_double * 3)(*lim[:, 0]),
-                    (ctypes.c_double * 3)(*lim[:, 1]), max_step_deg, zmp_window[0], zmp_window[1],
-                    seat_off_s, zmp_out_time_s, tracking_limit_deg, stale_time_s, 0.0, 4095.0, 209 * 200,
-                    _cal("right"), _cal("left"), start_blend_s)
+    args = {"period_s": period_s, "seat_off_s": seat_off_s, "max_step_deg": max_step_deg,
+            "zmp_out_time_s": zmp_out_time_s, "tracking_limit_deg": tracking_limit_deg,
+            "stale_time_s": stale_time_s, "start_blend_s": start_blend_s}
+    v = {k: _number(k, x) for k, x in args.items()}
+    try:
+        win = [_number("zmp_window", x) for x in zmp_window]
+        fsr = [_number("fsr_range", x) for x in fsr_range]
+        p = np.asarray(params, dtype=float).ravel()
+    except TypeError:
+        raise ValueError("zmp_window, fsr_range: need two numbers (lo, hi); params: numbers") from None
+    if len(win) != 2 or len(fsr) != 2:
+        raise ValueError(f"zmp_window {tuple(zmp_window)} / fsr_range {tuple(fsr_range)}: need (lo, hi)")
+    if p.size != 8:
+        raise ValueError(f"params: {p.size} values, the fatip3 model takes 8 (g, h, m1..m3, l1..l3)")
+    lo, hi = joint_ranges_counts(robot)
+    cfg = ScConfig(v["period_s"], (ctypes.c_double * 8)(*p), (ctypes.c_double * 3)(*lim[:, 0]),
+                   (ctypes.c_double * 3)(*lim[:, 1]), v["max_step_deg"], win[0], win[1],
+                   v["seat_off_s"], v["zmp_out_time_s"], v["tracking_limit_deg"], v["stale_time_s"], fsr[0], fsr[1],
+                   _ANY_RANGE, (ctypes.c_int32 * 6)(*lo), (ctypes.c_int32 * 6)(*hi),
+                   _cal("right"), _cal("left"), v["start_blend_s"])
+    rc = _lib().sc_check_config(ctypes.byref(cfg))
+    if rc != 0:
+        field = error_name(rc)
+        which = {"support_lo/support_hi": ("zmp_window", tuple(win)), "fsr_min/fsr_max": ("fsr_range", tuple(fsr)),
+                 "params": ("params", tuple(float(x) for x in p))}
+        for key, (arg, val) in which.items():
+            if field.startswith(f"config {key}:"):
+                raise ValueError(f"{arg} = {val}: {field.split(': ', 1)[1]}")
+        for arg, val in v.items():
+            if field.startswith(f"config {arg}:"):
+                raise ValueError(f"{arg} = {val}: {field.split(': ', 1)[1]}")
+        raise ValueError(f"controller configuration refused: {field}")
+    return cfg
 
 
 _LIB: dict = {}
@@ -122,18 +270,69 @@ def _lib(cflags=("-O2",)):
         src = CONTROLLER_DIR / "standup_controller.c"
         path = generated.build_shared("fatip3", extra_sources=[src], cflags=(*cflags, f"-I{CONTROLLER_DIR}"))
         lib = ctypes.CDLL(str(path))
-        lib.sc_load_trajectory.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_void_p]
+        lib.sc_load_trajectory.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_double,
+                                           ctypes.c_void_p]
         lib.sc_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(ScConfig), ctypes.c_void_p,
                                 ctypes.POINTER(ctypes.c_int32)]
+        lib.sc_check_config.argtypes = [ctypes.POINTER(ScConfig)]
         lib.sc_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double),
                                 ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int32),
                                 ctypes.POINTER(ScDiagnostics)]
+        lib.sc_error_name.restype = ctypes.c_char_p
+        lib.sc_error_name.argtypes = [ctypes.c_int]
         for name in ("sc_sizeof_controller", "sc_sizeof_trajectory", "sc_sizeof_config", "sc_sizeof_diagnostics"):
             getattr(lib, name).restype = ctypes.c_size_t
-        assert lib.sc_sizeof_config() == ctypes.sizeof(ScConfig), "ScConfig layout differs from the C struct"
-        assert lib.sc_sizeof_diagnostics() == ctypes.sizeof(ScDiagnostics), "ScDiagnostics layout differs"
+        if lib.sc_sizeof_config() != ctypes.sizeof(ScConfig):
+            raise RuntimeError("ScConfig layout differs from the C struct sc_config")
+        if lib.sc_sizeof_diagnostics() != ctypes.sizeof(ScDiagnostics):
+            raise RuntimeError("ScDiagnostics layout differs from the C struct sc_diagnostics")
         _LIB[key] = lib
     return _LIB[key]
+
+
+def error_name(code: int) -> str:
+    """The controller's description of a return code of sc_load_trajectory / sc_init (sc_error_name)."""
+    return _lib().sc_error_name(int(code)).decode()
+
+
+_I32 = (-2 ** 31, 2 ** 31 - 1)
+
+
+def _counts(name: str, v, n: int) -> np.ndarray:
+    """``v`` as n int32 counts, or ValueError naming ``name``: wrong length, not finite, not whole or
+    beyond the int32 range (never wrapped: 2**32 + 5 is not 5)."""
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError, OverflowError):
+        a = np.asarray(list(v) if np.iterable(v) else [v], dtype=object)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: shape {a.shape}, need ({n},) counts")
+    if a.dtype == object:
+        try:
+            a = np.array([operator.index(x) for x in a], dtype=object)
+        except TypeError:
+            raise ValueError(f"{name}: not {n} integer counts") from None
+    elif a.dtype.kind == "f":
+        bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
+        if bad.size:
+            raise ValueError(f"{name}[{bad[0]}] = {a[bad[0]]}: not a whole, finite count")
+    elif a.dtype.kind not in "iu":
+        raise ValueError(f"{name}: dtype {a.dtype}, need integer counts")
+    out = [i for i in range(n) if not _I32[0] <= a[i] <= _I32[1]]
+    if out:
+        raise ValueError(f"{name}[{out[0]}] = {a[out[0]]}: beyond the int32 range [{_I32[0]}, {_I32[1]}]")
+    return a.astype(np.int32)
+
+
+def _fsr(name: str, v) -> np.ndarray:
+    """Four raw FSR values as doubles (NaN passes: the controller's sensor watchdog faults on it)."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: not 4 numbers") from None
+    if a.shape != (4,):
+        raise ValueError(f"{name}: shape {a.shape}, need (4,) raw values CH0..CH3")
+    return a
 
 
 @dataclass
@@ -144,32 +343,40 @@ class Step:
 
 
 class Controller:
-    """One controller instance (its C struct owned here)."""
+    """One controller instance (its C struct owned here).  The blob is loaded for the period of
+    ``config`` (a blob with another dt is refused); every refusal raises ValueError with the
+    controller's own description of the field at fault."""
 
     def __init__(self, blob: bytes, config: ScConfig, hold, model_hash: str | None = None):
         self.lib = lib = _lib()
+        if not isinstance(config, ScConfig):
+            raise ValueError(f"config: an ScConfig (see default_config), not {type(config).__name__}")
+        hold = _counts("hold", hold, N_JOINTS)
+        blob = bytes(blob)
         self._traj = ctypes.create_string_buffer(lib.sc_sizeof_trajectory())
         self._ctl = ctypes.create_string_buffer(lib.sc_sizeof_controller())
         h = (model_hash or generated.manifest("fatip3")["hash"])[:16].encode()
-        rc = lib.sc_load_trajectory(blob, len(blob), h, self._traj)
+        rc = lib.sc_load_trajectory(blob, len(blob), h, config.period_s, self._traj)
         if rc != 0:
-            raise ValueError({-1: "bad argument", -2: "corrupted trajectory blob", -3: "trajectory made for another "
-                              "model (hash)", -4: "trajectory blob size"}.get(rc, f"error {rc}"))
+            raise ValueError(f"trajectory blob refused: {error_name(rc)}"
+                             + (f" (blob dt vs period {config.period_s} s)" if rc == -7 else ""))
         self.config = config
-        self._hold = (ctypes.c_int32 * 23)(*np.asarray(hold, dtype=np.int64))
+        self._hold = (ctypes.c_int32 * N_JOINTS)(*hold.tolist())
         rc = lib.sc_init(self._ctl, ctypes.byref(config), self._traj, self._hold)
         if rc != 0:
-            raise ValueError("controller refused its configuration (invalid pendulum parameters?)")
-        self._enc = (ctypes.c_int32 * 23)()
+            raise ValueError(f"controller refused its start: {error_name(rc)}")
+        self._enc = (ctypes.c_int32 * N_JOINTS)()
         self._fr = (ctypes.c_double * 4)()
         self._fl = (ctypes.c_double * 4)()
-        self._cmd = (ctypes.c_int32 * 23)()
+        self._cmd = (ctypes.c_int32 * N_JOINTS)()
         self._diag = ScDiagnostics()
 
     def step(self, encoders, fsr_right, fsr_left) -> Step:
-        self._enc[:] = [int(v) for v in encoders]
-        self._fr[:] = [float(v) for v in fsr_right]
-        self._fl[:] = [float(v) for v in fsr_left]
+        """One period: ``encoders`` 23 counts (whole numbers within int32, else ValueError), ``fsr_right``
+        and ``fsr_left`` 4 raw values each (NaN allowed: the controller faults on it)."""
+        self._enc[:] = _counts("encoders", encoders, N_JOINTS).tolist()
+        self._fr[:] = _fsr("fsr_right", fsr_right).tolist()
+        self._fl[:] = _fsr("fsr_left", fsr_left).tolist()
         st = self.lib.sc_step(self._ctl, self._enc, self._fr, self._fl, self._cmd, ctypes.byref(self._diag))
         d = ScDiagnostics.from_buffer_copy(self._diag)
         return Step(np.frombuffer(self._cmd, dtype=np.int32).copy(), st, d)

@@ -26,9 +26,9 @@ int main(int argc, char **argv) {
   int32_t cmd[SC_N_JOINTS];
   sc_diagnostics d;
   if (argc < 4) return 2;
-  f = fopen(argv[1], "rb"); len = fread(blob, 1, sizeof blob, f); fclose(f);
-  if (sc_load_trajectory(blob, len, NULL, &traj) != SC_OK) { printf("bad blob\n"); return 1; }
   f = fopen(argv[3], "rb"); if (fread(&cfg, sizeof cfg, 1, f) != 1) return 1; fclose(f);
+  f = fopen(argv[1], "rb"); len = fread(blob, 1, sizeof blob, f); fclose(f);
+  if (sc_load_trajectory(blob, len, NULL, cfg.period_s, &traj) != SC_OK) { printf("bad blob\n"); return 1; }
   f = fopen(argv[2], "r");
   while (n < MAXL) {
     int ok = 1;
@@ -40,7 +40,7 @@ int main(int argc, char **argv) {
   }
   fclose(f);
   for (pass = 0; pass < 20; ++pass) {
-    sc_init(&ctl, &cfg, &traj, enc[0]);
+    if (sc_init(&ctl, &cfg, &traj, enc[0]) != SC_OK) { printf("init refused\n"); return 1; }
     for (k = 0; k < n; ++k) {
       double t0 = now_ns();
       sc_step(&ctl, enc[k], fr[k], fl[k], cmd, &d);

@@ -1,15 +1,16 @@
 /* standup_controller.c: see standup_controller.h. */
 #include "standup_controller.h"
 
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
 #include "fatip3.h"
 
-#define DEG (3.14159265358979323846 / 180.0)
+#define PI 3.14159265358979323846
+#define DEG (PI / 180.0)
 
-static uint32_t fnv1a(const unsigned char *p, size_t n) {
-  uint32_t h = 2166136261u;
+static uint32_t fnv1a(uint32_t h, const unsigned char *p, size_t n) {
   size_t i;
   for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; }
   return h;
@@ -28,29 +29,44 @@ static double rd_f64(const unsigned char *p) {
   return d;
 }
 
-/* header: magic[8] | n u32 | dt f64 | model hash prefix[16] | checksum u32 of payload | reserved */
-int sc_load_trajectory(const unsigned char *blob, size_t len, const char *model_hash16, sc_trajectory *out) {
-  uint32_t n, sum;
-  size_t payload, k, j;
-  if (!blob || !out || len < SC_BLOB_HEADER_BYTES) return SC_ERR_ARG;
-  if (memcmp(blob, SC_BLOB_MAGIC, 8) != 0) return SC_ERR_BLOB;
-  n = rd_u32(blob + 8);
-  if (n < 2 || n > SC_MAX_SAMPLES) return SC_ERR_SIZE;
-  payload = (size_t)n * 9u * 8u;
-  if (len != SC_BLOB_HEADER_BYTES + payload) return SC_ERR_SIZE;
-  if (model_hash16 && memcmp(blob + 20, model_hash16, 16) != 0) return SC_ERR_HASH;
-  sum = rd_u32(blob + 36);
-  if (sum != fnv1a(blob + SC_BLOB_HEADER_BYTES, payload)) return SC_ERR_BLOB;
-  out->n = (int)n;
-  out->dt = rd_f64(blob + 12);
-  if (!(out->dt > 0.0)) return SC_ERR_BLOB;
+/* v in [lo, hi]; false for NaN */
+static int within(double v, double lo, double hi) { return v >= lo && v <= hi; }
+
+static int period_ok(double p) { return p > 0.0 && p <= 0.1; }
+
+int sc_load_trajectory(const unsigned char *blob, size_t len, const char *model_hash16, double period_s,
+                       sc_trajectory *out) {
+  uint32_t n;
+  size_t k, j;
+  double dt;
+  if (out) out->n = 0;
+  if (!blob || !out || !period_ok(period_s)) return SC_ERR_ARG;
+  if (len < SC_BLOB_HEADER_BYTES) return SC_ERR_SIZE;
+  if (memcmp(blob, SC_BLOB_MAGIC, 8) != 0) return SC_ERR_MAGIC;
+  n = rd_u32(blob + SC_BLOB_AT_COUNT);
+  if (n < 2 || n > SC_MAX_SAMPLES) return SC_ERR_COUNT;
+  if (rd_u32(blob + SC_BLOB_AT_SAMPLE_BYTES) != SC_BLOB_SAMPLE_BYTES ||
+      rd_u32(blob + SC_BLOB_AT_HEADER_BYTES) != SC_BLOB_HEADER_BYTES ||
+      len != SC_BLOB_HEADER_BYTES + (size_t)n * SC_BLOB_SAMPLE_BYTES)
+    return SC_ERR_SIZE;
+  if (rd_u32(blob + SC_BLOB_AT_CHECKSUM) !=
+      fnv1a(fnv1a(2166136261u, blob, SC_BLOB_AT_CHECKSUM), blob + SC_BLOB_HEADER_BYTES, len - SC_BLOB_HEADER_BYTES))
+    return SC_ERR_CHECKSUM;
+  for (k = SC_BLOB_AT_RESERVED; k < SC_BLOB_AT_CHECKSUM; ++k)
+    if (blob[k] != 0) return SC_ERR_RESERVED;
+  if (model_hash16 && memcmp(blob + SC_BLOB_AT_HASH, model_hash16, 16) != 0) return SC_ERR_HASH;
+  dt = rd_f64(blob + SC_BLOB_AT_DT);
+  if (!(fabs(dt - period_s) <= SC_DT_TOLERANCE_S)) return SC_ERR_DT;
   for (k = 0; k < n; ++k)
     for (j = 0; j < 3; ++j) {
-      const unsigned char *p = blob + SC_BLOB_HEADER_BYTES + (k * 9 + j) * 8;
+      const unsigned char *p = blob + SC_BLOB_HEADER_BYTES + k * SC_BLOB_SAMPLE_BYTES + j * 8;
       out->q[k][j] = rd_f64(p);
       out->qd[k][j] = rd_f64(p + 24);
       out->qdd[k][j] = rd_f64(p + 48);
+      if (!(isfinite(out->q[k][j]) && isfinite(out->qd[k][j]) && isfinite(out->qdd[k][j]))) return SC_ERR_SAMPLE;
     }
+  out->dt = dt;
+  out->n = (int)n;
   return SC_OK;
 }
 
@@ -78,26 +94,108 @@ const char *sc_fault_name(int fault) {
     case SC_FAULT_SENSOR_STALE: return "foot sensors stale";
     case SC_FAULT_ENCODER_RANGE: return "encoder count out of range";
     case SC_FAULT_TRACKING: return "encoder far from its command";
-    case SC_FAULT_ZMP: return "measured ZMP outside the sole after seat-off";
+    case SC_FAULT_ZMP: return "measured ZMP outside the sole";
+    case SC_FAULT_REFERENCE: return "reference not finite";
     default: return "unknown";
   }
 }
 
-int sc_init(sc_controller *c, const sc_config *cfg, const sc_trajectory *traj, const int32_t *hold) {
+const char *sc_error_name(int code) {
+  switch (code) {
+    case SC_OK: return "ok";
+    case SC_ERR_ARG: return "bad argument (NULL pointer, or period_s not in (0, 0.1] s)";
+    case SC_ERR_MAGIC: return "magic: not a trajectory blob of format " SC_BLOB_MAGIC;
+    case SC_ERR_HASH: return "hash: trajectory made for another model";
+    case SC_ERR_SIZE: return "size: blob length or a size field differs from the format's";
+    case SC_ERR_CHECKSUM: return "checksum: mismatch, the blob is corrupted";
+    case SC_ERR_COUNT: return "count: sample count below 2 or above the controller's capacity";
+    case SC_ERR_DT: return "dt: sample interval differs from the control period";
+    case SC_ERR_SAMPLE: return "sample: a trajectory sample is NaN or infinite";
+    case SC_ERR_RESERVED: return "reserved: reserved header bytes not zero";
+    case SC_ERR_HOLD: return "hold: a hold count outside its joint's range";
+    case SC_ERR_CFG_PERIOD: return "config period_s: not in (0, 0.1] s";
+    case SC_ERR_CFG_PARAMS: return "config params: refused by fatip3_check_params";
+    case SC_ERR_CFG_THETA: return "config theta_lo/theta_hi: not finite, lo >= hi or outside [-pi, pi]";
+    case SC_ERR_CFG_MAX_STEP: return "config max_step_deg: not in (0, 180]";
+    case SC_ERR_CFG_SUPPORT: return "config support_lo/support_hi: not finite, lo >= hi or beyond 1 m";
+    case SC_ERR_CFG_SEAT_OFF: return "config seat_off_s: not finite or negative";
+    case SC_ERR_CFG_ZMP_OUT_TIME: return "config zmp_out_time_s: not in [0, 1] s";
+    case SC_ERR_CFG_TRACKING: return "config tracking_limit_deg: not in (0, 90]";
+    case SC_ERR_CFG_STALE: return "config stale_time_s: not in [0, 1] s";
+    case SC_ERR_CFG_FSR_RANGE: return "config fsr_min/fsr_max: not finite or fsr_min >= fsr_max";
+    case SC_ERR_CFG_ENCODER_LIMIT: return "config encoder_limit: not in [1, 209 x 360] counts";
+    case SC_ERR_CFG_JOINT_RANGE: return "config joint_lo/joint_hi: lo >= hi or beyond +-encoder_limit";
+    case SC_ERR_CFG_FSR_RIGHT: return "config fsr_right: a value not finite, or kgf or threshold <= 0";
+    case SC_ERR_CFG_FSR_LEFT: return "config fsr_left: a value not finite, or kgf or threshold <= 0";
+    case SC_ERR_CFG_START_BLEND: return "config start_blend_s: not in [0, 10] s";
+    default: return "unknown error";
+  }
+}
+
+static int all_finite(const double *v, int n) {
   int i;
-  if (!c || !cfg || !traj || !hold || traj->n < 2 || !(cfg->period_s > 0.0)) return SC_ERR_ARG;
-  if (fatip3_check_params(cfg->params) != -1) return SC_ERR_ARG;
-  memset(c, 0, sizeof *c);
+  for (i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+static int calibration_ok(const sc_fsr_calibration *k) {
+  return all_finite(k->a, 4) && all_finite(k->b, 4) && all_finite(k->c, 4) && all_finite(k->L, 3) &&
+         isfinite(k->LX) && isfinite(k->LY) && isfinite(k->MX) && isfinite(k->MY) &&
+         k->kgf > 0.0 && isfinite(k->kgf) && k->threshold > 0.0 && isfinite(k->threshold);
+}
+
+int sc_check_config(const sc_config *g) {
+  int j;
+  if (!g) return SC_ERR_ARG;
+  if (!period_ok(g->period_s)) return SC_ERR_CFG_PERIOD;
+  if (fatip3_check_params(g->params) != -1) return SC_ERR_CFG_PARAMS;
+  for (j = 0; j < 3; ++j)
+    if (!(within(g->theta_lo[j], -PI, PI) && within(g->theta_hi[j], -PI, PI) && g->theta_lo[j] < g->theta_hi[j]))
+      return SC_ERR_CFG_THETA;
+  if (!(g->max_step_deg > 0.0 && g->max_step_deg <= 180.0)) return SC_ERR_CFG_MAX_STEP;
+  if (!(within(g->support_lo, -1.0, 1.0) && within(g->support_hi, -1.0, 1.0) && g->support_lo < g->support_hi))
+    return SC_ERR_CFG_SUPPORT;
+  if (!(g->seat_off_s >= 0.0 && isfinite(g->seat_off_s))) return SC_ERR_CFG_SEAT_OFF;
+  if (!within(g->zmp_out_time_s, 0.0, 1.0)) return SC_ERR_CFG_ZMP_OUT_TIME;
+  if (!(g->tracking_limit_deg > 0.0 && g->tracking_limit_deg <= 90.0)) return SC_ERR_CFG_TRACKING;
+  if (!within(g->stale_time_s, 0.0, 1.0)) return SC_ERR_CFG_STALE;
+  if (!(isfinite(g->fsr_min) && isfinite(g->fsr_max) && g->fsr_min < g->fsr_max)) return SC_ERR_CFG_FSR_RANGE;
+  if (!(g->encoder_limit >= 1 && g->encoder_limit <= SC_ENCODER_LIMIT_MAX)) return SC_ERR_CFG_ENCODER_LIMIT;
+  for (j = 0; j < SC_N_SAGITTAL; ++j)
+    if (!(g->joint_lo[j] >= -g->encoder_limit && g->joint_hi[j] <= g->encoder_limit && g->joint_lo[j] < g->joint_hi[j]))
+      return SC_ERR_CFG_JOINT_RANGE;
+  if (!calibration_ok(&g->fsr_right)) return SC_ERR_CFG_FSR_RIGHT;
+  if (!calibration_ok(&g->fsr_left)) return SC_ERR_CFG_FSR_LEFT;
+  if (!within(g->start_blend_s, 0.0, 10.0)) return SC_ERR_CFG_START_BLEND;
+  return SC_OK;
+}
+
+static const int sagittal_cols[SC_N_SAGITTAL] = {SC_R_HIP, SC_R_KNEE, SC_R_ANKLE, SC_L_HIP, SC_L_KNEE, SC_L_ANKLE};
+
+int sc_init(sc_controller *c, const sc_config *cfg, const sc_trajectory *traj, const int32_t *hold) {
+  int i, j, rc;
+  if (!c) return SC_ERR_ARG;
+  memset(c, 0, sizeof *c);                  /* IDLE until every check has passed */
+  if (!cfg || !traj || !hold) return SC_ERR_ARG;
+  if ((rc = sc_check_config(cfg)) != SC_OK) return rc;
+  if (traj->n < 2 || traj->n > SC_MAX_SAMPLES) return SC_ERR_COUNT;
+  if (!(fabs(traj->dt - cfg->period_s) <= SC_DT_TOLERANCE_S)) return SC_ERR_DT;
+  for (i = 0; i < traj->n; ++i)
+    if (!(all_finite(traj->q[i], 3) && all_finite(traj->qd[i], 3) && all_finite(traj->qdd[i], 3))) return SC_ERR_SAMPLE;
+  for (i = 0; i < SC_N_JOINTS; ++i) { c->lo[i] = -cfg->encoder_limit; c->hi[i] = cfg->encoder_limit; }
+  for (j = 0; j < SC_N_SAGITTAL; ++j) { c->lo[sagittal_cols[j]] = cfg->joint_lo[j]; c->hi[sagittal_cols[j]] = cfg->joint_hi[j]; }
+  for (i = 0; i < SC_N_JOINTS; ++i)
+    if (!(hold[i] >= c->lo[i] && hold[i] <= c->hi[i])) return SC_ERR_HOLD;
   c->cfg = *cfg;
   c->traj = traj;
-  c->state = SC_RUNNING;
   for (i = 0; i < SC_N_JOINTS; ++i) c->hold[i] = c->last_cmd[i] = hold[i];
   for (i = 0; i < 8; ++i) c->last_fsr[i] = NAN;
-  if (!(cfg->start_blend_s >= 0.0)) return SC_ERR_ARG;
   /* theta = -DH; right counts: ankle +209 DH, knee +209 DH, hip -209 DH */
   c->start_offset[0] = -hold[SC_R_ANKLE] / SC_COUNTS_PER_DEG * DEG - traj->q[0][0];
   c->start_offset[1] = -hold[SC_R_KNEE] / SC_COUNTS_PER_DEG * DEG - (traj->q[0][1] - traj->q[0][0]);
   c->start_offset[2] = hold[SC_R_HIP] / SC_COUNTS_PER_DEG * DEG - (traj->q[0][2] - traj->q[0][1]);
+  c->state = SC_RUNNING;
   return SC_OK;
 }
 
@@ -107,83 +205,94 @@ static void fault(sc_controller *c, int code) {
   if (c->state != SC_FAULT) { c->state = SC_FAULT; c->fault = code; }
 }
 
+static int count_up(int n) { return n < INT_MAX ? n + 1 : n; }
+
 int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const double *fsr_l, int32_t *cmd,
             sc_diagnostics *d) {
-  const sc_config *g = &c->cfg;
-  const sc_trajectory *tr = c->traj;
-  double t = c->k * g->period_s, s, th[3], q[3], qd[3], qdd[3], tau[3], u[3], f[2], xz;
+  const sc_config *g;
+  const sc_trajectory *tr;
+  double t, s, th[3], q[3], qd[3], qdd[3], tau[3], u[3], f[2], xz;
   double xr, yr, fr, xl, yl, fl, zmp = NAN, w;
-  int i, j, kk, ok_r, ok_l, same = 1, vr = 0, vl = 0;
+  int i, j, kk, ok_r, ok_l, vr, vl, ref_ok;
   int32_t want[3];
   static const int cols[3] = {SC_R_ANKLE, SC_R_KNEE, SC_R_HIP};
 
-  /* sensors: NaN / range / stale, then the measured ZMP */
-  for (i = 0; i < 4; ++i) {
-    double v[2];
-    v[0] = fsr_r[i]; v[1] = fsr_l[i];
-    for (j = 0; j < 2; ++j) {
-      if (!isfinite(v[j])) fault(c, SC_FAULT_SENSOR_NAN);
-      else if (v[j] < g->fsr_min || v[j] > g->fsr_max) fault(c, SC_FAULT_SENSOR_RANGE);
-      if (!(v[j] == c->last_fsr[i + 4 * j])) same = 0;
-      c->last_fsr[i + 4 * j] = v[j];
+  if (!c || !enc || !fsr_r || !fsr_l || !cmd) return SC_ERR_ARG;
+  if (c->state == SC_IDLE || !c->traj) return SC_IDLE;
+  g = &c->cfg;
+  tr = c->traj;
+  t = c->k * g->period_s;
+
+  /* sensors: NaN / range, stale per foot, then the measured ZMP */
+  for (j = 0; j < 2; ++j) {
+    const double *v = j ? fsr_l : fsr_r;
+    int same = 1;
+    for (i = 0; i < 4; ++i) {
+      if (!isfinite(v[i])) fault(c, SC_FAULT_SENSOR_NAN);
+      else if (!within(v[i], g->fsr_min, g->fsr_max)) fault(c, SC_FAULT_SENSOR_RANGE);
+      if (!(v[i] == c->last_fsr[4 * j + i])) same = 0;
+      c->last_fsr[4 * j + i] = v[i];
     }
+    c->stale_steps[j] = same ? count_up(c->stale_steps[j]) : 0;
+    if (!(c->stale_steps[j] * g->period_s <= g->stale_time_s)) fault(c, SC_FAULT_SENSOR_STALE);
   }
-  c->stale_timer = same ? c->stale_timer + g->period_s : 0.0;
-  if (c->stale_timer > g->stale_time_s) fault(c, SC_FAULT_SENSOR_STALE);
   ok_r = sc_foot_zmp(&g->fsr_right, fsr_r, &xr, &yr, &fr);
   ok_l = sc_foot_zmp(&g->fsr_left, fsr_l, &xl, &yl, &fl);
-  if (ok_r && isfinite(yr)) vr = 1;
-  if (ok_l && isfinite(yl)) vl = 1;
+  vr = ok_r && isfinite(yr) && isfinite(fr);
+  vl = ok_l && isfinite(yl) && isfinite(fl);
   w = (vr ? fr : 0.0) + (vl ? fl : 0.0);
   if (w > 0.0) zmp = ((vr ? fr * yr : 0.0) + (vl ? fl * yl : 0.0)) / w;
 
-  /* encoders */
+  /* encoders: every joint in its range; the sagittal joints of both legs near their commands (in
+   * double: no int32 overflow for any count) */
   for (i = 0; i < SC_N_JOINTS; ++i)
-    if (enc[i] > g->encoder_limit || enc[i] < -g->encoder_limit) fault(c, SC_FAULT_ENCODER_RANGE);
-  for (i = 0; i < 3; ++i) {
-    int col = cols[i];
-    if (fabs((double)(enc[col] - c->last_cmd[col])) > g->tracking_limit_deg * SC_COUNTS_PER_DEG)
+    if (!(enc[i] >= c->lo[i] && enc[i] <= c->hi[i])) fault(c, SC_FAULT_ENCODER_RANGE);
+  for (j = 0; j < SC_N_SAGITTAL; ++j) {
+    int col = sagittal_cols[j];
+    if (!(fabs((double)enc[col] - (double)c->last_cmd[col]) <= g->tracking_limit_deg * SC_COUNTS_PER_DEG))
       fault(c, SC_FAULT_TRACKING);
   }
 
-  /* ZMP watchdog.  After seat-off the measured ZMP must stay in the window.  Before it the chair
-   * carries weight and the feet's ZMP may lie anywhere behind the toe (HOAP-3 seated: about -60 mm),
-   * but a foot pivoting on its toe still shows as a ZMP past the window's front edge (a rocking foot
-   * unloads now and then: an undefined ZMP then neither starts nor resets the timer). */
+  /* ZMP watchdog.  After seat-off the measured ZMP must stay in the window (an undefined one counts as
+   * outside).  Before it the chair carries weight and the feet's ZMP may lie anywhere behind the toe
+   * (HOAP-3 seated: about -60 mm), but a foot pivoting on its toe still shows as a ZMP past the
+   * window's front edge (a rocking foot unloads now and then: an undefined ZMP then neither starts nor
+   * resets the count).  Fault once it has been outside for more than zmp_out_time_s. */
   if (c->state == SC_RUNNING) {
-    if (t >= g->seat_off_s) {
-      int inside = isfinite(zmp) && zmp >= g->support_lo && zmp <= g->support_hi;
-      c->zmp_out_timer = inside ? 0.0 : c->zmp_out_timer + g->period_s;
+    if (!(t < g->seat_off_s)) {
+      int inside = within(zmp, g->support_lo, g->support_hi);
+      c->zmp_out_steps = inside ? 0 : count_up(c->zmp_out_steps);
     } else if (isfinite(zmp)) {
-      c->zmp_out_timer = zmp > g->support_hi ? c->zmp_out_timer + g->period_s : 0.0;
+      c->zmp_out_steps = zmp <= g->support_hi ? 0 : count_up(c->zmp_out_steps);
     }
-    if (c->zmp_out_timer > g->zmp_out_time_s) fault(c, SC_FAULT_ZMP);
+    if (!(c->zmp_out_steps * g->period_s <= g->zmp_out_time_s)) fault(c, SC_FAULT_ZMP);
   }
 
   /* reference sample (linear interpolation in time) and the model's view of it */
   s = t / tr->dt;
-  kk = (int)s;
-  if (kk >= tr->n - 1) { kk = tr->n - 2; s = kk + 1.0; }
-  s -= kk;
+  if (!(s < tr->n - 1)) { kk = tr->n - 2; s = 1.0; }
+  else { kk = (int)s; s -= kk; }
   for (j = 0; j < 3; ++j) {
     q[j] = tr->q[kk][j] + s * (tr->q[kk + 1][j] - tr->q[kk][j]);
     qd[j] = tr->qd[kk][j] + s * (tr->qd[kk + 1][j] - tr->qd[kk][j]);
     qdd[j] = tr->qdd[kk][j] + s * (tr->qdd[kk + 1][j] - tr->qdd[kk][j]);
   }
-  fatip3_inverse_dynamics(q, qd, qdd, g->params, tau, u);
+  if (fatip3_inverse_dynamics(q, qd, qdd, g->params, tau, u) != FATIP3_OK) u[0] = u[1] = u[2] = NAN;
   if (fatip3_zmp(q, qd, qdd, g->params, &xz, f) != FATIP3_OK) xz = NAN;
 
-  /* commands: clamp to the joint ranges, then the slew limit */
+  /* commands: clamp to the joint ranges, then the slew limit; never a non-finite value */
   th[0] = q[0]; th[1] = q[1] - q[0]; th[2] = q[2] - q[1];
   if (g->start_blend_s > 0.0 && t < g->start_blend_s) {
-    double x = t / g->start_blend_s, w = 1.0 - x * x * (3.0 - 2.0 * x);
-    for (j = 0; j < 3; ++j) th[j] += w * c->start_offset[j];
+    double x = t / g->start_blend_s, b = 1.0 - x * x * (3.0 - 2.0 * x);
+    for (j = 0; j < 3; ++j) th[j] += b * c->start_offset[j];
   }
+  ref_ok = all_finite(th, 3);
+  if (!ref_ok) fault(c, SC_FAULT_REFERENCE);
   for (j = 0; j < 3; ++j) th[j] = clampd(th[j], g->theta_lo[j], g->theta_hi[j]);
   /* theta = -DH; right counts: ankle +209 DH, knee +209 DH, hip -209 DH */
-  want[0] = (int32_t)lround(-th[0] / DEG * SC_COUNTS_PER_DEG);   /* right ankle pitch */
-  want[1] = (int32_t)lround(-th[1] / DEG * SC_COUNTS_PER_DEG);   /* right knee */
-  want[2] = (int32_t)lround(th[2] / DEG * SC_COUNTS_PER_DEG);    /* right hip pitch */
+  want[0] = ref_ok ? (int32_t)lround(-th[0] / DEG * SC_COUNTS_PER_DEG) : 0;   /* right ankle pitch */
+  want[1] = ref_ok ? (int32_t)lround(-th[1] / DEG * SC_COUNTS_PER_DEG) : 0;   /* right knee */
+  want[2] = ref_ok ? (int32_t)lround(th[2] / DEG * SC_COUNTS_PER_DEG) : 0;    /* right hip pitch */
   for (i = 0; i < SC_N_JOINTS; ++i) cmd[i] = c->last_cmd[i];
   if (c->state == SC_RUNNING) {
     double step = g->max_step_deg * SC_COUNTS_PER_DEG;
@@ -196,7 +305,7 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
     cmd[SC_L_KNEE] = -cmd[SC_R_KNEE];
     cmd[SC_L_HIP] = -cmd[SC_R_HIP];
     for (i = 0; i < SC_N_JOINTS; ++i) c->last_cmd[i] = cmd[i];
-    if (t >= (tr->n - 1) * tr->dt) c->state = SC_DONE;
+    if (!(t < (tr->n - 1) * tr->dt)) c->state = SC_DONE;
   }
   /* in SC_FAULT and SC_DONE the last command (the last safe posture) is held */
   if (d) {
@@ -208,7 +317,7 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
     d->zmp_measured = zmp;
     d->zmp_right = yr; d->zmp_left = yl; d->force_right = fr; d->force_left = fl;
   }
-  c->k += 1;
+  c->k = count_up(c->k);
   return c->state;
 }
 

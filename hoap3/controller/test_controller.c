@@ -1,8 +1,13 @@
 /* Unit tests of the controller in C (run by ctest and by tests/test_controller.py, also under
- * -fsanitize=address,undefined).  Prints "N passed, N failed". */
+ * -fsanitize=address,undefined).  Prints "N passed, N failed".
+ *
+ * Expected values come from outside the controller: blob bytes written here by hand, the model's ZMP
+ * and joint torques from eq. 1 and a moment balance written out below (point masses at the link tips),
+ * joint ranges in counts from robot.toml's DH ranges times the encoder signs, by hand. */
 #include <math.h>
-#include <stdlib.h>
+#include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "standup_controller.h"
@@ -12,38 +17,55 @@
 static int passed = 0, failed = 0;
 #define CHECK(cond, what) do { if (cond) ++passed; else { ++failed; printf("FAIL %s (line %d)\n", what, __LINE__); } } while (0)
 
-static sc_trajectory traj;
+static sc_trajectory traj, traj2;
 static unsigned char blob[SC_BLOB_HEADER_BYTES + 400 * 9 * 8];
 
 static void wr_u32(unsigned char *p, unsigned v) { p[0] = v; p[1] = v >> 8; p[2] = v >> 16; p[3] = v >> 24; }
 static void wr_f64(unsigned char *p, double d) {
   unsigned long long u; int i; memcpy(&u, &d, 8); for (i = 0; i < 8; ++i) p[i] = (unsigned char)(u >> (8 * i));
 }
-static unsigned fnv(const unsigned char *p, size_t n) {
-  unsigned h = 2166136261u; size_t i; for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; } return h;
+static unsigned fnv(unsigned h, const unsigned char *p, size_t n) {
+  size_t i; for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; } return h & 0xFFFFFFFFu;
 }
+/* checksum over the header's first 60 bytes and the payload, at byte 60 */
+static void reseal(unsigned char *b, size_t len) { wr_u32(b + 60, fnv(fnv(2166136261u, b, 60), b + 64, len - 64)); }
 
 static double knee_extra = 0.0;     /* added to q2 at the end: drives the knee past its limit */
+
+/* the test plan: sample k of n at s = k / (n - 1) */
+static void sample(double s, double q[3], double qd[3], double qdd[3]) {
+  q[0] = 0.48; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
+  qd[0] = 0.2; qd[1] = -0.5 + s; qd[2] = 0.4 * s;            /* not the derivatives of q: only the */
+  qdd[0] = 1.0 - 2.0 * s; qdd[1] = 0.7; qdd[2] = -0.9 * s;   /* model diagnostics read them */
+}
 
 static size_t make_blob(int n, double dt) {
   size_t k, j, len = SC_BLOB_HEADER_BYTES + (size_t)n * 72;
   memset(blob, 0, sizeof blob);
-  memcpy(blob, SC_BLOB_MAGIC, 8);
+  memcpy(blob, "SUTRAJ02", 8);
   wr_u32(blob + 8, (unsigned)n);
-  wr_f64(blob + 12, dt);
-  memcpy(blob + 20, "0123456789abcdef", 16);
+  wr_u32(blob + 12, 72);
+  wr_f64(blob + 16, dt);
+  memcpy(blob + 24, "0123456789abcdef", 16);
+  wr_u32(blob + 40, 64);
   for (k = 0; k < (size_t)n; ++k) {
-    double s = (double)k / (n - 1), q[3];
-    q[0] = 0.48; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
+    double q[3], qd[3], qdd[3];
+    sample((double)k / (n - 1), q, qd, qdd);
     for (j = 0; j < 3; ++j) {
-      wr_f64(blob + SC_BLOB_HEADER_BYTES + (k * 9 + j) * 8, q[j]);
-      wr_f64(blob + SC_BLOB_HEADER_BYTES + (k * 9 + 3 + j) * 8, 0.0);
-      wr_f64(blob + SC_BLOB_HEADER_BYTES + (k * 9 + 6 + j) * 8, 0.0);
+      wr_f64(blob + 64 + (k * 9 + j) * 8, q[j]);
+      wr_f64(blob + 64 + (k * 9 + 3 + j) * 8, qd[j]);
+      wr_f64(blob + 64 + (k * 9 + 6 + j) * 8, qdd[j]);
     }
   }
-  wr_u32(blob + 36, fnv(blob + SC_BLOB_HEADER_BYTES, (size_t)n * 72));
+  reseal(blob, len);
   return len;
 }
+
+/* robot.toml [joints] DH ranges (deg, right leg) hip [-82, 71], knee [-1, 130], ankle [-61, 61] times
+ * the encoder signs (hip -209, knee +209, ankle +209 counts per DH degree); the left leg mirrored */
+static const int32_t JLO[6] = {-71 * 209, -1 * 209, -61 * 209, -82 * 209, -130 * 209, -61 * 209};
+static const int32_t JHI[6] = {82 * 209, 130 * 209, 61 * 209, 71 * 209, 1 * 209, 61 * 209};
+static const int SAG[6] = {SC_R_HIP, SC_R_KNEE, SC_R_ANKLE, SC_L_HIP, SC_L_KNEE, SC_L_ANKLE};
 
 static void config(sc_config *g) {
   static const double a[4] = {-0.000511442165922347, -0.00431680985291347, -0.00190860811406884, -0.00273130547437799};
@@ -60,6 +82,7 @@ static void config(sc_config *g) {
   g->max_step_deg = 1.0; g->support_lo = -0.040; g->support_hi = 0.068;
   g->seat_off_s = 0.1; g->zmp_out_time_s = 0.05; g->tracking_limit_deg = 10.0; g->stale_time_s = 0.05;
   g->fsr_min = 0.0; g->fsr_max = 4095.0; g->encoder_limit = 209 * 200;
+  memcpy(g->joint_lo, JLO, sizeof JLO); memcpy(g->joint_hi, JHI, sizeof JHI);
   memcpy(g->fsr_right.a, a, sizeof a); memcpy(g->fsr_right.b, b, sizeof b); memcpy(g->fsr_right.c, c, sizeof c);
   memcpy(g->fsr_right.L, L, sizeof L);
   g->fsr_right.LX = 0.047; g->fsr_right.LY = 0.083; g->fsr_right.MX = 0.0185; g->fsr_right.MY = 0.0275;
@@ -67,146 +90,577 @@ static void config(sc_config *g) {
   g->fsr_left = g->fsr_right;
 }
 
-int main(void) {
-  sc_config g;
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t hold[SC_N_JOINTS] = {0}, enc[SC_N_JOINTS], cmd[SC_N_JOINTS];
-  double fr[4] = {400, 350, 410, 360}, fl[4] = {380, 340, 390, 350};
-  size_t len = make_blob(400, 0.002);
-  int k, st, i;
+/* eq. 1 by hand for point masses m_i at the link tips, heights from the sole (ankle h above it), and
+ * each joint's torque from the moment balance of the links beyond it (u_k: link k-1 on link k) */
+static double zmp_by_hand(const double *p, const double *q, const double *qd, const double *qdd, double u[3]) {
+  double x[4] = {0}, z[4] = {0}, xa[4] = {0}, za[4] = {0}, num = 0.0, den = 0.0;
+  int i, k;
+  for (i = 1; i <= 3; ++i) {
+    double l = p[4 + i], s = sin(q[i - 1]), co = cos(q[i - 1]);
+    x[i] = x[i - 1] + l * s; z[i] = z[i - 1] + l * co;
+    xa[i] = xa[i - 1] + l * (co * qdd[i - 1] - s * qd[i - 1] * qd[i - 1]);
+    za[i] = za[i - 1] + l * (-s * qdd[i - 1] - co * qd[i - 1] * qd[i - 1]);
+    num += p[1 + i] * (x[i] * (za[i] + p[0]) - (z[i] + p[1]) * xa[i]);
+    den += p[1 + i] * (za[i] + p[0]);
+  }
+  for (k = 1; k <= 3; ++k) {
+    u[k - 1] = 0.0;
+    for (i = k; i <= 3; ++i)
+      u[k - 1] -= p[1 + i] * ((x[i] - x[k - 1]) * (za[i] + p[0]) - (z[i] - z[k - 1]) * xa[i]);
+  }
+  return num / den;
+}
 
-  /* blob checks */
-  CHECK(sc_load_trajectory(blob, len, "0123456789abcdef", &traj) == SC_OK, "load blob");
-  CHECK(traj.n == 400 && fabs(traj.q[399][1] - (-0.33)) < 1e-12, "blob contents");
-  CHECK(sc_load_trajectory(blob, len, "fedcba9876543210", &traj) == SC_ERR_HASH, "wrong model hash");
-  CHECK(sc_load_trajectory(blob, len - 8, NULL, &traj) == SC_ERR_SIZE, "truncated blob");
-  blob[SC_BLOB_HEADER_BYTES + 5] ^= 1;
-  CHECK(sc_load_trajectory(blob, len, NULL, &traj) == SC_ERR_BLOB, "corrupted payload");
-  blob[SC_BLOB_HEADER_BYTES + 5] ^= 1;
-  blob[0] = 'X';
-  CHECK(sc_load_trajectory(blob, len, NULL, &traj) == SC_ERR_BLOB, "bad magic");
-  len = make_blob(400, 0.002);
-  CHECK(sc_load_trajectory(blob, len, NULL, &traj) == SC_OK, "reload");
+/* a foot's ZMP (y, sagittal) and force from raw FSR values: the formula of fsr.toml / the data README */
+static double foot_by_hand(const sc_fsr_calibration *k, const double *s, double *force) {
+  double p[4], qn[4], r = 0.0;
+  int i;
+  for (i = 0; i < 4; ++i) {
+    p[i] = k->a[i] * s[i] * s[i] + k->b[i] * s[i] + k->c[i];
+    qn[i] = k->L[0] * pow(p[i], 3) + k->L[1] * p[i] * p[i] + k->L[2] * p[i];
+    r += p[i];
+  }
+  *force = (k->L[0] * pow(r, 3) + k->L[1] * r * r + k->L[2] * r) * k->kgf;
+  return (qn[0] + qn[1]) * k->LY * k->kgf / *force - k->MY;
+}
 
-  config(&g);
-  /* start from the trajectory's first posture so the slew limit does not bite */
+/* foot sensor readings (raw counts, from the calibration by hand): both feet about +12 mm, past the toe
+ * (+72 mm), behind the heel (-61 mm), and an unloaded foot (force below the threshold: undefined) */
+static const double INSIDE_R[4] = {400, 350, 410, 360}, INSIDE_L[4] = {380, 340, 390, 350};
+static const double TOE[4] = {378.6, 360.3, 235.7, 215.1}, HEEL[4] = {185.2, 207.0, 415.4, 379.7};
+static const double UNLOADED[4] = {10, 11, 12, 13};
+
+/* live sensors: the pattern p with a jitter of +-0.5 on one channel per step (never frozen) */
+static void live(double *out, const double *p, int k) {
+  memcpy(out, p, 4 * sizeof *out);
+  out[k % 4] += (k % 2) ? 0.5 : -0.5;
+}
+
+static int32_t hold[SC_N_JOINTS];
+static void seated_hold(void) {
+  memset(hold, 0, sizeof hold);
   hold[SC_R_ANKLE] = (int32_t)lround(-0.48 * 180 / PI * 209); hold[SC_L_ANKLE] = -hold[SC_R_ANKLE];
   hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209); hold[SC_L_KNEE] = -hold[SC_R_KNEE];
   hold[SC_R_HIP] = (int32_t)lround((0.20 + 0.93) * 180 / PI * 209); hold[SC_L_HIP] = -hold[SC_R_HIP];
-  CHECK(sc_init(&c, &g, &traj, hold) == SC_OK, "init");
-  /* a clean run: sensors alive, encoders follow, ZMP inside the sole (about +21 mm here) */
-  for (k = 0; k < 400; ++k) {
-    for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
-    fr[k % 4] += (k % 2) ? 0.5 : -0.5;
-    st = sc_step(&c, enc, fr, fl, cmd, &d);
+}
+
+/* one step with perfect encoders (= the last command) and the given sensor patterns */
+static int step_with(sc_controller *c, const double *r, const double *l, int k, int32_t *cmd, sc_diagnostics *d) {
+  int32_t enc[SC_N_JOINTS];
+  double fr[4], fl[4];
+  memcpy(enc, c->last_cmd, sizeof enc);
+  live(fr, r, k); live(fl, l, k + 1);
+  return sc_step(c, enc, fr, fl, cmd, d);
+}
+
+static void test_blob(void) {
+  size_t len = make_blob(400, 0.002), i;
+  int rc, b, bit, all_refused = 1;
+  unsigned char save;
+  CHECK(sc_load_trajectory(blob, len, "0123456789abcdef", 0.002, &traj) == SC_OK, "load blob");
+  CHECK(traj.n == 400 && traj.dt == 0.002 && fabs(traj.q[399][1] - (-0.33)) < 1e-12 && traj.qdd[399][2] == -0.9,
+        "blob contents");
+  CHECK(sc_load_trajectory(blob, len, "fedcba9876543210", 0.002, &traj2) == SC_ERR_HASH && traj2.n == 0,
+        "wrong model hash");
+  CHECK(sc_load_trajectory(blob, len - 8, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated by one double");
+  CHECK(sc_load_trajectory(blob, len - 1, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated by one byte");
+  CHECK(sc_load_trajectory(blob, 10, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated inside the header");
+  CHECK(sc_load_trajectory(blob, 0, NULL, 0.002, &traj2) == SC_ERR_SIZE, "empty blob");
+  CHECK(sc_load_trajectory(NULL, len, NULL, 0.002, &traj2) == SC_ERR_ARG, "NULL blob");
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, NULL) == SC_ERR_ARG, "NULL output");
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.0, &traj2) == SC_ERR_ARG && sc_load_trajectory(blob, len, NULL, NAN,
+        &traj2) == SC_ERR_ARG, "period 0 or NaN refused");
+  blob[64 + 5] ^= 1;
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_CHECKSUM, "corrupted payload");
+  blob[64 + 5] ^= 1;
+  blob[16 + 7] ^= 0x40;          /* the dt field's top byte, checksum not updated: the header is covered */
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_CHECKSUM, "corrupted header (dt)");
+  blob[16 + 7] ^= 0x40;
+  blob[0] = 'X'; reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_MAGIC, "bad magic");
+  memcpy(blob, "SUTRAJ01", 8); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_MAGIC, "format 1 refused");
+  len = make_blob(400, 0.002);
+  /* dt must be the control period within 1e-9 s (the checksum is valid: a writer's mistake) */
+  {
+    static const double bad_dt[6] = {1e-300, 0.1, INFINITY, NAN, 0.002 + 2e-9, -0.002};
+    for (b = 0; b < 6; ++b) {
+      wr_f64(blob + 16, bad_dt[b]); reseal(blob, len);
+      rc = sc_load_trajectory(blob, len, NULL, 0.002, &traj2);
+      if (rc != SC_ERR_DT) printf("dt %g: code %d\n", bad_dt[b], rc);
+      CHECK(rc == SC_ERR_DT && traj2.n == 0, "dt other than the period refused");
+    }
+    wr_f64(blob + 16, 0.002 + 0.5e-9); reseal(blob, len);
+    CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_OK, "dt within 1e-9 of the period accepted");
   }
-  CHECK(st == SC_DONE && c.fault == SC_FAULT_NONE, "clean run ends done without fault");
-  CHECK(isfinite(d.zmp_measured) && d.zmp_measured > -0.04 && d.zmp_measured < 0.068, "measured ZMP inside");
-  CHECK(isfinite(d.zmp_model) && fabs(d.u_model[1]) > 0.1, "model diagnostics");
-  CHECK(cmd[SC_L_KNEE] == -cmd[SC_R_KNEE] && cmd[SC_L_HIP] == -cmd[SC_R_HIP], "left leg mirrored");
+  len = make_blob(400, 0.002);
+  wr_u32(blob + 8, 405); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_SIZE, "count larger than the payload");
+  wr_u32(blob + 8, 1); reseal(blob, 64 + 72);
+  CHECK(sc_load_trajectory(blob, 64 + 72, NULL, 0.002, &traj2) == SC_ERR_COUNT, "one sample");
+  wr_u32(blob + 8, SC_MAX_SAMPLES + 1); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_COUNT, "more samples than the controller holds");
+  wr_u32(blob + 8, 0xFFFFFFFFu); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_COUNT, "count 2^32 - 1");
+  len = make_blob(400, 0.002);
+  wr_u32(blob + 12, 80); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_SIZE, "sample size field");
+  wr_u32(blob + 12, 72); wr_u32(blob + 40, 128); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_SIZE, "header size field");
+  wr_u32(blob + 40, 64); blob[50] = 1; reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_RESERVED, "reserved byte set");
+  /* a non-finite sample with a valid checksum: refused, and nothing loaded */
+  {
+    static const double bad[3] = {NAN, INFINITY, -INFINITY};
+    static const size_t at[3] = {64 + 72 * 50 + 8, 64 + 72 * 399 + 24 + 16, 64 + 72 * 7 + 48};   /* q, qd, qdd */
+    for (b = 0; b < 3; ++b) {
+      len = make_blob(400, 0.002);
+      wr_f64(blob + at[b], bad[b]); reseal(blob, len);
+      CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_SAMPLE && traj2.n == 0, "non-finite sample");
+    }
+  }
+  /* every single-byte change of a small blob is refused (FNV-1a: each step is a bijection of the state,
+   * so one changed byte always changes the checksum) */
+  len = make_blob(3, 0.002);
+  for (i = 0; i < len; ++i)
+    for (bit = 0; bit < 8; ++bit) {
+      save = blob[i];
+      blob[i] ^= (unsigned char)(1u << bit);
+      if (sc_load_trajectory(blob, len, "0123456789abcdef", 0.002, &traj2) == SC_OK) all_refused = 0;
+      blob[i] = save;
+    }
+  CHECK(all_refused && sc_load_trajectory(blob, len, "0123456789abcdef", 0.002, &traj2) == SC_OK,
+        "every flipped bit refused");
+  CHECK(make_blob(400, 0.002) > 0 && sc_load_trajectory(blob, 64 + 400 * 72, NULL, 0.002, &traj) == SC_OK, "reload");
+}
 
-  /* slew limit and clamp: a start far from the first sample moves at most 1 deg per period */
-  hold[SC_R_KNEE] = 0;
-  sc_init(&c, &g, &traj, hold);
-  for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = hold[i];
-  sc_step(&c, enc, fr, fl, cmd, &d);
-  CHECK(cmd[SC_R_KNEE] == 209, "slew limit: one degree per period");
+/* each config field invalid in turn: NaN, and a value outside its range, each refused with its own code */
+static void test_config_validation(void) {
+  sc_config g, b;
+  sc_controller c;
+  int32_t cmd[SC_N_JOINTS];
+  double fr[4], fl[4];
+  int i;
+  struct { double *field; double bad; int code; } cases[96];
+  int n = 0;
+  config(&g);
+  b = g;
+#define CASE(f, v, code_) do { cases[n].field = &b.f; cases[n].bad = (v); cases[n].code = (code_); ++n; } while (0)
+  CASE(period_s, NAN, SC_ERR_CFG_PERIOD); CASE(period_s, 0.0, SC_ERR_CFG_PERIOD); CASE(period_s, 0.2, SC_ERR_CFG_PERIOD);
+  CASE(params[2], NAN, SC_ERR_CFG_PARAMS); CASE(params[6], -0.1, SC_ERR_CFG_PARAMS); CASE(params[0], INFINITY, SC_ERR_CFG_PARAMS);
+  CASE(theta_lo[1], NAN, SC_ERR_CFG_THETA); CASE(theta_hi[2], NAN, SC_ERR_CFG_THETA);
+  CASE(theta_lo[0], 1.1, SC_ERR_CFG_THETA); CASE(theta_hi[0], 4.0, SC_ERR_CFG_THETA); CASE(theta_lo[2], -4.0, SC_ERR_CFG_THETA);
+  CASE(max_step_deg, NAN, SC_ERR_CFG_MAX_STEP); CASE(max_step_deg, 0.0, SC_ERR_CFG_MAX_STEP);
+  CASE(max_step_deg, 181.0, SC_ERR_CFG_MAX_STEP); CASE(max_step_deg, INFINITY, SC_ERR_CFG_MAX_STEP);
+  CASE(support_lo, NAN, SC_ERR_CFG_SUPPORT); CASE(support_hi, NAN, SC_ERR_CFG_SUPPORT);
+  CASE(support_lo, 0.07, SC_ERR_CFG_SUPPORT); CASE(support_hi, 1.5, SC_ERR_CFG_SUPPORT); CASE(support_lo, -1.5, SC_ERR_CFG_SUPPORT);
+  CASE(seat_off_s, NAN, SC_ERR_CFG_SEAT_OFF); CASE(seat_off_s, -0.1, SC_ERR_CFG_SEAT_OFF);
+  CASE(seat_off_s, INFINITY, SC_ERR_CFG_SEAT_OFF);
+  CASE(zmp_out_time_s, NAN, SC_ERR_CFG_ZMP_OUT_TIME); CASE(zmp_out_time_s, -0.001, SC_ERR_CFG_ZMP_OUT_TIME);
+  CASE(zmp_out_time_s, 1.5, SC_ERR_CFG_ZMP_OUT_TIME);
+  CASE(tracking_limit_deg, NAN, SC_ERR_CFG_TRACKING); CASE(tracking_limit_deg, 0.0, SC_ERR_CFG_TRACKING);
+  CASE(tracking_limit_deg, 91.0, SC_ERR_CFG_TRACKING);
+  CASE(stale_time_s, NAN, SC_ERR_CFG_STALE); CASE(stale_time_s, -0.01, SC_ERR_CFG_STALE); CASE(stale_time_s, 2.0, SC_ERR_CFG_STALE);
+  CASE(fsr_min, NAN, SC_ERR_CFG_FSR_RANGE); CASE(fsr_max, NAN, SC_ERR_CFG_FSR_RANGE);
+  CASE(fsr_min, 5000.0, SC_ERR_CFG_FSR_RANGE); CASE(fsr_max, INFINITY, SC_ERR_CFG_FSR_RANGE);
+  CASE(fsr_right.a[1], NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.b[3], INFINITY, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.c[0], NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.L[2], NAN, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.LX, NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.LY, NAN, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.MX, NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.MY, INFINITY, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.kgf, 0.0, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.kgf, INFINITY, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.threshold, NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.threshold, 0.0, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.threshold, INFINITY, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_left.threshold, NAN, SC_ERR_CFG_FSR_LEFT); CASE(fsr_left.a[0], NAN, SC_ERR_CFG_FSR_LEFT);
+  CASE(fsr_left.L[0], INFINITY, SC_ERR_CFG_FSR_LEFT); CASE(fsr_left.kgf, -1.0, SC_ERR_CFG_FSR_LEFT);
+  CASE(start_blend_s, NAN, SC_ERR_CFG_START_BLEND); CASE(start_blend_s, -1.0, SC_ERR_CFG_START_BLEND);
+  CASE(start_blend_s, 11.0, SC_ERR_CFG_START_BLEND);
+#undef CASE
+  for (i = 0; i < n; ++i) {
+    int rc, st;
+    b = g;
+    *cases[i].field = cases[i].bad;
+    memset(cmd, 0x55, sizeof cmd);
+    rc = sc_init(&c, &b, &traj, hold);
+    live(fr, INSIDE_R, 0); live(fl, INSIDE_L, 1);
+    st = sc_step(&c, hold, fr, fl, cmd, NULL);
+    if (rc != cases[i].code) printf("case %d: code %d (%s), want %d\n", i, rc, sc_error_name(rc), cases[i].code);
+    CHECK(rc == cases[i].code && st == SC_IDLE && cmd[0] == 0x55555555, "invalid config field refused, controller idle");
+    CHECK(strncmp(sc_error_name(rc), "config ", 7) == 0, "config error named");
+  }
+  /* integer fields */
+  b = g; b.encoder_limit = 0;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_ENCODER_LIMIT, "encoder_limit 0");
+  b = g; b.encoder_limit = -5;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_ENCODER_LIMIT, "encoder_limit negative");
+  b = g; b.encoder_limit = INT32_MIN;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_ENCODER_LIMIT, "encoder_limit INT32_MIN");
+  b = g; b.encoder_limit = SC_ENCODER_LIMIT_MAX + 1;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_ENCODER_LIMIT, "encoder_limit too large");
+  for (i = 0; i < 6; ++i) {
+    b = g; b.joint_lo[i] = b.joint_hi[i];
+    CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_JOINT_RANGE, "joint range lo = hi");
+    b = g; b.joint_hi[i] = g.encoder_limit + 1;
+    CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_JOINT_RANGE, "joint range beyond encoder_limit");
+    b = g; b.joint_lo[i] = -g.encoder_limit - 1;
+    CHECK(sc_init(&c, &b, &traj, hold) == SC_ERR_CFG_JOINT_RANGE, "joint range below -encoder_limit");
+  }
+  /* the edges of the ranges are accepted */
+  b = g; b.zmp_out_time_s = 0.0; b.stale_time_s = 1.0; b.max_step_deg = 180.0; b.tracking_limit_deg = 90.0;
+  b.start_blend_s = 10.0; b.seat_off_s = 0.0; b.period_s = 0.002;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_OK, "range edges accepted");
+  b = g; b.zmp_out_time_s = 1.0; b.stale_time_s = 0.0; b.start_blend_s = 0.0; b.encoder_limit = SC_ENCODER_LIMIT_MAX;
+  CHECK(sc_init(&c, &b, &traj, hold) == SC_OK, "range edges accepted (2)");
+  /* the trajectory and the hold posture */
+  traj2 = traj; traj2.n = 1;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_COUNT, "init: one sample");
+  traj2.n = SC_MAX_SAMPLES + 1;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_COUNT, "init: too many samples");
+  traj2 = traj; traj2.dt = 0.001;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_DT, "init: dt other than the period");
+  traj2.dt = NAN;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_DT, "init: dt NaN");
+  traj2 = traj; traj2.qdd[399][2] = NAN;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: NaN sample");
+  traj2 = traj; traj2.q[0][0] = INFINITY;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite sample");
+  CHECK(sc_init(&c, NULL, &traj, hold) == SC_ERR_ARG && sc_init(&c, &g, NULL, hold) == SC_ERR_ARG &&
+        sc_init(&c, &g, &traj, NULL) == SC_ERR_ARG && sc_init(NULL, &g, &traj, hold) == SC_ERR_ARG, "init: NULL");
+  for (i = 0; i < 6; ++i) {
+    int32_t h2[SC_N_JOINTS];
+    memcpy(h2, hold, sizeof h2);
+    h2[SAG[i]] = JHI[i] + 1;
+    CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold above its joint's range");
+    h2[SAG[i]] = JLO[i] - 1;
+    CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold below its joint's range");
+  }
+  {
+    int32_t h2[SC_N_JOINTS];
+    memcpy(h2, hold, sizeof h2);
+    h2[7] = 209 * 200 + 1;
+    CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold of another joint beyond encoder_limit");
+    h2[7] = INT32_MIN;
+    CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold INT32_MIN");
+  }
+  CHECK(sc_step(NULL, hold, fr, fl, cmd, NULL) == SC_ERR_ARG && sc_step(&c, NULL, fr, fl, cmd, NULL) == SC_ERR_ARG,
+        "step: NULL");
+  CHECK(strcmp(sc_error_name(12345), "unknown error") == 0 && strcmp(sc_fault_name(99), "unknown") == 0, "unknown codes");
+}
 
+static void test_clean_run_and_model(const sc_config *g) {
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  int k, st = -1, model_ok = 1, u_ok = 1, done_at = -1;
+  CHECK(sc_init(&c, g, &traj, hold) == SC_OK, "init");
+  /* a clean run: sensors alive, encoders follow, ZMP inside the sole (about +12 mm here) */
+  for (k = 0; k < 450; ++k) {
+    double q[3], qd[3], qdd[3], u[3], x;
+    st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+    if (st == SC_DONE && done_at < 0) done_at = k;
+    /* the reference at step k is sample k (dt = period); the model ZMP and torques by hand */
+    sample(k < 399 ? k / 399.0 : 1.0, q, qd, qdd);
+    x = zmp_by_hand(g->params, q, qd, qdd, u);
+    if (!(fabs(d.zmp_model - x) < 1e-9)) { model_ok = 0; if (k % 100 == 0) printf("k %d zmp %.12g vs %.12g\n", k, d.zmp_model, x); }
+    if (!(fabs(d.u_model[0] - u[0]) < 1e-9 && fabs(d.u_model[1] - u[1]) < 1e-9 && fabs(d.u_model[2] - u[2]) < 1e-9))
+      u_ok = 0;
+  }
+  CHECK(st == SC_DONE && c.fault == SC_FAULT_NONE && done_at == 399, "clean run ends done at the last sample, no fault");
+  {
+    double fr[4], fl[4], Fr, Fl, yr, yl;
+    live(fr, INSIDE_R, 449); live(fl, INSIDE_L, 450);
+    yr = foot_by_hand(&g->fsr_right, fr, &Fr); yl = foot_by_hand(&g->fsr_left, fl, &Fl);
+    CHECK(fabs(d.zmp_measured - (Fr * yr + Fl * yl) / (Fr + Fl)) < 1e-12 && d.zmp_measured > 0.010 &&
+          d.zmp_measured < 0.015, "measured ZMP = force-weighted feet by hand (about +12 mm)");
+  }
+  CHECK(model_ok, "model ZMP = eq. 1 by hand (1e-9 m) at every step");
+  CHECK(u_ok, "model joint torques = moment balance by hand (1e-9 N m) at every step");
+  CHECK(cmd[SC_L_KNEE] == -cmd[SC_R_KNEE] && cmd[SC_L_HIP] == -cmd[SC_R_HIP] && cmd[SC_L_ANKLE] == -cmd[SC_R_ANKLE],
+        "left leg mirrored");
+  /* the final command is the last sample in counts (theta = -DH; knee +209 DH, hip -209 DH, ankle +209 DH) */
+  CHECK(cmd[SC_R_KNEE] == lround(-(-0.33 - 0.48) * 180 / PI * 209) && cmd[SC_R_HIP] == lround((0.0 + 0.33) * 180 / PI * 209)
+        && cmd[SC_R_ANKLE] == lround(-0.48 * 180 / PI * 209), "final command = last sample in counts");
+  CHECK(cmd[0] == hold[0] && cmd[7] == hold[7] && cmd[20] == hold[20], "other joints held");
+}
+
+static void test_slew_and_blend(const sc_config *g) {
+  sc_controller c, c2;
+  sc_config g2 = *g;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS], cmd2[SC_N_JOINTS], off = 3 * 209, prev = 0, saved = hold[SC_R_KNEE];
+  int k, start_ok = 0, joined = 1, smooth = 1;
+  /* slew limit: a start far from the first sample moves at most 1 deg per period */
+  hold[SC_R_KNEE] = 0; hold[SC_L_KNEE] = 0;
+  sc_init(&c, g, &traj, hold);
+  step_with(&c, INSIDE_R, INSIDE_L, 0, cmd, &d);
+  CHECK(cmd[SC_R_KNEE] == 209 && cmd[SC_L_KNEE] == -209, "slew limit: one degree per period");
   /* start blend: commands start at the measured posture (3 deg of knee off the plan) and meet the
    * plan after start_blend_s; without the blend the slew limit moves them at once */
-  {
-    sc_controller c2;
-    sc_config g2 = g;
-    int32_t cmd2[SC_N_JOINTS], off = 3 * 209, start_ok = 0, joined = 1, smooth = 1, prev = 0;
-    hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209) + off;
-    g2.start_blend_s = 0.2;
-    CHECK(sc_init(&c, &g, &traj, hold) == SC_OK && sc_init(&c2, &g2, &traj, hold) == SC_OK, "init blend");
-    for (k = 0; k < 200; ++k) {
-      fr[k % 4] += (k % 2) ? 0.5 : -0.5;
-      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
-      sc_step(&c, enc, fr, fl, cmd, &d);
-      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c2.last_cmd[i];
-      sc_step(&c2, enc, fr, fl, cmd2, &d);
-      if (k == 0) start_ok = abs(cmd2[SC_R_KNEE] - hold[SC_R_KNEE]) <= 1 && cmd[SC_R_KNEE] != cmd2[SC_R_KNEE];
-      if (k > 0 && abs(cmd2[SC_R_KNEE] - prev) > 40) smooth = 0;
-      prev = cmd2[SC_R_KNEE];
-      if (k * g.period_s >= 0.2 && memcmp(cmd, cmd2, sizeof cmd) != 0) joined = 0;
-    }
-    CHECK(start_ok, "blend starts at the measured posture");
-    CHECK(smooth, "blend moves smoothly (< 0.2 deg per period)");
-    CHECK(joined && c.state == SC_RUNNING && c2.state == SC_RUNNING, "blend meets the plan at start_blend_s");
-    g2.start_blend_s = -1.0;
-    CHECK(sc_init(&c2, &g2, &traj, hold) == SC_ERR_ARG, "negative blend time refused");
-    hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209);
+  hold[SC_R_KNEE] = saved + off; hold[SC_L_KNEE] = -hold[SC_R_KNEE];
+  g2.start_blend_s = 0.2;
+  CHECK(sc_init(&c, g, &traj, hold) == SC_OK && sc_init(&c2, &g2, &traj, hold) == SC_OK, "init blend");
+  for (k = 0; k < 200; ++k) {
+    step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+    step_with(&c2, INSIDE_R, INSIDE_L, k, cmd2, &d);
+    if (k == 0) start_ok = abs(cmd2[SC_R_KNEE] - hold[SC_R_KNEE]) <= 1 && cmd[SC_R_KNEE] != cmd2[SC_R_KNEE];
+    if (k > 0 && abs(cmd2[SC_R_KNEE] - prev) > 40) smooth = 0;
+    prev = cmd2[SC_R_KNEE];
+    if (k * g->period_s >= 0.2 && memcmp(cmd, cmd2, sizeof cmd) != 0) joined = 0;
   }
+  CHECK(start_ok, "blend starts at the measured posture");
+  CHECK(smooth, "blend moves smoothly (< 0.2 deg per period)");
+  CHECK(joined && c.state == SC_RUNNING && c2.state == SC_RUNNING, "blend meets the plan at start_blend_s");
+  hold[SC_R_KNEE] = saved; hold[SC_L_KNEE] = -saved;
+}
 
-  /* seated (before seat-off): a ZMP behind the heel is the chair's doing, not a fault; one past the
-   * toe for longer than zmp_out_time_s is a foot pivoting on its toe (raw values: front rows 1.2 x and
-   * back rows -0.2 x the foot force, y = +72 mm; and -0.4 / 1.4 x, y = -61 mm, by the calibration) */
-  {
-    sc_controller c3;
-    sc_config g3 = g;
-    double toe[4] = {378.6, 360.3, 235.7, 215.1}, heel[4] = {185.2, 207.0, 415.4, 379.7};
-    g3.seat_off_s = 100.0;
-    CHECK(sc_init(&c3, &g3, &traj, hold) == SC_OK, "init seated");
-    for (k = 0; k < 100; ++k) {
-      heel[k % 4] += (k % 2) ? 0.5 : -0.5;
-      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c3.last_cmd[i];
-      sc_step(&c3, enc, heel, heel, cmd, &d);
-    }
-    CHECK(c3.state == SC_RUNNING && c3.fault == SC_FAULT_NONE && d.zmp_measured < g.support_lo,
-          "seated: a ZMP behind the heel is no fault");
-    for (k = 0; k < 100; ++k) {
-      toe[k % 4] += (k % 2) ? 0.5 : -0.5;
-      for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c3.last_cmd[i];
-      sc_step(&c3, enc, toe, toe, cmd, &d);
-    }
-    CHECK(c3.fault == SC_FAULT_ZMP && d.zmp_measured > g.support_hi, "seated: a ZMP past the toe is a fault");
-  }
+/* The ZMP watchdog's timing at 1 ms: zmp_out_time_s = 0.1 s tolerates 100 periods outside, faults on the
+ * 101st; back inside resets the count.  Returns the number of periods outside before the fault (0: none). */
+static int zmp_run(double seat_off, const double *pattern_out, int n_out, const double *between, int n_between,
+                   int n_out2, int *fault_code) {
+  static sc_trajectory t1;
+  sc_config g;
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  int k = 0, i, outside = 0;
+  config(&g);
+  g.period_s = 0.001; g.zmp_out_time_s = 0.1; g.seat_off_s = seat_off;
+  make_blob(400, 0.001);
+  if (sc_load_trajectory(blob, 64 + 400 * 72, NULL, 0.001, &t1) != SC_OK || sc_init(&c, &g, &t1, hold) != SC_OK) return -1;
+  for (i = 0; i < 20; ++i, ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+  for (i = 0; i < n_out && c.state == SC_RUNNING; ++i, ++k) { step_with(&c, pattern_out, pattern_out, k, cmd, &d); ++outside; }
+  for (i = 0; i < n_between && c.state == SC_RUNNING; ++i, ++k) step_with(&c, between, between, k, cmd, &d);
+  for (i = 0; i < n_out2 && c.state == SC_RUNNING; ++i, ++k) { step_with(&c, pattern_out, pattern_out, k, cmd, &d); ++outside; }
+  *fault_code = c.fault;
+  return c.state == SC_FAULT ? outside : 0;
+}
 
-  /* each fault, and it holds the last safe posture */
-  {
-    static const int faults[6] = {SC_FAULT_SENSOR_NAN, SC_FAULT_SENSOR_RANGE, SC_FAULT_SENSOR_STALE,
-                                  SC_FAULT_ENCODER_RANGE, SC_FAULT_TRACKING, SC_FAULT_ZMP};
-    int f;
-    for (f = 0; f < 6; ++f) {
-      int32_t before[SC_N_JOINTS];
-      double r[4], l[4];
-      hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209);
-      sc_init(&c, &g, &traj, hold);
-      for (k = 0; k < 120; ++k) {
-        for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
-        memcpy(r, fr, sizeof r); memcpy(l, fl, sizeof l);
-        r[0] += (k % 2) ? 1.0 : -1.0;
-        if (k == 60) memcpy(before, c.last_cmd, sizeof before);
-        if (k >= 61) {
-          if (faults[f] == SC_FAULT_SENSOR_NAN) r[2] = NAN;
-          if (faults[f] == SC_FAULT_SENSOR_RANGE) l[1] = 5000.0;
-          if (faults[f] == SC_FAULT_SENSOR_STALE) { memcpy(r, fr, sizeof r); memcpy(l, fl, sizeof l); }
-          if (faults[f] == SC_FAULT_ENCODER_RANGE) enc[7] = 209 * 250;
-          if (faults[f] == SC_FAULT_TRACKING) enc[SC_R_KNEE] += 209 * 15;
-          if (faults[f] == SC_FAULT_ZMP) { r[0] = r[1] = 150; r[2] = r[3] = 600; l[0] = l[1] = 150; l[2] = l[3] = 600; r[0] += (k % 2); }
-        }
-        st = sc_step(&c, enc, r, l, cmd, &d);
+static void test_zmp_watchdog(void) {
+  int code, n;
+  /* after seat-off (seat_off 0): either edge */
+  n = zmp_run(0.0, TOE, 100, NULL, 0, 0, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: 100 periods past the toe tolerated");
+  n = zmp_run(0.0, TOE, 101, NULL, 0, 0, &code);
+  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: the 101st period past the toe faults");
+  n = zmp_run(0.0, HEEL, 100, NULL, 0, 0, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: 100 periods behind the heel tolerated");
+  n = zmp_run(0.0, HEEL, 200, NULL, 0, 0, &code);
+  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: the 101st period behind the heel faults");
+  n = zmp_run(0.0, UNLOADED, 200, NULL, 0, 0, &code);
+  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: an undefined ZMP counts as outside");
+  /* reset on return inside */
+  n = zmp_run(0.0, TOE, 80, INSIDE_R, 1, 80, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: one period back inside resets the count");
+  n = zmp_run(0.0, TOE, 80, INSIDE_R, 1, 101, &code);
+  CHECK(n == 80 + 101 && code == SC_FAULT_ZMP, "after seat-off: after a reset the full time again");
+  /* before seat-off: the toe edge only */
+  n = zmp_run(100.0, HEEL, 300, NULL, 0, 0, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: behind the heel is no fault (the chair)");
+  n = zmp_run(100.0, TOE, 100, NULL, 0, 0, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: 100 periods past the toe tolerated");
+  n = zmp_run(100.0, TOE, 101, NULL, 0, 0, &code);
+  CHECK(n == 101 && code == SC_FAULT_ZMP, "before seat-off: the 101st period past the toe faults");
+  n = zmp_run(100.0, TOE, 80, HEEL, 1, 80, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: back behind the toe resets the count");
+  n = zmp_run(100.0, TOE, 60, UNLOADED, 30, 40, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: an undefined ZMP does not count...");
+  n = zmp_run(100.0, TOE, 60, UNLOADED, 30, 41, &code);
+  CHECK(n == 101 && code == SC_FAULT_ZMP, "...and does not reset the count");
+  n = zmp_run(100.0, UNLOADED, 300, NULL, 0, 0, &code);
+  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: unloaded feet are no fault");
+  /* the switch at seat-off: behind the heel (from step 20) is tolerated until seat_off_s (steps 20..70:
+   * 51 periods), then counts */
+  n = zmp_run(0.0705, HEEL, 200, NULL, 0, 0, &code);
+  CHECK(n == 51 + 101 && code == SC_FAULT_ZMP, "behind the heel counts from seat-off on");
+}
+
+/* sensors of one foot frozen: stale_time_s 0.05 s at 2 ms tolerates 25 unchanged periods, faults on the 26th */
+static void test_stale_per_foot(const sc_config *g) {
+  int foot, extra;
+  for (foot = 0; foot < 3; ++foot)
+    for (extra = 25; extra <= 26; ++extra) {
+      sc_controller c;
+      sc_diagnostics d;
+      int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
+      double fr[4], fl[4], frozen_r[4], frozen_l[4];
+      int k;
+      sc_init(&c, g, &traj, hold);
+      for (k = 0; k < 30; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+      live(frozen_r, INSIDE_R, k - 1); live(frozen_l, INSIDE_L, k);     /* the last values sent */
+      for (; k < 30 + extra; ++k) {
+        memcpy(enc, c.last_cmd, sizeof enc);
+        live(fr, INSIDE_R, k); live(fl, INSIDE_L, k + 1);
+        if (foot != 1) memcpy(fr, frozen_r, sizeof fr);
+        if (foot != 0) memcpy(fl, frozen_l, sizeof fl);
+        sc_step(&c, enc, fr, fl, cmd, &d);
       }
-      CHECK(st == SC_FAULT && c.fault == faults[f], sc_fault_name(faults[f]));
-      CHECK(memcmp(cmd, c.last_cmd, sizeof cmd) == 0 && cmd[SC_R_KNEE] != 0, "fault holds last safe posture");
-      (void)before;
+      if (extra == 25) CHECK(c.state == SC_RUNNING, "stale: 25 unchanged periods tolerated");
+      else CHECK(c.state == SC_FAULT && c.fault == SC_FAULT_SENSOR_STALE,
+                 foot == 0 ? "stale: right foot alone frozen" : foot == 1 ? "stale: left foot alone frozen" : "stale: both");
     }
+  /* one channel of a foot changing is enough */
+  {
+    sc_controller c;
+    sc_diagnostics d;
+    int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
+    double fr[4], fl[4];
+    int k;
+    sc_init(&c, g, &traj, hold);
+    for (k = 0; k < 100; ++k) {
+      memcpy(enc, c.last_cmd, sizeof enc);
+      memcpy(fr, INSIDE_R, sizeof fr); memcpy(fl, INSIDE_L, sizeof fl);
+      fr[3] += k % 2; fl[0] += k % 2;
+      sc_step(&c, enc, fr, fl, cmd, &d);
+    }
+    CHECK(c.state == SC_RUNNING, "stale: one live channel per foot is no fault");
   }
+}
+
+/* encoder range (each sagittal joint its own, from robot.toml; the others +-encoder_limit) and tracking,
+ * both legs; fault code recorded on the step */
+static int one_step_fault(const sc_config *g, int col, int32_t value, int relative) {
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
+  double fr[4], fl[4];
+  sc_init(&c, g, &traj, hold);
+  step_with(&c, INSIDE_R, INSIDE_L, 0, cmd, &d);
+  memcpy(enc, c.last_cmd, sizeof enc);
+  enc[col] = relative ? enc[col] + value : value;
+  live(fr, INSIDE_R, 1); live(fl, INSIDE_L, 2);
+  sc_step(&c, enc, fr, fl, cmd, &d);
+  return c.state == SC_FAULT ? c.fault : SC_FAULT_NONE;
+}
+
+static void test_encoders(const sc_config *g) {
+  sc_config wide = *g;
+  int j, i, ok_edges = 1, bad_out = 1, ok_other = 1, ok_track = 1, bad_track = 1, ub = 1;
+  wide.tracking_limit_deg = 90.0;
+  for (j = 0; j < 6; ++j) {
+    /* at the edge: no range fault (tracking may trip for far edges: checked separately) */
+    if (one_step_fault(&wide, SAG[j], JHI[j], 0) == SC_FAULT_ENCODER_RANGE) ok_edges = 0;
+    if (one_step_fault(&wide, SAG[j], JLO[j], 0) == SC_FAULT_ENCODER_RANGE) ok_edges = 0;
+    if (one_step_fault(&wide, SAG[j], JHI[j] + 1, 0) != SC_FAULT_ENCODER_RANGE) bad_out = 0;
+    if (one_step_fault(&wide, SAG[j], JLO[j] - 1, 0) != SC_FAULT_ENCODER_RANGE) bad_out = 0;
+    /* tracking 10 deg = 2090 counts either way, both legs */
+    if (one_step_fault(g, SAG[j], 2090, 1) != SC_FAULT_NONE || one_step_fault(g, SAG[j], -2090, 1) != SC_FAULT_NONE)
+      ok_track = 0;
+    if (one_step_fault(g, SAG[j], 2091, 1) != SC_FAULT_TRACKING || one_step_fault(g, SAG[j], -2091, 1) != SC_FAULT_TRACKING)
+      bad_track = 0;
+    if (one_step_fault(g, SAG[j], INT32_MIN, 0) != SC_FAULT_ENCODER_RANGE ||
+        one_step_fault(g, SAG[j], INT32_MAX, 0) != SC_FAULT_ENCODER_RANGE) ub = 0;
+  }
+  CHECK(ok_edges, "encoder at its joint's range edge: no range fault");
+  CHECK(bad_out, "encoder one count outside its joint's range (either leg): range fault");
+  CHECK(ok_track, "tracking: 10 deg off tolerated, both legs");
+  CHECK(bad_track, "tracking: 10 deg + 1 count off faults, both legs");
+  CHECK(ub, "INT32_MIN / INT32_MAX counts: range fault (no overflow)");
+  CHECK(one_step_fault(g, SC_L_KNEE, -30000, 0) == SC_FAULT_ENCODER_RANGE, "l_knee = -30000 is a range fault");
+  CHECK(one_step_fault(&wide, SC_R_KNEE, -20000, 0) == SC_FAULT_ENCODER_RANGE, "r_knee = -20000: outside the knee's range");
+  for (i = 0; i < SC_N_JOINTS; ++i) {
+    int sag = 0;
+    for (j = 0; j < 6; ++j) sag |= SAG[j] == i;
+    if (sag) continue;
+    if (one_step_fault(g, i, 209 * 200, 0) != SC_FAULT_NONE || one_step_fault(g, i, -209 * 200, 0) != SC_FAULT_NONE) ok_other = 0;
+    if (one_step_fault(g, i, 209 * 200 + 1, 0) != SC_FAULT_ENCODER_RANGE ||
+        one_step_fault(g, i, -209 * 200 - 1, 0) != SC_FAULT_ENCODER_RANGE || one_step_fault(g, i, INT32_MIN, 0) !=
+        SC_FAULT_ENCODER_RANGE) ok_other = 0;
+  }
+  CHECK(ok_other, "other joints: +-encoder_limit, edges included");
+}
+
+/* each fault: it is raised when expected, and the commands then hold the posture at the fault */
+static void test_faults_hold_posture(const sc_config *g) {
+  static const int faults[7] = {SC_FAULT_SENSOR_NAN, SC_FAULT_SENSOR_RANGE, SC_FAULT_SENSOR_STALE,
+                                SC_FAULT_ENCODER_RANGE, SC_FAULT_TRACKING, SC_FAULT_ZMP, SC_FAULT_SENSOR_NAN};
+  /* step of the fault when the condition starts at step 61: at once; stale: step 61 still differs from
+   * step 60, then 0.05 s / 2 ms = 25 unchanged periods are tolerated and the 26th faults; ZMP: outside
+   * from step 61, the 26th period outside faults */
+  static const int at[7] = {61, 61, 61 + 26, 61, 61, 61 + 25, 61};
+  int f;
+  for (f = 0; f < 7; ++f) {
+    sc_controller c;
+    sc_diagnostics d;
+    int32_t before[SC_N_JOINTS], cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
+    double r[4], l[4];
+    int k, st, fault_step = -1, held = 1;
+    sc_init(&c, g, &traj, hold);
+    memcpy(before, hold, sizeof before);
+    for (k = 0; k < 150; ++k) {
+      memcpy(enc, k == 0 ? hold : cmd, sizeof enc);
+      live(r, INSIDE_R, k); live(l, INSIDE_L, k + 1);
+      if (k >= 61) {
+        if (f == 0) r[2] = NAN;
+        if (f == 1) l[1] = 5000.0;
+        if (f == 2) { memcpy(r, INSIDE_R, sizeof r); memcpy(l, INSIDE_L, sizeof l); r[0] += 0.5; l[1] -= 0.5; }
+        if (f == 3) enc[7] = 209 * 250;
+        if (f == 4) enc[SC_L_KNEE] += 209 * 15;
+        if (f == 5) { live(r, HEEL, k); live(l, HEEL, k + 1); }
+        if (f == 6) l[3] = -INFINITY;
+      }
+      st = sc_step(&c, enc, r, l, cmd, &d);
+      if (st == SC_FAULT && fault_step < 0) fault_step = k;
+      if (fault_step < 0) memcpy(before, cmd, sizeof before);     /* the last command while running */
+      else if (memcmp(cmd, before, sizeof cmd) != 0) held = 0;
+    }
+    if (fault_step != at[f]) printf("fault %d at step %d\n", faults[f], fault_step);
+    CHECK(st == SC_FAULT && c.fault == faults[f] && d.fault == faults[f] && fault_step == at[f], sc_fault_name(faults[f]));
+    CHECK(held && before[SC_R_KNEE] != hold[SC_R_KNEE] && before[SC_L_KNEE] == -before[SC_R_KNEE],
+          "after a fault the commands hold the posture at the fault");
+  }
+}
+
+/* the seated start with a ZMP behind the heel; and a reference whose interpolation overflows (finite
+ * samples, non-finite relative angle): SC_FAULT_REFERENCE, the posture held, no non-finite command */
+static void test_reference_fault(const sc_config *g) {
+  static sc_trajectory t3;
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS], last[SC_N_JOINTS];
+  int k, st = -1;
+  t3 = traj;
+  t3.n = 10;
+  for (k = 5; k < 10; ++k) { t3.q[k][0] = -1e308; t3.q[k][1] = 1e308; }
+  CHECK(sc_init(&c, g, &t3, hold) == SC_OK, "init: finite extreme samples accepted");
+  memcpy(last, hold, sizeof last);
+  for (k = 0; k < 8; ++k) {
+    st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+    if (k < 5) memcpy(last, cmd, sizeof last);
+  }
+  CHECK(st == SC_FAULT && c.fault == SC_FAULT_REFERENCE && memcmp(cmd, last, sizeof cmd) == 0 &&
+        cmd[SC_R_KNEE] != hold[SC_R_KNEE], "non-finite reference: fault at step 5, the posture of step 4 held");
+}
+
+static void test_clamp(sc_config g) {
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  int k;
+  size_t len;
   /* clamp: a reference past the knee's range (theta2 = q2 - q1 > 0) is commanded at the limit (0) */
   knee_extra = 1.2;
   len = make_blob(400, 0.002);
-  sc_load_trajectory(blob, len, NULL, &traj);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj) == SC_OK, "load the clamp plan");
   g.max_step_deg = 90.0;
   sc_init(&c, &g, &traj, hold);
-  for (k = 0; k < 400; ++k) {
-    for (i = 0; i < SC_N_JOINTS; ++i) enc[i] = c.last_cmd[i];
-    fr[0] = 400 + (k % 2);
-    st = sc_step(&c, enc, fr, fl, cmd, &d);
-  }
+  for (k = 0; k < 400; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
   CHECK(c.fault == SC_FAULT_NONE && cmd[SC_R_KNEE] == 0 && d.theta_cmd[1] == g.theta_hi[1], "clamped to the knee range");
+  knee_extra = 0.0;
+}
+
+int main(void) {
+  sc_config g;
+  seated_hold();
+  test_blob();
+  config(&g);
+  test_config_validation();
+  test_clean_run_and_model(&g);
+  test_slew_and_blend(&g);
+  test_zmp_watchdog();
+  test_stale_per_foot(&g);
+  test_encoders(&g);
+  test_faults_hold_posture(&g);
+  test_reference_fault(&g);
+  test_clamp(g);
   printf("%d passed, %d failed\n", passed, failed);
   return failed != 0;
 }
