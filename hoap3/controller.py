@@ -21,7 +21,7 @@ from .robot import Robot, load_robot
 
 __all__ = ["CONTROLLER_DIR", "write_trajectory_blob", "trajectory_blob", "default_config", "Controller",
            "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics", "MAX_SAMPLES", "joint_ranges_counts",
-           "error_name"]
+           "error_name", "load_trajectory_blob", "BlobError"]
 
 CONTROLLER_DIR = Path(__file__).resolve().parent / "controller"
 FAULTS = {0: "none", 1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking",
@@ -102,13 +102,22 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model_hash: str | None = None) -> 
         k = int(np.flatnonzero(~(steps > 0))[0])
         raise ValueError(f"t is not strictly increasing: t[{k}] = {t[k]}, t[{k + 1}] = {t[k + 1]}")
     arrays = [_finite_array(name, a, (t.size, 3)) for name, a in (("q", q), ("qd", qd), ("qdd", qdd))]
-    n = int(math.floor(t[-1] / dt + 1e-9)) + 1
-    if n > MAX_SAMPLES:
-        raise ValueError(f"plan of {t[-1]:.3g} s needs {n} samples at dt = {dt:g} s; the controller holds at most "
+    with np.errstate(over="ignore"):
+        steps_f = float(t[-1] / dt)
+    if not steps_f + 1 <= MAX_SAMPLES + 1e-9:
+        need = f"{int(math.floor(steps_f + 1e-9)) + 1}" if math.isfinite(steps_f) else "too many"
+        raise ValueError(f"plan of {t[-1]:.3g} s needs {need} samples at dt = {dt:g} s; the controller holds at most "
                          f"{MAX_SAMPLES} ({(MAX_SAMPLES - 1) * dt:.2f} s at {1 / dt:g} Hz)")
+    n = int(math.floor(steps_f + 1e-9)) + 1
+    if n < 2:
+        raise ValueError(f"dt = {dt:g} s: a plan of {t[-1]:.3g} s gives {n} sample; the controller needs at least 2")
     tg = np.arange(n) * dt
     cols = [np.column_stack([np.interp(tg, t, a[:, j]) for j in range(3)]) for a in arrays]
-    payload = np.hstack(cols).astype("<f8").tobytes()
+    samples = np.hstack(cols)
+    if not np.all(np.isfinite(samples)):
+        k = int(np.flatnonzero(~np.isfinite(samples).all(axis=1))[0])
+        raise ValueError(f"resampled sample {k} (t = {k * dt:g} s) is not finite: values too large to interpolate")
+    payload = samples.astype("<f8").tobytes()
     head = bytearray(HEADER)
     head[:8] = MAGIC
     struct.pack_into("<II", head, _H["SC_BLOB_AT_COUNT"], n, SAMPLE_BYTES)
@@ -335,6 +344,41 @@ def _fsr(name: str, v) -> np.ndarray:
     return a
 
 
+class BlobError(ValueError):
+    """A trajectory blob the controller refuses; ``code`` is its sc_error code, the message names the field."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+class _Trajectory(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int), ("dt", ctypes.c_double), ("q", ctypes.c_double * 3 * MAX_SAMPLES),
+                ("qd", ctypes.c_double * 3 * MAX_SAMPLES), ("qdd", ctypes.c_double * 3 * MAX_SAMPLES)]
+
+
+def _load(lib, blob: bytes, period_s: float, model_hash: str | None, traj) -> None:
+    h = None if model_hash is False else (model_hash or generated.manifest("fatip3")["hash"])[:16].encode()
+    rc = lib.sc_load_trajectory(blob, len(blob), h, period_s, traj)
+    if rc != 0:
+        raise BlobError(rc, f"trajectory blob refused: {error_name(rc)}"
+                        + (f" (the controller's period is {period_s} s)" if rc == -7 else ""))
+
+
+def load_trajectory_blob(blob: bytes, period_s: float, model_hash: str | None | bool = None):
+    """Load ``blob`` with the C loader (sc_load_trajectory) for a controller of period ``period_s``:
+    (dt, q, qd, qdd) as the controller holds them, or :class:`BlobError` naming the field at fault.
+    ``model_hash=False`` skips the model check."""
+    lib = _lib()
+    if ctypes.sizeof(_Trajectory) != lib.sc_sizeof_trajectory():
+        raise RuntimeError("_Trajectory layout differs from the C struct sc_trajectory")
+    traj = _Trajectory()
+    _load(lib, bytes(blob), float(period_s), model_hash, ctypes.byref(traj))
+    n = traj.n
+    arr = [np.ctypeslib.as_array(getattr(traj, k))[:n].copy() for k in ("q", "qd", "qdd")]
+    return traj.dt, *arr
+
+
 @dataclass
 class Step:
     cmd: np.ndarray
@@ -355,11 +399,7 @@ class Controller:
         blob = bytes(blob)
         self._traj = ctypes.create_string_buffer(lib.sc_sizeof_trajectory())
         self._ctl = ctypes.create_string_buffer(lib.sc_sizeof_controller())
-        h = (model_hash or generated.manifest("fatip3")["hash"])[:16].encode()
-        rc = lib.sc_load_trajectory(blob, len(blob), h, config.period_s, self._traj)
-        if rc != 0:
-            raise ValueError(f"trajectory blob refused: {error_name(rc)}"
-                             + (f" (blob dt vs period {config.period_s} s)" if rc == -7 else ""))
+        _load(lib, blob, config.period_s, model_hash, self._traj)
         self.config = config
         self._hold = (ctypes.c_int32 * N_JOINTS)(*hold.tolist())
         rc = lib.sc_init(self._ctl, ctypes.byref(config), self._traj, self._hold)

@@ -1,7 +1,9 @@
 """The C controller module: its own C tests (plain and sanitized), the replay of the real run, and the
 software-in-the-loop mechanics."""
+import os
 import re
 import shutil
+import struct
 import subprocess
 
 import numpy as np
@@ -9,8 +11,10 @@ import pytest
 
 import generated
 from hoap3 import load_robot
-from hoap3.controller import CONTROLLER_DIR, Controller, default_config, trajectory_blob
-from hoap3.files import read_encoders, read_sensors, read_sequence, read_zmp_file
+from hoap3.controller import (CONTROLLER_DIR, MAX_SAMPLES, Controller, default_config, joint_ranges_counts,
+                              load_trajectory_blob, trajectory_blob, write_trajectory_blob)
+from hoap3.files import q_to_counts, read_encoders, read_sensors, read_sequence, read_zmp_file
+from hoap3.fsr import load_calibration, raw_from_zmp
 from hoap3.signals import smooth_derivatives
 from derive import pack_params
 from ocp.problem import SPEC
@@ -90,8 +94,32 @@ def test_replay_raises_no_fault_and_commands_the_recorded_sequence(replay):
     assert np.max(np.abs(cmd[:, sag] - seq.joints[:, sag])) <= 1        # within one count
     other = [i for i in range(23) if i not in sag]
     assert np.array_equal(cmd[:, other], np.repeat(seq.joints[:1, other], len(cmd), axis=0))
-    zmp_model = np.array([s.diag.zmp_model for s in steps])
-    assert np.all(np.isfinite(zmp_model)) and np.all(np.isfinite([s.diag.u_model[1] for s in steps]))
+
+
+def zmp_eq1(p, q, qd, qdd):
+    """Eq. 1 by hand for point masses at the link tips (heights from the sole, ankle ``h`` above it):
+    x_zmp = sum m_i (x_i (z_i'' + g) - (z_i + h) x_i'') / sum m_i (z_i'' + g); rows of (q, qd, qdd)."""
+    g, h, m, ln = p[0], p[1], np.asarray(p[2:5]), np.asarray(p[5:8])
+    s, c = np.sin(q), np.cos(q)
+    x, z = np.cumsum(ln * s, axis=1), np.cumsum(ln * c, axis=1)
+    xa = np.cumsum(ln * (c * qdd - s * qd ** 2), axis=1)
+    za = np.cumsum(ln * (-s * qdd - c * qd ** 2), axis=1)
+    return (m * (x * (za + g) - (z + h) * xa)).sum(axis=1) / (m * (za + g)).sum(axis=1)
+
+
+def test_replay_model_zmp_is_eq1_of_the_reference(replay):
+    """The controller's model ZMP of each step equals eq. 1 computed here by hand from the samples the
+    blob holds (the reference at step k is sample k: dt = the period)."""
+    d, seq, steps = replay
+    q, qd, qdd = smooth_derivatives(seq.t, seq.q, 0.1, 3)
+    p = pack_params(SPEC, load_robot().params())
+    tg = np.arange(len(steps)) * 0.002
+    tg = np.minimum(tg, np.floor(seq.t[-1] / 0.002 + 1e-9) * 0.002)
+    rs = [np.column_stack([np.interp(tg, seq.t, a[:, j]) for j in range(3)]) for a in (q, qd, qdd)]
+    want = zmp_eq1(p, *rs)
+    got = np.array([s.diag.zmp_model for s in steps])
+    assert np.max(np.abs(got - want)) < 1e-9, np.max(np.abs(got - want))
+    assert 0.0 < np.max(want) < 0.1 and np.min(want) < np.max(want) - 0.02      # the reference moves the ZMP
 
 
 def test_blob_for_another_model_is_refused():
@@ -103,8 +131,8 @@ def test_blob_for_another_model_is_refused():
         Controller(blob, default_config(p), np.zeros(23))
     bad = bytearray(trajectory_blob(t, q, 0 * q, 0 * q, 0.1))
     bad[100] ^= 0xFF
-    with pytest.raises(ValueError, match="corrupted"):
-        Controller(bytes(bad), default_config(p), np.zeros(23))
+    with pytest.raises(ValueError, match="checksum.*corrupted"):
+        Controller(bytes(bad), default_config(p, period_s=0.1), np.zeros(23))
 
 
 def test_software_in_the_loop_stands_up():
@@ -136,6 +164,420 @@ def test_software_in_the_loop_stands_up():
     qb, qdb, qddb = interpolate_solution(bare.t, bare.q, bare.qd, bare.qdd, "trapezoidal", t)
     stopped = run_sil(t, qb, qdb, qddb, prob.params, prob.u_max, prob.support, prob.seat_off * bare.duration,
                       hold, kp=(2000.0, 2000.0, 1200.0), kd=(25.0, 25.0, 15.0))
-    if not stopped.summary(prob)["success"]:
-        k = int(np.argmax(stopped.faults > 0))
-        assert stopped.faults.any() and stopped.states[-1] == 3 and stopped.faults[k] == 6
+    assert not stopped.summary(prob)["success"], "the bare plan must fail in the loop: the watchdog test needs it"
+    assert stopped.faults.any(), "the bare plan drives the ZMP out of the sole: the watchdog must stop it"
+    k = int(np.argmax(stopped.faults > 0))
+    assert stopped.faults[k] == 6 and stopped.states[-1] == 3 and np.all(stopped.states[k:] == 3)
+
+
+
+# --- the blob writer, the config and the binding refuse bad input, naming it -------------------------
+
+P = pack_params(SPEC, load_robot().params())
+T = np.arange(0, 0.6 + 1e-9, 0.001)
+Q = np.tile([0.48, -0.93, 0.2], (T.size, 1))
+
+
+def _bad(**kw):
+    a = {"t": T, "q": Q, "qd": 0 * Q, "qdd": 0 * Q, "dt": 0.001}
+    a.update(kw)
+    return a
+
+
+@pytest.mark.parametrize("kw, match", [
+    (_bad(q=np.where(np.arange(T.size)[:, None] == 5, np.nan, Q)), r"^q: sample 5 is not finite"),
+    (_bad(qd=np.where(np.arange(T.size)[:, None] == 7, np.inf, Q)), r"^qd: sample 7 is not finite"),
+    (_bad(qdd=np.where(np.arange(T.size)[:, None] == 0, -np.inf, Q)), r"^qdd: sample 0 is not finite"),
+    (_bad(t=np.r_[T[:3], T[4], T[3], T[5:]]), r"^t is not strictly increasing: t\[3\]"),
+    (_bad(t=np.r_[T[:3], T[2], T[4:]]), r"^t is not strictly increasing"),
+    (_bad(t=np.r_[T[:-1], np.nan]), r"^t: time 600 is not finite"),
+    (_bad(t=T + 0.5), r"^t\[0\] = 0.5: the plan must start at t = 0"),
+    (_bad(q=Q[:-3]), r"^q: shape \(598, 3\), need \(601, 3\)"),
+    (_bad(qd=Q[:, :2]), r"^qd: shape"),
+    (_bad(dt=np.nan), r"^dt = nan"), (_bad(dt=0.0), r"^dt = 0.0"), (_bad(dt=-0.001), r"^dt = -0.001"),
+    (_bad(dt=np.inf), r"^dt = inf"), (_bad(t=T[:1], q=Q[:1], qd=Q[:1], qdd=Q[:1]), r"^t: shape \(1,\)"),
+])
+def test_blob_writer_refuses_bad_plans(kw, match, tmp_path):
+    with pytest.raises(ValueError, match=match):
+        trajectory_blob(**kw)
+    out = tmp_path / "traj.bin"
+    out.write_bytes(b"the user's previous blob")
+    with pytest.raises(ValueError, match=match):
+        write_trajectory_blob(out, **kw)
+    assert out.read_bytes() == b"the user's previous blob" and [f.name for f in tmp_path.iterdir()] == ["traj.bin"]
+
+
+def test_blob_writer_refuses_plans_longer_than_the_controller_holds():
+    """8192 samples at 1 kHz (8.191 s) fit; a 9.3 s plan needs 9301 and is refused at write time."""
+    assert MAX_SAMPLES == 8192
+    t = np.linspace(0, 8.191, 50)
+    q = np.tile([0.48, -0.93, 0.2], (50, 1))
+    dt, q_l, _, _ = load_trajectory_blob(trajectory_blob(t, q, 0 * q, 0 * q, 0.001), 0.001)
+    assert len(q_l) == 8192 and dt == 0.001
+    t = np.linspace(0, 9.3, 50)
+    with pytest.raises(ValueError, match=r"^plan of 9.3 s needs 9301 samples at dt = 0.001 s; the controller holds "
+                                         r"at most 8192 \(8.19 s at 1000 Hz\)$"):
+        trajectory_blob(t, q, 0 * q, 0 * q, 0.001)
+
+
+def _reseal(b: bytearray) -> bytes:
+    from hoap3.controller import _fnv1a
+    struct.pack_into("<I", b, 60, _fnv1a(bytes(b[64:]), _fnv1a(bytes(b[:60]))))
+    return bytes(b)
+
+
+def _field(b, fmt, at, v):
+    b = bytearray(b)
+    struct.pack_into(fmt, b, at, v)
+    return _reseal(b)
+
+
+GOOD = trajectory_blob(T, Q, 0 * Q, 0 * Q, 0.001)
+
+
+@pytest.mark.parametrize("blob, match", [
+    (_field(GOOD, "<d", 16, 1e-300), "dt"), (_field(GOOD, "<d", 16, 0.1), "dt"),
+    (_field(GOOD, "<d", 16, np.inf), "dt"), (_field(GOOD, "<d", 16, np.nan), "dt"),
+    (_field(GOOD, "<d", 16, 0.001 + 2e-9), "dt"),
+    (_field(GOOD, "<I", 8, T.size + 5), "size"), (_field(GOOD, "<I", 8, 1), "count"),
+    (_field(GOOD, "<I", 8, MAX_SAMPLES + 1), "count"), (_field(GOOD, "<I", 12, 80), "size"),
+    (_field(GOOD, "<I", 40, 65), "size"), (_field(GOOD, "<B", 47, 1), "reserved"),
+    (_field(GOOD, "8s", 0, b"SUTRAJ01"), "magic"), (_field(GOOD, "16s", 24, b"f" * 16), "hash"),
+    (_field(GOOD, "<d", 64 + 72 * 50 + 8, np.nan), "sample"), (_field(GOOD, "<d", 64 + 72 * 3 + 64, -np.inf), "sample"),
+    (GOOD[:-1], "size"), (GOOD[:-72], "size"), (GOOD[:10], "size"), (b"", "size"),
+    (GOOD[:17] + bytes([GOOD[17] ^ 0x40]) + GOOD[18:], "checksum"),
+    (GOOD[:-1] + bytes([GOOD[-1] ^ 1]), "checksum"),
+])
+def test_bad_blobs_are_refused_naming_the_field(blob, match):
+    with pytest.raises(ValueError, match=rf"^trajectory blob refused: {match}:"):
+        Controller(blob, default_config(P), np.zeros(23))
+
+
+def test_blob_dt_must_be_the_controller_period():
+    blob = trajectory_blob(T, Q, 0 * Q, 0 * Q, 0.002)
+    with pytest.raises(ValueError, match=r"dt: .*the controller's period is 0.001 s"):
+        Controller(blob, default_config(P, period_s=0.001), np.zeros(23))
+    Controller(blob, default_config(P, period_s=0.002), np.zeros(23))
+
+
+@pytest.mark.parametrize("arg, values", [
+    ("max_step_deg", [np.nan, np.inf, 0.0, -1.0, 181.0]), ("tracking_limit_deg", [np.nan, np.inf, 0.0, -1.0, 91.0]),
+    ("zmp_out_time_s", [np.nan, np.inf, -0.01, 1.5]), ("stale_time_s", [np.nan, -np.inf, -0.01, 2.0]),
+    ("seat_off_s", [np.nan, np.inf, -1.0]), ("start_blend_s", [np.nan, -1.0, 11.0]),
+    ("period_s", [np.nan, 0.0, -0.001, 0.5]), ("zmp_window", [(np.nan, 0.06), (0.06, -0.03), (-0.03, np.inf)]),
+    ("fsr_range", [(np.nan, 4095.0), (0.0, np.nan), (5000.0, 4095.0), (0.0, np.inf)]),
+    ("params", [np.r_[P[:2], np.nan, P[3:]], np.r_[P[:6], -0.26, P[7:]], np.r_[np.inf, P[1:]], P[:7]]),
+])
+def test_default_config_refuses_bad_arguments_naming_them(arg, values):
+    for v in values:
+        kw = {"params": P, arg: v}
+        with pytest.raises(ValueError, match=rf"^{arg}"):
+            default_config(**kw)
+    with pytest.raises(ValueError, match=r"^max_step_deg = 'fast': not a number"):
+        default_config(P, max_step_deg="fast")
+
+
+def test_joint_ranges_from_robot_toml():
+    """robot.toml's DH ranges (hip [-82, 71], knee [-1, 130], ankle [-61, 61] deg) times the encoder
+    signs (hip -209, knee +209, ankle +209 counts per degree), left leg mirrored; by hand."""
+    lo, hi = joint_ranges_counts()
+    assert lo == [-71 * 209, -209, -61 * 209, -82 * 209, -130 * 209, -61 * 209]
+    assert hi == [82 * 209, 130 * 209, 61 * 209, 71 * 209, 209, 61 * 209]
+    cfg = default_config(P)
+    assert list(cfg.joint_lo) == lo and list(cfg.joint_hi) == hi and cfg.encoder_limit == 209 * 200
+
+
+def _seated_hold():
+    hold = np.zeros(23, dtype=np.int64)
+    hold[[2, 3, 4]] = q_to_counts(Q[0])[0]
+    hold[[12, 13, 14]] = -hold[[2, 3, 4]]
+    return hold
+
+
+@pytest.mark.parametrize("hold, match", [
+    (np.r_[np.zeros(3), np.nan, np.zeros(19)], r"^hold\[3\] = nan: not a whole, finite count"),
+    (np.r_[np.zeros(3), 0.5, np.zeros(19)], r"^hold\[3\] = 0.5: not a whole"),
+    (np.zeros(22), r"^hold: shape \(22,\)"), (np.zeros((23, 1)), r"^hold: shape"),
+    ([0] * 3 + [2 ** 32 + 5] + [0] * 19, r"^hold\[3\] = 4294967301: beyond the int32 range"),
+    ([0] * 3 + [2 ** 70] + [0] * 19, r"^hold\[3\] = 1180591620717411303424: beyond the int32 range"),
+    ([0] * 7 + [-2 ** 31 - 1] + [0] * 15, r"^hold\[7\] = -2147483649: beyond"),
+    (["a"] * 23, r"^hold"), ([0] * 13 + [1000] + [0] * 9, r"hold: a hold count outside its joint's range"),
+])
+def test_binding_refuses_bad_hold(hold, match):
+    with pytest.raises(ValueError, match=match):
+        Controller(GOOD, default_config(P), hold)
+
+
+def test_binding_refuses_bad_step_inputs():
+    ctl = Controller(GOOD, default_config(P), _seated_hold())
+    fr, fl = [400.0] * 4, [380.0] * 4
+    for enc, match in [([0] * 7 + [2 ** 32 + 5] + [0] * 15, r"^encoders\[7\] = 4294967301: beyond"),
+                       (np.r_[np.zeros(7), np.nan, np.zeros(15)], r"^encoders\[7\] = nan"),
+                       (np.zeros(24), r"^encoders: shape \(24,\)")]:
+        with pytest.raises(ValueError, match=match):
+            ctl.step(enc, fr, fl)
+    with pytest.raises(ValueError, match=r"^fsr_right: shape \(3,\)"):
+        ctl.step(_seated_hold(), fr[:3], fl)
+    with pytest.raises(ValueError, match=r"^fsr_left: not 4 numbers"):
+        ctl.step(_seated_hold(), fr, ["x"] * 4)
+    # a NaN sensor value is passed on: the controller's watchdog faults on it
+    st = ctl.step(_seated_hold(), [np.nan, 400, 400, 400], fl)
+    assert st.state == 3 and st.diag.fault == 1
+
+
+# --- the watchdogs through the binding: exact timing, reset, per foot, seat-off, both legs -------------
+
+CAL = {foot: load_calibration(foot) for foot in ("right", "left")}
+UNLOADED = np.array([10.0, 11.0, 12.0, 13.0])       # both feet's force far below the threshold
+
+
+def _feet(y, k, force=24.0):
+    """Raw FSR values of both feet whose ZMP is ``y`` [m] (None: unloaded), a +-0.5 count jitter on one
+    channel so that the sensors are never frozen."""
+    out = []
+    for j, foot in enumerate(("right", "left")):
+        raw = UNLOADED.copy() if y is None else raw_from_zmp(CAL[foot], force, 0.0, y).copy()
+        raw[(k + j) % 4] += 0.5 if k % 2 else -0.5
+        out.append(raw)
+    return out
+
+
+def _run(ctl, ys, enc_fn=None, k0=0):
+    """Steps with perfect encoders (the last command) and foot ZMPs ``ys``; states and faults."""
+    out = []
+    for i, y in enumerate(ys):
+        k = k0 + i
+        enc = ctl._last.copy()
+        if enc_fn:
+            enc_fn(k, enc)
+        r, l_ = _feet(y, k)
+        s = ctl.step(enc, r, l_)
+        ctl._last = s.cmd.astype(np.int64)
+        out.append((s.state, s.diag.fault, s.diag.zmp_measured))
+    return out
+
+
+def _ctl(**kw):
+    kw = {"start_blend_s": 0.0, **kw}
+    ctl = Controller(GOOD, default_config(P, **kw), _seated_hold())
+    ctl._last = _seated_hold()
+    return ctl
+
+
+TOE, HEEL, IN = 0.075, -0.050, 0.010      # default window: -38 .. +66 mm
+
+
+def test_measured_zmp_follows_the_feet():
+    """The synthesised sensor values give the ZMP asked for (raw_from_zmp inverts the calibration):
+    the watchdog tests below then place the ZMP where they say."""
+    for y in (TOE, HEEL, IN):
+        z = [r[2] for r in _run(_ctl(seat_off_s=100.0), [y] * 5)]
+        assert np.allclose(z, y, atol=1.5e-3), (y, z)
+
+
+@pytest.mark.parametrize("seat_off, y", [(0.0, TOE), (0.0, HEEL), (0.0, None), (100.0, TOE)])
+def test_zmp_watchdog_exact_timing(seat_off, y):
+    """zmp_out_time_s = 0.1 s at 1 ms: 100 periods outside are tolerated, the 101st faults (after seat-off
+    either edge, and an undefined ZMP counts as outside; before seat-off the toe edge)."""
+    ctl = _ctl(seat_off_s=seat_off, zmp_out_time_s=0.1)
+    r = _run(ctl, [IN] * 20 + [y] * 100)
+    assert all(s == 1 for s, _, _ in r)
+    r = _run(ctl, [y], k0=120)
+    assert r[0][:2] == (3, 6)
+
+
+@pytest.mark.parametrize("seat_off, y, back", [(0.0, TOE, IN), (0.0, HEEL, IN), (100.0, TOE, HEEL)])
+def test_zmp_watchdog_resets_on_return_inside(seat_off, y, back):
+    ctl = _ctl(seat_off_s=seat_off, zmp_out_time_s=0.1)
+    r = _run(ctl, [IN] * 20 + [y] * 90 + [back] + [y] * 100)
+    assert all(s == 1 for s, _, _ in r), "one period back inside resets the count"
+    assert _run(ctl, [y], k0=211)[0][:2] == (3, 6)
+
+
+def test_zmp_watchdog_before_and_after_seat_off():
+    """Before seat-off (0.3 s) a ZMP behind the heel is the chair's doing, an unloaded foot neither starts
+    nor resets the count; from seat-off on the heel edge counts too."""
+    ctl = _ctl(seat_off_s=0.3, zmp_out_time_s=0.1)
+    assert all(s == 1 for s, _, _ in _run(ctl, [HEEL] * 300))                 # steps 0..299: t < 0.3 s
+    r = _run(ctl, [HEEL] * 101, k0=300)
+    assert [s for s, _, _ in r[:100]] == [1] * 100 and r[100][:2] == (3, 6)
+    ctl = _ctl(seat_off_s=100.0, zmp_out_time_s=0.1)
+    r = _run(ctl, [TOE] * 60 + [None] * 50 + [TOE] * 40)
+    assert all(s == 1 for s, _, _ in r)
+    assert _run(ctl, [TOE], k0=150)[0][:2] == (3, 6)
+
+
+@pytest.mark.parametrize("foot", ["right", "left", "both"])
+def test_stale_sensors_per_foot(foot):
+    """stale_time_s = 0.05 s at 1 ms: one foot's four sensors unchanged for 50 periods are tolerated, the
+    51st faults (either foot alone)."""
+    ctl = _ctl(seat_off_s=100.0)
+    _run(ctl, [IN] * 10)
+    frozen = _feet(IN, 9)
+    for k in range(10, 62):
+        r, l_ = _feet(IN, k)
+        if foot in ("right", "both"):
+            r = frozen[0]
+        if foot in ("left", "both"):
+            l_ = frozen[1]
+        s = ctl.step(ctl._last, r, l_)
+        ctl._last = s.cmd.astype(np.int64)
+        assert (s.state, s.diag.fault) == ((1, 0) if k < 60 else (3, 3)), k
+
+
+SAG = {"r_hip_pitch": 2, "r_knee": 3, "r_ankle_pitch": 4, "l_hip_pitch": 12, "l_knee": 13, "l_ankle_pitch": 14}
+
+
+@pytest.mark.parametrize("name", list(SAG))
+def test_tracking_and_range_on_both_legs(name):
+    col = SAG[name]
+    lo, hi = joint_ranges_counts()
+    j = list(SAG).index(name)
+
+    def fault_with(value, relative=True, **kw):
+        ctl = _ctl(seat_off_s=100.0, **kw)
+        _run(ctl, [IN] * 3)
+        r = _run(ctl, [IN], enc_fn=lambda k, e: e.__setitem__(col, e[col] + value if relative else value), k0=3)
+        return r[0][1]
+
+    assert fault_with(2090) == 0 and fault_with(-2090) == 0            # 10 deg = 2090 counts tolerated
+    assert fault_with(2091) == 5 and fault_with(-2091) == 5
+    assert fault_with(hi[j] + 1, False, tracking_limit_deg=90.0) == 4
+    assert fault_with(lo[j] - 1, False, tracking_limit_deg=90.0) == 4
+    assert fault_with(hi[j], False, tracking_limit_deg=90.0) != 4 and fault_with(lo[j], False, tracking_limit_deg=90.0) != 4
+    assert fault_with(-2 ** 31, False) == 4 and fault_with(2 ** 31 - 1, False) == 4
+
+
+def test_every_fault_code_is_reachable():
+    """1 sensor NaN, 2 sensor range, 3 stale, 4 encoder range, 5 tracking, 6 ZMP, 7 non-finite reference."""
+    def first_fault(fsr_fn=None, enc_fn=None, blob=GOOD, n=200, **kw):
+        ctl = Controller(blob, default_config(P, start_blend_s=0.0, seat_off_s=0.0, **kw), _seated_hold())
+        last = _seated_hold()
+        for k in range(n):
+            r, l_ = _feet(IN, k)
+            if fsr_fn:
+                fsr_fn(k, r, l_)
+            enc = last.copy()
+            if enc_fn:
+                enc_fn(k, enc)
+            s = ctl.step(enc, r, l_)
+            last = s.cmd.astype(np.int64)
+            if s.state == 3:
+                return s.diag.fault, k
+        return 0, n
+
+    def freeze(k, r, l_):
+        r[:], l_[:] = 400.0, 380.0
+
+    def toe(k, r, l_):
+        r[:], l_[:] = _feet(TOE, k)
+
+    assert first_fault(lambda k, r, l_: r.__setitem__(2, np.nan) if k >= 5 else None) == (1, 5)
+    assert first_fault(lambda k, r, l_: l_.__setitem__(1, 5000.0) if k >= 5 else None) == (2, 5)
+    assert first_fault(freeze) == (3, 51)
+    assert first_fault(enc_fn=lambda k, e: e.__setitem__(7, 209 * 250) if k >= 5 else None) == (4, 5)
+    assert first_fault(enc_fn=lambda k, e: e.__setitem__(13, e[13] + 209 * 15) if k >= 5 else None) == (5, 5)
+    assert first_fault(toe) == (6, 100)
+    q = Q.copy()
+    q[300:, 0], q[300:, 1] = -1e308, 1e308         # finite samples whose relative angle overflows
+    blob = trajectory_blob(T, q, 0 * Q, 0 * Q, 0.001)
+    fault, k = first_fault(blob=blob, n=400)
+    assert fault == 7 and 298 <= k <= 300
+
+
+# --- property tests of the blob (Hypothesis): round trip, and mutated bytes refused by name ------------
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+from hoap3.controller import BlobError  # noqa: E402
+
+#: examples per property; STANDUP_HYPOTHESIS_EXAMPLES=2000 for a deeper run
+EXAMPLES = int(os.environ.get("STANDUP_HYPOTHESIS_EXAMPLES", "60"))
+PROP = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow])
+NAMED = {"magic", "hash", "size", "checksum", "count", "dt", "sample", "reserved"}
+finite = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6, width=64)
+
+
+@st.composite
+def plans(draw):
+    n = draw(st.integers(2, 30))
+    dt = draw(st.sampled_from([0.001, 0.002, 0.0005]))
+    arrays = [np.array(draw(st.lists(finite, min_size=3 * n, max_size=3 * n))).reshape(n, 3) for _ in range(3)]
+    return np.arange(n) * dt, arrays, dt
+
+
+def _refused_by_name(blob, period):
+    with pytest.raises(BlobError) as e:
+        load_trajectory_blob(blob, period)
+    field = str(e.value).removeprefix("trajectory blob refused: ").split(":")[0]
+    assert field in NAMED and e.value.code < 0, str(e.value)
+    return field
+
+
+@PROP
+@given(plans())
+def test_property_blob_round_trip(plan):
+    """Write -> C load -> the same samples, bit for bit (the plan's times are the grid's)."""
+    t, (q, qd, qdd), dt = plan
+    got_dt, gq, gqd, gqdd = load_trajectory_blob(trajectory_blob(t, q, qd, qdd, dt), dt)
+    assert got_dt == dt and np.array_equal(gq, q) and np.array_equal(gqd, qd) and np.array_equal(gqdd, qdd)
+
+
+@PROP
+@given(plans(), st.data())
+def test_property_any_changed_byte_is_refused_by_name(plan, data):
+    """One changed byte anywhere (header, checksum or payload) is refused with a named code: FNV-1a
+    changes its state bijectively at every byte, so a single change always changes the checksum."""
+    t, (q, qd, qdd), dt = plan
+    blob = bytearray(trajectory_blob(t, q, qd, qdd, dt))
+    i = data.draw(st.integers(0, len(blob) - 1))
+    blob[i] ^= data.draw(st.integers(1, 255))
+    _refused_by_name(bytes(blob), dt)
+
+
+@PROP
+@given(plans(), st.data())
+def test_property_resealed_changes_give_a_named_error_or_the_right_samples(plan, data):
+    """Bytes changed and the checksum recomputed (a buggy writer): either a named refusal, or the blob
+    loads and holds exactly what its bytes say (decoded here with NumPy), every sample finite."""
+    t, (q, qd, qdd), dt = plan
+    blob = bytearray(trajectory_blob(t, q, qd, qdd, dt))
+    for _ in range(data.draw(st.integers(1, 3))):
+        i = data.draw(st.integers(0, len(blob) - 1))
+        blob[i] = data.draw(st.integers(0, 255))
+    blob = _reseal(blob)
+    try:
+        got_dt, gq, gqd, gqdd = load_trajectory_blob(blob, dt)
+    except BlobError:
+        _refused_by_name(blob, dt)
+        return
+    payload = np.frombuffer(blob[64:], dtype="<f8").reshape(-1, 9)
+    orig = trajectory_blob(t, q, qd, qdd, dt)
+    assert blob[:16] == orig[:16] and blob[24:60] == orig[24:60]     # every other header field unchanged
+    head_dt = struct.unpack_from("<d", blob, 16)[0]                  # dt may move within 1e-9 s
+    assert got_dt == head_dt and abs(head_dt - dt) <= 1e-9 and np.array_equal(gq, payload[:, :3]) and np.array_equal(gqd, payload[:, 3:6])
+    assert np.array_equal(gqdd, payload[:, 6:]) and np.all(np.isfinite(payload))
+
+
+@PROP
+@given(st.binary(max_size=600))
+def test_property_arbitrary_bytes_are_refused_by_name(data):
+    _refused_by_name(data, 0.001)
+
+
+@PROP
+@given(st.lists(st.floats(width=64), min_size=6, max_size=6), st.floats(width=64))
+def test_property_writer_refuses_or_writes_a_blob_that_loads(vals, dt):
+    """Any numbers, NaN and huge included: a ValueError from the writer, or a blob the C loader takes."""
+    t = np.array([0.0, 0.05])
+    q = np.array(vals).reshape(2, 3)
+    try:
+        blob = trajectory_blob(t, q, q, q, dt)
+    except ValueError as e:
+        assert re.match(r"^(q|dt|plan|resampled)", str(e)), str(e)
+        return
+    try:
+        load_trajectory_blob(blob, dt)
+    except BlobError as e:      # only an unusable period (the loader takes 0 < period <= 0.1 s)
+        assert e.code == -1 and not 0 < dt <= 0.1, str(e)
