@@ -31,7 +31,7 @@ __all__ = ["GENERATOR_VERSION", "model_hash", "render_model", "write_generated",
            "StaleReport", "PUBLIC_API"]
 
 #: Bump when the generator's output format changes (the hash then changes everywhere).
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 #: public C name, casadi suffix, and the C parameter list (name, length expression, is_output)
 PUBLIC_API = {
@@ -92,7 +92,11 @@ def _header(spec: ModelSpec, digest: str) -> str:
              f" * COM offsets: {'yes' if spec.com_offset else 'no (point mass at each link tip)'}; "
              f"link inertias: {'yes' if spec.inertia else 'no'}.",
              " * All functions are reentrant and allocate nothing; arrays are caller-owned doubles in SI",
-             " * units. Each returns <NAME>_OK or an error code. */",
+             f" * units. Each returns {up}_OK or one of the error codes below; on {up}_ERR_ARG,",
+             f" * {up}_ERR_NONFINITE and {up}_ERR_EVAL every output is set to NaN. The checks run in",
+             f" * this order: every input (p included) finite, else {up}_ERR_NONFINITE; p in range",
+             f" * ({spec.name}_check_params), else {up}_ERR_ARG; evaluation; every output finite, else",
+             f" * {up}_ERR_NONFINITE; for the ZMP, F_z > 0, else {up}_ERR_NO_CONTACT. */",
              f"#ifndef {up}_H", f"#define {up}_H", "", "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
              f"#define {up}_HASH \"{digest}\"",
              f"#define {up}_NQ {n}", f"#define {up}_NX {2 * n}", f"#define {up}_NP {spec.n_params}", ""]
@@ -105,12 +109,14 @@ def _header(spec: ModelSpec, digest: str) -> str:
     if spec.fixed:
         lines.append("/* baked in as constants: " + ", ".join(f"{k} = {v!r}" for k, v in spec.fixed.items()) + " */")
     lines += ["", f"#define {up}_OK 0", f"#define {up}_ERR_EVAL 1 /* the generated evaluation failed */",
-              f"#define {up}_ERR_NO_CONTACT 2 /* F_z <= 0: the ZMP does not exist */", ""]
+              f"#define {up}_ERR_NO_CONTACT 2 /* zmp only: F_z <= 0, the ZMP does not exist (x_zmp = NaN, f set) */",
+              f"#define {up}_ERR_ARG 3 /* a parameter out of range: see {spec.name}_check_params */",
+              f"#define {up}_ERR_NONFINITE 4 /* an input or an output is NaN or +-Inf */", ""]
     for key, cname in PUBLIC_API.items():
         ins, outs = FUNCTION_IO[key]
         lines.append(f"/* {cname}: " + ", ".join(ins) + " -> " + ", ".join(outs))
         for a in ins + outs:
-            lines.append(f" *   {a:8s}[{sizes[a]:>2}] {_DOC[a]}")
+            lines.append(f" *   {a:8s}[{sizes[a]:>2}] {_DOC[a].replace('<NAME>', up)}")
         lines.append(" */")
         args = [f"const double *{a}" for a in ins] + [f"double *{a}" for a in outs]
         lines.append(f"int {spec.name}_{cname}({', '.join(args)});")
@@ -126,7 +132,14 @@ def _source(spec: ModelSpec, digest: str) -> str:
     name, up, n = spec.name, spec.name.upper(), spec.n_links
     cs = f"{name}_cs_"
     out = [_stamp(spec, digest), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
-           "#include <math.h>", ""]
+           "#include <math.h>", "",
+           "/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
+           " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
+           f"static int {name}_finite_(const double *v, int n) {{",
+           "  double z = 0.0;", "  int i;", "  for (i = 0; i < n; ++i) z += 0.0 * v[i];", "  return z == 0.0;", "}", "",
+           f"static void {name}_nan_(double *v, int n) {{",
+           "  int i;", "  for (i = 0; i < n; ++i) v[i] = NAN;", "}", ""]
+    sizes = _sizes(spec)
     for key, cname in PUBLIC_API.items():
         ins, outs = FUNCTION_IO[key]
         f = f"{cs}{key}"
@@ -143,14 +156,25 @@ def _source(spec: ModelSpec, digest: str) -> str:
             body.append(f"  arg[{i}] = {a};")
         for i, o in enumerate(outs):
             body.append(f"  res[{i}] = {o + '_cm' if o in transposed else o};")
+        fail = " ".join(f"{name}_nan_({o}, {sizes[o]});" for o in outs)
+        # p is checked by check_params (which refuses NaN and Inf too); only then is it told apart
+        finite_in = " || ".join(f"!{name}_finite_({a}, {sizes[a]})" for a in ins if a != "p")
+        body.append(f"  if ({finite_in}) {{ {fail} return {up}_ERR_NONFINITE; }}")
+        body.append(f"  if ({name}_check_params(p) != -1) {{ {fail} "
+                    f"return {name}_finite_(p, {sizes['p']}) ? {up}_ERR_ARG : {up}_ERR_NONFINITE; }}")
         body.append(f"  flag = {f}(arg, res, iw, w, 0);")
-        body.append(f"  if (flag) return {up}_ERR_EVAL;")
+        body.append(f"  if (flag) {{ {fail} return {up}_ERR_EVAL; }}")
         for o in transposed:
             r, c = _ROW_MAJOR[o]
             body += [f"  {{ int i, j; for (i = 0; i < {r * n}; ++i) for (j = 0; j < {c * n}; ++j)",
                      f"      {o}[i * {c * n} + j] = {o}_cm[i + j * {r * n}]; }}"]
-        if key == "zmp":
-            body += [f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}"]
+        if key == "zmp":   # F_z decides contact; x_zmp is checked only where the ZMP exists
+            body += [f"  if (!{name}_finite_(f, 2)) {{ {fail} return {up}_ERR_NONFINITE; }}",
+                     f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}",
+                     f"  if (!{name}_finite_(x_zmp, 1)) {{ {fail} return {up}_ERR_NONFINITE; }}"]
+        else:
+            finite_out = " || ".join(f"!{name}_finite_({o}, {sizes[o]})" for o in outs)
+            body.append(f"  if ({finite_out}) {{ {fail} return {up}_ERR_NONFINITE; }}")
         body += [f"  return {up}_OK;", "}", ""]
         out += body
     checks = []

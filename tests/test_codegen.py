@@ -180,6 +180,71 @@ def test_ctypes_api_and_error_codes():
         lib.call("id", [0.0, 1.0], np.zeros(3), np.zeros(3), p)
 
 
+# error codes of the public C API (fatip3.h): hand-chosen invalid inputs, one per rule
+OK, ERR_NO_CONTACT, ERR_ARG, ERR_NONFINITE = 0, 2, 3, 4
+P_GOOD = np.array([9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264])
+
+
+def _call_all(lib, q, qd, acc, p):
+    """Status and outputs of every public function at one state (acc = qdd, and tau for fd / lin)."""
+    x = np.column_stack([q, qd]).ravel()
+    return {key: lib.call(key, *args) for key, args in {
+        "id": (q, qd, acc, p), "fd": (q, qd, acc, p), "zmp": (q, qd, acc, p), "com": (q, qd, p),
+        "terms": (q, qd, p), "lin": (x, acc, p)}.items()}
+
+
+@pytest.mark.parametrize("index, value", [(4, 0.0), (5, 0.0), (2, -0.5), (1, -0.01), (6, -0.2)])
+def test_invalid_parameters_give_err_arg_and_nan_outputs(index, value):
+    """m3 = 0, l1 = 0, a negative mass, a negative h or length: ERR_ARG from every function, never OK."""
+    lib = generated.load("fatip3")
+    p = P_GOOD.copy()
+    p[index] = value
+    q, qd, acc = np.radians([27.5, -53.3, 11.5]), np.array([0.1, -0.2, 0.3]), np.array([1.0, -2.0, 0.5])
+    for key, (status, outs) in _call_all(lib, q, qd, acc, p).items():
+        assert status == ERR_ARG, key
+        assert all(np.all(np.isnan(o)) for o in outs), key
+
+
+@pytest.mark.parametrize("where, value", [("q", np.nan), ("q", np.inf), ("qd", -np.inf), ("acc", np.nan),
+                                          ("p", np.nan), ("p", np.inf), ("p", -np.inf)])
+def test_non_finite_inputs_give_err_nonfinite(where, value):
+    lib = generated.load("fatip3")
+    args = {"q": np.radians([27.5, -53.3, 11.5]), "qd": np.array([0.1, -0.2, 0.3]),
+            "acc": np.array([1.0, -2.0, 0.5]), "p": P_GOOD.copy()}
+    args[where][1 if where != "p" else 4] = value
+    uses = {"id": "q qd acc p", "fd": "q qd acc p", "zmp": "q qd acc p", "com": "q qd p", "terms": "q qd p",
+            "lin": "q qd acc p"}
+    for key, (status, outs) in _call_all(lib, args["q"], args["qd"], args["acc"], args["p"]).items():
+        if where in uses[key].split():
+            assert status == ERR_NONFINITE, (key, status)     # zmp: not ERR_NO_CONTACT for a NaN input
+            assert all(np.all(np.isnan(o)) for o in outs), key
+        else:
+            assert status == OK, key
+
+
+def test_overflowing_outputs_give_err_nonfinite_and_valid_calls_stay_ok():
+    lib = generated.load("fatip3")
+    q = np.radians([27.5, -53.3, 11.5])
+    fast = np.array([1e200, 0.0, 0.0])             # finite input, q'^2 overflows to Inf
+    for key in ("id", "zmp", "terms", "fd"):
+        args = {"id": (q, fast, np.zeros(3), P_GOOD), "zmp": (q, fast, np.zeros(3), P_GOOD),
+                "terms": (q, fast, P_GOOD), "fd": (q, fast, np.zeros(3), P_GOOD)}[key]
+        status, outs = lib.call(key, *args)
+        assert status == ERR_NONFINITE and all(np.all(np.isnan(o)) for o in outs), key
+    for key, (status, outs) in _call_all(lib, q, np.array([0.1, -0.2, 0.3]), np.array([1.0, -2.0, 0.5]),
+                                         P_GOOD).items():
+        assert status == OK and all(np.all(np.isfinite(o)) for o in outs), key
+
+
+def test_header_template_is_filled_and_error_codes_documented():
+    text = (generated.model_dir("fatip3") / "fatip3.h").read_text()
+    assert "<NAME>" not in text
+    assert "layout FATIP3_P_* below" in text and "returns FATIP3_OK" in text
+    for code, value in [("FATIP3_OK", OK), ("FATIP3_ERR_NO_CONTACT", ERR_NO_CONTACT), ("FATIP3_ERR_ARG", ERR_ARG),
+                        ("FATIP3_ERR_NONFINITE", ERR_NONFINITE)]:
+        assert f"#define {code} {value} " in text or f"#define {code} {value}\n" in text, code
+
+
 def test_committed_generated_is_up_to_date():
     report = check_generated(load_specs(ROOT / "derive" / "models.toml"), generated.ROOT)
     assert report.ok, str(report)
