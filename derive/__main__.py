@@ -1,4 +1,8 @@
-"""``python -m derive``: regenerate generated/ from derive/models.toml, or check it is up to date."""
+"""``python -m derive``: regenerate generated/ from derive/models.toml, or check it is up to date.
+
+Exit codes: 0 done (or up to date), 1 ``--check`` found stale files, 2 bad model file or an output
+folder that cannot be written safely (the message names the file, the model and the key, or the
+files in the way)."""
 from __future__ import annotations
 
 import argparse
@@ -9,6 +13,8 @@ from pathlib import Path
 from .spec import SpecError, load_specs
 
 DEFAULT_MODELS = Path(__file__).resolve().parent / "models.toml"
+#: Entries of the generated/ package that are not generated code (kept, never reported).
+PACKAGE_FILES = frozenset({"__init__.py", "__pycache__"})
 
 
 def default_out() -> Path:
@@ -17,20 +23,26 @@ def default_out() -> Path:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m derive", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m derive", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--models", type=Path, default=DEFAULT_MODELS,
                     help="TOML file with one [[model]] table per model (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=None, help="output folder (default: the generated/ package)")
     ap.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 naming the stale files if the output differs")
+    ap.add_argument("--force", action="store_true",
+                    help="write into a folder that also holds files derive did not write (they are kept: "
+                         "derive never removes or overwrites a file without its stamp)")
     ap.add_argument("-q", "--quiet", action="store_true")
     args = ap.parse_args(argv)
-    return run(args.models, args.out or default_out(), check=args.check, quiet=args.quiet)
+    return run(args.models, args.out or default_out(), check=args.check, quiet=args.quiet, force=args.force)
 
 
-def run(models: Path, out: Path, check: bool = False, quiet: bool = False) -> int:
-    from .codegen import check_generated, model_hash, write_generated
+def run(models: Path, out: Path, check: bool = False, quiet: bool = False, force: bool = False) -> int:
+    from .codegen import check_generated, model_hash, planned_paths, render_all
+    from .outdir import OutputError, check_tree, write_tree
 
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     try:
         specs = load_specs(models)
     except SpecError as exc:
@@ -41,7 +53,14 @@ def run(models: Path, out: Path, check: bool = False, quiet: bool = False) -> in
         report = check_generated(specs, out)
         print(str(report), file=sys.stdout if report.ok else sys.stderr)
         return 0 if report.ok else 1
-    written = write_generated(specs, out)
+    allowed = PACKAGE_FILES if Path(out).resolve() == default_out().resolve() else frozenset()
+    try:
+        check_tree(out, planned_paths(specs), force=force, allowed=allowed)    # before the slow part
+        files = render_all(specs, progress=say)
+        written = write_tree(out, files, force=force, allowed=allowed)
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if not quiet:
         for s in specs:
             print(f"{s.name}: {s.n_links} links, {s.n_params} parameters ({', '.join(s.param_names())}), "

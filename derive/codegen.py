@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,10 +25,11 @@ import sympy as sp
 
 from .casadi_model import FUNCTION_IO, casadi_functions
 from .lagrange import derive
+from .outdir import check_tree, write_tree
 from .spec import ModelSpec
 
 __all__ = ["GENERATOR_VERSION", "model_hash", "render_model", "write_generated", "check_generated",
-           "StaleReport", "PUBLIC_API"]
+           "StaleReport", "PUBLIC_API", "STATUS_CODES", "planned_paths"]
 
 #: Bump when the generator's output format changes (the hash then changes everywhere).
 GENERATOR_VERSION = "2"
@@ -41,6 +42,16 @@ PUBLIC_API = {
     "com": "com",
     "terms": "dynamics_terms",
     "lin": "linearize",
+}
+
+
+#: Return codes of every public function: name (without the model prefix) -> (value, meaning).
+STATUS_CODES = {
+    "OK": (0, ""),
+    "ERR_EVAL": (1, "the generated evaluation failed"),
+    "ERR_NO_CONTACT": (2, "zmp only: F_z <= 0, the ZMP does not exist (x_zmp = NaN, f set)"),
+    "ERR_ARG": (3, "a parameter out of range: see {name}_check_params"),
+    "ERR_NONFINITE": (4, "an input or an output is NaN or +-Inf"),
 }
 
 
@@ -108,10 +119,10 @@ def _header(spec: ModelSpec, digest: str) -> str:
         lines.append(f"#define {macro} {k} /* {pname} [{units[pname]}] */")
     if spec.fixed:
         lines.append("/* baked in as constants: " + ", ".join(f"{k} = {v!r}" for k, v in spec.fixed.items()) + " */")
-    lines += ["", f"#define {up}_OK 0", f"#define {up}_ERR_EVAL 1 /* the generated evaluation failed */",
-              f"#define {up}_ERR_NO_CONTACT 2 /* zmp only: F_z <= 0, the ZMP does not exist (x_zmp = NaN, f set) */",
-              f"#define {up}_ERR_ARG 3 /* a parameter out of range: see {spec.name}_check_params */",
-              f"#define {up}_ERR_NONFINITE 4 /* an input or an output is NaN or +-Inf */", ""]
+    lines.append("")
+    for code, (value, doc) in STATUS_CODES.items():
+        lines.append(f"#define {up}_{code} {value}" + (f" /* {doc.format(name=spec.name)} */" if doc else ""))
+    lines.append("")
     for key, cname in PUBLIC_API.items():
         ins, outs = FUNCTION_IO[key]
         lines.append(f"/* {cname}: " + ", ".join(ins) + " -> " + ", ".join(outs))
@@ -206,6 +217,7 @@ def _manifest(spec: ModelSpec, digest: str) -> str:
         "generated_by": "derive", "hash": digest, "generator": GENERATOR_VERSION,
         "sympy": sp.__version__, "casadi": ca.__version__, "spec": spec.as_dict(),
         "params": [{"name": p, "index": k, "unit": units[p]} for k, p in enumerate(spec.param_names())],
+        "status_codes": {code: value for code, (value, _) in STATUS_CODES.items()},
         "functions": {key: {"c_name": f"{spec.name}_{PUBLIC_API[key]}", "casadi_name": f"{spec.name}_cs_{key}",
                             "inputs": [[a, sizes[a]] for a in FUNCTION_IO[key][0]],
                             "outputs": [[a, sizes[a]] for a in FUNCTION_IO[key][1]]}
@@ -222,10 +234,16 @@ _CASADI_PRAGMA = """#if defined(__GNUC__)
 """
 
 
-def render_model(spec: ModelSpec) -> dict[str, str]:
-    """All generated files of one model, as {relative path: text}."""
+def render_model(spec: ModelSpec, progress=None) -> dict[str, str]:
+    """All generated files of one model, as {relative path: text}.  ``progress(message)``, if given,
+    is told when each slow stage starts (the SymPy derivation grows steeply with N)."""
+    say = progress or (lambda *_: None)
+    t0 = time.perf_counter()
+    say(f"{spec.name}: deriving {spec.n_links} links (SymPy, Lagrange) ...")
     digest = model_hash(spec)
-    fns = casadi_functions(derive(spec), prefix=f"{spec.name}_cs_")
+    sym = derive(spec)
+    say(f"{spec.name}: CasADi functions and C code ({time.perf_counter() - t0:.1f} s so far) ...")
+    fns = casadi_functions(sym, prefix=f"{spec.name}_cs_")
     base = f"{spec.name}_casadi"
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(base, {"with_header": True, "prefix": f"{spec.name}_cs_",
@@ -241,10 +259,16 @@ def render_model(spec: ModelSpec) -> dict[str, str]:
     return files
 
 
-def render_all(specs: list[ModelSpec]) -> dict[str, str]:
+def planned_paths(specs: list[ModelSpec]) -> list[str]:
+    """The relative paths :func:`render_all` produces (known before the slow derivation)."""
+    return [f"{s.name}/{s.name}{ext}" for s in specs for ext in ("_casadi.c", "_casadi.h", ".h", ".c", ".json")] \
+        + ["CMakeLists.txt"]
+
+
+def render_all(specs: list[ModelSpec], progress=None) -> dict[str, str]:
     files: dict[str, str] = {}
     for s in specs:
-        files.update(render_model(s))
+        files.update(render_model(s, progress))
     combined = hashlib.sha256("".join(model_hash(s) for s in specs).encode()).hexdigest()
     files["CMakeLists.txt"] = _cmake(specs, combined)
     return files
@@ -287,20 +311,12 @@ def check_generated(specs: list[ModelSpec], root: str | Path) -> StaleReport:
     return StaleReport(changed, missing, extra)
 
 
-def write_generated(specs: list[ModelSpec], root: str | Path) -> list[str]:
-    """Write every model's files under ``root`` (atomically per file); remove model folders and files
-    the derivation no longer produces.  Returns the paths written."""
-    root = Path(root)
-    files = render_all(specs)
-    for rel in _existing(root) - set(files) if root.exists() else ():
-        (root / rel).unlink()
-    for d in sorted(root.iterdir()) if root.exists() else ():
-        if d.is_dir() and not any(d.iterdir()):
-            shutil.rmtree(d)
-    for rel, text in files.items():
-        path = root / rel
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-    return sorted(files)
+def write_generated(specs: list[ModelSpec], root: str | Path, force: bool = False,
+                    allowed: frozenset[str] = frozenset()) -> list[str]:
+    """Write every model's files under ``root`` (atomically per file) and remove only derive's own
+    files (recognised by their stamp) that the derivation no longer produces.  A folder holding other
+    files is refused unless ``force``; those files are never removed or overwritten (see
+    :mod:`derive.outdir`).  ``allowed``: top-level names that are neither (the package's
+    ``__init__.py``).  Returns the paths written."""
+    check_tree(root, planned_paths(specs), force=force, allowed=allowed)   # refuse before deriving
+    return write_tree(root, render_all(specs), force=force, allowed=allowed)

@@ -8,6 +8,7 @@ regeneration.  The exception is ``fixed``: parameters a user chooses to bake in 
 from __future__ import annotations
 
 import keyword
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["ModelSpec", "SpecError", "load_specs", "C_KEYWORDS"]
+__all__ = ["ModelSpec", "SpecError", "load_specs", "C_KEYWORDS", "MAX_LINKS"]
 
 _C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 C_KEYWORDS = frozenset(
@@ -26,6 +27,9 @@ C_KEYWORDS = frozenset(
     "void volatile while _Bool _Complex _Imaginary".split()
 )
 _SPEC_KEYS = {"name", "n_links", "link_names", "com_offset", "inertia", "fixed", "description"}
+#: Largest chain derived: the SymPy derivation grows steeply with N (13 s at N = 8 on a 2-core
+#: machine, docs/codegen.md) and no humanoid sagittal chain needs more.
+MAX_LINKS = 12
 
 
 class SpecError(ValueError):
@@ -84,6 +88,14 @@ class ModelSpec:
         _check_identifier(self.name, "name")
         if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 1:
             raise SpecError(f"n_links = {self.n_links!r}: a chain needs an integer number of links >= 1")
+        if self.n_links > MAX_LINKS:
+            raise SpecError(f"n_links = {self.n_links}: at most {MAX_LINKS} links are supported (the symbolic "
+                            "derivation grows steeply with N: about 13 s at N = 8)")
+        if not isinstance(self.description, str):
+            raise SpecError(f"description = {self.description!r} must be a string")
+        if isinstance(self.link_names, (str, bytes)) or not isinstance(self.link_names, (list, tuple)):
+            raise SpecError(f"link_names = {self.link_names!r} must be a list of names, one per link "
+                            '(e.g. ["shank", "thigh", "trunk"])')
         names = tuple(self.link_names) or tuple(f"link{i + 1}" for i in range(self.n_links))
         if len(names) != self.n_links:
             raise SpecError(f"link_names has {len(names)} entries but n_links = {self.n_links}")
@@ -95,12 +107,17 @@ class ModelSpec:
         for flag in ("com_offset", "inertia"):
             if not isinstance(getattr(self, flag), bool):
                 raise SpecError(f"{flag} = {getattr(self, flag)!r} must be true or false")
+        if not isinstance(self.fixed, dict):
+            raise SpecError(f"fixed = {self.fixed!r} must be a table of parameter = number "
+                            "(e.g. fixed = { g = 9.80665 })")
         all_params = self._all_param_names()
         for key, value in dict(self.fixed).items():
             if key not in all_params:
                 raise SpecError(f"fixed.{key}: unknown parameter; known: {', '.join(all_params)}")
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise SpecError(f"fixed.{key} = {value!r} must be a number")
+            if not math.isfinite(value):
+                raise SpecError(f"fixed.{key} = {value!r} must be finite")
             lower = key.split("_")[0]
             if lower in ("m", "l", "g") and not value > 0:
                 raise SpecError(f"fixed.{key} = {value!r}: masses, lengths and g must be > 0")
@@ -136,12 +153,17 @@ class ModelSpec:
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "model") -> "ModelSpec":
+        if not isinstance(data, dict):
+            raise SpecError(f"{where}: {data!r} is not a table; write each model as a [[model]] table")
+        if isinstance(data.get("name"), str):
+            where = f"{where} ({data['name']})"
         unknown = set(data) - _SPEC_KEYS
         if unknown:
             raise SpecError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
                             f"allowed: {', '.join(sorted(_SPEC_KEYS))}")
         try:
-            return cls(**{k: (tuple(v) if k == "link_names" else v) for k, v in data.items()})
+            return cls(**{k: (tuple(v) if k == "link_names" and isinstance(v, list) else v)
+                          for k, v in data.items()})
         except SpecError as exc:
             raise SpecError(f"{where}: {exc}") from None
 
@@ -150,9 +172,19 @@ def load_specs(path: str | Path) -> list[ModelSpec]:
     """Read the models to generate from a TOML file with one ``[[model]]`` table each."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise SpecError(f"{path}: no such model file") from None
+    except IsADirectoryError:
+        raise SpecError(f"{path}: is a folder, not a model file (TOML)") from None
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read the model file: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")      # a UTF-8 byte-order mark (some editors write one) is fine
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{path}: not UTF-8 text (byte {exc.start}); a model file is TOML") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{path}: not valid TOML: {exc}") from None
     if set(data) - {"model"}:
