@@ -121,7 +121,7 @@ def _lib(cflags=("-O2",)):
     if key not in _LIB:
         src = CONTROLLER_DIR / "standup_controller.c"
         path = generated.build_shared("fatip3", extra_sources=[src], cflags=(*cflags, f"-I{CONTROLLER_DIR}"))
-        lib = ctypes.CDLL(str(path))
+        lib = generated.load_library(path)
         lib.sc_load_trajectory.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_void_p]
         lib.sc_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(ScConfig), ctypes.c_void_p,
                                 ctypes.POINTER(ctypes.c_int32)]

@@ -29,7 +29,7 @@ class Rollout:
 def load_rollout():
     """Compile (once per process; the library is cached by source hash) and return the C function."""
     if "fn" not in _LIB:
-        lib = ctypes.CDLL(str(generated.build_shared("fatip3", extra_sources=[ROLLOUT_C])))
+        lib = generated.load_library(generated.build_shared("fatip3", extra_sources=[ROLLOUT_C]))
         fn = lib.standup_rollout
         d = ctypes.POINTER(ctypes.c_double)
         fn.argtypes = [ctypes.c_int, ctypes.c_double] + [d] * 8 + [ctypes.c_int] + [d] * 6
