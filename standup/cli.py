@@ -26,7 +26,8 @@ def _say(args):
 
 def _cmd_derive(args) -> int:
     from derive.__main__ import DEFAULT_MODELS, default_out, run
-    return run(args.models or DEFAULT_MODELS, args.out or default_out(), check=args.check, quiet=args.quiet)
+    return run(args.models or DEFAULT_MODELS, args.out or default_out(), check=args.check, quiet=args.quiet,
+               force=args.force)
 
 
 @contextlib.contextmanager
@@ -293,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--models", type=Path, help="model definitions (default: derive/models.toml)")
     d.add_argument("--out", type=Path, help="output folder (default: the generated/ package)")
     d.add_argument("--check", action="store_true", help="write nothing; exit 1 naming stale files")
+    d.add_argument("--force", action="store_true",
+                   help="write into a folder that also holds other files (kept: derive removes only its own)")
     d.set_defaults(func=_cmd_derive)
 
     def common(p):

@@ -513,3 +513,74 @@ def test_a_library_writable_by_others_or_owned_by_another_user_is_refused(privat
         with pytest.raises(generated.BuildError, match="belongs to uid 12345"):
             generated.build_shared("fatip3")
     assert not marker.exists()
+
+
+# --- bad model files: a named error (file, model, key), exit 2, no traceback (issue 12) ----------------
+BAD_MODELS = [
+    ('fixed = { g = inf }', "model[0] (fatip3): fixed.g = inf must be finite"),
+    ('fixed = { g = nan }', "model[0] (fatip3): fixed.g = nan"),
+    ('fixed = 5', "model[0] (fatip3): fixed = 5 must be a table"),
+    ('fixed = { g = true }', "model[0] (fatip3): fixed.g = True must be a number"),
+    ('link_names = "abc"', "model[0] (fatip3): link_names = 'abc' must be a list"),
+    ('link_names = ["a", 3, "c"]', "model[0] (fatip3): link_names[1] = 3 is not a valid C identifier"),
+    ('description = 3', "model[0] (fatip3): description = 3 must be a string"),
+    ('com_offset = "yes"', "model[0] (fatip3): com_offset = 'yes' must be true or false"),
+]
+
+
+def _models_text(extra, n_links="3"):
+    return f'[[model]]\nname = "fatip3"\nn_links = {n_links}\n{extra}\n'
+
+
+@pytest.mark.parametrize("extra, msg", BAD_MODELS)
+def test_bad_model_keys_are_named(extra, msg, tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text(extra))
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 2 and f"{path}: {msg}" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("n_links, msg", [("25", "n_links = 25: at most 12 links"), ("2.5", "n_links = 2.5"),
+                                          ('"3"', "n_links = '3'"), ("true", "n_links = True")])
+def test_n_links_out_of_range_or_not_an_integer_is_refused_at_once(n_links, msg, tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text("", n_links))
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 2 and msg in err and "model[0] (fatip3)" in err
+
+
+def test_models_file_syntax_bom_folder_and_binary(tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text('[[model]]\nname = "fatip3"\nn_links = = 3\n')
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and f"{path}: not valid TOML" in err and "line 3" in err
+    path.write_bytes(b"\xef\xbb\xbf" + ONE.encode())               # a UTF-8 byte-order mark is fine
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "bom", capsys=capsys)
+    assert rc == 0 and (tmp_path / "bom" / "one" / "one.h").is_file()
+    path.write_bytes(b"\x00\xff\xfe binary")
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and "not UTF-8 text (byte 1)" in err
+    rc, err = _derive_cli("--models", tmp_path, "--check", capsys=capsys)
+    assert rc == 2 and "is a folder, not a model file" in err
+    path.write_text("model = [1, 2]\n")
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and "model[0]: 1 is not a table" in err
+
+
+def test_both_command_lines_exit_2_without_traceback(tmp_path, user_folder, capsys):
+    from standup.cli import main as standup_main
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text("fixed = { g = inf }"))
+    proc = subprocess.run([sys.executable, "-m", "derive", "--models", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2 and "fixed.g = inf must be finite" in proc.stderr and "Traceback" not in proc.stderr
+    assert standup_main(["derive", "--models", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "fixed.g = inf must be finite" in capsys.readouterr().err
+    path.write_text(ONE)
+    before = _tree(user_folder)
+    assert standup_main(["derive", "--models", str(path), "--out", str(user_folder)]) == 2
+    assert "did not write" in capsys.readouterr().err and _tree(user_folder) == before
+    assert standup_main(["derive", "--models", str(path), "--out", str(user_folder), "--force"]) == 0
+    after = _tree(user_folder)
+    assert {k: after[k] for k in before} == before and "one/one.c" in after
