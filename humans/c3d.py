@@ -31,6 +31,8 @@ class MarkerData:
 def write_markers(path, points: dict, rate: float, description: str = "") -> Path:
     """Write markers (K, 3) [m] as a C3D file in millimetres; NaN marks a missing sample."""
     import ezc3d
+    if not (np.isfinite(rate) and rate > 0):            # ezc3d aborts the process on a zero rate
+        raise C3DError(f"{path}: frame rate {rate!r} Hz: must be a positive number")
     labels = list(points)
     k = next(iter(points.values())).shape[0]
     arr = np.ones((4, len(labels), k))
@@ -58,7 +60,10 @@ def _check_complete(path: Path) -> None:
     data block; the file must hold all those frames.  Checked for Intel byte order (what Qualisys,
     Vicon and ezc3d write); other processor types are left to ezc3d.
     """
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise C3DError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if len(raw) < 512 or raw[1] != 0x50:
         raise C3DError(f"{path}: not a readable C3D file (no C3D header)")
     w = np.frombuffer(raw[:20], dtype="<i2")
@@ -68,6 +73,9 @@ def _check_complete(path: Path) -> None:
     param_start = (raw[0] - 1) * 512
     if len(raw) < param_start + 4 or raw[param_start + 3] != 84:       # 84: Intel
         return
+    rate = float(np.frombuffer(raw[20:24], dtype="<f4")[0])
+    if not (np.isfinite(rate) and rate > 0):     # ezc3d fails on it with "vector::_M_default_append"
+        raise C3DError(f"{path}: the header's frame rate is {rate:g} Hz: not a positive number")
     frames = last - first + 1
     width = 4 if scale < 0 else 2
     need = (data_start - 1) * 512 + frames * (4 * n_points + n_analog) * width
@@ -80,6 +88,8 @@ def read_markers(path) -> MarkerData:
     """Read every labelled marker of a C3D file into metres; refuse unknown units and truncated files."""
     import ezc3d
     path = Path(path)
+    if path.is_dir():
+        raise C3DError(f"{path}: is a directory, not a C3D file")
     if not path.is_file():
         raise C3DError(f"{path}: no such C3D file")
     _check_complete(path)
@@ -94,6 +104,8 @@ def read_markers(path) -> MarkerData:
     if unit not in _UNITS:
         raise C3DError(f"{path}: POINT:UNITS = {unit!r}; this tool reads 'mm' or 'm'")
     rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
+    if not (np.isfinite(rate) and rate > 0):
+        raise C3DError(f"{path}: POINT:RATE = {rate:g} Hz: not a positive number")
     if pts.shape[2] == 0:
         raise C3DError(f"{path}: no frames")
     resid = c["data"]["meta_points"]["residuals"]

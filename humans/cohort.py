@@ -21,7 +21,8 @@ from .anthropometry import COHORT, Subject
 from .c3d import read_markers
 from .markers import load_marker_table
 from .profiles import SubjectProfile, TargetProfile, subject_profile, target_profile, trial_dynamics, trial_profile
-from .reader import fit_subject_pendulum, read_markers_csv, read_subject_table, sagittal_trial, trial_files
+from .c3d import C3DError
+from .reader import fit_subject_pendulum, read_markers_csv, read_subject_rows, sagittal_trial, trial_files
 from .synthetic import SYNTHETIC_LABEL, write_synthetic_cohort
 
 __all__ = ["CohortResult", "build_cohort", "process_folder", "detect_onset_end", "ONSET_SPEED"]
@@ -46,6 +47,7 @@ class CohortResult:
     wall_time: float
     label: str = ""
     trials: dict = field(default_factory=dict)   # file name -> (t, q, onset, end)
+    notes: list = field(default_factory=list)    # what the reader changed (e.g. a mirrored trial), for the log
 
 
 def process_folder(folder, subjects: list[Subject] | None = None, table=None,
@@ -53,20 +55,31 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
     """Target reward profile of the trials in ``folder`` (``subjects.csv`` there unless given)."""
     t0 = time.perf_counter()
     folder = Path(folder)
-    subjects = subjects or read_subject_table(folder / "subjects.csv")
+    if not folder.is_dir():
+        raise C3DError(f"{folder}: no such folder of trials")
+    if subjects:
+        rows = [("", s) for s in subjects]
+    else:
+        table_path = folder / "subjects.csv"
+        rows = [(f"{table_path}:{ln}", s) for ln, s in read_subject_rows(table_path)]
     table = table or load_marker_table()
-    profiles, pendulums, trials_out = [], {}, {}
-    for subj in subjects:
+    files = {s.id: trial_files(folder, s, where) for where, s in rows}   # every subject has trials, before any work
+    profiles, pendulums, trials_out, notes = [], {}, {}, []
+    for _, subj in rows:
         sag = []
-        for f in trial_files(folder, subj):
+        for f in files[subj.id]:
             md = read_markers(f) if f.suffix == ".c3d" else read_markers_csv(f, table.frame_rate_hz)
             sag.append(sagittal_trial(md, table))
+            notes.extend(sag[-1].notes)
         pend = fit_subject_pendulum(subj, sag)
         pendulums[subj.id] = pend
         prepared = []
         for tr in sag:
             q, qd, qdd = smooth_derivatives(tr.t, tr.angles(), 0.05, 3)
-            onset, end = detect_onset_end(tr.t, qd)
+            try:
+                onset, end = detect_onset_end(tr.t, qd)
+            except ValueError as exc:
+                raise C3DError(f"{tr.path}: {exc}") from None
             prepared.append((tr, q, qd, qdd, onset, end))
             trials_out[Path(tr.path).name] = (tr.t, q, onset, end)
         u_max = np.zeros(3)
@@ -83,7 +96,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
         descs = {tr.description for tr in sag}
         label = SYNTHETIC_LABEL if any("SYNTHETIC" in d for d in descs) else f"recorded trials in {folder}"
     return CohortResult(target_profile(profiles, label=label), profiles, pendulums, time.perf_counter() - t0, label,
-                        trials_out)
+                        trials_out, notes)
 
 
 def build_cohort(seed: int = 2013, n_trials: int = 20, subjects: tuple[Subject, ...] = COHORT,

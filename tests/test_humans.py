@@ -163,3 +163,160 @@ def test_target_profile_shape(cohort):
     assert tg.s.shape == tg.mean.shape == tg.std.shape == (101,)
     assert np.all((tg.mean > 0) & (tg.mean <= 1)) and np.all(tg.std >= 0)
     assert len(cohort.subjects) == 8 and all(len(sp.trials) == 20 for sp in cohort.subjects)
+
+
+# --- subject tables and trials a user may hand in (issue 12) ---------------------------------------------
+from humans.reader import MAX_MARKER_SPEED, SubjectTableError, read_subject_rows, read_subject_table  # noqa: E402
+
+_HEAD = "id,mass_kg,height_m\n"
+
+
+@pytest.mark.parametrize("content, msg", [
+    ("", "subjects.csv: empty"),
+    ("\n\n", "subjects.csv: empty"),
+    (_HEAD, "subjects.csv: no subjects"),
+    ("id,mass,height_m\nP1,68.3,1.79\n", "subjects.csv:1: column 'mass_kg' is missing"),
+    (_HEAD + "P1,68.3\n", "subjects.csv:2: 2 fields, the header has 3"),
+    (_HEAD + "P1,68.3,1.79\nP2,60.9,1.68,7\n", "subjects.csv:3: 4 fields, the header has 3"),
+    (_HEAD + "P1,nan,1.79\n", r"subjects.csv:2: column 2 \(mass_kg\) = nan is not a human body mass in kg"),
+    (_HEAD + "P1,-68.3,1.79\n", r"subjects.csv:2: column 2 \(mass_kg\) = -68.3 is not a human body mass"),
+    (_HEAD + "P1,68300,1.79\n", r"subjects.csv:2: column 2 \(mass_kg\) = 68300 .*: grams\?"),
+    (_HEAD + "P1,68.3,179\n", r"subjects.csv:2: column 3 \(height_m\) = 179 .*: centimetres\?"),
+    (_HEAD + "P1,68.3,inf\n", r"subjects.csv:2: column 3 \(height_m\) = inf is not a human stature"),
+    (_HEAD + "P1,heavy,1.79\n", r"subjects.csv:2: column 2 \(mass_kg\) = 'heavy' is not a number"),
+    (_HEAD + ",68.3,1.79\n", r"subjects.csv:2: column 1 \(id\) is empty"),
+    (_HEAD + "*,68.3,1.79\n", r"subjects.csv:2: column 1 \(id\) = '\*': an id is letters, digits"),
+    (_HEAD + "P1_a,68.3,1.79\n", r"subjects.csv:2: column 1 \(id\) = 'P1_a'"),
+    (_HEAD + "P[12],68.3,1.79\n", r"subjects.csv:2: column 1 \(id\) = 'P\[12\]'"),
+    (_HEAD + "P1,68.3,1.79\n\nP1,60.9,1.68\n", r"subjects.csv:4: column 1 \(id\) = 'P1' is already on line 2"),
+])
+def test_bad_subject_tables_name_file_line_and_column(tmp_path, content, msg):
+    path = tmp_path / "subjects.csv"
+    path.write_text(content)
+    with pytest.raises(SubjectTableError, match=msg):
+        read_subject_table(path)
+
+
+def test_subject_table_bom_semicolons_and_unreadable_files(tmp_path):
+    want = [("P1", 68.3, 1.79), ("P2", 60.9, 1.68)]
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbfid,mass_kg,height_m\r\nP1,68.3,1.79\r\nP2,60.9,1.68\r\n")
+    (tmp_path / "semi.csv").write_text("id;height_m;mass_kg;note\nP1;1.79;68.3;x\nP2;1.68;60.9;\n")
+    for name in ("bom.csv", "semi.csv"):
+        got = read_subject_rows(tmp_path / name)
+        assert [(ln, s.id, s.mass, s.height) for ln, s in got] == [(2, *want[0]), (3, *want[1])]
+    with pytest.raises(SubjectTableError, match="nope.csv: no such subject table"):
+        read_subject_table(tmp_path / "nope.csv")
+    with pytest.raises(SubjectTableError, match="is a directory, not a subject table"):
+        read_subject_table(tmp_path)
+    (tmp_path / "bin.csv").write_bytes(b"id,mass_kg\xff\xfe\x00")
+    with pytest.raises(SubjectTableError, match=r"bin.csv: not a text file \(byte 11 is not UTF-8\)"):
+        read_subject_table(tmp_path / "bin.csv")
+
+
+def test_a_subject_without_trials_names_the_table_line(tmp_path, one_trial):
+    subj, tr, pts = one_trial
+    write_markers(tmp_path / "P1_01.c3d", pts, 240.0)
+    (tmp_path / "subjects.csv").write_text(_HEAD + "P1,68.3,1.79\nP9,70,1.7\n")
+    with pytest.raises(SubjectTableError, match=r"subjects.csv:3: no trial files P9_\*.c3d or P9_\*.csv for subject P9"):
+        process_folder(tmp_path)
+    with pytest.raises(C3DError, match="no such folder of trials"):
+        process_folder(tmp_path / "nope")
+
+
+def _csv_text(pts, frames=None, rows=None):
+    k = next(iter(pts.values())).shape[0]
+    frames = list(range(1, k + 1)) if frames is None else frames
+    order = range(k) if rows is None else rows
+    lines = [",".join(["frame"] + [f"{m}_{a}" for m in MARKERS for a in "xyz"])]
+    for f, r in zip(frames, order):
+        lines.append(",".join([str(f)] + [f"{v * 1000:.4f}" for m in MARKERS for v in pts[m][r]]))
+    return "\n".join(lines) + "\n"
+
+
+def test_bad_marker_csv_rows_and_frames(tmp_path, one_trial):
+    subj, tr, pts = one_trial
+    k = tr.t.size
+    perm = np.random.default_rng(3).permutation(k)
+    cases = {
+        "shuffled": (_csv_text(pts, frames=list(perm + 1), rows=perm), r"shuffled.csv:3: frame \d+ follows frame \d+"),
+        "doubled": (_csv_text(pts, frames=[i // 2 + 1 for i in range(k)], rows=[i // 2 for i in range(k)]),
+                    "doubled.csv:3: frame 1 follows frame 1: the frame column must count up by one"),
+        "gap": (_csv_text(pts, frames=[i + 1 + (i >= 10) for i in range(k)]), "gap.csv:12: frame 12 follows frame 10"),
+    }
+    good = _csv_text(pts).splitlines()
+    cases["cut"] = ("\n".join(good[:40] + [good[40][:30]] + good[41:]) + "\n", r"cut.csv:41: \d+ fields, the header has 64")
+    bad = good[5].split(",")
+    bad[7] = "inf"
+    cases["inf"] = ("\n".join(good[:5] + [",".join(bad)] + good[6:]) + "\n",
+                    r"inf.csv:6: column 8 \(L_MT5_x\) = 'inf' is not a position in mm")
+    bad[7] = "1.5.3"
+    cases["junk"] = ("\n".join(good[:5] + [",".join(bad)] + good[6:]) + "\n", r"junk.csv:6: column 8 \(L_MT5_x\) = '1.5.3'")
+    cases["noframe"] = ("\n".join(good[:5] + ["x" + good[5]] + good[6:]) + "\n", r"noframe.csv:6: column 1 \(frame\)")
+    for name, (text, msg) in cases.items():
+        (tmp_path / f"{name}.csv").write_text(text)
+        with pytest.raises(C3DError, match=msg):
+            read_markers_csv(tmp_path / f"{name}.csv", 240.0)
+    (tmp_path / "bin.csv").write_bytes(b"frame,\x00\xff\xfe")
+    with pytest.raises(C3DError, match="bin.csv: not a text file"):
+        read_markers_csv(tmp_path / "bin.csv", 240.0)
+    with pytest.raises(C3DError, match="is a directory, not a marker CSV file"):
+        read_markers_csv(tmp_path, 240.0)
+    (tmp_path / "ok.csv").write_text(_csv_text(pts))
+    with pytest.raises(C3DError, match="frame rate nan Hz"):
+        read_markers_csv(tmp_path / "ok.csv", float("nan"))
+
+
+def test_bad_c3d_header_directory_and_unreadable(tmp_path, one_trial):
+    subj, tr, pts = one_trial
+    data = bytearray(write_markers(tmp_path / "good.c3d", pts, 240.0).read_bytes())
+    assert np.frombuffer(bytes(data[20:24]), "<f4")[0] == 240.0       # the header's frame rate (C3D spec: words 11-12)
+    data[20:24] = np.array([np.nan], "<f4").tobytes()
+    (tmp_path / "nanrate.c3d").write_bytes(bytes(data))
+    with pytest.raises(C3DError, match="nanrate.c3d: the header's frame rate is nan Hz"):
+        read_markers(tmp_path / "nanrate.c3d")
+    (tmp_path / "dir.c3d").mkdir()
+    with pytest.raises(C3DError, match="dir.c3d: is a directory, not a C3D file"):
+        read_markers(tmp_path / "dir.c3d")
+    with pytest.raises(C3DError, match="frame rate 0.0 Hz: must be a positive number"):
+        write_markers(tmp_path / "zero.c3d", pts, 0.0)
+    assert not (tmp_path / "zero.c3d").exists()
+
+
+def _sag(pts, name="t"):
+    from humans.c3d import MarkerData
+    return sagittal_trial(MarkerData(pts, 240.0, name))
+
+
+def test_silently_wrong_trials_are_refused_with_marker_and_frames(one_trial):
+    subj, tr, pts = one_trial
+    spiked = {k: v.copy() for k, v in pts.items()}
+    spiked["R_ACRO"][150, 0] += 1e6                                     # one frame 1000 km away
+    with pytest.raises(C3DError, match=r"spiked: marker R_ACRO jumps by 1e\+06 m from frame 150 to frame 151"):
+        _sag(spiked, "spiked")
+    quick = {k: v.copy() for k, v in pts.items()}
+    quick["L_WRI"][300:, 2] += 1.2 * MAX_MARKER_SPEED / 240.0          # one frame at 1.2 x the limit
+    with pytest.raises(C3DError, match=r"quick: marker L_WRI jumps by 0.05\d* m from frame 300 to frame 301"):
+        _sag(quick, "quick")
+    slow = {k: v.copy() for k, v in pts.items()}
+    slow["L_WRI"][300:, 2] += 0.7 * MAX_MARKER_SPEED / 240.0           # 7 m/s: fast, but a person can
+    assert _sag(slow, "slow").points["ankle"].shape == pts["C7"][:, :2].shape
+    with pytest.raises(C3DError, match=r"reversed: the hip \(GTRO\) goes from 0.9\d m to 0.5\d m high"):
+        _sag({k: v[::-1].copy() for k, v in pts.items()}, "reversed")
+    with pytest.raises(C3DError, match="still: the hip .* no movement"):
+        _sag({k: np.repeat(v[:1], v.shape[0], axis=0) for k, v in pts.items()}, "still")
+    with pytest.raises(C3DError, match=r"doubled: \d+ single frames \(frames 148, 150, 152, .*repeat the frame before"):
+        # 0.3 s (72 frames) seated, then moving: 1-based frame 148 is the first doubled moving one
+        _sag({k: np.repeat(v, 2, axis=0)[: v.shape[0]] for k, v in pts.items()}, "doubled")
+
+
+def test_a_trial_facing_the_other_way_is_mirrored_and_said(one_trial, caplog):
+    subj, tr, pts = one_trial
+    turned = {k: v * np.array([-1.0, -1.0, 1.0]) for k, v in pts.items()}     # turned 180 deg about z
+    with caplog.at_level("WARNING", logger="humans.reader"):
+        a = _sag(turned, "turned")
+    b = _sag(pts, "ok")
+    assert np.abs(a.angles() - b.angles()).max() < 1e-9
+    assert a.notes and "turned: the participant faces -x, not x" in a.notes[0] and "mirrored" in a.notes[0]
+    assert not b.notes and "faces -x" in caplog.text
+    # the pendulum angles are those the synthetic trial was made from (independent of the reader's path)
+    assert np.degrees(np.abs(a.angles() - tr.q).max()) < 0.5
