@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["HoapFileError", "JOINTS", "Sequence", "read_sequence", "write_sequence", "read_encoders",
-           "SensorLog", "read_sensors", "read_zmp_file", "counts_to_q", "q_to_counts", "SAGITTAL"]
+           "SensorLog", "read_sensors", "read_zmp_file", "counts_to_q", "q_to_counts", "SAGITTAL", "FSR_COLUMNS",
+           "FSR_RAW_RANGE"]
 
 #: the 23 joint columns of a sequence line (columns 3..25) and of readsequence.csv (columns 1..23)
 JOINTS = (["r_hip_yaw", "r_hip_roll", "r_hip_pitch", "r_knee", "r_ankle_pitch", "r_ankle_roll"]
@@ -36,6 +37,12 @@ _SIGN = {"hip_pitch": -1, "knee": 1, "ankle_pitch": 1}
 #: manual DH ranges in degrees (Table 6.4-1), checked on every file read
 _DH_RANGE = {"hip_pitch": (-82.0, 71.0), "knee": (-1.0, 130.0), "ankle_pitch": (-61.0, 61.0)}
 _ANY_RANGE = 209 * 200  # no HOAP-3 joint turns more than 200 deg from zero
+_INT32 = 2**31          # counts and raw sensor values are 32-bit integers on the robot
+#: raw A/D values of the foot sensors (CH0..CH3 of each foot): a 12-bit converter's range at most
+#: (the shared run spans 206..482); anything outside is not a sensor reading
+FSR_RAW_RANGE = (0, 4095)
+#: no per-foot ZMP coordinate [mm] or force of a ZMP file reaches this (the sole is 108 mm long)
+_ZMP_ABS_MAX = 1e4
 
 
 class HoapFileError(ValueError):
@@ -82,14 +89,25 @@ def _check_ranges(path, joints: np.ndarray, line_numbers) -> None:
         raise HoapFileError(f"{path}:{line_numbers[k]}: {JOINTS[col]} = {joints[k, col]} counts is out of range")
 
 
-def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False):
-    path = Path(path)
+def _read_text(path: Path, what: str) -> str:
+    if path.is_dir():
+        raise HoapFileError(f"{path}: is a directory, not a {what} file")
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise HoapFileError(f"{path}: no such {what} file") from None
-    except UnicodeDecodeError:
-        raise HoapFileError(f"{path}: not a text file (expected a HOAP-3 {what} file)") from None
+    except OSError as exc:
+        raise HoapFileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise HoapFileError(f"{path}: not a text file (byte {exc.start + 1} is not UTF-8; expected a HOAP-3 "
+                            f"{what} file)") from None
+
+
+def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False):
+    path = Path(path)
+    text = _read_text(path, what)
     rows, flags, numbers = [], [], []
     for i, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -99,11 +117,14 @@ def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False)
         if len(nums) < n_numeric or (rest and not allow_flags):
             raise HoapFileError(f"{path}:{i}: {len(toks)} columns, a {what} line has "
                                 f"{n_numeric}{' plus optional flags' if allow_flags else ''}")
-        try:
-            rows.append([int(v) for v in nums])
-        except ValueError:
-            bad = next(v for v in nums if not re.fullmatch(r"[+-]?\d+", v))
-            raise HoapFileError(f"{path}:{i}: column {nums.index(bad) + 1} = {bad!r} is not an integer count") from None
+        bad = next((j for j, v in enumerate(nums) if not re.fullmatch(r"[+-]?[0-9]+", v)), None)
+        if bad is not None:
+            raise HoapFileError(f"{path}:{i}: column {bad + 1} = {nums[bad]!r} is not an integer count")
+        vals = [int(v) for v in nums]
+        big = next((j for j, v in enumerate(vals) if not -_INT32 <= v < _INT32), None)
+        if big is not None:
+            raise HoapFileError(f"{path}:{i}: column {big + 1} = {nums[big]} does not fit the robot's 32-bit integers")
+        rows.append(vals)
         if rest and not all(re.fullmatch(r"[A-Za-z]+", r) for r in rest):
             raise HoapFileError(f"{path}:{i}: trailing fields {rest} are not flags")
         flags.append(rest)
@@ -143,7 +164,8 @@ def read_sequence(path) -> Sequence:
         raise HoapFileError(f"{path}:{numbers[k]}: period {rows[k, 0]} ms; sendseq needs >= 1 ms per line")
     joints = rows[:, 2:]
     _check_ranges(path, joints, numbers)
-    sep = ";" if ";" in Path(path).read_text().splitlines()[0] else ","
+    first = next(ln for ln in _read_text(Path(path), "sequence").splitlines() if ln.strip())
+    sep = ";" if ";" in first else ","
     return Sequence(period=rows[:, 0] / 1000.0, mode=rows[:, 1], joints=joints, flags=flags, separator=sep,
                     path=str(path))
 
@@ -151,14 +173,36 @@ def read_sequence(path) -> Sequence:
 def write_sequence(path, seq: Sequence) -> None:
     """Write ``seq`` in the exact layout it was read in (separator and flags kept); atomic."""
     path = Path(path)
-    period_ms = np.rint(seq.period * 1000).astype(np.int64)
+    period = np.asarray(seq.period, dtype=float)
+    joints, mode = np.asarray(seq.joints), np.asarray(seq.mode)
+    k = period.size
+    if period.ndim != 1 or k == 0 or joints.shape != (k, len(JOINTS)) or mode.shape != (k,):
+        raise HoapFileError(f"{path}: a sequence needs period (K,), mode (K,) and joints (K, {len(JOINTS)}) with K >= 1; "
+                            f"got {period.shape}, {mode.shape}, {joints.shape}")
+    if seq.separator not in (",", ";"):
+        raise HoapFileError(f"{path}: separator {seq.separator!r}: sendseq reads ',' or ';'")
+    if seq.flags and len(seq.flags) != k:
+        raise HoapFileError(f"{path}: {len(seq.flags)} lines of flags for {k} lines")
+    bad = np.flatnonzero(~(period * 1000 >= 0.5) | ~np.isfinite(period))
+    if bad.size:
+        raise HoapFileError(f"{path}: line {bad[0] + 1}: period {float(period[bad[0]]):g} s; sendseq needs >= 1 ms per line")
+    for name, arr in (("mode", mode), ("joint counts", joints)):
+        if not np.issubdtype(arr.dtype, np.integer) or np.any(np.abs(arr.astype(np.int64)) >= _INT32):
+            raise HoapFileError(f"{path}: {name} must be 32-bit integers")
+    period_ms = np.rint(period * 1000).astype(np.int64)
     lines = []
-    for k in range(len(period_ms)):
-        fields = [str(period_ms[k]), str(seq.mode[k]), *map(str, seq.joints[k]), *(seq.flags[k] if seq.flags else [])]
+    for i in range(k):
+        flags = list(seq.flags[i]) if seq.flags else []
+        if not all(isinstance(f, str) and re.fullmatch(r"[A-Za-z]+", f) for f in flags):
+            raise HoapFileError(f"{path}: line {i + 1}: flags {flags} are not letters")
+        fields = [str(period_ms[i]), str(mode[i]), *map(str, joints[i]), *flags]
         lines.append(seq.separator.join(fields))
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        tmp.write_text("\n".join(lines) + "\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def read_encoders(path) -> np.ndarray:
@@ -178,20 +222,48 @@ class SensorLog:
     path: str = ""
 
 
+#: 0-based columns of readsensors.csv: right foot FSR CH0..CH3, left foot FSR CH0..CH3
+FSR_COLUMNS = {"right": (0, 1, 2, 3), "left": (6, 7, 8, 9)}
+
+
 def read_sensors(path) -> SensorLog:
-    """Read ``readsensors.csv`` (25 columns: 1-4 right FSR, 7-10 left FSR, 13-15 accel, 16-18 gyro)."""
-    rows, _, _ = _read_rows(path, 25, "sensor log")
+    """Read ``readsensors.csv`` (25 columns: 1-4 right FSR, 7-10 left FSR, 13-15 accel, 16-18 gyro); refuse
+    raw FSR values outside :data:`FSR_RAW_RANGE`."""
+    rows, _, numbers = _read_rows(path, 25, "sensor log")
+    lo, hi = FSR_RAW_RANGE
+    for foot, cols in FSR_COLUMNS.items():
+        bad = np.argwhere((rows[:, cols] < lo) | (rows[:, cols] > hi))
+        if bad.size:
+            k, c = bad[0]
+            raise HoapFileError(f"{path}:{numbers[k]}: column {cols[c] + 1} ({foot} FSR CH{c}) = {rows[k, cols[c]]} is "
+                                f"not a raw sensor value ({lo}..{hi})")
     return SensorLog(fsr_right=rows[:, 0:4], fsr_left=rows[:, 6:10], accel=rows[:, 12:15], gyro=rows[:, 15:18],
                      path=str(path))
 
 
 def read_zmp_file(path) -> np.ndarray:
-    """A per-foot ZMP file (K, 3): lateral x [mm], sagittal y [mm] (forward of the ankle), force."""
+    """A per-foot ZMP file (K, 3): lateral x [mm], sagittal y [mm] (forward of the ankle), force; whitespace
+    separated.  Refuses non-numbers, NaN, infinities and values beyond any foot (|v| > 1e4)."""
     path = Path(path)
-    try:
-        data = np.loadtxt(path, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise HoapFileError(f"{path}: not a ZMP file ({exc})") from None
-    if data.shape[1] != 3:
-        raise HoapFileError(f"{path}: {data.shape[1]} columns, a ZMP file has 3 (x_mm y_mm force)")
-    return data
+    text = _read_text(path, "ZMP")
+    rows = []
+    for i, line in enumerate(text.splitlines(), start=1):
+        toks = line.split()
+        if not toks:
+            continue
+        if len(toks) != 3:
+            raise HoapFileError(f"{path}:{i}: {len(toks)} columns, a ZMP file has 3 (x_mm y_mm force)")
+        vals = []
+        for j, tok in enumerate(toks):
+            try:
+                v = float(tok)
+            except ValueError:
+                v = math.nan
+            if not (abs(v) <= _ZMP_ABS_MAX):
+                raise HoapFileError(f"{path}:{i}: column {j + 1} ({('x_mm', 'y_mm', 'force')[j]}) = {tok!r} is not a "
+                                    f"ZMP value (a finite number within +-{_ZMP_ABS_MAX:g})")
+            vals.append(v)
+        rows.append(vals)
+    if not rows:
+        raise HoapFileError(f"{path}: empty ZMP file")
+    return np.array(rows)

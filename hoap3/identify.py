@@ -20,16 +20,25 @@ import casadi as ca
 import numpy as np
 
 from derive import ModelSpec, cached_functions
-from .files import read_sensors, read_sequence
+from .files import COUNTS_PER_DEG, FSR_COLUMNS, SAGITTAL, HoapFileError, read_sensors, read_sequence, read_zmp_file
 from .fsr import combine_feet, foot_zmp, load_calibration
 from .robot import Robot, load_robot
 from .signals import seat_off_index, smooth_derivatives
 
 __all__ = ["IdentificationData", "IdentificationResult", "load_identification_data", "zmp_function",
-           "identify_lsq", "identify_de", "identifiability", "bootstrap", "rmse", "PARAM_NAMES", "plot_fit"]
+           "identify_lsq", "identify_de", "identifiability", "bootstrap", "rmse", "PARAM_NAMES", "plot_fit",
+           "check_run", "on_bounds"]
 
 PARAM_NAMES = ("l1", "l2", "l3", "m1", "m2", "m3")
 _SPEC = ModelSpec(name="fatip3", n_links=3)
+
+# Data checks before a fit (the recorded run spans: FSR channels constant for at most 47 lines in a row,
+# i.e. 3 % of the run; the sagittal joints move 1182..10681 counts; the hip rises by 0.093 m; the ZMP
+# files agree with the raw sensors to 1e-3 mm).
+_FROZEN_SHARE = 0.5        # an FSR channel constant over this share of the run is frozen
+_MIN_JOINT_MOTION_DEG = 2.0  # the largest sagittal joint excursion of a stand-up is tens of degrees
+_MIN_HIP_RISE = 0.02       # [m] with Table I's lengths; a stand-up raises the hip
+_ZMP_FILE_TOL_MM = 1.0     # the ZMP files are computed from the raw sensors by the author's code
 
 
 @dataclass
@@ -59,25 +68,31 @@ def load_identification_data(data_dir, robot: Robot | None = None, angles: str =
     window : ``after_seat_off`` (default: the chair no longer carries weight, see
         :func:`hoap3.signals.seat_off_index`), ``all``, or (t_start, t_end) in seconds.
     """
-    from .files import counts_to_q, read_encoders, SAGITTAL
+    from .files import counts_to_q, read_encoders
     robot = robot or load_robot()
+    if angles not in ("commanded", "encoders"):
+        raise ValueError(f"angles = {angles!r}: use 'commanded' or 'encoders'")
     d = Path(data_dir)
     seq = read_sequence(d / "identification" / "levantate_sinRs.csv")
     t = seq.t
-    if angles == "commanded":
-        q = seq.q
-    elif angles == "encoders":
-        e = read_encoders(d / "standup_levantate" / "readsequence.csv")
-        q = counts_to_q(e[:, SAGITTAL["r_hip_pitch"]], e[:, SAGITTAL["r_knee"]], e[:, SAGITTAL["r_ankle_pitch"]])
-    else:
-        raise ValueError(f"angles = {angles!r}: use 'commanded' or 'encoders'")
+    joints, joints_path = seq.joints, seq.path
+    if angles == "encoders":
+        joints_path = str(d / "standup_levantate" / "readsequence.csv")
+        joints = read_encoders(joints_path)
+        _same_length(joints_path, len(joints), seq.path, len(t))
+    q = counts_to_q(joints[:, SAGITTAL["r_hip_pitch"]], joints[:, SAGITTAL["r_knee"]], joints[:, SAGITTAL["r_ankle_pitch"]])
     sensors = read_sensors(d / "standup_levantate" / "readsensors.csv")
-    if len(sensors.fsr_left) != len(t):
-        raise ValueError(f"{sensors.path} has {len(sensors.fsr_left)} lines, {seq.path} has {len(t)}")
-    feet = combine_feet(foot_zmp(sensors.fsr_left, load_calibration("left")),
-                        foot_zmp(sensors.fsr_right, load_calibration("right")), mode=combine)
+    _same_length(sensors.path, len(sensors.fsr_left), seq.path, len(t))
+    left, right = foot_zmp(sensors.fsr_left, load_calibration("left")), foot_zmp(sensors.fsr_right, load_calibration("right"))
+    check_run(seq, joints, joints_path, q, sensors, robot)
+    for foot, z in (("left", left), ("right", right)):
+        _check_zmp_file(d / "identification" / f"ZMP_{foot}_leg", z, sensors.path)
+    feet = combine_feet(left, right, mode=combine)
     qs, qd, qdd = smooth_derivatives(t, q, diff_window_s, diff_order)
-    k0 = seat_off_index(t, feet.y, robot.support)
+    try:
+        k0 = seat_off_index(t, feet.y, robot.support)
+    except ValueError as exc:
+        raise HoapFileError(f"{sensors.path}: {exc} (the foot sensors never carry the robot on its soles)") from None
     if window == "after_seat_off":
         mask = t >= t[k0]
     elif window == "all":
@@ -91,6 +106,73 @@ def load_identification_data(data_dir, robot: Robot | None = None, angles: str =
             "differentiation": f"Savitzky-Golay, {diff_window_s} s window, order {diff_order}",
             "samples": int(mask.sum()), "seat_off_s": float(t[k0])}
     return IdentificationData(t, q, qd, qdd, feet.y, mask, float(t[k0]), desc)
+
+
+def _same_length(path, n, ref_path, n_ref) -> None:
+    if n != n_ref:
+        raise HoapFileError(f"{path} has {n} lines, {ref_path} has {n_ref}: one line per sequence line is needed")
+
+
+def check_run(seq, joints, joints_path, q, sensors, robot: Robot) -> None:
+    """Refuse a recording that would give a garbage fit: a frozen FSR channel, joint values far too small
+    for encoder counts (degrees written as counts), a non-uniform period, or a run that is not a stand-up
+    (the hip must rise: a time-reversed sequence lowers it).  Messages name file, line and channel."""
+    period = np.asarray(seq.period)
+    step = np.flatnonzero(period != period[0])
+    if step.size:
+        raise HoapFileError(f"{seq.path}:{step[0] + 1}: period {period[step[0]] * 1e3:g} ms after "
+                            f"{period[0] * 1e3:g} ms: identification needs one period for the whole run")
+    k = len(period)
+    for foot, cols in FSR_COLUMNS.items():
+        raw = sensors.fsr_right if foot == "right" else sensors.fsr_left
+        for ch in range(4):
+            x = raw[:, ch]
+            change = np.flatnonzero(np.diff(x) != 0)
+            edges = np.concatenate([[0], change + 1, [k]])
+            j = int(np.argmax(np.diff(edges)))
+            a, b = int(edges[j]), int(edges[j + 1])
+            if b - a >= _FROZEN_SHARE * k:
+                raise HoapFileError(f"{sensors.path}:{a + 1}..{b}: column {cols[ch] + 1} ({foot} FSR CH{ch}) stays at "
+                                    f"{x[a]} for {b - a} of {k} lines: a frozen or disconnected sensor")
+    sag = joints[:, [SAGITTAL["r_hip_pitch"], SAGITTAL["r_knee"], SAGITTAL["r_ankle_pitch"]]]
+    motion = int(np.ptp(sag, axis=0).max())
+    if not (motion >= _MIN_JOINT_MOTION_DEG * COUNTS_PER_DEG):
+        raise HoapFileError(f"{joints_path}: the right leg's hip pitch, knee and ankle pitch (columns "
+                            f"{', '.join(str(c + 1) for c in _columns(joints_path, seq))}) move by at most {motion} "
+                            f"counts ({motion / COUNTS_PER_DEG:.2f} deg) over the run: values in degrees, not "
+                            f"counts ({COUNTS_PER_DEG:g} per degree)?")
+    l1, l2 = robot.length[0], robot.length[1]
+    hip = l1 * np.cos(q[:, 0]) + l2 * np.cos(q[:, 1])
+    n = max(1, k // 20)
+    z0, z1 = float(np.median(hip[:n])), float(np.median(hip[-n:]))
+    if not (z1 - z0 >= _MIN_HIP_RISE):
+        raise HoapFileError(f"{joints_path}: the hip goes from {z0 * 1e3:.0f} mm to {z1 * 1e3:.0f} mm above the ankle "
+                            f"over the run; a stand-up raises it by at least {_MIN_HIP_RISE * 1e3:.0f} mm "
+                            "(time-reversed or not a stand-up?)")
+
+
+def _columns(joints_path, seq):
+    """1-based file columns of the right leg's sagittal joints (sequence files have 2 leading fields)."""
+    off = 2 if str(joints_path) == str(seq.path) else 0
+    return [SAGITTAL[n] + off for n in ("r_hip_pitch", "r_knee", "r_ankle_pitch")]
+
+
+def _check_zmp_file(path: Path, z, sensors_path) -> None:
+    """When the run's per-foot ZMP file is there (computed by the author's code from the same raw
+    sensors), it must agree with the calibration's ZMP; a disagreement means one of the two is corrupt."""
+    if not path.exists():
+        return
+    ref = read_zmp_file(path)
+    _same_length(path, len(ref), sensors_path, len(z.y))
+    mine = np.column_stack([z.x * 1e3, z.y * 1e3, z.force])
+    with np.errstate(invalid="ignore"):
+        diff = np.abs(ref - mine)
+    bad = np.argwhere(z.valid[:, None] & ~(diff <= _ZMP_FILE_TOL_MM))
+    if bad.size:
+        k, c = bad[0]
+        raise HoapFileError(f"{path}:{k + 1}: column {c + 1} ({('x_mm', 'y_mm', 'force')[c]}) = {ref[k, c]:g}, the raw "
+                            f"sensors of {sensors_path}:{k + 1} give {mine[k, c]:.4g}: the ZMP file and the sensor log "
+                            "disagree")
 
 
 def zmp_function(mode: str = "eq1", h: float = 0.040, g: float = 9.80665) -> ca.Function:
@@ -147,12 +229,49 @@ class IdentificationResult:
     zmp_mode: str
     total_mass: float
     extra: dict = field(default_factory=dict)
+    #: parameters (or sums, or the torque limit) that sit on a bound: the data did not determine them;
+    #: name -> the bound, e.g. {"m1": "mass_min = 0.5 kg"}
+    not_identified: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {"method": self.method, **{k: float(v) for k, v in zip(PARAM_NAMES, self.theta)},
                 "rmse_mm": self.rmse * 1e3, "max_abs_u_Nm": self.max_abs_u, "success": self.success,
                 "status": self.status, "message": self.message, "nfev": self.nfev, "nit": self.nit,
-                "wall_time_s": self.wall_time, "zmp_mode": self.zmp_mode, "total_mass_kg": self.total_mass}
+                "wall_time_s": self.wall_time, "zmp_mode": self.zmp_mode, "total_mass_kg": self.total_mass,
+                "not_identified": dict(self.not_identified)}
+
+    def summary(self) -> str:
+        """One line: the parameters, the RMSE, and which parameters sit on a bound (not identified)."""
+        nid = self.not_identified
+        vals = ", ".join(f"{k} = {v:.4f} {'m' if k[0] == 'l' else 'kg'}"
+                         + (f" (NOT IDENTIFIED: on {nid[k]})" if k in nid else "") for k, v in zip(PARAM_NAMES, self.theta))
+        tail = "".join(f"; {k} on {b} (not identified)" for k, b in nid.items() if k not in PARAM_NAMES)
+        return f"{self.method}: {vals}; ZMP RMSE {self.rmse * 1e3:.2f} mm{tail}"
+
+
+def on_bounds(theta, bounds: "Bounds", total_mass: float, max_abs_u: float, rtol: float = 1e-6) -> dict:
+    """Which parameters of a fit sit on a bound of the search (within ``rtol`` of the bound's size):
+    the optimum is then the bound, not something the data determined."""
+    th = np.asarray(theta, dtype=float)
+    out = {}
+    lo, hi = bounds.length
+    for i, name in enumerate(PARAM_NAMES[:3]):
+        if abs(th[i] - lo) <= rtol * lo:
+            out[name] = f"length lower bound {lo:g} m"
+        elif abs(th[i] - hi) <= rtol * hi:
+            out[name] = f"length upper bound {hi:g} m"
+    if abs(th[:3].sum() - bounds.sum_length_max) <= rtol * bounds.sum_length_max:
+        out["l1+l2+l3"] = f"sum_length_max = {bounds.sum_length_max:g} m"
+    for i, name in enumerate(PARAM_NAMES[3:], start=3):
+        if abs(th[i] - bounds.mass_min) <= rtol * max(bounds.mass_min, 1.0):
+            out[name] = f"mass_min = {bounds.mass_min:g} kg"
+    if abs(max_abs_u - bounds.torque_max) <= rtol * bounds.torque_max:
+        out["max |u|"] = f"torque_max = {bounds.torque_max:g} N m"
+    return out
+
+
+def _with_bounds(message: str, nid: dict) -> str:
+    return message + "".join(f"; {k} not identified (on {b})" for k, b in nid.items())
 
 
 class _Problem:
@@ -237,9 +356,11 @@ def identify_lsq(data: IdentificationData, theta0=None, total_mass: float | None
     theta = np.asarray(sol["x"]).ravel()
     r, umax = prob.evaluate(theta)
     success = bool(stats["success"]) and umax <= bounds.torque_max * (1 + 1e-6)
+    nid = on_bounds(theta, bounds, total_mass, umax)
     return IdentificationResult("least_squares_ipopt", theta, r, umax, success, stats["return_status"],
-                                f"{stats['return_status']} ({', then '.join(rounds)})", iters + len(rounds),
-                                iters, time.perf_counter() - t0, zmp_mode, total_mass)
+                                _with_bounds(f"{stats['return_status']} ({', then '.join(rounds)})", nid),
+                                iters + len(rounds), iters, time.perf_counter() - t0, zmp_mode, total_mass,
+                                not_identified=nid)
 
 
 def identify_de(data: IdentificationData, total_mass: float | None = None, zmp_mode: str = "eq1",
@@ -288,9 +409,10 @@ def identify_de(data: IdentificationData, total_mass: float | None = None, zmp_m
                                  callback=cb, **kw)
     theta = full(res.x)
     r, umax = prob.evaluate(theta)
+    nid = on_bounds(theta, bounds, total_mass, umax, rtol=1e-3)      # DE stops near, not on, a bound
     return IdentificationResult("differential_evolution", theta, r, umax, bool(res.success), str(res.success),
-                                str(res.message), nfev[0], int(res.nit), time.perf_counter() - t0, zmp_mode,
-                                total_mass)
+                                _with_bounds(str(res.message), nid), nfev[0], int(res.nit), time.perf_counter() - t0,
+                                zmp_mode, total_mass, not_identified=nid)
 
 
 def rmse(data: IdentificationData, theta, zmp_mode: str = "eq1", robot: Robot | None = None) -> float:

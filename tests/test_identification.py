@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from hoap3 import load_robot
+from hoap3.files import HoapFileError
 from hoap3.identify import (Bounds, bootstrap, identifiability, identify_de, identify_lsq,
-                            load_identification_data, plot_fit, rmse)
+                            load_identification_data, on_bounds, plot_fit, rmse)
 from conftest import need_shared
 
 
@@ -80,17 +81,126 @@ def test_paper_mode_shows_table1_masses_sit_on_the_authors_bound(shared, table1)
     res = identify_lsq(data, zmp_mode="paper")
     assert res.success
     assert res.theta[3] == pytest.approx(0.5, abs=1e-6) and res.theta[4] == pytest.approx(0.5, abs=1e-6)
+    # ... and the result says so: on a bound is not identified
+    assert res.not_identified["m1"] == res.not_identified["m2"] == "mass_min = 0.5 kg" and "m3" not in res.not_identified
+    assert "m1 = 0.5000 kg (NOT IDENTIFIED: on mass_min = 0.5 kg)" in res.summary()
+    assert "m2 not identified (on mass_min = 0.5 kg)" in res.message
+    assert res.as_dict()["not_identified"] == res.not_identified
     assert res.theta[:3] == pytest.approx(table1[:3], abs=0.025)
     assert res.rmse <= rmse(data, table1, zmp_mode="paper")
 
 
-def test_bootstrap_gives_spread(window_data):
-    res = identify_lsq(window_data)
-    b = bootstrap(window_data, res.theta, n=5, seed=1)
-    assert b["n"] == 5 and all(v > 0 for v in b["std"].values())
+def test_bootstrap_spread_matches_least_squares_theory_on_a_synthetic_run(window_data):
+    """A synthetic run: the model ZMP of known parameters on the recorded angles plus white noise of
+    4 mm.  The best-determined parameter (l1) must be recovered within the bootstrap's spread, and that
+    spread must agree (within a factor 3) with the least-squares prediction sigma^2 (B^T J^T J B)^-1
+    (B: the directions that keep the total mass).  The others are bound by the constraints (the fit
+    sits on them), where the linear theory only bounds the spread from above."""
+    from dataclasses import replace
+    from hoap3.identify import _Problem, predict
+    robot = load_robot()
+    true = np.array([0.15, 0.24, 0.25, 1.0, 1.2, robot.mass.sum() - 2.2])
+    sigma = 0.004
+    syn = replace(window_data, zmp=predict(window_data, true) + np.random.default_rng(7).normal(0, sigma, window_data.t.size))
+    res = identify_lsq(syn)
+    J = np.asarray(_Problem(syn, "eq1", robot.ankle_height, robot.g).jac(res.theta))
+    B = np.linalg.svd(np.r_[0, 0, 0, 1, 1, 1][None, :])[2][1:].T
+    pred = sigma * np.sqrt(np.diag(B @ np.linalg.inv(B.T @ J.T @ J @ B) @ B.T))
+    b = bootstrap(syn, res.theta, n=5, seed=1)
+    assert b["n"] == 5
+    std = np.array([b["std"][k] for k in ("l1", "l2", "l3", "m1", "m2", "m3")])
+    mean = np.array([b["mean"][k] for k in ("l1", "l2", "l3", "m1", "m2", "m3")])
+    assert pred[0] / 3 < std[0] < 3 * pred[0]
+    assert abs(mean[0] - true[0]) < 3 * std[0] and abs(res.theta[0] - true[0]) < 3 * pred[0]
+    assert np.all(std <= 1.5 * pred)
 
 
 def test_fig2_plot_written(window_data, table1, tmp_path):
     res = identify_lsq(window_data)
     out = plot_fit(window_data, {"Table I": table1, "least squares": res.theta}, tmp_path / "fig2.png")
     assert out.stat().st_size > 10_000
+
+
+# --- data checks before a fit (issue 12) ----------------------------------------------------------------
+def _copy(shared, tmp_path):
+    import shutil
+    out = tmp_path / "hoap3"
+    shutil.copytree(shared, out)
+    for p in out.rglob("*"):
+        p.chmod(0o755 if p.is_dir() else 0o644)
+    return out
+
+
+def _edit(path, fn):
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(fn(lines)) + "\n")
+
+
+def _set_col(lines, col, value, rows=None, sep=","):
+    out = []
+    for k, ln in enumerate(lines):
+        f = ln.split(sep)
+        if rows is None or k in rows:
+            f[col] = value(f[col], k) if callable(value) else value
+        out.append(sep.join(f))
+    return out
+
+
+SEQ, SEN = ("identification", "levantate_sinRs.csv"), ("standup_levantate", "readsensors.csv")
+
+
+@pytest.mark.parametrize("case, msg", [
+    ("frozen", r"readsensors.csv:1..1487: column 3 \(right FSR CH2\) stays at 300 for 1487 of 1487 lines"),
+    ("zero", r"readsensors.csv:1..1487: column 1 \(right FSR CH0\) stays at 0 for 1487 of 1487 lines"),
+    ("degrees", r"levantate_sinRs.csv: the right leg's hip pitch, knee and ankle pitch \(columns 5, 6, 7\) move by at "
+                r"most 5\d counts"),
+    ("reversed", r"levantate_sinRs.csv: the hip goes from 39\d mm to 30\d mm above the ankle"),
+    ("raw", r"readsensors.csv:100: column 2 \(right FSR CH1\) = -99999999 is not a raw sensor value"),
+    ("zmp_nan", r"ZMP_left_leg:17: column 2 \(y_mm\) = 'nan' is not a ZMP value"),
+    ("zmp_big", r"ZMP_right_leg:17: column 2 \(y_mm\) = '1e308' is not a ZMP value"),
+    ("zmp_off", r"ZMP_right_leg:17: column 2 \(y_mm\) = -50.18\d*, the raw sensors of .*readsensors.csv:17 give "
+                r"-55.18: the ZMP file and the sensor log disagree"),
+    ("short", r"readsensors.csv has 1486 lines, .*levantate_sinRs.csv has 1487"),
+    ("period", r"levantate_sinRs.csv:700: period 3 ms after 2 ms"),
+    ("seated", r"readsensors.csv: the measured ZMP never stays inside the sole .* no seat-off found"),
+])
+def test_garbage_runs_are_refused_before_the_fit(shared, tmp_path, case, msg):
+    d = _copy(shared, tmp_path)
+    seq, sen = d.joinpath(*SEQ), d.joinpath(*SEN)
+    if case == "frozen":
+        _edit(sen, lambda ls: _set_col(ls, 2, "300"))
+    elif case == "zero":
+        _edit(sen, lambda ls: _set_col(_set_col(_set_col(_set_col(ls, 0, "0"), 1, "0"), 2, "0"), 3, "0"))
+    elif case == "degrees":                 # counts / 209: the right knee's 7434-count excursion becomes 36
+        _edit(seq, lambda ls: [";".join(str(round(int(v) / 209)) if 2 <= j < 25 else v for j, v in enumerate(ln.split(";")))
+                               for ln in ls])
+    elif case == "reversed":
+        _edit(seq, lambda ls: ls[::-1])
+    elif case == "raw":
+        _edit(sen, lambda ls: _set_col(ls, 1, "-99999999", rows={99}))
+    elif case in ("zmp_nan", "zmp_big", "zmp_off"):
+        foot = "left" if case == "zmp_nan" else "right"
+        new = {"zmp_nan": "nan", "zmp_big": "1e308", "zmp_off": None}[case]
+        _edit(d / "identification" / f"ZMP_{foot}_leg",
+              lambda ls: [(" ".join([ln.split()[0], new or f"{float(ln.split()[1]) + 5:g}", ln.split()[2]]) if k == 16 else ln)
+                          for k, ln in enumerate(ls)])
+    elif case == "short":
+        _edit(sen, lambda ls: ls[:-1])
+    elif case == "period":
+        _edit(seq, lambda ls: _set_col(ls, 0, "3", rows={699}, sep=";"))
+    elif case == "seated":                  # the first (seated) sample, repeated with +-1 of noise
+        for p in (d / "identification").glob("ZMP_*"):
+            p.unlink()
+        _edit(sen, lambda ls: [",".join(str(int(v) + (k % 2) * (j in (0, 1, 2, 3, 6, 7, 8, 9))) for j, v in
+                                        enumerate(ls[0].split(","))) for k in range(len(ls))])
+    with pytest.raises(HoapFileError, match=msg):
+        load_identification_data(d)
+
+
+def test_on_bounds_by_hand():
+    b = Bounds()
+    th = np.array([0.05, 0.25, 0.40, 0.5, 1.0, 3.4])
+    assert on_bounds(th, b, 4.9, 9.0) == {"l1": "length lower bound 0.05 m", "l3": "length upper bound 0.4 m",
+                                          "l1+l2+l3": "sum_length_max = 0.7 m", "m1": "mass_min = 0.5 kg",
+                                          "max |u|": "torque_max = 9 N m"}
+    assert on_bounds(th + np.r_[1e-4, 0, -2e-4, 1e-4, 0, 0], b, 4.9, 8.99) == {}
