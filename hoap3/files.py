@@ -183,13 +183,16 @@ def write_sequence(path, seq: Sequence) -> None:
         raise HoapFileError(f"{path}: separator {seq.separator!r}: sendseq reads ',' or ';'")
     if seq.flags and len(seq.flags) != k:
         raise HoapFileError(f"{path}: {len(seq.flags)} lines of flags for {k} lines")
-    bad = np.flatnonzero(~(period * 1000 >= 0.5) | ~np.isfinite(period))
+    with np.errstate(invalid="ignore"):
+        period_ms = np.rint(period * 1000)                   # what the file will say
+    bad = np.flatnonzero(~(period_ms >= 1) | ~(period_ms < _INT32))
     if bad.size:
-        raise HoapFileError(f"{path}: line {bad[0] + 1}: period {float(period[bad[0]]):g} s; sendseq needs >= 1 ms per line")
+        raise HoapFileError(f"{path}: line {bad[0] + 1}: period {float(period[bad[0]]):g} s is {period_ms[bad[0]]:g} ms "
+                            "in whole ms; sendseq needs >= 1 ms per line")
+    period_ms = period_ms.astype(np.int64)
     for name, arr in (("mode", mode), ("joint counts", joints)):
         if not np.issubdtype(arr.dtype, np.integer) or np.any(np.abs(arr.astype(np.int64)) >= _INT32):
             raise HoapFileError(f"{path}: {name} must be 32-bit integers")
-    period_ms = np.rint(period * 1000).astype(np.int64)
     lines = []
     for i in range(k):
         flags = list(seq.flags[i]) if seq.flags else []

@@ -101,9 +101,17 @@ def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
     qn = np.asarray(loads, dtype=float) / cal.kgf
     L0, L1, L2 = cal.L
     p = qn / L2
-    for _ in range(30):
-        f = L0 * p**3 + L1 * p**2 + L2 * p - qn
-        p = p - f / (3 * L0 * p**2 + 2 * L1 * p + L2)
+    with np.errstate(all="ignore"):
+        for _ in range(30):
+            f = L0 * p**3 + L1 * p**2 + L2 * p - qn
+            p = p - f / (3 * L0 * p**2 + 2 * L1 * p + L2)
+        resid = np.abs(L0 * p**3 + L1 * p**2 + L2 * p - qn)
+    # NaN, no convergence, or the root on the far side of zero (the linearisation peaks near 250 N)
+    bad = np.flatnonzero(~(resid <= 1e-9 * np.maximum(np.abs(qn), 1.0)) | (p * qn < 0))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"no raw FSR value gives load {qn[i] * cal.kgf:.4g} N on channel {i} (beyond the load "
+                         "linearisation's range)")
     raw = np.empty(4)
     for i in range(4):
         A, B, C = cal.a[i], cal.b[i], cal.c[i] - p[i]
@@ -111,8 +119,9 @@ def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
             raw[i] = -C / B
             continue
         disc = B * B - 4 * A * C
-        if disc < 0:
-            raise ValueError(f"no raw FSR value gives load {p[i]:.1f} on channel {i}")
+        if not (disc >= 0):
+            raise ValueError(f"no raw FSR value gives load {qn[i] * cal.kgf:.4g} N on channel {i} (its polynomial "
+                             f"a s^2 + b s + c never reaches {p[i]:.1f})")
         roots = np.array([(-B + np.sqrt(disc)) / (2 * A), (-B - np.sqrt(disc)) / (2 * A)])
         raw[i] = roots[np.argmin(np.abs(roots - 400.0))]
     return raw

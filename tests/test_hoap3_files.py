@@ -1,8 +1,10 @@
 """HOAP-3 readers, writers and the foot-sensor ZMP, on the real recordings of ../shared/data/hoap3."""
+import re
+
 import numpy as np
 import pytest
 
-from hoap3.files import (HoapFileError, counts_to_q, q_to_counts, read_encoders, read_sensors, read_sequence,
+from hoap3.files import (JOINTS, HoapFileError, counts_to_q, q_to_counts, read_encoders, read_sensors, read_sequence,
                          read_zmp_file, write_sequence)
 from hoap3.fsr import combine_feet, foot_zmp, load_calibration
 from hoap3 import load_robot
@@ -182,8 +184,8 @@ def test_write_sequence_refuses_what_sendseq_cannot_play_and_leaves_no_file(tmp_
     ok = Sequence(np.full(2, 0.002), np.full(2, 2), np.zeros((2, 23), dtype=np.int64))
     write_sequence(tmp_path / "ok.csv", ok)
     assert (tmp_path / "ok.csv").read_bytes() == (_LINE + "\n" + _LINE + "\n").encode()
-    bad = {"nan period": (Sequence(np.array([0.002, np.nan]), ok.mode, ok.joints), "line 2: period nan s"),
-           "zero period": (Sequence(np.array([0.0, 0.002]), ok.mode, ok.joints), "line 1: period 0 s"),
+    bad = {"nan period": (Sequence(np.array([0.002, np.nan]), ok.mode, ok.joints), "line 2: period nan s is nan ms"),
+           "zero period": (Sequence(np.array([0.0, 0.002]), ok.mode, ok.joints), "line 1: period 0 s is 0 ms"),
            "float joints": (Sequence(ok.period, ok.mode, ok.joints + 0.5), "joint counts must be 32-bit integers"),
            "short": (Sequence(ok.period, ok.mode, ok.joints[:, :22]), r"joints \(K, 23\)"),
            "flags": (Sequence(ok.period, ok.mode, ok.joints, flags=[["R"], ["7"]]), r"line 2: flags \['7'\]")}
@@ -192,3 +194,172 @@ def test_write_sequence_refuses_what_sendseq_cannot_play_and_leaves_no_file(tmp_
             write_sequence(tmp_path / "ok.csv", seq)
     assert (tmp_path / "ok.csv").read_bytes() == (_LINE + "\n" + _LINE + "\n").encode()    # untouched
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.csv"]                        # no temp file left
+
+
+# --- edges of the readers, by hand (each pins a behaviour a plausible slip would change) -----------------
+def _line(**cols):
+    f = ["2", "2"] + ["0"] * 23
+    for name, v in cols.items():
+        f[2 + (int(name[1:]) if name.startswith("c") else JOINTS_INDEX[name])] = str(v)
+    return ",".join(f)
+
+
+JOINTS_INDEX = {n: i for i, n in enumerate(JOINTS)}
+
+
+def test_counts_to_q_by_hand_for_scalars_and_arrays():
+    # 209 counts of right ankle pitch = 1 deg DH, theta1 = -DH: q1 = -1 deg, and q2 = q3 = q1
+    assert np.degrees(counts_to_q(0, 0, 209)) == pytest.approx([-1.0, -1.0, -1.0], abs=1e-12)
+    assert counts_to_q(0, 0, 209).shape == (3,)
+    assert np.degrees(counts_to_q([418], [209], [0])) == pytest.approx(np.array([[0.0, -1.0, 1.0]]), abs=1e-12)
+    c = q_to_counts(np.radians([[-1.0, -1.0, -1.0]]))
+    assert c.tolist() == [[0, 0, 209]] and np.issubdtype(c.dtype, np.integer)
+
+
+def test_joint_ranges_are_the_manuals_to_the_count(tmp_path):
+    p = tmp_path / "s.csv"
+    ok = [_line(r_knee=-209), _line(r_knee=209 * 130), _line(l_knee=-209 * 130), _line(r_hip_pitch=209 * 82),
+          _line(r_hip_pitch=-209 * 71), _line(r_ankle_pitch=-209 * 61), _line(r_arm1=209 * 200), _line(r_arm1=-209 * 200)]
+    p.write_text("\n".join(ok) + "\n")
+    assert read_sequence(p).joints.shape == (8, 23)
+    for line, msg in [(_line(r_knee=-210), "r_knee = -210 counts is -1.0 deg, outside the joint range \\[-1, 130\\]"),
+                      (_line(r_knee=209 * 130 + 1), "r_knee = 27171 counts is 130.0 deg"),
+                      (_line(l_knee=-30000), "l_knee = -30000 counts is 143.5 deg"),
+                      (_line(l_knee=30000), "l_knee = 30000 counts is -143.5 deg"),
+                      (_line(r_hip_pitch=209 * 82 + 1), "r_hip_pitch = 17139 counts is -82.0 deg"),
+                      (_line(r_arm1=209 * 200 + 1), "r_arm1 = 41801 counts is out of range"),
+                      (_line(r_arm1=-209 * 200 - 1), "r_arm1 = -41801 counts is out of range")]:
+        p.write_text(_LINE + "\n\n" + line + "\n" + line + "\n")             # reported: the first bad line, 3
+        with pytest.raises(HoapFileError, match=f"s.csv:3: {msg}"):
+            read_sequence(p)
+    p.write_text(",".join(["0"] * 22 + ["41801"]) + "\n")
+    with pytest.raises(HoapFileError, match="s.csv:1: aux25 = 41801 counts is out of range"):
+        read_encoders(p)
+    p.write_text(",".join(["0"] * 3 + ["-30000"] + ["0"] * 19) + "\n")
+    with pytest.raises(HoapFileError, match="s.csv:1: r_knee = -30000 counts"):
+        read_encoders(p)
+
+
+def test_reader_details_by_hand(tmp_path, monkeypatch):
+    p = tmp_path / "s.csv"
+    p.write_text(_LINE + ",R,\n\n" + "1;3;" + ";".join(["0"] * 23) + ";r\n")   # trailing separator, blank line, ';'
+    seq = read_sequence(p)
+    assert seq.flags == [["R"], ["r"]] and seq.period.tolist() == [0.002, 0.001] and seq.mode.tolist() == [2, 3]
+    assert seq.path == str(p) and seq.separator == ","
+    p.write_text("0" + _LINE[1:] + "\n")
+    with pytest.raises(HoapFileError, match="s.csv:1: period 0 ms; sendseq needs >= 1 ms per line"):
+        read_sequence(p)
+    p.write_text(_LINE[:-2] + "\n")
+    with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a sequence line has 25 plus optional flags$"):
+        read_sequence(p)
+    p.write_text(",".join(["0"] * 23) + ",R\n")
+    with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a encoder log line has 23$"):
+        read_encoders(p)
+    row = ["300"] * 25
+    row[12], row[16] = str(-(2**31)), str(2**31 - 1)
+    p.write_text(",".join(row) + "\n")
+    log = read_sensors(p)
+    assert log.accel[0].tolist() == [-(2**31), 300, 300] and log.gyro[0].tolist() == [300, 2**31 - 1, 300]
+    assert log.path == str(p) and log.gyro.shape == (1, 3) and log.accel.shape == (1, 3)
+    (tmp_path / "z").write_text("1e4 -1e4 0\n")
+    assert read_zmp_file(tmp_path / "z").tolist() == [[1e4, -1e4, 0.0]]
+    (tmp_path / "z").write_text("\n \n")
+    with pytest.raises(HoapFileError, match="z: empty ZMP file"):
+        read_zmp_file(tmp_path / "z")
+    (tmp_path / "b.csv").write_bytes(b"2,2\xff")
+    with pytest.raises(HoapFileError, match=r"b.csv: not a text file \(byte 4 is not UTF-8; expected a HOAP-3 sequence"):
+        read_sequence(tmp_path / "b.csv")
+
+    def deny(self):
+        raise PermissionError(13, "Permission denied")
+    monkeypatch.setattr(type(p), "read_bytes", deny)
+    with pytest.raises(HoapFileError, match=r"s.csv: cannot be read \(Permission denied\)"):
+        read_sensors(p)
+
+
+def test_write_sequence_edges(tmp_path):
+    from hoap3.files import Sequence
+    z = np.zeros((1, 23), dtype=np.int64)
+    p = tmp_path / "o.csv"
+    write_sequence(p, Sequence(np.array([0.0006]), np.array([2**31 - 1]), z, flags=[["r"]], separator=";"))
+    assert p.read_text() == "1;2147483647;" + ";".join(["0"] * 23) + ";r\n"
+    write_sequence(p, Sequence(np.array([0.5]), np.array([2]), z))
+    assert p.read_text() == "500,2," + ",".join(["0"] * 23) + "\n"
+    for seq, msg in [(Sequence(np.array([0.0005]), np.array([2]), z), "line 1: period 0.0005 s is 0 ms in whole ms"),
+                     (Sequence(np.array([np.inf]), np.array([2]), z), "line 1: period inf s"),
+                     (Sequence(np.array([[0.002]]), np.array([2]), z), r"got \(1, 1\), \(1,\), \(1, 23\)"),
+                     (Sequence(np.array([0.002]), np.array([2.0]), z), "mode must be 32-bit integers"),
+                     (Sequence(np.array([0.002]), np.array([2**31]), z), "mode must be 32-bit integers"),
+                     (Sequence(np.array([0.002]), np.array([2]), z - 2**31), "joint counts must be 32-bit integers"),
+                     (Sequence(np.array([0.002]), np.array([2]), z, separator="\t"), "separator '\\\\t': sendseq reads"),
+                     (Sequence(np.array([0.002]), np.array([2]), z, flags=[["R"], ["R"]]), "2 lines of flags for 1 lines")]:
+        with pytest.raises(HoapFileError, match=msg):
+            write_sequence(p, seq)
+
+
+def test_fsr_inverse_reproduces_each_channels_load_exactly():
+    """raw_from_loads inverts the per-channel polynomials exactly (checked here with the README's
+    formulas written out); raw_from_zmp's load split puts the ZMP where asked when the force is the
+    sum of the channel loads (the calibration's own F differs from it by the load linearisation's
+    curvature: 0.1..2.8 % at 15..40 N)."""
+    from hoap3.fsr import raw_from_loads, raw_from_zmp
+    for foot in ("left", "right"):
+        cal = load_calibration(foot)
+        loads = np.array([12.0, 3.5, 7.25, 0.8])
+        s = raw_from_loads(cal, loads)
+        assert np.all((s > 200) & (s < 1000))                          # the sensors' working range
+        p = cal.a * s**2 + cal.b * s + cal.c
+        q = cal.L[0] * p**3 + cal.L[1] * p**2 + cal.L[2] * p
+        assert q * 0.00981 == pytest.approx(loads, rel=1e-9)
+        s = raw_from_zmp(cal, 30.0, 0.004, 0.012)
+        p = cal.a * s**2 + cal.b * s + cal.c
+        q = cal.L[0] * p**3 + cal.L[1] * p**2 + cal.L[2] * p
+        assert (q[0] + q[2]) / q.sum() * 47.0 - (18.5 if foot == "right" else 28.5) == pytest.approx(4.0, abs=1e-9)
+        assert (q[0] + q[1]) / q.sum() * 83.0 - 27.5 == pytest.approx(12.0, abs=1e-9)
+        assert q.sum() * 0.00981 == pytest.approx(30.0, rel=1e-9)
+        z = foot_zmp(s[None], cal)
+        assert z.force[0] == pytest.approx(30.0, rel=0.03) and z.y[0] * 1e3 == pytest.approx(12.0, abs=1.5)
+    right = load_calibration("right")
+    with pytest.raises(ValueError, match="no raw FSR value gives load 1e\\+06 N on channel 0"):
+        raw_from_loads(right, [1e6, 0, 0, 0])                      # beyond the linearisation's peak
+    with pytest.raises(ValueError, match="no raw FSR value gives load 200 N on channel 1 .* never reaches 2300"):
+        raw_from_loads(right, [0, 200, 0, 0])                      # beyond CH1's quadratic's peak
+
+
+def test_foot_zmp_and_combination_edges_by_hand():
+    from dataclasses import replace
+    from hoap3.fsr import FootZMP, FSRCalibration
+    with pytest.raises(ValueError, match=r"foot = 'middle': must be 'left' or 'right'"):
+        load_calibration("middle")
+    cal = load_calibration("left")
+    for bad in (np.zeros((2, 3)), np.zeros(4), np.zeros((1, 2, 4))):
+        with pytest.raises(ValueError, match=r"raw FSR values must be \(K, 4\), got " + re.escape(str(bad.shape))):
+            foot_zmp(bad, cal)
+    raw = np.array([[600, 500, 600, 500], [240, 230, 240, 236]])
+    z = foot_zmp(raw.tolist(), cal)                                   # a list of ints is fine
+    at = replace(cal, threshold=float(z.force[0]))                    # exactly at the threshold: valid
+    z2 = foot_zmp(raw, at)
+    assert np.isfinite(z2.x[0]) and np.isfinite(z2.y[0]) and np.isnan(z2.x[1]) and np.isnan(z2.y[1])
+    # a hand-made calibration: p = s - 1 on CH0, 1 - s on CH1, 0 on CH2 and CH3, L = (0, 0, 1), kgf = 1:
+    # raw (1, 1, 0, 0) gives p = 0 everywhere and (2, 2, 0, 0) p = (1, -1, 0, 0): F = 0, x and y are
+    # not finite, without a floating-point error
+    unit = FSRCalibration(np.zeros(4), np.array([1.0, -1.0, 0, 0]), np.array([-1.0, 1.0, 0, 0]), np.array([0, 0, 1.0]),
+                          LX=0.047, LY=0.083, MX=0.0185, MY=0.0275, kgf=1.0, threshold=0.5)
+    with np.errstate(all="raise"):
+        z = foot_zmp(np.array([[1.0, 1.0, 0, 0], [3.0, 1.0, 0, 0], [3.0, 0.0, 0, 0], [2.0, 2.0, 0, 0]]), unit,
+                     mask_below_threshold=False)
+    assert z.force.tolist() == [0.0, 2.0, 3.0, 0.0]
+    assert not np.any(np.isfinite([z.x[0], z.y[0], z.x[3], z.y[3]]))
+    assert z.x[2] == pytest.approx(2 * 0.047 / 3 - 0.0185) and z.y[2] == pytest.approx(0.083 - 0.0275)
+    # sample 2: q = (2, 0, 0, 0): x = 2 LX / 2 - MX, y = 2 LY / 2 - MY; sample 3: q = (2, 1, 0, 0) / F = 3
+    assert z.x[1] == pytest.approx(0.047 - 0.0185) and z.y[1] == pytest.approx(0.083 - 0.0275)
+    left = FootZMP(np.array([0.01, 0.0, np.nan]), np.array([0.02, np.nan, np.nan]), np.array([30.0, 2.0, 1.0]))
+    right = FootZMP(np.array([-0.03, 0.005, np.nan]), np.array([0.06, 0.01, np.nan]), np.array([10.0, 20.0, 3.0]))
+    with np.errstate(all="raise"):
+        w = combine_feet(left, right)
+        m = combine_feet(left, right, "mean")
+    assert w.x[0] == pytest.approx((30 * 0.01 - 10 * 0.03) / 40) and w.y[0] == pytest.approx((30 * 0.02 + 10 * 0.06) / 40)
+    assert w.x[1] == pytest.approx(0.005) and w.y[1] == pytest.approx(0.01)   # only the right foot carries
+    assert np.isnan(w.x[2]) and np.isnan(w.y[2])                              # neither foot: undefined
+    assert w.force.tolist() == [40.0, 22.0, 4.0] and m.force.tolist() == [40.0, 22.0, 4.0]
+    assert m.x[0] == pytest.approx(-0.01) and m.y[0] == pytest.approx(0.04) and np.isnan(m.y[1])
