@@ -47,7 +47,7 @@ DEFAULT_TESTS = {
     "derive/lagrange.py": ["tests/test_derive_symbolic.py"],
     "ocp/kl.py": ["tests/test_reward_kl.py"],
     "ocp/reward.py": ["tests/test_reward_kl.py"],
-    "ocp/collocation.py": ["tests/test_ocp.py"],
+    "ocp/collocation.py": ["tests/test_collocation.py"],
     "hoap3/fsr.py": ["tests/test_hoap3_files.py"],
     "hoap3/files.py": ["tests/test_hoap3_files.py"],
     "hoap3/export.py": ["tests/test_export.py"],

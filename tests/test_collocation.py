@@ -1,0 +1,527 @@
+"""The collocation OCP's transcription, piece by piece, on small meshes (fast; the mutation runner's
+selection for ocp/collocation.py).  tests/test_ocp.py solves the real problems on fine meshes.
+
+Each NLP piece is compared with an independent evaluation written here from the textbook formulas
+(trapezoidal and separated Hermite-Simpson defects, Betts, "Practical Methods for Optimal Control",
+2nd ed., sec. 4.6) or with hand values: constraint rows, bounds, parameters, objective, the
+interpolants on polynomials they must reproduce exactly, and a violation of known size.
+"""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution, precheck
+from ocp.evaluate import CONTACT_MARGIN, model_functions
+from ocp.kl import kl_divergence
+from ocp.problem import ProblemError, hoap3_problem, relative_angles
+from ocp.reward import RewardWeights, total_reward
+
+N = 6          # intervals: enough for a feasible stand-up, small enough to build in ~0.1 s
+
+
+def _target(s):
+    return 0.45 + 0.15 * np.sin(np.pi * s) ** 2
+
+
+@pytest.fixture(scope="module")
+def problem():
+    s = np.linspace(0, 1, 41)
+    return hoap3_problem(s, _target(s))
+
+
+@pytest.fixture(scope="module")
+def ocp_for():
+    """One StandupOCP per configuration for the whole module (building one takes ~0.1 s).  A fixture,
+    not a module-level cache: the mutation runner's workers reuse the imported test module, and an OCP
+    cached there would have been built by the unmutated code."""
+    built = {}
+
+    def get(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in built:
+            built[key] = StandupOCP(OCPConfig(n_intervals=N, **kw))
+        return built[key]
+    return get
+
+
+def nlp_functions(ocp):
+    nlp = ocp._nlp
+    return ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+
+
+def _lc(x):
+    """q = A theta: cumulative sums over the joints (rows of a (3, K) array)."""
+    return np.cumsum(x, axis=0)
+
+
+def independent_rows(ocp, problem, w, reg):
+    """Objective and constraint groups of the NLP at w, computed here from their definitions."""
+    cfg = ocp.config
+    parts, T = ocp._unpack(w)
+    Xn, An = parts["Xn"], parts["An"]
+    h = T / N
+    dyn = []
+    if cfg.transcription == "hermite_simpson":
+        Xm, Am = parts["Xm"], parts["Am"]
+        for k in range(N):
+            f0 = np.r_[Xn[3:, k], An[:, k]]
+            f1 = np.r_[Xn[3:, k + 1], An[:, k + 1]]
+            fm = np.r_[Xm[3:, k], Am[:, k]]
+            dyn += [Xm[:, k] - (Xn[:, k] + Xn[:, k + 1]) / 2 - h / 8 * (f0 - f1),
+                    Xn[:, k + 1] - Xn[:, k] - h / 6 * (f0 + 4 * fm + f1)]
+        X = np.empty((6, 2 * N + 1))
+        A = np.empty((3, 2 * N + 1))
+        X[:, 0::2], X[:, 1::2] = Xn, Xm
+        A[:, 0::2], A[:, 1::2] = An, Am
+    else:
+        for k in range(N):
+            f0 = np.r_[Xn[3:, k], An[:, k]]
+            f1 = np.r_[Xn[3:, k + 1], An[:, k + 1]]
+            dyn.append(Xn[:, k + 1] - Xn[:, k] - h / 2 * (f0 + f1))
+        X, A = Xn, An
+    q, qd, qdd = _lc(X[:3]), _lc(X[3:]), _lc(A)
+    f = model_functions()
+    K = q.shape[1]
+    zmp = np.array([float(f["zmp"](q[:, k], qd[:, k], qdd[:, k], problem.params)[0]) for k in range(K)])
+    fz = np.array([float(f["zmp"](q[:, k], qd[:, k], qdd[:, k], problem.params)[1][1]) for k in range(K)])
+    u = np.array([np.asarray(f["id"](q[:, k], qd[:, k], qdd[:, k], problem.params)[1]).ravel() for k in range(K)])
+    s = np.linspace(0, 1, K)
+    r = total_reward(s, zmp, u, problem.support, problem.u_max, problem.weights)
+    kl = kl_divergence(problem.target_at(s), r, s, cfg.kl_variant)
+    ds = np.diff(s)
+    regularisation = reg * sum(np.sum((qdd[:, k + 1] - qdd[:, k]) ** 2) / ds[k] for k in range(K - 1))
+    weight = problem.total_mass * problem.params[0]
+    return {"f": kl + regularisation, "kl": kl, "reg": regularisation, "dynamics": np.concatenate(dyn),
+            "torque": u.reshape(-1), "zmp": zmp / 0.1, "contact": fz / weight, "reward": r, "u": u, "zmp_m": zmp,
+            "q": q, "qd": qd, "qdd": qdd}
+
+
+def test_config_checks_and_mesh():
+    with pytest.raises(ValueError, match=r"^transcription = 'euler': use 'trapezoidal' or 'hermite_simpson'$"):
+        OCPConfig(transcription="euler")
+    for bad in (1, 2.0, "10"):
+        with pytest.raises(ValueError, match=rf"^n_intervals = {bad!r}: need an integer >= 2$"):
+            OCPConfig(n_intervals=bad)
+    OCPConfig(n_intervals=2, regularisation=0.0, seat_clearance_m=0.0, seat_clearance_after=0.0)   # the edges
+    OCPConfig(seat_clearance_after=1.0)
+    with pytest.raises(ValueError, match=r"^regularisation must be >= 0$"):
+        OCPConfig(regularisation=-1e-9)
+    for kw in ({"seat_clearance_m": -1e-9}, {"seat_clearance_after": -0.01}, {"seat_clearance_after": 1.01}):
+        with pytest.raises(ValueError, match=r"^seat_clearance_m must be >= 0 and seat_clearance_after in \[0, 1\]$"):
+            OCPConfig(**kw)
+    assert OCPConfig(n_intervals=4).n_points == 5
+    assert OCPConfig(n_intervals=4, transcription="hermite_simpson").n_points == 9
+    assert OCPConfig(n_intervals=4).point_s() == pytest.approx([0, 0.25, 0.5, 0.75, 1], abs=1e-15)
+    assert OCPConfig(n_intervals=2, transcription="hermite_simpson").point_s() == pytest.approx(
+        [0, 0.25, 0.5, 0.75, 1], abs=1e-15)
+    d = OCPConfig()
+    assert (d.n_intervals, d.transcription, d.free_time, d.duration_bounds, d.kl_variant) == \
+        (100, "trapezoidal", False, (1.0, 6.0), "generalised")
+    assert (d.regularisation, d.tol, d.max_iter, d.print_level, d.chair, d.friction) == (1e-5, 1e-8, 500, 0, False, 0.5)
+    assert (d.seat_clearance_m, d.seat_clearance_after) == (0.005, 0.05)
+    assert d.ipopt == {"ipopt.mu_strategy": "monotone"}
+
+
+def test_precheck_names_constraint_and_amount(problem):
+    precheck(problem)                                            # the real postures are feasible
+    th = relative_angles(problem.q_end)
+    hi = problem.theta_limits[2, 1]
+    # stand with the hip 3 deg beyond its upper limit: q3 = q2 + hi + 3 deg
+    q_end = problem.q_end.copy()
+    q_end[2] = q_end[1] + hi + math.radians(3.0)
+    msg = (rf"^infeasible: standing \(end\) posture violates the hip joint limit by 3\.00 deg "
+           rf"\({math.degrees(hi) + 3:+.2f} deg, range \[{math.degrees(problem.theta_limits[2, 0]):+.1f}, "
+           rf"{math.degrees(hi):+.1f}\] deg\)$")
+    with pytest.raises(ProblemError, match=msg.replace("+", r"\+")):
+        precheck(problem.with_(q_end=q_end))
+    # and below a lower limit (the ankle, seated), 2 deg
+    lo = problem.theta_limits[0, 0]
+    q_start = problem.q_start + (lo - math.radians(2.0) - problem.q_start[0])    # shift every link: theta_1 only
+    with pytest.raises(ProblemError, match=r"^infeasible: seated \(start\) posture violates the ankle joint limit "
+                                           r"by 2\.00 deg"):
+        precheck(problem.with_(q_start=q_start))
+    assert th[2] <= hi
+    # holding the seated posture: the static torques are u = A^T G (statics, docs/conventions.md), here
+    # from the model's inverse dynamics at rest; a knee limit 0.25 N m below the need is refused by 0.250
+    u_seated = np.asarray(model_functions()["id"](problem.q_start, np.zeros(3), np.zeros(3), problem.params)[1]).ravel()
+    umax = problem.u_max.copy()
+    umax[1] = abs(u_seated[1]) - 0.25
+    with pytest.raises(ProblemError, match=rf"^infeasible: holding the seated \(start\) posture at rest needs knee "
+                                           rf"torque \|u\| = {abs(u_seated[1]):.3f} N m, above its limit "
+                                           rf"{umax[1]:.3f} N m by 0\.250 N m$"):
+        precheck(problem.with_(u_max=umax))
+    # the standing ZMP (= COM at rest) 5 mm in front of a shortened sole
+    xz = float(model_functions()["zmp"](problem.q_end, np.zeros(3), np.zeros(3), problem.params)[0])
+    with pytest.raises(ProblemError, match=rf"^infeasible: at the standing \(end\) posture the ZMP \(= centre of "
+                                           rf"mass at rest\) is \+?{xz * 1e3:.1f} mm, outside the sole "
+                                           rf"\[-40\.0, \+?{(xz - 0.005) * 1e3:.1f}\] mm \(less the margin\) by "
+                                           rf"5\.0 mm$"):
+        precheck(problem.with_(support=(problem.support[0], xz - 0.005)))
+    with pytest.raises(ProblemError, match=r"by 5\.0 mm$"):
+        precheck(problem.with_(support=(xz + 0.005, problem.support[1])))
+    # seated, the ZMP is behind the heel: refused only if it must be inside from the start (seat_off = 0)
+    precheck(problem.with_(seat_off=0.01))
+    with pytest.raises(ProblemError, match=r"^infeasible: at the seated \(start\) posture the ZMP"):
+        precheck(problem.with_(seat_off=0.0))
+
+
+def test_initial_guess_is_minimum_jerk_with_bumps(problem, ocp_for):
+    T = problem.duration
+    th0, th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
+    for tr in ("trapezoidal", "hermite_simpson"):
+        ocp = ocp_for(transcription=tr)
+        parts, T_guess = ocp._unpack(ocp.initial_guess(problem))
+        assert T_guess == T
+        Xn = parts["Xn"]
+        # min-jerk 10 s^3 - 15 s^4 + 6 s^5: value 0, 1/2, 1 at s = 0, 1/2, 1; slope (30 s^2 - 60 s^3 +
+        # 30 s^4) / T = 15 / (8 T) at s = 1/2; curvature (60 s - 180 s^2 + 120 s^3) / T^2 = 0 at s = 1/2
+        assert Xn[:3, 0] == pytest.approx(th0, abs=1e-15) and Xn[:3, -1] == pytest.approx(th1, abs=1e-15)
+        assert Xn[:3, N // 2] == pytest.approx((th0 + th1) / 2, abs=1e-15)
+        assert Xn[3:, N // 2] == pytest.approx((th1 - th0) * 15 / 8 / T, abs=1e-15)
+        assert parts["An"][:, N // 2] == pytest.approx(np.zeros(3), abs=1e-14)
+        assert Xn[3:, [0, -1]] == pytest.approx(np.zeros((3, 2)), abs=1e-15)
+        # at s = 1/6 (node 1): 10/216 - 15/1296 + 6/7776 = 0.035751...
+        s1 = 1 / 6
+        assert Xn[:3, 1] == pytest.approx(th0 + (th1 - th0) * (10 * s1**3 - 15 * s1**4 + 6 * s1**5), abs=1e-15)
+        if tr == "hermite_simpson":       # midpoints at s = (k + 1/2) / N
+            sm = 0.5 / N
+            assert parts["Xm"][:3, 0] == pytest.approx(th0 + (th1 - th0) * (10 * sm**3 - 15 * sm**4 + 6 * sm**5),
+                                                       abs=1e-15)
+            assert parts["Am"][:, 0] == pytest.approx((th1 - th0) * (60 * sm - 180 * sm**2 + 120 * sm**3) / T**2,
+                                                      abs=1e-14)
+        # a bump b sin^2(pi s): + b at s = 1/2, slope b pi sin(2 pi s) / T, curvature 2 pi^2 b cos(2 pi s) / T^2
+        b = np.radians([5.0, -3.0, 2.0])
+        bp, _ = ocp._unpack(ocp.initial_guess(problem, bump=b))
+        assert bp["Xn"][:3, N // 2] - Xn[:3, N // 2] == pytest.approx(b, abs=1e-15)
+        assert bp["An"][:, N // 2] - parts["An"][:, N // 2] == pytest.approx(-2 * np.pi**2 * b / T**2, abs=1e-14)
+        # s = 1/6: sin^2(pi/6) = 1/4, sin(2 pi/6) = sqrt(3)/2, cos(2 pi/6) = 1/2
+        assert bp["Xn"][:3, 1] - Xn[:3, 1] == pytest.approx(0.25 * b, abs=1e-15)
+        assert bp["Xn"][3:, 1] - Xn[3:, 1] == pytest.approx(b * np.pi * math.sqrt(3) / 2 / T, abs=1e-15)
+        assert bp["An"][:, 1] - parts["An"][:, 1] == pytest.approx(np.pi**2 * b / T**2, abs=1e-14)
+        assert bp["Xn"][:, [0, -1]] == pytest.approx(Xn[:, [0, -1]], abs=1e-15)   # the ends are kept
+    chair = ocp_for(chair=True)
+    g = chair._unpack(chair.initial_guess(problem))[0]
+    assert g["Fs"].shape == (2, N + 1) and np.all(g["Fs"] == 0)
+
+
+def test_interpolants_reproduce_the_polynomials_of_their_order():
+    """Trapezoidal (Betts): q'' linear, q' quadratic, q quadratic between nodes; Hermite-Simpson: q''
+    quadratic, q' its integral (cubic), q cubic.  Each must be exact for polynomials of its order."""
+    t_fine = np.linspace(0.0, 2.0, 81)
+
+    def poly(c, t):      # q = sum c_j t^j, and its two derivatives
+        q = sum(cj * t**j for j, cj in enumerate(c))
+        qd = sum(j * cj * t ** (j - 1) for j, cj in enumerate(c) if j >= 1)
+        qdd = sum(j * (j - 1) * cj * t ** (j - 2) for j, cj in enumerate(c) if j >= 2)
+        return np.stack([q, q, q], 1), np.stack([qd, qd, qd], 1) + 0 * t[:, None], np.stack([qdd] * 3, 1) + 0 * t[:, None]
+
+    t_nodes = np.array([0.0, 0.4, 1.1, 2.0])                           # unequal intervals
+    quad = (0.3, -1.0, 2.5)                                           # q quadratic: exact for trapezoidal
+    fq, fqd, fqdd = poly(quad, t_fine)
+    out = interpolate_solution(t_nodes, *poly(quad, t_nodes), "trapezoidal", t_fine)
+    for a, b in zip(out, (fq, fqd, fqdd)):
+        assert a == pytest.approx(b, abs=1e-12)
+    cub = (0.3, -1.0, 2.5, -0.7)        # q cubic: trapezoidal q'' (linear) and q' (quadratic) exact, q not
+    fq, fqd, fqdd = poly(cub, t_fine)
+    oq, oqd, oqdd = interpolate_solution(t_nodes, *poly(cub, t_nodes), "trapezoidal", t_fine)
+    assert oqdd == pytest.approx(fqdd, abs=1e-12) and oqd == pytest.approx(fqd, abs=1e-12)
+    assert np.max(np.abs(oq - fq)) > 1e-3
+    # Hermite-Simpson: nodes and midpoints
+    t_hs = np.array([0.0, 0.2, 0.4, 0.75, 1.1, 1.55, 2.0])
+    oq, oqd, oqdd = interpolate_solution(t_hs, *poly(cub, t_hs), "hermite_simpson", t_fine)
+    for a, b in zip((oq, oqd, oqdd), (fq, fqd, fqdd)):
+        assert a == pytest.approx(b, abs=1e-12)
+    quart = (0.3, -1.0, 2.5, -0.7, 0.4)  # q quartic: HS q'' (quadratic) and q' (cubic) exact, q not
+    fq, fqd, fqdd = poly(quart, t_fine)
+    oq, oqd, oqdd = interpolate_solution(t_hs, *poly(quart, t_hs), "hermite_simpson", t_fine)
+    assert oqdd == pytest.approx(fqdd, abs=1e-12) and oqd == pytest.approx(fqd, abs=1e-12)
+    assert np.max(np.abs(oq - fq)) > 1e-4
+    # any samples: each interval starts from its node's values; q'' is linear between the nodes
+    q_n = np.column_stack([np.sin(t_nodes), np.cos(t_nodes), t_nodes**3])
+    oq, oqd, oqdd = interpolate_solution(t_nodes, q_n, 2 * q_n, 3 * q_n, "trapezoidal", t_nodes)
+    assert oqdd == pytest.approx(3 * q_n, abs=1e-14)
+    assert oq[:-1] == pytest.approx(q_n[:-1], abs=1e-15) and oqd[:-1] == pytest.approx(2 * q_n[:-1], abs=1e-15)
+    # the last node is reached through the last interval's interpolant: q(t1) = q0 + h (q'0 + q'1) / 2
+    h = t_nodes[-1] - t_nodes[-2]
+    assert oq[-1] == pytest.approx(q_n[-2] + h * (2 * q_n[-2] + 2 * q_n[-1]) / 2, abs=1e-14)
+
+
+@pytest.mark.parametrize("config", [dict(transcription="trapezoidal", regularisation=1e-3),
+                                    dict(transcription="hermite_simpson", regularisation=1e-3),
+                                    dict(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")])
+def test_nlp_rows_and_objective_match_an_independent_evaluation(problem, config, rng, ocp_for):
+    """At a perturbed guess (every constraint group off its bounds somewhere) the NLP's objective and
+    each group of constraint rows equal the ones computed here from their definitions."""
+    ocp = ocp_for(**config)
+    w = ocp.initial_guess(problem) * (1 + 0.05 * rng.standard_normal(ocp._nw))
+    w[-1] = problem.duration * 1.1
+    pv = ocp.parameters(problem)
+    f, g = (np.asarray(v).ravel() for v in nlp_functions(ocp)(w, pv))
+    ref = independent_rows(ocp, problem, w, config["regularisation"])
+    assert f[0] == pytest.approx(ref["f"], rel=1e-10)
+    assert ref["reg"] > 0.01 * ref["f"]                    # the regularisation is part of what is checked
+    for name in ("dynamics", "torque", "zmp", "contact"):
+        got = g[ocp._slices[name]]
+        assert got.shape == ref[name].shape, name
+        assert got == pytest.approx(ref[name], rel=1e-10, abs=1e-12), name
+    assert set(ocp._slices) == {"dynamics", "torque", "zmp", "contact"}
+    assert max(sl.stop for sl in ocp._slices.values()) == g.size
+    assert np.max(np.abs(ref["dynamics"])) > 1e-3           # a real defect, not a trivially zero row
+
+
+def test_chair_rows_match_an_independent_evaluation(problem, rng, ocp_for):
+    """Chair model: the seat force f = (f_x, f_z) at the hip enters the joint torques as
+    u = A^T (tau - J_hip^T f), the feet's centre of pressure and F_z; friction and seat rows."""
+    ocp = ocp_for(chair=True)
+    w = ocp.initial_guess(problem)
+    parts, T = ocp._unpack(w)
+    parts["Fs"] = np.vstack([rng.uniform(-5, 5, N + 1), rng.uniform(0, 20, N + 1)])
+    w = ocp._pack(parts, T)
+    f, g = (np.asarray(v).ravel() for v in nlp_functions(ocp)(w, ocp.parameters(problem)))
+    ref = independent_rows(ocp, problem, w, ocp.config.regularisation)
+    q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
+    l1, l2, h = problem.params[5], problem.params[6], problem.params[1]
+    fx, fzs = parts["Fs"]
+    jtf = np.vstack([l1 * (np.cos(q[0]) * fx - np.sin(q[0]) * fzs), l2 * (np.cos(q[1]) * fx - np.sin(q[1]) * fzs),
+                     np.zeros(N + 1)])
+    mf = model_functions()
+    tau = np.column_stack([np.asarray(mf["id"](q[:, k], qd[:, k], qdd[:, k], problem.params)[0]).ravel()
+                           for k in range(N + 1)]) - jtf
+    u = np.vstack([tau[0] + tau[1] + tau[2], tau[1] + tau[2], tau[2]])
+    force = np.column_stack([np.asarray(mf["zmp"](q[:, k], qd[:, k], qdd[:, k], problem.params)[1]).ravel()
+                             for k in range(N + 1)])
+    fz = force[1] - fzs
+    cop = -(u[0] + h * (force[0] - fx)) / fz
+    weight = problem.total_mass * problem.params[0]
+    sl = ocp._slices
+    assert g[sl["torque"]] == pytest.approx(u.T.reshape(-1), rel=1e-10, abs=1e-12)
+    assert g[sl["zmp"]] == pytest.approx(cop / 0.1, rel=1e-10)
+    assert g[sl["contact"]] == pytest.approx(fz / weight, rel=1e-10)
+    mu = 0.5
+    assert g[sl["friction"]] == pytest.approx(np.r_[fx - mu * fzs, -fx - mu * fzs], rel=1e-12, abs=1e-12)
+    hip_z = l1 * np.cos(q[0]) + l2 * np.cos(q[1])
+    hip_x = l1 * np.sin(q[0]) + l2 * np.sin(q[1])
+    assert g[sl["seat"]] == pytest.approx(np.r_[hip_z, hip_x], rel=1e-12)
+    # the reward keeps the chair-less pendulum's ZMP and torques (what the human profiles are made of)
+    assert f[0] == pytest.approx(ref["f"], rel=1e-10)
+
+
+def test_bounds_and_parameters(problem, ocp_for):
+    pr = problem.with_(zmp_margin=0.01, torque_margin=0.9, seat_off=0.3)
+    for tr in ("trapezoidal", "hermite_simpson"):
+        ocp = ocp_for(transcription=tr)
+        lbx, ubx, lbg, ubg = ocp._bounds(pr)
+        lo, hi = ocp._unpack(lbx), ocp._unpack(ubx)
+        assert lo[1] == hi[1] == pr.duration                    # fixed time
+        th0, th1 = relative_angles(pr.q_start), relative_angles(pr.q_end)
+        for p in (lo[0], hi[0]):
+            assert p["Xn"][:, 0] == pytest.approx(np.r_[th0, 0, 0, 0], abs=0)
+            assert p["Xn"][:, -1] == pytest.approx(np.r_[th1, 0, 0, 0], abs=0)
+            assert np.all(p["An"][:, [0, -1]] == 0)
+        for key in (("Xn", "Xm") if tr == "hermite_simpson" else ("Xn",)):
+            inner = slice(1, None) if key == "Xm" else slice(1, -1)
+            assert np.all(lo[0][key][:3, inner] == pr.theta_limits[:, :1])
+            assert np.all(hi[0][key][:3, inner] == pr.theta_limits[:, 1:])
+            assert np.all(np.isneginf(lo[0][key][3:, inner])) and np.all(np.isposinf(hi[0][key][3:, inner]))
+        assert np.all(np.isneginf(lo[0]["An"][:, 1:-1])) and np.all(np.isposinf(hi[0]["An"][:, 1:-1]))
+        sl, K = ocp._slices, ocp.config.n_points
+        assert np.all(lbg[sl["dynamics"]] == 0) and np.all(ubg[sl["dynamics"]] == 0)
+        assert ubg[sl["torque"]] == pytest.approx(np.tile(0.9 * pr.u_max, K), rel=1e-15)
+        assert lbg[sl["torque"]] == pytest.approx(np.tile(-0.9 * pr.u_max, K), rel=1e-15)
+        s = ocp.config.point_s()
+        after = s >= 0.3
+        assert np.all(np.isneginf(lbg[sl["zmp"]][~after])) and np.all(np.isposinf(ubg[sl["zmp"]][~after]))
+        assert lbg[sl["zmp"]][after] == pytest.approx((pr.support[0] + 0.01) / 0.1, rel=1e-14)
+        assert ubg[sl["zmp"]][after] == pytest.approx((pr.support[1] - 0.01) / 0.1, rel=1e-14)
+        assert np.all(lbg[sl["contact"]] == CONTACT_MARGIN) and np.all(np.isposinf(ubg[sl["contact"]]))
+        # parameters: target at the points, model, support, u_max (the reward's, without margins),
+        # w_zmp at the points and the factor 1/2
+        pv = ocp.parameters(pr)
+        assert pv == pytest.approx(np.concatenate([_target(s), pr.params, pr.support, pr.u_max,
+                                                   3 * s**2 - 2 * s**3, [0.5]]), rel=1e-2, abs=1e-3)
+        assert pv[:K] == pytest.approx(np.interp(s, pr.target_s, pr.target), rel=1e-15)
+        assert pv[K:] == pytest.approx(np.concatenate([pr.params, pr.support, pr.u_max, 3 * s**2 - 2 * s**3, [0.5]]),
+                                       rel=1e-15, abs=1e-16)
+    pv = ocp.parameters(pr.with_(weights=RewardWeights(zmp="one", halve=False)))
+    assert pv[-(ocp.config.n_points + 1):] == pytest.approx(np.ones(ocp.config.n_points + 1), abs=0)
+    free = StandupOCP(OCPConfig(n_intervals=2, free_time=True, duration_bounds=(1.5, 4.0)))
+    lbx, ubx, _, _ = free._bounds(pr)
+    assert (lbx[-1], ubx[-1]) == (1.5, 4.0)
+
+
+def test_chair_bounds(problem, ocp_for):
+    pr = problem.with_(seat_off=0.5)
+    ocp = ocp_for(chair=True)
+    lbx, ubx, lbg, ubg = ocp._bounds(pr)
+    lo, hi = ocp._unpack(lbx)[0]["Fs"], ocp._unpack(ubx)[0]["Fs"]
+    s = ocp.config.point_s()
+    seated = s < 0.5
+    cap = 3 * pr.total_mass * pr.params[0]                  # three times the weight
+    assert np.all(lo[0, seated] == -cap) and np.all(hi[0, seated] == cap)
+    assert np.all(lo[1] == 0) and np.all(hi[1, seated] == cap)
+    assert np.all(lo[:, ~seated] == 0) and np.all(hi[:, ~seated] == 0)
+    sl = ocp._slices
+    assert np.all(np.isneginf(lbg[sl["friction"]])) and np.all(ubg[sl["friction"]] == 0)
+    # the ZMP (feet's centre of pressure) in the sole at every point, not only after seat-off
+    assert np.all(np.isfinite(lbg[sl["zmp"]])) and np.all(np.isfinite(ubg[sl["zmp"]]))
+    l1, l2 = pr.params[5], pr.params[6]
+    z0 = l1 * math.cos(pr.q_start[0]) + l2 * math.cos(pr.q_start[1])
+    x0 = l1 * math.sin(pr.q_start[0]) + l2 * math.sin(pr.q_start[1])
+    K = N + 1
+    zl, xl = lbg[sl["seat"]][:K], lbg[sl["seat"]][K:]
+    zu, xu = ubg[sl["seat"]][:K], ubg[sl["seat"]][K:]
+    lifted = s >= 0.55
+    # on the seat: the hip within 0.1 mm of where it sat; lifted: at least 5 mm above it
+    assert zl[seated] == pytest.approx(z0 - 1e-4, abs=1e-12) and zu[seated] == pytest.approx(z0 + 1e-4, abs=1e-12)
+    assert xl[seated] == pytest.approx(x0 - 1e-4, abs=1e-12) and xu[seated] == pytest.approx(x0 + 1e-4, abs=1e-12)
+    assert zl[lifted] == pytest.approx(z0 + 0.005, abs=1e-12) and np.all(np.isposinf(zu[~seated]))
+    assert np.all(np.isneginf(xl[~seated])) and np.all(np.isposinf(xu[~seated]))
+    between = ~seated & ~lifted
+    assert np.all(zl[between] == pytest.approx(z0 - 1e-4, abs=1e-12))
+
+
+def test_a_known_defect_is_reported_with_its_interval(problem, ocp_for):
+    """A guess that satisfies the dynamics except for a 0.02 rad jump of the knee at node 3: the worst
+    row is the defect of interval 2 (node 2 -> 3), 0.02 rad, named."""
+    ocp = ocp_for()
+    parts, T = ocp._unpack(ocp.initial_guess(problem))
+    # make the guess dynamically consistent: integrate the trapezoidal rule from node 0
+    h = T / N
+    X = parts["Xn"]
+    for k in range(N):
+        X[3:, k + 1] = X[3:, k] + h / 2 * (parts["An"][:, k] + parts["An"][:, k + 1])
+        X[:3, k + 1] = X[:3, k] + h / 2 * (X[3:, k] + X[3:, k + 1])
+    X[1, 3] += 0.02
+    w = ocp._pack(parts, T)
+    _, g = nlp_functions(ocp)(w, ocp.parameters(problem))
+    g = np.asarray(g).ravel()
+    lbg, ubg = np.zeros(g.size), np.zeros(g.size)       # only the dynamics matter here: all rows = 0
+    dyn = g[ocp._slices["dynamics"]]
+    assert np.abs(dyn).max() == pytest.approx(0.02, rel=1e-12)
+    assert np.flatnonzero(np.abs(dyn) > 1e-9).tolist() == [6 * 2 + 1, 6 * 3 + 1]
+    other = np.zeros(g.size, dtype=bool)
+    other[ocp._slices["dynamics"]] = True
+    lbg[~other], ubg[~other] = -np.inf, np.inf
+    t_pts = ocp.config.point_s() * T
+    v = ocp._nlp_violation(g, lbg, ubg, t_pts)
+    assert v.constraint == "dynamics (collocation defect)" and v.detail == "interval 2"
+    assert v.amount == pytest.approx(0.02, rel=1e-12) and v.t == pytest.approx(t_pts[2])
+    assert v.unit == "rad or rad/s"
+    # below 1e-6 nothing is reported; another group's violation is not a defect
+    assert ocp._nlp_violation(np.where(other, 0.0, g), lbg, ubg, t_pts) is None
+    ubg2 = ubg.copy()
+    ubg2[ocp._slices["torque"]] = g[ocp._slices["torque"]] - 0.5
+    assert ocp._nlp_violation(np.where(other, 0.0, g), lbg, ubg2, t_pts) is None
+
+
+@pytest.fixture(scope="module")
+def solved(problem, ocp_for):
+    return ocp_for().solve(problem)
+
+
+def test_small_solve_is_consistent_with_an_independent_evaluation(problem, solved, ocp_for):
+    r = solved
+    assert r.success, r.message
+    assert r.status == r.message == "Solve_Succeeded" and r.method == "ocp_trapezoidal"
+    assert r.max_violation == 0.0 and r.violations == {}
+    assert r.t == pytest.approx(np.linspace(0, problem.duration, N + 1), abs=1e-14)
+    assert r.s == pytest.approx(np.linspace(0, 1, N + 1), abs=1e-15) and r.duration == problem.duration
+    ref = independent_rows(ocp_for(), problem, r.extra["w"]["x"], OCPConfig().regularisation)
+    assert r.q == pytest.approx(ref["q"].T, abs=1e-14) and r.qdd == pytest.approx(ref["qdd"].T, abs=1e-14)
+    assert r.u == pytest.approx(ref["u"], rel=1e-9, abs=1e-12) and r.zmp == pytest.approx(ref["zmp_m"], rel=1e-9)
+    assert r.reward == pytest.approx(ref["reward"], rel=1e-12)
+    assert r.kl == pytest.approx(ref["kl"], rel=1e-10) and r.objective == pytest.approx(ref["f"], rel=1e-10)
+    assert r.extra["kl_without_regularisation"] == pytest.approx(ref["kl"], rel=1e-10)
+    assert r.extra["regularisation_term"] == pytest.approx(ref["reg"], rel=1e-10)
+    assert 0 < r.extra["build_time_s"] < 30 and 0 < r.wall_time < 30
+    assert 3 <= r.nit < 200 and r.nfev >= r.nit
+    assert np.all(np.abs(r.u) <= problem.u_max * (1 + 1e-8))
+    after = r.s >= problem.seat_off
+    assert np.all(r.zmp[after] >= problem.support[0] - 1e-9) and np.all(r.zmp[after] <= problem.support[1] + 1e-9)
+    assert r.q[0] == pytest.approx(problem.q_start, abs=1e-9) and r.q[-1] == pytest.approx(problem.q_end, abs=1e-9)
+    # verification: the constraints between nodes and a 1 kHz tracking re-simulation
+    if r.extra["fine_grid_max_violation"] == 0:
+        assert r.extra["fine_grid_worst"] == "none"
+    else:
+        assert "violated by" in r.extra["fine_grid_worst"]
+    assert r.extra["fine_grid_kl"] == pytest.approx(r.kl, rel=0.1)      # N = 6: O(h^2) with h = T / 6
+    assert 0 < r.extra["tracking_drift_max_deg"] < 1.0 and r.extra["tracking_drift_final_deg"] < 1.0
+    assert len(r.extra["tracking_max_abs_u"]) == 3
+
+
+def test_verify_checks_the_fine_grid_and_a_tracking_rollout(problem, solved, ocp_for):
+    ocp = ocp_for()
+    v = ocp.verify(problem, solved, refine=4)
+    assert set(v) == {"fine_grid_max_violation", "fine_grid_worst", "fine_grid_kl", "tracking_drift_max_deg",
+                      "tracking_drift_final_deg", "tracking_max_abs_u"}
+    t_fine = np.linspace(0, solved.duration, 4 * N + 1)
+    q, qd, a = interpolate_solution(solved.t, solved.q, solved.qd, solved.qdd, "trapezoidal", t_fine)
+    mf = model_functions()
+    zmp = np.array([float(mf["zmp"](q[k], qd[k], a[k], problem.params)[0]) for k in range(t_fine.size)])
+    u = np.array([np.asarray(mf["id"](q[k], qd[k], a[k], problem.params)[1]).ravel() for k in range(t_fine.size)])
+    s = t_fine / solved.duration
+    kl = kl_divergence(problem.target_at(s), total_reward(s, zmp, u, problem.support, problem.u_max), s)
+    assert v["fine_grid_kl"] == pytest.approx(kl, rel=1e-9)
+    exc_u = np.max(np.abs(u) - problem.u_max)
+    after = s >= problem.seat_off
+    exc_z = 1e3 * np.max(np.maximum(problem.support[0] - zmp[after], zmp[after] - problem.support[1]))
+    assert v["fine_grid_max_violation"] == pytest.approx(max(0.0, exc_u, exc_z), rel=1e-6, abs=1e-9)
+    # the re-simulation runs at 1 kHz whatever the refinement of the constraint grid
+    other = ocp.verify(problem, solved, refine=2)
+    assert other["tracking_drift_max_deg"] == v["tracking_drift_max_deg"]
+    assert other["fine_grid_kl"] != v["fine_grid_kl"]
+    assert 0.5 < max(v["tracking_max_abs_u"]) < 2 * max(problem.u_max)
+
+
+def test_warm_start_and_rebuild_free_resolve(problem, solved, ocp_for):
+    ocp = ocp_for()
+    other = problem.with_(target=np.clip(problem.target * 1.05, 1e-3, 1.0))
+    cold = ocp.solve(other, verify=False)
+    warm = ocp.solve(other, warm_start=solved.extra["w"], verify=False)
+    last = ocp.solve(other, warm_start=True, verify=False)        # from the last success (warm)
+    assert cold.success and warm.success and last.success
+    assert warm.nit < cold.nit and last.nit < cold.nit
+    assert warm.kl == pytest.approx(cold.kl, rel=1e-4) and last.kl == pytest.approx(cold.kl, rel=1e-4)
+    assert "verify" not in cold.extra and "fine_grid_kl" not in cold.extra
+    with pytest.raises(ValueError, match=rf"^initial_guess has 3 entries; this OCP has {ocp._nw} decision variables$"):
+        ocp.solve(problem, initial_guess=np.zeros(3))
+    same = ocp.solve(problem, verify=False, initial_guess=ocp.initial_guess(problem))
+    assert same.kl == pytest.approx(solved.kl, rel=1e-9) and same.nit == solved.nit
+
+
+def test_solver_failure_names_what_cannot_be_met(problem, ocp_for):
+    ocp = ocp_for()
+    res = ocp.solve(problem.with_(duration=0.25), verify=False)
+    assert not res.success and res.status != "Solve_Succeeded"
+    assert res.message.startswith(res.status + ": ")
+    worst = max(res.violations.values(), key=lambda v: v.amount)
+    assert res.message == f"{res.status}: cannot meet {worst}"
+    assert res.max_violation == pytest.approx(worst.amount) and worst.amount > 1e-6
+
+
+def test_multistart_reports_each_start_and_keeps_the_best(problem):
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    res = ocp.solve_multistart(problem, starts=3, amplitude_deg=15.0, seed=7)
+    runs = res.extra["multistart"]
+    rng = np.random.default_rng(7)
+    expect_bumps = [[0.0, 0.0, 0.0]] + [np.degrees(np.radians(rng.uniform(-15.0, 15.0, 3))).tolist() for _ in range(2)]
+    assert [r["start"] for r in runs] == [0, 1, 2]
+    assert np.array([r["bump_deg"] for r in runs]) == pytest.approx(np.array(expect_bumps), abs=1e-12)
+    assert ocp._warm is res.extra["w"]                          # the next warm start continues from the best
+    for k, r in enumerate(runs):       # each start is the single solve from its guess
+        one = ocp.solve(problem, verify=False,
+                        initial_guess=ocp.initial_guess(problem, None if k == 0 else np.radians(r["bump_deg"])))
+        assert r["kl"] == pytest.approx(one.kl, rel=1e-9) and r["success"] == one.success
+        assert r["iterations"] == one.nit
+    ok = [r for r in runs if r["success"]]
+    assert res.success and res.kl == min(r["kl"] for r in ok)
+    assert runs[res.extra["multistart_best_start"]]["kl"] == res.kl
+    assert res.wall_time >= sum(r["wall_time_s"] for r in runs) * 0.99
+    assert "fine_grid_kl" in res.extra                          # the best one is verified
+    for bad in (0, 1.5, None):
+        with pytest.raises(ValueError, match=rf"^starts = {bad!r}: need an integer >= 1$"):
+            ocp.solve_multistart(problem, starts=bad)
+    one = ocp.solve_multistart(problem, starts=1, verify=False)
+    assert len(one.extra["multistart"]) == 1 and "fine_grid_kl" not in one.extra
