@@ -1,4 +1,6 @@
 """The reward-matching OCP and the DE baseline on HOAP-3's real postures."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -48,19 +50,27 @@ def test_solution_is_feasible_on_nodes_and_fine_grid(solved, problem):
     after = r.s >= problem.seat_off
     assert np.all((r.zmp[after] >= problem.support[0] - 1e-8) & (r.zmp[after] <= problem.support[1] + 1e-8))
     assert r.zmp[0] < problem.support[0]             # it really starts seated: ZMP behind the heel
-    assert r.extra["fine_grid_max_violation"] < 1.0    # worst between nodes: under 1 mm of ZMP / 1 N m
-    assert r.extra["tracking_drift_max_deg"] < 0.5
-    assert abs(r.extra["fine_grid_kl"] - r.kl) < 0.5 * r.kl
+    # between the nodes (10x finer grid, the transcription's own interpolants) the constraints hold to
+    # 0.014 mm of ZMP / N m at N = 60 (8.8 at N = 30, 0.004 at N = 120): 0.1 leaves 7x
+    assert r.extra["fine_grid_max_violation"] < 0.1
+    # the 1 kHz PD + feed-forward re-simulation follows the plan within 0.0065 deg (0.0025 at N = 120)
+    assert r.extra["tracking_drift_max_deg"] < 0.05
+    # the nodal KL is a trapezoidal quadrature of the reward: O(h^2); measured +0.21 % at N = 60 (+1.06 %
+    # at N = 30, +0.05 % at N = 120, a ratio ~4 per halving): 1 % is 5x the measured error
+    assert r.extra["fine_grid_kl"] == pytest.approx(r.kl, rel=0.01)
 
 
 def test_transcriptions_agree(problem, solved):
     hs = StandupOCP(OCPConfig(n_intervals=60, transcription="hermite_simpson")).solve(problem)
     assert hs.success
-    assert hs.kl == pytest.approx(solved.kl, rel=0.3)
-    # the angles need not agree (the problem is flat in directions the reward does not see and has
-    # several local optima); what the objective determines, the reward profile, must
+    # both discretise the same continuous problem and land on the same local optimum from the same
+    # guess; the KLs differ by 0.2 % at N = 60 (3.8 % at N = 30, 0.04 % at N = 120: O(h^2)); 2 % is 10x
+    assert hs.kl == pytest.approx(solved.kl, rel=0.02)
+    # the angles need not agree (the problem is flat in directions the reward does not see); what the
+    # objective determines, the reward profile, must: max difference 0.0014 at N = 60 (0.011 at N = 30,
+    # 0.0004 at N = 120), a tenth of 0.01
     ri = np.interp(solved.s, hs.s, hs.reward)
-    assert np.max(np.abs(ri - solved.reward)) < 0.1
+    assert np.max(np.abs(ri - solved.reward)) < 0.01
 
 
 def test_resolve_without_rebuild_with_warm_start(ocp_trap, problem, solved, target):
@@ -81,8 +91,9 @@ def test_recovers_an_achievable_profile(ocp_trap, problem, solved):
     """Target = the reward profile of a feasible robot motion: the OCP must match it (KL ~ 0)."""
     own = problem.with_(target_s=solved.s, target=solved.reward)
     res = ocp_trap.solve(own, verify=False)
-    assert res.success and res.kl < 0.1 * solved.kl
-    assert np.max(np.abs(res.reward - solved.reward)) < 0.1     # the regularisation keeps it off 0
+    # the regularisation keeps it off 0: measured KL 2.2 % of the original's, reward within 0.037
+    assert res.success and res.kl < 0.05 * solved.kl
+    assert np.max(np.abs(res.reward - solved.reward)) < 0.05
 
 
 @pytest.mark.parametrize("change, words", [
@@ -128,9 +139,55 @@ def test_free_final_time(problem):
     assert np.all(np.abs(res.u) <= problem.u_max * (1 + 1e-6))
 
 
-def test_baseline_runs_in_parallel_workers(problem):
-    de = solve_baseline(problem, BaselineConfig(popsize=5, maxiter=5, seed=4, workers=2))
-    assert de.nit == 5 and np.isfinite(de.kl) and de.method == "de_spline_pd"
+def test_baseline_violations_have_the_planted_sizes(problem):
+    """The DE's constraint vector (torque N m, ZMP mm, contact N, joint deg, final posture deg) on a
+    rollout whose limits are set just inside the motion by known amounts; the contact row against
+    F_z = sum m_i (z_i'' + g) of the paper's point masses, computed here."""
+    x = np.r_[relative_angles((problem.q_start + problem.q_end) / 2), 0.5]
+    ro = Baseline(problem).rollout(x)          # the rollout does not depend on the limits below
+    th = relative_angles(ro.q)
+    s = np.linspace(0, 1, ro.q.shape[0])
+    after = s >= problem.seat_off
+    u_lim = np.max(np.abs(ro.u), axis=0) + np.array([1.0, -0.5, 1.0])           # knee over by 0.5 N m
+    lim = problem.theta_limits.copy()
+    lim[:, 0] = np.minimum(lim[:, 0], th.min(axis=0) - 0.1)
+    lim[:, 1] = np.maximum(lim[:, 1], th.max(axis=0) + 0.1)
+    lim[2, 1] = th[:, 2].max() - np.radians(2.0)                                  # hip over by 2 deg
+    toe = ro.zmp[after].max() - 0.003                                             # ZMP over by 3 mm
+    heel = min(problem.support[0], ro.zmp[after].min() - 0.01)
+    pr = problem.with_(u_max=u_lim, theta_limits=lim, support=(heel, toe))
+    kl, viol = Baseline(pr, BaselineConfig(final_tolerance_deg=0.0)).evaluate(x)
+    assert viol.shape == (5,)
+    m, l, g = problem.params[2:5], problem.params[5:8], problem.params[0]
+    q, qd, qdd = ro.q, ro.qd, ro.qdd
+    zdd = np.cumsum(l * (-np.sin(q) * qdd - np.cos(q) * qd**2), axis=1)          # z_i'' of each point mass
+    fz = np.sum(m * (zdd + g), axis=1)
+    assert ro.fz == pytest.approx(fz, rel=1e-9)
+    final = np.degrees(np.max(np.abs(th[-1] - relative_angles(problem.q_end))))
+    assert viol == pytest.approx([0.5, 3.0, 0.05 * m.sum() * g - fz.min(), 2.0, final], rel=1e-9)
+    assert viol[2] < 0 and np.isfinite(kl)
+
+
+def test_parallel_de_equals_serial(problem, monkeypatch):
+    """workers = 2 gives the serial answer for the same seed.  scipy's parallel DE updates the
+    population once per generation ("deferred"), its serial default at every trial ("immediate"), a
+    different algorithm: the serial reference is run deferred."""
+    import scipy.optimize
+    cfg = dict(popsize=5, maxiter=4, seed=4)
+    original = scipy.optimize.differential_evolution
+
+    @functools.wraps(original)          # keeps the signature solve_baseline inspects for ``rng``
+    def deferred(*args, **kw):
+        return original(*args, **{**kw, "updating": "deferred"})
+    monkeypatch.setattr(scipy.optimize, "differential_evolution", deferred)
+    serial = solve_baseline(problem, BaselineConfig(**cfg, workers=1))
+    monkeypatch.undo()
+    par = solve_baseline(problem, BaselineConfig(**cfg, workers=2))
+    assert par.method == "de_spline_pd" and par.nit == serial.nit == 4
+    assert par.extra["via_theta_deg"] == serial.extra["via_theta_deg"] and par.extra["via_s"] == serial.extra["via_s"]
+    assert par.kl == serial.kl and par.objective == serial.objective and par.nfev == serial.nfev
+    other = solve_baseline(problem, BaselineConfig(**{**cfg, "seed": 5}, workers=1))
+    assert other.extra["via_theta_deg"] != serial.extra["via_theta_deg"]     # the seed matters
 
 
 def test_reward_weights_reach_the_ocp(ocp_trap, problem):

@@ -124,7 +124,7 @@ def plans():
 def test_chair_model_plan_stands_up_and_its_measured_rewards_follow_the_plan(plans):
     """Seat contact lost near the planned seat-off, final posture within 2 deg, no foot lift or tip, no
     fault, torques within the limits, the ZMP the foot sensors measure inside the sole after seat-off;
-    the reward of the simulated motion (pendulum of the measured angles) within 0.01 of the plan's KL."""
+    the KL of the simulated motion's reward (pendulum of the measured angles) within 2 % of the plan's."""
     from sim.closed_loop import measured_rewards
     prob = plans["problem"]
     plan, t, q, qd, qdd = plans["chair"]
@@ -134,7 +134,10 @@ def test_chair_model_plan_stands_up_and_its_measured_rewards_follow_the_plan(pla
     assert sm["torques_within_limits"] and sm["zmp_measured_inside_sole"]
     assert abs(sm["seat_off_s"] - prob.seat_off * plan.duration) < 0.1
     mr = measured_rewards(s, prob, plan.duration)
-    assert abs(mr["kl_model"] - plan.kl) < 0.01, (mr["kl_model"], plan.kl)
+    # the simulated motion differs from the plan by the servos' tracking error and the Savitzky-Golay
+    # derivatives of the measured angles: measured 0.04619 vs 0.04602 (+0.37 %); 2 % is 5x that, and
+    # a KL of the wrong direction (D(q||p): 0.070) or of the wrong profile fails it
+    assert mr["kl_model"] == pytest.approx(plan.kl, rel=0.02), (mr["kl_model"], plan.kl)
     assert np.isfinite(mr["kl_sensors"])
 
 
