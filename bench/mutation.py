@@ -22,6 +22,14 @@ up; mutants not reached are reported as "not checked" and left out of the score,
 Mutants judged equivalent (no test can tell them from the original) are listed in docs/testing.md
 with a reason each; the score printed here counts them as survivors.
 
+A large module (ocp/collocation.py has ~2000 mutants) can be scored on a seeded random sample:
+``--sample 300 --seed 0`` checks 300 mutants drawn at random and prints the score with its 95 %
+(Wilson) interval; a run cut by ``--max-seconds`` instead covers the first mutants in source order.
+
+Tests used here must not keep objects built by the module under test in module-level variables:
+the forked workers reuse the imported test modules, so such an object would have been built by the
+unmutated code (use a module-scoped fixture).
+
 Not part of the default test run: the score is a benchmark figure (docs/testing.md).
 Exit codes: 0 done (whatever the score), 2 bad arguments or mutmut missing, 1 mutmut failed.
 """
@@ -30,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import re
 import shutil
 import signal
@@ -115,6 +124,7 @@ def prepare_copy(dest: Path, module: str, tests: list[str]) -> Path:
 # catch "survives".  By default every mutant therefore runs the whole selection (still stopping at
 # the first failure, -x): the driver widens mutmut's map from functions to tests after collecting it.
 _DRIVER = """
+import os
 import sys
 import mutmut.__main__ as mm
 
@@ -129,14 +139,27 @@ def _widened(runner, **kw):
         by_fn[name] = set(every)
 
 
-mm.collect_or_load_stats = _widened
+if os.environ.get("STANDUP_MUTATION_WHOLE_SELECTION") == "1":
+    mm.collect_or_load_stats = _widened
 mm.cli(sys.argv[1:])
 """
+_NO_SUCH_MUTANT = "standup_mutation_generate_only"   # phase 1 of --sample: generate, collect, run nothing
 
 
-def _run_bounded(cmd, cwd: Path, max_seconds: float | None, log) -> tuple[int, bool]:
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k / n (a sample's kill rate)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / (1 + z * z / n)
+    return c - h, c + h
+
+
+def _run_bounded(cmd, cwd: Path, max_seconds: float | None, log, whole: bool) -> tuple[int, bool]:
     """Run ``cmd`` in its own process group; on time-out interrupt it (mutmut saves what it has)."""
-    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1"}
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1",
+           "STANDUP_MUTATION_WHOLE_SELECTION": "1" if whole else "0"}
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         return proc.wait(timeout=max_seconds), False
@@ -181,6 +204,10 @@ def main(argv=None) -> int:
     ap.add_argument("--per-function", action="store_true",
                     help="run for each mutant only the tests mutmut saw execute its function (faster; misses "
                          "tests that reach it through a module-scoped fixture); default: the whole selection")
+    ap.add_argument("--sample", type=int, default=None,
+                    help="check only a seeded random sample of this many mutants (a large module in bounded "
+                         "time); the score is then an estimate, printed with its 95 %% interval")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     ap.add_argument("--keep", action="store_true", help="keep the temporary project (its path is printed)")
     ap.add_argument("--json", type=Path, help="also write the counts and survivors to this JSON file")
     ap.add_argument("--list", action="store_true", help="print the table of default test selections")
@@ -202,6 +229,8 @@ def main(argv=None) -> int:
             _fail(f"--tests {t}: no such test file under {ROOT}")
     if a.max_seconds is not None and not a.max_seconds > 0:
         _fail(f"--max-seconds {a.max_seconds}: must be > 0")
+    if a.sample is not None and not a.sample >= 1:
+        _fail(f"--sample {a.sample}: must be >= 1")
     if not a.jobs >= 1:
         _fail(f"--jobs {a.jobs}: must be >= 1")
     exe = _mutmut_exe()
@@ -211,14 +240,23 @@ def main(argv=None) -> int:
         proj = prepare_copy(tmp, module, list(tests))
         t0 = time.perf_counter()
         log_path = tmp / "mutmut.log"
-        if a.per_function:
-            cmd = [exe, "run", "--max-children", str(a.jobs)]
-        else:
-            driver = tmp / "mutmut_whole_selection.py"
-            driver.write_text(_DRIVER)
-            cmd = [sys.executable, str(driver), "run", "--max-children", str(a.jobs)]
+        driver = tmp / "mutmut_driver.py"
+        driver.write_text(_DRIVER)
+        cmd = [sys.executable, str(driver), "run", "--max-children", str(a.jobs)]
+        sampled = None
         with open(log_path, "w") as log:
-            rc, timed_out = _run_bounded(cmd, proj, a.max_seconds, log)
+            if a.sample:
+                # phase 1: mutants and the test map only (mutmut stops: no mutant has this name)
+                _run_bounded(cmd + [_NO_SUCH_MUTANT], proj, a.max_seconds, log, not a.per_function)
+                names = sorted(collect(proj, exe, module))
+                if not names:
+                    print(log_path.read_text(errors="replace")[-3000:])
+                    _fail(f"mutmut generated no mutants for {module}; its log is above", 1)
+                sampled = random.Random(a.seed).sample(names, min(a.sample, len(names)))
+                left = None if a.max_seconds is None else max(1.0, a.max_seconds - (time.perf_counter() - t0))
+                rc, timed_out = _run_bounded(cmd + sorted(sampled), proj, left, log, not a.per_function)
+            else:
+                rc, timed_out = _run_bounded(cmd, proj, a.max_seconds, log, not a.per_function)
         wall = time.perf_counter() - t0
         status = collect(proj, exe, module)
         if not status:
@@ -250,7 +288,16 @@ def main(argv=None) -> int:
         print("  " + "  ".join(f"{k} {v}" for k, v in counts.items() if v or k in ("killed", "survived", "timeout")))
         print(f"  total {len(status)}")
         score = killed / checked if checked else float("nan")
-        note = f" (partial: {counts['not checked']} not checked, time up)" if counts["not checked"] else ""
+        if sampled is not None:
+            lo, hi = _wilson(killed, checked)
+            note = (f" (a seeded sample of {len(sampled)} of {len(status)} mutants, seed {a.seed}"
+                    + (", time up before the end" if timed_out else "")
+                    + f"; 95 % interval {100 * lo:.1f} .. {100 * hi:.1f} %)")
+        elif counts["not checked"]:
+            note = (f" (partial: time up; {counts['not checked']} not checked, the rest of the file after the "
+                    f"checked ones in source order)")
+        else:
+            note = ""
         print(f"  score {killed} / {checked} = {100 * score:.1f} %{note}")
         for s in survivors:
             print(f"\n# {s['name']} ({s['status']}), line {s['line']}\n{s['diff']}")
@@ -258,6 +305,7 @@ def main(argv=None) -> int:
             tmpj = a.json.with_name(f".{a.json.name}.tmp")
             tmpj.write_text(json.dumps({"module": module, "tests": list(tests), "counts": counts, "total": len(status),
                                         "score": score, "wall_s": wall, "timed_out": timed_out, "whole_selection": not a.per_function,
+                                        "sample": len(sampled) if sampled is not None else None, "seed": a.seed,
                                         "survivors": survivors}, indent=1))
             os.replace(tmpj, a.json)
         if rc not in (0, None) and not timed_out and not counts["killed"]:
