@@ -161,6 +161,20 @@ def test_precheck_names_constraint_and_amount(problem):
         precheck(problem.with_(support=(problem.support[0], xz - 0.005)))
     with pytest.raises(ProblemError, match=r"by 5\.0 mm$"):
         precheck(problem.with_(support=(xz + 0.005, problem.support[1])))
+    # the amounts are printed in mm: a sole 80 mm ahead of the standing ZMP
+    with pytest.raises(ProblemError) as err:
+        precheck(problem.with_(support=(xz + 0.080, xz + 0.2)))
+    assert str(err.value) == (f"infeasible: at the standing (end) posture the ZMP (= centre of mass at rest) is "
+                              f"{xz * 1e3:+.1f} mm, outside the sole [{(xz + 0.080) * 1e3:+.1f}, "
+                              f"{(xz + 0.2) * 1e3:+.1f}] mm (less the margin) by 80.0 mm")
+    # on a limit is inside it: postures exactly at joint limits, a torque limit exactly the need, the
+    # ZMP exactly at the toe or the heel
+    th0, th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
+    precheck(problem.with_(theta_limits=np.column_stack([np.minimum(th0, th1), np.maximum(th0, th1)])))
+    u_end = np.asarray(model_functions()["id"](problem.q_end, np.zeros(3), np.zeros(3), problem.params)[1]).ravel()
+    precheck(problem.with_(u_max=np.maximum(np.abs(u_seated), np.abs(u_end))))
+    precheck(problem.with_(support=(problem.support[0], xz)))
+    precheck(problem.with_(support=(xz, problem.support[1])))
     # seated, the ZMP is behind the heel: refused only if it must be inside from the start (seat_off = 0)
     precheck(problem.with_(seat_off=0.01))
     with pytest.raises(ProblemError, match=r"^infeasible: at the seated \(start\) posture the ZMP"):
@@ -238,6 +252,15 @@ def test_interpolants_reproduce_the_polynomials_of_their_order():
     oq, oqd, oqdd = interpolate_solution(t_hs, *poly(quart, t_hs), "hermite_simpson", t_fine)
     assert oqdd == pytest.approx(fqdd, abs=1e-12) and oqd == pytest.approx(fqd, abs=1e-12)
     assert np.max(np.abs(oq - fq)) > 1e-4
+    # beyond the ends the first and last intervals' polynomials go on (exact for the same polynomials),
+    # and an interval without fine samples is skipped, not the end of the work
+    t_out = np.array([-0.3, -0.01, 1.5, 1.9, 2.4])                       # none in (0, 1.1)
+    fq, fqd, fqdd = poly(quad, t_out)
+    for a, b in zip(interpolate_solution(t_nodes, *poly(quad, t_nodes), "trapezoidal", t_out), (fq, fqd, fqdd)):
+        assert a == pytest.approx(b, abs=1e-12)
+    fq, fqd, fqdd = poly(cub, t_out)
+    for a, b in zip(interpolate_solution(t_hs, *poly(cub, t_hs), "hermite_simpson", t_out), (fq, fqd, fqdd)):
+        assert a == pytest.approx(b, abs=1e-12)
     # any samples: each interval starts from its node's values; q'' is linear between the nodes
     q_n = np.column_stack([np.sin(t_nodes), np.cos(t_nodes), t_nodes**3])
     oq, oqd, oqdd = interpolate_solution(t_nodes, q_n, 2 * q_n, 3 * q_n, "trapezoidal", t_nodes)
