@@ -131,12 +131,21 @@ import mutmut.__main__ as mm
 _collect = mm.collect_or_load_stats
 
 
+class _FastestFirst(set):
+    # a set of test ids that iterates the quickest tests first: with -x a mutant stops at its first
+    # failing test, so the cheap unit tests catch most mutants before a long solve runs
+
+    def __iter__(self):
+        took = mm.state().duration_by_test
+        return iter(sorted(set.__iter__(self), key=lambda t: (took.get(t, 0.0), t)))
+
+
 def _widened(runner, **kw):
     _collect(runner, **kw)
     by_fn = mm.state().tests_by_mangled_function_name
     every = set().union(*by_fn.values()) if by_fn else set()
     for name in list(by_fn):
-        by_fn[name] = set(every)
+        by_fn[name] = _FastestFirst(every)
 
 
 if os.environ.get("STANDUP_MUTATION_WHOLE_SELECTION") == "1":
