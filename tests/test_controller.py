@@ -5,6 +5,7 @@ import re
 import shutil
 import struct
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,6 +52,27 @@ def test_c_unit_tests_under_sanitizers(tmp_path):
     proc = subprocess.run([str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     assert _passed(proc.stdout)[1] == 0
+
+
+FUZZ = Path(__file__).resolve().parent / "fuzz"
+
+
+@pytest.mark.parametrize("target", ["blob", "step"])
+def test_fuzz_corpus_replays_clean_under_sanitizers(tmp_path, target):
+    """The libFuzzer targets' seed corpus and the crashes found (tests/fuzz/corpus/<target>/, regressions
+    named regression_*) run clean with gcc -fsanitize=address,undefined: no crash, no UB, every invariant
+    of the target holds.  (tests/fuzz/run.sh fuzzes them with clang for a bounded time.)"""
+    exe = tmp_path / f"replay_{target}"
+    subprocess.run(["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                    f"-I{generated.model_dir('fatip3')}", f"-I{CONTROLLER_DIR}", f"-I{FUZZ}",
+                    str(FUZZ / f"fuzz_{target}.c"), str(FUZZ / "replay_main.c"),
+                    str(CONTROLLER_DIR / "standup_controller.c"), *map(str, generated.sources("fatip3")),
+                    "-o", str(exe), "-lm"], check=True)
+    inputs = sorted((FUZZ / "corpus" / target).iterdir())
+    assert len(inputs) >= 5
+    proc = subprocess.run([str(exe), *map(str, inputs)], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert proc.stdout.strip() == f"replayed {len(inputs)} inputs"
 
 
 def test_no_malloc_and_no_mutable_globals(tmp_path):

@@ -26,10 +26,16 @@ int main(int argc, char **argv) {
   int32_t cmd[SC_N_JOINTS];
   sc_diagnostics d;
   if (argc < 4) return 2;
-  f = fopen(argv[3], "rb"); if (fread(&cfg, sizeof cfg, 1, f) != 1) return 1; fclose(f);
-  f = fopen(argv[1], "rb"); len = fread(blob, 1, sizeof blob, f); fclose(f);
+  if (!(f = fopen(argv[3], "rb"))) return 2;
+  n = fread(&cfg, sizeof cfg, 1, f) == 1;
+  fclose(f);
+  if (!n) { printf("bad config file\n"); return 1; }
+  n = 0;
+  if (!(f = fopen(argv[1], "rb"))) return 2;
+  len = fread(blob, 1, sizeof blob, f);
+  fclose(f);
   if (sc_load_trajectory(blob, len, NULL, cfg.period_s, &traj) != SC_OK) { printf("bad blob\n"); return 1; }
-  f = fopen(argv[2], "r");
+  if (!(f = fopen(argv[2], "r"))) return 2;
   while (n < MAXL) {
     int ok = 1;
     for (i = 0; i < SC_N_JOINTS && ok; ++i) ok = fscanf(f, "%d", &enc[n][i]) == 1;
