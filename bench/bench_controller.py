@@ -1,10 +1,16 @@
 """One controller step (measured ZMP, model ZMP and inverse dynamics, watchdogs, commands), timed in C
-on the replay of the real run (issue: deploy).  Target: median <= 20 us.
+on the replay of the real run (issue: deploy).  Target: median <= 20 us (the 1 kHz budget is 1000 us).
 
     .venv/bin/python bench/bench_controller.py
+    .venv/bin/python bench/bench_controller.py --against 6b931ab --rounds 5
+        # the same benchmark of another commit (a temporary git worktree), alternating with this tree's
+        # in one run: e.g. the cost of the input validation of issue 12
 """
 from __future__ import annotations
 
+import argparse
+import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -24,7 +30,7 @@ from hoap3.signals import smooth_derivatives  # noqa: E402
 from ocp.problem import SPEC  # noqa: E402
 
 
-def main():
+def bench_once():
     d = ROOT.parent / "shared" / "data" / "hoap3"
     seq = read_sequence(d / "identification" / "levantate.csv")
     enc = read_encoders(d / "standup_levantate" / "readsequence.csv")
@@ -45,6 +51,38 @@ def main():
                         "-o", str(exe), "-lm"], check=True)
         print(subprocess.run([str(exe), str(tmp / "traj.bin"), str(tmp / "inputs.txt"), str(tmp / "cfg.bin")],
                              capture_output=True, text=True, check=True).stdout.strip())
+
+
+def _median_ns(script: Path) -> float:
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True).stdout
+    return float(re.search(r"median (\d+) ns", out).group(1))
+
+
+def against(rev: str, rounds: int):
+    with tempfile.TemporaryDirectory() as tmp:
+        wt = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(wt), rev], check=True)
+        try:
+            (Path(tmp) / "shared").symlink_to(ROOT.parent / "shared")
+            other, this = [], []
+            for _ in range(rounds):
+                other.append(_median_ns(wt / "bench" / "bench_controller.py"))
+                this.append(_median_ns(ROOT / "bench" / "bench_controller.py"))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)], check=True)
+    print(f"median step over {rounds} alternating rounds: {rev}: {statistics.median(other):.0f} ns "
+          f"(rounds {other}); this tree: {statistics.median(this):.0f} ns (rounds {this})")
+
+
+def main():
+    ap = argparse.ArgumentParser(description="time one controller step in C")
+    ap.add_argument("--against", metavar="REV", help="also time commit REV, alternating")
+    ap.add_argument("--rounds", type=int, default=5)
+    args = ap.parse_args()
+    if args.against:
+        against(args.against, args.rounds)
+    else:
+        bench_once()
 
 
 if __name__ == "__main__":
