@@ -2,8 +2,9 @@
 catch?
 
 Each mutant is one operator change in ``hoap3/controller/standup_controller.c``, applied to a copy in a
-temporary folder (the real file is never touched), built with CMake and run with ctest (the C unit tests
-of ``test_controller.c``), with a timeout per mutant.  Operators:
+temporary folder (the real file is never touched), built with CMake (by default with
+``-fsanitize=address,undefined``, as tests/test_controller.py also runs the C tests) and run with ctest
+(the C unit tests of ``test_controller.c``), with a timeout per mutant.  Operators:
 
 * relational: ``<`` -> ``<=``, ``<=`` -> ``<``, ``>`` -> ``>=``, ``>=`` -> ``>``, ``==`` <-> ``!=``,
   and each ordering operator reversed (``<`` <-> ``>``, ``<=`` <-> ``>=``);
@@ -163,7 +164,10 @@ def run(args) -> dict:
         shutil.copytree(SOURCE.parent, tmp / "hoap3" / "controller")
         work_src = tmp / "hoap3" / "controller" / SOURCE.name
         build = tmp / "build"
-        subprocess.run(["cmake", "-S", str(tmp / "hoap3" / "controller"), "-B", str(build)], check=True,
+        flags = [] if args.no_sanitizers else [
+            "-DCMAKE_C_FLAGS=-g -O1 -fsanitize=address,undefined -fno-sanitize-recover=all",
+            "-DCMAKE_EXE_LINKER_FLAGS=-fsanitize=address,undefined"]
+        subprocess.run(["cmake", "-S", str(tmp / "hoap3" / "controller"), "-B", str(build), *flags], check=True,
                        capture_output=True)
         subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
         base = subprocess.run(["ctest", "--test-dir", str(build)], capture_output=True, text=True)
@@ -215,6 +219,9 @@ def main(argv=None):
     ap.add_argument("--lines", help="only mutants on lines A-B")
     ap.add_argument("--json", help="write every mutant and its outcome here")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--no-sanitizers", action="store_true",
+                    help="build without -fsanitize=address,undefined (faster; out-of-bounds and UB mutants then "
+                         "survive unless a check catches their effect)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     if args.list:

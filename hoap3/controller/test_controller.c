@@ -219,6 +219,13 @@ static void test_blob(void) {
       CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_SAMPLE && traj2.n == 0, "non-finite sample");
     }
   }
+  len = make_blob(2, 0.002);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_OK && traj2.n == 2, "two samples load");
+  wr_f64(blob + 16, 1e-9); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 2e-9, &traj2) == SC_OK, "dt exactly 1e-9 s off the period loads");
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.1, &traj2) == SC_ERR_DT, "period 0.1 s is a valid argument");
+  wr_u32(blob + 8, 0); reseal(blob, 64);
+  CHECK(sc_load_trajectory(blob, 64, NULL, 0.002, &traj2) == SC_ERR_COUNT, "a bare header: its count is checked");
   /* every single-byte change of a small blob is refused (FNV-1a: each step is a bijection of the state,
    * so one changed byte always changes the checksum) */
   len = make_blob(3, 0.002);
@@ -310,13 +317,35 @@ static void test_config_validation(void) {
   CHECK(sc_init(&c, &b, &traj, hold) == SC_OK, "range edges accepted");
   b = g; b.zmp_out_time_s = 1.0; b.stale_time_s = 0.0; b.start_blend_s = 0.0; b.encoder_limit = SC_ENCODER_LIMIT_MAX;
   CHECK(sc_init(&c, &b, &traj, hold) == SC_OK, "range edges accepted (2)");
+  b = g; b.period_s = 0.1;
+  CHECK(sc_check_config(&b) == SC_OK && sc_check_config(NULL) == SC_ERR_ARG, "period 0.1 s accepted");
+  b = g; b.encoder_limit = 1;
+  for (i = 0; i < 6; ++i) { b.joint_lo[i] = -1; b.joint_hi[i] = 1; }
+  CHECK(sc_check_config(&b) == SC_OK, "encoder_limit 1, joint ranges at +-encoder_limit accepted");
+  b = g; b.theta_lo[1] = b.theta_hi[1];
+  CHECK(sc_check_config(&b) == SC_ERR_CFG_THETA, "theta lo = hi refused");
+  b = g; b.theta_lo[0] = -PI; b.theta_hi[0] = PI;
+  CHECK(sc_check_config(&b) == SC_OK, "theta at +-pi accepted");
+  b = g; b.support_lo = b.support_hi;
+  CHECK(sc_check_config(&b) == SC_ERR_CFG_SUPPORT, "support lo = hi refused");
+  b = g; b.support_lo = -1.0; b.support_hi = 1.0;
+  CHECK(sc_check_config(&b) == SC_OK, "support at +-1 m accepted");
+  b = g; b.fsr_min = b.fsr_max;
+  CHECK(sc_check_config(&b) == SC_ERR_CFG_FSR_RANGE, "fsr_min = fsr_max refused");
   /* the trajectory and the hold posture */
   traj2 = traj; traj2.n = 1;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_COUNT, "init: one sample");
   traj2.n = SC_MAX_SAMPLES + 1;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_COUNT, "init: too many samples");
+  traj2 = traj; traj2.n = 2;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_OK, "init: two samples accepted");
   traj2 = traj; traj2.dt = 0.001;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_DT, "init: dt other than the period");
+  /* |dt - period| = 1e-9 exactly (2e-9 - 1e-9 is exact): inside the tolerance */
+  b = g; b.period_s = 2e-9; traj2.dt = 1e-9;
+  CHECK(sc_init(&c, &b, &traj2, hold) == SC_OK, "init: dt 1e-9 s off the period accepted");
+  traj2.dt = 0.0;
+  CHECK(sc_init(&c, &b, &traj2, hold) == SC_ERR_DT, "init: dt 2e-9 s off the period refused");
   traj2.dt = NAN;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_DT, "init: dt NaN");
   traj2 = traj; traj2.qdd[399][2] = NAN;
@@ -335,6 +364,15 @@ static void test_config_validation(void) {
   }
   {
     int32_t h2[SC_N_JOINTS];
+    int edges_ok = 1;
+    for (i = 0; i < 6; ++i) {
+      memcpy(h2, hold, sizeof h2);
+      h2[SAG[i]] = JHI[i];
+      if (sc_init(&c, &g, &traj, h2) != SC_OK) edges_ok = 0;
+      h2[SAG[i]] = JLO[i];
+      if (sc_init(&c, &g, &traj, h2) != SC_OK) edges_ok = 0;
+    }
+    CHECK(edges_ok, "hold at its joint's range edges accepted");
     memcpy(h2, hold, sizeof h2);
     h2[7] = 209 * 200 + 1;
     CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold of another joint beyond encoder_limit");
@@ -344,6 +382,76 @@ static void test_config_validation(void) {
   CHECK(sc_step(NULL, hold, fr, fl, cmd, NULL) == SC_ERR_ARG && sc_step(&c, NULL, fr, fl, cmd, NULL) == SC_ERR_ARG,
         "step: NULL");
   CHECK(strcmp(sc_error_name(12345), "unknown error") == 0 && strcmp(sc_fault_name(99), "unknown") == 0, "unknown codes");
+}
+
+/* sc_foot_zmp on a calibration simple enough to compute by hand: p_i = c_i (a = b = 0), loads linear
+ * (L = 0, 0, 1), kgf 1: F = sum c_i, x = (c0 + c2) LX / F - MX, y = (c0 + c1) LY / F - MY */
+static void test_foot_zmp(void) {
+  sc_fsr_calibration k;
+  double raw[4] = {1, 2, 3, 4}, x, y, f;
+  memset(&k, 0, sizeof k);
+  k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 2;
+  k.L[2] = 1.0; k.kgf = 1.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 16.0;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 16.0 && fabs(x - (10.0 * 0.05 / 16 - 0.01)) < 1e-15 &&
+        fabs(y - (12.0 * 0.08 / 16 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
+  k.threshold = 16.5;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 16.0 && isnan(x) && isnan(y), "below the threshold: undefined");
+}
+
+/* a trajectory of SC_MAX_SAMPLES samples loads and plays to its end (the last interpolation interval
+ * read in bounds: checked by the sanitizers) */
+static unsigned char big[SC_BLOB_HEADER_BYTES + (size_t)SC_MAX_SAMPLES * 72];
+static sc_trajectory big_traj;
+static void test_full_capacity(const sc_config *g) {
+  size_t len = SC_BLOB_HEADER_BYTES + (size_t)SC_MAX_SAMPLES * 72, k;
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  int st = 0, done_at = -1, i;
+  memcpy(big, blob, 64);
+  memcpy(big, "SUTRAJ02", 8); wr_u32(big + 8, SC_MAX_SAMPLES); wr_u32(big + 12, 72); wr_f64(big + 16, 0.002);
+  wr_u32(big + 40, 64);
+  memset(big + 44, 0, 16);
+  for (k = 0; k < SC_MAX_SAMPLES; ++k) {
+    double q[3], qd[3], qdd[3];
+    int j;
+    sample((double)k / (SC_MAX_SAMPLES - 1), q, qd, qdd);
+    for (j = 0; j < 3; ++j) {
+      wr_f64(big + 64 + (k * 9 + j) * 8, q[j]);
+      wr_f64(big + 64 + (k * 9 + 3 + j) * 8, qd[j]);
+      wr_f64(big + 64 + (k * 9 + 6 + j) * 8, qdd[j]);
+    }
+  }
+  reseal(big, len);
+  CHECK(sc_load_trajectory(big, len, NULL, 0.002, &big_traj) == SC_OK && big_traj.n == SC_MAX_SAMPLES,
+        "SC_MAX_SAMPLES samples load");
+  CHECK(sc_init(&c, g, &big_traj, hold) == SC_OK, "init with SC_MAX_SAMPLES samples");
+  for (i = 0; i < SC_MAX_SAMPLES + 5; ++i) {
+    st = step_with(&c, INSIDE_R, INSIDE_L, i, cmd, &d);
+    if (st == SC_DONE && done_at < 0) done_at = i;
+  }
+  CHECK(st == SC_DONE && done_at == SC_MAX_SAMPLES - 1 && fabs(d.theta_cmd[1] - (-0.33 - 0.48)) < 1e-9,
+        "full-capacity plan ends at its last sample");
+  /* the step counters saturate instead of overflowing (UBSan would report it) */
+  c.k = 2147483647 - 1; c.stale_steps[0] = 2147483647; c.zmp_out_steps = 2147483647;
+  step_with(&c, INSIDE_R, INSIDE_L, 0, cmd, &d);
+  step_with(&c, INSIDE_R, INSIDE_L, 1, cmd, &d);
+  CHECK(c.k == 2147483647, "step counter saturates");
+}
+
+/* sensors reading exactly 0 from the first step: the first reading is never "unchanged" (the previous
+ * readings start as NaN), so 25 unchanged periods (steps 1..25) are tolerated and step 26 faults */
+static void test_stale_from_start(const sc_config *g) {
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  double zero[4] = {0, 0, 0, 0};
+  int k, st = 0;
+  sc_init(&c, g, &traj, hold);
+  for (k = 0; k <= 25; ++k) st = sc_step(&c, c.last_cmd, zero, zero, cmd, &d);
+  CHECK(st == SC_RUNNING, "stale: the first reading counts as changed");
+  st = sc_step(&c, c.last_cmd, zero, zero, cmd, &d);
+  CHECK(st == SC_FAULT && c.fault == SC_FAULT_SENSOR_STALE, "stale: the 26th unchanged reading faults");
 }
 
 static void test_clean_run_and_model(const sc_config *g) {
@@ -434,8 +542,34 @@ static int zmp_run(double seat_off, const double *pattern_out, int n_out, const 
   return c.state == SC_FAULT ? outside : 0;
 }
 
+/* a ZMP exactly on the window's edge counts as inside: a calibration that gives y = LY - MY exactly
+ * whatever the raw values (p_i = c_i, all load on channel 0, a power of two) */
+static int edge_run(double seat_off, int upper) {
+  static sc_trajectory t1;
+  sc_config g;
+  sc_controller c;
+  sc_diagnostics d;
+  int32_t cmd[SC_N_JOINTS];
+  double y;
+  int k;
+  config(&g);
+  g.period_s = 0.001; g.zmp_out_time_s = 0.01; g.seat_off_s = seat_off;
+  memset(&g.fsr_right, 0, sizeof g.fsr_right);
+  g.fsr_right.c[0] = 64.0; g.fsr_right.L[2] = 1.0; g.fsr_right.kgf = 1.0; g.fsr_right.threshold = 10.0;
+  g.fsr_right.LX = 0.05; g.fsr_right.LY = 0.08; g.fsr_right.MY = 0.02;
+  g.fsr_left = g.fsr_right;
+  y = 64.0 * 0.08 * 1.0 / 64.0 - 0.02;
+  if (upper) { g.support_hi = y; g.support_lo = y - 0.1; } else { g.support_lo = y; g.support_hi = y + 0.1; }
+  make_blob(400, 0.001);
+  if (sc_load_trajectory(blob, 64 + 400 * 72, NULL, 0.001, &t1) != SC_OK || sc_init(&c, &g, &t1, hold) != SC_OK) return -1;
+  for (k = 0; k < 100; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+  return d.zmp_measured == y && c.state == SC_RUNNING;
+}
+
 static void test_zmp_watchdog(void) {
   int code, n;
+  CHECK(edge_run(100.0, 1) == 1, "before seat-off: a ZMP exactly on the toe edge is inside");
+  CHECK(edge_run(0.0, 1) == 1 && edge_run(0.0, 0) == 1, "after seat-off: a ZMP exactly on either edge is inside");
   /* after seat-off (seat_off 0): either edge */
   n = zmp_run(0.0, TOE, 100, NULL, 0, 0, &code);
   CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: 100 periods past the toe tolerated");
@@ -469,6 +603,10 @@ static void test_zmp_watchdog(void) {
   CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: unloaded feet are no fault");
   /* the switch at seat-off: behind the heel (from step 20) is tolerated until seat_off_s (steps 20..70:
    * 51 periods), then counts */
+  /* at t = seat_off_s exactly (50 x 1 ms = 0.05 in doubles) the heel edge already counts: 30 periods
+   * behind the heel before it (steps 20..49), then 101 */
+  n = zmp_run(0.05, HEEL, 200, NULL, 0, 0, &code);
+  CHECK(n == 30 + 101 && code == SC_FAULT_ZMP, "behind the heel counts from t = seat_off_s on");
   n = zmp_run(0.0705, HEEL, 200, NULL, 0, 0, &code);
   CHECK(n == 51 + 101 && code == SC_FAULT_ZMP, "behind the heel counts from seat-off on");
 }
@@ -660,6 +798,9 @@ int main(void) {
   test_encoders(&g);
   test_faults_hold_posture(&g);
   test_reference_fault(&g);
+  test_foot_zmp();
+  test_full_capacity(&g);
+  test_stale_from_start(&g);
   test_clamp(g);
   printf("%d passed, %d failed\n", passed, failed);
   return failed != 0;
