@@ -293,10 +293,9 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
   want[0] = ref_ok ? (int32_t)lround(-th[0] / DEG * SC_COUNTS_PER_DEG) : 0;   /* right ankle pitch */
   want[1] = ref_ok ? (int32_t)lround(-th[1] / DEG * SC_COUNTS_PER_DEG) : 0;   /* right knee */
   want[2] = ref_ok ? (int32_t)lround(th[2] / DEG * SC_COUNTS_PER_DEG) : 0;    /* right hip pitch */
-  for (i = 0; i < SC_N_JOINTS; ++i) cmd[i] = c->last_cmd[i];
+  for (i = 0; i < SC_N_JOINTS; ++i) cmd[i] = c->last_cmd[i];   /* the joints outside the plan: at hold */
   if (c->state == SC_RUNNING) {
     double step = g->max_step_deg * SC_COUNTS_PER_DEG;
-    for (i = 0; i < SC_N_JOINTS; ++i) cmd[i] = c->hold[i];
     for (j = 0; j < 3; ++j) {
       double dlt = clampd((double)want[j] - (double)c->last_cmd[cols[j]], -step, step);
       cmd[cols[j]] = c->last_cmd[cols[j]] + (int32_t)lround(dlt);

@@ -34,7 +34,7 @@ static double knee_extra = 0.0;     /* added to q2 at the end: drives the knee p
 
 /* the test plan: sample k of n at s = k / (n - 1) */
 static void sample(double s, double q[3], double qd[3], double qdd[3]) {
-  q[0] = 0.48; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
+  q[0] = 0.48 - 0.08 * s; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
   qd[0] = 0.2; qd[1] = -0.5 + s; qd[2] = 0.4 * s;            /* not the derivatives of q: only the */
   qdd[0] = 1.0 - 2.0 * s; qdd[1] = 0.7; qdd[2] = -0.9 * s;   /* model diagnostics read them */
 }
@@ -162,6 +162,7 @@ static void test_blob(void) {
         "blob contents");
   CHECK(sc_load_trajectory(blob, len, "fedcba9876543210", 0.002, &traj2) == SC_ERR_HASH && traj2.n == 0,
         "wrong model hash");
+  CHECK(sc_load_trajectory(blob, len, "0123456789abcdeX", 0.002, &traj2) == SC_ERR_HASH, "hash differing in its 16th character");
   CHECK(sc_load_trajectory(blob, len - 8, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated by one double");
   CHECK(sc_load_trajectory(blob, len - 1, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated by one byte");
   CHECK(sc_load_trajectory(blob, 10, NULL, 0.002, &traj2) == SC_ERR_SIZE, "truncated inside the header");
@@ -277,6 +278,7 @@ static void test_config_validation(void) {
   CASE(fsr_right.kgf, 0.0, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.kgf, INFINITY, SC_ERR_CFG_FSR_RIGHT);
   CASE(fsr_right.threshold, NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.threshold, 0.0, SC_ERR_CFG_FSR_RIGHT);
   CASE(fsr_right.threshold, INFINITY, SC_ERR_CFG_FSR_RIGHT);
+  CASE(fsr_right.a[3], NAN, SC_ERR_CFG_FSR_RIGHT); CASE(fsr_right.c[3], NAN, SC_ERR_CFG_FSR_RIGHT);
   CASE(fsr_left.threshold, NAN, SC_ERR_CFG_FSR_LEFT); CASE(fsr_left.a[0], NAN, SC_ERR_CFG_FSR_LEFT);
   CASE(fsr_left.L[0], INFINITY, SC_ERR_CFG_FSR_LEFT); CASE(fsr_left.kgf, -1.0, SC_ERR_CFG_FSR_LEFT);
   CASE(start_blend_s, NAN, SC_ERR_CFG_START_BLEND); CASE(start_blend_s, -1.0, SC_ERR_CFG_START_BLEND);
@@ -330,6 +332,10 @@ static void test_config_validation(void) {
   CHECK(sc_check_config(&b) == SC_ERR_CFG_SUPPORT, "support lo = hi refused");
   b = g; b.support_lo = -1.0; b.support_hi = 1.0;
   CHECK(sc_check_config(&b) == SC_OK, "support at +-1 m accepted");
+  b = g; b.support_lo = 0.01; b.support_hi = 0.05;
+  CHECK(sc_check_config(&b) == SC_OK, "a window ahead of the ankle accepted");
+  b = g; b.support_lo = -0.05; b.support_hi = -0.01;
+  CHECK(sc_check_config(&b) == SC_OK, "a window behind the ankle accepted");
   b = g; b.fsr_min = b.fsr_max;
   CHECK(sc_check_config(&b) == SC_ERR_CFG_FSR_RANGE, "fsr_min = fsr_max refused");
   /* the trajectory and the hold posture */
@@ -352,6 +358,10 @@ static void test_config_validation(void) {
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: NaN sample");
   traj2 = traj; traj2.q[0][0] = INFINITY;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite sample");
+  traj2 = traj; traj2.q[7][2] = NAN;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: NaN hip sample");
+  traj2 = traj; traj2.qd[5][1] = -INFINITY;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite velocity sample");
   CHECK(sc_init(&c, NULL, &traj, hold) == SC_ERR_ARG && sc_init(&c, &g, NULL, hold) == SC_ERR_ARG &&
         sc_init(&c, &g, &traj, NULL) == SC_ERR_ARG && sc_init(NULL, &g, &traj, hold) == SC_ERR_ARG, "init: NULL");
   for (i = 0; i < 6; ++i) {
@@ -376,6 +386,9 @@ static void test_config_validation(void) {
     memcpy(h2, hold, sizeof h2);
     h2[7] = 209 * 200 + 1;
     CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold of another joint beyond encoder_limit");
+    h2[7] = 0; h2[0] = -209 * 200 - 1;
+    CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold of joint 0 beyond encoder_limit");
+    h2[0] = 0;
     h2[7] = INT32_MIN;
     CHECK(sc_init(&c, &g, &traj, h2) == SC_ERR_HOLD, "hold INT32_MIN");
   }
@@ -430,7 +443,7 @@ static void test_full_capacity(const sc_config *g) {
     st = step_with(&c, INSIDE_R, INSIDE_L, i, cmd, &d);
     if (st == SC_DONE && done_at < 0) done_at = i;
   }
-  CHECK(st == SC_DONE && done_at == SC_MAX_SAMPLES - 1 && fabs(d.theta_cmd[1] - (-0.33 - 0.48)) < 1e-9,
+  CHECK(st == SC_DONE && done_at == SC_MAX_SAMPLES - 1 && fabs(d.theta_cmd[1] - (-0.33 - 0.40)) < 1e-9,
         "full-capacity plan ends at its last sample");
   /* the step counters saturate instead of overflowing (UBSan would report it) */
   c.k = 2147483647 - 1; c.stale_steps[0] = 2147483647; c.zmp_out_steps = 2147483647;
@@ -458,12 +471,18 @@ static void test_clean_run_and_model(const sc_config *g) {
   sc_controller c;
   sc_diagnostics d;
   int32_t cmd[SC_N_JOINTS];
-  int k, st = -1, model_ok = 1, u_ok = 1, done_at = -1;
+  int k, st = -1, model_ok = 1, u_ok = 1, done_at = -1, held_ok = 1, i;
+  int32_t saved0 = hold[0], saved20 = hold[20];
+  hold[0] = 123; hold[20] = -77;
   CHECK(sc_init(&c, g, &traj, hold) == SC_OK, "init");
   /* a clean run: sensors alive, encoders follow, ZMP inside the sole (about +12 mm here) */
   for (k = 0; k < 450; ++k) {
     double q[3], qd[3], qdd[3], u[3], x;
+    memset(cmd, 0x55, sizeof cmd);
     st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+    for (i = 0; i < SC_N_JOINTS; ++i)
+      if (i != SC_R_HIP && i != SC_R_KNEE && i != SC_R_ANKLE && i != SC_L_HIP && i != SC_L_KNEE && i != SC_L_ANKLE &&
+          cmd[i] != hold[i]) held_ok = 0;
     if (st == SC_DONE && done_at < 0) done_at = k;
     /* the reference at step k is sample k (dt = period); the model ZMP and torques by hand */
     sample(k < 399 ? k / 399.0 : 1.0, q, qd, qdd);
@@ -485,9 +504,10 @@ static void test_clean_run_and_model(const sc_config *g) {
   CHECK(cmd[SC_L_KNEE] == -cmd[SC_R_KNEE] && cmd[SC_L_HIP] == -cmd[SC_R_HIP] && cmd[SC_L_ANKLE] == -cmd[SC_R_ANKLE],
         "left leg mirrored");
   /* the final command is the last sample in counts (theta = -DH; knee +209 DH, hip -209 DH, ankle +209 DH) */
-  CHECK(cmd[SC_R_KNEE] == lround(-(-0.33 - 0.48) * 180 / PI * 209) && cmd[SC_R_HIP] == lround((0.0 + 0.33) * 180 / PI * 209)
-        && cmd[SC_R_ANKLE] == lround(-0.48 * 180 / PI * 209), "final command = last sample in counts");
-  CHECK(cmd[0] == hold[0] && cmd[7] == hold[7] && cmd[20] == hold[20], "other joints held");
+  CHECK(cmd[SC_R_KNEE] == lround(-(-0.33 - 0.40) * 180 / PI * 209) && cmd[SC_R_HIP] == lround((0.0 + 0.33) * 180 / PI * 209)
+        && cmd[SC_R_ANKLE] == lround(-0.40 * 180 / PI * 209), "final command = last sample in counts");
+  hold[0] = saved0; hold[20] = saved20;
+  CHECK(held_ok && cmd[0] == 123 && cmd[20] == -77, "other joints held, every command written");
 }
 
 static void test_slew_and_blend(const sc_config *g) {
@@ -515,6 +535,26 @@ static void test_slew_and_blend(const sc_config *g) {
     if (k * g->period_s >= 0.2 && memcmp(cmd, cmd2, sizeof cmd) != 0) joined = 0;
   }
   CHECK(start_ok, "blend starts at the measured posture");
+  /* all three joints off the plan (ankle -2, knee +3, hip +4 deg): the first command is the measured
+   * posture on each, and after the blend each is the plan's */
+  {
+    int32_t h3[SC_N_JOINTS], c3[SC_N_JOINTS];
+    sc_controller cb;
+    int first_ok = 0;
+    memcpy(h3, hold, sizeof h3);
+    h3[SC_R_ANKLE] -= 2 * 209; h3[SC_R_KNEE] = saved + off; h3[SC_R_HIP] += 4 * 209;
+    h3[SC_L_ANKLE] = -h3[SC_R_ANKLE]; h3[SC_L_KNEE] = -h3[SC_R_KNEE]; h3[SC_L_HIP] = -h3[SC_R_HIP];
+    CHECK(sc_init(&cb, &g2, &traj, h3) == SC_OK && sc_init(&c, g, &traj, h3) == SC_OK, "init blend, three joints");
+    for (k = 0; k < 150; ++k) {
+      step_with(&cb, INSIDE_R, INSIDE_L, k, c3, &d);
+      step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+      if (k == 0) first_ok = abs(c3[SC_R_ANKLE] - h3[SC_R_ANKLE]) <= 1 && abs(c3[SC_R_KNEE] - h3[SC_R_KNEE]) <= 1 &&
+                             abs(c3[SC_R_HIP] - h3[SC_R_HIP]) <= 1;
+    }
+    CHECK(first_ok, "blend starts at the measured posture on every joint");
+    /* at 0.3 s (past the 0.2 s blend) both command the plan (the unblended one after its slew-limited catch-up) */
+    CHECK(memcmp(c3, cmd, sizeof cmd) == 0, "blend meets the plan on every joint");
+  }
   CHECK(smooth, "blend moves smoothly (< 0.2 deg per period)");
   CHECK(joined && c.state == SC_RUNNING && c2.state == SC_RUNNING, "blend meets the plan at start_blend_s");
   hold[SC_R_KNEE] = saved; hold[SC_L_KNEE] = -saved;
@@ -724,7 +764,7 @@ static void test_faults_hold_posture(const sc_config *g) {
     sc_init(&c, g, &traj, hold);
     memcpy(before, hold, sizeof before);
     for (k = 0; k < 150; ++k) {
-      memcpy(enc, k == 0 ? hold : cmd, sizeof enc);
+      memcpy(enc, k == 0 ? hold : before, sizeof enc);
       live(r, INSIDE_R, k); live(l, INSIDE_L, k + 1);
       if (k >= 61) {
         if (f == 0) r[2] = NAN;
@@ -735,6 +775,7 @@ static void test_faults_hold_posture(const sc_config *g) {
         if (f == 5) { live(r, HEEL, k); live(l, HEEL, k + 1); }
         if (f == 6) l[3] = -INFINITY;
       }
+      memset(cmd, 0x55, sizeof cmd);
       st = sc_step(&c, enc, r, l, cmd, &d);
       if (st == SC_FAULT && fault_step < 0) fault_step = k;
       if (fault_step < 0) memcpy(before, cmd, sizeof before);     /* the last command while running */
@@ -766,6 +807,12 @@ static void test_reference_fault(const sc_config *g) {
   }
   CHECK(st == SC_FAULT && c.fault == SC_FAULT_REFERENCE && memcmp(cmd, last, sizeof cmd) == 0 &&
         cmd[SC_R_KNEE] != hold[SC_R_KNEE], "non-finite reference: fault at step 5, the posture of step 4 held");
+  t3 = traj;
+  t3.n = 10;
+  for (k = 5; k < 10; ++k) { t3.q[k][1] = 1e308; t3.q[k][2] = -1e308; }     /* only the hip's angle overflows */
+  sc_init(&c, g, &t3, hold);
+  for (k = 0; k < 8; ++k) st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+  CHECK(st == SC_FAULT && c.fault == SC_FAULT_REFERENCE, "non-finite hip reference: fault");
 }
 
 static void test_clamp(sc_config g) {
@@ -783,6 +830,16 @@ static void test_clamp(sc_config g) {
   for (k = 0; k < 400; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
   CHECK(c.fault == SC_FAULT_NONE && cmd[SC_R_KNEE] == 0 && d.theta_cmd[1] == g.theta_hi[1], "clamped to the knee range");
   knee_extra = 0.0;
+  /* each joint its own limits: a window the plan leaves (ankle above 0.45, knee below -0.8, hip below 0.9 rad) */
+  len = make_blob(400, 0.002);
+  sc_load_trajectory(blob, len, NULL, 0.002, &traj);
+  g.theta_lo[0] = 0.45; g.theta_hi[0] = 0.6; g.theta_lo[1] = -1.5; g.theta_hi[1] = -0.8;
+  g.theta_lo[2] = 0.9; g.theta_hi[2] = 1.5;
+  sc_init(&c, &g, &traj, hold);
+  for (k = 0; k < 400; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
+  CHECK(d.theta_cmd[0] == 0.45 && d.theta_cmd[1] == -0.8 && d.theta_cmd[2] == 0.9 &&
+        cmd[SC_R_ANKLE] == lround(-0.45 * 180 / PI * 209) && cmd[SC_R_KNEE] == lround(0.8 * 180 / PI * 209) &&
+        cmd[SC_R_HIP] == lround(0.9 * 180 / PI * 209), "each joint clamped to its own range");
 }
 
 int main(void) {
