@@ -2,7 +2,7 @@
 
 Everything here is SymPy; numbers enter only as parameter symbols.  The mass matrix H, the
 Coriolis/centrifugal vector and the gravity vector G are kept separate; H is never inverted
-symbolically (forward dynamics is a numeric linear solve, see :mod:`derive.casadi_model`).
+symbolically here (forward dynamics is CasADi's closed-form solve, see :mod:`derive.casadi_model`).
 """
 from __future__ import annotations
 

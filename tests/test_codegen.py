@@ -584,3 +584,30 @@ def test_both_command_lines_exit_2_without_traceback(tmp_path, user_folder, caps
     assert standup_main(["derive", "--models", str(path), "--out", str(user_folder), "--force"]) == 0
     after = _tree(user_folder)
     assert {k: after[k] for k in before} == before and "one/one.c" in after
+
+
+def test_fuzz_target_of_the_generated_api_passes_its_seed_corpus(tmp_path):
+    """tests/fuzz/generated_fuzz.c (the libFuzzer property: OK with finite outputs or a documented code)
+    run once over the committed seeds, one per documented error; tests/fuzz/run_generated.sh fuzzes."""
+    if shutil.which("clang") is None:
+        if os.environ.get("CI"):
+            pytest.fail("clang (with libFuzzer) is missing but CI is set: apt-get install clang")
+        pytest.skip("needs clang with libFuzzer (apt-get install clang)")
+    fuzz = ROOT / "tests" / "fuzz"
+    corpus = fuzz / "corpus" / "generated"
+    from importlib.util import module_from_spec, spec_from_file_location
+    spec = spec_from_file_location("generated_corpus", fuzz / "generated_corpus.py")
+    mod = module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert {p.name: p.read_bytes() for p in corpus.iterdir()} == mod.seeds()    # committed = what the script writes
+    d = generated.model_dir("fatip3")
+    exe = tmp_path / "generated_fuzz"
+    proc = subprocess.run(["clang", "-g", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                           "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all", f"-I{d}",
+                           str(fuzz / "generated_fuzz.c"), *map(str, generated.sources("fatip3")), "-o", str(exe),
+                           "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run([str(exe), "-runs=0", f"-artifact_prefix={tmp_path}/", str(corpus)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "INITED" in proc.stderr

@@ -1,4 +1,10 @@
-"""The Lagrangian model against the paper's appendix and against closed-form identities."""
+"""CORRECTNESS of the derivation (derive/lagrange.py): every expected value comes from a source
+independent of it: the paper's appendix (eqs. 32-43), closed forms derived by hand below for the one-
+and two-link chain, a Newton-Euler recursion written separately in this file, energy conservation,
+and finite differences.  (tests/test_codegen.py checks *consistency*: C = CasADi = SymPy from the same
+derivation.)  The mutation score of derive/lagrange.py is measured on this file alone
+(docs/codegen.md); the ids ``n4``/``n5`` mark the slow large-chain cases, left out of that run.
+"""
 import numpy as np
 import pytest
 import sympy as sp
@@ -34,7 +40,7 @@ def test_matches_paper_appendix_entry_by_entry():
 
 
 @pytest.mark.parametrize("kw", [dict(n_links=3), dict(n_links=2, com_offset=True, inertia=True),
-                                dict(n_links=4, com_offset=True, inertia=True)])
+                                dict(n_links=4, com_offset=True, inertia=True)], ids=["n3", "n2_full", "n4_full"])
 def test_static_zmp_is_com_and_u1_is_minus_g_m_xcom(kw, rng):
     spec, sym, f = derived(name="m", **kw)
     n = spec.n_links
@@ -93,7 +99,8 @@ def newton_euler(spec, p, q, qd, qdd):
 
 
 @pytest.mark.parametrize("kw", [dict(n_links=3), dict(n_links=3, com_offset=True, inertia=True),
-                                dict(n_links=5, com_offset=True, inertia=True), dict(n_links=1)])
+                                dict(n_links=5, com_offset=True, inertia=True), dict(n_links=1)],
+                         ids=["n3", "n3_full", "n5_full", "n1"])
 def test_inverse_dynamics_matches_independent_newton_euler(kw, rng):
     spec, sym, f = derived(name="m", **kw)
     n = spec.n_links
@@ -133,20 +140,22 @@ def test_energy_is_conserved_without_torques(rng):
     assert np.max(np.abs(e - e[0])) <= 1e-8 * max(abs(e[0]), swing)
 
 
-def test_forward_dynamics_inverts_inverse_dynamics(rng):
-    spec, sym, f = derived(name="m", n_links=4, com_offset=True, inertia=True)
-    q, qd, qdd = random_states(4, 200, rng)
+@pytest.mark.parametrize("n", [4], ids=["n4_full"])
+def test_forward_dynamics_inverts_inverse_dynamics(n, rng):
+    spec, sym, f = derived(name="m", n_links=n, com_offset=True, inertia=True)
+    q, qd, qdd = random_states(n, 200, rng)
     for k in range(200):
         p = random_params(spec, rng)
         tau = f["id"](q[k], qd[k], qdd[k], p)[0]
         assert rel_err(np.asarray(f["fd"](q[k], qd[k], tau, p)).ravel(), qdd[k]) < 1e-9
 
 
-def test_h_is_symmetric_positive_definite(rng):
-    spec, sym, f = derived(name="m", n_links=5, com_offset=True, inertia=True)
+@pytest.mark.parametrize("n", [5], ids=["n5_full"])
+def test_h_is_symmetric_positive_definite(n, rng):
+    spec, sym, f = derived(name="m", n_links=n, com_offset=True, inertia=True)
     for _ in range(100):
         p = random_params(spec, rng)
-        H = np.asarray(f["terms"](rng.uniform(-3, 3, 5), np.zeros(5), p)[0])
+        H = np.asarray(f["terms"](rng.uniform(-3, 3, n), np.zeros(n), p)[0])
         assert np.allclose(H, H.T, atol=0)
         assert np.linalg.eigvalsh(H).min() > 0
 
@@ -190,3 +199,137 @@ def test_max_acceleration_point_and_linearize():
     # the operating point is an equilibrium of the accelerations it came from
     qdd0 = np.asarray(f["fd"](q[op.index], qd[op.index], op.tau0, p)).ravel()
     assert np.allclose(qdd0, qdd[op.index], rtol=1e-9)
+
+
+# --- closed forms derived by hand (not by the code under test) -----------------------------------------
+def _zero(expr):
+    return sp.simplify(sp.expand_trig(sp.expand(expr))) == 0
+
+
+def test_symbols_carry_the_assumptions_the_simplifications_rely_on():
+    spec, sym, _ = derived(name="m", n_links=2, com_offset=True, inertia=True)
+    for v in [*sym.q, *sym.qd, *sym.qdd]:
+        assert v.is_real is True
+    for name in ("g", "m_1", "m_2", "l_1", "l_2"):
+        assert sym.p(name).is_positive is True, name
+    for name in ("h", "c_1", "c_2", "I_1", "I_2"):           # may be 0: nonnegative, not positive
+        assert sym.p(name).is_nonnegative is True and sym.p(name).is_positive is None, name
+
+
+def test_one_link_closed_form():
+    """x = c sin q, z = c cos q: (m c^2 + I) q'' - m g c sin q = tau; hand-derived ZMP and energy."""
+    spec, sym, _ = derived(name="m", n_links=1, com_offset=True, inertia=True)
+    q, qd, qdd = sym.q[0], sym.qd[0], sym.qdd[0]
+    m, c, inertia, g, h = (sym.p(k) for k in ("m_1", "c_1", "I_1", "g", "h"))
+    assert _zero(sym.H[0, 0] - (m * c**2 + inertia)) and sym.Cp[0, 0] == 0 and sym.bias[0] == 0
+    assert _zero(sym.G[0] + m * g * c * sp.sin(q))
+    assert _zero(sym.tau[0] - ((m * c**2 + inertia) * qdd - m * g * c * sp.sin(q)))
+    assert _zero(sym.joint_torques[0] - sym.tau[0])
+    xdd = c * (qdd * sp.cos(q) - qd**2 * sp.sin(q))
+    zdd = -c * (qdd * sp.sin(q) + qd**2 * sp.cos(q))
+    assert _zero(sym.xdd[0] - xdd) and _zero(sym.zdd[0] - zdd)
+    fz = m * (zdd + g)
+    assert _zero(sym.ground_force[0] - m * xdd) and _zero(sym.ground_force[1] - fz)
+    zmp = (m * c * sp.sin(q) * (zdd + g) - m * xdd * (c * sp.cos(q) + h) - inertia * qdd) / fz
+    assert _zero(sym.zmp - zmp)
+    kinetic, potential = sym.energy()
+    assert _zero(kinetic - (m * c**2 + inertia) * qd**2 / 2) and _zero(potential - m * g * c * sp.cos(q))
+    xc, zc, xcd, zcd = sym.com
+    assert _zero(xc - c * sp.sin(q)) and _zero(zc - c * sp.cos(q))
+    assert _zero(xcd - c * sp.cos(q) * qd) and _zero(zcd + c * sp.sin(q) * qd)
+
+
+def test_two_link_closed_form_with_com_offsets_and_inertias():
+    """Derived by hand from L = T - V with x_2 = l_1 sin q_1 + c_2 sin q_2 (absolute angles):
+    H = [[m1 c1^2 + I1 + m2 l1^2, k cos(q1 - q2)], [k cos(q1 - q2), m2 c2^2 + I2]], k = m2 l1 c2;
+    C q' = (k sin(q1 - q2) q2'^2, -k sin(q1 - q2) q1'^2); G = (-g (m1 c1 + m2 l1) sin q1, -g m2 c2 sin q2)."""
+    spec, sym, _ = derived(name="m", n_links=2, com_offset=True, inertia=True)
+    q1, q2 = sym.q
+    d1, d2 = sym.qd
+    a1, a2 = sym.qdd
+    m1, m2, l1, c1, c2, i1, i2, g, h = (sym.p(k) for k in ("m_1", "m_2", "l_1", "c_1", "c_2", "I_1", "I_2", "g", "h"))
+    k = m2 * l1 * c2
+    H = sp.Matrix([[m1 * c1**2 + i1 + m2 * l1**2, k * sp.cos(q1 - q2)], [k * sp.cos(q1 - q2), m2 * c2**2 + i2]])
+    Cp = sp.Matrix([[0, k * sp.sin(q1 - q2)], [-k * sp.sin(q1 - q2), 0]])
+    G = sp.Matrix([-g * (m1 * c1 + m2 * l1) * sp.sin(q1), -g * m2 * c2 * sp.sin(q2)])
+    for i in range(2):
+        assert _zero(sym.G[i] - G[i]), f"G{i}"
+        for j in range(2):
+            assert _zero(sym.H[i, j] - H[i, j]), f"H{i}{j}"
+            assert _zero(sym.Cp[i, j] - Cp[i, j]), f"C{i}{j}"
+    bias = sp.Matrix([k * sp.sin(q1 - q2) * d2**2, -k * sp.sin(q1 - q2) * d1**2])
+    assert all(_zero(sym.bias[i] - bias[i]) for i in range(2))
+    tau = H * sym.qdd + bias + G
+    assert all(_zero(sym.tau[i] - tau[i]) for i in range(2))
+    assert _zero(sym.joint_torques[0] - tau[0] - tau[1]) and _zero(sym.joint_torques[1] - tau[1])
+    # kinematics and the energy
+    x = [c1 * sp.sin(q1), l1 * sp.sin(q1) + c2 * sp.sin(q2)]
+    z = [c1 * sp.cos(q1), l1 * sp.cos(q1) + c2 * sp.cos(q2)]
+    assert all(_zero(sym.x[i] - x[i]) and _zero(sym.z[i] - z[i]) for i in range(2))
+    kinetic, potential = sym.energy()
+    t_hand = ((m1 * c1**2 + i1) * d1**2 + m2 * (l1**2 * d1**2 + c2**2 * d2**2 + 2 * l1 * c2 * d1 * d2 * sp.cos(q1 - q2))
+              + i2 * d2**2) / 2
+    assert _zero(kinetic - t_hand) and _zero(potential - g * (m1 * z[0] + m2 * z[1]))
+    xc, zc, xcd, zcd = sym.com
+    assert _zero(xc - (m1 * x[0] + m2 * x[1]) / (m1 + m2)) and _zero(zc - (m1 * z[0] + m2 * z[1]) / (m1 + m2))
+    assert _zero(xcd - (m1 * c1 * sp.cos(q1) * d1 + m2 * (l1 * sp.cos(q1) * d1 + c2 * sp.cos(q2) * d2)) / (m1 + m2))
+    assert _zero(zcd + (m1 * c1 * sp.sin(q1) * d1 + m2 * (l1 * sp.sin(q1) * d1 + c2 * sp.sin(q2) * d2)) / (m1 + m2))
+    # accelerations, ground force and the ZMP of eq. 1 with the I alpha term, heights from the sole
+    acc = lambda r, a, v, ang: (r * (a * sp.cos(ang) - v**2 * sp.sin(ang)), -r * (a * sp.sin(ang) + v**2 * sp.cos(ang)))
+    (x1dd, z1dd), (e_x, e_z), (f_x, f_z) = acc(c1, a1, d1, q1), acc(l1, a1, d1, q1), acc(c2, a2, d2, q2)
+    xdd, zdd = [x1dd, e_x + f_x], [z1dd, e_z + f_z]
+    assert all(_zero(sym.xdd[i] - xdd[i]) and _zero(sym.zdd[i] - zdd[i]) for i in range(2))
+    fx_hand = m1 * xdd[0] + m2 * xdd[1]
+    fz_hand = m1 * (zdd[0] + g) + m2 * (zdd[1] + g)
+    assert _zero(sym.ground_force[0] - fx_hand) and _zero(sym.ground_force[1] - fz_hand)
+    num = (m1 * x[0] * (zdd[0] + g) + m2 * x[1] * (zdd[1] + g) - m1 * xdd[0] * (z[0] + h) - m2 * xdd[1] * (z[1] + h)
+           - i1 * a1 - i2 * a2)
+    assert _zero(sp.numer(sp.together(sym.zmp - num / fz_hand)))
+    assert sym.total_mass == m1 + m2 and sym.masses == [m1, m2] and sym.inertias == [i1, i2]
+    assert sym.n == 2 and sym.runtime_params() == [sym.p(n) for n in spec.param_names()]
+
+
+def test_point_mass_model_has_no_inertia_and_tip_masses():
+    spec, sym, _ = derived(name="m", n_links=2)
+    assert sym.inertias == [0, 0]
+    l1, l2 = sym.p("l_1"), sym.p("l_2")
+    assert _zero(sym.x[1] - (l1 * sp.sin(sym.q[0]) + l2 * sp.sin(sym.q[1])))
+    assert _zero(sym.z[0] - l1 * sp.cos(sym.q[0]))
+
+
+def test_time_derivative_by_the_chain_rule():
+    spec, sym, _ = derived(name="m", n_links=2)
+    q1, q2 = sym.q
+    expr = sp.sin(q1) * q2**2 + sym.qd[0] * sym.qd[1]
+    expect = (sp.cos(q1) * sym.qd[0] * q2**2 + 2 * sp.sin(q1) * q2 * sym.qd[1]
+              + sym.qdd[0] * sym.qd[1] + sym.qd[0] * sym.qdd[1])
+    assert _zero(sym.time_derivative(expr) - expect)
+    assert sym.time_derivative(sp.Integer(7)) == 0
+
+
+def test_fixed_parameters_are_substituted_exactly():
+    from derive import ModelSpec, casadi_functions, derive
+    spec = ModelSpec(name="m", n_links=1, fixed={"g": 9.81, "h": 0})
+    sym = derive(spec)
+    f = casadi_functions(sym)
+    subs = sym.fixed_subs()
+    # an integer stays an exact Integer (h = 0 then drops its terms from the generated code), a float a Float
+    assert subs == {sym.p("g"): sp.Float(9.81), sym.p("h"): sp.Integer(0)}
+    assert isinstance(subs[sym.p("h")], sp.Integer) and isinstance(subs[sym.p("g")], sp.Float)
+    assert spec.param_names() == ["m_1", "l_1"]
+    q = 0.3
+    _, _, G = (np.asarray(v).ravel() for v in f["terms"]([q], [0.0], [2.0, 0.5]))
+    assert G[0] == pytest.approx(-9.81 * 2.0 * 0.5 * np.sin(q), rel=1e-15)
+
+
+def test_h_entries_are_folded_into_cosines_of_angle_differences():
+    """_compact folds sin a sin b + cos a cos b into cos(a - b): the appendix's form, and the reason the
+    generated C stays small.  The unfolded products must not remain."""
+    spec, sym, _ = derived(name="m", n_links=3, com_offset=True, inertia=True)
+    q1, q2, q3 = sym.q
+    for (i, j), (a, b) in {(0, 1): (q1, q2), (0, 2): (q1, q3), (1, 2): (q2, q3)}.items():
+        entry = sym.H[i, j]
+        assert entry.has(sp.cos(a - b)) or entry.has(sp.cos(b - a)), entry
+        assert not entry.has(sp.sin(a) * sp.sin(b)) and not entry.has(sp.cos(a) * sp.cos(b)), entry
+        assert sp.count_ops(entry) <= 12, entry          # folded: 11 operations at most here
+        assert sp.count_ops(sym.Cp[i, j]) <= 12, sym.Cp[i, j]
