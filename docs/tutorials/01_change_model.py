@@ -29,7 +29,7 @@ files = write_generated([spec], out)
 print("generated", len(files), "files in", out)
 
 # 3. compile (gcc -std=c99 -pedantic -Wall -Wextra -Werror -O2) and call it through ctypes
-lib = generated.load(spec.name, root=out, out_dir=out)
+lib = generated.load(spec.name, root=out)      # built into the per-user cache, not beside the code
 p = pack_params(spec, {"g": 9.80665, "h": 0.04, "m": [0.5, 0.5, 3.0, 0.9], "l": [0.17, 0.26, 0.2, 0.1],
                        "c": [0.09, 0.13, 0.1, 0.05], "I": [1e-3, 2e-3, 1e-2, 1e-3]})
 q = np.radians([27.5, -53.3, 11.5, 5.0])
