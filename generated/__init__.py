@@ -186,7 +186,7 @@ class CModel:
         self.manifest = manifest(name, root)
         self.lib = load_library(lib_path)
         self.nq = self.manifest["spec"]["n_links"]
-        for code, value in self.manifest["status_codes"].items():     # OK, ERR_ARG, ... as in <name>.h
+        for code, value in self.manifest.get("status_codes", {}).items():   # OK, ERR_ARG, ... as in <name>.h
             setattr(self, code, value)
         self.np = len(self.manifest["params"])
         dptr = ctypes.POINTER(ctypes.c_double)

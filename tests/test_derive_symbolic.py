@@ -202,12 +202,15 @@ def test_max_acceleration_point_and_linearize():
 
 
 # --- closed forms derived by hand (not by the code under test) -----------------------------------------
+# Each test below derives under its own model name: conftest.derived caches by arguments, and a test
+# served from the cache would never be credited with exercising derive() (mutmut picks the tests to
+# run per mutated function from the calls it records).
 def _zero(expr):
     return sp.simplify(sp.expand_trig(sp.expand(expr))) == 0
 
 
 def test_symbols_carry_the_assumptions_the_simplifications_rely_on():
-    spec, sym, _ = derived(name="m", n_links=2, com_offset=True, inertia=True)
+    spec, sym, _ = derived(name="assumptions", n_links=2, com_offset=True, inertia=True)
     for v in [*sym.q, *sym.qd, *sym.qdd]:
         assert v.is_real is True
     for name in ("g", "m_1", "m_2", "l_1", "l_2"):
@@ -218,7 +221,7 @@ def test_symbols_carry_the_assumptions_the_simplifications_rely_on():
 
 def test_one_link_closed_form():
     """x = c sin q, z = c cos q: (m c^2 + I) q'' - m g c sin q = tau; hand-derived ZMP and energy."""
-    spec, sym, _ = derived(name="m", n_links=1, com_offset=True, inertia=True)
+    spec, sym, _ = derived(name="closed1", n_links=1, com_offset=True, inertia=True)
     q, qd, qdd = sym.q[0], sym.qd[0], sym.qdd[0]
     m, c, inertia, g, h = (sym.p(k) for k in ("m_1", "c_1", "I_1", "g", "h"))
     assert _zero(sym.H[0, 0] - (m * c**2 + inertia)) and sym.Cp[0, 0] == 0 and sym.bias[0] == 0
@@ -243,7 +246,7 @@ def test_two_link_closed_form_with_com_offsets_and_inertias():
     """Derived by hand from L = T - V with x_2 = l_1 sin q_1 + c_2 sin q_2 (absolute angles):
     H = [[m1 c1^2 + I1 + m2 l1^2, k cos(q1 - q2)], [k cos(q1 - q2), m2 c2^2 + I2]], k = m2 l1 c2;
     C q' = (k sin(q1 - q2) q2'^2, -k sin(q1 - q2) q1'^2); G = (-g (m1 c1 + m2 l1) sin q1, -g m2 c2 sin q2)."""
-    spec, sym, _ = derived(name="m", n_links=2, com_offset=True, inertia=True)
+    spec, sym, _ = derived(name="closed2", n_links=2, com_offset=True, inertia=True)
     q1, q2 = sym.q
     d1, d2 = sym.qd
     a1, a2 = sym.qdd
@@ -290,7 +293,7 @@ def test_two_link_closed_form_with_com_offsets_and_inertias():
 
 
 def test_point_mass_model_has_no_inertia_and_tip_masses():
-    spec, sym, _ = derived(name="m", n_links=2)
+    spec, sym, _ = derived(name="pointmass2", n_links=2)
     assert sym.inertias == [0, 0]
     l1, l2 = sym.p("l_1"), sym.p("l_2")
     assert _zero(sym.x[1] - (l1 * sp.sin(sym.q[0]) + l2 * sp.sin(sym.q[1])))
@@ -298,7 +301,7 @@ def test_point_mass_model_has_no_inertia_and_tip_masses():
 
 
 def test_time_derivative_by_the_chain_rule():
-    spec, sym, _ = derived(name="m", n_links=2)
+    spec, sym, _ = derived(name="chainrule", n_links=2)
     q1, q2 = sym.q
     expr = sp.sin(q1) * q2**2 + sym.qd[0] * sym.qd[1]
     expect = (sp.cos(q1) * sym.qd[0] * q2**2 + 2 * sp.sin(q1) * q2 * sym.qd[1]
@@ -325,7 +328,7 @@ def test_fixed_parameters_are_substituted_exactly():
 def test_h_entries_are_folded_into_cosines_of_angle_differences():
     """_compact folds sin a sin b + cos a cos b into cos(a - b): the appendix's form, and the reason the
     generated C stays small.  The unfolded products must not remain."""
-    spec, sym, _ = derived(name="m", n_links=3, com_offset=True, inertia=True)
+    spec, sym, _ = derived(name="folded", n_links=3, com_offset=True, inertia=True)
     q1, q2, q3 = sym.q
     for (i, j), (a, b) in {(0, 1): (q1, q2), (0, 2): (q1, q3), (1, 2): (q2, q3)}.items():
         entry = sym.H[i, j]
