@@ -1,11 +1,14 @@
 """Speed of the generated C and of the derivation (issue: foundation).
 
-    .venv/bin/python bench/bench_codegen.py [--quick]
+    .venv/bin/python bench/bench_codegen.py [--quick | --c-only]
 
 1. inverse dynamics + ZMP for the committed fatip3, compiled -O2, timed in a C loop; the same pair of
    evaluations through a CasADi Function call and through SymPy lambdify (numpy), per call.
 2. derivation + code generation time and generated C size for N = 2..8 links.
-Medians over repeats (the machine is shared and noisy).
+Medians over repeats (the machine is shared and noisy).  ``--c-only``: item 1's C figure alone (best
+and median of 9 repeats), e.g. to compare the generated code before and after a change.
+Every public function checks that its inputs and outputs are finite and that p is valid (the
+status codes of docs/codegen.md); those checks are inside the figure (about 6 ns per call).
 """
 from __future__ import annotations
 
@@ -29,13 +32,14 @@ from derive import ModelSpec, casadi_functions, derive, load_specs  # noqa: E402
 from derive.codegen import render_model  # noqa: E402
 
 
-def bench_c(tmp: Path) -> float:
+def bench_c(tmp: Path, best: bool = False) -> float:
     exe = tmp / "bench_id_zmp"
     d = generated.model_dir("fatip3")
     subprocess.run(["gcc", *generated.STRICT_CFLAGS, "-O2", f"-I{d}", str(ROOT / "bench/c/bench_id_zmp.c"),
                     *map(str, generated.sources("fatip3")), "-o", str(exe), "-lm"], check=True)
     out = subprocess.run([str(exe), "2000000", "9"], capture_output=True, text=True, check=True).stdout
-    return statistics.median(float(v) for v in out.split())
+    values = [float(v) for v in out.split()]
+    return min(values) if best else statistics.median(values)
 
 
 def bench_python() -> tuple[float, float]:
@@ -70,7 +74,13 @@ def bench_derivation(ns, repeats: int) -> list[tuple[int, float, int]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="N = 2..6 only, one repeat")
+    ap.add_argument("--c-only", action="store_true", help="only the generated C figure (best and median)")
     args = ap.parse_args()
+    if args.c_only:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(f"inverse dynamics + ZMP, fatip3, generated C -O2: best {bench_c(Path(tmp), best=True):.1f} ns, "
+                  f"median {bench_c(Path(tmp)):.1f} ns per call")
+        return
     with tempfile.TemporaryDirectory() as tmp:
         c_ns = bench_c(Path(tmp))
     t_cas, t_sym = bench_python()

@@ -305,7 +305,7 @@ def check_generated(specs: list[ModelSpec], root: str | Path) -> StaleReport:
     root = Path(root)
     want = render_all(specs)
     have = _existing(root) if root.exists() else set()
-    changed = sorted(k for k, v in want.items() if k in have and (root / k).read_text() != v)
+    changed = sorted(k for k, v in want.items() if k in have and (root / k).read_bytes() != v.encode())
     missing = sorted(k for k in want if k not in have)
     extra = sorted(have - set(want))
     return StaleReport(changed, missing, extra)

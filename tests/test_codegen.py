@@ -1,4 +1,13 @@
-"""The generated C: strict compilation, no heap, numbers equal to CasADi and SymPy, staleness check."""
+"""The generated C and the generator: CONSISTENCY and CONTRACTS, not correctness.
+
+Consistency: the generated C, the CasADi functions and SymPy lambdify come from the *same* derivation,
+so their agreement (to 1e-12) proves the translation SymPy -> CasADi -> C and the code generation
+(layout, prefixes, strict C99, no heap), not the physics; a wrong equation of motion would pass here.
+Correctness rests on tests/test_derive_symbolic.py (appendix, hand-derived closed forms, an independent
+Newton-Euler, energy conservation).  Contracts: the C status codes on hand-chosen bad inputs, the
+header, the staleness check, `--out` never touching a user's files, bad models files, the build cache's
+ownership checks, the doctest of generated/, and the fuzz target over its seeds (docs/codegen.md,
+"What each test proves")."""
 import os
 import shutil
 import subprocess
@@ -105,7 +114,7 @@ def sympy_reference(sym, inputs):
 
 
 @pytest.mark.parametrize("which", ["fatip3", "chain4"])
-def test_generated_c_matches_casadi_and_sympy(which, variant_root, tmp_path, rng):
+def test_consistency_generated_c_equals_casadi_and_sympy(which, variant_root, tmp_path, rng):
     if which == "fatip3":
         spec, root = load_specs(ROOT / "derive" / "models.toml")[0], generated.ROOT
     else:
