@@ -10,10 +10,30 @@ import pytest
 import sympy as sp
 
 from derive import pack_params
-from conftest import derived, random_params, random_states, rel_err
+from conftest import random_params, random_states, rel_err
 
 
-def test_matches_paper_appendix_entry_by_entry():
+@pytest.fixture(scope="module")
+def derived():
+    """derived(**ModelSpec fields) -> (spec, sym, CasADi functions), derived once per module run.
+
+    Not conftest's process-wide lru_cache: under mutation testing the workers are forked from a
+    process that already ran the tests, and a process-wide cache would hand them models derived by
+    the unmutated code; a fixture's cache is rebuilt in every test session."""
+    from derive import ModelSpec, casadi_functions, derive
+    cache = {}
+
+    def get(**kw):
+        key = repr(sorted(kw.items()))
+        if key not in cache:
+            spec = ModelSpec(**kw)
+            sym = derive(spec)
+            cache[key] = (spec, sym, casadi_functions(sym))
+        return cache[key]
+    return get
+
+
+def test_matches_paper_appendix_entry_by_entry(derived):
     spec, sym, _ = derived(name="fatip3", n_links=3)
     q1, q2, q3 = sym.q
     m1, m2, m3 = sym.masses
@@ -41,7 +61,7 @@ def test_matches_paper_appendix_entry_by_entry():
 
 @pytest.mark.parametrize("kw", [dict(n_links=3), dict(n_links=2, com_offset=True, inertia=True),
                                 dict(n_links=4, com_offset=True, inertia=True)], ids=["n3", "n2_full", "n4_full"])
-def test_static_zmp_is_com_and_u1_is_minus_g_m_xcom(kw, rng):
+def test_static_zmp_is_com_and_u1_is_minus_g_m_xcom(kw, rng, derived):
     spec, sym, f = derived(name="m", **kw)
     n = spec.n_links
     for _ in range(50):
@@ -58,7 +78,7 @@ def test_static_zmp_is_com_and_u1_is_minus_g_m_xcom(kw, rng):
 
 
 @pytest.mark.parametrize("kw", [dict(n_links=3), dict(n_links=3, com_offset=True, inertia=True)])
-def test_zmp_equals_minus_ankle_moment_over_vertical_force(kw, rng):
+def test_zmp_equals_minus_ankle_moment_over_vertical_force(kw, rng, derived):
     """conventions.md: x_zmp = -(u1 + h F_x) / F_z, an identity eq. 1 must satisfy."""
     spec, sym, f = derived(name="m", **kw)
     q, qd, qdd = random_states(spec.n_links, 300, rng)
@@ -101,7 +121,7 @@ def newton_euler(spec, p, q, qd, qdd):
 @pytest.mark.parametrize("kw", [dict(n_links=3), dict(n_links=3, com_offset=True, inertia=True),
                                 dict(n_links=5, com_offset=True, inertia=True), dict(n_links=1)],
                          ids=["n3", "n3_full", "n5_full", "n1"])
-def test_inverse_dynamics_matches_independent_newton_euler(kw, rng):
+def test_inverse_dynamics_matches_independent_newton_euler(kw, rng, derived):
     spec, sym, f = derived(name="m", **kw)
     n = spec.n_links
     q, qd, qdd = random_states(n, 1000, rng)
@@ -116,7 +136,7 @@ def test_inverse_dynamics_matches_independent_newton_euler(kw, rng):
     assert worst <= 1e-10
 
 
-def test_energy_is_conserved_without_torques(rng):
+def test_energy_is_conserved_without_torques(rng, derived):
     from scipy.integrate import solve_ivp
     spec, sym, f = derived(name="m", n_links=3, com_offset=True, inertia=True)
     p = random_params(spec, rng)
@@ -141,7 +161,7 @@ def test_energy_is_conserved_without_torques(rng):
 
 
 @pytest.mark.parametrize("n", [4], ids=["n4_full"])
-def test_forward_dynamics_inverts_inverse_dynamics(n, rng):
+def test_forward_dynamics_inverts_inverse_dynamics(n, rng, derived):
     spec, sym, f = derived(name="m", n_links=n, com_offset=True, inertia=True)
     q, qd, qdd = random_states(n, 200, rng)
     for k in range(200):
@@ -151,7 +171,7 @@ def test_forward_dynamics_inverts_inverse_dynamics(n, rng):
 
 
 @pytest.mark.parametrize("n", [5], ids=["n5_full"])
-def test_h_is_symmetric_positive_definite(n, rng):
+def test_h_is_symmetric_positive_definite(n, rng, derived):
     spec, sym, f = derived(name="m", n_links=n, com_offset=True, inertia=True)
     for _ in range(100):
         p = random_params(spec, rng)
@@ -160,7 +180,7 @@ def test_h_is_symmetric_positive_definite(n, rng):
         assert np.linalg.eigvalsh(H).min() > 0
 
 
-def test_linearisation_matches_finite_differences(rng):
+def test_linearisation_matches_finite_differences(rng, derived):
     spec, sym, f = derived(name="m", n_links=3)
     n = 3
     for _ in range(20):
@@ -181,7 +201,7 @@ def test_linearisation_matches_finite_differences(rng):
         assert np.allclose(B, B_fd, rtol=1e-6, atol=1e-6 * np.abs(B).max())
 
 
-def test_max_acceleration_point_and_linearize():
+def test_max_acceleration_point_and_linearize(derived):
     from derive import linearize, max_acceleration_point
     spec, sym, f = derived(name="m", n_links=3)
     p = pack_params(spec, {"g": 9.81, "h": 0.04, "m": [0.505, 0.5, 3.9], "l": [0.167, 0.26, 0.264]})
@@ -202,14 +222,14 @@ def test_max_acceleration_point_and_linearize():
 
 
 # --- closed forms derived by hand (not by the code under test) -----------------------------------------
-# Each test below derives under its own model name: conftest.derived caches by arguments, and a test
+# Each test below derives under its own model name: the derived fixture caches by arguments, and a test
 # served from the cache would never be credited with exercising derive() (mutmut picks the tests to
 # run per mutated function from the calls it records).
 def _zero(expr):
     return sp.simplify(sp.expand_trig(sp.expand(expr))) == 0
 
 
-def test_symbols_carry_the_assumptions_the_simplifications_rely_on():
+def test_symbols_carry_the_assumptions_the_simplifications_rely_on(derived):
     spec, sym, _ = derived(name="assumptions", n_links=2, com_offset=True, inertia=True)
     for v in [*sym.q, *sym.qd, *sym.qdd]:
         assert v.is_real is True
@@ -219,7 +239,7 @@ def test_symbols_carry_the_assumptions_the_simplifications_rely_on():
         assert sym.p(name).is_nonnegative is True and sym.p(name).is_positive is None, name
 
 
-def test_one_link_closed_form():
+def test_one_link_closed_form(derived):
     """x = c sin q, z = c cos q: (m c^2 + I) q'' - m g c sin q = tau; hand-derived ZMP and energy."""
     spec, sym, _ = derived(name="closed1", n_links=1, com_offset=True, inertia=True)
     q, qd, qdd = sym.q[0], sym.qd[0], sym.qdd[0]
@@ -242,7 +262,7 @@ def test_one_link_closed_form():
     assert _zero(xcd - c * sp.cos(q) * qd) and _zero(zcd + c * sp.sin(q) * qd)
 
 
-def test_two_link_closed_form_with_com_offsets_and_inertias():
+def test_two_link_closed_form_with_com_offsets_and_inertias(derived):
     """Derived by hand from L = T - V with x_2 = l_1 sin q_1 + c_2 sin q_2 (absolute angles):
     H = [[m1 c1^2 + I1 + m2 l1^2, k cos(q1 - q2)], [k cos(q1 - q2), m2 c2^2 + I2]], k = m2 l1 c2;
     C q' = (k sin(q1 - q2) q2'^2, -k sin(q1 - q2) q1'^2); G = (-g (m1 c1 + m2 l1) sin q1, -g m2 c2 sin q2)."""
@@ -292,7 +312,7 @@ def test_two_link_closed_form_with_com_offsets_and_inertias():
     assert sym.n == 2 and sym.runtime_params() == [sym.p(n) for n in spec.param_names()]
 
 
-def test_point_mass_model_has_no_inertia_and_tip_masses():
+def test_point_mass_model_has_no_inertia_and_tip_masses(derived):
     spec, sym, _ = derived(name="pointmass2", n_links=2)
     assert sym.inertias == [0, 0]
     l1, l2 = sym.p("l_1"), sym.p("l_2")
@@ -300,7 +320,7 @@ def test_point_mass_model_has_no_inertia_and_tip_masses():
     assert _zero(sym.z[0] - l1 * sp.cos(sym.q[0]))
 
 
-def test_time_derivative_by_the_chain_rule():
+def test_time_derivative_by_the_chain_rule(derived):
     spec, sym, _ = derived(name="chainrule", n_links=2)
     q1, q2 = sym.q
     expr = sp.sin(q1) * q2**2 + sym.qd[0] * sym.qd[1]
@@ -325,7 +345,7 @@ def test_fixed_parameters_are_substituted_exactly():
     assert G[0] == pytest.approx(-9.81 * 2.0 * 0.5 * np.sin(q), rel=1e-15)
 
 
-def test_h_entries_are_folded_into_cosines_of_angle_differences():
+def test_h_entries_are_folded_into_cosines_of_angle_differences(derived):
     """_compact folds sin a sin b + cos a cos b into cos(a - b): the appendix's form, and the reason the
     generated C stays small.  The unfolded products must not remain."""
     spec, sym, _ = derived(name="folded", n_links=3, com_offset=True, inertia=True)
