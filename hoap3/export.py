@@ -52,7 +52,7 @@ def trajectory_to_sequence(t, q, period_ms: int = 2, max_step_deg: float = 1.0, 
         raise ExportError(f"a trajectory is t (K,) and q (K, 3) with K >= 2 samples; got t {t.shape}, q {q.shape}")
     for name, a in (("t", t), ("q", q)):
         if not np.all(np.isfinite(a)):
-            k = int(np.flatnonzero(~np.isfinite(a.reshape(t.size, -1)).any(axis=1))[0])
+            k = int(np.flatnonzero(~np.isfinite(a.reshape(t.size, -1)).all(axis=1))[0])
             raise ExportError(f"the trajectory's {name} is not finite at sample {k} (t = {t[k]:.3f} s): "
                               f"{a[k]}; nothing exported")
     if not np.all(np.diff(t) > 0):

@@ -1,8 +1,10 @@
 """HOAP-3 sequence export: layout, round trip, refusals."""
+import re
+
 import numpy as np
 import pytest
 
-from hoap3.export import ExportError, template_sequence, trajectory_to_sequence
+from hoap3.export import ExportError, export_sequence, template_sequence, trajectory_to_sequence
 from hoap3.files import read_sequence, write_sequence
 from conftest import need_shared
 
@@ -50,3 +52,139 @@ def test_refusals_name_joint_time_and_value():
         trajectory_to_sequence(tf, jump)
     with pytest.raises(ExportError, match="line period 0 ms"):
         trajectory_to_sequence(t, q, period_ms=0)
+
+
+# hand-computed layouts and limits ----------------------------------------------------------------------
+# column of each sagittal joint in a sequence line after period and mode (shared data README, Table of
+# joints: right leg hip pitch, knee, ankle pitch = joints 3..5; left leg 13..15), counts per degree 209
+R_COLS, L_COLS = [2, 3, 4], [12, 13, 14]
+RAD_PER_COUNT = np.radians(1 / 209)
+
+
+def _q_from_counts(hip, knee, ankle):
+    """Absolute angles of the right leg's counts (README signs: ankle = -q1, knee = -(q2 - q1), hip = q3 - q2)."""
+    q1 = -ankle * RAD_PER_COUNT
+    q2 = q1 - knee * RAD_PER_COUNT
+    return np.array([q1, q2, q2 + hip * RAD_PER_COUNT])
+
+
+def test_standing_posture_gives_the_recorded_counts_on_every_line():
+    """levantate.csv's last line (robot.toml [postures]: 3537, 9465, -5786) held for 10 ms: every
+    line carries those counts, the left leg mirrored, every other joint at the template."""
+    from hoap3 import load_robot
+    robot = load_robot()
+    counts = robot.raw["postures"]["standing_counts_hip_knee_ankle"]
+    q = _q_from_counts(*counts)
+    t = np.array([0.0, 0.010])
+    seq = trajectory_to_sequence(t, np.vstack([q, q]), period_ms=2)
+    assert seq.joints.shape == (6, 23)                                   # 0, 2, ..., 10 ms
+    assert np.all(seq.joints[:, R_COLS] == counts) and np.all(seq.joints[:, L_COLS] == [-c for c in counts])
+    template = robot.raw["sequence_template"]
+    other = [j for j in range(23) if j not in R_COLS + L_COLS]
+    assert np.all(seq.joints[:, other] == np.array(template["joints"])[other])
+    assert np.all(seq.period == 0.002) and np.all(seq.mode == template["mode"])
+    assert seq.flags == [template["flags"]] * 6 and seq.separator == ","
+
+
+def test_line_count_and_period_column():
+    q = np.tile(_q_from_counts(3537, 9465, -5786), (2, 1))
+    for period, duration, lines in ((2, 1.0, 501), (3, 1.0, 334), (1, 0.05, 51), (7, 0.0141, 3), (5, 0.005, 2)):
+        seq = trajectory_to_sequence(np.array([0.0, duration]), q, period_ms=period)
+        assert len(seq.period) == lines == seq.joints.shape[0], (period, duration, len(seq.period))
+        assert np.all(seq.period == period / 1000)
+    seq = trajectory_to_sequence(np.array([0.0, 1.0]), q, period_ms=np.int64(4))      # numpy integers are integers
+    assert len(seq.period) == 251
+
+
+def test_interpolation_between_samples_is_linear_in_time():
+    """Two samples 10 ms apart, the ankle 10 counts apart: 2 counts per 2 ms line."""
+    a = _q_from_counts(3537, 9465, -5786)
+    b = _q_from_counts(3537, 9465, -5776)
+    seq = trajectory_to_sequence(np.array([0.0, 0.010]), np.vstack([a, b]), period_ms=2)
+    assert seq.joints[:, 4].tolist() == [-5786, -5784, -5782, -5780, -5778, -5776]
+    assert seq.joints[:, 3].tolist() == [9465] * 6 and seq.joints[:, 2].tolist() == [3537] * 6
+
+
+def test_speed_limit_is_inclusive_and_names_the_line():
+    """The ankle 209 counts = exactly 1 deg per 2 ms line: allowed at 1 deg, refused at 0.999 deg,
+    naming the first line after the step."""
+    t = np.array([0.0, 0.010])
+    q = np.vstack([_q_from_counts(3537, 9465, -5786), _q_from_counts(3537, 9465, -5786 + 5 * 209)])
+    seq = trajectory_to_sequence(t, q, period_ms=2, max_step_deg=1.0)
+    assert np.all(np.diff(seq.joints[:, 4]) == 209)
+    with pytest.raises(ExportError, match=r"^ankle pitch at t = 0\.002 s: a step of 1\.000 deg in one 2 ms line "
+                                          r"exceeds the speed limit of 0\.999 deg per line$"):
+        trajectory_to_sequence(t, q, period_ms=2, max_step_deg=0.999)
+    q2 = np.vstack([_q_from_counts(3537, 9465, -5786), _q_from_counts(3537, 9465 + 5 * 300, -5786)])
+    with pytest.raises(ExportError, match=r"^knee at t = 0\.002 s: a step of 1\.435 deg"):
+        trajectory_to_sequence(t, q2, period_ms=2)
+
+
+def test_joint_range_and_its_tolerance():
+    """Hip pitch (relative q3 - q2) at the manual's limit less the 1 deg margin, then 0.05 deg past
+    it: allowed with a 0.1 deg tolerance, refused without, naming joint, time and value."""
+    from hoap3 import load_robot
+    lo, hi = np.degrees(load_robot().theta_limits[2])
+    base = np.radians([27.7, -17.6])
+    t = np.array([0.0, 1.0])
+
+    def hip(deg):
+        q = np.r_[base, base[1] + np.radians(deg)]
+        return np.vstack([q, q])
+    trajectory_to_sequence(t, hip(hi))
+    trajectory_to_sequence(t, hip(lo))
+    trajectory_to_sequence(t, hip(hi + 0.05), range_tolerance_deg=0.1)
+    with pytest.raises(ExportError, match="^" + re.escape(f"hip pitch at t = 0.000 s: {hi + 0.05:+.2f} deg is outside "
+                                                          f"the joint range [{lo:+.1f}, {hi:+.1f}] deg (manual less 1 deg)")):
+        trajectory_to_sequence(t, hip(hi + 0.05))
+    with pytest.raises(ExportError, match=r"hip pitch at t = 0\.000 s"):
+        trajectory_to_sequence(t, hip(lo - 0.05))
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(ExportError, match=r"range_tolerance_deg = .* must be in \[0, 1\.0\) deg"):
+            trajectory_to_sequence(t, hip(hi), range_tolerance_deg=bad)
+    trajectory_to_sequence(t, hip(hi), range_tolerance_deg=0.0)
+
+
+def test_refusals_of_the_issue():
+    """--period-ms 0 used to become 2 ms, 1000000 a one-line file, NaN 'a step of 4.4e16 deg'."""
+    q = np.tile(_q_from_counts(3537, 9465, -5786), (3, 1))
+    t = np.array([0.0, 1.5, 3.0])
+    for period in (0, -1, 2.0, True, "2", None):
+        with pytest.raises(ExportError, match=rf"^line period {period!r} ms: sendseq needs an integer >= 1 ms"):
+            trajectory_to_sequence(t, q, period_ms=period)
+    with pytest.raises(ExportError, match=r"line period 1000000 ms: the 3\.000 s trajectory would be a 1-line "
+                                          r"sequence; the period must be at most the movement time"):
+        trajectory_to_sequence(t, q, period_ms=1000000)
+    trajectory_to_sequence(t, q, period_ms=3000)                          # 2 lines: the start and the end
+    nan = q.copy()
+    nan[1, 2] = np.nan
+    with pytest.raises(ExportError, match=r"^the trajectory's q is not finite at sample 1 \(t = 1\.500 s\)"):
+        trajectory_to_sequence(t, nan)
+    with pytest.raises(ExportError, match=r"^the trajectory's t is not finite at sample 2"):
+        trajectory_to_sequence(np.array([0.0, 1.5, np.inf]), q)
+    with pytest.raises(ExportError, match=r"^the trajectory's time must increase: t\[2\] = 1\.500000 s after "
+                                          r"t\[1\] = 1\.500000 s"):
+        trajectory_to_sequence(np.array([0.0, 1.5, 1.5]), q)
+    with pytest.raises(ExportError, match=r"t \(K,\) and q \(K, 3\) with K >= 2 samples; got t \(3,\), q \(3, 2\)"):
+        trajectory_to_sequence(t, q[:, :2])
+    with pytest.raises(ExportError, match=r"got t \(1,\), q \(1, 3\)"):
+        trajectory_to_sequence(t[:1], q[:1])
+    for bad in (float("nan"), 0.0, -1.0, float("inf"), "1"):
+        with pytest.raises(ExportError, match=r"^max_step_deg = .*: the speed limit must be a finite number > 0"):
+            trajectory_to_sequence(t, q, max_step_deg=bad)
+
+
+def test_template_from_a_file_is_its_first_line_only(tmp_path):
+    src = need_shared() / "data" / "hoap3" / "identification" / "levantate.csv"
+    tpl = template_sequence(path=src)
+    rec = read_sequence(src)
+    assert tpl.joints.shape == (1, 23) and np.array_equal(tpl.joints[0], rec.joints[0])
+    assert tpl.period.tolist() == [0.002] and tpl.mode.tolist() == [2] and tpl.flags == [rec.flags[0]]
+    assert tpl.separator == "," and tpl.path == str(src)
+    builtin = template_sequence()
+    assert builtin.period.tolist() == [0.002] and builtin.mode.tolist() == [2] and builtin.separator == ","
+    assert builtin.joints.dtype == np.int64 and builtin.path == "robot.toml [sequence_template]"
+    # the recorded run with the built-in template: the recorded file again, byte for byte
+    out = tmp_path / "x.csv"
+    assert export_sequence(out, rec.t, rec.q) == out
+    assert out.read_text() == src.read_text()
