@@ -58,8 +58,8 @@ def _cmd_demonstrations(args) -> int:
     with _context(args, "demonstrations") as (cfg, ctx):
         cohort = stage_cohort(ctx)
         from ocp.plots import plot_rewards
-        plot_rewards(ctx.out / "fig5_human_rewards.png", cohort.target, [], cohort.subjects,
-                     title="Human reward profiles (paper Fig. 5)")
+        ctx.save("fig5_human_rewards.png", lambda p: plot_rewards(p, cohort.target, [], cohort.subjects,
+                                                                  title="Human reward profiles (paper Fig. 5)"))
         ctx.save_json("results.json", ctx.results)
     return 0
 
