@@ -10,7 +10,8 @@ directory at the project (so that project's code runs) and classifies the outcom
 - traceback: a Python traceback on stderr;
 - partial output: a file or folder left that the command should not have written (``.partial-*``,
   ``*.tmp``, an output of a refused command, ``MUJOCO_LOG.TXT``);
-- silent wrong: exit 0 (or a verdict about the robot) on an input that should have been refused.
+- silent wrong: exit 0, or exit 1 with a verdict about the robot and no error message, on an input
+  that should have been refused (checked first: a silent wrong result with files is counted here).
 
 Configuration values are classified at load (``standup.config.load_config``): "accepted" there means
 the value reaches the stages (issue 12: a traceback or a wrong number later).  Prints one row per input
@@ -49,12 +50,12 @@ def classify(proc, leftovers, should_fail=True):
     err = proc.stderr
     if "Traceback" in err:
         return "traceback"
+    if proc.returncode == 0 or (proc.returncode == 1 and "error" not in err):
+        return "silent wrong"           # accepted, or a verdict about the robot on garbage
     if leftovers:
         return "partial output"
     if proc.returncode in (1, 2) and "error" in err:
         return "named error"
-    if proc.returncode == 0 or should_fail:
-        return "silent wrong"
     return "other"
 
 

@@ -150,7 +150,8 @@ def test_refusals_of_the_issue():
     q = np.tile(_q_from_counts(3537, 9465, -5786), (3, 1))
     t = np.array([0.0, 1.5, 3.0])
     for period in (0, -1, 2.0, True, "2", None):
-        with pytest.raises(ExportError, match=rf"^line period {period!r} ms: sendseq needs an integer >= 1 ms"):
+        with pytest.raises(ExportError, match="^" + re.escape(f"line period {period!r} ms: sendseq needs an integer >= 1 "
+                                                              "ms (robot.toml [control] sequence_min_period_ms)") + "$"):
             trajectory_to_sequence(t, q, period_ms=period)
     with pytest.raises(ExportError, match=r"line period 1000000 ms: the 3\.000 s trajectory would be a 1-line "
                                           r"sequence; the period must be at most the movement time"):
@@ -162,9 +163,9 @@ def test_refusals_of_the_issue():
         trajectory_to_sequence(t, nan)
     with pytest.raises(ExportError, match=r"^the trajectory's t is not finite at sample 2"):
         trajectory_to_sequence(np.array([0.0, 1.5, np.inf]), q)
-    with pytest.raises(ExportError, match=r"^the trajectory's time must increase: t\[2\] = 1\.500000 s after "
-                                          r"t\[1\] = 1\.500000 s"):
-        trajectory_to_sequence(np.array([0.0, 1.5, 1.5]), q)
+    with pytest.raises(ExportError, match=r"^the trajectory's time must increase: t\[2\] = 0\.500000 s after "
+                                          r"t\[1\] = 0\.500000 s$"):
+        trajectory_to_sequence(np.array([0.0, 0.5, 0.5]), q)
     with pytest.raises(ExportError, match=r"t \(K,\) and q \(K, 3\) with K >= 2 samples; got t \(3,\), q \(3, 2\)"):
         trajectory_to_sequence(t, q[:, :2])
     with pytest.raises(ExportError, match=r"got t \(1,\), q \(1, 3\)"):
@@ -188,3 +189,51 @@ def test_template_from_a_file_is_its_first_line_only(tmp_path):
     out = tmp_path / "x.csv"
     assert export_sequence(out, rec.t, rec.q) == out
     assert out.read_text() == src.read_text()
+
+
+def test_each_joint_is_named_in_range_and_speed_refusals():
+    """Ankle (q1), knee (q2 - q1) and hip (q3 - q2) each out of range on its own, and each too fast."""
+    t = np.array([0.0, 1.0])
+    for name, theta_deg, text in (("ankle pitch", (61.0, -50.0, 10.0), "+61.00"), ("knee", (27.7, 1.0, 0.0), "+1.00"),
+                                  ("hip pitch", (27.7, -50.0, -71.0), "-71.00")):
+        q = np.cumsum(np.radians(theta_deg))
+        with pytest.raises(ExportError, match="^" + re.escape(f"{name} at t = 0.000 s: {text} deg is outside")):
+            trajectory_to_sequence(t, np.vstack([q, q]))
+    base = _q_from_counts(3537, 9465, -5786)
+    tt = np.array([0.0, 0.010])
+    for name, counts in (("hip pitch", (3537 + 1500, 9465, -5786)), ("knee", (3537, 9465 + 1500, -5786)),
+                         ("ankle pitch", (3537, 9465, -5786 + 1500))):
+        with pytest.raises(ExportError, match="^" + re.escape(f"{name} at t = 0.002 s: a step of 1.435 deg")):
+            trajectory_to_sequence(tt, np.vstack([base, _q_from_counts(*counts)]))
+
+
+def test_templates_other_than_the_builtin_one():
+    """A robot's own [sequence_template], a template without flags and another separator, and a
+    multi-line template (its first line is used)."""
+    import copy
+    from hoap3 import load_robot
+    from hoap3.files import Sequence
+    q = np.tile(_q_from_counts(3537, 9465, -5786), (2, 1))
+    t = np.array([0.0, 0.004])
+    robot = copy.deepcopy(load_robot())
+    robot.raw["sequence_template"]["joints"] = list(range(100, 123))
+    robot.raw["sequence_template"]["mode"] = 3
+    seq = trajectory_to_sequence(t, q, robot=robot)
+    assert seq.joints[:, 0].tolist() == [100] * 3 and seq.joints[:, 22].tolist() == [122] * 3
+    assert seq.mode.tolist() == [3] * 3 and seq.path == ""
+    bare = Sequence(np.array([0.002]), np.array([2]), np.array([list(range(23))]), [], ";", "mine")
+    seq = trajectory_to_sequence(t, q, template=bare)
+    assert seq.flags == [] and seq.separator == ";" and seq.joints[:, 5].tolist() == [5] * 3
+    two = Sequence(np.array([0.002, 0.002]), np.array([2, 7]), np.array([list(range(23)), list(range(23, 46))]),
+                   [["R"] * 4, ["L"] * 4], ",", "")
+    seq = trajectory_to_sequence(t, q, template=two)
+    assert seq.joints.shape == (3, 23) and seq.mode.tolist() == [2] * 3 and seq.joints[:, 5].tolist() == [5] * 3
+    assert seq.flags == [["R"] * 4] * 3
+
+
+def test_export_sequence_passes_its_options_and_writes_the_file(tmp_path):
+    q = np.tile(_q_from_counts(3537, 9465, -5786), (2, 1))
+    out = export_sequence(tmp_path / "s.csv", np.array([0.0, 0.010]), q, period_ms=5)
+    lines = out.read_text().splitlines()
+    assert out == tmp_path / "s.csv" and len(lines) == 3
+    assert all(line.startswith("5,2,0,40,3537,9465,-5786,") for line in lines)
