@@ -10,6 +10,7 @@ directory at the project (so that project's code runs) and classifies the outcom
 - traceback: a Python traceback on stderr;
 - partial output: a file or folder left that the command should not have written (``.partial-*``,
   ``*.tmp``, an output of a refused command, ``MUJOCO_LOG.TXT``);
+- misleading error: refused, but the message does not name the file or argument at fault;
 - silent wrong: exit 0, or exit 1 with a verdict about the robot and no error message, on an input
   that should have been refused (checked first: a silent wrong result with files is counted here).
 
@@ -46,7 +47,7 @@ CONFIG_CASES = {
 }
 
 
-def classify(proc, leftovers, should_fail=True):
+def classify(proc, leftovers, names=()):
     err = proc.stderr
     if "Traceback" in err:
         return "traceback"
@@ -55,7 +56,7 @@ def classify(proc, leftovers, should_fail=True):
     if leftovers:
         return "partial output"
     if proc.returncode in (1, 2) and "error" in err:
-        return "named error"
+        return "named error" if all(str(n) in err for n in names) else "misleading error"
     return "other"
 
 
@@ -88,6 +89,7 @@ def fake_run(folder: Path, project: Path):
     np.savez(folder / "trajectory_ocp_trapezoidal.npz", t=t, q=q0 + np.outer(b, q1 - q0), qd=np.outer(bd, q1 - q0),
              qdd=np.outer(bdd, q1 - q0), zmp=np.zeros(t.size))
     params = [9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264]
+    (folder / "config.toml").write_text((project / "standup" / "default.toml").read_text())
     (folder / "results.json").write_text(json.dumps({
         "cohort": {"label": "SYNTHETIC"}, "deployed": {"method": "ocp_trapezoidal"},
         "problem": {"params": params, "u_max": [9.0, 9.0, 6.0], "support": [-0.04, 0.068], "seat_off": 0.25}}))
@@ -114,10 +116,11 @@ def config_rows(project: Path, tmp: Path):
 def file_rows(project: Path, tmp: Path):
     rows = []
 
-    def case(kind, label, args, outdir=None, allowed=(), cwd=None):
+    def case(kind, label, args, outdir=None, allowed=(), cwd=None, names=()):
         proc = cli(project, *args, cwd=cwd)
         lo = left(outdir, allowed) if outdir is not None else []
-        rows.append((kind, label, classify(proc, lo), proc.returncode, (proc.stderr.strip().splitlines() or [""])[-1][:110]))
+        rows.append((kind, label, classify(proc, lo, names), proc.returncode,
+                     (proc.stderr.strip().splitlines() or [""])[-1][:110]))
 
     runs = tmp / "runs"
     afile = tmp / "afile"
@@ -128,24 +131,25 @@ def file_rows(project: Path, tmp: Path):
     bom.write_bytes("\ufeff[ocp]\nmax_iter = 50\n".encode())
     syntax = tmp / "syntax.toml"
     syntax.write_text("[ocp]\nmax_iter = = 5\n")
-    case("config file", "a folder", ("demonstrations", "--config", tmp, "--runs", runs), runs)
-    case("config file", "binary", ("demonstrations", "--config", binary, "--runs", runs), runs)
-    case("config file", "TOML syntax error (line named?)", ("demonstrations", "--config", syntax, "--runs", runs), runs)
+    case("config file", "a folder", ("demonstrations", "--config", tmp, "--runs", runs), runs, names=[tmp])
+    case("config file", "binary", ("demonstrations", "--config", binary, "--runs", runs), runs, names=[binary])
+    case("config file", "TOML syntax error (line named)", ("demonstrations", "--config", syntax, "--runs", runs), runs,
+         names=[f"{syntax}:2"])
     code = "import sys; from standup.config import load_config; print(load_config(sys.argv[1])['ocp']['max_iter'])"
     r = subprocess.run([sys.executable, "-c", code, str(bom)], capture_output=True, text=True, cwd=project,
                        env=dict(os.environ, PYTHONPATH=str(project)))
     rows.append(("config file", "UTF-8 BOM (should load)", "accepted" if r.stdout.strip() == "50" else
                  ("traceback" if "Traceback" in r.stderr else "refused"), r.returncode, r.stderr.strip()[-110:]))
-    case("folder argument", "--trials a file", ("demonstrations", "--trials", afile, "--runs", runs), runs)
-    case("folder argument", "--data a file", ("identify", "--data", afile, "--runs", runs), runs)
-    case("folder argument", "--runs a file", ("demonstrations", "--runs", afile), None)
+    case("folder argument", "--trials a file", ("demonstrations", "--trials", afile, "--runs", runs), runs, names=[afile])
+    case("folder argument", "--data a file", ("identify", "--data", afile, "--runs", runs), runs, names=[afile])
+    case("folder argument", "--runs a file", ("demonstrations", "--runs", afile), None, names=[afile])
     for command in ("report", "export", "simulate"):
         for label, content in (("empty", b""), ("truncated", b'{"problem": {"params": [9.8'), ("a list", b"[1]"),
                                ("binary", b"\x00\x9f\x92")):
             run = fake_run(tmp / f"r-{command}-{label}", project)
             (run / "results.json").write_bytes(content)
             before = set(p.name for p in run.iterdir())
-            case("results.json", f"{command}: {label}", (command, run), None)
+            case("results.json", f"{command}: {label}", (command, run), None, names=["results.json"])
             extra = set(p.name for p in run.iterdir()) - before
             if extra and rows[-1][2] != "traceback":
                 rows[-1] = rows[-1][:2] + ("partial output",) + rows[-1][3:]
@@ -169,13 +173,14 @@ def file_rows(project: Path, tmp: Path):
                     z["t"][[5, 6]] = z["t"][[6, 5]]
                 np.savez(path, **z)
             case("trajectory .npz", f"{command}: {label}", (command, run, "--out", tmp / f"o-{command}-{label}"),
-                 tmp / f"o-{command}-{label}", cwd=tmp)
+                 tmp / f"o-{command}-{label}", cwd=tmp, names=["trajectory_ocp_trapezoidal.npz"])
     run = fake_run(tmp / "good", project)
     for period in ("0", "1000000"):
         case("export argument", f"--period-ms {period}", ("export", run, "--out", tmp / f"p{period}", "--period-ms", period),
-             tmp / f"p{period}")
-    for args in (("--mass-error", "nan"), ("--mass-error", "-100"), ("--length-error", "inf")):
-        case("simulate argument", " ".join(args), ("simulate", run, "--out", tmp / "s", *args), tmp / "s", cwd=tmp)
+             tmp / f"p{period}", names=["--period-ms"])
+    for i, args in enumerate((("--mass-error", "nan"), ("--mass-error", "-100"), ("--length-error", "inf"))):
+        case("simulate argument", " ".join(args), ("simulate", run, "--out", tmp / f"s{i}", *args), tmp / f"s{i}",
+             cwd=tmp, names=[args[0]])
     return rows
 
 
@@ -194,7 +199,7 @@ def main(argv=None) -> int:
         k["cases"] += 1
         k[verdict] = k.get(verdict, 0) + 1
     print(f"project: {args.project}")
-    cols = ["named error", "traceback", "partial output", "silent wrong", "accepted at load"]
+    cols = ["named error", "misleading error", "traceback", "partial output", "silent wrong", "accepted at load"]
     print("| input kind | cases | " + " | ".join(cols) + " |")
     print("|---|---|" + "---|" * len(cols))
     for kind, k in kinds.items():
