@@ -237,3 +237,26 @@ def test_export_sequence_passes_its_options_and_writes_the_file(tmp_path):
     lines = out.read_text().splitlines()
     assert out == tmp_path / "s.csv" and len(lines) == 3
     assert all(line.startswith("5,2,0,40,3537,9465,-5786,") for line in lines)
+
+
+def test_a_joint_exactly_at_its_limit_is_allowed():
+    """The ranges are closed: a relative angle equal to the limit (give or take the 1e-12 rad rounding
+    slack) passes, one ulp-scale step beyond it is refused."""
+    from hoap3 import load_robot
+    lim = load_robot().theta_limits
+    t = np.array([0.0, 1.0])
+    slack = 1e-12
+    hip_hi = np.array([0.3, 0.0, lim[2, 1] + slack])              # theta3 = q3 - q2 = q3 exactly
+    trajectory_to_sequence(t, np.vstack([hip_hi, hip_hi]))
+    over = hip_hi.copy()
+    over[2] = np.nextafter(np.nextafter(over[2], np.inf), np.inf)
+    with pytest.raises(ExportError, match="hip pitch"):
+        trajectory_to_sequence(t, np.vstack([over, over]))
+    ankle_lo = np.array([lim[0, 0] - slack, 0.0, 0.0])           # theta1 = q1
+    ankle_lo[1] = ankle_lo[0] - 0.5                                # knee -28.6 deg, hip 0: inside
+    ankle_lo[2] = ankle_lo[1]
+    trajectory_to_sequence(t, np.vstack([ankle_lo, ankle_lo]))
+    under = ankle_lo.copy()
+    under[0] = np.nextafter(np.nextafter(under[0], -np.inf), -np.inf)
+    with pytest.raises(ExportError, match="ankle pitch"):
+        trajectory_to_sequence(t, np.vstack([under, under]))
