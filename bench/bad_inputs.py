@@ -56,7 +56,8 @@ def classify(proc, leftovers, names=()):
     if leftovers:
         return "partial output"
     if proc.returncode in (1, 2) and "error" in err:
-        return "named error" if all(str(n) in err for n in names) else "misleading error"
+        named = all(any(str(a) in err for a in (n if isinstance(n, tuple) else (n,))) for n in names)
+        return "named error" if named else "misleading error"
     return "other"
 
 
@@ -134,7 +135,7 @@ def file_rows(project: Path, tmp: Path):
     case("config file", "a folder", ("demonstrations", "--config", tmp, "--runs", runs), runs, names=[tmp])
     case("config file", "binary", ("demonstrations", "--config", binary, "--runs", runs), runs, names=[binary])
     case("config file", "TOML syntax error (line named)", ("demonstrations", "--config", syntax, "--runs", runs), runs,
-         names=[f"{syntax}:2"])
+         names=[syntax, (f"{syntax}:2", "line 2")])
     code = "import sys; from standup.config import load_config; print(load_config(sys.argv[1])['ocp']['max_iter'])"
     r = subprocess.run([sys.executable, "-c", code, str(bom)], capture_output=True, text=True, cwd=project,
                        env=dict(os.environ, PYTHONPATH=str(project)))
