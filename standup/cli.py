@@ -360,9 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--chair-offset-cm", type=_number(-100, 100), default=0.0, help="seat higher (+) or lower than "
                    "planned [-100, 100]")
     s.add_argument("--delay-cycles", type=_number(1, 1000, int), default=1, help="command delay in 1 ms periods (>= 1)")
-    s.add_argument("--mass-error", type=_number(-90, 100, what=" %% (masses stay > 0)"), default=0.0,
+    s.add_argument("--mass-error", type=_number(-90, 100, what=" % (masses stay > 0)"), default=0.0,
                    help="simulated robot's masses off by this many %% [-90, 100]")
-    s.add_argument("--length-error", type=_number(-90, 100, what=" %% (lengths stay > 0)"), default=0.0,
+    s.add_argument("--length-error", type=_number(-90, 100, what=" % (lengths stay > 0)"), default=0.0,
                    help="simulated robot's lengths off by this many %% [-90, 100]")
     s.add_argument("--seed", type=_number(0, kind=int), default=0, help="sensor noise seed (>= 0)")
     s.add_argument("--replan", action="store_true",
