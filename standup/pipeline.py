@@ -461,13 +461,16 @@ def _mujoco_robustness(ctx: RunContext, problem, res):
 
 def stage_export(ctx: RunContext, res, config_key="export"):
     from hoap3.controller import write_trajectory_blob
-    from hoap3.export import export_sequence
+    from hoap3.export import ExportError, export_sequence
     e = ctx.cfg[config_key]
     t, q, qd, qdd = _sampled(res)
     path = export_sequence(ctx.out / "standup_sequence.csv", t, q, period_ms=e["line_period_ms"],
                            max_step_deg=e["max_step_deg"], range_tolerance_deg=e["range_tolerance_deg"])
     ctx.files["standup_sequence.csv"] = path
-    ctx.save("standup_trajectory.bin", lambda p: write_trajectory_blob(p, t, q, qd, qdd))
+    try:
+        ctx.save("standup_trajectory.bin", lambda p: write_trajectory_blob(p, t, q, qd, qdd))
+    except ValueError as exc:           # the controller refuses the plan (too long, not finite)
+        raise ExportError(f"controller blob: {exc}") from None
     ctx.step(f"exported the OCP trajectory: HOAP-3 sequence file ({e['line_period_ms']} ms per line) and the "
              "controller's 1 kHz trajectory blob")
     return path
