@@ -131,7 +131,8 @@ def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False)
         numbers.append(i)
     if not rows:
         raise HoapFileError(f"{path}: empty {what} file")
-    return np.array(rows, dtype=np.int64), flags, numbers
+    first = text.splitlines()[numbers[0] - 1]
+    return np.array(rows, dtype=np.int64), flags, numbers, first
 
 
 @dataclass
@@ -158,13 +159,12 @@ class Sequence:
 
 def read_sequence(path) -> Sequence:
     """Read a HOAP-3 sequence file (separators ``,`` or ``;``; trailing letter flags kept)."""
-    rows, flags, numbers = _read_rows(path, 2 + len(JOINTS), "sequence", allow_flags=True)
+    rows, flags, numbers, first = _read_rows(path, 2 + len(JOINTS), "sequence", allow_flags=True)
     if np.any(rows[:, 0] < 1):
         k = int(np.flatnonzero(rows[:, 0] < 1)[0])
         raise HoapFileError(f"{path}:{numbers[k]}: period {rows[k, 0]} ms; sendseq needs >= 1 ms per line")
     joints = rows[:, 2:]
     _check_ranges(path, joints, numbers)
-    first = next(ln for ln in _read_text(Path(path), "sequence").splitlines() if ln.strip())
     sep = ";" if ";" in first else ","
     return Sequence(period=rows[:, 0] / 1000.0, mode=rows[:, 1], joints=joints, flags=flags, separator=sep,
                     path=str(path))
@@ -183,8 +183,7 @@ def write_sequence(path, seq: Sequence) -> None:
         raise HoapFileError(f"{path}: separator {seq.separator!r}: sendseq reads ',' or ';'")
     if seq.flags and len(seq.flags) != k:
         raise HoapFileError(f"{path}: {len(seq.flags)} lines of flags for {k} lines")
-    with np.errstate(invalid="ignore"):
-        period_ms = np.rint(period * 1000)                   # what the file will say
+    period_ms = np.rint(period * 1000)                       # what the file will say
     bad = np.flatnonzero(~(period_ms >= 1) | ~(period_ms < _INT32))
     if bad.size:
         raise HoapFileError(f"{path}: line {bad[0] + 1}: period {float(period[bad[0]]):g} s is {period_ms[bad[0]]:g} ms "
@@ -210,7 +209,7 @@ def write_sequence(path, seq: Sequence) -> None:
 
 def read_encoders(path) -> np.ndarray:
     """Measured joint counts (K, 23) of ``readsequence.csv`` (same joint order as :data:`JOINTS`)."""
-    rows, _, numbers = _read_rows(path, len(JOINTS), "encoder log")
+    rows, _, numbers, _ = _read_rows(path, len(JOINTS), "encoder log")
     _check_ranges(path, rows, numbers)
     return rows
 
@@ -232,7 +231,7 @@ FSR_COLUMNS = {"right": (0, 1, 2, 3), "left": (6, 7, 8, 9)}
 def read_sensors(path) -> SensorLog:
     """Read ``readsensors.csv`` (25 columns: 1-4 right FSR, 7-10 left FSR, 13-15 accel, 16-18 gyro); refuse
     raw FSR values outside :data:`FSR_RAW_RANGE`."""
-    rows, _, numbers = _read_rows(path, 25, "sensor log")
+    rows, _, numbers, _ = _read_rows(path, 25, "sensor log")
     lo, hi = FSR_RAW_RANGE
     for foot, cols in FSR_COLUMNS.items():
         bad = np.argwhere((rows[:, cols] < lo) | (rows[:, cols] > hi))

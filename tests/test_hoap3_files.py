@@ -246,8 +246,8 @@ def test_reader_details_by_hand(tmp_path, monkeypatch):
     seq = read_sequence(p)
     assert seq.flags == [["R"], ["r"]] and seq.period.tolist() == [0.002, 0.001] and seq.mode.tolist() == [2, 3]
     assert seq.path == str(p) and seq.separator == ","
-    p.write_text("0" + _LINE[1:] + "\n")
-    with pytest.raises(HoapFileError, match="s.csv:1: period 0 ms; sendseq needs >= 1 ms per line"):
+    p.write_text("1" + _LINE[1:] + "\n" + "0" + _LINE[1:] + "\n")        # 1 ms is fine, 0 ms is not
+    with pytest.raises(HoapFileError, match="s.csv:2: period 0 ms; sendseq needs >= 1 ms per line"):
         read_sequence(p)
     p.write_text(_LINE[:-2] + "\n")
     with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a sequence line has 25 plus optional flags$"):
@@ -285,8 +285,11 @@ def test_write_sequence_edges(tmp_path):
     assert p.read_text() == "1;2147483647;" + ";".join(["0"] * 23) + ";r\n"
     write_sequence(p, Sequence(np.array([0.5]), np.array([2]), z))
     assert p.read_text() == "500,2," + ",".join(["0"] * 23) + "\n"
+    write_sequence(p, Sequence(np.array([(2**31 - 1) / 1000]), np.array([2]), z))
+    assert p.read_text().startswith("2147483647,2,")
     for seq, msg in [(Sequence(np.array([0.0005]), np.array([2]), z), "line 1: period 0.0005 s is 0 ms in whole ms"),
                      (Sequence(np.array([np.inf]), np.array([2]), z), "line 1: period inf s"),
+                     (Sequence(np.array([2**31 / 1000]), np.array([2]), z), "line 1: period 2.14748e\\+06 s"),
                      (Sequence(np.array([[0.002]]), np.array([2]), z), r"got \(1, 1\), \(1,\), \(1, 23\)"),
                      (Sequence(np.array([0.002]), np.array([2.0]), z), "mode must be 32-bit integers"),
                      (Sequence(np.array([0.002]), np.array([2**31]), z), "mode must be 32-bit integers"),

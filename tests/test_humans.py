@@ -320,3 +320,76 @@ def test_a_trial_facing_the_other_way_is_mirrored_and_said(one_trial, caplog):
     assert not b.notes and "faces -x" in caplog.text
     # the pendulum angles are those the synthetic trial was made from (independent of the reader's path)
     assert np.degrees(np.abs(a.angles() - tr.q).max()) < 0.5
+
+
+def test_reader_edges_by_hand(one_trial):
+    """Limits of the reading rules, each at and just past its edge (docs/method.md)."""
+    from dataclasses import replace
+    from humans.c3d import MarkerData
+    from humans.markers import load_marker_table
+    from humans.reader import SagittalTrial, fit_subject_pendulum, prepare_markers
+    subj, tr, pts = one_trial
+    table = load_marker_table()
+    assert table.max_gap_frames == 10 and table.frame_rate_hz == 240.0
+    short = {k: v[:180] for k, v in pts.items()}            # 0.75 s at 240 Hz: the shortest accepted
+    assert prepare_markers(MarkerData(short, 240.0, "s"), table)["C7"].shape == (180, 3)
+    with pytest.raises(C3DError, match="s: 179 frames is too short for a stand-up"):
+        prepare_markers(MarkerData({k: v[:179] for k, v in pts.items()}, 240.0, "s"), table)
+    assert prepare_markers(MarkerData(pts, 240.0 * 1.001, "r"), table)["C7"].shape[0] == tr.t.size
+    with pytest.raises(C3DError, match="r: frame rate 240.3 Hz, the lab's is 240 Hz"):
+        prepare_markers(MarkerData(pts, 240.3, "r"), table)
+    with pytest.raises(C3DError, match="r: frame rate nan Hz"):
+        prepare_markers(MarkerData(pts, float("nan"), "r"), table)
+    gaps = {k: v.copy() for k, v in pts.items()}
+    gaps["L_LEPI"][:10] = np.nan                             # 10 frames at the start: held from frame 11
+    gaps["R_LEPI"][300:310] = np.nan                         # 10 inside: a cubic spline
+    gaps["C7"][-10:] = np.nan                                # 10 at the end: held from the last valid one
+    raw = prepare_markers(MarkerData(gaps, 240.0, "g"), replace(table, cutoff_hz=119.0))   # nearly no filtering
+    assert np.abs(raw["L_LEPI"][:10] - pts["L_LEPI"][10]).max() < 2e-3
+    assert np.abs(raw["R_LEPI"][300:310] - pts["R_LEPI"][300:310]).max() < 2e-3
+    assert np.abs(raw["C7"][-10:] - pts["C7"][-11]).max() < 2e-3
+    for name, sl, frames in (("L_LEPI", slice(0, 11), "1..11"), ("R_LEPI", slice(300, 311), "301..311"),
+                             ("C7", slice(-11, None), f"{tr.t.size - 10}..{tr.t.size}")):
+        bad = {k: v.copy() for k, v in pts.items()}
+        bad[name][sl] = np.nan
+        with pytest.raises(C3DError, match=rf"g: marker {name} is missing in frames {frames} \(11 frames\)"):
+            prepare_markers(MarkerData(bad, 240.0, "g"), table)
+    # the forward axis: the same trial turned to face +y, -y or -x reads the same with that table
+    b = sagittal_trial(MarkerData(pts, 240.0, "x"), table)
+    for axis, rot in (("y", [[0, -1, 0], [1, 0, 0], [0, 0, 1]]), ("-y", [[0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
+                      ("-x", [[-1, 0, 0], [0, -1, 0], [0, 0, 1]])):
+        turned = {k: v @ np.array(rot, dtype=float).T for k, v in pts.items()}
+        a = sagittal_trial(MarkerData(turned, 240.0, axis), replace(table, forward_axis=axis))
+        assert not a.notes and np.abs(a.angles() - b.angles()).max() < 1e-9
+    assert b.t[1] == pytest.approx(1 / 240) and b.t.size == tr.t.size
+    # the pendulum of one trial, against the body model that made the markers
+    pend = fit_subject_pendulum(subj, [b])
+    ref = pendulum_from_subject(subj)
+    assert np.abs(pend.l - ref["l"]).max() < 0.002 and pend.m == pytest.approx(ref["m"], rel=1e-12)
+    assert pend.ankle_height == pytest.approx(ref["ankle_height"], abs=0.002) and pend.n_frames == tr.t.size
+    assert pend.foot_length == pytest.approx(ref["foot_length"], abs=0.003)
+    assert pend.support == pytest.approx((-0.2 * pend.foot_length, 0.8 * pend.foot_length))
+    back = SagittalTrial({**b.points, "metatarsals": b.points["ankle"] - [0.01, 0.0]}, 240.0, "behind")
+    with pytest.raises(C3DError, match="P1: the metatarsal markers are not in front of the ankle"):
+        fit_subject_pendulum(subj, [back])
+
+
+def test_subject_table_csv_errors_and_trial_file_order(tmp_path, one_trial):
+    from humans.reader import trial_files
+    (tmp_path / "subjects.csv").write_text(_HEAD + 'P1,"68.3\n')
+    with pytest.raises(SubjectTableError, match="subjects.csv:2: 2 fields, the header has 3"):   # open quote
+        read_subject_table(tmp_path / "subjects.csv")
+    (tmp_path / "subjects.csv").write_text(_HEAD + "P1,68.3,1.79\x00\n")
+    with pytest.raises(SubjectTableError, match=r"subjects.csv:2: column 3 \(height_m\) = '1.79\\x00' is not a number"):
+        read_subject_table(tmp_path / "subjects.csv")
+    (tmp_path / "subjects.csv").write_text("id,mass_kg,height_m,id\nP1,68.3,1.79,P2\n")
+    with pytest.raises(SubjectTableError, match="subjects.csv:1: column 'id' appears twice in the header"):
+        read_subject_table(tmp_path / "subjects.csv")
+    (tmp_path / "subjects.csv").write_text(" id , mass_kg ,height_m\n P1 , 68.3 , 1.79 \n")
+    assert read_subject_table(tmp_path / "subjects.csv")[0] == COHORT[0]
+    subj = COHORT[0]
+    for name in ("P1_02.csv", "P1_01.c3d", "P1_03.c3d", "P10_01.c3d", "P1.c3d", "xP1_01.c3d"):
+        (tmp_path / name).write_text("")
+    assert [p.name for p in trial_files(tmp_path, subj)] == ["P1_01.c3d", "P1_03.c3d", "P1_02.csv"]
+    with pytest.raises(C3DError, match="no such folder of trials"):
+        trial_files(tmp_path / "nope", subj)
