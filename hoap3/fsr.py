@@ -96,8 +96,9 @@ def combine_feet(left: FootZMP, right: FootZMP, mode: str = "force_weighted") ->
 def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
     """Raw FSR values CH0..CH3 for per-channel loads [N]: inverts q_i = L0 p^3 + L1 p^2 + L2 p with
     q_i = load_i / kgf (Newton), then p_i = a s^2 + b s + c (the root in the sensor's working range).
-    For simulating the sensors; the total force the calibration then reports matches sum(loads) to
-    the load linearisation's curvature (well under 1 % here)."""
+    For simulating the sensors; the total force the calibration then reports differs from sum(loads)
+    by the load linearisation's curvature (0.1 % at 15 N, 2.8 % at 40 N on the left foot).  Loads beyond
+    the linearisation's peak (about 250 N per channel) or the channel polynomial's reach are refused."""
     qn = np.asarray(loads, dtype=float) / cal.kgf
     L0, L1, L2 = cal.L
     p = qn / L2
