@@ -371,18 +371,19 @@ def test_foot_zmp_and_combination_edges_by_hand():
 def test_fsr_inverse_on_a_hand_made_calibration():
     """L = (0, 0, 1) and kgf = 1 make p = load; each channel's quadratic is then solved by hand:
     CH0 p = 2 s - 10 (linear): s = (4 + 10) / 2 = 7;  CH1 p = s^2: s = sqrt(0.125);
-    CH2 p = -0.5 s^2 + 360 s: s = 360 +- sqrt(360^2 - 2 p), the root nearer 400 for p = 60000;
+    CH2 p = -0.25 s^2 + 180 s: s = 360 +- 2 sqrt(180^2 - p), the root nearer 400 for p = 30000;
     CH3 p = s^2 - 700 s: s = 350 +- sqrt(350^2 + p), for p = -100000: 500 (nearer 400 than 200)."""
     from hoap3.fsr import FSRCalibration, raw_from_loads
-    cal = FSRCalibration(np.array([0.0, 1.0, -0.5, 1.0]), np.array([2.0, 0.0, 360.0, -700.0]),
+    cal = FSRCalibration(np.array([0.0, 1.0, -0.25, 1.0]), np.array([2.0, 0.0, 180.0, -700.0]),
                          np.array([-10.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), LX=0.047, LY=0.083, MX=0.0185,
                          MY=0.0275, kgf=1.0, threshold=1.0)
-    raw = raw_from_loads(cal, [4.0, 0.125, 60000.0, -100000.0])
+    raw = raw_from_loads(cal, [4.0, 0.125, 30000.0, -100000.0])
     assert raw == pytest.approx([7.0, np.sqrt(0.125), 360 + np.sqrt(9600.0), 500.0], rel=1e-12)
     with pytest.raises(ValueError, match="load -0.1 N on channel 1 .* never reaches -0.1"):
-        raw_from_loads(cal, [4.0, -0.1, 60000.0, -100000.0])                 # s^2 = -0.1: no root
+        raw_from_loads(cal, [4.0, -0.1, 30000.0, -100000.0])                 # s^2 = -0.1: no root
     right = load_calibration("right")
-    with pytest.raises(ValueError, match="no raw FSR value gives load 252 N on channel 0"):
+    with pytest.raises(ValueError, match="no raw FSR value gives load 252 N on channel 0 \\(beyond the load "
+                       "linearisation's range\\)"):
         raw_from_loads(right, [252.0, 0, 0, 0])                              # just past the peak, ~251.8 N
     with np.errstate(all="raise"), pytest.raises(ValueError, match="load 1e\\+200 N on channel 0"):
         raw_from_loads(right, [1e200, 0, 0, 0])                              # no floating-point error escapes
