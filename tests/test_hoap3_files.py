@@ -246,8 +246,8 @@ def test_reader_details_by_hand(tmp_path, monkeypatch):
     seq = read_sequence(p)
     assert seq.flags == [["R"], ["r"]] and seq.period.tolist() == [0.002, 0.001] and seq.mode.tolist() == [2, 3]
     assert seq.path == str(p) and seq.separator == ","
-    p.write_text("0" + _LINE[1:] + "\n")
-    with pytest.raises(HoapFileError, match="s.csv:1: period 0 ms; sendseq needs >= 1 ms per line"):
+    p.write_text("1" + _LINE[1:] + "\n" + "0" + _LINE[1:] + "\n")        # 1 ms is fine, 0 ms is not
+    with pytest.raises(HoapFileError, match="s.csv:2: period 0 ms; sendseq needs >= 1 ms per line"):
         read_sequence(p)
     p.write_text(_LINE[:-2] + "\n")
     with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a sequence line has 25 plus optional flags$"):
@@ -285,8 +285,11 @@ def test_write_sequence_edges(tmp_path):
     assert p.read_text() == "1;2147483647;" + ";".join(["0"] * 23) + ";r\n"
     write_sequence(p, Sequence(np.array([0.5]), np.array([2]), z))
     assert p.read_text() == "500,2," + ",".join(["0"] * 23) + "\n"
+    write_sequence(p, Sequence(np.array([(2**31 - 1) / 1000]), np.array([2]), z))
+    assert p.read_text().startswith("2147483647,2,")
     for seq, msg in [(Sequence(np.array([0.0005]), np.array([2]), z), "line 1: period 0.0005 s is 0 ms in whole ms"),
                      (Sequence(np.array([np.inf]), np.array([2]), z), "line 1: period inf s"),
+                     (Sequence(np.array([2**31 / 1000]), np.array([2]), z), "line 1: period 2.14748e\\+06 s"),
                      (Sequence(np.array([[0.002]]), np.array([2]), z), r"got \(1, 1\), \(1,\), \(1, 23\)"),
                      (Sequence(np.array([0.002]), np.array([2.0]), z), "mode must be 32-bit integers"),
                      (Sequence(np.array([0.002]), np.array([2**31]), z), "mode must be 32-bit integers"),
@@ -363,3 +366,29 @@ def test_foot_zmp_and_combination_edges_by_hand():
     assert np.isnan(w.x[2]) and np.isnan(w.y[2])                              # neither foot: undefined
     assert w.force.tolist() == [40.0, 22.0, 4.0] and m.force.tolist() == [40.0, 22.0, 4.0]
     assert m.x[0] == pytest.approx(-0.01) and m.y[0] == pytest.approx(0.04) and np.isnan(m.y[1])
+
+
+def test_fsr_inverse_on_a_hand_made_calibration():
+    """L = (0, 0, 1) and kgf = 1 make p = load; each channel's quadratic is then solved by hand:
+    CH0 p = 2 s - 10 (linear): s = (4 + 10) / 2 = 7;  CH1 p = s^2: s = sqrt(0.125);
+    CH2 p = -0.25 s^2 + 180 s: s = 360 +- 2 sqrt(180^2 - p), the root nearer 400 for p = 30000;
+    CH3 p = s^2 - 700 s: s = 350 +- sqrt(350^2 + p), for p = -100000: 500 (nearer 400 than 200)."""
+    from hoap3.fsr import FSRCalibration, raw_from_loads
+    cal = FSRCalibration(np.array([0.0, 1.0, -0.25, 1.0]), np.array([2.0, 0.0, 180.0, -700.0]),
+                         np.array([-10.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), LX=0.047, LY=0.083, MX=0.0185,
+                         MY=0.0275, kgf=1.0, threshold=1.0)
+    raw = raw_from_loads(cal, [4.0, 0.125, 30000.0, -100000.0])
+    assert raw == pytest.approx([7.0, np.sqrt(0.125), 360 + np.sqrt(9600.0), 500.0], rel=1e-12)
+    with pytest.raises(ValueError, match="load -0.1 N on channel 1 .* never reaches -0.1"):
+        raw_from_loads(cal, [4.0, -0.1, 30000.0, -100000.0])                 # s^2 = -0.1: no root
+    right = load_calibration("right")
+    with pytest.raises(ValueError, match="no raw FSR value gives load 252 N on channel 0 \\(beyond the load "
+                       "linearisation's range\\)"):
+        raw_from_loads(right, [252.0, 0, 0, 0])                              # just past the peak, ~251.8 N
+    with np.errstate(all="raise"), pytest.raises(ValueError, match="load 1e\\+200 N on channel 0"):
+        raw_from_loads(right, [1e200, 0, 0, 0])                              # no floating-point error escapes
+    from hoap3.fsr import FootZMP
+    tiny = FootZMP(np.array([0.01]), np.array([0.02]), np.array([0.5]))     # a valid, lightly loaded foot
+    none = FootZMP(np.array([np.nan]), np.array([np.nan]), np.array([0.1]))
+    w = combine_feet(tiny, none)
+    assert w.x[0] == pytest.approx(0.01) and w.y[0] == pytest.approx(0.02)
