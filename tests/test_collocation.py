@@ -548,3 +548,20 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
             ocp.solve_multistart(problem, starts=bad)
     one = ocp.solve_multistart(problem, starts=1, verify=False)
     assert len(one.extra["multistart"]) == 1 and "fine_grid_kl" not in one.extra
+
+
+def test_chair_and_free_time_solves(problem, ocp_for):
+    """Chair model: the seat force is reported and zero from seat-off; the 1 kHz re-simulation has no
+    chair, so its figures are NaN, not numbers.  Free time: T is a variable within its bounds."""
+    res = ocp_for(chair=True).solve(problem)
+    assert res.success, res.message
+    sf = res.extra["seat_force"]
+    assert sf.shape == (N + 1, 2) and np.all(sf[res.s >= problem.seat_off] == 0) and sf[0, 1] > 1.0
+    assert math.isnan(res.extra["tracking_drift_max_deg"]) and math.isnan(res.extra["tracking_drift_final_deg"])
+    assert res.extra["tracking_max_abs_u"] is None and np.isfinite(res.extra["fine_grid_kl"])
+    ref = independent_rows(ocp_for(chair=True), problem, res.extra["w"]["x"], OCPConfig().regularisation)
+    assert res.extra["kl_without_regularisation"] == pytest.approx(ref["kl"], rel=1e-10)
+    free = StandupOCP(OCPConfig(n_intervals=8, free_time=True, duration_bounds=(1.5, 4.0)))
+    r = free.solve(problem, verify=False)
+    assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
+    assert r.t == pytest.approx(np.linspace(0, r.duration, 9), abs=1e-12)
