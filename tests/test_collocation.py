@@ -215,6 +215,8 @@ def test_initial_guess_is_minimum_jerk_with_bumps(problem, ocp_for):
         assert bp["Xn"][3:, 1] - Xn[3:, 1] == pytest.approx(b * np.pi * math.sqrt(3) / 2 / T, abs=1e-15)
         assert bp["An"][:, 1] - parts["An"][:, 1] == pytest.approx(np.pi**2 * b / T**2, abs=1e-14)
         assert bp["Xn"][:, [0, -1]] == pytest.approx(Xn[:, [0, -1]], abs=1e-15)   # the ends are kept
+        row = ocp._unpack(ocp.initial_guess(problem, bump=[list(b)]))[0]            # a (1, 3) bump
+        assert row["Xn"] == pytest.approx(bp["Xn"], abs=0)
     chair = ocp_for(chair=True)
     g = chair._unpack(chair.initial_guess(problem))[0]
     assert g["Fs"].shape == (2, N + 1) and np.all(g["Fs"] == 0)
@@ -278,6 +280,7 @@ def test_nlp_rows_and_objective_match_an_independent_evaluation(problem, config,
     """At a perturbed guess (every constraint group off its bounds somewhere) the NLP's objective and
     each group of constraint rows equal the ones computed here from their definitions."""
     ocp = ocp_for(**config)
+    problem = problem.with_(u_max=np.array([9.5, 8.5, 6.0]))     # a different limit per joint
     w = ocp.initial_guess(problem) * (1 + 0.05 * rng.standard_normal(ocp._nw))
     w[-1] = problem.duration * 1.1
     pv = ocp.parameters(problem)
@@ -565,3 +568,13 @@ def test_chair_and_free_time_solves(problem, ocp_for):
     r = free.solve(problem, verify=False)
     assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
     assert r.t == pytest.approx(np.linspace(0, r.duration, 9), abs=1e-12)
+
+
+def test_solve_is_quiet_and_a_first_warm_start_is_cold(problem, capfd):
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    capfd.readouterr()
+    warm = ocp.solve(problem, warm_start=True, verify=False)       # nothing to warm-start from yet
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""                                  # print_level 0: no Ipopt banner or timing
+    cold = ocp.solve(problem, verify=False)
+    assert warm.success and warm.kl == cold.kl and warm.nit == cold.nit
