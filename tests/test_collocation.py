@@ -203,6 +203,9 @@ def test_initial_guess_is_minimum_jerk_with_bumps(problem, ocp_for):
             sm = 0.5 / N
             assert parts["Xm"][:3, 0] == pytest.approx(th0 + (th1 - th0) * (10 * sm**3 - 15 * sm**4 + 6 * sm**5),
                                                        abs=1e-15)
+            s2 = 2.5 / N
+            assert parts["Xm"][:3, 2] == pytest.approx(th0 + (th1 - th0) * (10 * s2**3 - 15 * s2**4 + 6 * s2**5),
+                                                       abs=1e-15)
             assert parts["Am"][:, 0] == pytest.approx((th1 - th0) * (60 * sm - 180 * sm**2 + 120 * sm**3) / T**2,
                                                       abs=1e-14)
         # a bump b sin^2(pi s): + b at s = 1/2, slope b pi sin(2 pi s) / T, curvature 2 pi^2 b cos(2 pi s) / T^2
@@ -218,7 +221,9 @@ def test_initial_guess_is_minimum_jerk_with_bumps(problem, ocp_for):
         row = ocp._unpack(ocp.initial_guess(problem, bump=[list(b)]))[0]            # a (1, 3) bump
         assert row["Xn"] == pytest.approx(bp["Xn"], abs=0)
     chair = ocp_for(chair=True)
-    g = chair._unpack(chair.initial_guess(problem))[0]
+    x0 = chair.initial_guess(problem)
+    g, T_chair = chair._unpack(x0)
+    assert x0.shape == (chair._nw,) and T_chair == T
     assert g["Fs"].shape == (2, N + 1) and np.all(g["Fs"] == 0)
 
 
@@ -335,7 +340,7 @@ def test_chair_rows_match_an_independent_evaluation(problem, rng, ocp_for):
 
 
 def test_bounds_and_parameters(problem, ocp_for):
-    pr = problem.with_(zmp_margin=0.01, torque_margin=0.9, seat_off=0.3)
+    pr = problem.with_(zmp_margin=0.01, torque_margin=0.9, seat_off=0.5)     # s = 1/2 is a mesh point
     for tr in ("trapezoidal", "hermite_simpson"):
         ocp = ocp_for(transcription=tr)
         lbx, ubx, lbg, ubg = ocp._bounds(pr)
@@ -357,7 +362,8 @@ def test_bounds_and_parameters(problem, ocp_for):
         assert ubg[sl["torque"]] == pytest.approx(np.tile(0.9 * pr.u_max, K), rel=1e-15)
         assert lbg[sl["torque"]] == pytest.approx(np.tile(-0.9 * pr.u_max, K), rel=1e-15)
         s = ocp.config.point_s()
-        after = s >= 0.3
+        after = s >= 0.5
+        assert after.sum() == (K + 1) // 2                      # seat-off itself is constrained
         assert np.all(np.isneginf(lbg[sl["zmp"]][~after])) and np.all(np.isposinf(ubg[sl["zmp"]][~after]))
         assert lbg[sl["zmp"]][after] == pytest.approx((pr.support[0] + 0.01) / 0.1, rel=1e-14)
         assert ubg[sl["zmp"]][after] == pytest.approx((pr.support[1] - 0.01) / 0.1, rel=1e-14)
@@ -380,6 +386,12 @@ def test_bounds_and_parameters(problem, ocp_for):
 def test_chair_bounds(problem, ocp_for):
     pr = problem.with_(seat_off=0.5)
     ocp = ocp_for(chair=True)
+    late = ocp_for(chair=True, seat_clearance_after=0.5)       # lifted from s = 1/2 + 1/2 = 1 (a point) on
+    lbg_late = late._bounds(pr)[2][late._slices["seat"]]
+    l1, l2 = pr.params[5], pr.params[6]
+    z_seat = l1 * math.cos(pr.q_start[0]) + l2 * math.cos(pr.q_start[1])
+    assert lbg_late[N] == pytest.approx(z_seat + 0.005, abs=1e-12)
+    assert lbg_late[N - 1] == pytest.approx(z_seat - 1e-4, abs=1e-12)
     lbx, ubx, lbg, ubg = ocp._bounds(pr)
     lo, hi = ocp._unpack(lbx)[0]["Fs"], ocp._unpack(ubx)[0]["Fs"]
     s = ocp.config.point_s()
@@ -551,6 +563,11 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
             ocp.solve_multistart(problem, starts=bad)
     one = ocp.solve_multistart(problem, starts=1, verify=False)
     assert len(one.extra["multistart"]) == 1 and "fine_grid_kl" not in one.extra
+    # the defaults: 8 starts, bumps of up to 20 deg, seed 0
+    default = ocp.solve_multistart(problem, verify=False)
+    rng = np.random.default_rng(0)
+    bumps = [[0.0] * 3] + [np.degrees(np.radians(rng.uniform(-20.0, 20.0, 3))).tolist() for _ in range(7)]
+    assert np.array([r["bump_deg"] for r in default.extra["multistart"]]) == pytest.approx(np.array(bumps), abs=1e-12)
 
 
 def test_chair_and_free_time_solves(problem, ocp_for):
