@@ -55,9 +55,9 @@ class OCPConfig:
             raise ValueError(f"transcription = {self.transcription!r}: use 'trapezoidal' or 'hermite_simpson'")
         if not (isinstance(self.n_intervals, int) and self.n_intervals >= 2):
             raise ValueError(f"n_intervals = {self.n_intervals!r}: need an integer >= 2")
-        if self.regularisation < 0:
+        if not self.regularisation >= 0:         # written so that NaN fails
             raise ValueError("regularisation must be >= 0")
-        if self.seat_clearance_m < 0 or not 0 <= self.seat_clearance_after <= 1:
+        if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
             raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
 
     @property

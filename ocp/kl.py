@@ -29,7 +29,7 @@ DEFAULT_VARIANT = "generalised"
 def trapezoid_weights(s) -> np.ndarray:
     """Weights w with sum_k w_k f(s_k) = trapezoidal integral of f over the samples s."""
     s = np.asarray(s, dtype=float)
-    if s.ndim != 1 or s.size < 2 or np.any(np.diff(s) <= 0):
+    if s.ndim != 1 or s.size < 2 or not np.all(np.diff(s) > 0):      # NaN fails too
         raise ValueError("trapezoid_weights needs increasing samples s (K >= 2)")
     h = np.diff(s)
     w = np.zeros_like(s)
@@ -41,7 +41,7 @@ def trapezoid_weights(s) -> np.ndarray:
 def kl_divergence(p, q, s, variant: str = DEFAULT_VARIANT):
     """Eq. 18 variant between profiles p and q sampled at normalised times s (NumPy or CasADi q).
 
-    p and q must be > 0 (the rewards of eq. 16 are).  Returns a float (NumPy) or an expression.
+    p and q must be finite and > 0 (the rewards of eq. 16 are; NaN or inf is refused, not propagated).  Returns a float (NumPy) or an expression.
     """
     if variant not in VARIANTS:
         raise ValueError(f"KL variant {variant!r}: choose one of {', '.join(VARIANTS)}")
@@ -56,8 +56,8 @@ def kl_divergence(p, q, s, variant: str = DEFAULT_VARIANT):
         p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
         if p.shape != q.shape or p.shape != w.shape:
             raise ValueError(f"profiles p {p.shape}, q {q.shape} and samples s {w.shape} must match")
-        if np.any(p <= 0) or np.any(q <= 0):
-            raise ValueError("reward profiles must be > 0 for the KL divergence")
+        if not (np.all(p > 0) and np.all(q > 0) and np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+            raise ValueError("reward profiles must be finite and > 0 for the KL divergence")
     else:
         p, q = ca.vec(p), ca.vec(q)
     if variant == "literal":

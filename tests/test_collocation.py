@@ -106,9 +106,11 @@ def test_config_checks_and_mesh():
             OCPConfig(n_intervals=bad)
     OCPConfig(n_intervals=2, regularisation=0.0, seat_clearance_m=0.0, seat_clearance_after=0.0)   # the edges
     OCPConfig(seat_clearance_after=1.0)
-    with pytest.raises(ValueError, match=r"^regularisation must be >= 0$"):
-        OCPConfig(regularisation=-1e-9)
-    for kw in ({"seat_clearance_m": -1e-9}, {"seat_clearance_after": -0.01}, {"seat_clearance_after": 1.01}):
+    for bad in (-1e-9, float("nan")):
+        with pytest.raises(ValueError, match=r"^regularisation must be >= 0$"):
+            OCPConfig(regularisation=bad)
+    for kw in ({"seat_clearance_m": -1e-9}, {"seat_clearance_after": -0.01}, {"seat_clearance_after": 1.01},
+               {"seat_clearance_m": float("nan")}, {"seat_clearance_after": float("nan")}):
         with pytest.raises(ValueError, match=r"^seat_clearance_m must be >= 0 and seat_clearance_after in \[0, 1\]$"):
             OCPConfig(**kw)
     assert OCPConfig(n_intervals=4).n_points == 5

@@ -93,7 +93,7 @@ def test_trapezoid_weights_by_hand():
     assert trapezoid_weights([0.0, 1.0]) == pytest.approx([0.5, 0.5], abs=1e-15)          # K = 2 is enough
     assert trapezoid_weights([0.0, 0.25, 1.0]) == pytest.approx([0.125, 0.5, 0.375], abs=1e-15)
     assert trapezoid_weights(np.array([0, 1, 2])) == pytest.approx([0.5, 1.0, 0.5], abs=1e-15)  # integer s
-    for bad in ([0.0], [[0.0, 1.0], [0.0, 1.0]], [0.0, 0.5, 0.5, 1.0], [1.0, 0.5, 0.0]):
+    for bad in ([0.0], [[0.0, 1.0], [0.0, 1.0]], [0.0, 0.5, 0.5, 1.0], [1.0, 0.5, 0.0], [0.0, np.nan, 1.0]):
         with pytest.raises(ValueError, match=r"^trapezoid_weights needs increasing samples s \(K >= 2\)$"):
             trapezoid_weights(bad)
 
@@ -169,8 +169,10 @@ def test_kl_bad_input_names_the_fault():
     with pytest.raises(ValueError, match=r"^KL variant 'kl2': choose one of literal, normalised, generalised$"):
         kl_divergence(np.ones(3), np.ones(3), s, "kl2")
     for p, q in ((np.array([1.0, 0.0, 1.0]), np.ones(3)), (np.array([1.0, -0.5, 1.0]), np.ones(3)),
-                 (np.ones(3), np.array([1.0, 0.0, 1.0]))):
-        with pytest.raises(ValueError, match=r"^reward profiles must be > 0 for the KL divergence$"):
+                 (np.ones(3), np.array([1.0, 0.0, 1.0])), (np.array([1.0, np.nan, 1.0]), np.ones(3)),
+                 (np.ones(3), np.array([np.nan, 1.0, 1.0])), (np.ones(3), np.array([1.0, np.inf, 1.0])),
+                 (np.array([np.inf, 1.0, 1.0]), np.ones(3))):
+        with pytest.raises(ValueError, match=r"^reward profiles must be finite and > 0 for the KL divergence$"):
             kl_divergence(p, q, s)
     for p, q, ss in ((np.ones(3), np.ones(3), np.linspace(0, 1, 4)), (np.ones(3), np.ones(4), s),
                      (np.ones(4), np.ones(3), s)):
