@@ -4,7 +4,7 @@
     .venv/bin/python bench/mutation.py ocp/kl.py --tests tests/test_reward_kl.py --max-seconds 600
     .venv/bin/python bench/mutation.py --list                            # the table of default selections
 
-Runs mutmut 3 (``pip install -e '.[mutation]'``) on a throw-away copy of the project in a temporary
+Runs mutmut 3.8 (``pip install -e '.[mutation]'``) on a throw-away copy of the project in a temporary
 folder: the working tree is never written to (mutmut itself writes its mutated copies under
 ``mutants/`` of wherever it runs, and its configuration must sit in that folder's pyproject.toml,
 so it runs in the copy).  The copy sees the shared data folder through a symbolic link, so the
@@ -79,7 +79,7 @@ def _mutmut_exe() -> str:
     for cand in (Path(sys.executable).parent / "mutmut", shutil.which("mutmut")):
         if cand and Path(cand).is_file():
             return str(cand)
-    _fail("mutmut is not installed in this environment: pip install -e '.[mutation]' (mutmut 3)")
+    _fail("mutmut is not installed in this environment: pip install -e '.[mutation]' (mutmut 3.8)")
 
 
 def _packages() -> list[str]:
@@ -128,6 +128,9 @@ import os
 import sys
 import mutmut.__main__ as mm
 
+if not (hasattr(mm, "collect_or_load_stats") and hasattr(mm, "state") and hasattr(mm, "cli")):
+    sys.exit("mutation: this mutmut lacks the internals bench/mutation.py drives; install mutmut 3.8 "
+             "(pip install -e '.[mutation]')")
 _collect = mm.collect_or_load_stats
 
 
