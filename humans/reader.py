@@ -123,14 +123,10 @@ def _check_doubled_frames(path, raw: dict) -> None:
     """Refuse a recording in which frames repeat the previous one exactly while the markers move on both
     sides (every frame written twice, or a lower rate padded by repetition).  Quiet standing repeats in
     long runs, and measured markers never repeat to the bit in single frames."""
-    same = None
-    for xyz in raw.values():
-        eq = np.all((xyz[1:] == xyz[:-1]) | (np.isnan(xyz[1:]) & np.isnan(xyz[:-1])), axis=1)
-        same = eq if same is None else same & eq
-    if same is None or same.size < 3:
-        return
+    same = np.logical_and.reduce([np.all((xyz[1:] == xyz[:-1]) | (np.isnan(xyz[1:]) & np.isnan(xyz[:-1])), axis=1)
+                                  for xyz in raw.values()])
     iso = np.flatnonzero(same[1:-1] & ~same[:-2] & ~same[2:]) + 1      # index into same: frame k + 1 repeats k
-    if iso.size >= 3 and iso.size > 0.05 * (same.size + 1):
+    if iso.size > 0.05 * (same.size + 1):                # (a trial has >= 180 frames: that is >= 9 repeats)
         frames = ", ".join(str(int(k) + 2) for k in iso[:5])
         raise C3DError(f"{path}: {iso.size} single frames (frames {frames}, ...) repeat the frame before them "
                        "exactly while the markers move on both sides: a doubled or padded recording, not "
@@ -271,34 +267,29 @@ def read_markers_csv(path, rate: float) -> MarkerData:
         raise C3DError(f"{path}: a marker CSV starts with a header 'frame,<label>_x,<label>_y,<label>_z,...' "
                        "and has one row per frame")
     head = [h.strip() for h in rows[0][1][1:]]
-    if not head or len(head) % 3 or any(not h.endswith(ax) or len(h) < 3
-                                        for h, ax in zip(head, ["_x", "_y", "_z"] * (len(head) // 3))) \
-            or any(head[j][:-2] != head[j + 1][:-2] or head[j][:-2] != head[j + 2][:-2] for j in range(0, len(head), 3)):
+    labels = [h[:-2] for h in head[::3]]
+    if not head or len(head) % 3 or any(not lab or head[3 * j:3 * j + 3] != [f"{lab}_x", f"{lab}_y", f"{lab}_z"]
+                                        for j, lab in enumerate(labels)):
         raise C3DError(f"{path}:{rows[0][0]}: header columns must come in <label>_x, <label>_y, <label>_z triples")
-    labels = [head[j][:-2] for j in range(0, len(head), 3)]
-    dup = sorted({lab for lab in labels if labels.count(lab) > 1})
-    if dup:
-        raise C3DError(f"{path}:{rows[0][0]}: marker {dup[0]} appears twice in the header")
+    dup = next((lab for j, lab in enumerate(labels) if lab in labels[:j]), None)
+    if dup is not None:
+        raise C3DError(f"{path}:{rows[0][0]}: marker {dup} appears twice in the header")
     data = np.empty((len(rows) - 1, len(head)))
-    frames = np.empty(len(rows) - 1, dtype=np.int64)
+    frames = []
     for k, (ln, r) in enumerate(rows[1:]):
         if len(r) != len(head) + 1:
             raise C3DError(f"{path}:{ln}: {len(r)} fields, the header has {len(head) + 1} (a truncated row?)")
         try:
-            frames[k] = int(r[0])
-        except (ValueError, OverflowError):
+            frames.append(int(r[0]))
+        except ValueError:
             raise C3DError(f"{path}:{ln}: column 1 (frame) = {r[0]!r} is not a frame number") from None
         for j, v in enumerate(r[1:]):
             v = v.strip()
-            if v in ("", "nan", "NaN", "NAN"):
-                data[k, j] = np.nan
-                continue
             try:
-                x = float(v)
+                x = np.nan if v == "" or v.lower() == "nan" else float(v)
             except ValueError:
-                x = np.nan
-                v = v or "''"
-            if not np.isfinite(x):
+                x = np.inf
+            if np.isinf(x):
                 raise C3DError(f"{path}:{ln}: column {j + 2} ({head[j]}) = {v!r} is not a position in mm")
             data[k, j] = x
         if k and frames[k] != frames[k - 1] + 1:
@@ -319,15 +310,17 @@ def read_subject_rows(path) -> list[tuple[int, Subject]]:
     columns ignored; ``,`` or ``;`` separated; a UTF-8 byte-order mark allowed)."""
     path = Path(path)
     text = _read_text(path, "subject table (CSV id,mass_kg,height_m)", SubjectTableError)
-    first = next((ln for ln in text.splitlines() if ln.strip()), "")
-    sep = ";" if first.count(";") > first.count(",") else ","
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise SubjectTableError(f"{path}: empty; a subject table has the header id,mass_kg,height_m and one line "
+                                "per subject")
+    sep = ";" if lines[0].count(";") > lines[0].count(",") else ","
     try:
         rows = _csv_rows(text, sep)
     except ValueError as exc:
         raise SubjectTableError(f"{path}:{exc}") from None
     if not rows:
-        raise SubjectTableError(f"{path}: empty; a subject table has the header id,mass_kg,height_m and one line "
-                                "per subject")
+        raise SubjectTableError(f"{path}: no header (only separators)")
     hline, header = rows[0]
     names = [h.strip() for h in header]
     for need in _COLUMNS:

@@ -393,3 +393,188 @@ def test_subject_table_csv_errors_and_trial_file_order(tmp_path, one_trial):
     assert [p.name for p in trial_files(tmp_path, subj)] == ["P1_01.c3d", "P1_03.c3d", "P1_02.csv"]
     with pytest.raises(C3DError, match="no such folder of trials"):
         trial_files(tmp_path / "nope", subj)
+
+
+def test_reader_messages_in_full(tmp_path, one_trial, monkeypatch):
+    """The user reads these messages: each is pinned word for word (and where it points)."""
+    p = tmp_path / "subjects.csv"
+    cases = [
+        ("", f"{p}: empty; a subject table has the header id,mass_kg,height_m and one line per subject"),
+        (",,,\n,,\n", f"{p}: no header (only separators)"),
+        ("id,mass_kg;height_m\nP1,68.3;1.79\n",
+         f"{p}:1: column 'mass_kg' is missing from the header ['id', 'mass_kg;height_m'] (need id,mass_kg,height_m)"),
+        (_HEAD + "*,68.3,1.79\n", f"{p}:2: column 1 (id) = '*': an id is letters, digits, '.' and '-' starting with a "
+                                  "letter or digit (it names the trial files <id>_*.c3d; '*', '?', '_' or a space would "
+                                  "match other subjects' files)"),
+        (_HEAD + "P1,20000,1.79\n", f"{p}:2: column 2 (mass_kg) = 20000 is not a human body mass in kg (20..250): grams?"),
+        (_HEAD + "P1,250000,1.79\n", f"{p}:2: column 2 (mass_kg) = 250000 is not a human body mass in kg (20..250): grams?"),
+        (_HEAD + "P1,250001,1.79\n", f"{p}:2: column 2 (mass_kg) = 250001 is not a human body mass in kg (20..250)"),
+        (_HEAD + "P1,19.9,1.79\n", f"{p}:2: column 2 (mass_kg) = 19.9 is not a human body mass in kg (20..250)"),
+        (_HEAD + "P1,68.3,2500\n", f"{p}:2: column 3 (height_m) = 2500 is not a human stature in m (1..2.5): millimetres?"),
+    ]
+    for text, msg in cases:
+        p.write_text(text)
+        with pytest.raises(SubjectTableError) as info:
+            read_subject_table(p)
+        assert str(info.value) == msg
+    p.write_text("id,mass_kg,height_m,note\nP1,68.3,1.79,a;b\n")          # a ';' in a note: still ','
+    assert read_subject_table(p)[0] == COHORT[0]
+    p.write_text(_HEAD + "P1,68.3,1.79," + "x" * 200_000 + "\n")          # beyond the csv module's field limit
+    with pytest.raises(SubjectTableError, match=rf"^{p}:2: field larger than field limit"):
+        read_subject_table(p)
+
+    def deny(self):
+        raise PermissionError(13, "Permission denied")
+    with monkeypatch.context() as mp:
+        mp.setattr(type(p), "read_bytes", deny)
+        with pytest.raises(SubjectTableError) as info:
+            read_subject_table(p)
+    assert str(info.value) == f"{p}: cannot be read (Permission denied)"
+    with pytest.raises(SubjectTableError) as info:
+        read_subject_table(tmp_path / "none.csv")
+    assert str(info.value) == f"{tmp_path / 'none.csv'}: no such subject table (CSV id,mass_kg,height_m)"
+    subj, tr, pts = one_trial
+    with pytest.raises(SubjectTableError) as info:
+        process_folder(tmp_path, [COHORT[1]])                              # no subject table line to point at
+    assert str(info.value) == f"no trial files P2_*.c3d or P2_*.csv for subject P2 in {tmp_path}"
+    # marker CSV
+    c = tmp_path / "t.csv"
+    good = _csv_text({k: v[:200] for k, v in pts.items()})
+    for text, msg in [("frame,A_x,A_y,A_z\n", f"{c}: a marker CSV starts with a header 'frame,<label>_x,<label>_y,"
+                                              "<label>_z,...' and has one row per frame"),
+                      ("frame,A_x,A_y,A_z\n1,2,3,4\n" + "x" * 200_000 + "\n", f"{c}:3: field larger than field limit (131072)"),
+                      ("frame,A_x,A_y,B_z\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
+                      ("frame,A_x,A_z,A_y\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
+                      ("frame,_x,_y,_z\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
+                      ("frame,A_x,A_y,A_z,A_x,A_y,A_z\n1,2,3,4,5,6,7\n", f"{c}:1: marker A appears twice in the header"),
+                      ("frame,A_x,A_y,A_z\nx1,2,3,4\n", f"{c}:2: column 1 (frame) = 'x1' is not a frame number")]:
+        c.write_text(text)
+        with pytest.raises(C3DError) as info:
+            read_markers_csv(c, 240.0)
+        assert str(info.value) == msg
+    c.write_text("frame,A_x,A_y,A_z\n7,1,NAN,\n8,nan,NaN,-2.5\n")
+    md = read_markers_csv(c, 0.5)                                          # any positive rate is read
+    assert md.path == str(c) and md.rate == 0.5 and md.n_frames == 2
+    np.testing.assert_array_equal(md.points["A"], [[1e-3, np.nan, np.nan], [np.nan, np.nan, -2.5e-3]])
+    for rate in (0.0, -1.0, np.inf):
+        with pytest.raises(C3DError, match=f"frame rate {rate!r} Hz: must be a positive number"):
+            read_markers_csv(c, rate)
+    c.write_text(good)
+    assert read_markers_csv(c, 240.0).n_frames == 200
+    # trial data
+    from humans.c3d import MarkerData
+    spiked = {k: v.copy() for k, v in pts.items()}
+    spiked["C7"][150:152] = np.inf                                         # inf - inf in the speed: no FP error
+    with np.errstate(all="raise"), pytest.raises(C3DError) as info:
+        sagittal_trial(MarkerData(spiked, 240.0, "sp"))
+    assert str(info.value) == ("sp: marker C7 jumps by inf m from frame 150 to frame 151 (inf m/s; no marker on a "
+                               "person moves faster than 10 m/s): a spike or a swapped label")
+    many = {k: v for k, v in pts.items() if k != "C7"}
+    many.update({f"X{i:02d}": pts["C7"] for i in range(12)})
+    with pytest.raises(C3DError) as info:
+        sagittal_trial(MarkerData(many, 240.0, "m"))
+    assert str(info.value) == "m: marker C7 (label 'C7') is missing; labels in the file: " + ", ".join(sorted(many)[:30])
+    with pytest.raises(C3DError) as info:
+        sagittal_trial(MarkerData(pts, 250.0, "r"))
+    assert str(info.value) == "r: frame rate 250 Hz, the lab's is 240 Hz (markers.toml [lab] frame_rate_hz)"
+    with pytest.raises(C3DError, match=r"big: C7 rises to 2.4\d m, not a human height \(0.9..2.3 m\)"):
+        sagittal_trial(MarkerData({k: v * 1.6 for k, v in pts.items()}, 240.0, "big"))
+
+
+def _moving(pts, a=100, b=400):
+    """The trial's frames a..b, all moving (the hip rises throughout)."""
+    return {k: v[a:b].copy() for k, v in pts.items()}
+
+
+def test_gap_filling_holds_the_nearest_sample_and_splines_inside(one_trial):
+    """Against the rule computed in the test: hold at the ends, a cubic spline through the valid samples
+    inside, then the same filter (so the comparison is exact)."""
+    from scipy.interpolate import CubicSpline
+    from humans.c3d import MarkerData
+    from humans.markers import load_marker_table
+    from humans.reader import prepare_markers
+    subj, tr, pts = one_trial
+    table = load_marker_table()
+    mv = _moving(pts)
+    k = mv["C7"].shape[0]
+    gappy = {n: v.copy() for n, v in mv.items()}
+    hand = {n: v.copy() for n, v in mv.items()}
+    gappy["L_LEPI"][:6] = np.nan
+    hand["L_LEPI"][:6] = mv["L_LEPI"][6]
+    gappy["C7"][-6:] = np.nan
+    hand["C7"][-6:] = mv["C7"][-7]
+    t = np.arange(k)
+    for name, gap in (("R_LEPI", slice(1, 7)), ("R_GTRO", slice(k - 7, k - 1)), ("L_WRI", slice(100, 110))):
+        gappy[name][gap] = np.nan                                          # right after the first / before the last
+        good = np.ones(k, bool)
+        good[gap] = False
+        hand[name][gap] = CubicSpline(t[good], mv[name][good], axis=0)(t[gap])
+    got = prepare_markers(MarkerData(gappy, 240.0, "g"), table)
+    want = prepare_markers(MarkerData(hand, 240.0, "h"), table)
+    for name in ("L_LEPI", "C7", "R_LEPI", "R_GTRO", "L_WRI"):
+        np.testing.assert_allclose(got[name], want[name], rtol=0, atol=1e-12)
+    assert np.abs(hand["L_LEPI"][0] - mv["L_LEPI"][0]).max() > 1e-3     # the hold really differs from the truth
+
+
+def test_low_pass_is_a_4th_order_zero_lag_butterworth_at_the_cutoff(one_trial):
+    """A zero-lag Butterworth of order 2 run twice has gain 1 / (1 + (f / fc)^4) at f: at 2 fc, 1/17."""
+    from humans.c3d import MarkerData
+    from humans.markers import load_marker_table
+    from humans.reader import prepare_markers
+    subj, tr, pts = one_trial
+    table = load_marker_table()
+    t = np.arange(tr.t.size) / 240.0
+    wiggle = {k: v.copy() for k, v in pts.items()}
+    wiggle["L_WRI"][:, 0] += 1e-3 * np.sin(2 * np.pi * 2 * table.cutoff_hz * t)
+    d = prepare_markers(MarkerData(wiggle, 240.0, "w"), table)["L_WRI"][:, 0] - \
+        prepare_markers(MarkerData(pts, 240.0, "p"), table)["L_WRI"][:, 0]
+    mid = slice(100, -100)
+    amp = np.sqrt(2 * np.mean(d[mid] ** 2))
+    assert amp == pytest.approx(1e-3 / 17, rel=0.03)
+    assert np.abs(np.corrcoef(d[mid], np.sin(2 * np.pi * 2 * table.cutoff_hz * t[mid]))[0, 1]) > 0.999   # no lag
+
+
+def test_doubled_frame_threshold_and_facing_details(one_trial, tmp_path):
+    from dataclasses import replace
+    from humans.c3d import MarkerData
+    from humans.markers import load_marker_table
+    from humans.reader import fit_subject_pendulum, prepare_markers
+    subj, tr, pts = one_trial
+    table = load_marker_table()
+    mv = _moving(pts, 100, 300)                                            # 200 frames: > 10 repeats refused
+    for n_rep, refused in ((10, False), (11, True)):
+        rep = {k: v.copy() for k, v in mv.items()}
+        for j in range(n_rep):
+            f = 10 + 15 * j
+            for k in rep:
+                rep[k][f] = rep[k][f - 1]
+        if refused:
+            with pytest.raises(C3DError) as info:
+                prepare_markers(MarkerData(rep, 240.0, "d"), table)
+            assert str(info.value) == ("d: 11 single frames (frames 11, 26, 41, 56, 71, ...) repeat the frame before "
+                                       "them exactly while the markers move on both sides: a doubled or padded "
+                                       "recording, not the lab's frame rate")
+        else:
+            assert prepare_markers(MarkerData(rep, 240.0, "d"), table)["C7"].shape == (200, 3)
+    one = {k: v.copy() for k, v in pts.items()}
+    one["C7"][1::2] = one["C7"][0::2][: one["C7"][1::2].shape[0]]          # one marker doubled: not the recording
+    assert prepare_markers(MarkerData(one, 240.0, "one"), table)["C7"].shape[0] == tr.t.size
+    # facing: the lab origin 2 m away and the table's axis -x; the mm figure is 0.525 foot lengths
+    shifted = {k: v + np.array([2.0, 0.5, 0.0]) for k, v in pts.items()}
+    turned = {k: v * np.array([-1.0, -1.0, 1.0]) + np.array([2.0, 0.0, 0.0]) for k, v in pts.items()}
+    ref = sagittal_trial(MarkerData(pts, 240.0, "ref"), table)
+    a = sagittal_trial(MarkerData(shifted, 240.0, "s"), table)
+    b = sagittal_trial(MarkerData(turned, 240.0, "t"), table)
+    c = sagittal_trial(MarkerData(pts, 240.0, "c"), replace(table, forward_axis="-x"))
+    fl = 0.152 * subj.height
+    assert not a.notes and b.notes == [f"t: the participant faces -x, not x (metatarsals {0.525 * fl * 1e3:.0f} mm behind "
+                                       "the ankle along x): mirrored the forward axis for this trial"]
+    assert c.notes[0].startswith("c: the participant faces x, not -x (metatarsals 143 mm")
+    for tri in (a, b, c):
+        assert np.abs(tri.angles() - ref.angles()).max() < 1e-9
+        pend = fit_subject_pendulum(subj, [tri])
+        assert pend.subject is subj and pend.foot_length == pytest.approx(fl, abs=0.003)
+        assert pend.as_dict() == {"m": pend.m, "l": pend.l, "ankle_height": pend.ankle_height,
+                                  "foot_length": pend.foot_length}
+    acro = (pts["L_ACRO"] + pts["R_ACRO"]) / 2
+    assert np.abs(ref.points["shoulder"] - acro[:, [0, 2]]).max() < 2e-3   # shoulder: the ACRO markers, filtered
