@@ -268,8 +268,8 @@ def read_markers_csv(path, rate: float) -> MarkerData:
                        "and has one row per frame")
     head = [h.strip() for h in rows[0][1][1:]]
     labels = [h[:-2] for h in head[::3]]
-    if not head or len(head) % 3 or any(not lab or head[3 * j:3 * j + 3] != [f"{lab}_x", f"{lab}_y", f"{lab}_z"]
-                                        for j, lab in enumerate(labels)):
+    if not head or any(not lab or head[3 * j:3 * j + 3] != [f"{lab}_x", f"{lab}_y", f"{lab}_z"]
+                       for j, lab in enumerate(labels)):
         raise C3DError(f"{path}:{rows[0][0]}: header columns must come in <label>_x, <label>_y, <label>_z triples")
     dup = next((lab for j, lab in enumerate(labels) if lab in labels[:j]), None)
     if dup is not None:
@@ -286,7 +286,7 @@ def read_markers_csv(path, rate: float) -> MarkerData:
         for j, v in enumerate(r[1:]):
             v = v.strip()
             try:
-                x = np.nan if v == "" or v.lower() == "nan" else float(v)
+                x = np.nan if v == "" else float(v)            # "nan" in any case is NaN too
             except ValueError:
                 x = np.inf
             if np.isinf(x):

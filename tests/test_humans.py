@@ -393,6 +393,9 @@ def test_subject_table_csv_errors_and_trial_file_order(tmp_path, one_trial):
     assert [p.name for p in trial_files(tmp_path, subj)] == ["P1_01.c3d", "P1_03.c3d", "P1_02.csv"]
     with pytest.raises(C3DError, match="no such folder of trials"):
         trial_files(tmp_path / "nope", subj)
+    with pytest.raises(SubjectTableError) as info:
+        trial_files(tmp_path, COHORT[2])
+    assert str(info.value) == f"no trial files P3_*.c3d or P3_*.csv for subject P3 in {tmp_path}"
 
 
 def test_reader_messages_in_full(tmp_path, one_trial, monkeypatch):
@@ -443,6 +446,7 @@ def test_reader_messages_in_full(tmp_path, one_trial, monkeypatch):
     for text, msg in [("frame,A_x,A_y,A_z\n", f"{c}: a marker CSV starts with a header 'frame,<label>_x,<label>_y,"
                                               "<label>_z,...' and has one row per frame"),
                       ("frame,A_x,A_y,A_z\n1,2,3,4\n" + "x" * 200_000 + "\n", f"{c}:3: field larger than field limit (131072)"),
+                      ("frame,A_x,A_y\n1,2,3\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
                       ("frame,A_x,A_y,B_z\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
                       ("frame,A_x,A_z,A_y\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
                       ("frame,_x,_y,_z\n1,2,3,4\n", f"{c}:1: header columns must come in <label>_x, <label>_y, <label>_z triples"),
@@ -469,6 +473,9 @@ def test_reader_messages_in_full(tmp_path, one_trial, monkeypatch):
         sagittal_trial(MarkerData(spiked, 240.0, "sp"))
     assert str(info.value) == ("sp: marker C7 jumps by inf m from frame 150 to frame 151 (inf m/s; no marker on a "
                                "person moves faster than 10 m/s): a spike or a swapped label")
+    spiked["C7"][150:152] = 1e300                                          # its square overflows: no FP error
+    with np.errstate(all="raise"), pytest.raises(C3DError, match="sp: marker C7 jumps by inf m from frame 150"):
+        sagittal_trial(MarkerData(spiked, 240.0, "sp"))
     many = {k: v for k, v in pts.items() if k != "C7"}
     many.update({f"X{i:02d}": pts["C7"] for i in range(12)})
     with pytest.raises(C3DError) as info:
