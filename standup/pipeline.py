@@ -198,6 +198,8 @@ def stage_cohort(ctx: RunContext):
                  f"(seed {c['seed']}), read back")
         cohort = build_cohort(seed=c["seed"], n_trials=c["trials"], weights=weights,
                               progress=progress if ctx.verbose else None)
+    for note in cohort.notes:                  # what the readers changed, e.g. a mirrored trial
+        ctx.step(f"note: {note}")
     tg = cohort.target
     ctx.save("target_profile.csv", lambda p: np.savetxt(p, np.column_stack([tg.s, tg.mean, tg.std]), delimiter=",",
                                                         header=f"{tg.label}\ns,mean_reward,std_reward", comments="# "))
@@ -205,7 +207,8 @@ def stage_cohort(ctx: RunContext):
         p, s=tg.s, subjects=np.array([sp.subject for sp in cohort.subjects]),
         mean=np.array([sp.mean for sp in cohort.subjects]), std=np.array([sp.std for sp in cohort.subjects])))
     ctx.save("fig3_human_zmp.png", lambda p: plot_subject_zmp(p, cohort.subjects[-1]))
-    ctx.results["cohort"] = {"label": tg.label, "subjects": len(cohort.subjects), "wall_time_s": cohort.wall_time}
+    ctx.results["cohort"] = {"label": tg.label, "subjects": len(cohort.subjects), "wall_time_s": cohort.wall_time,
+                             "notes": list(cohort.notes)}
     ctx.step(f"target reward profile from {len(cohort.subjects)} subjects in {cohort.wall_time:.1f} s")
     return cohort
 
@@ -239,6 +242,7 @@ def stage_identify(ctx: RunContext):
                                      "least_squares": ls.as_dict(), "table1_rmse_mm": ref * 1e3,
                                      "identifiability": info, "bootstrap": boot}
     ctx.step(f"identified: ZMP RMSE {ls.rmse * 1e3:.2f} mm (Table I: {ref * 1e3:.2f} mm) in {ls.wall_time:.2f} s")
+    ctx.step(f"           {ls.summary()}")
     if not ls.success:
         ctx.step(f"identification failed ({ls.message}); using Table I")
         return pack_params(SPEC, robot.params()), "Table I"
