@@ -220,6 +220,8 @@ def main(argv=None) -> int:
                     help="check only a seeded random sample of this many mutants (a large module in bounded "
                          "time); the score is then an estimate, printed with its 95 %% interval")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
+    ap.add_argument("--mutants", nargs="+", metavar="GLOB",
+                    help="check only the mutants whose names match, e.g. '*solve__mutmut_*' (one function)")
     ap.add_argument("--keep", action="store_true", help="keep the temporary project (its path is printed)")
     ap.add_argument("--json", type=Path, help="also write the counts and survivors to this JSON file")
     ap.add_argument("--list", action="store_true", help="print the table of default test selections")
@@ -241,6 +243,8 @@ def main(argv=None) -> int:
             _fail(f"--tests {t}: no such test file under {ROOT}")
     if a.max_seconds is not None and not a.max_seconds > 0:
         _fail(f"--max-seconds {a.max_seconds}: must be > 0")
+    if a.sample is not None and a.mutants:
+        _fail("--sample and --mutants: choose one")
     if a.sample is not None and not a.sample >= 1:
         _fail(f"--sample {a.sample}: must be >= 1")
     if not a.jobs >= 1:
@@ -268,7 +272,8 @@ def main(argv=None) -> int:
                 left = None if a.max_seconds is None else max(1.0, a.max_seconds - (time.perf_counter() - t0))
                 rc, timed_out = _run_bounded(cmd + sorted(sampled), proj, left, log, not a.per_function)
             else:
-                rc, timed_out = _run_bounded(cmd, proj, a.max_seconds, log, not a.per_function)
+                rc, timed_out = _run_bounded(cmd + list(a.mutants or []), proj, a.max_seconds, log,
+                                             not a.per_function)
         wall = time.perf_counter() - t0
         status = collect(proj, exe, module)
         if not status:
@@ -305,6 +310,8 @@ def main(argv=None) -> int:
             note = (f" (a seeded sample of {len(sampled)} of {len(status)} mutants, seed {a.seed}"
                     + (", time up before the end" if timed_out else "")
                     + f"; 95 % interval {100 * lo:.1f} .. {100 * hi:.1f} %)")
+        elif a.mutants:
+            note = f" (the mutants matching {' '.join(a.mutants)} only)"
         elif counts["not checked"]:
             note = (f" (partial: time up; {counts['not checked']} not checked, the rest of the file after the "
                     f"checked ones in source order)")
@@ -318,7 +325,7 @@ def main(argv=None) -> int:
             tmpj.write_text(json.dumps({"module": module, "tests": list(tests), "counts": counts, "total": len(status),
                                         "score": score, "wall_s": wall, "timed_out": timed_out, "whole_selection": not a.per_function,
                                         "sample": len(sampled) if sampled is not None else None, "seed": a.seed,
-                                        "survivors": survivors}, indent=1))
+                                        "survivors": survivors, "status": status}, indent=1))
             os.replace(tmpj, a.json)
         if rc not in (0, None) and not timed_out and not counts["killed"]:
             print(log_path.read_text(errors="replace")[-3000:])
