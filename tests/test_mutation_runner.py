@@ -26,6 +26,7 @@ def _runner():
     (["ocp/kl.py", "--max-seconds", "nan"], "--max-seconds nan: must be > 0"),
     (["ocp/kl.py", "--jobs", "0"], "--jobs 0: must be >= 1"),
     (["ocp/kl.py", "--sample", "0"], "--sample 0: must be >= 1"),
+    (["ocp/kl.py", "--sample", "3", "--mutants", "*"], "--sample and --mutants: choose one"),
     ([], "give a module"),
 ])
 def test_bad_arguments_exit_2_with_the_reason(args, words):
