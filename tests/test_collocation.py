@@ -7,6 +7,7 @@ Each NLP piece is compared with an independent evaluation written here from the 
 interpolants on polynomials they must reproduce exactly, and a violation of known size.
 """
 import math
+import time
 
 import casadi as ca
 import numpy as np
@@ -543,7 +544,9 @@ def test_solver_failure_names_what_cannot_be_met(problem, ocp_for):
 
 def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ocp = StandupOCP(OCPConfig(n_intervals=N))
+    t0 = time.perf_counter()
     res = ocp.solve_multistart(problem, starts=3, amplitude_deg=15.0, seed=7)
+    took = time.perf_counter() - t0
     runs = res.extra["multistart"]
     rng = np.random.default_rng(7)
     expect_bumps = [[0.0, 0.0, 0.0]] + [np.degrees(np.radians(rng.uniform(-15.0, 15.0, 3))).tolist() for _ in range(2)]
@@ -558,7 +561,7 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ok = [r for r in runs if r["success"]]
     assert res.success and res.kl == min(r["kl"] for r in ok)
     assert runs[res.extra["multistart_best_start"]]["kl"] == res.kl
-    assert res.wall_time >= sum(r["wall_time_s"] for r in runs) * 0.99
+    assert sum(r["wall_time_s"] for r in runs) * 0.99 <= res.wall_time <= took
     assert "fine_grid_kl" in res.extra                          # the best one is verified
     for bad in (0, 1.5, None):
         with pytest.raises(ValueError, match=rf"^starts = {bad!r}: need an integer >= 1$"):
