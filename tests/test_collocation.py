@@ -586,6 +586,12 @@ def test_chair_and_free_time_solves(problem, ocp_for):
     assert res.extra["tracking_max_abs_u"] is None and np.isfinite(res.extra["fine_grid_kl"])
     ref = independent_rows(ocp_for(chair=True), problem, res.extra["w"]["x"], OCPConfig().regularisation)
     assert res.extra["kl_without_regularisation"] == pytest.approx(ref["kl"], rel=1e-10)
+    # the reported torques and ZMP are the chair model's (the NLP rows, checked row by row above)
+    chair = ocp_for(chair=True)
+    g = np.asarray(nlp_functions(chair)(res.extra["w"]["x"], chair.parameters(problem))[1]).ravel()
+    assert res.u.reshape(-1) == pytest.approx(g[chair._slices["torque"]], rel=1e-9, abs=1e-12)
+    assert res.zmp == pytest.approx(0.1 * g[chair._slices["zmp"]], rel=1e-9, abs=1e-12)
+    assert np.max(np.abs(res.u - ref["u"])) > 0.1                 # not the chair-less torques
     free = StandupOCP(OCPConfig(n_intervals=8, free_time=True, duration_bounds=(1.5, 4.0)))
     r = free.solve(problem, verify=False)
     assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
@@ -600,3 +606,41 @@ def test_solve_is_quiet_and_a_first_warm_start_is_cold(problem, capfd):
     assert out == "" and err == ""                                  # print_level 0: no Ipopt banner or timing
     cold = ocp.solve(problem, verify=False)
     assert warm.success and warm.kl == cold.kl and warm.nit == cold.nit
+
+
+def test_failed_solves_say_why(problem, solved):
+    """Stopped at once (max_iter = 0) from the optimum with a 0.02 rad/s jump of the knee rate at node
+    3: the worst violation is that collocation defect, named by interval; from the optimum itself
+    nothing is violated and the message says the solver stopped."""
+    ocp = StandupOCP(OCPConfig(n_intervals=N, max_iter=0))
+    parts, T = ocp._unpack(solved.extra["w"]["x"].copy())      # (_unpack gives views)
+    parts["Xn"][4, 3] += 0.02
+    res = ocp.solve(problem, initial_guess=ocp._pack(parts, T), verify=False)
+    assert not res.success and res.status == "Maximum_Iterations_Exceeded"
+    v = res.violations["dynamics"]
+    assert set(res.violations) == {"dynamics"} and v.constraint == "dynamics (collocation defect)"
+    assert v.amount == pytest.approx(0.02, rel=1e-9) and v.detail == "interval 2" and v.t == solved.t[2]
+    assert res.max_violation == v.amount and res.message == f"Maximum_Iterations_Exceeded: cannot meet {v}"
+    still = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
+    assert not still.success and still.violations == {} and still.max_violation == 0.0
+    assert still.message == "Maximum_Iterations_Exceeded: the solver stopped without converging"
+
+
+def test_starting_points_are_used(problem, solved, ocp_for):
+    """A warm start (point, multipliers, small mu) from a problem's own optimum ends in a few
+    iterations; a cold start from that point in fewer than from the minimum-jerk guess."""
+    ocp = ocp_for()
+    warm = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
+    assert warm.success and warm.nit <= 3 and warm.kl == pytest.approx(solved.kl, rel=1e-6)
+    cold = ocp.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
+    assert cold.success and cold.nit < solved.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+
+
+def test_the_configured_kl_variant_is_reported(problem, ocp_for):
+    ocp = ocp_for(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")
+    res = ocp.solve(problem, verify=False)
+    assert res.success, res.message
+    s = res.s
+    assert res.kl == pytest.approx(kl_divergence(problem.target_at(s), res.reward, s, "normalised"), rel=1e-10)
+    assert res.kl == pytest.approx(res.extra["kl_without_regularisation"], rel=1e-10)
+    assert abs(res.kl - kl_divergence(problem.target_at(s), res.reward, s, "generalised")) > 1e-4
