@@ -475,8 +475,9 @@ class StandupOCP:
             return None
         name, amount, row = worst
         if name == "dynamics":
-            k = row // 6
+            # rows per interval: 6 (trapezoidal); 12 (Hermite-Simpson: midpoint and Simpson equations)
             step = 2 if self.config.transcription == "hermite_simpson" else 1
+            k = row // (6 * step)
             from .evaluate import Violation
             return Violation("dynamics (collocation defect)", amount, "rad or rad/s", float(t_pts[min(k * step, t_pts.size - 1)]),
                              f"interval {k}")

@@ -644,3 +644,75 @@ def test_the_configured_kl_variant_is_reported(problem, ocp_for):
     assert res.kl == pytest.approx(kl_divergence(problem.target_at(s), res.reward, s, "normalised"), rel=1e-10)
     assert res.kl == pytest.approx(res.extra["kl_without_regularisation"], rel=1e-10)
     assert abs(res.kl - kl_divergence(problem.target_at(s), res.reward, s, "generalised")) > 1e-4
+
+
+def _fine_eval(problem, res, transcription, refine, kl_variant="generalised", seat=None):
+    """The verification's fine grid, recomputed here: the transcription's interpolants on a grid
+    ``refine`` x finer, the model's ZMP and torques (with the seat force, if any), the KL."""
+    from ocp.evaluate import evaluate_trajectory
+    t_fine = np.linspace(0, res.duration, (res.t.size - 1) // (2 if transcription == "hermite_simpson" else 1)
+                         * refine + 1)
+    q, qd, a = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t_fine)
+    sf = None if seat is None else np.column_stack([np.interp(t_fine, res.t, seat[:, j]) for j in range(2)])
+    return evaluate_trajectory(problem, t_fine, q, qd, a, kl_variant, seat=sf)
+
+
+def test_verify_in_every_configuration(problem, solved, ocp_for):
+    """verify() on Hermite-Simpson (its own interpolants), the normalised KL, the chair model (the seat
+    force interpolated onto the fine grid; no re-simulation), and the 1 kHz re-simulation replayed
+    here: samples 0, 1 ms, ..., T inclusive, from rest at the seated posture, with feed-forward."""
+    from ocp.baseline import BaselineConfig
+    from ocp.rollout import run_rollout
+    hs = ocp_for(transcription="hermite_simpson")
+    r = hs.solve(problem, verify=False)
+    v = hs.verify(problem, r, refine=3)
+    ref = _fine_eval(problem, r, "hermite_simpson", 3)
+    assert v["fine_grid_kl"] == pytest.approx(ref.kl, rel=1e-12)
+    assert v["fine_grid_max_violation"] == ref.max_violation
+    nz = ocp_for(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")
+    rn = nz.solve(problem, verify=False)
+    assert nz.verify(problem, rn, refine=3)["fine_grid_kl"] == pytest.approx(
+        _fine_eval(problem, rn, "trapezoidal", 3, "normalised").kl, rel=1e-12)
+    ch = ocp_for(chair=True)
+    rc = ch.solve(problem, verify=False)
+    vc = ch.verify(problem, rc, refine=3)
+    refc = _fine_eval(problem, rc, "trapezoidal", 3, seat=rc.extra["seat_force"])
+    assert set(vc) == {"fine_grid_max_violation", "fine_grid_worst", "fine_grid_kl", "tracking_drift_max_deg",
+                       "tracking_drift_final_deg", "tracking_max_abs_u"}
+    assert vc["fine_grid_kl"] == pytest.approx(refc.kl, rel=1e-12)
+    assert vc["fine_grid_max_violation"] == refc.max_violation
+    assert vc["fine_grid_worst"] == (str(refc.worst()) if refc.worst() else "none")
+    # the re-simulation
+    v = ocp_for().verify(problem, solved, refine=2)
+    t_sim = np.arange(0, 3001) * 0.001
+    qs, qds, qdds = interpolate_solution(solved.t, solved.q, solved.qd, solved.qdd, "trapezoidal", t_sim)
+    cfg = BaselineConfig()
+    ro = run_rollout(problem.params, np.asarray(cfg.kp), np.asarray(cfg.kd), problem.q_start, np.zeros(3),
+                     relative_angles(qs), relative_angles(qds), relative_angles(qdds), 0.001, True)
+    assert ro.status == 0
+    drift = np.degrees(np.max(np.abs(relative_angles(ro.q) - relative_angles(qs)), axis=1))
+    assert v["tracking_drift_max_deg"] == drift.max() and v["tracking_drift_final_deg"] == drift[-1]
+    assert v["tracking_max_abs_u"] == np.max(np.abs(ro.u), axis=0).tolist()
+    assert v["fine_grid_worst"] == (str(_fine_eval(problem, solved, "trapezoidal", 2).worst() or "none"))
+
+
+def test_defect_report_uses_the_real_bounds(problem, solved, ocp_for):
+    """With every row's real bounds: a defect is reported only when it is the worst excess of all
+    rows (a torque row 0.5 N m below its lower bound wins over a 0.02 defect); satisfied rows with
+    finite bounds add nothing; on Hermite-Simpson interval k starts at point 2k."""
+    ocp = ocp_for()
+    lbx, ubx, lbg, ubg = ocp._bounds(problem)
+    g = np.asarray(nlp_functions(ocp)(solved.extra["w"]["x"], ocp.parameters(problem))[1]).ravel().copy()
+    sl = ocp._slices
+    g[sl["dynamics"].start + 6 * 4] = -0.02            # interval 4, first row: a negative defect
+    v = ocp._nlp_violation(g, lbg, ubg, solved.t)
+    assert v is not None and v.detail == "interval 4" and v.amount == pytest.approx(0.02, rel=1e-9)
+    g2 = g.copy()
+    g2[sl["torque"].start + 3] = lbg[sl["torque"].start + 3] - 0.5      # knee at point 1, under its limit
+    assert ocp._nlp_violation(g2, lbg, ubg, solved.t) is None
+    hs = ocp_for(transcription="hermite_simpson")
+    gh = np.zeros(hs._slices["dynamics"].stop)
+    gh[12 * 3 + 2] = 0.03                                # interval 3 (12 rows each: midpoint, Simpson)
+    t_hs = np.linspace(0, 3, 2 * N + 1)
+    vh = hs._nlp_violation(gh, np.zeros(gh.size), np.zeros(gh.size), t_hs)
+    assert vh.detail == "interval 3" and vh.t == t_hs[6] and vh.amount == pytest.approx(0.03)
