@@ -669,6 +669,14 @@ def test_verify_in_every_configuration(problem, solved, ocp_for):
     ref = _fine_eval(problem, r, "hermite_simpson", 3)
     assert v["fine_grid_kl"] == pytest.approx(ref.kl, rel=1e-12)
     assert v["fine_grid_max_violation"] == ref.max_violation
+    t_sim = np.arange(0, 3001) * 0.001                  # the HS plan's re-simulation follows its own interpolant
+    qs, qds, qdds = interpolate_solution(r.t, r.q, r.qd, r.qdd, "hermite_simpson", t_sim)
+    ro = run_rollout(problem.params, np.asarray(BaselineConfig().kp), np.asarray(BaselineConfig().kd),
+                     problem.q_start, np.zeros(3), relative_angles(qs), relative_angles(qds), relative_angles(qdds),
+                     0.001, True)
+    assert v["tracking_max_abs_u"] == np.max(np.abs(ro.u), axis=0).tolist()
+    assert hs.verify(problem, r) == hs.verify(problem, r, refine=10)      # the default refinement
+    assert "seat_force" not in r.extra
     nz = ocp_for(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")
     rn = nz.solve(problem, verify=False)
     assert nz.verify(problem, rn, refine=3)["fine_grid_kl"] == pytest.approx(
