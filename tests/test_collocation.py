@@ -7,6 +7,7 @@ Each NLP piece is compared with an independent evaluation written here from the 
 interpolants on polynomials they must reproduce exactly, and a violation of known size.
 """
 import math
+import time
 
 import casadi as ca
 import numpy as np
@@ -543,7 +544,9 @@ def test_solver_failure_names_what_cannot_be_met(problem, ocp_for):
 
 def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ocp = StandupOCP(OCPConfig(n_intervals=N))
+    t0 = time.perf_counter()
     res = ocp.solve_multistart(problem, starts=3, amplitude_deg=15.0, seed=7)
+    took = time.perf_counter() - t0
     runs = res.extra["multistart"]
     rng = np.random.default_rng(7)
     expect_bumps = [[0.0, 0.0, 0.0]] + [np.degrees(np.radians(rng.uniform(-15.0, 15.0, 3))).tolist() for _ in range(2)]
@@ -558,7 +561,7 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ok = [r for r in runs if r["success"]]
     assert res.success and res.kl == min(r["kl"] for r in ok)
     assert runs[res.extra["multistart_best_start"]]["kl"] == res.kl
-    assert res.wall_time >= sum(r["wall_time_s"] for r in runs) * 0.99
+    assert sum(r["wall_time_s"] for r in runs) * 0.99 <= res.wall_time <= took
     assert "fine_grid_kl" in res.extra                          # the best one is verified
     for bad in (0, 1.5, None):
         with pytest.raises(ValueError, match=rf"^starts = {bad!r}: need an integer >= 1$"):
@@ -583,6 +586,12 @@ def test_chair_and_free_time_solves(problem, ocp_for):
     assert res.extra["tracking_max_abs_u"] is None and np.isfinite(res.extra["fine_grid_kl"])
     ref = independent_rows(ocp_for(chair=True), problem, res.extra["w"]["x"], OCPConfig().regularisation)
     assert res.extra["kl_without_regularisation"] == pytest.approx(ref["kl"], rel=1e-10)
+    # the reported torques and ZMP are the chair model's (the NLP rows, checked row by row above)
+    chair = ocp_for(chair=True)
+    g = np.asarray(nlp_functions(chair)(res.extra["w"]["x"], chair.parameters(problem))[1]).ravel()
+    assert res.u.reshape(-1) == pytest.approx(g[chair._slices["torque"]], rel=1e-9, abs=1e-12)
+    assert res.zmp == pytest.approx(0.1 * g[chair._slices["zmp"]], rel=1e-9, abs=1e-12)
+    assert np.max(np.abs(res.u - ref["u"])) > 0.1                 # not the chair-less torques
     free = StandupOCP(OCPConfig(n_intervals=8, free_time=True, duration_bounds=(1.5, 4.0)))
     r = free.solve(problem, verify=False)
     assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
@@ -597,3 +606,121 @@ def test_solve_is_quiet_and_a_first_warm_start_is_cold(problem, capfd):
     assert out == "" and err == ""                                  # print_level 0: no Ipopt banner or timing
     cold = ocp.solve(problem, verify=False)
     assert warm.success and warm.kl == cold.kl and warm.nit == cold.nit
+
+
+def test_failed_solves_say_why(problem, solved):
+    """Stopped at once (max_iter = 0) from the optimum with a 0.02 rad/s jump of the knee rate at node
+    3: the worst violation is that collocation defect, named by interval; from the optimum itself
+    nothing is violated and the message says the solver stopped."""
+    ocp = StandupOCP(OCPConfig(n_intervals=N, max_iter=0))
+    parts, T = ocp._unpack(solved.extra["w"]["x"].copy())      # (_unpack gives views)
+    parts["Xn"][4, 3] += 0.02
+    res = ocp.solve(problem, initial_guess=ocp._pack(parts, T), verify=False)
+    assert not res.success and res.status == "Maximum_Iterations_Exceeded"
+    v = res.violations["dynamics"]
+    assert set(res.violations) == {"dynamics"} and v.constraint == "dynamics (collocation defect)"
+    assert v.amount == pytest.approx(0.02, rel=1e-9) and v.detail == "interval 2" and v.t == solved.t[2]
+    assert res.max_violation == v.amount and res.message == f"Maximum_Iterations_Exceeded: cannot meet {v}"
+    still = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
+    assert not still.success and still.violations == {} and still.max_violation == 0.0
+    assert still.message == "Maximum_Iterations_Exceeded: the solver stopped without converging"
+
+
+def test_starting_points_are_used(problem, solved, ocp_for):
+    """A warm start (point, multipliers, small mu) from a problem's own optimum ends in a few
+    iterations; a cold start from that point in fewer than from the minimum-jerk guess."""
+    ocp = ocp_for()
+    warm = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
+    assert warm.success and warm.nit <= 3 and warm.kl == pytest.approx(solved.kl, rel=1e-6)
+    cold = ocp.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
+    assert cold.success and cold.nit < solved.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+
+
+def test_the_configured_kl_variant_is_reported(problem, ocp_for):
+    ocp = ocp_for(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")
+    res = ocp.solve(problem, verify=False)
+    assert res.success, res.message
+    s = res.s
+    assert res.kl == pytest.approx(kl_divergence(problem.target_at(s), res.reward, s, "normalised"), rel=1e-10)
+    assert res.kl == pytest.approx(res.extra["kl_without_regularisation"], rel=1e-10)
+    assert abs(res.kl - kl_divergence(problem.target_at(s), res.reward, s, "generalised")) > 1e-4
+
+
+def _fine_eval(problem, res, transcription, refine, kl_variant="generalised", seat=None):
+    """The verification's fine grid, recomputed here: the transcription's interpolants on a grid
+    ``refine`` x finer, the model's ZMP and torques (with the seat force, if any), the KL."""
+    from ocp.evaluate import evaluate_trajectory
+    t_fine = np.linspace(0, res.duration, (res.t.size - 1) // (2 if transcription == "hermite_simpson" else 1)
+                         * refine + 1)
+    q, qd, a = interpolate_solution(res.t, res.q, res.qd, res.qdd, transcription, t_fine)
+    sf = None if seat is None else np.column_stack([np.interp(t_fine, res.t, seat[:, j]) for j in range(2)])
+    return evaluate_trajectory(problem, t_fine, q, qd, a, kl_variant, seat=sf)
+
+
+def test_verify_in_every_configuration(problem, solved, ocp_for):
+    """verify() on Hermite-Simpson (its own interpolants), the normalised KL, the chair model (the seat
+    force interpolated onto the fine grid; no re-simulation), and the 1 kHz re-simulation replayed
+    here: samples 0, 1 ms, ..., T inclusive, from rest at the seated posture, with feed-forward."""
+    from ocp.baseline import BaselineConfig
+    from ocp.rollout import run_rollout
+    hs = ocp_for(transcription="hermite_simpson")
+    r = hs.solve(problem, verify=False)
+    v = hs.verify(problem, r, refine=3)
+    ref = _fine_eval(problem, r, "hermite_simpson", 3)
+    assert v["fine_grid_kl"] == pytest.approx(ref.kl, rel=1e-12)
+    assert v["fine_grid_max_violation"] == ref.max_violation
+    t_sim = np.arange(0, 3001) * 0.001                  # the HS plan's re-simulation follows its own interpolant
+    qs, qds, qdds = interpolate_solution(r.t, r.q, r.qd, r.qdd, "hermite_simpson", t_sim)
+    ro = run_rollout(problem.params, np.asarray(BaselineConfig().kp), np.asarray(BaselineConfig().kd),
+                     problem.q_start, np.zeros(3), relative_angles(qs), relative_angles(qds), relative_angles(qdds),
+                     0.001, True)
+    assert v["tracking_max_abs_u"] == np.max(np.abs(ro.u), axis=0).tolist()
+    assert hs.verify(problem, r) == hs.verify(problem, r, refine=10)      # the default refinement
+    assert "seat_force" not in r.extra
+    nz = ocp_for(transcription="trapezoidal", regularisation=1e-3, kl_variant="normalised")
+    rn = nz.solve(problem, verify=False)
+    assert nz.verify(problem, rn, refine=3)["fine_grid_kl"] == pytest.approx(
+        _fine_eval(problem, rn, "trapezoidal", 3, "normalised").kl, rel=1e-12)
+    ch = ocp_for(chair=True)
+    rc = ch.solve(problem, verify=False)
+    vc = ch.verify(problem, rc, refine=3)
+    refc = _fine_eval(problem, rc, "trapezoidal", 3, seat=rc.extra["seat_force"])
+    assert set(vc) == {"fine_grid_max_violation", "fine_grid_worst", "fine_grid_kl", "tracking_drift_max_deg",
+                       "tracking_drift_final_deg", "tracking_max_abs_u"}
+    assert vc["fine_grid_kl"] == pytest.approx(refc.kl, rel=1e-12)
+    assert vc["fine_grid_max_violation"] == refc.max_violation
+    assert vc["fine_grid_worst"] == (str(refc.worst()) if refc.worst() else "none")
+    # the re-simulation
+    v = ocp_for().verify(problem, solved, refine=2)
+    t_sim = np.arange(0, 3001) * 0.001
+    qs, qds, qdds = interpolate_solution(solved.t, solved.q, solved.qd, solved.qdd, "trapezoidal", t_sim)
+    cfg = BaselineConfig()
+    ro = run_rollout(problem.params, np.asarray(cfg.kp), np.asarray(cfg.kd), problem.q_start, np.zeros(3),
+                     relative_angles(qs), relative_angles(qds), relative_angles(qdds), 0.001, True)
+    assert ro.status == 0
+    drift = np.degrees(np.max(np.abs(relative_angles(ro.q) - relative_angles(qs)), axis=1))
+    assert v["tracking_drift_max_deg"] == drift.max() and v["tracking_drift_final_deg"] == drift[-1]
+    assert v["tracking_max_abs_u"] == np.max(np.abs(ro.u), axis=0).tolist()
+    assert v["fine_grid_worst"] == (str(_fine_eval(problem, solved, "trapezoidal", 2).worst() or "none"))
+
+
+def test_defect_report_uses_the_real_bounds(problem, solved, ocp_for):
+    """With every row's real bounds: a defect is reported only when it is the worst excess of all
+    rows (a torque row 0.5 N m below its lower bound wins over a 0.02 defect); satisfied rows with
+    finite bounds add nothing; on Hermite-Simpson interval k starts at point 2k."""
+    ocp = ocp_for()
+    lbx, ubx, lbg, ubg = ocp._bounds(problem)
+    g = np.asarray(nlp_functions(ocp)(solved.extra["w"]["x"], ocp.parameters(problem))[1]).ravel().copy()
+    sl = ocp._slices
+    g[sl["dynamics"].start + 6 * 4] = -0.02            # interval 4, first row: a negative defect
+    v = ocp._nlp_violation(g, lbg, ubg, solved.t)
+    assert v is not None and v.detail == "interval 4" and v.amount == pytest.approx(0.02, rel=1e-9)
+    g2 = g.copy()
+    g2[sl["torque"].start + 3] = lbg[sl["torque"].start + 3] - 0.5      # knee at point 1, under its limit
+    assert ocp._nlp_violation(g2, lbg, ubg, solved.t) is None
+    hs = ocp_for(transcription="hermite_simpson")
+    gh = np.zeros(hs._slices["dynamics"].stop)
+    gh[12 * 3 + 2] = 0.03                                # interval 3 (12 rows each: midpoint, Simpson)
+    t_hs = np.linspace(0, 3, 2 * N + 1)
+    vh = hs._nlp_violation(gh, np.zeros(gh.size), np.zeros(gh.size), t_hs)
+    assert vh.detail == "interval 3" and vh.t == t_hs[6] and vh.amount == pytest.approx(0.03)
