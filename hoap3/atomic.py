@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Union
 
-__all__ = ["write_atomic"]
+__all__ = ["write_atomic", "save_figure"]
 
 
 def write_atomic(path, content: Union[str, bytes, Callable[[Path], object]], encoding: str = "utf-8") -> Path:
@@ -44,3 +44,12 @@ def write_atomic(path, content: Union[str, bytes, Callable[[Path], object]], enc
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return path
+
+
+def save_figure(fig, path, **savefig_kw) -> Path:
+    """``fig.savefig(path, **savefig_kw)`` through :func:`write_atomic`, then close the figure."""
+    import matplotlib.pyplot as plt
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, **savefig_kw))
+    finally:
+        plt.close(fig)

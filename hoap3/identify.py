@@ -24,6 +24,7 @@ from .files import COUNTS_PER_DEG, FSR_COLUMNS, SAGITTAL, HoapFileError, read_se
 from .fsr import combine_feet, foot_zmp, load_calibration
 from .robot import Robot, load_robot
 from .signals import seat_off_index, smooth_derivatives
+from .atomic import save_figure
 
 __all__ = ["IdentificationData", "IdentificationResult", "load_identification_data", "zmp_function",
            "identify_lsq", "identify_de", "identifiability", "bootstrap", "rmse", "PARAM_NAMES", "plot_fit",
@@ -515,6 +516,5 @@ def plot_fit(data: IdentificationData, fits: dict, path, robot: Robot | None = N
     ax.set_title("HOAP-3 stand-up: measured vs pendulum ZMP (sole limits dotted)")
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from hoap3.atomic import save_figure
 
 
 def plot_subject_zmp(path, subject_profile, support=None):
@@ -28,6 +29,5 @@ def plot_subject_zmp(path, subject_profile, support=None):
     ax.set_title(f"{subject_profile.subject}: ZMP of {len(trials)} trials (paper Fig. 3) - SYNTHETIC demonstrations")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return Path(path)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from hoap3.atomic import write_atomic
 
 __all__ = ["PendulumTrial", "synthetic_pendulum_trials", "SYNTHETIC_LABEL", "write_synthetic_cohort"]
 
@@ -103,5 +104,5 @@ def write_synthetic_cohort(folder, seed: int = 2013, n_trials: int = 20, subject
             fname = f"{subj.id}_{tr.index + 1:02d}.c3d"
             write_markers(folder / fname, pts, rate_hz, description=f"{SYNTHETIC_LABEL}; subject {subj.id}")
             truth[fname] = tr
-    (folder / "subjects.csv").write_text("\n".join(lines) + "\n")
+    write_atomic(folder / "subjects.csv", "\n".join(lines) + "\n")
     return truth

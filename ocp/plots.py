@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from hoap3.atomic import save_figure
 
 __all__ = ["reward_axes", "plot_rewards", "plot_zmp", "plot_torques", "plot_angles", "plot_snapshots", "COLORS"]
 
@@ -48,8 +49,7 @@ def plot_rewards(path, target, results, subjects=None, title="Reward profiles (p
         ax.plot(res.s, res.reward, ls, color=color, lw=2, label=f"{label}: KL {res.kl:.4f}")
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return Path(path)
 
 
@@ -70,8 +70,7 @@ def plot_zmp(path, problem, results, title="ZMP with the sole's limits"):
     ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return Path(path)
 
 
@@ -91,8 +90,7 @@ def _per_joint(path, results, values, limits, unit, title):
     axes[0].set_title(title)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return Path(path)
 
 
@@ -134,6 +132,5 @@ def plot_snapshots(path, problem, res, n: int = 8, title="The robot's pendulum s
         ax.axis("off")
     fig.suptitle(title + " (red: ZMP)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return Path(path)

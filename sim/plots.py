@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ocp.plots import _plt, reward_axes
+from hoap3.atomic import save_figure
 
 __all__ = ["plot_sim", "plot_sim_rewards"]
 
@@ -50,8 +51,7 @@ def plot_sim(path, sim, plan_t, plan_zmp, support, u_max, seat_off_s, title="MuJ
     ax[3].legend(fontsize=7)
     ax[3].set_xlabel("time [s] (grey: planned seat-off; green dashed: simulated seat-off)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return Path(path)
 
 
@@ -64,6 +64,5 @@ def plot_sim_rewards(path, target, curves, title="Reward profiles in simulation 
         ax.plot(s, r, style, lw=1.6, label=label)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return Path(path)
