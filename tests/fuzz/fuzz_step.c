@@ -78,8 +78,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   fuzz_seated_hold(hold);
   if (mode & 8) {
     if (!take(&in, hold, sizeof hold)) return 0;
-    mirrored = hold[SC_L_HIP] == -hold[SC_R_HIP] && hold[SC_L_KNEE] == -hold[SC_R_KNEE] &&
-               hold[SC_L_ANKLE] == -hold[SC_R_ANKLE];
+    mirrored = (int64_t)hold[SC_L_HIP] == -(int64_t)hold[SC_R_HIP] && (int64_t)hold[SC_L_KNEE] == -(int64_t)hold[SC_R_KNEE] &&
+               (int64_t)hold[SC_L_ANKLE] == -(int64_t)hold[SC_R_ANKLE];
   }
   rc = sc_init(&ctl, &g, &traj, hold);
   if (rc != SC_OK) {
