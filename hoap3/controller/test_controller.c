@@ -398,17 +398,18 @@ static void test_config_validation(void) {
 }
 
 /* sc_foot_zmp on a calibration simple enough to compute by hand: p_i = c_i (a = b = 0), loads linear
- * (L = 0, 0, 1), kgf 1: F = sum c_i, x = (c0 + c2) LX / F - MX, y = (c0 + c1) LY / F - MY */
+ * (L = 0, 0, 1), kgf 2: F = 2 sum c_i = 32, x = 2 (c0 + c2) LX / F - MX = 20 LX / 32 - MX,
+ * y = 2 (c0 + c1) LY / F - MY = 24 LY / 32 - MY */
 static void test_foot_zmp(void) {
   sc_fsr_calibration k;
   double raw[4] = {1, 2, 3, 4}, x, y, f;
   memset(&k, 0, sizeof k);
   k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 2;
-  k.L[2] = 1.0; k.kgf = 1.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 16.0;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 16.0 && fabs(x - (10.0 * 0.05 / 16 - 0.01)) < 1e-15 &&
-        fabs(y - (12.0 * 0.08 / 16 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
-  k.threshold = 16.5;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 16.0 && isnan(x) && isnan(y), "below the threshold: undefined");
+  k.L[2] = 1.0; k.kgf = 2.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 32.0;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 32.0 && fabs(x - (20.0 * 0.05 / 32 - 0.01)) < 1e-15 &&
+        fabs(y - (24.0 * 0.08 / 32 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
+  k.threshold = 32.5;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 32.0 && isnan(x) && isnan(y), "below the threshold: undefined");
 }
 
 /* a trajectory of SC_MAX_SAMPLES samples loads and plays to its end (the last interpolation interval
