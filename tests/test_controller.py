@@ -47,7 +47,8 @@ def test_c_unit_tests_under_sanitizers(tmp_path):
     exe = tmp_path / "tc"
     subprocess.run(["gcc", *generated.STRICT_CFLAGS, "-O1", "-g", "-fsanitize=address,undefined",
                     "-fno-sanitize-recover=all", f"-I{generated.model_dir('fatip3')}", f"-I{CONTROLLER_DIR}",
-                    str(CONTROLLER_DIR / "test_controller.c"), str(CONTROLLER_DIR / "standup_controller.c"),
+                    str(CONTROLLER_DIR / "test_controller.c"), str(CONTROLLER_DIR / "test_watchdogs.c"),
+                    str(CONTROLLER_DIR / "standup_controller.c"),
                     *map(str, generated.sources("fatip3")), "-o", str(exe), "-lm"], check=True)
     proc = subprocess.run([str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr

@@ -13,7 +13,7 @@ target_link_libraries(standup_controller PUBLIC fatip3 m)
 target_compile_options(standup_controller PRIVATE -Wall -Wextra -Werror -pedantic)
 
 enable_testing()
-add_executable(test_controller test_controller.c)
+add_executable(test_controller test_controller.c test_watchdogs.c)
 target_link_libraries(test_controller PRIVATE standup_controller)
 target_compile_options(test_controller PRIVATE -Wall -Wextra -Werror -pedantic)
 add_test(NAME controller_unit COMMAND test_controller)

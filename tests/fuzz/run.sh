@@ -40,7 +40,7 @@ done
 
 echo "cppcheck:"
 cppcheck --enable=warning,performance,portability --error-exitcode=1 --inline-suppr --quiet \
-  -I"$CTL" -I"$HERE" "$CTL/standup_controller.c" "$CTL/test_controller.c" "$HERE/fuzz_blob.c" "$HERE/fuzz_step.c" \
+  -I"$CTL" -I"$HERE" "$CTL/standup_controller.c" "$CTL/test_controller.c" "$CTL/test_watchdogs.c" "$HERE/fuzz_blob.c" "$HERE/fuzz_step.c" \
   "$HERE/replay_main.c" "$ROOT/bench/c/bench_controller.c" || status=1
 echo "clang-tidy:"
 if ! clang-tidy --quiet --warnings-as-errors='*' \
