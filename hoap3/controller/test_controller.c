@@ -221,8 +221,11 @@ static void test_config_validation(void) {
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite sample");
   traj2 = traj; traj2.q[7][2] = NAN;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: NaN hip sample");
-  traj2 = traj; traj2.qd[5][1] = -INFINITY;
+  traj2 = traj; traj2.qd[5][2] = -INFINITY;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite velocity sample");
+  /* what lies beyond the n samples is never read */
+  traj2 = traj; traj2.q[traj.n][0] = traj2.qd[traj.n][0] = traj2.qdd[traj.n][0] = NAN;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_OK, "init: a NaN past the last sample is not read");
   CHECK(sc_init(&c, NULL, &traj, hold) == SC_ERR_ARG && sc_init(&c, &g, NULL, hold) == SC_ERR_ARG &&
         sc_init(&c, &g, &traj, NULL) == SC_ERR_ARG && sc_init(NULL, &g, &traj, hold) == SC_ERR_ARG, "init: NULL");
   for (i = 0; i < 6; ++i) {
@@ -259,18 +262,18 @@ static void test_config_validation(void) {
 }
 
 /* sc_foot_zmp on a calibration simple enough to compute by hand: p_i = c_i (a = b = 0), loads linear
- * (L = 0, 0, 1), kgf 2: F = 2 sum c_i = 32, x = 2 (c0 + c2) LX / F - MX = 20 LX / 32 - MX,
- * y = 2 (c0 + c1) LY / F - MY = 24 LY / 32 - MY */
+ * (L = 0, 0, 1), kgf 2: F = 2 sum c_i = 30, x = 2 (c0 + c2) LX / F - MX = 20 LX / 30 - MX,
+ * y = 2 (c0 + c1) LY / F - MY = 24 LY / 30 - MY (every channel a different load) */
 static void test_foot_zmp(void) {
   sc_fsr_calibration k;
   double raw[4] = {1, 2, 3, 4}, x, y, f;
   memset(&k, 0, sizeof k);
-  k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 2;
-  k.L[2] = 1.0; k.kgf = 2.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 32.0;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 32.0 && fabs(x - (20.0 * 0.05 / 32 - 0.01)) < 1e-15 &&
-        fabs(y - (24.0 * 0.08 / 32 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
-  k.threshold = 32.5;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 32.0 && isnan(x) && isnan(y), "below the threshold: undefined");
+  k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 1;
+  k.L[2] = 1.0; k.kgf = 2.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 30.0;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 30.0 && fabs(x - (20.0 * 0.05 / 30 - 0.01)) < 1e-15 &&
+        fabs(y - (24.0 * 0.08 / 30 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
+  k.threshold = 30.5;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 30.0 && isnan(x) && isnan(y), "below the threshold: undefined");
 }
 
 /* a trajectory of SC_MAX_SAMPLES samples loads and plays to its end (the last interpolation interval
@@ -321,6 +324,7 @@ static void test_clean_run_and_model(const sc_config *g) {
   int k, st = -1, model_ok = 1, u_ok = 1, done_at = -1, held_ok = 1, i;
   int32_t saved0 = hold[0], saved20 = hold[20];
   hold[0] = 123; hold[20] = -77;
+  traj.q[traj.n][0] = traj.q[traj.n][1] = traj.qd[traj.n][0] = traj.qdd[traj.n][0] = NAN;   /* never read */
   CHECK(sc_init(&c, g, &traj, hold) == SC_OK, "init");
   /* a clean run: sensors alive, encoders follow, ZMP inside the sole (about +12 mm here) */
   for (k = 0; k < 450; ++k) {
