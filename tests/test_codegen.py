@@ -1,4 +1,13 @@
-"""The generated C: strict compilation, no heap, numbers equal to CasADi and SymPy, staleness check."""
+"""The generated C and the generator: CONSISTENCY and CONTRACTS, not correctness.
+
+Consistency: the generated C, the CasADi functions and SymPy lambdify come from the *same* derivation,
+so their agreement (to 1e-12) proves the translation SymPy -> CasADi -> C and the code generation
+(layout, prefixes, strict C99, no heap), not the physics; a wrong equation of motion would pass here.
+Correctness rests on tests/test_derive_symbolic.py (appendix, hand-derived closed forms, an independent
+Newton-Euler, energy conservation).  Contracts: the C status codes on hand-chosen bad inputs, the
+header, the staleness check, `--out` never touching a user's files, bad models files, the build cache's
+ownership checks, the doctest of generated/, and the fuzz target over its seeds (docs/codegen.md,
+"What each test proves")."""
 import os
 import shutil
 import subprocess
@@ -105,7 +114,7 @@ def sympy_reference(sym, inputs):
 
 
 @pytest.mark.parametrize("which", ["fatip3", "chain4"])
-def test_generated_c_matches_casadi_and_sympy(which, variant_root, tmp_path, rng):
+def test_consistency_generated_c_equals_casadi_and_sympy(which, variant_root, tmp_path, rng):
     if which == "fatip3":
         spec, root = load_specs(ROOT / "derive" / "models.toml")[0], generated.ROOT
     else:
@@ -180,6 +189,71 @@ def test_ctypes_api_and_error_codes():
         lib.call("id", [0.0, 1.0], np.zeros(3), np.zeros(3), p)
 
 
+# error codes of the public C API (fatip3.h): hand-chosen invalid inputs, one per rule
+OK, ERR_NO_CONTACT, ERR_ARG, ERR_NONFINITE = 0, 2, 3, 4
+P_GOOD = np.array([9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264])
+
+
+def _call_all(lib, q, qd, acc, p):
+    """Status and outputs of every public function at one state (acc = qdd, and tau for fd / lin)."""
+    x = np.column_stack([q, qd]).ravel()
+    return {key: lib.call(key, *args) for key, args in {
+        "id": (q, qd, acc, p), "fd": (q, qd, acc, p), "zmp": (q, qd, acc, p), "com": (q, qd, p),
+        "terms": (q, qd, p), "lin": (x, acc, p)}.items()}
+
+
+@pytest.mark.parametrize("index, value", [(4, 0.0), (5, 0.0), (2, -0.5), (1, -0.01), (6, -0.2)])
+def test_invalid_parameters_give_err_arg_and_nan_outputs(index, value):
+    """m3 = 0, l1 = 0, a negative mass, a negative h or length: ERR_ARG from every function, never OK."""
+    lib = generated.load("fatip3")
+    p = P_GOOD.copy()
+    p[index] = value
+    q, qd, acc = np.radians([27.5, -53.3, 11.5]), np.array([0.1, -0.2, 0.3]), np.array([1.0, -2.0, 0.5])
+    for key, (status, outs) in _call_all(lib, q, qd, acc, p).items():
+        assert status == ERR_ARG, key
+        assert all(np.all(np.isnan(o)) for o in outs), key
+
+
+@pytest.mark.parametrize("where, value", [("q", np.nan), ("q", np.inf), ("qd", -np.inf), ("acc", np.nan),
+                                          ("p", np.nan), ("p", np.inf), ("p", -np.inf)])
+def test_non_finite_inputs_give_err_nonfinite(where, value):
+    lib = generated.load("fatip3")
+    args = {"q": np.radians([27.5, -53.3, 11.5]), "qd": np.array([0.1, -0.2, 0.3]),
+            "acc": np.array([1.0, -2.0, 0.5]), "p": P_GOOD.copy()}
+    args[where][1 if where != "p" else 4] = value
+    uses = {"id": "q qd acc p", "fd": "q qd acc p", "zmp": "q qd acc p", "com": "q qd p", "terms": "q qd p",
+            "lin": "q qd acc p"}
+    for key, (status, outs) in _call_all(lib, args["q"], args["qd"], args["acc"], args["p"]).items():
+        if where in uses[key].split():
+            assert status == ERR_NONFINITE, (key, status)     # zmp: not ERR_NO_CONTACT for a NaN input
+            assert all(np.all(np.isnan(o)) for o in outs), key
+        else:
+            assert status == OK, key
+
+
+def test_overflowing_outputs_give_err_nonfinite_and_valid_calls_stay_ok():
+    lib = generated.load("fatip3")
+    q = np.radians([27.5, -53.3, 11.5])
+    fast = np.array([1e200, 0.0, 0.0])             # finite input, q'^2 overflows to Inf
+    for key in ("id", "zmp", "terms", "fd"):
+        args = {"id": (q, fast, np.zeros(3), P_GOOD), "zmp": (q, fast, np.zeros(3), P_GOOD),
+                "terms": (q, fast, P_GOOD), "fd": (q, fast, np.zeros(3), P_GOOD)}[key]
+        status, outs = lib.call(key, *args)
+        assert status == ERR_NONFINITE and all(np.all(np.isnan(o)) for o in outs), key
+    for key, (status, outs) in _call_all(lib, q, np.array([0.1, -0.2, 0.3]), np.array([1.0, -2.0, 0.5]),
+                                         P_GOOD).items():
+        assert status == OK and all(np.all(np.isfinite(o)) for o in outs), key
+
+
+def test_header_template_is_filled_and_error_codes_documented():
+    text = (generated.model_dir("fatip3") / "fatip3.h").read_text()
+    assert "<NAME>" not in text
+    assert "layout FATIP3_P_* below" in text and "returns FATIP3_OK" in text
+    for code, value in [("FATIP3_OK", OK), ("FATIP3_ERR_NO_CONTACT", ERR_NO_CONTACT), ("FATIP3_ERR_ARG", ERR_ARG),
+                        ("FATIP3_ERR_NONFINITE", ERR_NONFINITE)]:
+        assert f"#define {code} {value} " in text or f"#define {code} {value}\n" in text, code
+
+
 def test_committed_generated_is_up_to_date():
     report = check_generated(load_specs(ROOT / "derive" / "models.toml"), generated.ROOT)
     assert report.ok, str(report)
@@ -194,7 +268,8 @@ def test_check_names_stale_missing_and_extra_files(tmp_path):
     src = root / "fatip3" / "fatip3_casadi.c"
     src.write_text(src.read_text().replace("cos(", "sin(", 1))
     (root / "fatip3" / "fatip3.json").unlink()
-    (root / "fatip3" / "old_model.h").write_text("/* left over */\n")
+    (root / "fatip3" / "old_model.h").write_text(      # a file an earlier derive wrote (its stamp)
+        "/* generated by derive (model old_model, hash 0000000000000000, ...); do not edit */\n")
     proc = subprocess.run(cli, capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 1
     assert "stale: fatip3/fatip3_casadi.c" in proc.stderr
@@ -273,3 +348,275 @@ def test_fixed_parameters_are_baked_in(tmp_path, rng):
     _, (tau, _) = lib.call("id", q, qd, qdd, p6)
     ref = np.asarray(f["id"](q, qd, qdd, np.concatenate([[9.81, 0.0], p6]))[0]).ravel()
     assert rel_err(tau, ref) < 1e-13
+
+
+# --- derive --out DIR never touches the user's files (issue 12, item 3) ------------------------------
+ONE = '[[model]]\nname = "one"\nn_links = 1\n'      # a 1-link model derives in well under a second
+
+
+def _tree(root):
+    """{relative path: bytes} of every file under root (what the user would lose)."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _derive_cli(*args, capsys=None):
+    from derive.__main__ import main
+    rc = main(list(map(str, args)))
+    return rc, (capsys.readouterr().err if capsys else "")
+
+
+@pytest.fixture
+def models_one(tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text(ONE)
+    return path
+
+
+@pytest.fixture
+def user_folder(tmp_path):
+    """A folder holding a user's own files of every kind the old derive deleted or overwrote."""
+    root = tmp_path / "mine"
+    (root / "sub" / "deeper").mkdir(parents=True)
+    files = {"notes.txt": b"keep me\n", "main.c": b"int main(void) { return 0; }\n", "config.json": b"{}\n",
+             "sub/helper.h": b"#define HELPER 1\n", "sub/deeper/data.json": b"[1, 2]\n"}
+    for rel, data in files.items():
+        (root / rel).write_bytes(data)
+    return root
+
+
+def test_derive_refuses_a_folder_with_user_files_and_changes_nothing(models_one, user_folder, capsys):
+    before = _tree(user_folder)
+    rc, err = _derive_cli("--models", models_one, "--out", user_folder, capsys=capsys)
+    assert rc == 2
+    assert "5 file(s) that derive did not write" in err and "main.c" in err and "--force" in err
+    assert _tree(user_folder) == before
+
+
+def test_derive_force_writes_beside_user_files_and_never_removes_them(models_one, user_folder, capsys):
+    before = _tree(user_folder)
+    assert _derive_cli("--models", models_one, "--out", user_folder, "--force", capsys=capsys)[0] == 0
+    after = _tree(user_folder)
+    assert {k: after[k] for k in before} == before                       # byte for byte
+    assert {"one/one.c", "one/one.h", "one/one.json", "CMakeLists.txt"} <= set(after)
+    # regenerating a different model set removes derive's old files only, not the user's
+    two = models_one.with_name("two.toml")
+    two.write_text(ONE.replace('"one"', '"two"'))
+    (user_folder / "one" / "my_notes.txt").write_text("mine, inside a model folder\n")
+    assert _derive_cli("--models", two, "--out", user_folder, "--force", capsys=capsys)[0] == 0
+    after = _tree(user_folder)
+    assert {k: after[k] for k in before} == before
+    assert "one/my_notes.txt" in after and not any(k.startswith("one/one") for k in after)
+    assert "two/two.c" in after
+
+
+def test_derive_never_overwrites_an_unstamped_file_even_with_force(models_one, tmp_path, capsys):
+    root = tmp_path / "out"
+    root.mkdir()
+    (root / "CMakeLists.txt").write_text("project(mine)\n")
+    for extra in ((), ("--force",)):
+        rc, err = _derive_cli("--models", models_one, "--out", root, *extra, capsys=capsys)
+        assert rc == 2 and "CMakeLists.txt exists and was not written by derive" in err
+        assert (root / "CMakeLists.txt").read_text() == "project(mine)\n" and _tree(root).keys() == {"CMakeLists.txt"}
+    (root / "CMakeLists.txt").unlink()
+    (root / "one").write_text("a file where the model folder goes\n")
+    rc, err = _derive_cli("--models", models_one, "--out", root, "--force", capsys=capsys)
+    assert rc == 2 and "one is in the way" in err
+
+
+def test_derive_rewrites_its_own_folder_without_force(models_one, tmp_path, capsys):
+    root = tmp_path / "out"
+    assert _derive_cli("--models", models_one, "--out", root, capsys=capsys)[0] == 0
+    first = _tree(root)
+    (root / "one" / "one.c").write_text("/* generated by derive (model one, hash stale); hand-edited */\n")
+    assert _derive_cli("--models", models_one, "--out", root, capsys=capsys)[0] == 0
+    assert _tree(root) == first
+    assert not [p for p in root.rglob("*.tmp")]                        # no temporary file left behind
+
+
+def test_generated_package_docstring_example_runs():
+    """The example in generated/__init__.py is a doctest; its numbers are hand-computed (point masses
+    at the link tips, 10 deg lean: x_com = 0.10595 m, u_1 = -g M x_com = -5.0963 N m, F_z = g M)."""
+    import doctest
+    result = doctest.testmod(generated, verbose=False)
+    assert result.attempted >= 8 and result.failed == 0
+
+
+# --- the build cache (issue 12, item 4): per-user, 0700, checked before loading ------------------------
+PLANT = r"""
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) { FILE *f = fopen(MARKER, "w"); if (f) fclose(f); }
+int fatip3_check_params(const double *p) { (void)p; return -1; }
+"""
+
+
+@pytest.fixture
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    return tmp_path / "xdg" / "standup" / "build"
+
+
+def _plant(tmp_path, where):
+    """A library with a constructor that leaves a marker file, at ``where``."""
+    marker = tmp_path / "planted-library-ran"
+    src = tmp_path / "plant.c"
+    src.write_text(PLANT)
+    gcc(["-shared", "-fPIC", f'-DMARKER="{marker}"', src, "-o", where])
+    return marker
+
+
+def test_build_cache_is_private_and_keyed_by_sources(private_cache, tmp_path):
+    lib = generated.build_shared("fatip3")
+    assert lib.parent == private_cache
+    st = private_cache.stat()
+    assert st.st_uid == os.getuid() and (st.st_mode & 0o777) == 0o700
+    assert generated.load_library(lib).fatip3_check_params is not None
+    # a header change (not only a .c change) gives another library
+    root = tmp_path / "copy"
+    shutil.copytree(generated.ROOT, root, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    (root / "fatip3" / "fatip3.h").write_text((root / "fatip3" / "fatip3.h").read_text() + "\n/* changed */\n")
+    assert generated.build_shared("fatip3", root=root) != lib
+
+
+def test_planted_library_in_the_old_shared_location_is_never_used(private_cache, tmp_path, monkeypatch):
+    shared = tmp_path / "tmp"
+    (shared / "standup-build").mkdir(parents=True)
+    monkeypatch.setattr("tempfile.tempdir", str(shared))
+    real = generated.build_shared("fatip3")
+    marker = _plant(tmp_path, shared / "standup-build" / real.name)   # the name another user could predict
+    assert generated.build_shared("fatip3") == real
+    generated.load_library(real)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("mode", [0o777, 0o770, 0o755])
+def test_a_cache_folder_others_can_write_or_read_is_refused(private_cache, tmp_path, mode):
+    lib = generated.build_shared("fatip3")
+    marker = _plant(tmp_path, lib)                  # same name, now the planted code
+    os.chmod(private_cache, mode)
+    if mode & 0o022:
+        with pytest.raises(generated.BuildError, match="mode 0"):
+            generated.build_shared("fatip3")
+        with pytest.raises(generated.BuildError, match="refusing"):
+            generated.load_library(lib)
+        assert not marker.exists()
+    else:                                            # ours, not writable by others: tightened to 0700
+        generated.build_shared("fatip3")
+        assert (private_cache.stat().st_mode & 0o777) == 0o700
+
+
+def test_a_library_writable_by_others_or_owned_by_another_user_is_refused(private_cache, tmp_path):
+    lib = generated.build_shared("fatip3")
+    marker = _plant(tmp_path, lib)
+    os.chmod(lib, 0o777)
+    with pytest.raises(generated.BuildError, match="refusing to load"):
+        generated.build_shared("fatip3")
+    with pytest.raises(generated.BuildError, match="refusing to load"):
+        generated.load_library(lib)
+    os.chmod(lib, 0o755)
+    if os.getuid() == 0:                             # as root (CI) the other-owner case can be made
+        os.chown(lib, 12345, 12345)
+        with pytest.raises(generated.BuildError, match="refusing to load"):
+            generated.load_library(lib)
+        os.chown(lib, 0, 0)
+        os.chown(private_cache, 12345, 12345)
+        with pytest.raises(generated.BuildError, match="belongs to uid 12345"):
+            generated.build_shared("fatip3")
+    assert not marker.exists()
+
+
+# --- bad model files: a named error (file, model, key), exit 2, no traceback (issue 12) ----------------
+BAD_MODELS = [
+    ('fixed = { g = inf }', "model[0] (fatip3): fixed.g = inf must be finite"),
+    ('fixed = { g = nan }', "model[0] (fatip3): fixed.g = nan"),
+    ('fixed = 5', "model[0] (fatip3): fixed = 5 must be a table"),
+    ('fixed = { g = true }', "model[0] (fatip3): fixed.g = True must be a number"),
+    ('link_names = "abc"', "model[0] (fatip3): link_names = 'abc' must be a list"),
+    ('link_names = ["a", 3, "c"]', "model[0] (fatip3): link_names[1] = 3 is not a valid C identifier"),
+    ('description = 3', "model[0] (fatip3): description = 3 must be a string"),
+    ('com_offset = "yes"', "model[0] (fatip3): com_offset = 'yes' must be true or false"),
+]
+
+
+def _models_text(extra, n_links="3"):
+    return f'[[model]]\nname = "fatip3"\nn_links = {n_links}\n{extra}\n'
+
+
+@pytest.mark.parametrize("extra, msg", BAD_MODELS)
+def test_bad_model_keys_are_named(extra, msg, tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text(extra))
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 2 and f"{path}: {msg}" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("n_links, msg", [("25", "n_links = 25: at most 12 links"), ("2.5", "n_links = 2.5"),
+                                          ('"3"', "n_links = '3'"), ("true", "n_links = True")])
+def test_n_links_out_of_range_or_not_an_integer_is_refused_at_once(n_links, msg, tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text("", n_links))
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 2 and msg in err and "model[0] (fatip3)" in err
+
+
+def test_models_file_syntax_bom_folder_and_binary(tmp_path, capsys):
+    path = tmp_path / "models.toml"
+    path.write_text('[[model]]\nname = "fatip3"\nn_links = = 3\n')
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and f"{path}: not valid TOML" in err and "line 3" in err
+    path.write_bytes(b"\xef\xbb\xbf" + ONE.encode())               # a UTF-8 byte-order mark is fine
+    rc, err = _derive_cli("--models", path, "--out", tmp_path / "bom", capsys=capsys)
+    assert rc == 0 and (tmp_path / "bom" / "one" / "one.h").is_file()
+    path.write_bytes(b"\x00\xff\xfe binary")
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and "not UTF-8 text (byte 1)" in err
+    rc, err = _derive_cli("--models", tmp_path, "--check", capsys=capsys)
+    assert rc == 2 and "is a folder, not a model file" in err
+    path.write_text("model = [1, 2]\n")
+    rc, err = _derive_cli("--models", path, "--check", capsys=capsys)
+    assert rc == 2 and "model[0]: 1 is not a table" in err
+
+
+def test_both_command_lines_exit_2_without_traceback(tmp_path, user_folder, capsys):
+    from standup.cli import main as standup_main
+    path = tmp_path / "models.toml"
+    path.write_text(_models_text("fixed = { g = inf }"))
+    proc = subprocess.run([sys.executable, "-m", "derive", "--models", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2 and "fixed.g = inf must be finite" in proc.stderr and "Traceback" not in proc.stderr
+    assert standup_main(["derive", "--models", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "fixed.g = inf must be finite" in capsys.readouterr().err
+    path.write_text(ONE)
+    before = _tree(user_folder)
+    assert standup_main(["derive", "--models", str(path), "--out", str(user_folder)]) == 2
+    assert "did not write" in capsys.readouterr().err and _tree(user_folder) == before
+    assert standup_main(["derive", "--models", str(path), "--out", str(user_folder), "--force"]) == 0
+    after = _tree(user_folder)
+    assert {k: after[k] for k in before} == before and "one/one.c" in after
+
+
+def test_fuzz_target_of_the_generated_api_passes_its_seed_corpus(tmp_path):
+    """tests/fuzz/generated_fuzz.c (the libFuzzer property: OK with finite outputs or a documented code)
+    run once over the committed seeds, one per documented error; tests/fuzz/run_generated.sh fuzzes."""
+    if shutil.which("clang") is None:
+        if os.environ.get("CI"):
+            pytest.fail("clang (with libFuzzer) is missing but CI is set: apt-get install clang")
+        pytest.skip("needs clang with libFuzzer (apt-get install clang)")
+    fuzz = ROOT / "tests" / "fuzz"
+    corpus = fuzz / "corpus" / "generated"
+    from importlib.util import module_from_spec, spec_from_file_location
+    spec = spec_from_file_location("generated_corpus", fuzz / "generated_corpus.py")
+    mod = module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert {p.name: p.read_bytes() for p in corpus.iterdir()} == mod.seeds()    # committed = what the script writes
+    d = generated.model_dir("fatip3")
+    exe = tmp_path / "generated_fuzz"
+    proc = subprocess.run(["clang", "-g", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                           "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all", f"-I{d}",
+                           str(fuzz / "generated_fuzz.c"), *map(str, generated.sources("fatip3")), "-o", str(exe),
+                           "-lm"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run([str(exe), "-runs=0", f"-artifact_prefix={tmp_path}/", str(corpus)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "INITED" in proc.stderr
