@@ -1,157 +1,18 @@
 /* Unit tests of the controller in C (run by ctest and by tests/test_controller.py, also under
- * -fsanitize=address,undefined).  Prints "N passed, N failed".
+ * -fsanitize=address,undefined): the blob loader, the configuration and start checks, the clean run
+ * and the model's view, slew, blend and clamp.  The watchdogs are in test_watchdogs.c.  Prints
+ * "N passed, N failed".
  *
  * Expected values come from outside the controller: blob bytes written here by hand, the model's ZMP
- * and joint torques from eq. 1 and a moment balance written out below (point masses at the link tips),
- * joint ranges in counts from robot.toml's DH ranges times the encoder signs, by hand. */
-#include <math.h>
-#include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
+ * and joint torques from eq. 1 and a moment balance written out (test_common.h), joint ranges in counts
+ * from robot.toml's DH ranges times the encoder signs, by hand. */
+#include "test_common.h"
 
-#include "standup_controller.h"
-
-#define PI 3.14159265358979323846
-
-static int passed = 0, failed = 0;
-#define CHECK(cond, what) do { if (cond) ++passed; else { ++failed; printf("FAIL %s (line %d)\n", what, __LINE__); } } while (0)
-
-static sc_trajectory traj, traj2;
-static unsigned char blob[SC_BLOB_HEADER_BYTES + 400 * 9 * 8];
-
-static void wr_u32(unsigned char *p, unsigned v) { p[0] = v; p[1] = v >> 8; p[2] = v >> 16; p[3] = v >> 24; }
-static void wr_f64(unsigned char *p, double d) {
-  unsigned long long u; int i; memcpy(&u, &d, 8); for (i = 0; i < 8; ++i) p[i] = (unsigned char)(u >> (8 * i));
-}
-static unsigned fnv(unsigned h, const unsigned char *p, size_t n) {
-  size_t i; for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; } return h & 0xFFFFFFFFu;
-}
-/* checksum over the header's first 60 bytes and the payload, at byte 60 */
-static void reseal(unsigned char *b, size_t len) { wr_u32(b + 60, fnv(fnv(2166136261u, b, 60), b + 64, len - 64)); }
-
-static double knee_extra = 0.0;     /* added to q2 at the end: drives the knee past its limit */
-
-/* the test plan: sample k of n at s = k / (n - 1) */
-static void sample(double s, double q[3], double qd[3], double qdd[3]) {
-  q[0] = 0.48 - 0.08 * s; q[1] = -0.93 + 0.6 * s + knee_extra * s; q[2] = 0.20 - 0.2 * s;
-  qd[0] = 0.2; qd[1] = -0.5 + s; qd[2] = 0.4 * s;            /* not the derivatives of q: only the */
-  qdd[0] = 1.0 - 2.0 * s; qdd[1] = 0.7; qdd[2] = -0.9 * s;   /* model diagnostics read them */
-}
-
-static size_t make_blob(int n, double dt) {
-  size_t k, j, len = SC_BLOB_HEADER_BYTES + (size_t)n * 72;
-  memset(blob, 0, sizeof blob);
-  memcpy(blob, "SUTRAJ02", 8);
-  wr_u32(blob + 8, (unsigned)n);
-  wr_u32(blob + 12, 72);
-  wr_f64(blob + 16, dt);
-  memcpy(blob + 24, "0123456789abcdef", 16);
-  wr_u32(blob + 40, 64);
-  for (k = 0; k < (size_t)n; ++k) {
-    double q[3], qd[3], qdd[3];
-    sample((double)k / (n - 1), q, qd, qdd);
-    for (j = 0; j < 3; ++j) {
-      wr_f64(blob + 64 + (k * 9 + j) * 8, q[j]);
-      wr_f64(blob + 64 + (k * 9 + 3 + j) * 8, qd[j]);
-      wr_f64(blob + 64 + (k * 9 + 6 + j) * 8, qdd[j]);
-    }
-  }
-  reseal(blob, len);
-  return len;
-}
-
-/* robot.toml [joints] DH ranges (deg, right leg) hip [-82, 71], knee [-1, 130], ankle [-61, 61] times
- * the encoder signs (hip -209, knee +209, ankle +209 counts per DH degree); the left leg mirrored */
-static const int32_t JLO[6] = {-71 * 209, -1 * 209, -61 * 209, -82 * 209, -130 * 209, -61 * 209};
-static const int32_t JHI[6] = {82 * 209, 130 * 209, 61 * 209, 71 * 209, 1 * 209, 61 * 209};
-static const int SAG[6] = {SC_R_HIP, SC_R_KNEE, SC_R_ANKLE, SC_L_HIP, SC_L_KNEE, SC_L_ANKLE};
-
-static void config(sc_config *g) {
-  static const double a[4] = {-0.000511442165922347, -0.00431680985291347, -0.00190860811406884, -0.00273130547437799};
-  static const double b[4] = {14.2344584677124, 20.0368094245786, 16.1762141645121, 17.9329045580485};
-  static const double c[4] = {-3303.68631948028, -4647.39660095324, -4048.92220894045, -4073.06323857914};
-  static const double L[3] = {-3.57586719910526e-10, 7.7095407236468e-06, 0.898027268163567};
-  double p[8] = {9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264};
-  memset(g, 0, sizeof *g);
-  g->period_s = 0.002;
-  memcpy(g->params, p, sizeof p);
-  g->theta_lo[0] = -60 * PI / 180; g->theta_hi[0] = 60 * PI / 180;
-  g->theta_lo[1] = -129 * PI / 180; g->theta_hi[1] = 0.0;
-  g->theta_lo[2] = -70 * PI / 180; g->theta_hi[2] = 81 * PI / 180;
-  g->max_step_deg = 1.0; g->support_lo = -0.040; g->support_hi = 0.068;
-  g->seat_off_s = 0.1; g->zmp_out_time_s = 0.05; g->tracking_limit_deg = 10.0; g->stale_time_s = 0.05;
-  g->fsr_min = 0.0; g->fsr_max = 4095.0; g->encoder_limit = 209 * 200;
-  memcpy(g->joint_lo, JLO, sizeof JLO); memcpy(g->joint_hi, JHI, sizeof JHI);
-  memcpy(g->fsr_right.a, a, sizeof a); memcpy(g->fsr_right.b, b, sizeof b); memcpy(g->fsr_right.c, c, sizeof c);
-  memcpy(g->fsr_right.L, L, sizeof L);
-  g->fsr_right.LX = 0.047; g->fsr_right.LY = 0.083; g->fsr_right.MX = 0.0185; g->fsr_right.MY = 0.0275;
-  g->fsr_right.kgf = 0.00981; g->fsr_right.threshold = 10.0;
-  g->fsr_left = g->fsr_right;
-}
-
-/* eq. 1 by hand for point masses m_i at the link tips, heights from the sole (ankle h above it), and
- * each joint's torque from the moment balance of the links beyond it (u_k: link k-1 on link k) */
-static double zmp_by_hand(const double *p, const double *q, const double *qd, const double *qdd, double u[3]) {
-  double x[4] = {0}, z[4] = {0}, xa[4] = {0}, za[4] = {0}, num = 0.0, den = 0.0;
-  int i, k;
-  for (i = 1; i <= 3; ++i) {
-    double l = p[4 + i], s = sin(q[i - 1]), co = cos(q[i - 1]);
-    x[i] = x[i - 1] + l * s; z[i] = z[i - 1] + l * co;
-    xa[i] = xa[i - 1] + l * (co * qdd[i - 1] - s * qd[i - 1] * qd[i - 1]);
-    za[i] = za[i - 1] + l * (-s * qdd[i - 1] - co * qd[i - 1] * qd[i - 1]);
-    num += p[1 + i] * (x[i] * (za[i] + p[0]) - (z[i] + p[1]) * xa[i]);
-    den += p[1 + i] * (za[i] + p[0]);
-  }
-  for (k = 1; k <= 3; ++k) {
-    u[k - 1] = 0.0;
-    for (i = k; i <= 3; ++i)
-      u[k - 1] -= p[1 + i] * ((x[i] - x[k - 1]) * (za[i] + p[0]) - (z[i] - z[k - 1]) * xa[i]);
-  }
-  return num / den;
-}
-
-/* a foot's ZMP (y, sagittal) and force from raw FSR values: the formula of fsr.toml / the data README */
-static double foot_by_hand(const sc_fsr_calibration *k, const double *s, double *force) {
-  double p[4], qn[4], r = 0.0;
-  int i;
-  for (i = 0; i < 4; ++i) {
-    p[i] = k->a[i] * s[i] * s[i] + k->b[i] * s[i] + k->c[i];
-    qn[i] = k->L[0] * pow(p[i], 3) + k->L[1] * p[i] * p[i] + k->L[2] * p[i];
-    r += p[i];
-  }
-  *force = (k->L[0] * pow(r, 3) + k->L[1] * r * r + k->L[2] * r) * k->kgf;
-  return (qn[0] + qn[1]) * k->LY * k->kgf / *force - k->MY;
-}
-
-/* foot sensor readings (raw counts, from the calibration by hand): both feet about +12 mm, past the toe
- * (+72 mm), behind the heel (-61 mm), and an unloaded foot (force below the threshold: undefined) */
-static const double INSIDE_R[4] = {400, 350, 410, 360}, INSIDE_L[4] = {380, 340, 390, 350};
-static const double TOE[4] = {378.6, 360.3, 235.7, 215.1}, HEEL[4] = {185.2, 207.0, 415.4, 379.7};
-static const double UNLOADED[4] = {10, 11, 12, 13};
-
-/* live sensors: the pattern p with a jitter of +-0.5 on one channel per step (never frozen) */
-static void live(double *out, const double *p, int k) {
-  memcpy(out, p, 4 * sizeof *out);
-  out[k % 4] += (k % 2) ? 0.5 : -0.5;
-}
-
-static int32_t hold[SC_N_JOINTS];
-static void seated_hold(void) {
-  memset(hold, 0, sizeof hold);
-  hold[SC_R_ANKLE] = (int32_t)lround(-0.48 * 180 / PI * 209); hold[SC_L_ANKLE] = -hold[SC_R_ANKLE];
-  hold[SC_R_KNEE] = (int32_t)lround(-(-0.93 - 0.48) * 180 / PI * 209); hold[SC_L_KNEE] = -hold[SC_R_KNEE];
-  hold[SC_R_HIP] = (int32_t)lround((0.20 + 0.93) * 180 / PI * 209); hold[SC_L_HIP] = -hold[SC_R_HIP];
-}
-
-/* one step with perfect encoders (= the last command) and the given sensor patterns */
-static int step_with(sc_controller *c, const double *r, const double *l, int k, int32_t *cmd, sc_diagnostics *d) {
-  int32_t enc[SC_N_JOINTS];
-  double fr[4], fl[4];
-  memcpy(enc, c->last_cmd, sizeof enc);
-  live(fr, r, k); live(fl, l, k + 1);
-  return sc_step(c, enc, fr, fl, cmd, d);
-}
+int passed = 0, failed = 0;
+sc_trajectory traj, traj2;
+unsigned char blob[SC_BLOB_HEADER_BYTES + 400 * 9 * 8];
+double knee_extra = 0.0;
+int32_t hold[SC_N_JOINTS];
 
 static void test_blob(void) {
   size_t len = make_blob(400, 0.002), i;
@@ -360,8 +221,11 @@ static void test_config_validation(void) {
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite sample");
   traj2 = traj; traj2.q[7][2] = NAN;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: NaN hip sample");
-  traj2 = traj; traj2.qd[5][1] = -INFINITY;
+  traj2 = traj; traj2.qd[5][2] = -INFINITY;
   CHECK(sc_init(&c, &g, &traj2, hold) == SC_ERR_SAMPLE, "init: infinite velocity sample");
+  /* what lies beyond the n samples is never read */
+  traj2 = traj; traj2.q[traj.n][0] = traj2.qd[traj.n][0] = traj2.qdd[traj.n][0] = NAN;
+  CHECK(sc_init(&c, &g, &traj2, hold) == SC_OK, "init: a NaN past the last sample is not read");
   CHECK(sc_init(&c, NULL, &traj, hold) == SC_ERR_ARG && sc_init(&c, &g, NULL, hold) == SC_ERR_ARG &&
         sc_init(&c, &g, &traj, NULL) == SC_ERR_ARG && sc_init(NULL, &g, &traj, hold) == SC_ERR_ARG, "init: NULL");
   for (i = 0; i < 6; ++i) {
@@ -398,17 +262,18 @@ static void test_config_validation(void) {
 }
 
 /* sc_foot_zmp on a calibration simple enough to compute by hand: p_i = c_i (a = b = 0), loads linear
- * (L = 0, 0, 1), kgf 1: F = sum c_i, x = (c0 + c2) LX / F - MX, y = (c0 + c1) LY / F - MY */
+ * (L = 0, 0, 1), kgf 2: F = 2 sum c_i = 30, x = 2 (c0 + c2) LX / F - MX = 20 LX / 30 - MX,
+ * y = 2 (c0 + c1) LY / F - MY = 24 LY / 30 - MY (every channel a different load) */
 static void test_foot_zmp(void) {
   sc_fsr_calibration k;
   double raw[4] = {1, 2, 3, 4}, x, y, f;
   memset(&k, 0, sizeof k);
-  k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 2;
-  k.L[2] = 1.0; k.kgf = 1.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 16.0;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 16.0 && fabs(x - (10.0 * 0.05 / 16 - 0.01)) < 1e-15 &&
-        fabs(y - (12.0 * 0.08 / 16 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
-  k.threshold = 16.5;
-  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 16.0 && isnan(x) && isnan(y), "below the threshold: undefined");
+  k.c[0] = 8; k.c[1] = 4; k.c[2] = 2; k.c[3] = 1;
+  k.L[2] = 1.0; k.kgf = 2.0; k.LX = 0.05; k.LY = 0.08; k.MX = 0.01; k.MY = 0.02; k.threshold = 30.0;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 1 && f == 30.0 && fabs(x - (20.0 * 0.05 / 30 - 0.01)) < 1e-15 &&
+        fabs(y - (24.0 * 0.08 / 30 - 0.02)) < 1e-15, "foot ZMP by hand, force exactly at the threshold: defined");
+  k.threshold = 30.5;
+  CHECK(sc_foot_zmp(&k, raw, &x, &y, &f) == 0 && f == 30.0 && isnan(x) && isnan(y), "below the threshold: undefined");
 }
 
 /* a trajectory of SC_MAX_SAMPLES samples loads and plays to its end (the last interpolation interval
@@ -452,21 +317,6 @@ static void test_full_capacity(const sc_config *g) {
   CHECK(c.k == 2147483647, "step counter saturates");
 }
 
-/* sensors reading exactly 0 from the first step: the first reading is never "unchanged" (the previous
- * readings start as NaN), so 25 unchanged periods (steps 1..25) are tolerated and step 26 faults */
-static void test_stale_from_start(const sc_config *g) {
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t cmd[SC_N_JOINTS];
-  double zero[4] = {0, 0, 0, 0};
-  int k, st = 0;
-  sc_init(&c, g, &traj, hold);
-  for (k = 0; k <= 25; ++k) st = sc_step(&c, c.last_cmd, zero, zero, cmd, &d);
-  CHECK(st == SC_RUNNING, "stale: the first reading counts as changed");
-  st = sc_step(&c, c.last_cmd, zero, zero, cmd, &d);
-  CHECK(st == SC_FAULT && c.fault == SC_FAULT_SENSOR_STALE, "stale: the 26th unchanged reading faults");
-}
-
 static void test_clean_run_and_model(const sc_config *g) {
   sc_controller c;
   sc_diagnostics d;
@@ -474,6 +324,7 @@ static void test_clean_run_and_model(const sc_config *g) {
   int k, st = -1, model_ok = 1, u_ok = 1, done_at = -1, held_ok = 1, i;
   int32_t saved0 = hold[0], saved20 = hold[20];
   hold[0] = 123; hold[20] = -77;
+  traj.q[traj.n][0] = traj.q[traj.n][1] = traj.qd[traj.n][0] = traj.qdd[traj.n][0] = NAN;   /* never read */
   CHECK(sc_init(&c, g, &traj, hold) == SC_OK, "init");
   /* a clean run: sensors alive, encoders follow, ZMP inside the sole (about +12 mm here) */
   for (k = 0; k < 450; ++k) {
@@ -560,261 +411,6 @@ static void test_slew_and_blend(const sc_config *g) {
   hold[SC_R_KNEE] = saved; hold[SC_L_KNEE] = -saved;
 }
 
-/* The ZMP watchdog's timing at 1 ms: zmp_out_time_s = 0.1 s tolerates 100 periods outside, faults on the
- * 101st; back inside resets the count.  Returns the number of periods outside before the fault (0: none). */
-static int zmp_run(double seat_off, const double *pattern_out, int n_out, const double *between, int n_between,
-                   int n_out2, int *fault_code) {
-  static sc_trajectory t1;
-  sc_config g;
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t cmd[SC_N_JOINTS];
-  int k = 0, i, outside = 0;
-  config(&g);
-  g.period_s = 0.001; g.zmp_out_time_s = 0.1; g.seat_off_s = seat_off;
-  make_blob(400, 0.001);
-  if (sc_load_trajectory(blob, 64 + 400 * 72, NULL, 0.001, &t1) != SC_OK || sc_init(&c, &g, &t1, hold) != SC_OK) return -1;
-  for (i = 0; i < 20; ++i, ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
-  for (i = 0; i < n_out && c.state == SC_RUNNING; ++i, ++k) { step_with(&c, pattern_out, pattern_out, k, cmd, &d); ++outside; }
-  for (i = 0; i < n_between && c.state == SC_RUNNING; ++i, ++k) step_with(&c, between, between, k, cmd, &d);
-  for (i = 0; i < n_out2 && c.state == SC_RUNNING; ++i, ++k) { step_with(&c, pattern_out, pattern_out, k, cmd, &d); ++outside; }
-  *fault_code = c.fault;
-  return c.state == SC_FAULT ? outside : 0;
-}
-
-/* a ZMP exactly on the window's edge counts as inside: a calibration that gives y = LY - MY exactly
- * whatever the raw values (p_i = c_i, all load on channel 0, a power of two) */
-static int edge_run(double seat_off, int upper) {
-  static sc_trajectory t1;
-  sc_config g;
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t cmd[SC_N_JOINTS];
-  double y;
-  int k;
-  config(&g);
-  g.period_s = 0.001; g.zmp_out_time_s = 0.01; g.seat_off_s = seat_off;
-  memset(&g.fsr_right, 0, sizeof g.fsr_right);
-  g.fsr_right.c[0] = 64.0; g.fsr_right.L[2] = 1.0; g.fsr_right.kgf = 1.0; g.fsr_right.threshold = 10.0;
-  g.fsr_right.LX = 0.05; g.fsr_right.LY = 0.08; g.fsr_right.MY = 0.02;
-  g.fsr_left = g.fsr_right;
-  y = 64.0 * 0.08 * 1.0 / 64.0 - 0.02;
-  if (upper) { g.support_hi = y; g.support_lo = y - 0.1; } else { g.support_lo = y; g.support_hi = y + 0.1; }
-  make_blob(400, 0.001);
-  if (sc_load_trajectory(blob, 64 + 400 * 72, NULL, 0.001, &t1) != SC_OK || sc_init(&c, &g, &t1, hold) != SC_OK) return -1;
-  for (k = 0; k < 100; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
-  return d.zmp_measured == y && c.state == SC_RUNNING;
-}
-
-static void test_zmp_watchdog(void) {
-  int code, n;
-  CHECK(edge_run(100.0, 1) == 1, "before seat-off: a ZMP exactly on the toe edge is inside");
-  CHECK(edge_run(0.0, 1) == 1 && edge_run(0.0, 0) == 1, "after seat-off: a ZMP exactly on either edge is inside");
-  /* after seat-off (seat_off 0): either edge */
-  n = zmp_run(0.0, TOE, 100, NULL, 0, 0, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: 100 periods past the toe tolerated");
-  n = zmp_run(0.0, TOE, 101, NULL, 0, 0, &code);
-  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: the 101st period past the toe faults");
-  n = zmp_run(0.0, HEEL, 100, NULL, 0, 0, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: 100 periods behind the heel tolerated");
-  n = zmp_run(0.0, HEEL, 200, NULL, 0, 0, &code);
-  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: the 101st period behind the heel faults");
-  n = zmp_run(0.0, UNLOADED, 200, NULL, 0, 0, &code);
-  CHECK(n == 101 && code == SC_FAULT_ZMP, "after seat-off: an undefined ZMP counts as outside");
-  /* reset on return inside */
-  n = zmp_run(0.0, TOE, 80, INSIDE_R, 1, 80, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "after seat-off: one period back inside resets the count");
-  n = zmp_run(0.0, TOE, 80, INSIDE_R, 1, 101, &code);
-  CHECK(n == 80 + 101 && code == SC_FAULT_ZMP, "after seat-off: after a reset the full time again");
-  /* before seat-off: the toe edge only */
-  n = zmp_run(100.0, HEEL, 300, NULL, 0, 0, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: behind the heel is no fault (the chair)");
-  n = zmp_run(100.0, TOE, 100, NULL, 0, 0, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: 100 periods past the toe tolerated");
-  n = zmp_run(100.0, TOE, 101, NULL, 0, 0, &code);
-  CHECK(n == 101 && code == SC_FAULT_ZMP, "before seat-off: the 101st period past the toe faults");
-  n = zmp_run(100.0, TOE, 80, HEEL, 1, 80, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: back behind the toe resets the count");
-  n = zmp_run(100.0, TOE, 60, UNLOADED, 30, 40, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: an undefined ZMP does not count...");
-  n = zmp_run(100.0, TOE, 60, UNLOADED, 30, 41, &code);
-  CHECK(n == 101 && code == SC_FAULT_ZMP, "...and does not reset the count");
-  n = zmp_run(100.0, UNLOADED, 300, NULL, 0, 0, &code);
-  CHECK(n == 0 && code == SC_FAULT_NONE, "before seat-off: unloaded feet are no fault");
-  /* the switch at seat-off: behind the heel (from step 20) is tolerated until seat_off_s (steps 20..70:
-   * 51 periods), then counts */
-  /* at t = seat_off_s exactly (50 x 1 ms = 0.05 in doubles) the heel edge already counts: 30 periods
-   * behind the heel before it (steps 20..49), then 101 */
-  n = zmp_run(0.05, HEEL, 200, NULL, 0, 0, &code);
-  CHECK(n == 30 + 101 && code == SC_FAULT_ZMP, "behind the heel counts from t = seat_off_s on");
-  n = zmp_run(0.0705, HEEL, 200, NULL, 0, 0, &code);
-  CHECK(n == 51 + 101 && code == SC_FAULT_ZMP, "behind the heel counts from seat-off on");
-}
-
-/* sensors of one foot frozen: stale_time_s 0.05 s at 2 ms tolerates 25 unchanged periods, faults on the 26th */
-static void test_stale_per_foot(const sc_config *g) {
-  int foot, extra;
-  for (foot = 0; foot < 3; ++foot)
-    for (extra = 25; extra <= 26; ++extra) {
-      sc_controller c;
-      sc_diagnostics d;
-      int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
-      double fr[4], fl[4], frozen_r[4], frozen_l[4];
-      int k;
-      sc_init(&c, g, &traj, hold);
-      for (k = 0; k < 30; ++k) step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
-      live(frozen_r, INSIDE_R, k - 1); live(frozen_l, INSIDE_L, k);     /* the last values sent */
-      for (; k < 30 + extra; ++k) {
-        memcpy(enc, c.last_cmd, sizeof enc);
-        live(fr, INSIDE_R, k); live(fl, INSIDE_L, k + 1);
-        if (foot != 1) memcpy(fr, frozen_r, sizeof fr);
-        if (foot != 0) memcpy(fl, frozen_l, sizeof fl);
-        sc_step(&c, enc, fr, fl, cmd, &d);
-      }
-      if (extra == 25) CHECK(c.state == SC_RUNNING, "stale: 25 unchanged periods tolerated");
-      else CHECK(c.state == SC_FAULT && c.fault == SC_FAULT_SENSOR_STALE,
-                 foot == 0 ? "stale: right foot alone frozen" : foot == 1 ? "stale: left foot alone frozen" : "stale: both");
-    }
-  /* one channel of a foot changing is enough */
-  {
-    sc_controller c;
-    sc_diagnostics d;
-    int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
-    double fr[4], fl[4];
-    int k;
-    sc_init(&c, g, &traj, hold);
-    for (k = 0; k < 100; ++k) {
-      memcpy(enc, c.last_cmd, sizeof enc);
-      memcpy(fr, INSIDE_R, sizeof fr); memcpy(fl, INSIDE_L, sizeof fl);
-      fr[3] += k % 2; fl[0] += k % 2;
-      sc_step(&c, enc, fr, fl, cmd, &d);
-    }
-    CHECK(c.state == SC_RUNNING, "stale: one live channel per foot is no fault");
-  }
-}
-
-/* encoder range (each sagittal joint its own, from robot.toml; the others +-encoder_limit) and tracking,
- * both legs; fault code recorded on the step */
-static int one_step_fault(const sc_config *g, int col, int32_t value, int relative) {
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
-  double fr[4], fl[4];
-  sc_init(&c, g, &traj, hold);
-  step_with(&c, INSIDE_R, INSIDE_L, 0, cmd, &d);
-  memcpy(enc, c.last_cmd, sizeof enc);
-  enc[col] = relative ? enc[col] + value : value;
-  live(fr, INSIDE_R, 1); live(fl, INSIDE_L, 2);
-  sc_step(&c, enc, fr, fl, cmd, &d);
-  return c.state == SC_FAULT ? c.fault : SC_FAULT_NONE;
-}
-
-static void test_encoders(const sc_config *g) {
-  sc_config wide = *g;
-  int j, i, ok_edges = 1, bad_out = 1, ok_other = 1, ok_track = 1, bad_track = 1, ub = 1;
-  wide.tracking_limit_deg = 90.0;
-  for (j = 0; j < 6; ++j) {
-    /* at the edge: no range fault (tracking may trip for far edges: checked separately) */
-    if (one_step_fault(&wide, SAG[j], JHI[j], 0) == SC_FAULT_ENCODER_RANGE) ok_edges = 0;
-    if (one_step_fault(&wide, SAG[j], JLO[j], 0) == SC_FAULT_ENCODER_RANGE) ok_edges = 0;
-    if (one_step_fault(&wide, SAG[j], JHI[j] + 1, 0) != SC_FAULT_ENCODER_RANGE) bad_out = 0;
-    if (one_step_fault(&wide, SAG[j], JLO[j] - 1, 0) != SC_FAULT_ENCODER_RANGE) bad_out = 0;
-    /* tracking 10 deg = 2090 counts either way, both legs */
-    if (one_step_fault(g, SAG[j], 2090, 1) != SC_FAULT_NONE || one_step_fault(g, SAG[j], -2090, 1) != SC_FAULT_NONE)
-      ok_track = 0;
-    if (one_step_fault(g, SAG[j], 2091, 1) != SC_FAULT_TRACKING || one_step_fault(g, SAG[j], -2091, 1) != SC_FAULT_TRACKING)
-      bad_track = 0;
-    if (one_step_fault(g, SAG[j], INT32_MIN, 0) != SC_FAULT_ENCODER_RANGE ||
-        one_step_fault(g, SAG[j], INT32_MAX, 0) != SC_FAULT_ENCODER_RANGE) ub = 0;
-  }
-  CHECK(ok_edges, "encoder at its joint's range edge: no range fault");
-  CHECK(bad_out, "encoder one count outside its joint's range (either leg): range fault");
-  CHECK(ok_track, "tracking: 10 deg off tolerated, both legs");
-  CHECK(bad_track, "tracking: 10 deg + 1 count off faults, both legs");
-  CHECK(ub, "INT32_MIN / INT32_MAX counts: range fault (no overflow)");
-  CHECK(one_step_fault(g, SC_L_KNEE, -30000, 0) == SC_FAULT_ENCODER_RANGE, "l_knee = -30000 is a range fault");
-  CHECK(one_step_fault(&wide, SC_R_KNEE, -20000, 0) == SC_FAULT_ENCODER_RANGE, "r_knee = -20000: outside the knee's range");
-  for (i = 0; i < SC_N_JOINTS; ++i) {
-    int sag = 0;
-    for (j = 0; j < 6; ++j) sag |= SAG[j] == i;
-    if (sag) continue;
-    if (one_step_fault(g, i, 209 * 200, 0) != SC_FAULT_NONE || one_step_fault(g, i, -209 * 200, 0) != SC_FAULT_NONE) ok_other = 0;
-    if (one_step_fault(g, i, 209 * 200 + 1, 0) != SC_FAULT_ENCODER_RANGE ||
-        one_step_fault(g, i, -209 * 200 - 1, 0) != SC_FAULT_ENCODER_RANGE || one_step_fault(g, i, INT32_MIN, 0) !=
-        SC_FAULT_ENCODER_RANGE) ok_other = 0;
-  }
-  CHECK(ok_other, "other joints: +-encoder_limit, edges included");
-}
-
-/* each fault: it is raised when expected, and the commands then hold the posture at the fault */
-static void test_faults_hold_posture(const sc_config *g) {
-  static const int faults[7] = {SC_FAULT_SENSOR_NAN, SC_FAULT_SENSOR_RANGE, SC_FAULT_SENSOR_STALE,
-                                SC_FAULT_ENCODER_RANGE, SC_FAULT_TRACKING, SC_FAULT_ZMP, SC_FAULT_SENSOR_NAN};
-  /* step of the fault when the condition starts at step 61: at once; stale: step 61 still differs from
-   * step 60, then 0.05 s / 2 ms = 25 unchanged periods are tolerated and the 26th faults; ZMP: outside
-   * from step 61, the 26th period outside faults */
-  static const int at[7] = {61, 61, 61 + 26, 61, 61, 61 + 25, 61};
-  int f;
-  for (f = 0; f < 7; ++f) {
-    sc_controller c;
-    sc_diagnostics d;
-    int32_t before[SC_N_JOINTS], cmd[SC_N_JOINTS], enc[SC_N_JOINTS];
-    double r[4], l[4];
-    int k, st, fault_step = -1, held = 1;
-    sc_init(&c, g, &traj, hold);
-    memcpy(before, hold, sizeof before);
-    for (k = 0; k < 150; ++k) {
-      memcpy(enc, k == 0 ? hold : before, sizeof enc);
-      live(r, INSIDE_R, k); live(l, INSIDE_L, k + 1);
-      if (k >= 61) {
-        if (f == 0) r[2] = NAN;
-        if (f == 1) l[1] = 5000.0;
-        if (f == 2) { memcpy(r, INSIDE_R, sizeof r); memcpy(l, INSIDE_L, sizeof l); r[0] += 0.5; l[1] -= 0.5; }
-        if (f == 3) enc[7] = 209 * 250;
-        if (f == 4) enc[SC_L_KNEE] += 209 * 15;
-        if (f == 5) { live(r, HEEL, k); live(l, HEEL, k + 1); }
-        if (f == 6) l[3] = -INFINITY;
-      }
-      memset(cmd, 0x55, sizeof cmd);
-      st = sc_step(&c, enc, r, l, cmd, &d);
-      if (st == SC_FAULT && fault_step < 0) fault_step = k;
-      if (fault_step < 0) memcpy(before, cmd, sizeof before);     /* the last command while running */
-      else if (memcmp(cmd, before, sizeof cmd) != 0) held = 0;
-    }
-    if (fault_step != at[f]) printf("fault %d at step %d\n", faults[f], fault_step);
-    CHECK(st == SC_FAULT && c.fault == faults[f] && d.fault == faults[f] && fault_step == at[f], sc_fault_name(faults[f]));
-    CHECK(held && before[SC_R_KNEE] != hold[SC_R_KNEE] && before[SC_L_KNEE] == -before[SC_R_KNEE],
-          "after a fault the commands hold the posture at the fault");
-  }
-}
-
-/* the seated start with a ZMP behind the heel; and a reference whose interpolation overflows (finite
- * samples, non-finite relative angle): SC_FAULT_REFERENCE, the posture held, no non-finite command */
-static void test_reference_fault(const sc_config *g) {
-  static sc_trajectory t3;
-  sc_controller c;
-  sc_diagnostics d;
-  int32_t cmd[SC_N_JOINTS], last[SC_N_JOINTS];
-  int k, st = -1;
-  t3 = traj;
-  t3.n = 10;
-  for (k = 5; k < 10; ++k) { t3.q[k][0] = -1e308; t3.q[k][1] = 1e308; }
-  CHECK(sc_init(&c, g, &t3, hold) == SC_OK, "init: finite extreme samples accepted");
-  memcpy(last, hold, sizeof last);
-  for (k = 0; k < 8; ++k) {
-    st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
-    if (k < 5) memcpy(last, cmd, sizeof last);
-  }
-  CHECK(st == SC_FAULT && c.fault == SC_FAULT_REFERENCE && memcmp(cmd, last, sizeof cmd) == 0 &&
-        cmd[SC_R_KNEE] != hold[SC_R_KNEE], "non-finite reference: fault at step 5, the posture of step 4 held");
-  t3 = traj;
-  t3.n = 10;
-  for (k = 5; k < 10; ++k) { t3.q[k][1] = 1e308; t3.q[k][2] = -1e308; }     /* only the hip's angle overflows */
-  sc_init(&c, g, &t3, hold);
-  for (k = 0; k < 8; ++k) st = step_with(&c, INSIDE_R, INSIDE_L, k, cmd, &d);
-  CHECK(st == SC_FAULT && c.fault == SC_FAULT_REFERENCE, "non-finite hip reference: fault");
-}
-
 static void test_clamp(sc_config g) {
   sc_controller c;
   sc_diagnostics d;
@@ -850,14 +446,9 @@ int main(void) {
   test_config_validation();
   test_clean_run_and_model(&g);
   test_slew_and_blend(&g);
-  test_zmp_watchdog();
-  test_stale_per_foot(&g);
-  test_encoders(&g);
-  test_faults_hold_posture(&g);
-  test_reference_fault(&g);
+  run_watchdog_tests(&g);
   test_foot_zmp();
   test_full_capacity(&g);
-  test_stale_from_start(&g);
   test_clamp(g);
   printf("%d passed, %d failed\n", passed, failed);
   return failed != 0;
