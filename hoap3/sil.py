@@ -16,6 +16,7 @@ from derive import ModelSpec, cached_functions
 from .controller import Controller, default_config, trajectory_blob
 from .files import SAGITTAL, counts_to_q
 from .fsr import load_calibration, raw_from_zmp
+from .atomic import save_figure
 
 __all__ = ["SILResult", "run_sil", "plot_sil"]
 
@@ -145,6 +146,5 @@ def plot_sil(path, sil: SILResult, problem):
     a2.set_xlabel("time (s)")
     a2.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return Path(path)
