@@ -5,10 +5,8 @@ from __future__ import annotations
 import ctypes
 import math
 import operator
-import os
 import re
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +14,7 @@ import numpy as np
 
 import generated
 from .files import _ANY_RANGE
+from .atomic import write_atomic
 from .fsr import load_calibration
 from .robot import Robot, load_robot
 
@@ -133,20 +132,7 @@ def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model_hash=Non
     """:func:`trajectory_blob` written to ``path`` atomically (a temporary file in the same folder,
     then renamed): on any error ``path`` is left as it was."""
     path = Path(path)
-    data = trajectory_blob(t, q, qd, qdd, dt, model_hash)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_atomic(path, trajectory_blob(t, q, qd, qdd, dt, model_hash))
     return path
 
 
