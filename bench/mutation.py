@@ -53,14 +53,14 @@ ROOT = Path(__file__).resolve().parents[1]
 # each core module and the tests that are meant to catch its bugs (kept fast: mutmut reruns the
 # tests that execute a mutated function once per mutant of it)
 DEFAULT_TESTS = {
-    "derive/lagrange.py": ["tests/test_derive_symbolic.py"],
+    "derive/lagrange.py": ["tests/test_derive_symbolic.py"],    # scored with -k "not n4 and not n5" (faster)
     "ocp/kl.py": ["tests/test_reward_kl.py"],
     "ocp/reward.py": ["tests/test_reward_kl.py"],
     "ocp/collocation.py": ["tests/test_collocation.py"],
     "hoap3/fsr.py": ["tests/test_hoap3_files.py"],
-    "hoap3/files.py": ["tests/test_hoap3_files.py"],
+    "hoap3/files.py": ["tests/test_hoap3_files.py", "tests/test_properties_readers.py"],
     "hoap3/export.py": ["tests/test_export.py"],
-    "humans/reader.py": ["tests/test_humans.py"],
+    "humans/reader.py": ["tests/test_humans.py", "tests/test_properties_readers.py"],
 }
 
 # copied into the throw-away project: everything the tests may read, nothing heavy or private
