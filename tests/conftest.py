@@ -4,6 +4,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Hypothesis: one switch for every property test. "ci" (default): few derandomised examples, the same
+# every run; HYPOTHESIS_PROFILE=deep: many random ones. A test that wants more examples than the
+# profile's in "ci" asks for PROPERTY_EXAMPLES(n).
+_HYP = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+settings.register_profile("ci", max_examples=30, derandomize=True, **_HYP)
+settings.register_profile("deep", max_examples=1000, **_HYP)
+HYPOTHESIS_PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+if HYPOTHESIS_PROFILE not in ("ci", "deep"):
+    raise pytest.UsageError(f"HYPOTHESIS_PROFILE={HYPOTHESIS_PROFILE!r}: use 'ci' (default) or 'deep'")
+settings.load_profile(HYPOTHESIS_PROFILE)
+
+
+def PROPERTY_EXAMPLES(n_ci: int) -> int:
+    """Examples for a property test: ``n_ci`` in the default profile, the deep profile's count under
+    HYPOTHESIS_PROFILE=deep."""
+    return n_ci if HYPOTHESIS_PROFILE == "ci" else settings.get_profile("deep").max_examples
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"

@@ -1,14 +1,14 @@
 """The configuration: one schema, every key's bad values refused naming ``[table] key`` and the range,
 file-level errors named, a TOML writer that round-trips anything, and a Hypothesis property."""
 import math
-import os
 import re
 import tomllib
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, settings, strategies as st
 
+from conftest import PROPERTY_EXAMPLES
 from standup.config import DEFAULT_TOML, SCHEMA, ConfigError, check_paths, dumps_toml, load_config, validate
 
 DEFAULTS = tomllib.loads(DEFAULT_TOML.read_text())
@@ -204,8 +204,7 @@ def _value(f, default):
 
 CONFIGS = st.fixed_dictionaries({s: st.fixed_dictionaries({k: _value(SCHEMA[(s, k)], DEFAULTS[s][k])
                                                            for k in DEFAULTS[s]}) for s in DEFAULTS})
-PROFILE = settings(max_examples=int(os.environ.get("HYPOTHESIS_EXAMPLES", "60")), deadline=None,
-                   suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+PROFILE = settings(max_examples=PROPERTY_EXAMPLES(60))     # HYPOTHESIS_PROFILE=deep for more
 
 
 @PROFILE

@@ -1,6 +1,5 @@
 """The C controller module: its own C tests (plain and sanitized), the replay of the real run, and the
 software-in-the-loop mechanics."""
-import os
 import re
 import shutil
 import struct
@@ -19,7 +18,7 @@ from hoap3.fsr import load_calibration, raw_from_zmp
 from hoap3.signals import smooth_derivatives
 from derive import pack_params
 from ocp.problem import SPEC
-from conftest import need_shared
+from conftest import PROPERTY_EXAMPLES, need_shared
 
 
 def _passed(out):
@@ -510,14 +509,12 @@ def test_every_fault_code_is_reachable():
 
 # --- property tests of the blob (Hypothesis): round trip, and mutated bytes refused by name ------------
 
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings, strategies as st  # noqa: E402
 
 from hoap3.controller import BlobError  # noqa: E402
 
-#: examples per property; STANDUP_HYPOTHESIS_EXAMPLES=2000 for a deeper run
-EXAMPLES = int(os.environ.get("STANDUP_HYPOTHESIS_EXAMPLES", "60"))
-PROP = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow])
+#: examples per property (HYPOTHESIS_PROFILE=deep for a deeper run)
+PROP = settings(max_examples=PROPERTY_EXAMPLES(60))
 NAMED = {"magic", "hash", "size", "checksum", "count", "dt", "sample", "reserved"}
 finite = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6, width=64)
 

@@ -12,22 +12,18 @@ Profiles: ``ci`` (default: 30 examples per test, derandomised so every run is th
 (``HYPOTHESIS_PROFILE=deep``: 1000 examples, random).
 """
 import math
-import os
 import re
 
 import numpy as np
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, strategies as st
 
 from hoap3.files import (FSR_COLUMNS, FSR_RAW_RANGE, JOINTS, SAGITTAL, HoapFileError, Sequence,
                          read_encoders, read_sensors, read_sequence, read_zmp_file, write_sequence)
 from humans.c3d import C3DError
 from humans.reader import read_markers_csv, read_subject_rows
 
-_COMMON = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-settings.register_profile("ci", max_examples=30, derandomize=True, **_COMMON)
-settings.register_profile("deep", max_examples=1000, **_COMMON)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+# the profiles (ci / deep) are registered and loaded once, in conftest.py
 
 # Joint ranges in counts by hand from the manual's DH ranges (Table 6.4-1, 1 deg inside) and the
 # count signs of the data README: right hip pitch -209 x DH, right knee and ankle pitch +209 x DH;
