@@ -28,4 +28,5 @@ if [ "$status" -ne 0 ]; then
   echo "reproduce: $exe $work/crashes/<file>; keep it as a regression seed in tests/fuzz/corpus/generated/" >&2
   exit 1
 fi
-echo "no crash in ${seconds} s; work folder $work (safe to delete)" >&2
+rm -rf "$work"
+echo "no crash in ${seconds} s" >&2
