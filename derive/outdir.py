@@ -91,6 +91,8 @@ def check_tree(root: str | Path, paths, force: bool = False, allowed: frozenset[
     folder, when one of them is occupied by anything derive did not write, or when ``root`` holds
     other files and ``force`` is False.  Returns derive's own files found under ``root``."""
     root = Path(root)
+    if root.is_symlink() and not root.exists():
+        raise OutputError(f"--out {root}: a symbolic link to a missing folder ({os.readlink(root)}); nothing was written")
     if root.exists() and not root.is_dir():
         raise OutputError(f"--out {root}: exists and is not a folder")
     own, other = scan(root, allowed)

@@ -7,6 +7,7 @@ everything it wrote.  Lowest floor that writes users' files (``hoap3``), so ever
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -23,6 +24,8 @@ def write_atomic(path, content: Union[str, bytes, Callable[[Path], object]], enc
     (which has ``path``'s name, so ``savefig`` and ``np.savez`` see the right extension).
     """
     path = Path(path)
+    if path.is_dir():                 # say so with the user's path, not the temporary one
+        raise IsADirectoryError(errno.EISDIR, "is a folder; a file was to be written there", str(path))
     folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         tmp = folder / path.name

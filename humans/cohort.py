@@ -8,6 +8,8 @@ torque"), symmetric about zero so that zero torque is the best reward.
 """
 from __future__ import annotations
 
+import hashlib
+
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -50,6 +52,19 @@ class CohortResult:
     notes: list = field(default_factory=list)    # what the reader changed (e.g. a mirrored trial), for the log
 
 
+def _refuse_duplicate_trials(files: dict) -> None:
+    """The same recording twice (a copy under another name) would weigh its subject's profile silently;
+    C3D and CSV exports of one trial have different bytes, so the markers are not compared."""
+    seen = {}
+    for subject, paths in files.items():
+        for path in paths:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+            if digest in seen:
+                raise C3DError(f"{path}: the same bytes as {seen[digest]}: a trial counted twice would weigh "
+                               f"subject {subject}'s profile; remove one")
+            seen[digest] = path
+
+
 def process_folder(folder, subjects: list[Subject] | None = None, table=None,
                    weights: RewardWeights = RewardWeights(), progress=None, label: str = "") -> CohortResult:
     """Target reward profile of the trials in ``folder`` (``subjects.csv`` there unless given)."""
@@ -64,6 +79,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
         rows = [(f"{table_path}:{ln}", s) for ln, s in read_subject_rows(table_path)]
     table = table or load_marker_table()
     files = {s.id: trial_files(folder, s, where) for where, s in rows}   # every subject has trials, before any work
+    _refuse_duplicate_trials(files)
     profiles, pendulums, trials_out, notes = [], {}, {}, []
     for _, subj in rows:
         sag = []

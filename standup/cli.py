@@ -102,8 +102,8 @@ def _solve_common(args, name, with_ocp=True, with_de=False):
         if with_de:
             results.append(stage_baseline(ctx, problem, full=getattr(args, "full", False)))
         stage_compare(ctx, problem, cohort.target, results, cohort.subjects)
-        for r in results:
-            _check(ctx, r.method, r.success, r.message)
+        if with_ocp:       # as in the main job: the DE baseline running out its budget is reported, not a failed check
+            _check(ctx, results[0].method, results[0].success, results[0].message)
         if with_ocp and results[0].success and getattr(args, "export", False):
             export_checked(ctx, results[0])
         ctx.results["summaries"] = [r.summary() for r in results]
@@ -247,8 +247,9 @@ def _cmd_export(args) -> int:
     controller's trajectory blob."""
     import numpy as np
     from hoap3.atomic import write_atomic
-    from hoap3.controller import write_trajectory_blob
-    from hoap3.export import ExportError, export_sequence
+    from hoap3.controller import trajectory_blob
+    from hoap3.export import ExportError, trajectory_to_sequence
+    from hoap3.files import write_sequence
     from ocp.collocation import interpolate_solution
     from .config import load_config
     from .pipeline import InputError
@@ -261,17 +262,24 @@ def _cmd_export(args) -> int:
     t = np.arange(0.0, float(data["t"][-1]) + 1e-9, 0.001)
     q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
     out = _out_dir(args.out, run)
+    # both files are made in memory first and written only when both are good: a refused plan never
+    # leaves a new sequence file beside an old blob
     try:
-        seq = export_sequence(out / "standup_sequence.csv", t, q, period_ms=period, max_step_deg=e["max_step_deg"],
-                              range_tolerance_deg=e["range_tolerance_deg"])
+        sequence = trajectory_to_sequence(t, q, period_ms=period, max_step_deg=e["max_step_deg"],
+                                          range_tolerance_deg=e["range_tolerance_deg"])
     except ExportError as exc:
         if args.period_ms is not None and "line period" in str(exc):
             raise InputError(f"--period-ms {args.period_ms}: {exc}") from None
         raise
     try:
-        blob = write_atomic(out / "standup_trajectory.bin", lambda p: write_trajectory_blob(p, t, q, qd, qdd, dt=0.001))
+        blob_bytes = trajectory_blob(t, q, qd, qdd, dt=0.001)
     except ValueError as exc:           # the controller refuses the plan (too long, not finite)
         raise ExportError(f"controller blob: {exc}") from None
+    for target in (out / "standup_sequence.csv", out / "standup_trajectory.bin"):
+        if target.is_dir():
+            raise InputError(f"{target}: is a folder; the export writes a file there")
+    seq = write_atomic(out / "standup_sequence.csv", lambda tmp: write_sequence(tmp, sequence))
+    blob = write_atomic(out / "standup_trajectory.bin", blob_bytes)
     _say(args)(f"wrote {seq} (sendseq) and {blob} (controller, 1 kHz, model {blob.stat().st_size} bytes)")
     return 0
 

@@ -207,8 +207,17 @@ def check_paths(cfg: dict, source="configuration") -> None:
             raise ConfigError(f"{_where(source, section, key)} = {value!r}: {what} ({f.meaning})")
 
 
+#: a configuration is a few kB; anything far larger is not one (and /dev/zero must not fill memory)
+_MAX_CONFIG_BYTES = 1 << 20
+
+
 def _read_toml(path: Path) -> dict:
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise ConfigError(f"{path}: not a regular file (a device, FIFO or socket); a configuration is a TOML file")
     try:
+        if path.is_file() and path.stat().st_size > _MAX_CONFIG_BYTES:
+            raise ConfigError(f"{path}: {path.stat().st_size} bytes, too large for a configuration file "
+                              f"(at most {_MAX_CONFIG_BYTES} bytes)")
         data = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such configuration file") from None

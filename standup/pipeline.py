@@ -109,6 +109,8 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
 
 
 def _runs_dir(runs_dir) -> Path:
+    if not str(runs_dir).strip():
+        raise InputError("--runs '': an empty folder name (the default is runs/)")
     runs_dir = Path(runs_dir)
     if runs_dir.exists() and not runs_dir.is_dir():
         raise InputError(f"--runs {runs_dir}: not a folder")

@@ -47,6 +47,13 @@ def load_results(run: Path, required: bool = True) -> dict | None:
         raise InputError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg}; truncated?)") from None
     if not isinstance(res, dict):
         raise InputError(f"{path}: expected a JSON object of results, got {type(res).__name__}")
+    checks = res.get("checks", {})
+    if not isinstance(checks, dict):
+        raise InputError(f"{path}: \"checks\" must be an object of named checks, got {type(checks).__name__}")
+    for name, check in checks.items():      # a check's verdict is a boolean: "false" or NaN must not pass
+        if not (isinstance(check, dict) and isinstance(check.get("passed"), bool)):
+            got = check.get("passed") if isinstance(check, dict) else check
+            raise InputError(f"{path}: checks.{name}.passed must be true or false, got {got!r}")
     return res
 
 
@@ -83,7 +90,8 @@ def load_problem(run: Path, res: dict) -> dict:
 
 
 def load_trajectory(run: Path, res: dict | None):
-    """The run's deployed OCP trajectory (results.json "deployed", else the only OCP one): its path,
+    """The run's deployed OCP trajectory (results.json "deployed", else the only OCP one; a named plan
+    that is missing, or several unnamed ones, are refused): its path,
     transcription and arrays t (K,), q, qd, qdd (K, 3), zmp (K,), checked."""
     method = None
     if res is not None:
@@ -91,11 +99,18 @@ def load_trajectory(run: Path, res: dict | None):
         method = dep.get("method") if isinstance(dep, dict) else None
         if method is not None and not (isinstance(method, str) and method.replace("_", "").isalnum()):
             raise InputError(f"{run / 'results.json'}: \"deployed\" method {method!r} is not a trajectory name")
-    path = run / f"trajectory_{method}.npz" if method else None
-    if path is None or not path.is_file():
+    if method:
+        path = run / f"trajectory_{method}.npz"
+        if not path.is_file():        # never fall back on another plan than the one deployed
+            raise InputError(f"{run / 'results.json'} names the deployed plan {method!r}, but {path.name} "
+                             f"is {'not a file' if path.exists() else 'missing'}")
+    else:
         trajs = sorted(run.glob("trajectory_ocp_*.npz"))
         if not trajs:
             raise InputError(f"{run} holds no OCP trajectory (trajectory_ocp_*.npz); run `standup solve` first")
+        if len(trajs) > 1:
+            raise InputError(f"{run}: no deployed plan named in results.json and {len(trajs)} OCP trajectories "
+                             f"({', '.join(p.name for p in trajs)}): which one is meant is not known")
         path = trajs[0]
     transcription = path.stem.replace("trajectory_ocp_", "").replace("chair_", "")
     if transcription not in ("trapezoidal", "hermite_simpson"):

@@ -3,6 +3,7 @@ written; the run folder's records (unique names, versions.json, inputs hash); at
 import errno
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -332,3 +333,70 @@ def test_export_failing_midway_keeps_the_old_sequence_and_no_temp(tmp_path, monk
     with pytest.raises(OSError):
         export.export_sequence(tmp_path / "seq.csv", t, q + 0.01)
     assert path.read_bytes() == old and sorted(os.listdir(tmp_path)) == ["seq.csv"]
+
+
+# --- found by a hostile probe of the merged hardening (each failed before its fix) ---------------------
+def test_a_missing_deployed_plan_is_refused_not_replaced_by_another(tmp_path, capsys):
+    run = fake_run(tmp_path / "run")
+    other = run / "trajectory_ocp_trapezoidal.npz"
+    other.rename(run / "trajectory_ocp_hermite_simpson.npz")        # results.json still names the trapezoidal one
+    for cmd in ("export", "simulate"):
+        rc, _, err = run_cli(capsys, cmd, run)
+        assert_named(rc, err, "results.json", "'ocp_trapezoidal'", "trajectory_ocp_trapezoidal.npz", "missing")
+    assert not (run / "standup_sequence.csv").exists()
+    # no plan named and two on disk: which one is meant is not guessed
+    res = json.loads((run / "results.json").read_text())
+    del res["deployed"]
+    (run / "results.json").write_text(json.dumps(res))
+    np.savez(run / "trajectory_ocp_chair_trapezoidal.npz", **np.load(run / "trajectory_ocp_hermite_simpson.npz"))
+    rc, _, err = run_cli(capsys, "export", run)
+    assert_named(rc, err, "2 OCP trajectories", "trajectory_ocp_chair_trapezoidal.npz")
+
+
+def test_a_failed_export_replaces_neither_file(tmp_path, capsys):
+    run = fake_run(tmp_path / "run")
+    rc, _, err = run_cli(capsys, "export", run)
+    assert rc == 0, err
+    seq = (run / "standup_sequence.csv").read_bytes()
+    (run / "standup_trajectory.bin").unlink()
+    (run / "standup_trajectory.bin").mkdir()                       # the blob cannot be written
+    rc, _, err = run_cli(capsys, "export", run, "--period-ms", 4)
+    assert_named(rc, err, str(run / "standup_trajectory.bin"), "is a folder")
+    assert ".tmp" not in err                                        # the user's path, not a temporary one
+    assert (run / "standup_sequence.csv").read_bytes() == seq       # not rewritten with 4 ms lines
+
+
+@pytest.mark.parametrize("bad", ["false", None, 0, 1.5])
+def test_a_check_verdict_must_be_a_boolean(tmp_path, capsys, bad):
+    run = fake_run(tmp_path / "run")
+    res = json.loads((run / "results.json").read_text())
+    res["checks"] = {"sil": {"passed": bad, "detail": "x"}}
+    (run / "results.json").write_text(json.dumps(res))
+    rc, _, err = run_cli(capsys, "report", run)
+    assert_named(rc, err, "checks.sil.passed must be true or false")
+    assert not (run / "report.html").exists()
+
+
+def test_config_that_is_a_device_or_too_large_is_refused(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (1 << 20) + "\n")
+    for path, what in ((Path("/dev/zero"), "not a regular file"), (big, "too large")):
+        rc, _, err = run_cli(capsys, "solve", "--config", path)
+        assert_named(rc, err, str(path), what)
+
+
+def test_empty_runs_folder_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(capsys, "demonstrations", "--runs", "")
+    assert_named(rc, err, "--runs ''")
+    assert os.listdir(tmp_path) == []
+
+
+def test_derive_out_as_a_dangling_symlink_is_refused(tmp_path, capsys):
+    link = tmp_path / "out"
+    link.symlink_to(tmp_path / "nowhere")
+    models = tmp_path / "m.toml"
+    models.write_text('[[model]]\nname = "p1"\nn_links = 1\n')
+    rc, _, err = run_cli(capsys, "derive", "--models", models, "--out", link)
+    assert_named(rc, err, str(link), "missing folder")
+    assert not (tmp_path / "nowhere").exists()

@@ -585,3 +585,13 @@ def test_doubled_frame_threshold_and_facing_details(one_trial, tmp_path):
                                   "foot_length": pend.foot_length}
     acro = (pts["L_ACRO"] + pts["R_ACRO"]) / 2
     assert np.abs(ref.points["shoulder"] - acro[:, [0, 2]]).max() < 2e-3   # shoulder: the ACRO markers, filtered
+
+
+def test_the_same_trial_twice_is_refused(tmp_path):
+    """A copy of a trial under another name would weigh its subject's profile silently (probe finding)."""
+    write_synthetic_cohort(tmp_path, seed=3, n_trials=2, subjects=COHORT[:1])
+    first = sorted(tmp_path.glob("*.c3d"))[0]
+    copy = tmp_path / (first.stem + "copy.c3d")
+    copy.write_bytes(first.read_bytes())
+    with pytest.raises(C3DError, match=r"the same bytes as .*" + first.name):
+        process_folder(tmp_path)
