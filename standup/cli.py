@@ -291,6 +291,10 @@ def _cmd_report(args) -> int:
     from .runfiles import load_results, run_dir
     run = run_dir(args.run_dir)
     results = load_results(run)
+    if "cohort" not in results and "identification" in results:    # an `identify` stage folder: its own figure and results.json are the record
+        raise InputError(f"{run}: the report covers runs with human demonstrations (run, demonstrations, solve, "
+                         "baseline, compare); this is an identify folder: see its results.json "
+                         "and figures")
     ctx = RunContext(load_config(run / "config.toml"), run, _say(args))
     ctx.results = results
     try:

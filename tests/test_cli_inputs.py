@@ -400,3 +400,14 @@ def test_derive_out_as_a_dangling_symlink_is_refused(tmp_path, capsys):
     rc, _, err = run_cli(capsys, "derive", "--models", models, "--out", link)
     assert_named(rc, err, str(link), "missing folder")
     assert not (tmp_path / "nowhere").exists()
+
+
+def test_report_of_a_folder_without_demonstrations_says_what_it_is(tmp_path, capsys):
+    run = fake_run(tmp_path / "run")
+    res = json.loads((run / "results.json").read_text())
+    del res["cohort"]
+    res["identification"] = {"used": "table1"}
+    (run / "results.json").write_text(json.dumps(res))
+    rc, _, err = run_cli(capsys, "report", run)
+    assert_named(rc, err, "this is an identify folder")
+    assert "malformed" not in err
