@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,7 +205,8 @@ def check_paths(cfg: dict, source="configuration") -> None:
         value = cfg[section][key]
         if f.kind == "folder" and value and not Path(value).is_dir():
             what = "no such folder" if not Path(value).exists() else "not a folder"
-            raise ConfigError(f"{_where(source, section, key)} = {value!r}: {what} ({f.meaning})")
+            rel = "" if Path(value).is_absolute() else f"; a relative path is taken from the working directory {os.getcwd()}"
+            raise ConfigError(f"{_where(source, section, key)} = {value!r}: {what} ({f.meaning}){rel}")
 
 
 #: a configuration is a few kB; anything far larger is not one (and /dev/zero must not fill memory)

@@ -411,3 +411,11 @@ def test_report_of_a_folder_without_demonstrations_says_what_it_is(tmp_path, cap
     rc, _, err = run_cli(capsys, "report", run)
     assert_named(rc, err, "this is an identify folder")
     assert "malformed" not in err
+
+
+def test_a_relative_cohort_folder_says_where_it_was_looked_for(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cfg = tmp_path / "rel.toml"
+    cfg.write_text('[cohort]\nfolder = "base"\n')
+    rc, _, err = run_cli(capsys, "demonstrations", "--config", cfg)
+    assert_named(rc, err, "[cohort] folder = 'base'", "no such folder", f"working directory {tmp_path}")
