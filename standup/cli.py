@@ -231,15 +231,8 @@ def _cmd_simulate(args) -> int:
 
 
 def _out_dir(out, run: Path) -> Path:
-    from .pipeline import InputError
-    out = Path(out) if out else run
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
-    return out
+    from .pipeline import output_folder
+    return output_folder(out if out else run, "--out")
 
 
 def _cmd_export(args) -> int:

@@ -108,16 +108,23 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
     return h.hexdigest()
 
 
+def output_folder(path, option: str) -> Path:
+    """The folder a command line option names for output, created if needed; refused (InputError
+    naming the option) when a file is in the way or it cannot be created."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path}: not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot create the folder ({exc.strerror or exc})") from None
+    return path
+
+
 def _runs_dir(runs_dir) -> Path:
     if not str(runs_dir).strip():
         raise InputError("--runs '': an empty folder name (the default is runs/)")
-    runs_dir = Path(runs_dir)
-    if runs_dir.exists() and not runs_dir.is_dir():
-        raise InputError(f"--runs {runs_dir}: not a folder")
-    try:
-        runs_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--runs {runs_dir}: cannot create the folder ({exc.strerror or exc})") from None
+    runs_dir = output_folder(runs_dir, "--runs")
     if not os.access(runs_dir, os.W_OK | os.X_OK):
         raise InputError(f"--runs {runs_dir}: the folder is not writable")
     return runs_dir
