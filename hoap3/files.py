@@ -21,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_atomic
+
 __all__ = ["HoapFileError", "JOINTS", "Sequence", "read_sequence", "write_sequence", "read_encoders",
-           "SensorLog", "read_sensors", "read_zmp_file", "counts_to_q", "q_to_counts", "SAGITTAL", "FSR_COLUMNS",
-           "FSR_RAW_RANGE", "joints_to_q", "q_to_joints", "COUNTS_PER_DEG"]
+           "write_encoders", "SensorLog", "read_sensors", "write_sensors", "read_zmp_file", "write_zmp_file", "counts_to_q", "q_to_counts", "SAGITTAL", "FSR_COLUMNS",
+           "FSR_RAW_RANGE", "SENSORS_KNEE_COLUMN", "joints_to_q", "q_to_joints", "COUNTS_PER_DEG"]
 
 #: the 23 joint columns of a sequence line (columns 3..25) and of readsequence.csv (columns 1..23)
 JOINTS = (["r_hip_yaw", "r_hip_roll", "r_hip_pitch", "r_knee", "r_ankle_pitch", "r_ankle_roll"]
@@ -239,12 +241,7 @@ def write_sequence(path, seq: Sequence) -> None:
             raise HoapFileError(f"{path}: line {i + 1}: flags {flags} are not letters")
         fields = [str(period_ms[i]), str(mode[i]), *map(str, joints[i]), *flags]
         lines.append(seq.separator.join(fields))
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        tmp.write_text("\n".join(lines) + "\n")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomic(path, "\n".join(lines) + "\n")
 
 
 def read_encoders(path) -> np.ndarray:
@@ -252,6 +249,42 @@ def read_encoders(path) -> np.ndarray:
     rows, _, numbers, _ = _read_rows(path, len(JOINTS), "encoder log")
     _check_ranges(path, rows, numbers)
     return rows
+
+
+def _int_table(path, name: str, a, width: int) -> np.ndarray:
+    """``a`` as a (K, width) table of 32-bit integers for a log file, or HoapFileError naming the line."""
+    a = np.asarray(a)
+    if a.ndim != 2 or a.shape[1] != width or a.shape[0] == 0:
+        raise HoapFileError(f"{path}: {name} must be (K, {width}) with K >= 1, got {a.shape}")
+    if not np.issubdtype(a.dtype, np.integer):
+        bad = np.argwhere(~np.isfinite(a.astype(float)) | (a != np.rint(a)))
+        if bad.size:
+            k, c = bad[0]
+            raise HoapFileError(f"{path}: line {k + 1}: {name} column {c + 1} = {a[k, c]!r} is not an integer count")
+    a = a.astype(np.int64)
+    bad = np.argwhere(np.abs(a) >= _INT32)
+    if bad.size:
+        k, c = bad[0]
+        raise HoapFileError(f"{path}: line {k + 1}: {name} column {c + 1} = {a[k, c]} does not fit 32 bits")
+    return a
+
+
+def _write_table(path, rows: np.ndarray, sep: str = ",") -> None:
+    write_atomic(Path(path), "".join(sep.join(map(str, r)) + "\n" for r in rows.tolist()))
+
+
+def write_encoders(path, counts) -> None:
+    """Write measured joint counts (K, 23) (integers; :data:`JOINTS` order) as ``readsequence`` logs them:
+    one comma-separated line per period, no period column; atomic.  Counts outside a joint's range
+    are refused (the reader would refuse them)."""
+    rows = _int_table(path, "counts", counts, len(JOINTS))
+    _check_ranges(path, rows, np.arange(1, rows.shape[0] + 1))
+    _write_table(path, rows)
+
+
+#: 0-based column of readsensors.csv that holds the right knee's encoder count (the recorded log's
+#: column 25 follows readsequence.csv's column 4 within 3 counts: it is not a time column)
+SENSORS_KNEE_COLUMN = 24
 
 
 @dataclass
@@ -262,6 +295,8 @@ class SensorLog:
     accel: np.ndarray
     gyro: np.ndarray
     path: str = ""
+    #: column 25: the right knee's encoder count (:data:`SENSORS_KNEE_COLUMN`), (K,)
+    knee: np.ndarray | None = None
 
 
 #: 0-based columns of readsensors.csv: right foot FSR CH0..CH3, left foot FSR CH0..CH3
@@ -280,7 +315,46 @@ def read_sensors(path) -> SensorLog:
             raise HoapFileError(f"{path}:{numbers[k]}: column {cols[c] + 1} ({foot} FSR CH{c}) = {rows[k, cols[c]]} is "
                                 f"not a raw sensor value ({lo}..{hi})")
     return SensorLog(fsr_right=rows[:, 0:4], fsr_left=rows[:, 6:10], accel=rows[:, 12:15], gyro=rows[:, 15:18],
-                     path=str(path))
+                     path=str(path), knee=rows[:, SENSORS_KNEE_COLUMN])
+
+
+
+def write_sensors(path, fsr_left_raw, fsr_right_raw, accel=None, gyro=None, knee_counts=None) -> None:
+    """Write a raw sensor log in the ``readsensors`` layout (25 comma-separated integer columns per line):
+    right FSR CH0..CH3 in columns 1-4, left in 7-10 (raw values, rounded to the converter's integers),
+    accelerometer 13-15 and gyro 16-18 (raw; default 0), column 25 the right knee's encoder count as the
+    recorded log holds it (default 0), the other columns 0; atomic.  A raw value that is not finite or
+    outside :data:`FSR_RAW_RANGE` is refused naming the line and channel."""
+    path = Path(path)
+    lo, hi = FSR_RAW_RANGE
+    feet = {}
+    for foot, raw in (("left", fsr_left_raw), ("right", fsr_right_raw)):
+        raw = np.asarray(raw, dtype=float)
+        if raw.ndim != 2 or raw.shape[1] != 4 or raw.shape[0] == 0:
+            raise HoapFileError(f"{path}: the {foot} FSR values must be (K, 4) with K >= 1, got {raw.shape}")
+        r = np.rint(raw)
+        bad = np.argwhere(~((r >= lo) & (r <= hi)))
+        if bad.size:
+            k, c = bad[0]
+            raise HoapFileError(f"{path}: line {k + 1}: {foot} FSR CH{c} = {raw[k, c]:g} is not a raw sensor value "
+                                f"({lo}..{hi})")
+        feet[foot] = r.astype(np.int64)
+    k = feet["left"].shape[0]
+    if feet["right"].shape[0] != k:
+        raise HoapFileError(f"{path}: {k} lines of left FSR values, {feet['right'].shape[0]} of right")
+    rows = np.zeros((k, 25), dtype=np.int64)
+    rows[:, list(FSR_COLUMNS["right"])] = feet["right"]
+    rows[:, list(FSR_COLUMNS["left"])] = feet["left"]
+    for name, v, c0, width in (("accel", accel, 12, 3), ("gyro", gyro, 15, 3),
+                               ("knee_counts", knee_counts, SENSORS_KNEE_COLUMN, 1)):
+        if v is None:
+            continue
+        v = np.asarray(v)
+        v = _int_table(path, name, v.reshape(-1, 1) if width == 1 and v.ndim == 1 else v, width)
+        if v.shape[0] != k:
+            raise HoapFileError(f"{path}: {name} has {v.shape[0]} lines, the FSR values {k}")
+        rows[:, c0:c0 + width] = v
+    _write_table(path, rows)
 
 
 def read_zmp_file(path) -> np.ndarray:
@@ -309,3 +383,17 @@ def read_zmp_file(path) -> np.ndarray:
     if not rows:
         raise HoapFileError(f"{path}: empty ZMP file")
     return np.array(rows)
+
+
+def write_zmp_file(path, x_mm, y_mm, force) -> None:
+    """Write a per-foot ZMP file (whitespace separated ``x_mm y_mm force`` per line, 6 significant
+    digits as the author's files); atomic.  A value :func:`read_zmp_file` would refuse (not finite,
+    beyond +-1e4) is refused naming the line and column."""
+    path = Path(path)
+    a = np.column_stack([np.asarray(v, dtype=float).ravel() for v in (x_mm, y_mm, force)])
+    bad = np.argwhere(~(np.abs(a) <= _ZMP_ABS_MAX))
+    if bad.size:
+        k, c = bad[0]
+        raise HoapFileError(f"{path}: line {k + 1}: {('x_mm', 'y_mm', 'force')[c]} = {a[k, c]:g} is not a ZMP value "
+                            f"(a finite number within +-{_ZMP_ABS_MAX:g})")
+    write_atomic(path, "".join(f"{x:.6g} {y:.6g} {f:.6g}\n" for x, y, f in a.tolist()))

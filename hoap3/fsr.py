@@ -6,12 +6,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import FSR_RAW_RANGE
+
 try:
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["FootZMP", "FSRCalibration", "load_calibration", "foot_zmp", "combine_feet", "FSR_TOML"]
+__all__ = ["FootZMP", "FSRCalibration", "load_calibration", "foot_zmp", "combine_feet", "FSR_TOML", "raw_range",
+           "raw_from_loads", "raw_from_zmp"]
 
 FSR_TOML = Path(__file__).resolve().parent / "fsr.toml"
 
@@ -91,6 +94,29 @@ def combine_feet(left: FootZMP, right: FootZMP, mode: str = "force_weighted") ->
         y = (wl * np.nan_to_num(left.y) + wr * np.nan_to_num(right.y)) / total
     none = total <= 0
     return FootZMP(np.where(none, np.nan, x), np.where(none, np.nan, y), left.force + right.force)
+
+
+#: the largest raw value: the 12-bit converter the readers and the controller assume (hoap3.files.FSR_RAW_RANGE)
+_ADC_MAX = FSR_RAW_RANGE[1]
+
+
+def raw_range(cal: FSRCalibration) -> tuple[np.ndarray, np.ndarray]:
+    """Per channel CH0..CH3, the raw values (lo, hi) over which the calibration is a reading: from the
+    12-bit converter's 0 up to the last raw value at which the channel's load q_i(p_i(s)) still rises
+    (past the polynomial's vertex -b / 2a or the load linearisation's peak, a larger raw value would
+    mean a smaller load, so the calibration cannot be inverted there).  For HOAP-3 #0035 (fsr.toml):
+    right 0..3199, 0..2321, 0..4095, 0..3283; left 0..2354, 0..3309, 0..1501, 0..1645 (the recorded
+    run spans 206..482).  Below the zero-load value (about 214..258) a channel reads a negative load:
+    the sensors are preloaded (sim.mjcf.fsr_loads), so those values are readings."""
+    s = np.arange(_ADC_MAX + 1, dtype=float)
+    L0, L1, L2 = cal.L
+    hi = np.empty(4, dtype=np.int64)
+    for i in range(4):
+        p = cal.a[i] * s**2 + cal.b[i] * s + cal.c[i]
+        q = L0 * p**3 + L1 * p**2 + L2 * p
+        falls = np.flatnonzero(~(np.diff(q) > 0))
+        hi[i] = int(falls[0]) if falls.size else _ADC_MAX
+    return np.zeros(4, dtype=np.int64), hi
 
 
 def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
