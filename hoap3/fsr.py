@@ -1,6 +1,7 @@
 """Foot force sensors to ZMP: the calibration of HOAP-3 #0035 (``fsr.toml``), per foot and combined."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,45 +120,90 @@ def raw_range(cal: FSRCalibration) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(4, dtype=np.int64), hi
 
 
+def _p_of_load(cal: FSRCalibration, qn) -> np.ndarray:
+    """The channel polynomial's values p with L0 p^3 + L1 p^2 + L2 p = qn (per channel), by Newton from
+    the linear term's root (converged in 2-4 steps in the working range; plain floats: this runs twice
+    per simulated millisecond); ValueError beyond the load linearisation's peak (about 250 N per
+    channel)."""
+    L0, L1, L2 = (float(v) for v in cal.L)
+    out = np.empty(len(qn))
+    for i, q in enumerate(qn):
+        q = float(q)
+        p = q / L2
+        tol = 1e-9 * max(abs(q), 1.0)
+        f = math.nan
+        for _ in range(30):
+            f = ((L0 * p + L1) * p + L2) * p - q
+            if not (abs(f) > 1e-3 * tol):
+                break
+            p -= f / ((3 * L0 * p + 2 * L1) * p + L2)
+        # NaN, no convergence, or the root on the far side of zero (the linearisation peaks near 250 N)
+        if not (abs(((L0 * p + L1) * p + L2) * p - q) <= tol) or p * q < 0:
+            raise ValueError(f"no raw FSR value gives load {q * cal.kgf:.4g} N on channel {i} (beyond the load "
+                             "linearisation's range)")
+        out[i] = p
+    return out
+
+
+def _raw_of_p(cal: FSRCalibration, p) -> np.ndarray:
+    """Raw values s with a s^2 + b s + c = p per channel (the root in the sensor's working range);
+    ValueError naming the channel's load where the polynomial never reaches p."""
+    raw = np.empty(4)
+    for i in range(4):
+        A, B, C = float(cal.a[i]), float(cal.b[i]), float(cal.c[i] - p[i])
+        if abs(A) < 1e-15:
+            raw[i] = -C / B
+            continue
+        disc = B * B - 4 * A * C
+        if not (disc >= 0):
+            load = ((cal.L[0] * p[i] + cal.L[1]) * p[i] + cal.L[2]) * p[i] * cal.kgf
+            raise ValueError(f"no raw FSR value gives load {load:.4g} N on channel {i} (its polynomial "
+                             f"a s^2 + b s + c never reaches {p[i]:.1f})")
+        r1, r2 = (-B + math.sqrt(disc)) / (2 * A), (-B - math.sqrt(disc)) / (2 * A)
+        raw[i] = r1 if abs(r1 - 400.0) <= abs(r2 - 400.0) else r2
+    return raw
+
+
 def raw_from_loads(cal: FSRCalibration, loads) -> np.ndarray:
     """Raw FSR values CH0..CH3 for per-channel loads [N]: inverts q_i = L0 p^3 + L1 p^2 + L2 p with
     q_i = load_i / kgf (Newton), then p_i = a s^2 + b s + c (the root in the sensor's working range).
     For simulating the sensors; the total force the calibration then reports differs from sum(loads)
     by the load linearisation's curvature (0.1 % at 15 N, 2.8 % at 40 N on the left foot).  Loads beyond
     the linearisation's peak (about 250 N per channel) or the channel polynomial's reach are refused."""
-    qn = np.asarray(loads, dtype=float) / cal.kgf
-    L0, L1, L2 = cal.L
-    p = qn / L2
-    with np.errstate(all="ignore"):
-        for _ in range(30):
-            f = L0 * p**3 + L1 * p**2 + L2 * p - qn
-            p = p - f / (3 * L0 * p**2 + 2 * L1 * p + L2)
-        resid = np.abs(L0 * p**3 + L1 * p**2 + L2 * p - qn)
-    # NaN, no convergence, or the root on the far side of zero (the linearisation peaks near 250 N)
-    bad = np.flatnonzero(~(resid <= 1e-9 * np.maximum(np.abs(qn), 1.0)) | (p * qn < 0))
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"no raw FSR value gives load {qn[i] * cal.kgf:.4g} N on channel {i} (beyond the load "
-                         "linearisation's range)")
-    raw = np.empty(4)
-    for i in range(4):
-        A, B, C = cal.a[i], cal.b[i], cal.c[i] - p[i]
-        if abs(A) < 1e-15:
-            raw[i] = -C / B
-            continue
-        disc = B * B - 4 * A * C
-        if not (disc >= 0):
-            raise ValueError(f"no raw FSR value gives load {qn[i] * cal.kgf:.4g} N on channel {i} (its polynomial "
-                             f"a s^2 + b s + c never reaches {p[i]:.1f})")
-        roots = np.array([(-B + np.sqrt(disc)) / (2 * A), (-B - np.sqrt(disc)) / (2 * A)])
-        raw[i] = roots[np.argmin(np.abs(roots - 400.0))]
-    return raw
+    return _raw_of_p(cal, _p_of_load(cal, np.asarray(loads, dtype=float) / cal.kgf))
 
 
 def raw_from_zmp(cal: FSRCalibration, force: float, x: float, y: float) -> np.ndarray:
-    """Raw FSR values CH0..CH3 whose calibration gives (about) this foot force and ZMP: loads split as
-    q0 = Q a b, q1 = Q a (1 - b), q2 = Q (1 - a) b, q3 = Q (1 - a)(1 - b) with a = (y + MY) / LY (front
-    share), b = (x + MX) / LX, then :func:`raw_from_loads`."""
-    a = (y + cal.MY) / cal.LY
-    b = (x + cal.MX) / cal.LX
-    return raw_from_loads(cal, force * np.array([a * b, a * (1 - b), (1 - a) * b, (1 - a) * (1 - b)]))
+    """Raw FSR values CH0..CH3 whose calibration (:func:`foot_zmp`) gives this foot force [N] and ZMP
+    (x, y) [m], exactly (to 1e-9 relative, before the values are rounded to the converter's integers).
+
+    The channel loads q_i = Lq(p_i) (Lq the load linearisation) are split bilinearly, q0 = Q a b,
+    q1 = Q a (1 - b), q2 = Q (1 - a) b, q3 = Q (1 - a)(1 - b), with Q a = (y + MY) F / LY and
+    Q b = (x + MX) F / LX (F = force / kgf) so the calibration's x and y come out right for any Q; Q
+    (about F) is found by the secant method so that the calibration's force Lq(sum p_i) is F.  (Taking
+    Q = F, as a load split does, misses the ZMP by up to 0.7 mm on a stand-up: the linearisation's
+    curvature.)"""
+    fk = force / cal.kgf
+    S = float(_p_of_load(cal, np.array([fk]))[0])       # sum p_i the calibration's force needs
+    ay, ax = (y + cal.MY) * fk / cal.LY, (x + cal.MX) * fk / cal.LX
+
+    def p_of(Q):
+        c = ay * ax / Q
+        return _p_of_load(cal, np.array([c, ay - c, ax - c, Q - ay - ax + c]))
+
+    q0, q1 = fk, fk * (1 + 1e-3) if fk else 1e-3
+    p0 = p_of(q0)
+    g0 = float(p0.sum()) - S
+    p = p0
+    for _ in range(30):
+        if abs(g0) <= 1e-12 * max(abs(S), 1.0):
+            break
+        p1 = p_of(q1)
+        g1 = float(p1.sum()) - S
+        if g1 == g0:
+            p = p1
+            break
+        q0, q1, g0, p = q1, q1 - g1 * (q1 - q0) / (g1 - g0), g1, p1
+    else:
+        raise ValueError(f"no raw FSR values give force {force:.4g} N at ZMP ({x * 1e3:.1f}, {y * 1e3:.1f}) mm")
+    return _raw_of_p(cal, p)

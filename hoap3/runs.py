@@ -603,6 +603,8 @@ def write_run(folder, t, joints_commanded, joints_measured, fsr_left_raw, fsr_ri
         if meta is not None:
             (tmp / "run.json").write_text(json.dumps(meta, indent=2, default=_jsonable) + "\n")
         os.replace(tmp, folder)              # onto a missing or empty folder: the complete run appears at once
+    except HoapFileError as exc:             # name the file the user asked for, not the temporary one
+        raise HoapFileError(str(exc).replace(str(tmp), str(folder))) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return find_run(folder)

@@ -19,7 +19,7 @@ from .fsr import load_calibration, raw_from_zmp
 from .atomic import save_figure
 from .robot import load_robot
 
-__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains"]
+__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains", "write_sil_run"]
 
 
 @dataclass
@@ -39,6 +39,12 @@ class SILResult:
     zmp_after_seat_off: tuple
     seat_off_s: float = 0.0
     joint_names: tuple = ()
+    # what the robot's logs would hold (:func:`write_sil_run`): per control period the 23 joint counts
+    # the controller commanded and the encoders read, and the raw FSR values CH0..CH3 of each foot
+    commands: np.ndarray | None = None      # (K, 23)
+    encoders: np.ndarray | None = None      # (K, 23)
+    fsr_right_raw: np.ndarray | None = None  # (K, 4)
+    fsr_left_raw: np.ndarray | None = None   # (K, 4)
 
     def summary(self, problem) -> dict:
         """Pass/fail against the deployment criteria: no controller fault, final posture within 1 deg,
@@ -97,7 +103,7 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
     q = np.array(q_ref[0], dtype=float)
     qd = np.zeros(nq)
     cmd_queue = [np.asarray(hold_counts, dtype=np.int64)] * delay_cycles
-    out = {k: [] for k in ("q", "u", "zmp", "zm", "st", "fa")}
+    out = {k: [] for k in ("q", "u", "zmp", "zm", "st", "fa", "cmd", "enc", "raw_r", "raw_l")}
     enc = np.asarray(hold_counts, dtype=np.int64).copy()
     last_raw = (np.full(4, 400.0), np.full(4, 400.0))
     for k in range(n):
@@ -132,6 +138,8 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
         cmd_queue.append(step.cmd.astype(np.int64))
         out["q"].append(q.copy()); out["u"].append(u); out["zmp"].append(xz[0])
         out["zm"].append(step.diag.zmp_measured); out["st"].append(step.state); out["fa"].append(step.diag.fault)
+        out["cmd"].append(step.cmd.astype(np.int64)); out["enc"].append(enc.copy())
+        out["raw_r"].append(np.asarray(raw_r, dtype=float)); out["raw_l"].append(np.asarray(raw_l, dtype=float))
     t = np.arange(n) * dt
     Q = np.array(out["q"])
     qr = np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(nq)])
@@ -142,7 +150,21 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
                      np.array(out["fa"]), float(th_err[-1].max()), float(np.sqrt(np.mean(th_err ** 2))),
                      float(th_err.max()), np.abs(np.array(out["u"])).max(axis=0),
                      (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan),
-                     seat_off_s, tuple(model.joint_names))
+                     seat_off_s, tuple(model.joint_names), np.array(out["cmd"]), np.array(out["enc"]),
+                     np.array(out["raw_r"]), np.array(out["raw_l"]))
+
+
+def write_sil_run(folder, sil: SILResult, **kw):
+    """Write a SIL run as the robot's logs (:func:`hoap3.runs.write_run`): the controller's commands as
+    the sequence file, the simulated encoders as ``readsequence.csv``, the raw FSR values the
+    controller read as ``readsensors.csv`` (rounded to the converter's integers), one line every 2 ms
+    of the SIL's 1 kHz; ``kw`` to write_run (e.g. ``meta`` with the plant's parameters: the known
+    truth).  Returns the folder's :class:`hoap3.runs.RunFiles`."""
+    from .runs import write_run
+    if sil.commands is None or sil.encoders is None or sil.fsr_right_raw is None or sil.fsr_left_raw is None:
+        raise ValueError("this SILResult does not hold the commands, encoders and raw FSR values a run's logs need "
+                         "(made by an older run_sil)")
+    return write_run(folder, sil.t, sil.commands, sil.encoders, sil.fsr_left_raw, sil.fsr_right_raw, **kw)
 
 
 def plot_sil(path, sil: SILResult, problem):

@@ -302,9 +302,9 @@ def test_write_sequence_edges(tmp_path):
 
 def test_fsr_inverse_reproduces_each_channels_load_exactly():
     """raw_from_loads inverts the per-channel polynomials exactly (checked here with the README's
-    formulas written out); raw_from_zmp's load split puts the ZMP where asked when the force is the
-    sum of the channel loads (the calibration's own F differs from it by the load linearisation's
-    curvature: 0.1..2.8 % at 15..40 N)."""
+    formulas written out); raw_from_zmp gives raw values whose calibration (the README's F, x, y
+    formulas written out) is the force and ZMP asked for, exactly: its loads' sum differs from F by
+    the load linearisation's curvature (0.1..2.8 % at 15..40 N), which it corrects for."""
     from hoap3.fsr import raw_from_loads, raw_from_zmp
     for foot in ("left", "right"):
         cal = load_calibration(foot)
@@ -317,11 +317,14 @@ def test_fsr_inverse_reproduces_each_channels_load_exactly():
         s = raw_from_zmp(cal, 30.0, 0.004, 0.012)
         p = cal.a * s**2 + cal.b * s + cal.c
         q = cal.L[0] * p**3 + cal.L[1] * p**2 + cal.L[2] * p
-        assert (q[0] + q[2]) / q.sum() * 47.0 - (18.5 if foot == "right" else 28.5) == pytest.approx(4.0, abs=1e-9)
-        assert (q[0] + q[1]) / q.sum() * 83.0 - 27.5 == pytest.approx(12.0, abs=1e-9)
-        assert q.sum() * 0.00981 == pytest.approx(30.0, rel=1e-9)
+        r = p.sum()
+        F = (cal.L[0] * r**3 + cal.L[1] * r**2 + cal.L[2] * r) * 0.00981
+        assert F == pytest.approx(30.0, rel=1e-9)
+        assert (q[0] + q[2]) * 47.0 * 0.00981 / F - (18.5 if foot == "right" else 28.5) == pytest.approx(4.0, abs=1e-8)
+        assert (q[0] + q[1]) * 83.0 * 0.00981 / F - 27.5 == pytest.approx(12.0, abs=1e-8)
+        assert abs(q.sum() * 0.00981 - 30.0) > 1e-3          # not the plain load split (its F would be off)
         z = foot_zmp(s[None], cal)
-        assert z.force[0] == pytest.approx(30.0, rel=0.03) and z.y[0] * 1e3 == pytest.approx(12.0, abs=1.5)
+        assert z.force[0] == pytest.approx(30.0, rel=1e-9) and z.y[0] * 1e3 == pytest.approx(12.0, abs=1e-8)
     right = load_calibration("right")
     with pytest.raises(ValueError, match="no raw FSR value gives load 1e\\+06 N on channel 0"):
         raw_from_loads(right, [1e6, 0, 0, 0])                      # beyond the linearisation's peak
