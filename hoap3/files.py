@@ -113,8 +113,13 @@ def q_to_counts(q) -> np.ndarray:
     return _servo_map().q_to_counts(q)[:, 0, ::-1]
 
 
+_SEPARATOR = re.compile(r"[;,]")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_FLAG = re.compile(r"[A-Za-z]+")
+
+
 def _split(line: str) -> list[str]:
-    return [tok.strip() for tok in re.split(r"[;,]", line.strip()) if tok.strip() != ""]
+    return [t for t in (tok.strip() for tok in _SEPARATOR.split(line.strip())) if t]
 
 
 def _check_ranges(path, joints: np.ndarray, line_numbers) -> None:
@@ -159,15 +164,15 @@ def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False)
         if len(nums) < n_numeric or (rest and not allow_flags):
             raise HoapFileError(f"{path}:{i}: {len(toks)} columns, a {what} line has "
                                 f"{n_numeric}{' plus optional flags' if allow_flags else ''}")
-        bad = next((j for j, v in enumerate(nums) if not re.fullmatch(r"[+-]?[0-9]+", v)), None)
-        if bad is not None:
+        if not all(map(_INTEGER.fullmatch, nums)):
+            bad = next(j for j, v in enumerate(nums) if not _INTEGER.fullmatch(v))
             raise HoapFileError(f"{path}:{i}: column {bad + 1} = {nums[bad]!r} is not an integer count")
-        vals = [int(v) for v in nums]
-        big = next((j for j, v in enumerate(vals) if not -_INT32 <= v < _INT32), None)
-        if big is not None:
+        vals = list(map(int, nums))
+        if not -_INT32 <= min(vals) or not max(vals) < _INT32:
+            big = next(j for j, v in enumerate(vals) if not -_INT32 <= v < _INT32)
             raise HoapFileError(f"{path}:{i}: column {big + 1} = {nums[big]} does not fit the robot's 32-bit integers")
         rows.append(vals)
-        if rest and not all(re.fullmatch(r"[A-Za-z]+", r) for r in rest):
+        if rest and not all(map(_FLAG.fullmatch, rest)):
             raise HoapFileError(f"{path}:{i}: trailing fields {rest} are not flags")
         flags.append(rest)
         numbers.append(i)

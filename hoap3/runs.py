@@ -143,17 +143,20 @@ def _sniff(path: Path):
             return "zmp", "3 whitespace-separated numbers per line (x_mm y_mm force)"
         except ValueError:
             return None, "3 columns that are not all numbers"
-    shapes = set()
-    rows = []
-    for ln in lines:
+    shapes, rows, first_bad = [], [], None
+    for i, ln in enumerate(lines):
         toks = [t.strip() for t in re.split(r"[;,]", ln.strip()) if t.strip()]
         n = next((i for i, t in enumerate(toks) if not re.fullmatch(r"[+-]?[0-9]+", t)), len(toks))
         flags = toks[n:]
         if flags and not all(re.fullmatch(r"[A-Za-z]+", f) for f in flags):
-            return None, f"line {lines.index(ln) + 1}: fields {flags[:3]} are neither integers nor letter flags"
-        shapes.add((n, bool(flags)))
+            # a bad field (NaN, a decimal): the layout is the other lines'; the file's reader names it
+            first_bad = first_bad or f"line {i + 1}: fields {flags[:3]} are neither integers nor letter flags"
+            continue
+        shapes.append((n, bool(flags)))
         rows.append([int(t) for t in toks[:n]])
-    n, flagged = max(shapes, key=lambda s: sum(1 for r in rows if len(r) == s[0]))
+    if not shapes or len(shapes) < 0.5 * len(lines):
+        return None, first_bad or "no integer columns"
+    n, flagged = max(set(shapes), key=shapes.count)
     if flagged and n >= 24:
         return "sequence", f"{n} integer columns and trailing letter flags (a sequence line)"
     if n == len(JOINTS) and not flagged:
