@@ -398,15 +398,60 @@ def _with_bounds(message: str, nid: dict) -> str:
                              f"; {k} not identified (on {b})" for k, b in nid.items())
 
 
-class _Problem:
-    """The windowed data bound into vectorised CasADi functions of theta (the parameters of
-    :func:`fit_names`; the model's others from ``p_ref``)."""
+def as_runs(data) -> list:
+    """One :class:`IdentificationData` or a list of them (runs fitted jointly) -> a list."""
+    runs = list(data) if isinstance(data, (list, tuple)) else [data]
+    if not runs:
+        raise ValueError("identification: no runs given")
+    for i, r in enumerate(runs):
+        if not isinstance(r, IdentificationData):
+            raise TypeError(f"identification run {i + 1}: {type(r).__name__}, not IdentificationData")
+    return runs
 
-    def __init__(self, data: IdentificationData, zmp_mode: str, model, p_ref):
-        q, qd, qdd, z = data.windowed()
-        if q.shape[1] != model.n:
-            raise ValueError(f"identification data has {q.shape[1]} joint angles per sample, model {model.name} "
-                             f"has {model.n} joints ({', '.join(model.joint_names)})")
+
+def run_label(data: IdentificationData, i: int = 0) -> str:
+    """A run's label: its ``description["run"]`` (set by the run loader), else ``run <i + 1>``."""
+    return str(data.description.get("run") or f"run {i + 1}")
+
+
+#: CasADi's JIT options once probed (the system C compiler): {} when it is not there (interpreted, ~5x slower)
+_JIT: dict = {}
+
+
+def _jit_options() -> dict:
+    if "opts" not in _JIT:
+        import tempfile
+        opts = {"jit": True, "compiler": "shell",
+                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tempfile.gettempdir()}}
+        try:
+            x = ca.MX.sym("x")
+            ca.Function("jit_probe", [x], [2 * x], opts)(1.0)
+            _JIT["opts"] = opts
+        except Exception:       # no compiler: CasADi's virtual machine (same numbers, slower)
+            _JIT["opts"] = {}
+    return dict(_JIT["opts"])
+
+
+class _Problem:
+    """The windowed samples of one or several runs, stacked, bound into CasADi functions of theta (the
+    parameters of :func:`fit_names`; the model's others from ``p_ref``).  The least-squares objective
+    takes per-sample weights ``w`` (a run's share, a cross-validation fold, a bootstrap resample) and a
+    Gaussian prior as parameters, so one solver, built once and JIT-compiled, serves every fit on these
+    samples."""
+
+    def __init__(self, data, zmp_mode: str, model, p_ref):
+        runs = as_runs(data)
+        parts = [r.windowed() for r in runs]
+        self.labels = [run_label(r, i) for i, r in enumerate(runs)]
+        for lab, (q, _, _, z) in zip(self.labels, parts):
+            if q.shape[1] != model.n:
+                raise ValueError(f"identification data ({lab}) has {q.shape[1]} joint angles per sample, model "
+                                 f"{model.name} has {model.n} joints ({', '.join(model.joint_names)})")
+            if z.size == 0:
+                raise ValueError(f"identification data ({lab}): no sample in the fit's window")
+        edges = np.cumsum([0] + [p[3].size for p in parts])
+        self.slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        q, qd, qdd, z = (np.concatenate([p[i] for p in parts]) for i in range(4))
         self.model, self.p_ref = model, np.asarray(p_ref, dtype=float)
         self.z = z
         self.k = z.size
@@ -420,10 +465,18 @@ class _Problem:
         u = uf(Q, QD, QDD, ca.repmat(th, 1, self.k))
         self.theta = th
         self.residual_expr = pred - ca.DM(z)
-        self.u_expr = ca.vec(u)
+        self.u_expr = ca.vec(u)          # sample-major: u_1..u_N of sample 1, then sample 2, ...
         self.residual = ca.Function("residual", [th], [self.residual_expr])
-        self.rmse_and_u = ca.Function("rmse_u", [th], [ca.sqrt(ca.sumsqr(self.residual_expr) / self.k),
-                                                       ca.mmax(ca.fabs(self.u_expr))])
+        w = ca.MX.sym("w", self.k)
+        self.w = w
+        self.prior_a, self.prior_theta = ca.MX.sym("prior_a", nth), ca.MX.sym("prior_theta", nth)
+        r2 = self.residual_expr ** 2
+        self.objective = 1e6 * ca.dot(w, r2) / ca.sum1(w) + ca.sumsqr(self.prior_a * (th - self.prior_theta))
+        active = ca.repmat(ca.gt(w, 0).T, model.n, 1)
+        self.rmse_and_u = ca.Function("rmse_u", [th, w], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
+                                                         ca.mmax(ca.fabs(u) * active)], _jit_options())
+        self._ones = ca.DM.ones(self.k)
+        self._solvers: dict = {}
 
     @property
     def jac(self) -> ca.Function:
@@ -431,13 +484,64 @@ class _Problem:
             self._jac = ca.Function("residual_jacobian", [self.theta], [ca.jacobian(self.residual_expr, self.theta)])
         return self._jac
 
-    def evaluate(self, theta) -> tuple[float, float]:
-        r, u = self.rmse_and_u(theta)
+    def weights(self, run_weights: str = "sample", weights=None) -> np.ndarray:
+        """Per-sample weights: ``sample`` (each sample counts once: a longer run counts more) or ``run``
+        (each run the same total), times ``weights`` (a mask or multiplicities over the stacked samples)."""
+        if run_weights not in ("sample", "run"):
+            raise ValueError(f"run_weights = {run_weights!r}: use 'sample' or 'run'")
+        w = np.ones(self.k)
+        if run_weights == "run":
+            for s in self.slices:
+                w[s] = self.k / (len(self.slices) * (s.stop - s.start))
+        if weights is not None:
+            m = np.asarray(weights, dtype=float)
+            if m.shape != (self.k,) or not np.all(m >= 0) or not (m.sum() > 0):
+                raise ValueError(f"weights: {m.shape} values >= 0, not all 0, needed: one per windowed sample ({self.k})")
+            w = w * m
+        return w
+
+    def evaluate(self, theta, w=None) -> tuple[float, float]:
+        """(ZMP RMSE [m], max |u| [N m]) over the samples of weight > 0 (default: all, equally)."""
+        r, u = self.rmse_and_u(theta, self._ones if w is None else w)
         return float(r), float(u)
+
+    def solver(self, il, im, with_torque: bool, verbose: bool = False):
+        """The Ipopt solver of the weighted fit: constraints sum(l) (il), sum(m) (im) and, ``with_torque``,
+        every sample's torques; built (and compiled) once per problem."""
+        key = (tuple(il), tuple(im), with_torque, verbose)
+        if key not in self._solvers:
+            th = self.theta
+            g = ca.vertcat(sum(th[j] for j in il), sum(th[j] for j in im), *([self.u_expr] if with_torque else []))
+            opts = {"ipopt.print_level": 5 if verbose else 0, "print_time": False, "ipopt.tol": 1e-10,
+                    "ipopt.max_iter": 200, "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0,
+                    "ipopt.constr_viol_tol": 1e-10, **_jit_options()}
+            nlp = {"x": th, "f": self.objective, "g": g, "p": ca.vertcat(self.w, self.prior_a, self.prior_theta)}
+            self._solvers[key] = ca.nlpsol("ident", "ipopt", nlp, opts)
+        return self._solvers[key]
 
     def p_of(self, theta) -> np.ndarray:
         """The model's whole p of fitted parameters ``theta``."""
         return np.asarray(ca.evalf(_theta_to_p(self.model, ca.DM(np.asarray(theta, float)), self.p_ref))).ravel()
+
+
+#: the last few problems built (fingerprint of the data, model, formula and p_ref -> _Problem): a second
+#: fit of the same samples (a warm fit, a cross-validation fold, a bootstrap resample) reuses its solver
+_PROBLEMS: dict = {}
+
+
+def _problem_for(data, zmp_mode, model, p) -> _Problem:
+    import hashlib
+    h = hashlib.sha1()
+    for i, r in enumerate(as_runs(data)):
+        for a in (r.q, r.qd, r.qdd, r.zmp, r.window):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(run_label(r, i).encode())
+    key = (model.name, model.hash, str(model.root), zmp_mode, np.asarray(p, float).tobytes(), h.hexdigest())
+    if key not in _PROBLEMS:
+        while len(_PROBLEMS) >= 4:
+            _PROBLEMS.pop(next(iter(_PROBLEMS)))
+        _PROBLEMS[key] = _Problem(data, zmp_mode, model, p)
+    return _PROBLEMS[key]
 
 
 @dataclass(frozen=True)
@@ -462,9 +566,11 @@ class Bounds:
 def _setup(data, model, robot, zmp_mode, p_ref, total_mass, problem=None):
     robot = robot or load_robot()
     model, p = _resolve(model, robot, zmp_mode, p_ref)
-    prob = problem or _Problem(data, zmp_mode, model, p)
+    prob = problem or _problem_for(data, zmp_mode, model, p)
     ref_mass = float(np.sum(model.masses(p)))
     total_mass = ref_mass if total_mass is None else float(total_mass)
+    if not (total_mass > 0 and np.isfinite(total_mass)):
+        raise ValueError(f"total_mass = {total_mass}: a positive mass [kg] is needed")
     return robot, model, p, prob, total_mass
 
 
@@ -475,11 +581,97 @@ def _theta_ref(model, p, total_mass) -> np.ndarray:
     return np.array([p[model.index(n)] * (scale if _kind(n) in ("m", "I") else 1.0) for n in fit_names(model)])
 
 
-def identify_lsq(data: IdentificationData, theta0=None, total_mass: float | None = None, zmp_mode: str = "eq1",
+@dataclass(frozen=True)
+class Prior:
+    """A Gaussian prior on the fitted parameters for :func:`identify_lsq`: the robot's parameter set
+    ``reference`` (robot.toml; ``table1`` is the paper's Table I; masses and inertias scaled to the fit's
+    total mass), each parameter with a standard deviation of ``spread`` x its value (for a parameter
+    near zero, x the size of its kind: 1 cm, 1e-3 kg m^2), or ``sigma`` (label -> sigma) where given.
+
+    The penalty is the MAP one: sum(w r^2) / s^2 + sum(((theta - ref) / sigma)^2), s the residual's size,
+    ``noise_mm`` (default: the RMSE of the same fit without the prior), each sample counted as one
+    observation."""
+    reference: str = "table1"
+    spread: float = 0.10
+    sigma: tuple = ()
+    noise_mm: float | None = None
+
+    def __post_init__(self):
+        if not (self.spread > 0 and np.isfinite(self.spread)):
+            raise ValueError(f"prior spread = {self.spread}: a positive relative standard deviation is needed (0.1 = 10 %)")
+        for k, v in dict(self.sigma).items():
+            if not (v > 0 and np.isfinite(v)):
+                raise ValueError(f"prior sigma of {k} = {v}: a positive standard deviation is needed")
+        if self.noise_mm is not None and not (self.noise_mm > 0 and np.isfinite(self.noise_mm)):
+            raise ValueError(f"prior noise_mm = {self.noise_mm}: a positive residual size [mm] is needed")
+
+    @classmethod
+    def parse(cls, text: str | None) -> "Prior | None":
+        """``none`` -> None; ``table1`` (10 %), ``table1:20%`` or ``table1:0.2`` -> a prior."""
+        if text is None or str(text).strip().lower() in ("", "none"):
+            return None
+        ref, _, spread = str(text).strip().partition(":")
+        if not spread:
+            return cls(reference=ref)
+        try:
+            s = float(spread[:-1]) / 100 if spread.endswith("%") else float(spread)
+        except ValueError:
+            raise ValueError(f"prior {text!r}: the spread after ':' must be a number (0.1) or a percentage (10%)") from None
+        return cls(reference=ref, spread=s)
+
+    def describe(self) -> str:
+        return f"{self.reference} +- {self.spread * 100:g} %" + (f" ({dict(self.sigma)})" if self.sigma else "")
+
+    def mean_sigma(self, model, robot: Robot, total_mass: float) -> tuple[np.ndarray, np.ndarray]:
+        """(theta of the reference set at ``total_mass``, sigma of each fitted parameter)."""
+        sets = robot.parameter_sets(model)
+        if self.reference not in sets:
+            raise ValueError(f"prior reference {self.reference!r}: model {model.name}'s parameter sets (hoap3/robot.toml) "
+                             f"are {', '.join(sets) or 'none'}")
+        mean = _theta_ref(model, robot.model_params(model, self.reference), total_mass)
+        labs = labels(model)
+        unknown = sorted(set(dict(self.sigma)) - set(labs))
+        if unknown:
+            raise ValueError(f"prior sigma: {', '.join(unknown)} not among model {model.name}'s parameters ({', '.join(labs)})")
+        sig = self.spread * _scales(fit_names(model), mean)
+        for k, v in dict(self.sigma).items():
+            sig[labs.index(k)] = float(v)
+        return mean, sig
+
+
+def _lsq_bounds(model, p, names, labs, held, theta0, bounds, total_mass):
+    lbx = np.array([bounds.box(n, total_mass)[0] for n in names])
+    ubx = np.array([bounds.box(n, total_mass)[1] for n in names])
+    for j, lab in enumerate(labs):
+        if lab in held:                 # held exactly at the reference (not scaled to the total mass)
+            lbx[j] = ubx[j] = theta0[j] = p[model.index(names[j])]
+    return lbx, ubx, np.clip(theta0, lbx, ubx)
+
+
+def _per_run(prob: _Problem, theta, w) -> dict:
+    """Each run's samples and ZMP RMSE [mm] (over its samples of weight > 0)."""
+    r = np.asarray(prob.residual(np.asarray(theta, float))).ravel()
+    out = {}
+    for lab, s in zip(prob.labels, prob.slices):
+        use = w[s] > 0
+        out[lab] = {"samples": int(use.sum()),
+                    "rmse_mm": float(np.sqrt(np.mean(r[s][use] ** 2)) * 1e3) if use.any() else None}
+    return out
+
+
+def identify_lsq(data, theta0=None, total_mass: float | None = None, zmp_mode: str = "eq1",
                  bounds: Bounds = Bounds(), robot: Robot | None = None, verbose: bool = False,
-                 _problem: _Problem | None = None, model=None, p_ref=None, fit=None) -> IdentificationResult:
+                 _problem: _Problem | None = None, model=None, p_ref=None, fit=None, prior: Prior | None = None,
+                 run_weights: str = "sample", weights=None) -> IdentificationResult:
     """Least-squares fit by Ipopt: min mean squared ZMP residual subject to sum(m) = total_mass (the
     scale), the bounds of each kind of parameter, and |u| <= torque_max at every sample.
+
+    ``data``: one :class:`IdentificationData` or a list (runs fitted jointly, each with its own window):
+    the residual stacks the runs' windowed samples; ``run_weights`` ``sample`` (default: every sample
+    counts once, so a longer run counts more: the residual's noise is per sample) or ``run`` (each run
+    the same total weight); ``weights``: extra per-sample weights over the stacked samples (0 leaves a
+    sample out: a cross-validation fold; counts: a bootstrap resample).  ``prior``: a :class:`Prior`
+    (Gaussian penalty towards a robot parameter set), default none.
 
     ``model``: a :class:`derive.Model` or its name (default: the default model); the fitted parameters
     are its :func:`fit_names`.  ``p_ref``: the model's reference p (default: the robot's first
@@ -487,67 +679,75 @@ def identify_lsq(data: IdentificationData, theta0=None, total_mass: float | None
     value of the parameters the ZMP does not depend on and of those ``fit`` (names, labels or kinds,
     e.g. ``("l", "m", "c")``; default: all) leaves out: held, reported as not identified.  Its g and h
     are replaced by robot.toml's (h = 0 for the ``paper`` formula).  The result's ``p`` is the model's
-    whole parameter vector with the fit (what the OCP, the controller and the simulations take)."""
+    whole parameter vector with the fit (what the OCP, the controller and the simulations take);
+    ``extra["runs"]`` each run's samples and RMSE."""
     t0 = time.perf_counter()
     robot, model, p, prob, total_mass = _setup(data, model, robot, zmp_mode, p_ref, total_mass, _problem)
     names, labs = fit_names(model), labels(model)
-    th = prob.theta
     held = _held(model, p, fit)
     theta0 = _theta_ref(model, p, total_mass) if theta0 is None else np.asarray(theta0, dtype=float)
     if theta0.shape != (len(names),):
         raise ValueError(f"theta0: {theta0.size} values, model {model.name} fits {len(names)} ({', '.join(labs)})")
-    lbx = np.array([bounds.box(n, total_mass)[0] for n in names])
-    ubx = np.array([bounds.box(n, total_mass)[1] for n in names])
-    for j, lab in enumerate(labs):
-        if lab in held:                 # held exactly at the reference (not scaled to the total mass)
-            lbx[j] = ubx[j] = theta0[j] = p[model.index(names[j])]
-    theta0 = np.clip(theta0, lbx, ubx)
+    lbx, ubx, theta0 = _lsq_bounds(model, p, names, labs, held, theta0.copy(), bounds, total_mass)
+    w = prob.weights(run_weights, weights)
+    a, mean = np.zeros(len(names)), np.zeros(len(names))
+    prior_info = None
+    if prior is not None:
+        mean, sig = prior.mean_sigma(model, robot, total_mass)
+        noise = prior.noise_mm
+        if noise is None:               # the residual's size: the same fit without the prior
+            free = identify_lsq(data, theta0, total_mass, zmp_mode, bounds, robot, False, prob, model, p_ref, fit,
+                                None, run_weights, weights)
+            noise, theta0 = free.rmse * 1e3, np.clip(free.theta, lbx, ubx)
+        a = noise / np.sqrt(w.sum()) / sig
+        prior_info = {"reference": prior.reference, "spread": prior.spread, "noise_mm": float(noise),
+                      "mean": dict(zip(labs, mean.tolist())), "sigma": dict(zip(labs, sig.tolist()))}
     il = [j for j, n in enumerate(names) if _kind(n) == "l"]
     im = [j for j, n in enumerate(names) if _kind(n) == "m"]
-    f = 1e6 * ca.sumsqr(prob.residual_expr) / prob.k        # mm^2
-    opts = {"ipopt.print_level": 5 if verbose else 0, "print_time": False, "ipopt.tol": 1e-10,
-            "ipopt.max_iter": 200, "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0,
-            "ipopt.constr_viol_tol": 1e-10}
+    active = np.repeat(w > 0, model.n)
     # Constraint generation: the torque limit (N K inequalities) triples Ipopt's time and is rarely
     # active; solve without it first and re-solve with it (warm) only if the solution violates it.
     iters, rounds = 0, []
     for with_torque in (False, True):
-        g = ca.vertcat(sum(th[j] for j in il), sum(th[j] for j in im), *([prob.u_expr] if with_torque else []))
-        nu = prob.k * model.n if with_torque else 0
-        lbg = np.concatenate([[0.0, total_mass], -bounds.torque_max * np.ones(nu)])
-        ubg = np.concatenate([[bounds.sum_length_max, total_mass], bounds.torque_max * np.ones(nu)])
-        solver = ca.nlpsol("ident", "ipopt", {"x": th, "f": f, "g": g}, opts)
-        sol = solver(x0=theta0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        umax_b = np.where(active, bounds.torque_max, np.inf) if with_torque else np.zeros(0)
+        solver = prob.solver(il, im, with_torque, verbose)
+        sol = solver(x0=theta0, lbx=lbx, ubx=ubx, lbg=np.concatenate([[0.0, total_mass], -umax_b]),
+                     ubg=np.concatenate([[bounds.sum_length_max, total_mass], umax_b]), p=np.concatenate([w, a, mean]))
         stats = solver.stats()
         iters += int(stats["iter_count"])
         rounds.append("with torque limits" if with_torque else "without torque limits")
         theta0 = np.asarray(sol["x"]).ravel()
-        if prob.evaluate(theta0)[1] <= bounds.torque_max * (1 + 1e-9):
+        if prob.evaluate(theta0, w)[1] <= bounds.torque_max * (1 + 1e-9):
             break
     theta = np.asarray(sol["x"]).ravel()
-    r, umax = prob.evaluate(theta)
+    r, umax = prob.evaluate(theta, w)
     success = bool(stats["success"]) and umax <= bounds.torque_max * (1 + 1e-6)
     nid = {**on_bounds(theta, bounds, total_mass, umax, model=model, held=held), **held}
+    extra = {"runs": _per_run(prob, theta, w), "run_weights": run_weights}
+    if prior_info:
+        extra["prior"] = prior_info
     return IdentificationResult("least_squares_ipopt", theta, r, umax, success, stats["return_status"],
                                 _with_bounds(f"{stats['return_status']} ({', then '.join(rounds)})", nid),
                                 iters + len(rounds), iters, time.perf_counter() - t0, zmp_mode, total_mass,
-                                not_identified=nid, names=tuple(labs), p=prob.p_of(theta), model=model.name)
+                                extra=extra, not_identified=nid, names=tuple(labs), p=prob.p_of(theta), model=model.name)
 
 
-def identify_de(data: IdentificationData, total_mass: float | None = None, zmp_mode: str = "eq1",
+def identify_de(data, total_mass: float | None = None, zmp_mode: str = "eq1",
                 bounds: Bounds = Bounds(), robot: Robot | None = None, seed: int = 1, maxiter: int = 300,
                 popsize: int = 15, tol: float = 1e-8, progress=None, model=None, p_ref=None,
-                fit=None) -> IdentificationResult:
+                fit=None, run_weights: str = "sample", weights=None) -> IdentificationResult:
     """Differential Evolution (scipy), the paper's method, under the same constraints as
-    :func:`identify_lsq`.  Decision variables: the fitted parameters but the last mass (m_N = total_mass
-    - the others) and those the ZMP does not depend on (held); constraints by scipy's feasibility rules
-    (no penalty weights to tune)."""
+    :func:`identify_lsq` (and on the same stacked runs, ``run_weights`` and ``weights``).  Decision
+    variables: the fitted parameters but the last mass (m_N = total_mass - the others) and those the ZMP
+    does not depend on (held); constraints by scipy's feasibility rules (no penalty weights to tune)."""
     from scipy.optimize import LinearConstraint, NonlinearConstraint, differential_evolution
 
     t0 = time.perf_counter()
     robot, model, p, prob, total_mass = _setup(data, model, robot, zmp_mode, p_ref, total_mass)
     names, labs = fit_names(model), labels(model)
     held = _held(model, p, fit)
+    w = prob.weights(run_weights, weights)
+    wdm = ca.DM(w)
     ref = _theta_ref(model, p, total_mass)
     for j, lab in enumerate(labs):
         if lab in held:
@@ -566,7 +766,7 @@ def identify_de(data: IdentificationData, total_mass: float | None = None, zmp_m
         key = y.tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = prob.evaluate(full(y))
+            cache[key] = prob.evaluate(full(y), wdm)
         return cache[key]
 
     nfev = [0]
@@ -594,17 +794,18 @@ def identify_de(data: IdentificationData, total_mass: float | None = None, zmp_m
                                  mutation=(0.5, 1.0), recombination=0.8, polish=False, init="sobol",
                                  callback=cb, **kw)
     theta = full(res.x)
-    r, umax = prob.evaluate(theta)
+    r, umax = prob.evaluate(theta, wdm)
     nid = {**on_bounds(theta, bounds, total_mass, umax, rtol=1e-3, model=model, held=held), **held}  # DE stops near, not on, a bound
     return IdentificationResult("differential_evolution", theta, r, umax, bool(res.success), str(res.success),
                                 _with_bounds(str(res.message), nid), nfev[0], int(res.nit), time.perf_counter() - t0,
-                                zmp_mode, total_mass, not_identified=nid, names=tuple(labs), p=prob.p_of(theta),
-                                model=model.name)
+                                zmp_mode, total_mass, extra={"runs": _per_run(prob, theta, w), "run_weights": run_weights},
+                                not_identified=nid, names=tuple(labs), p=prob.p_of(theta), model=model.name)
 
 
-def rmse(data: IdentificationData, theta, zmp_mode: str = "eq1", robot: Robot | None = None, model=None,
+def rmse(data, theta, zmp_mode: str = "eq1", robot: Robot | None = None, model=None,
          p_ref=None) -> float:
-    """ZMP RMSE [m] of parameters theta (:func:`fit_names` of ``model``) over the data's window."""
+    """ZMP RMSE [m] of parameters theta (:func:`fit_names` of ``model``) over the data's window (one
+    run or a list: over all their windowed samples)."""
     _, _, _, prob, _ = _setup(data, model, robot, zmp_mode, p_ref, None)
     return prob.evaluate(np.asarray(theta, dtype=float))[0]
 
@@ -616,29 +817,43 @@ def _scales(names, theta) -> np.ndarray:
     return np.array([abs(v) if abs(v) > floor[_kind(n)] else floor[_kind(n)] for n, v in zip(names, theta)])
 
 
-def identifiability(data: IdentificationData, theta, zmp_mode: str = "eq1", robot: Robot | None = None,
-                    profile_steps: int = 21, model=None, p_ref=None, fit=None) -> dict:
-    """What the ZMP determines about theta (:func:`fit_names` of ``model``).
+def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = None,
+                    profile_steps: int = 21, model=None, p_ref=None, fit=None, run_weights: str = "sample",
+                    weights=None, bounds: "Bounds | None" = None, total_mass: float | None = None,
+                    rise: float = 0.01, max_relative: float = 0.25) -> dict:
+    """What the ZMP of one run or several (stacked as in :func:`identify_lsq`, same ``run_weights`` and
+    ``weights``) determines about theta (:func:`fit_names` of ``model``).
 
     * singular values of the residual Jacobian dr/dtheta (K x n, parameters scaled by their values,
       or a size of their kind near zero, so the numbers compare) over the parameters the ZMP depends
       on (``held``: those it does not): the smallest is ~0 and its direction is the mass scaling
-      (masses and inertias together);
+      (masses and inertias together): ``mass_scale`` says it is not identified, fixed by the total mass;
     * ``flat_directions``: the directions of the singular values below 1e-8 of the largest (the
       components >= 0.05 of each, by label); a chain with COM offsets and inertias has more than the
       scale (the ZMP sees each link's mass, first moment and inertia about its joint only in
       combinations), and ``scale_in_flat_space`` (1: the scale is one of them);
     * the same with the scale fixed (directions tangent to sum(m) = const);
     * a profile of the RMSE along the weakest remaining direction: the parameter change that costs
-      only 1 % more RMSE.
+      only 1 % more RMSE;
+    * ``intervals``: per parameter its value, an interval and whether it is identified.  The interval
+      is the range over which the RMSE rises by at most ``rise`` (1 %) with the other parameters
+      re-fitted, from the local linearisation (``method`` ``linearised``); a parameter whose interval
+      is wider than ``max_relative`` (25 %) of its size is not identified, and when it moves along the
+      weakest direction (component >= 0.3) its interval is the profile's along that direction
+      (``method`` ``profile``: exact RMSE, no linearisation; ``at least`` when the profile's +-50 %
+      log-steps end inside the 1 %).  Not identified too: a parameter on a bound of ``bounds`` (default
+      :class:`Bounds`), in a flat direction (interval unbounded), or held.
     """
     robot, model, p, prob, _ = _setup(data, model, robot, zmp_mode, p_ref, None)
+    bounds = Bounds() if bounds is None else bounds
     names, labs = fit_names(model), labels(model)
     held = _held(model, p, fit)
     theta = np.asarray(theta, dtype=float)
+    w = prob.weights(run_weights, weights)
+    wdm = ca.DM(w)
     use = [j for j in range(len(names)) if labs[j] not in held]
     sc = _scales(names, theta)
-    J = (np.asarray(prob.jac(theta)) * sc)[:, use]     # relative sensitivity: d r / d (theta / scale)
+    J = (np.asarray(prob.jac(theta)) * sc)[:, use] * np.sqrt(w)[:, None]   # relative sensitivity: d r / d (theta / scale)
     _, s, vt = np.linalg.svd(J, full_matrices=False)
     kinds = [_kind(names[j]) for j in use]
     scale_dir = np.array([theta[j] / sc[j] if k in ("m", "I") else 0.0 for j, k in zip(use, kinds)])
@@ -647,20 +862,52 @@ def identifiability(data: IdentificationData, theta, zmp_mode: str = "eq1", robo
     flat = s <= 1e-8 * s[0]             # exactly flat directions (the scale, and any other the model has)
     flat_dirs = [{labs[j]: float(v) for j, v in zip(use, row) if abs(v) >= 0.05} for row in vt[flat]]
     # tangent space of sum(m) = const, in scaled coordinates: w . dx = 0 with w_j = scale_j for masses
-    w = np.array([sc[j] if k == "m" else 0.0 for j, k in zip(use, kinds)])
-    basis = np.linalg.svd(w[None, :])[2][1:].T        # (n, n - 1) orthonormal, orthogonal to w
+    wm = np.array([sc[j] if k == "m" else 0.0 for j, k in zip(use, kinds)])
+    basis = np.linalg.svd(wm[None, :])[2][1:].T        # (n, n - 1) orthonormal, orthogonal to wm
     _, s_red, vt_red = np.linalg.svd(J @ basis, full_matrices=False)
     weak = np.zeros(len(names))
     weak[use] = basis @ vt_red[-1]                     # weakest direction, d (theta / scale)
     positive = np.array([_kind(n) in ("l", "m") and v > 0 for n, v in zip(names, theta)])
-    r0 = prob.evaluate(theta)[0]
+    r0, umax = prob.evaluate(theta, wdm)
     steps = np.linspace(-0.5, 0.5, profile_steps)
 
     def moved(a):       # log steps for the positive kinds (as a relative change), linear for the others
         return np.where(positive, theta * np.exp(a * weak * sc / np.where(positive, theta, 1.0)), theta + a * weak * sc)
 
-    prof = [prob.evaluate(moved(a))[0] for a in steps]
-    ok = [a for a, r in zip(steps, prof) if r <= 1.01 * r0]
+    prof = [prob.evaluate(moved(a), wdm)[0] for a in steps]
+    ok = [a for a, r in zip(steps, prof) if r <= (1 + rise) * r0]
+    # linearised intervals with the scale fixed: d SSE = dx' H dx, H = (J B)' (J B); the largest move of
+    # parameter j (the others re-fitted) within d SSE = ((1 + rise)^2 - 1) SSE
+    lam, vec = np.linalg.eigh((J @ basis).T @ (J @ basis))
+    seen = lam > 1e-12 * lam.max()
+    cov = basis @ (vec[:, seen] / lam[seen]) @ vec[:, seen].T @ basis.T
+    unseen = np.abs(basis @ vec[:, ~seen]).max(axis=1) >= 0.05 if (~seen).any() else np.zeros(len(use), bool)
+    dsse = ((1 + rise) ** 2 - 1) * r0 ** 2 * w.sum()
+    mass = float(sum(theta[j] for j, n in enumerate(names) if _kind(n) == "m")) if total_mass is None else float(total_mass)
+    nid = on_bounds(theta, bounds, mass, umax, model=model, held=held)
+    lo_p, hi_p = (moved(min(ok)), moved(max(ok))) if ok else (theta, theta)
+    ends = bool(ok) and (min(ok) == steps[0] or max(ok) == steps[-1])
+    intervals = {}
+    for j, lab in enumerate(labs):
+        v = float(theta[j])
+        if lab in held:
+            intervals[lab] = {"value": v, "lo": v, "hi": v, "method": "held", "identified": False, "why": held[lab]}
+            continue
+        i = use.index(j)
+        half = float(np.sqrt(dsse * cov[i, i]) * sc[j])
+        row = {"value": v, "lo": v - half, "hi": v + half, "method": "linearised", "identified": True, "why": ""}
+        if unseen[i]:
+            row.update(lo=-np.inf, hi=np.inf, identified=False, why="along a direction the ZMP does not see (flat)")
+        elif half > max_relative * sc[j]:
+            row.update(identified=False, why=f"the RMSE rises by {rise * 100:g} % only at +-{half / sc[j] * 100:.0f} % "
+                                             "(weakly determined)")
+            if abs(weak[j]) >= 0.3 and ok:
+                a, b = sorted((float(lo_p[j]), float(hi_p[j])))
+                row.update(lo=a, hi=b, method="profile" + (" (at least)" if ends else ""),
+                           why=f"along the weakest direction (component {weak[j]:+.2f}): " + row["why"])
+        if lab in nid:
+            row.update(identified=False, why=f"on {nid[lab]}" + (f"; {row['why']}" if row["why"] else ""))
+        intervals[lab] = row
     return {"parameters": [labs[j] for j in use], "held": held,
             "singular_values": s.tolist(), "scale_direction_cosine": cos_scale,
             "flat_directions": flat_dirs,
@@ -668,33 +915,50 @@ def identifiability(data: IdentificationData, theta, zmp_mode: str = "eq1", robo
             "singular_values_scale_fixed": s_red.tolist(), "condition_scale_fixed": float(s_red[0] / s_red[-1]),
             "weakest_direction": {labs[j]: float(weak[j]) for j in use},
             "profile_step": steps.tolist(), "profile_rmse": prof,
-            "weak_range_1pct": [float(min(ok)), float(max(ok))] if ok else [0.0, 0.0]}
+            "weak_range_1pct": [float(min(ok)), float(max(ok))] if ok else [0.0, 0.0],
+            "mass_scale": {"identified": False, "total_mass_kg": mass,
+                           "why": "the ZMP does not change when all masses (and inertias) scale together: fixed "
+                                  f"by the total mass {mass:.3f} kg"},
+            "intervals": intervals, "interval_rise": rise, "runs": list(prob.labels)}
 
 
-def bootstrap(data: IdentificationData, theta0, n: int = 20, block_s: float = 0.2, seed: int = 0,
+def _bootstrap_fit(job: dict):
+    """One bootstrap refit (a module-level function so that a process pool can run it)."""
+    res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **job["kw"])
+    return res.theta if res.success else None
+
+
+def bootstrap(data, theta0, n: int = 20, block_s: float = 0.2, seed: int = 0,
               zmp_mode: str = "eq1", robot: Robot | None = None, total_mass: float | None = None, model=None,
-              p_ref=None, fit=None) -> dict:
-    """Moving-block bootstrap over the window: refit by least squares on ``n`` resampled sets of
-    contiguous blocks of ``block_s`` seconds; returns the mean, std and 5-95 % range of each parameter."""
+              p_ref=None, fit=None, map=map, prior: Prior | None = None, run_weights: str = "sample") -> dict:
+    """Moving-block bootstrap over the window of each run: refit by least squares on ``n`` resamples
+    of contiguous blocks of ``block_s`` seconds (within each run, as many samples as it has), as
+    per-sample multiplicities on the same stacked problem (one solver for all refits); returns the
+    mean, std and 5-95 % range of each parameter.  ``map``: how the refits run (default the builtin
+    map, in this process; an executor's ``map`` runs them elsewhere: each job is a picklable dict)."""
     robot = robot or load_robot()
     model, p = _resolve(model, robot, zmp_mode, p_ref)
     labs = labels(model)
+    runs = as_runs(data)
     rng = np.random.default_rng(seed)
-    idx = np.flatnonzero(data.window & np.isfinite(data.zmp))
-    dt = float(np.median(np.diff(data.t)))
-    b = max(2, int(round(block_s / dt)))
-    starts = np.arange(0, idx.size - b + 1)
-    fits = []
+    offset, plans = 0, []
+    for r in runs:
+        k = int((r.window & np.isfinite(r.zmp)).sum())
+        dt = float(np.median(np.diff(r.t)))
+        b = max(2, min(k, int(round(block_s / dt))))
+        plans.append((offset, k, b))
+        offset += k
+    jobs = []
+    kw = dict(zmp_mode=zmp_mode, total_mass=total_mass, model=model, p_ref=p, fit=fit, prior=prior,
+              run_weights=run_weights)
     for _ in range(n):
-        pick = rng.choice(starts, size=int(np.ceil(idx.size / b)))
-        sel = np.concatenate([idx[s:s + b] for s in pick])[: idx.size]
-        sub = IdentificationData(data.t[sel], data.q[sel], data.qd[sel], data.qdd[sel], data.zmp[sel],
-                                 np.ones(sel.size, dtype=bool), data.seat_off_t, data.description)
-        res = identify_lsq(sub, theta0=theta0, zmp_mode=zmp_mode, robot=robot, total_mass=total_mass,
-                           model=model, p_ref=p, fit=fit)
-        if res.success:
-            fits.append(res.theta)
-    fits = np.array(fits)
+        counts = np.zeros(offset)
+        for off, k, b in plans:
+            pick = rng.choice(np.arange(0, k - b + 1), size=int(np.ceil(k / b)))
+            sel = np.concatenate([np.arange(s, s + b) for s in pick])[:k]
+            np.add.at(counts, off + sel, 1.0)
+        jobs.append({"data": runs if len(runs) > 1 else runs[0], "theta0": theta0, "weights": counts, "kw": kw})
+    fits = np.array([t for t in map(_bootstrap_fit, jobs) if t is not None])
     if fits.size == 0:
         return {"n": 0}
     return {"n": int(len(fits)), "block_s": block_s,
@@ -738,3 +1002,6 @@ def plot_fit(data: IdentificationData, fits: dict, path, robot: Robot | None = N
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     return path
+
+
+__all__ += ["Prior", "as_runs", "run_label"]
