@@ -72,15 +72,31 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
 
     prof = [prob.evaluate(moved(a), wdm)[0] for a in steps]
     ok = [a for a, r in zip(steps, prof) if r <= (1 + rise) * r0]
-    # linearised intervals with the scale fixed: d SSE = dx' H dx, H = (J B)' (J B); the largest move of
-    # parameter j (the others re-fitted) within d SSE = ((1 + rise)^2 - 1) SSE
-    lam, vec = np.linalg.eigh((J @ basis).T @ (J @ basis))
-    seen = lam > 1e-12 * lam.max()
-    cov = basis @ (vec[:, seen] / lam[seen]) @ vec[:, seen].T @ basis.T
-    unseen = np.abs(basis @ vec[:, ~seen]).max(axis=1) >= 0.05 if (~seen).any() else np.zeros(len(use), bool)
-    dsse = ((1 + rise) ** 2 - 1) * r0 ** 2 * w.sum()
     mass = float(sum(theta[j] for j, n in enumerate(names) if _kind(n) == "m")) if total_mass is None else float(total_mass)
     nid = on_bounds(theta, bounds, mass, umax, model=model, held=held)
+    # linearised intervals with the scale fixed and the active bounds held (a parameter on its bound, the
+    # lengths' sum on its maximum): d SSE = dx' H dx, H = (J B)' (J B), B the free directions; the largest
+    # move of parameter j (the others re-fitted) within d SSE = ((1 + rise)^2 - 1) SSE
+    rows = [wm]
+    for i, j in enumerate(use):
+        if labs[j] in nid:
+            rows.append(np.eye(len(use))[i])
+    il = [i for i, k in enumerate(kinds) if k == "l"]
+    if "+".join(labs[use[i]] for i in il) in nid:
+        rows.append(np.array([sc[j] if k == "l" else 0.0 for j, k in zip(use, kinds)]))
+    def local(C):
+        free_b = np.linalg.svd(C)[2][np.linalg.matrix_rank(C):].T
+        if not free_b.shape[1]:
+            return np.zeros((len(use), len(use))), np.zeros(len(use), bool), np.zeros(len(use), bool)
+        lam, vec = np.linalg.eigh((J @ free_b).T @ (J @ free_b))
+        seen = lam > 1e-12 * lam.max()
+        cov = free_b @ (vec[:, seen] / lam[seen]) @ vec[:, seen].T @ free_b.T
+        flat_ = np.abs(free_b @ vec[:, ~seen]).max(axis=1) >= 0.05 if (~seen).any() else np.zeros(len(use), bool)
+        return cov, flat_, np.linalg.norm(free_b, axis=1) > 1e-9
+
+    cov, unseen, movable = local(np.array(rows))
+    cov_scale, _, _ = local(wm[None, :])        # only the scale fixed: how far a parameter on a bound could move
+    dsse = ((1 + rise) ** 2 - 1) * r0 ** 2 * w.sum()
     lo_p, hi_p = (moved(min(ok)), moved(max(ok))) if ok else (theta, theta)
     ends = bool(ok) and (min(ok) == steps[0] or max(ok) == steps[-1])
     intervals = {}
@@ -92,7 +108,10 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
         i = use.index(j)
         half = float(np.sqrt(dsse * cov[i, i]) * sc[j])
         row = {"value": v, "lo": v - half, "hi": v + half, "method": "linearised", "identified": True, "why": ""}
-        if unseen[i]:
+        if not movable[i] and lab not in nid:
+            row.update(identified=False, why="fixed by the constraints (the total mass and the parameters on their "
+                                             "bounds), not by the data")
+        elif unseen[i]:
             row.update(lo=-np.inf, hi=np.inf, identified=False, why="along a direction the ZMP does not see (flat)")
         elif half > max_relative * sc[j]:
             row.update(identified=False, why=f"the RMSE rises by {rise * 100:g} % only at +-{half / sc[j] * 100:.0f} % "
@@ -101,8 +120,11 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
                 a, b = sorted((float(lo_p[j]), float(hi_p[j])))
                 row.update(lo=a, hi=b, method="profile" + (" (at least)" if ends else ""),
                            why=f"along the weakest direction (component {weak[j]:+.2f}): " + row["why"])
-        if lab in nid:
-            row.update(identified=False, why=f"on {nid[lab]}" + (f"; {row['why']}" if row["why"] else ""))
+        if lab in nid:          # one-sided: from the bound into the box, the parameter freed (scale fixed)
+            h0 = float(np.sqrt(dsse * cov_scale[i, i]) * sc[j])
+            lo, hi = (v - h0, v) if "upper" in nid[lab] else (v, v + h0)
+            row.update(lo=lo, hi=hi, method="linearised, one-sided (on its bound)", identified=False,
+                       why=f"on {nid[lab]}")
         intervals[lab] = row
     return {"parameters": [labs[j] for j in use], "held": held,
             "singular_values": s.tolist(), "scale_direction_cosine": cos_scale,

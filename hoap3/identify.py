@@ -260,17 +260,52 @@ def run_label(data: IdentificationData, i: int = 0) -> str:
 _JIT: dict = {}
 
 
+def _jit_dir() -> str:
+    """One folder per user under the system's temporary folder for the JIT's C and shared objects
+    (CasADi removes its files when the functions are freed)."""
+    import os
+    import tempfile
+    d = os.path.join(tempfile.gettempdir(), f"standup_jit_{os.getuid()}")
+    os.makedirs(d, exist_ok=True)
+    return d
+
+
+class _jit_build:
+    """Build CasADi functions inside the JIT folder: some of CasADi's JIT writes its C source into the
+    working directory, which is the user's."""
+
+    def __enter__(self):
+        import os
+        self.old = None
+        if _jit_options():
+            self.old = os.getcwd()
+            os.chdir(_jit_dir())
+        return self
+
+    def __exit__(self, *exc):
+        import os
+        if self.old is not None:
+            os.chdir(self.old)
+        return False
+
+
 def _jit_options() -> dict:
     if "opts" not in _JIT:
-        import tempfile
-        opts = {"jit": True, "compiler": "shell",
-                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": tempfile.gettempdir()}}
+        _JIT["opts"] = {}
+        opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
         try:
-            x = ca.MX.sym("x")
-            ca.Function("jit_probe", [x], [2 * x], opts)(1.0)
+            import os
+            opts["jit_options"]["directory"] = _jit_dir()
+            old = os.getcwd()
+            os.chdir(_jit_dir())
+            try:
+                x = ca.MX.sym("x")
+                ca.Function("jit_probe", [x], [2 * x], opts)(1.0)
+            finally:
+                os.chdir(old)
             _JIT["opts"] = opts
         except Exception:       # no compiler: CasADi's virtual machine (same numbers, slower)
-            _JIT["opts"] = {}
+            pass
     return dict(_JIT["opts"])
 
 
@@ -315,8 +350,9 @@ class _Problem:
         r2 = self.residual_expr ** 2
         self.objective = 1e6 * ca.dot(w, r2) / ca.sum1(w) + ca.sumsqr(self.prior_a * (th - self.prior_theta))
         active = ca.repmat(ca.gt(w, 0).T, model.n, 1)
-        self.rmse_and_u = ca.Function("rmse_u", [th, w], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
-                                                         ca.mmax(ca.fabs(u) * active)], _jit_options())
+        with _jit_build():
+            self.rmse_and_u = ca.Function("rmse_u", [th, w], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
+                                                             ca.mmax(ca.fabs(u) * active)], _jit_options())
         self._ones = ca.DM.ones(self.k)
         self._solvers: dict = {}
 
@@ -358,7 +394,8 @@ class _Problem:
                     "ipopt.max_iter": 200, "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0,
                     "ipopt.constr_viol_tol": 1e-10, **_jit_options()}
             nlp = {"x": th, "f": self.objective, "g": g, "p": ca.vertcat(self.w, self.prior_a, self.prior_theta)}
-            self._solvers[key] = ca.nlpsol("ident", "ipopt", nlp, opts)
+            with _jit_build():
+                self._solvers[key] = ca.nlpsol("ident", "ipopt", nlp, opts)
         return self._solvers[key]
 
     def p_of(self, theta) -> np.ndarray:
