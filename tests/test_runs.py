@@ -402,7 +402,7 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     the truth's and the fit started far from it: every parameter within 3 predicted standard errors of
     the truth, where the start was more than 3 away for several; the fit's RMSE no worse than the
     truth's."""
-    from hoap3.identify import IdentificationData, fit_names, identify_lsq, rmse
+    from hoap3.identify import fit_names, identify_lsq, rmse
     model, robot, p, runs = sil_runs
     # a 0.05 s differentiation window: the SIL's servos move the links with content the default 0.1 s
     # smooths away (with it the fit is biased: m1 3.7 predicted errors off; 0.05 s: within 2)
@@ -411,13 +411,9 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     truth = np.array([p[model.index(n)] for n in fit_names(model)])
     total = float(np.sum(model.masses(p)))
     start = np.array([0.12, 0.30, 0.27, 1.6, 1.2, total - 2.8])
-    # the single-run fit on both runs' samples (each run's own seat-off window); the joint multi-run fit
-    # (identfit's identify_lsq(list, ...)) takes the list
-    cat = IdentificationData(*(np.concatenate([getattr(d, f) for d in data]) for f in ("t", "q", "qd", "qdd", "zmp", "window")),
-                             data[0].seat_off_t, {"runs": [d.description["run"] for d in data]})
-    res = identify_lsq(cat, theta0=start, total_mass=total, model=model)
+    res = identify_lsq(data, theta0=start, total_mass=total, model=model)      # the joint fit over the runs
     assert res.success
     se = _standard_errors(data, res.theta, res.rmse, model)
     assert np.all(np.abs(res.theta - truth) <= 3 * se), ((res.theta - truth) / se).round(2)
     assert np.sum(np.abs(start - truth) > 3 * se) >= 3               # the start was not already the answer
-    assert res.rmse <= rmse(cat, truth, model=model) + 1e-9
+    assert res.rmse <= rmse(data, truth, model=model) + 1e-9
