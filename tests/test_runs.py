@@ -304,7 +304,7 @@ def sil_runs(tmp_path_factory):
     for i, plan in enumerate(PLANS):
         t, q, qd, qdd = posture_plan(model, **plan)
         sil = run_sil(t, q, qd, qdd, p, robot.torque_limits(model, "peak"), robot.support, plan["t_lean"] + 0.2,
-                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=2, encoder_noise=0,
+                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=1, encoder_noise=0,
                       fsr_noise=0.0)
         run = write_sil_run(root / f"plan{i}", sil, meta={"params": p, "plan": plan})
         out.append((sil, run))
