@@ -73,8 +73,9 @@ _MIRROR_DEG = 0.25         # a sequence drives both legs alike: each left sagitt
 
 
 def _option(role: str) -> str:
-    name = "zmp" if role.startswith("zmp") else role
-    return f"{name}=PATH (--{name} PATH at the command line)"
+    if role.startswith("zmp"):
+        return "zmp=(LEFT, RIGHT) (or zmp=False: none; the ZMP files are optional)"
+    return f"{role}=PATH (--{role} PATH at the command line)"
 
 
 @dataclass

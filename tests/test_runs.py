@@ -417,3 +417,17 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     assert np.all(np.abs(res.theta - truth) <= 3 * se), ((res.theta - truth) / se).round(2)
     assert np.sum(np.abs(start - truth) > 3 * se) >= 3               # the start was not already the answer
     assert res.rmse <= rmse(data, truth, model=model) + 1e-9
+
+
+def test_differing_zmp_files_are_refused_and_can_be_left_out(shared, tmp_path):
+    """A second left-foot ZMP file with other values: refused naming both and the option; zmp=False reads
+    the run without ZMP files (they are optional), zmp=(left, None) with the chosen left one only."""
+    d = _flat(shared, tmp_path / "run")
+    shutil.copyfile(d / "ZMP_left_leg", d / "zmp_left_v2")
+    _edit(d / "zmp_left_v2", lambda ls: _set(ls, 5, 1, "-30.5", sep=" "))
+    with pytest.raises(HoapFileError, match=r"ZMP_left_leg and .*zmp_left_v2 are both the left foot's ZMP file and hold "
+                                            r"different data; pick one with zmp=\(LEFT, RIGHT\)"):
+        find_run(d)
+    assert set(find_run(d, zmp=False).paths) == {"sequence", "encoders", "sensors"}
+    run = find_run(d, zmp=(d / "ZMP_left_leg", None))
+    assert run["zmp_left"] == d / "ZMP_left_leg" and "zmp_right" not in run.paths
