@@ -14,7 +14,7 @@ import numpy as np
 
 from hoap3.controller import Controller, default_config, trajectory_blob
 from hoap3.fsr import load_calibration, raw_from_loads
-from .mjcf import R_HIP, _hip, _model, build_mjcf, default_gains, fsr_loads, seated_posture
+from .mjcf import FSR_X, R_HIP, _hip, _model, build_mjcf, default_gains, fsr_loads, seated_posture
 
 __all__ = ["SimResult", "simulate_standup", "default_foot_mass", "measured_rewards", "read_foot_sensors",
            "FAULT_NAMES"]
@@ -101,7 +101,7 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
                      kp=None, kd=None, plant_params=None, settle_s=0.5,
                      dt=0.001, contact: str = "sole", foot_mass: float | None = None,
                      start_blend_s: float = 0.3, mjcf_options: dict | None = None, replan=None,
-                     model=None, robot=None) -> SimResult:
+                     model=None, robot=None, loop: str = "c", noise_upfront: bool | None = None) -> SimResult:
     """Seat the simulated robot on its chair, then run the stand-up through the C controller.
 
     ``model``: the :class:`derive.Model` (or its name; default: the default model) of the plan
@@ -135,7 +135,8 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
     try:
         res = _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts,
                         chair_offset, delay_cycles, encoder_noise, fsr_noise, seed, kp, kd, plant_params, settle_s,
-                        dt, contact, foot_mass, start_blend_s, mjcf_options, replan, model, robot)
+                        dt, contact, foot_mass, start_blend_s, mjcf_options, replan, model, robot, loop,
+                        noise_upfront)
     finally:
         mujoco.set_mju_user_warning(previous)
     res.summary["mujoco_warnings"] = warnings
@@ -172,7 +173,12 @@ def _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params, model) ->
 
 def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s, hold_counts, chair_offset,
               delay_cycles, encoder_noise, fsr_noise, seed, kp, kd, plant_params, settle_s, dt, contact, foot_mass,
-              start_blend_s, mjcf_options, replan, model, robot) -> SimResult:
+              start_blend_s, mjcf_options, replan, model, robot, loop="c", noise_upfront=None) -> SimResult:
+    if loop not in ("c", "python"):
+        raise ValueError(f"loop must be 'c' or 'python', not {loop!r}")
+    if loop == "c" and noise_upfront is False:
+        raise ValueError("noise_upfront=False: the C loop takes the noise of every period drawn up front")
+    upfront = loop == "c" or bool(noise_upfront)
     if delay_cycles < 1:
         raise ValueError(f"delay_cycles must be >= 1 (the command reaches the servos the next period), got {delay_cycles}")
     from hoap3 import load_robot
@@ -199,16 +205,16 @@ def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, sea
     ids = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "seat", "hip_mass")}
     substeps = int(round(dt / m.opt.timestep))
     # settle on the chair with the servos holding the seated posture
-    for _ in range(int(0.2 / m.opt.timestep)):
-        mujoco.mj_step(m, d)
+    mujoco.mj_step(m, d, nstep=int(0.2 / m.opt.timestep))
     if hold_counts is None:
         from hoap3.export import template_sequence
         hold_counts = template_sequence().joints[0]
     enc = np.asarray(hold_counts, dtype=np.int64).copy()
 
-    def encoders():
+    def encoders(noise=None):
         cnt = servos.q_to_counts(np.cumsum(d.qpos[links]))[0]
-        noise = rng.integers(-encoder_noise, encoder_noise + 1, nq)
+        if noise is None:
+            noise = rng.integers(-encoder_noise, encoder_noise + 1, nq)
         for leg, sign in ((0, np.ones(nq)), (1, left_sign)):
             for j in range(nq):
                 if servos.columns[leg, j] >= 0:
@@ -219,16 +225,48 @@ def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, sea
         t_ref, q_ref, qd_ref, qdd_ref = replan(servos.counts_to_q(encoders()))
     cfg = default_config(model, params, robot, period_s=dt, seat_off_s=seat_off_s, start_blend_s=start_blend_s)
     ctl = Controller(trajectory_blob(t_ref, q_ref, qd_ref, qdd_ref, dt, model), cfg, encoders().copy())
-    cal = {"right": load_calibration("right"), "left": load_calibration("left")}
     n = int(round((t_ref[-1] + settle_s) / dt)) + 1
+    noise = None
+    if upfront:     # the noise of every period, drawn before the loop (what the C loop takes)
+        noise = (rng.integers(-encoder_noise, encoder_noise + 1, (n, nq)),
+                 rng.normal(0.0, fsr_noise, (n, 8)) if fsr_noise else None)
+    if loop == "c":
+        rec = _loop_c(m, d, model, sm, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids)
+    else:
+        rec = _loop_python(m, d, mujoco, model, servos, ctl, encoders, theta0, n, substeps, delay_cycles,
+                           rng, fsr_noise, noise, ids, links)
+    n = len(rec["th"])
+    t = np.arange(n) * dt
+    th_ref = model.relative_angles(np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(nq)]))
+    seat = np.array(rec["seat"])
+    on = np.flatnonzero(seat > 0.5)
+    seat_off_t = (0.0 if not on.size else float(t[on[-1] + 1]) if on[-1] + 1 < t.size else np.inf)
+    res = SimResult(t, rec["th"], th_ref, rec["u"], rec["cop"], rec["zm"], rec["fz"], rec["ld"], seat, rec["sxz"],
+                    rec["foot"], rec["st"], rec["fa"], seat_off_t, q0, float(round((t_ref[-1] + settle_s) / dt) * dt),
+                    joint_names=tuple(model.joint_names))
+    res.summary = _summary(res, u_max, support, q_ref[-1])
+    return res
+
+
+def _loop_python(m, d, mujoco, model, servos, ctl, encoders, theta0, n, substeps, delay_cycles, rng, fsr_noise,
+                 noise, ids, links) -> dict:
+    """The 1 kHz loop in Python (``loop="python"``, the reference of the C loop).  ``noise``: None (each
+    period draws its own from ``rng``, as this loop always did) or the (encoder, FSR) noise of every
+    period drawn up front (the C loop's)."""
+    cal = {"right": load_calibration("right"), "left": load_calibration("left")}
     queue = [theta0.copy()] * delay_cycles
     rec = {k: [] for k in ("th", "u", "cop", "zm", "fz", "ld", "seat", "sxz", "foot", "st", "fa")}
     last_raw = None
     for k in range(n):
-        e = encoders()
+        e = encoders(None if noise is None else noise[0][k])
         fz = front = back = np.nan
         try:
-            raw_r, raw_l, fz, (front, back) = read_foot_sensors(m, d, cal, rng, fsr_noise)
+            if noise is None:
+                raw_r, raw_l, fz, (front, back) = read_foot_sensors(m, d, cal, rng, fsr_noise)
+            else:
+                raw_r, raw_l, fz, (front, back) = read_foot_sensors(m, d, cal)
+                if noise[1] is not None:
+                    raw_r, raw_l = raw_r + noise[1][k, :4], raw_l + noise[1][k, 4:]
             last_raw = (raw_r, raw_l)
         except ValueError:           # a load beyond the sensors' calibrated range: they saturate
             raw_r, raw_l = last_raw if last_raw is not None else (np.full(4, 400.0), np.full(4, 400.0))
@@ -245,18 +283,38 @@ def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, sea
             mujoco.mj_step(m, d)
         if abs(d.qpos[2]) > FALLEN_TIP or d.qpos[1] > FALLEN_LIFT:      # fallen: nothing more to learn
             break
-    n = len(rec["th"])
-    t = np.arange(n) * dt
-    th_ref = model.relative_angles(np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(nq)]))
-    seat = np.array(rec["seat"])
-    on = np.flatnonzero(seat > 0.5)
-    seat_off_t = (0.0 if not on.size else float(t[on[-1] + 1]) if on[-1] + 1 < t.size else np.inf)
-    res = SimResult(t, np.array(rec["th"]), th_ref, np.array(rec["u"]), np.array(rec["cop"]), np.array(rec["zm"]),
-                    np.array(rec["fz"]), np.array(rec["ld"]), seat, np.array(rec["sxz"]), np.array(rec["foot"]), np.array(rec["st"]),
-                    np.array(rec["fa"]), seat_off_t, q0, float(round((t_ref[-1] + settle_s) / dt) * dt),
-                    joint_names=tuple(model.joint_names))
-    res.summary = _summary(res, u_max, support, q_ref[-1])
-    return res
+    return {k: np.array(v) for k, v in rec.items()}
+
+
+def _loop_c(m, d, model, sm, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids) -> dict:
+    """The same loop in C (sim/c/mj_loop.c): one call; the log preallocated here."""
+    import ctypes
+    from .c import calibration_struct, mujoco_loop, servos_struct
+    lp = mujoco_loop(model)
+    nq = model.n
+    s = lp.Setup(n_periods=n, substeps=substeps, delay_cycles=delay_cycles,
+                 adr_force=int(m.sensor("sole_force").adr[0]), adr_torque=int(m.sensor("sole_torque").adr[0]),
+                 geom_floor=ids["floor"], geom_seat=ids["seat"], geom_hip=ids["hip_mass"], link_qpos=3,
+                 fsr_noise_on=int(noise[1] is not None), fallen_tip=FALLEN_TIP, fallen_lift=FALLEN_LIFT,
+                 fsr_x=(ctypes.c_double * 2)(*FSR_X), servos=servos_struct(lp.Servos, servos))
+    s.cal[0], s.cal[1] = calibration_struct("right"), calibration_struct("left")
+    rec = {"th": np.empty((n, nq)), "u": np.empty((n, nq)), "cop": np.empty(n), "zm": np.empty(n), "fz": np.empty(n),
+           "ld": np.empty((n, 2)), "seat": np.empty(n), "sxz": np.empty((n, 2)), "foot": np.empty((n, 3)),
+           "st": np.empty(n, dtype=np.int32), "fa": np.empty(n, dtype=np.int32)}
+    log = lp.Log(*(rec[k].ctypes.data for k in ("th", "u", "cop", "zm", "fz", "ld", "seat", "sxz", "foot", "st", "fa")))
+    enc32 = np.ascontiguousarray(enc, dtype=np.int32)
+    fifo = np.tile(np.asarray(theta0, dtype=float), (delay_cycles, 1))
+    enc_noise = np.ascontiguousarray(noise[0], dtype=np.int32)
+    fsr_noise = None if noise[1] is None else np.ascontiguousarray(noise[1], dtype=float)
+    done = lp.lib.sl_mj_run(ctypes.byref(s), m._address, d._address, lp.mj_step, lp.mj_contact_force,
+                            ctypes.addressof(ctl._ctl), enc32.ctypes.data, fifo.ctypes.data, enc_noise.ctypes.data,
+                            None if fsr_noise is None else fsr_noise.ctypes.data, ctypes.byref(log))
+    if done < 0:
+        raise RuntimeError(f"the C loop refused its set-up (code {done}): the MuJoCo model does not match model "
+                           f"{model.name} ({nq} joints)")
+    enc[:] = enc32
+    rec["st"], rec["fa"] = rec["st"].astype(np.int64), rec["fa"].astype(np.int64)
+    return {k: v[:done] for k, v in rec.items()}
 
 
 def _summary(r: SimResult, u_max, support, q_end) -> dict:
