@@ -195,9 +195,11 @@ def build_mjcf(params, q_start, support=(-0.040, 0.068), sole_width=0.073, u_max
     chain = _links_xml(model, links, "      ")
     actuators = "\n".join(f'    <position name="{jn}_servo" joint="{jn}" kp="{kp[i]}" kv="{kd[i]}" '
                           f'forcerange="{-u_max[i]} {u_max[i]}"/>' for i, jn in enumerate(model.joint_names))
+    # island="disable": one island (the foot carries everything); MuJoCo's island bookkeeping then only
+    # costs time (~7 % of a step), the trajectories are bit for bit the same (docs/simulation.md)
     xml = f"""<mujoco model="hoap3_sagittal_{model.name}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{timestep}" gravity="0 0 {-g}" integrator="implicitfast"/>
+  <option timestep="{timestep}" gravity="0 0 {-g}" integrator="implicitfast"><flag island="disable"/></option>
   <default><geom contype="1" conaffinity="1" condim="3" solref="{solref}" solimp="0.95 0.99 0.001"/></default>
   <worldbody>
     <geom name="floor" type="plane" size="2 2 0.1" rgba="0.8 0.8 0.8 1"/>
