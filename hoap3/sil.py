@@ -65,17 +65,28 @@ def default_servo_gains(model) -> tuple[np.ndarray, np.ndarray]:
 def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: float, hold_counts,
             kp=None, kd=None, delay_cycles: int = 1, encoder_noise: int = 1,
             fsr_noise: float = 1.0, seed: int = 0, dt: float = 0.001, settle_s: float = 0.3,
-            substeps: int = 10, model=None, robot=None) -> SILResult:
+            substeps: int = 10, model=None, robot=None, loop: str = "c",
+            noise_upfront: bool | None = None) -> SILResult:
     """Run the closed loop; the servo PD and the plant advance in ``substeps`` per control period (the
     joint micro-controllers run faster than the 1 ms command loop).
 
     ``model``: the :class:`derive.Model` (or its name; default: the default model) of the plan (q (K, N)
     absolute angles), of ``params`` and of the plant; the controller is the one compiled for it, its
     servos ``robot``'s (default :func:`hoap3.load_robot`).
-    ``u_max``, ``kp``, ``kd``: per joint (gains default: :func:`default_servo_gains`)."""
+    ``u_max``, ``kp``, ``kd``: per joint (gains default: :func:`default_servo_gains`).
+
+    ``loop``: ``"c"`` (default: the whole loop in C, ``sim/c/sil_loop.c``, one call) or ``"python"`` (the
+    reference).  The C loop takes the noise of every period drawn up front from ``seed``;
+    ``noise_upfront=True`` makes the Python loop take the same draws (then both give the same run: equal
+    to the last bit where the C arithmetic is numpy's, docs/simulation.md), else it draws per period
+    as it always did."""
+    if loop not in ("c", "python"):
+        raise ValueError(f"loop must be 'c' or 'python', not {loop!r}")
+    if loop == "c" and noise_upfront is False:
+        raise ValueError("noise_upfront=False: the C loop takes the noise of every period drawn up front")
+    upfront = loop == "c" or bool(noise_upfront)
     model = Model.load(model)
     nq = model.n
-    f = model.functions
     params = model.check_p(params, "params")
     q_ref = np.asarray(q_ref, dtype=float)
     if q_ref.ndim != 2 or q_ref.shape[1] != nq:
@@ -92,8 +103,36 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
     rng = np.random.default_rng(seed)
     cfg = default_config(model, params, robot, period_s=dt, seat_off_s=seat_off_s)
     ctl = Controller(trajectory_blob(t_ref, q_ref, qd_ref, qdd_ref, dt, model), cfg, hold_counts)
-    cal_r, cal_l = load_calibration("right"), load_calibration("left")
     n = int(round((t_ref[-1] + settle_s) / dt)) + 1
+    if not (isinstance(delay_cycles, (int, np.integer)) and delay_cycles >= 1):
+        raise ValueError(f"delay_cycles must be a whole number >= 1 (the command arrives a cycle late), got {delay_cycles!r}")
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise ValueError(f"substeps must be a whole number >= 1, got {substeps!r}")
+    noise = None
+    if upfront:     # the noise of every period, drawn before the loop (what the C loop takes)
+        noise = (rng.integers(-encoder_noise, encoder_noise + 1, (n, nq)), rng.normal(0, fsr_noise, (n, 8)))
+    run = _loop_c if loop == "c" else _loop_python
+    out = run(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, support, dt, n, substeps, delay_cycles,
+              encoder_noise, fsr_noise, rng, left_sign, noise)
+    t = np.arange(n) * dt
+    Q = out["q"]
+    qr = np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(nq)])
+    th_err = np.degrees(np.abs(model.relative_angles(Q) - model.relative_angles(qr)))
+    zmp = out["zmp"]
+    after = t >= seat_off_s
+    return SILResult(t, Q, qr, out["u"], zmp, out["zm"], out["st"],
+                     out["fa"], float(th_err[-1].max()), float(np.sqrt(np.mean(th_err ** 2))),
+                     float(th_err.max()), np.abs(out["u"]).max(axis=0),
+                     (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan),
+                     seat_off_s, tuple(model.joint_names))
+
+
+def _loop_python(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, support, dt, n, substeps,
+                 delay_cycles, encoder_noise, fsr_noise, rng, left_sign, noise) -> dict:
+    """The 1 kHz loop in Python (``loop="python"``, the C loop's reference).  ``noise``: None (drawn per
+    period from ``rng``) or the (encoder, FSR) noise of every period drawn up front."""
+    nq, f = model.n, model.functions
+    cal_r, cal_l = load_calibration("right"), load_calibration("left")
     q = np.array(q_ref[0], dtype=float)
     qd = np.zeros(nq)
     cmd_queue = [np.asarray(hold_counts, dtype=np.int64)] * delay_cycles
@@ -114,17 +153,22 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
         xz, force = (np.asarray(v).ravel() for v in f["zmp"](q, qd, qdd, params))
         # sensors
         cnt = servos.q_to_counts(q)[0]
-        noise = rng.integers(-encoder_noise, encoder_noise + 1, nq)
+        e_noise = rng.integers(-encoder_noise, encoder_noise + 1, nq) if noise is None else noise[0][k]
         for leg, sign in ((0, np.ones(nq, dtype=int)), (1, left_sign)):
             for j in range(nq):
                 if servos.columns[leg, j] >= 0:
-                    enc[servos.columns[leg, j]] = cnt[leg, j] + sign[j] * noise[j]
+                    enc[servos.columns[leg, j]] = cnt[leg, j] + sign[j] * e_noise[j]
         # a foot's centre of pressure cannot leave the foot: the sensors see at most the sole's edge
         # (plus 2 cm of calibration slack, as the recording shows while seated)
         y_cop = float(np.clip(xz[0], support[0] - 0.02, support[1] + 0.02))
         try:
-            raw_r = raw_from_zmp(cal_r, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
-            raw_l = raw_from_zmp(cal_l, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
+            if noise is None:
+                raw_r = raw_from_zmp(cal_r, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
+                raw_l = raw_from_zmp(cal_l, force[1] / 2, 0.0, y_cop) + rng.normal(0, fsr_noise, 4)
+            else:
+                raw_r = raw_from_zmp(cal_r, force[1] / 2, 0.0, y_cop)
+                raw_l = raw_from_zmp(cal_l, force[1] / 2, 0.0, y_cop)
+                raw_r, raw_l = raw_r + noise[1][k, :4], raw_l + noise[1][k, 4:]
             last_raw = (raw_r, raw_l)
         except ValueError:
             raw_r, raw_l = last_raw
@@ -132,17 +176,36 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
         cmd_queue.append(step.cmd.astype(np.int64))
         out["q"].append(q.copy()); out["u"].append(u); out["zmp"].append(xz[0])
         out["zm"].append(step.diag.zmp_measured); out["st"].append(step.state); out["fa"].append(step.diag.fault)
-    t = np.arange(n) * dt
-    Q = np.array(out["q"])
-    qr = np.column_stack([np.interp(t, t_ref, q_ref[:, j]) for j in range(nq)])
-    th_err = np.degrees(np.abs(model.relative_angles(Q) - model.relative_angles(qr)))
-    zmp = np.array(out["zmp"])
-    after = t >= seat_off_s
-    return SILResult(t, Q, qr, np.array(out["u"]), zmp, np.array(out["zm"]), np.array(out["st"]),
-                     np.array(out["fa"]), float(th_err[-1].max()), float(np.sqrt(np.mean(th_err ** 2))),
-                     float(th_err.max()), np.abs(np.array(out["u"])).max(axis=0),
-                     (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan),
-                     seat_off_s, tuple(model.joint_names))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _loop_c(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, support, dt, n, substeps, delay_cycles,
+            encoder_noise, fsr_noise, rng, left_sign, noise) -> dict:
+    """The same loop in C (sim/c/sil_loop.c): one call, the log preallocated here."""
+    import ctypes
+    from sim.c import calibration_struct, servos_struct, sil_loop
+    lp = sil_loop(model)
+    nq = model.n
+    d = ctypes.c_double
+    s = lp.Setup(n_periods=n, substeps=int(substeps), delay_cycles=int(delay_cycles), fsr_noise_on=1, dt=float(dt),
+                 params=(d * model.n_params)(*params), kp=(d * nq)(*kp), kd=(d * nq)(*kd), u_max=(d * nq)(*u_max),
+                 support=(d * 2)(*support), servos=servos_struct(lp.Servos, servos))
+    s.cal[0], s.cal[1] = calibration_struct("right"), calibration_struct("left")
+    out = {"q": np.empty((n, nq)), "u": np.empty((n, nq)), "zmp": np.empty(n), "zm": np.empty(n),
+           "st": np.empty(n, dtype=np.int32), "fa": np.empty(n, dtype=np.int32)}
+    log = lp.Log(*(out[k].ctypes.data for k in ("q", "u", "zmp", "zm", "st", "fa")))
+    q = np.array(q_ref[0], dtype=float)
+    hold = np.asarray(hold_counts, dtype=np.int64)
+    enc = hold.astype(np.int32)
+    fifo = np.tile(enc, (int(delay_cycles), 1))
+    enc_noise = np.ascontiguousarray(noise[0], dtype=np.int32)
+    fsr = np.ascontiguousarray(noise[1], dtype=float)
+    rc = lp.lib.sl_sil_run(ctypes.byref(s), ctypes.addressof(ctl._ctl), q.ctypes.data, enc.ctypes.data,
+                           fifo.ctypes.data, enc_noise.ctypes.data, fsr.ctypes.data, ctypes.byref(log))
+    if rc != n:
+        raise RuntimeError(f"the C SIL loop refused its set-up (code {rc}) for model {model.name}")
+    out["st"], out["fa"] = out["st"].astype(np.int64), out["fa"].astype(np.int64)
+    return out
 
 
 def plot_sil(path, sil: SILResult, problem):

@@ -1,0 +1,110 @@
+/* The software-in-the-loop run's 1 kHz loop in C (hoap3/sil.py, loop="c"): the plant is the model's
+ * generated forward dynamics (sm_forward_dynamics, semi-implicit Euler in `substeps` per period), each
+ * joint's position servo a PD loop on the command that arrived (delay_cycles periods late), saturated at
+ * the torque limits; the sensors: encoders (counts + noise) and the foot sensors synthesised from the
+ * plant's ZMP and vertical force (both feet equal) through the inverted calibration (+ noise); one
+ * controller step (sc_step) per period.  One call per run, the log and the noise the caller's. */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "sensors.h"
+#include "standup_controller.h"
+
+typedef struct {
+  int32_t n_periods;            /* control periods */
+  int32_t substeps;             /* plant and servo steps per period (>= 1) */
+  int32_t delay_cycles;         /* >= 1 */
+  int32_t fsr_noise_on;
+  double dt;                    /* control period [s] */
+  double params[SM_NP];         /* the plant's parameters */
+  double kp[SM_NQ], kd[SM_NQ], u_max[SM_NQ];    /* servo gains, torque limits, per joint */
+  double support[2];            /* the sole [m]: the sensors see the centre of pressure within it +- 2 cm */
+  sl_servos servos;
+  sc_fsr_calibration cal[2];    /* right, left */
+} sl_sil_setup;
+
+typedef struct {
+  double *q;                    /* (n, SM_NQ) plant absolute angles */
+  double *u;                    /* (n, SM_NQ) servo torques (the period's last substep) */
+  double *zmp;                  /* (n) plant ZMP [m] */
+  double *zmp_measured;         /* (n) the controller's */
+  int32_t *state, *fault;
+} sl_sil_log;
+
+size_t sl_sizeof_sil_setup(void) { return sizeof(sl_sil_setup); }
+size_t sl_sizeof_sil_log(void) { return sizeof(sl_sil_log); }
+size_t sl_sizeof_controller(void) { return sizeof(sc_controller); }
+int sl_nq(void) { return SM_NQ; }
+const char *sl_model_hash(void) { return SM_HASH; }
+
+/* raw values of one foot whose calibration gives force F and ZMP (x, y) (hoap3/fsr.py raw_from_zmp) */
+static int sl_raw_from_zmp(const sc_fsr_calibration *cal, double force, double x, double y, double *raw) {
+  double a = (y + cal->MY) / cal->LY, b = (x + cal->MX) / cal->LX, loads[4];
+  loads[0] = force * (a * b);
+  loads[1] = force * (a * (1 - b));
+  loads[2] = force * ((1 - a) * b);
+  loads[3] = force * ((1 - a) * (1 - b));
+  return sl_raw_from_loads(cal, loads, raw);
+}
+
+/* Run from absolute angles q (in/out: the plant's state at the end) at rest; enc: the 23 counts (the
+ * hold posture; updated), fifo: delay_cycles x 23 counts, the oldest first; enc_noise n x SM_NQ,
+ * fsr_noise n x 8.  Returns n_periods, or -1 for a bad argument or set-up. */
+int sl_sil_run(const sl_sil_setup *s, sc_controller *ctl, double *q, int32_t *enc, int32_t *fifo,
+               const int32_t *enc_noise, const double *fsr_noise, const sl_sil_log *log) {
+  double qd[SM_NQ], qdd[SM_NQ], u[SM_NQ], last_raw[8];
+  int k, j, head = 0;
+  if (!s || !ctl || !q || !enc || !fifo || !enc_noise || !log || (s->fsr_noise_on && !fsr_noise) ||
+      s->n_periods < 0 || s->substeps < 1 || s->delay_cycles < 1 || !(s->dt > 0.0))
+    return -1;
+  for (j = 0; j < 2 * SM_NQ; j++)
+    if (s->servos.columns[j] >= SC_N_JOINTS || (j < SM_NQ && s->servos.columns[j] < 0)) return -1;
+  for (j = 0; j < SM_NQ; j++) qd[j] = qdd[j] = u[j] = 0.0;
+  for (j = 0; j < 8; j++) last_raw[j] = SL_HOLD_RAW;
+  for (k = 0; k < s->n_periods; k++) {
+    double th_cmd[SM_NQ], xz = NAN, force[2] = {NAN, NAN}, raw[8], y_cop, h = s->dt / s->substeps;
+    int32_t cmd[SC_N_JOINTS], *slot = fifo + (size_t)head * SC_N_JOINTS;
+    sc_diagnostics diag;
+    int sub, st, i;
+    sl_command_angles(&s->servos, slot, th_cmd);
+    for (sub = 0; sub < s->substeps; sub++) {
+      double th[SM_NQ], thd[SM_NQ], tau[SM_NQ];
+      sl_relative(q, th);
+      sl_relative(qd, thd);
+      for (j = 0; j < SM_NQ; j++) {
+        double v = s->kp[j] * (th_cmd[j] - th[j]) - s->kd[j] * thd[j];
+        u[j] = v < -s->u_max[j] ? -s->u_max[j] : v > s->u_max[j] ? s->u_max[j] : v;
+      }
+      for (j = 0; j < SM_NQ; j++) tau[j] = u[j] - (j + 1 < SM_NQ ? u[j + 1] : 0.0);   /* u = A^T tau */
+      sm_forward_dynamics(q, qd, tau, s->params, qdd);     /* NaN out when it fails: the run shows it */
+      for (j = 0; j < SM_NQ; j++) {
+        qd[j] = qd[j] + qdd[j] * h;
+        q[j] = q[j] + qd[j] * h;
+      }
+    }
+    sm_zmp(q, qd, qdd, s->params, &xz, force);
+    sl_encoders(&s->servos, q, enc_noise + (size_t)k * SM_NQ, enc);
+    /* a foot's centre of pressure cannot leave the foot: the sensors see at most the sole's edge + 2 cm */
+    y_cop = xz < s->support[0] - 0.02 ? s->support[0] - 0.02 : xz > s->support[1] + 0.02 ? s->support[1] + 0.02 : xz;
+    if (sl_raw_from_zmp(&s->cal[0], force[1] / 2, 0.0, y_cop, raw) == 0 &&
+        sl_raw_from_zmp(&s->cal[1], force[1] / 2, 0.0, y_cop, raw + 4) == 0) {
+      if (s->fsr_noise_on)
+        for (i = 0; i < 8; i++) raw[i] += fsr_noise[(size_t)k * 8 + i];
+      memcpy(last_raw, raw, sizeof raw);
+    } else {
+      memcpy(raw, last_raw, sizeof raw);     /* beyond the calibrated range: the sensors saturate */
+    }
+    memset(&diag, 0, sizeof diag);
+    st = sc_step(ctl, enc, raw, raw + 4, cmd, &diag);
+    memcpy(slot, cmd, sizeof cmd);
+    head = (head + 1) % s->delay_cycles;
+    if (log->q) memcpy(log->q + (size_t)k * SM_NQ, q, SM_NQ * sizeof(double));
+    if (log->u) memcpy(log->u + (size_t)k * SM_NQ, u, SM_NQ * sizeof(double));
+    if (log->zmp) log->zmp[k] = xz;
+    if (log->zmp_measured) log->zmp_measured[k] = diag.zmp_measured;
+    if (log->state) log->state[k] = st;
+    if (log->fault) log->fault[k] = diag.fault;
+  }
+  return s->n_periods;
+}
