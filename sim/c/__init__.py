@@ -178,6 +178,14 @@ def sil_loop(model) -> SILLoop:
     _controller_size(lib, binding(model).lib, model, "SIL loop")
     lib.sl_sil_run.restype = ctypes.c_int
     lib.sl_sil_run.argtypes = [ctypes.POINTER(Setup), _P, _P, _P, _P, _P, _P, ctypes.POINTER(Log)]
+    # the sensor model's pieces, for the tests: (calibration, loads[4], raw[4]), (servos, q, noise, enc),
+    # (servos, cmd, theta)
+    lib.sl_fsr_raw.restype = ctypes.c_int
+    lib.sl_fsr_raw.argtypes = [_P, _P, _P]
+    lib.sl_encoder_counts.restype = None
+    lib.sl_encoder_counts.argtypes = [ctypes.POINTER(Servos), _P, _P, _P]
+    lib.sl_command_relative.restype = None
+    lib.sl_command_relative.argtypes = [ctypes.POINTER(Servos), _P, _P]
     out = SILLoop(model, lib, Setup, Log, Servos)
     _CACHE[key] = out
     return out

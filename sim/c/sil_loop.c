@@ -108,3 +108,13 @@ int sl_sil_run(const sl_sil_setup *s, sc_controller *ctl, double *q, int32_t *en
   }
   return s->n_periods;
 }
+
+/* The sensor and servo conversions of sensors.h, exported for the tests (tests/test_sim_c.py compares
+ * them with their Python references: hoap3/fsr.py raw_from_loads, ServoMap.q_to_counts / counts_to_q). */
+int sl_fsr_raw(const sc_fsr_calibration *cal, const double *loads, double *raw) {
+  return sl_raw_from_loads(cal, loads, raw);
+}
+void sl_encoder_counts(const sl_servos *s, const double *q, const int32_t *noise, int32_t *enc) {
+  sl_encoders(s, q, noise, enc);
+}
+void sl_command_relative(const sl_servos *s, const int32_t *cmd, double *theta) { sl_command_angles(s, cmd, theta); }
