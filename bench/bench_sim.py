@@ -59,6 +59,9 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "bench" / "out" / "sim"), help="folder for the figures and JSON")
     ap.add_argument("--de-maxiter", type=int, default=40, help="DE generations (the main job's short budget)")
     ap.add_argument("--model", default=DEFAULT_MODEL, help="the generated model to simulate (default: %(default)s)")
+    ap.add_argument("--timing", type=int, default=3, metavar="N",
+                    help="repeats of the loop timing (old Python loop vs C loop, one stand-up; 0: skip)")
+    ap.add_argument("--timing-only", action="store_true", help="only the deployed plan's loop timing, then stop")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,6 +75,10 @@ def main():
     plans = {}
     t0 = time.perf_counter()
     plans["OCP chair model, margin 25 mm"] = (probs[0.025], chair_ocp.solve(probs[0.025], verify=False))
+    if args.timing:
+        loop_timing(*plans["OCP chair model, margin 25 mm"], args.timing)
+    if args.timing_only:
+        return
     plans["OCP chair model, margin 15 mm"] = (probs[0.015], chair_ocp.solve(probs[0.015], verify=False))
     plans["OCP chair-less, margin 15 mm"] = (probs[0.015], StandupOCP().solve(probs[0.015], verify=False))
     plans["DE baseline, margin 15 mm"] = (probs[0.015], solve_baseline(probs[0.015], BaselineConfig(maxiter=args.de_maxiter)))
@@ -169,6 +176,63 @@ def main():
               + (f"; failures: {', '.join(why)}" if why else ""))
     (out / "bench_sim.json").write_text(json.dumps(report, indent=1, default=lambda o: np.asarray(o).tolist()))
     print(f"figures and JSON in {out}")
+
+
+def loop_timing(prob, res, repeats: int) -> dict:
+    """Wall time of one stand-up of the deployed plan (3 s + 0.5 s settling at 1 kHz): the Python loop
+    (``loop="python"``, as before issue 15) against the C loop, alternated in one run (medians, ratio),
+    beside MuJoCo's own steps alone (the floor: 10 mj_step per period); the software in the loop the
+    same way.  Also the verdicts: the C loop equals the Python loop given the same noise (up-front
+    draws), and the Python loop's own per-period noise gives the same verdicts within noise."""
+    import mujoco
+    from hoap3.export import template_sequence
+    from hoap3.sil import run_sil
+    from sim.mjcf import build_mjcf, default_gains
+    t, q, qd, qdd = sampled(res)
+    args = (t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * res.duration)
+    simulate_standup(*args)                    # builds (or loads) the C loop's library
+    wall = {"python": [], "c": [], "mj_step only": []}
+    n = int(round((t[-1] + 0.5) / 0.001)) + 1
+    kp, kd = default_gains(Model.load())
+    m = mujoco.MjModel.from_xml_string(build_mjcf(prob.params, q[0], prob.support, u_max=prob.u_max, kp=kp, kd=kd,
+                                                  foot_mass=1.5).xml)
+    d = mujoco.MjData(m)
+    out = {}
+    for _ in range(repeats):
+        for loop in ("python", "c"):
+            t1 = time.perf_counter()
+            out[loop] = simulate_standup(*args, loop=loop)
+            wall[loop].append(time.perf_counter() - t1)
+        mujoco.mj_resetData(m, d)
+        t1 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=10 * n + 2000)      # the periods' steps and the 0.2 s of settling
+        wall["mj_step only"].append(time.perf_counter() - t1)
+    med = {k: float(np.median(v)) for k, v in wall.items()}
+    print(f"one stand-up ({n} periods of 1 ms, {10 * n + 2000} MuJoCo steps), medians of {repeats}: Python loop "
+          f"{med['python']:.3f} s, C loop {med['c']:.3f} s ({med['python'] / med['c']:.1f}x faster), MuJoCo's steps "
+          f"alone {med['mj_step only']:.3f} s (the C loop is {med['c'] / med['mj_step only']:.2f}x that)")
+    same = simulate_standup(*args, loop="python", noise_upfront=True)
+    exact = all(np.array_equal(getattr(same, f), getattr(out["c"], f), equal_nan=True)
+                for f in ("theta", "u", "foot", "seat_force", "zmp_measured", "states", "faults"))
+    a, b = out["python"].summary, out["c"].summary
+    print(f"  C loop = Python loop with the same noise: {'identical' if exact else 'DIFFERENT'}; with its own "
+          f"per-period noise the Python loop: stood up {a['stood_up']} / {b['stood_up']}, seat-off {a['seat_off_s']:.3f} / "
+          f"{b['seat_off_s']:.3f} s, final error {a['final_error_deg']:.3f} / {b['final_error_deg']:.3f} deg, torque "
+          f"peaks {', '.join(f'{v:.2f}' for v in a['torque_peak_Nm'])} / {', '.join(f'{v:.2f}' for v in b['torque_peak_Nm'])}"
+          f" N m, tracking RMS {a['tracking_rms_deg']:.3f} / {b['tracking_rms_deg']:.3f} deg (Python / C)")
+    sil_args = (*args, template_sequence().joints[0])
+    sil = {"python": [], "c": []}
+    for _ in range(repeats):
+        for loop in ("python", "c"):
+            t1 = time.perf_counter()
+            out["sil_" + loop] = run_sil(*sil_args, loop=loop)
+            sil[loop].append(time.perf_counter() - t1)
+    ms = {k: float(np.median(v)) for k, v in sil.items()}
+    sa, sb = out["sil_python"].summary(prob), out["sil_c"].summary(prob)
+    print(f"software in the loop ({t.size + 300} periods, 10 plant steps each), medians of {repeats}: Python loop "
+          f"{ms['python']:.3f} s, C loop {ms['c']:.3f} s ({ms['python'] / ms['c']:.0f}x faster); success {sa['success']} / "
+          f"{sb['success']}, final error {sa['final_error_deg']:.3f} / {sb['final_error_deg']:.3f} deg (Python / C)")
+    return {"wall_s": wall, "sil_wall_s": sil}
 
 
 def other_model(args, model, out):

@@ -165,7 +165,8 @@ int sl_mj_run(const sl_mj_setup *s, const mjModel *m, mjData *d, sl_mj_step_fn s
     const double *link = d->qpos + s->link_qpos;
     double *slot = fifo + (size_t)head * SM_NQ;
     /* encoders from the joint angles (absolute: their cumulative sum) */
-    for (j = 0; j < SM_NQ; j++) q[j] = j == 0 ? link[0] : q[j - 1] + link[j];
+    q[0] = link[0];
+    for (j = 1; j < SM_NQ; j++) q[j] = q[j - 1] + link[j];
     sl_encoders(&s->servos, q, enc_noise + (size_t)k * SM_NQ, enc);
     if (sl_foot_sensors(s, d, s->fsr_noise_on ? fsr_noise + (size_t)k * 8 : NULL, raw, &fz, &front, &back) == 0) {
       memcpy(last_raw, raw, sizeof raw);

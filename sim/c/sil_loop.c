@@ -66,7 +66,7 @@ int sl_sil_run(const sl_sil_setup *s, sc_controller *ctl, double *q, int32_t *en
     double th_cmd[SM_NQ], xz = NAN, force[2] = {NAN, NAN}, raw[8], y_cop, h = s->dt / s->substeps;
     int32_t cmd[SC_N_JOINTS], *slot = fifo + (size_t)head * SC_N_JOINTS;
     sc_diagnostics diag;
-    int sub, st, i;
+    int sub, st;
     sl_command_angles(&s->servos, slot, th_cmd);
     for (sub = 0; sub < s->substeps; sub++) {
       double th[SM_NQ], thd[SM_NQ], tau[SM_NQ];
@@ -89,8 +89,10 @@ int sl_sil_run(const sl_sil_setup *s, sc_controller *ctl, double *q, int32_t *en
     y_cop = xz < s->support[0] - 0.02 ? s->support[0] - 0.02 : xz > s->support[1] + 0.02 ? s->support[1] + 0.02 : xz;
     if (sl_raw_from_zmp(&s->cal[0], force[1] / 2, 0.0, y_cop, raw) == 0 &&
         sl_raw_from_zmp(&s->cal[1], force[1] / 2, 0.0, y_cop, raw + 4) == 0) {
-      if (s->fsr_noise_on)
+      if (s->fsr_noise_on) {
+        int i;
         for (i = 0; i < 8; i++) raw[i] += fsr_noise[(size_t)k * 8 + i];
+      }
       memcpy(last_raw, raw, sizeof raw);
     } else {
       memcpy(raw, last_raw, sizeof raw);     /* beyond the calibrated range: the sensors saturate */
