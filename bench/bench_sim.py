@@ -192,6 +192,7 @@ def loop_timing(prob, res, repeats: int) -> dict:
     args = (t, q, qd, qdd, prob.params, prob.u_max, prob.support, prob.seat_off * res.duration)
     simulate_standup(*args)                    # builds (or loads) the C loop's library
     wall = {"python": [], "c": [], "mj_step only": []}
+    cpu = {k: [] for k in wall}          # process time: what the run costs the CPU (the machine is shared)
     n = int(round((t[-1] + 0.5) / 0.001)) + 1
     kp, kd = default_gains(Model.load())
     m = mujoco.MjModel.from_xml_string(build_mjcf(prob.params, q[0], prob.support, u_max=prob.u_max, kp=kp, kd=kd,
@@ -200,17 +201,20 @@ def loop_timing(prob, res, repeats: int) -> dict:
     out = {}
     for _ in range(repeats):
         for loop in ("python", "c"):
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             out[loop] = simulate_standup(*args, loop=loop)
             wall[loop].append(time.perf_counter() - t1)
+            cpu[loop].append(time.process_time() - c1)
         mujoco.mj_resetData(m, d)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         mujoco.mj_step(m, d, nstep=10 * n + 2000)      # the periods' steps and the 0.2 s of settling
         wall["mj_step only"].append(time.perf_counter() - t1)
-    med = {k: float(np.median(v)) for k, v in wall.items()}
-    print(f"one stand-up ({n} periods of 1 ms, {10 * n + 2000} MuJoCo steps), medians of {repeats}: Python loop "
-          f"{med['python']:.3f} s, C loop {med['c']:.3f} s ({med['python'] / med['c']:.1f}x faster), MuJoCo's steps "
-          f"alone {med['mj_step only']:.3f} s (the C loop is {med['c'] / med['mj_step only']:.2f}x that)")
+        cpu["mj_step only"].append(time.process_time() - c1)
+    for what, times in (("wall", wall), ("CPU", cpu)):
+        med = {k: float(np.median(v)) for k, v in times.items()}
+        print(f"one stand-up ({n} periods of 1 ms, {10 * n + 2000} MuJoCo steps), {what} time, medians of {repeats}: "
+              f"Python loop {med['python']:.3f} s, C loop {med['c']:.3f} s ({med['python'] / med['c']:.1f}x faster), "
+              f"MuJoCo's steps alone {med['mj_step only']:.3f} s (the C loop is {med['c'] / med['mj_step only']:.2f}x that)")
     same = simulate_standup(*args, loop="python", noise_upfront=True)
     exact = all(np.array_equal(getattr(same, f), getattr(out["c"], f), equal_nan=True)
                 for f in ("theta", "u", "foot", "seat_force", "zmp_measured", "states", "faults"))
@@ -222,17 +226,21 @@ def loop_timing(prob, res, repeats: int) -> dict:
           f" N m, tracking RMS {a['tracking_rms_deg']:.3f} / {b['tracking_rms_deg']:.3f} deg (Python / C)")
     sil_args = (*args, template_sequence().joints[0])
     sil = {"python": [], "c": []}
+    sil_cpu = {"python": [], "c": []}
     for _ in range(repeats):
         for loop in ("python", "c"):
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             out["sil_" + loop] = run_sil(*sil_args, loop=loop)
             sil[loop].append(time.perf_counter() - t1)
+            sil_cpu[loop].append(time.process_time() - c1)
     ms = {k: float(np.median(v)) for k, v in sil.items()}
+    mc = {k: float(np.median(v)) for k, v in sil_cpu.items()}
     sa, sb = out["sil_python"].summary(prob), out["sil_c"].summary(prob)
     print(f"software in the loop ({t.size + 300} periods, 10 plant steps each), medians of {repeats}: Python loop "
-          f"{ms['python']:.3f} s, C loop {ms['c']:.3f} s ({ms['python'] / ms['c']:.0f}x faster); success {sa['success']} / "
+          f"{ms['python']:.3f} s, C loop {ms['c']:.3f} s ({ms['python'] / ms['c']:.0f}x faster; CPU {mc['python']:.3f} / "
+          f"{mc['c']:.3f} s); success {sa['success']} / "
           f"{sb['success']}, final error {sa['final_error_deg']:.3f} / {sb['final_error_deg']:.3f} deg (Python / C)")
-    return {"wall_s": wall, "sil_wall_s": sil}
+    return {"wall_s": wall, "cpu_s": cpu, "sil_wall_s": sil, "sil_cpu_s": sil_cpu}
 
 
 def other_model(args, model, out):
