@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from derive import Model
-from .controller import Controller, default_config, trajectory_blob
+from .controller import N_JOINTS, Controller, default_config, trajectory_blob
 from .fsr import load_calibration, raw_from_zmp
 from .atomic import save_figure
 from .robot import load_robot
@@ -39,6 +39,12 @@ class SILResult:
     zmp_after_seat_off: tuple
     seat_off_s: float = 0.0
     joint_names: tuple = ()
+    # what the robot's logs would hold (:func:`write_sil_run`): per control period the 23 joint counts
+    # the controller commanded and the encoders read, and the raw FSR values CH0..CH3 of each foot
+    commands: np.ndarray | None = None      # (K, 23)
+    encoders: np.ndarray | None = None      # (K, 23)
+    fsr_right_raw: np.ndarray | None = None  # (K, 4)
+    fsr_left_raw: np.ndarray | None = None   # (K, 4)
 
     def summary(self, problem) -> dict:
         """Pass/fail against the deployment criteria: no controller fault, final posture within 1 deg,
@@ -124,7 +130,7 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
                      out["fa"], float(th_err[-1].max()), float(np.sqrt(np.mean(th_err ** 2))),
                      float(th_err.max()), np.abs(out["u"]).max(axis=0),
                      (float(zmp[after].min()), float(zmp[after].max())) if after.any() else (np.nan, np.nan),
-                     seat_off_s, tuple(model.joint_names))
+                     seat_off_s, tuple(model.joint_names), out["cmd"], out["enc"], out["raw_r"], out["raw_l"])
 
 
 def _loop_python(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, support, dt, n, substeps,
@@ -136,7 +142,7 @@ def _loop_python(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, 
     q = np.array(q_ref[0], dtype=float)
     qd = np.zeros(nq)
     cmd_queue = [np.asarray(hold_counts, dtype=np.int64)] * delay_cycles
-    out = {k: [] for k in ("q", "u", "zmp", "zm", "st", "fa")}
+    out = {k: [] for k in ("q", "u", "zmp", "zm", "st", "fa", "cmd", "enc", "raw_r", "raw_l")}
     enc = np.asarray(hold_counts, dtype=np.int64).copy()
     last_raw = (np.full(4, 400.0), np.full(4, 400.0))
     for k in range(n):
@@ -176,6 +182,8 @@ def _loop_python(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, 
         cmd_queue.append(step.cmd.astype(np.int64))
         out["q"].append(q.copy()); out["u"].append(u); out["zmp"].append(xz[0])
         out["zm"].append(step.diag.zmp_measured); out["st"].append(step.state); out["fa"].append(step.diag.fault)
+        out["cmd"].append(step.cmd.astype(np.int64)); out["enc"].append(enc.copy())
+        out["raw_r"].append(np.asarray(raw_r, dtype=float)); out["raw_l"].append(np.asarray(raw_l, dtype=float))
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -192,8 +200,10 @@ def _loop_c(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, suppo
                  support=(d * 2)(*support), servos=servos_struct(lp.Servos, servos))
     s.cal[0], s.cal[1] = calibration_struct("right"), calibration_struct("left")
     out = {"q": np.empty((n, nq)), "u": np.empty((n, nq)), "zmp": np.empty(n), "zm": np.empty(n),
-           "st": np.empty(n, dtype=np.int32), "fa": np.empty(n, dtype=np.int32)}
-    log = lp.Log(*(out[k].ctypes.data for k in ("q", "u", "zmp", "zm", "st", "fa")))
+           "st": np.empty(n, dtype=np.int32), "fa": np.empty(n, dtype=np.int32),
+           "cmd": np.empty((n, N_JOINTS), dtype=np.int32), "enc": np.empty((n, N_JOINTS), dtype=np.int32),
+           "raw": np.empty((n, 8))}
+    log = lp.Log(*(out[k].ctypes.data for k in ("q", "u", "zmp", "zm", "st", "fa", "cmd", "enc", "raw")))
     q = np.array(q_ref[0], dtype=float)
     hold = np.asarray(hold_counts, dtype=np.int64)
     enc = hold.astype(np.int32)
@@ -204,7 +214,10 @@ def _loop_c(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, suppo
                            fifo.ctypes.data, enc_noise.ctypes.data, fsr.ctypes.data, ctypes.byref(log))
     if rc != n:
         raise RuntimeError(f"the C SIL loop refused its set-up (code {rc}) for model {model.name}")
-    out["st"], out["fa"] = out["st"].astype(np.int64), out["fa"].astype(np.int64)
+    for k in ("st", "fa", "cmd", "enc"):
+        out[k] = out[k].astype(np.int64)
+    raw = out.pop("raw")
+    out["raw_r"], out["raw_l"] = raw[:, :4].copy(), raw[:, 4:].copy()
     return out
 
 

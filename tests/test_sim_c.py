@@ -104,7 +104,8 @@ def test_sil_c_loop_gives_the_python_loops_run():
         kw = dict(model=model, seed=5, settle_s=0.05, delay_cycles=2)
         c = run_sil(*args, **kw)
         py = run_sil(*args, loop="python", noise_upfront=True, **kw)
-        for f in ("t", "q", "u", "zmp", "zmp_measured", "states", "faults"):
+        for f in ("t", "q", "u", "zmp", "zmp_measured", "states", "faults", "commands", "encoders", "fsr_right_raw",
+                  "fsr_left_raw"):
             assert np.array_equal(getattr(c, f), getattr(py, f), equal_nan=True), (name, f)
         assert np.ptp(c.q[:, -1]) > 0.01 and np.all(np.isfinite(c.zmp))      # the trunk moved, the plant stood
         pr = SimpleNamespace(support=r.support, u_max=r.torque_limits(model, "peak"))

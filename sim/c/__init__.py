@@ -172,7 +172,8 @@ def sil_loop(model) -> SILLoop:
                     ("u_max", _D * nq), ("support", _D * 2), ("servos", Servos), ("cal", Cal * 2)]
 
     class Log(ctypes.Structure):
-        _fields_ = [(k, _P) for k in ("q", "u", "zmp", "zmp_measured", "state", "fault")]
+        _fields_ = [(k, _P) for k in ("q", "u", "zmp", "zmp_measured", "state", "fault", "commands", "encoders",
+                                      "fsr_raw")]
 
     _sizes(lib, (("sl_sizeof_sil_setup", Setup), ("sl_sizeof_sil_log", Log)), model, "SIL loop")
     _controller_size(lib, binding(model).lib, model, "SIL loop")

@@ -30,6 +30,8 @@ typedef struct {
   double *zmp;                  /* (n) plant ZMP [m] */
   double *zmp_measured;         /* (n) the controller's */
   int32_t *state, *fault;
+  int32_t *commands, *encoders; /* (n, 23) the counts the controller commanded and the encoders read */
+  double *fsr_raw;              /* (n, 8) the raw FSR values it read: right CH0..3, left CH0..3 */
 } sl_sil_log;
 
 size_t sl_sizeof_sil_setup(void) { return sizeof(sl_sil_setup); }
@@ -107,6 +109,9 @@ int sl_sil_run(const sl_sil_setup *s, sc_controller *ctl, double *q, int32_t *en
     if (log->zmp_measured) log->zmp_measured[k] = diag.zmp_measured;
     if (log->state) log->state[k] = st;
     if (log->fault) log->fault[k] = diag.fault;
+    if (log->commands) memcpy(log->commands + (size_t)k * SC_N_JOINTS, cmd, sizeof cmd);
+    if (log->encoders) memcpy(log->encoders + (size_t)k * SC_N_JOINTS, enc, SC_N_JOINTS * sizeof(int32_t));
+    if (log->fsr_raw) memcpy(log->fsr_raw + (size_t)k * 8, raw, sizeof raw);
   }
   return s->n_periods;
 }
