@@ -19,7 +19,7 @@ from .fsr import load_calibration, raw_from_zmp
 from .atomic import save_figure
 from .robot import load_robot
 
-__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains"]
+__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains", "write_sil_run"]
 
 
 @dataclass
@@ -219,6 +219,19 @@ def _loop_c(model, servos, ctl, q_ref, hold_counts, params, kp, kd, u_max, suppo
     raw = out.pop("raw")
     out["raw_r"], out["raw_l"] = raw[:, :4].copy(), raw[:, 4:].copy()
     return out
+
+
+def write_sil_run(folder, sil: SILResult, **kw):
+    """Write a SIL run as the robot's logs (:func:`hoap3.runs.write_run`): the controller's commands as
+    the sequence file, the simulated encoders as ``readsequence.csv``, the raw FSR values the
+    controller read as ``readsensors.csv`` (rounded to the converter's integers), one line every 2 ms
+    of the SIL's 1 kHz; ``kw`` to write_run (e.g. ``meta`` with the plant's parameters: the known
+    truth).  Returns the folder's :class:`hoap3.runs.RunFiles`."""
+    from .runs import write_run
+    if sil.commands is None or sil.encoders is None or sil.fsr_right_raw is None or sil.fsr_left_raw is None:
+        raise ValueError("this SILResult does not hold the commands, encoders and raw FSR values a run's logs need "
+                         "(made by an older run_sil)")
+    return write_run(folder, sil.t, sil.commands, sil.encoders, sil.fsr_left_raw, sil.fsr_right_raw, **kw)
 
 
 def plot_sil(path, sil: SILResult, problem):

@@ -3,7 +3,7 @@
  *
  *   counts = offset + rint(theta_deg x counts_per_deg)     hoap3/robot.py ServoMap.q_to_counts
  *   q = cumsum(radians((counts - offset) / counts_per_deg)) ServoMap.counts_to_q (right-leg servos)
- *   raw = the FSR calibration inverted                      hoap3/fsr.py raw_from_loads
+ *   raw = the FSR calibration inverted                      hoap3/fsr.py raw_from_loads, raw_from_zmp
  *
  * Header-only (static functions): each loop is one translation unit compiled against one model. */
 #ifndef STANDUP_SIM_SENSORS_H
@@ -71,46 +71,46 @@ static void sl_command_angles(const sl_servos *s, const int32_t *cmd, double *th
   sl_relative(q, th);
 }
 
-/* Raw values CH0..CH3 for per-channel loads [N] (hoap3/fsr.py raw_from_loads): 0, or -1 where no raw
- * value gives a load (beyond the load linearisation's range: the sensors saturate). */
-static int sl_raw_from_loads(const sc_fsr_calibration *cal, const double *loads, double *raw) {
-  double qn[4], p[4];
-  int i, it;
+/* p with L0 p^3 + L1 p^2 + L2 p = q (hoap3/fsr.py _p_of_load): Newton from the linear term's root,
+ * stopping when converged; 0, or -1 beyond the load linearisation's peak (no such p on q's side). */
+static int sl_p_of_load(const sc_fsr_calibration *cal, double q, double *p_out) {
   const double L0 = cal->L[0], L1 = cal->L[1], L2 = cal->L[2];
-  for (i = 0; i < 4; i++) {
-    qn[i] = loads[i] / cal->kgf;
-    p[i] = qn[i] / L2;
-  }
+  double p = q / L2, tol = 1e-9 * (fabs(q) > 1.0 ? fabs(q) : 1.0);
+  int it;
   for (it = 0; it < 30; it++) {
-    for (i = 0; i < 4; i++) {
-      double pi = p[i];
-      double f = L0 * (pi * pi * pi) + L1 * (pi * pi) + L2 * pi - qn[i];
-      p[i] = pi - f / (3.0 * L0 * (pi * pi) + 2.0 * L1 * pi + L2);
-    }
+    double f = ((L0 * p + L1) * p + L2) * p - q;
+    if (!(fabs(f) > 1e-3 * tol)) break;
+    p -= f / ((3 * L0 * p + 2 * L1) * p + L2);
   }
+  if (!(fabs(((L0 * p + L1) * p + L2) * p - q) <= tol) || p * q < 0) return -1;
+  *p_out = p;
+  return 0;
+}
+
+/* raw values s with a s^2 + b s + c = p per channel, the root nearer 400 (hoap3/fsr.py _raw_of_p) */
+static int sl_raw_of_p(const sc_fsr_calibration *cal, const double *p, double *raw) {
+  int i;
   for (i = 0; i < 4; i++) {
-    double pi = p[i];
-    double resid = fabs(L0 * (pi * pi * pi) + L1 * (pi * pi) + L2 * pi - qn[i]);
-    double scale = fabs(qn[i]) > 1.0 ? fabs(qn[i]) : 1.0;
-    if (!(resid <= 1e-9 * scale) || pi * qn[i] < 0.0) return -1;
-  }
-  for (i = 0; i < 4; i++) {
-    double A = cal->a[i], B = cal->b[i], C = cal->c[i] - p[i];
-    double disc, r0, r1, d0, d1;
+    double A = cal->a[i], B = cal->b[i], C = cal->c[i] - p[i], disc, r1, r2;
     if (fabs(A) < 1e-15) {
       raw[i] = -C / B;
       continue;
     }
-    disc = B * B - 4.0 * A * C;
-    if (!(disc >= 0.0)) return -1;
-    r0 = (-B + sqrt(disc)) / (2.0 * A);
-    r1 = (-B - sqrt(disc)) / (2.0 * A);
-    d0 = fabs(r0 - SL_HOLD_RAW);
-    d1 = fabs(r1 - SL_HOLD_RAW);
-    /* numpy's argmin: the first of equal ones, a NaN before any number */
-    raw[i] = isnan(d0) ? r0 : isnan(d1) ? r1 : d1 < d0 ? r1 : r0;
+    disc = B * B - 4 * A * C;
+    if (!(disc >= 0)) return -1;
+    r1 = (-B + sqrt(disc)) / (2 * A);
+    r2 = (-B - sqrt(disc)) / (2 * A);
+    raw[i] = fabs(r1 - SL_HOLD_RAW) <= fabs(r2 - SL_HOLD_RAW) ? r1 : r2;
   }
   return 0;
+}
+
+static int sl_raw_from_loads(const sc_fsr_calibration *cal, const double *loads, double *raw) {
+  double p[4];
+  int i;
+  for (i = 0; i < 4; i++)
+    if (sl_p_of_load(cal, loads[i] / cal->kgf, p + i) != 0) return -1;
+  return sl_raw_of_p(cal, p, raw);
 }
 
 #endif

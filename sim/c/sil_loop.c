@@ -40,15 +40,49 @@ size_t sl_sizeof_controller(void) { return sizeof(sc_controller); }
 int sl_nq(void) { return SM_NQ; }
 const char *sl_model_hash(void) { return SM_HASH; }
 
-/* raw values of one foot whose calibration gives force F and ZMP (x, y) (hoap3/fsr.py raw_from_zmp) */
-static int sl_raw_from_zmp(const sc_fsr_calibration *cal, double force, double x, double y, double *raw) {
-  double a = (y + cal->MY) / cal->LY, b = (x + cal->MX) / cal->LX, loads[4];
-  loads[0] = force * (a * b);
-  loads[1] = force * (a * (1 - b));
-  loads[2] = force * ((1 - a) * b);
-  loads[3] = force * ((1 - a) * (1 - b));
-  return sl_raw_from_loads(cal, loads, raw);
+/* numpy's sum of 4 values: in order (measured: its pairwise summation starts at 8) */
+static double sl_sum4(const double *p) { return ((p[0] + p[1]) + p[2]) + p[3]; }
+
+static int sl_p_split(const sc_fsr_calibration *cal, double ay, double ax, double Q, double *p) {
+  double c = ay * ax / Q, q[4];
+  int i;
+  q[0] = c;
+  q[1] = ay - c;
+  q[2] = ax - c;
+  q[3] = Q - ay - ax + c;
+  for (i = 0; i < 4; i++)
+    if (sl_p_of_load(cal, q[i], p + i) != 0) return -1;
+  return 0;
 }
+
+/* raw values whose calibration gives force [N] and ZMP (x, y) [m] exactly (hoap3/fsr.py raw_from_zmp:
+ * the bilinear split with its total Q found by the secant method) */
+static int sl_raw_from_zmp(const sc_fsr_calibration *cal, double force, double x, double y, double *raw) {
+  double fk = force / cal->kgf, S, ay, ax, q0, q1, g0, p[4], p1[4];
+  int it, done = 0;
+  if (sl_p_of_load(cal, fk, &S) != 0) return -1;
+  ay = (y + cal->MY) * fk / cal->LY;
+  ax = (x + cal->MX) * fk / cal->LX;
+  q0 = fk;
+  q1 = fk != 0.0 ? fk * (1 + 1e-3) : 1e-3;
+  if (sl_p_split(cal, ay, ax, q0, p) != 0) return -1;
+  g0 = sl_sum4(p) - S;
+  for (it = 0; it < 30; it++) {
+    double g1, q2;
+    if (fabs(g0) <= 1e-12 * (fabs(S) > 1.0 ? fabs(S) : 1.0)) { done = 1; break; }
+    if (sl_p_split(cal, ay, ax, q1, p1) != 0) return -1;
+    g1 = sl_sum4(p1) - S;
+    memcpy(p, p1, sizeof p);
+    if (g1 == g0) { done = 1; break; }
+    q2 = q1 - g1 * (q1 - q0) / (g1 - g0);
+    q0 = q1;
+    q1 = q2;
+    g0 = g1;
+  }
+  if (!done) return -1;
+  return sl_raw_of_p(cal, p, raw);
+}
+
 
 /* Run from absolute angles q (in/out: the plant's state at the end) at rest; enc: the 23 counts (the
  * hold posture; updated), fifo: delay_cycles x 23 counts, the oldest first; enc_noise n x SM_NQ,
