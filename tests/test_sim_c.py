@@ -2,10 +2,10 @@
 software in the loop (``run_sil(loop="c")``) against their Python loops, kept as the reference.
 
 Both loops take the same noise (drawn up front from the seed: ``noise_upfront=True`` for the Python
-loop), so the C loop must give the same run: every joint angle, torque, foot pose, seat force, state
-and fault equal to the last bit; the FSR-derived values (measured ZMP) and the contact sums within
-1e-12 (numpy's ``p**3`` may take a SIMD power that differs from ``p*p*p`` in the last bit; seen equal
-on this machine).  Short plans (0.3-0.8 s) keep the Python references under a few seconds."""
+loop), so the C loop must give the same run: every joint angle, torque, foot pose, seat force, sensor
+load, measured ZMP, state and fault equal to the last bit; the floor's centre of pressure and the
+seat's force components within 1e-12 (numpy's ``f6[:3] @ frame`` may go through BLAS, which may fuse
+multiply-adds; seen equal on this machine).  Short plans (0.3-0.8 s) keep the Python references under a few seconds."""
 import ctypes
 
 import numpy as np
@@ -23,8 +23,8 @@ from sim import closed_loop  # noqa: E402
 from sim.closed_loop import simulate_standup  # noqa: E402
 from sim.plans import posture_plan  # noqa: E402
 
-EXACT = ("theta", "u", "foot", "seat_force", "fz", "fsr_loads", "states", "faults", "t")
-CLOSE = ("zmp_measured", "cop", "seat_xz")
+EXACT = ("theta", "u", "foot", "seat_force", "fz", "fsr_loads", "zmp_measured", "states", "faults", "t")
+CLOSE = ("cop", "seat_xz")
 
 
 def _setup(name, tmp_path, duration=0.8):
@@ -48,7 +48,7 @@ def _same_run(a, b):
         assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-12, f
     keys = set(a.summary) - {"mujoco_warnings"}
     for k in keys:
-        if k not in ("zmp_measured_after_seat_off_mm", "cop_after_seat_off_mm"):
+        if k != "cop_after_seat_off_mm":
             assert a.summary[k] == b.summary[k], k
 
 
