@@ -111,7 +111,8 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
     ctl = Controller(trajectory_blob(t_ref, q_ref, qd_ref, qdd_ref, dt, model), cfg, hold_counts)
     n = int(round((t_ref[-1] + settle_s) / dt)) + 1
     if not (isinstance(delay_cycles, (int, np.integer)) and delay_cycles >= 1):
-        raise ValueError(f"delay_cycles must be a whole number >= 1 (the command arrives a cycle late), got {delay_cycles!r}")
+        raise ValueError(f"delay_cycles must be a whole number >= 1 (the command arrives a cycle late), "
+                         f"got {delay_cycles!r}")
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
         raise ValueError(f"substeps must be a whole number >= 1, got {substeps!r}")
     noise = None

@@ -1,4 +1,5 @@
-"""The stand-up in MuJoCo with the compiled controller in the loop at 1 kHz.
+"""The stand-up in MuJoCo with the compiled controller in the loop at 1 kHz (the loop itself in C by default:
+``sim/c/mj_loop.c``, one call per run; ``loop="python"`` is the reference it is tested against).
 
 Each control period: the simulated encoders (joint angles -> counts, +-noise) and the four FSRs of each
 foot (the sole plate's measured wrench split onto the sensors at their real positions, each foot
@@ -125,7 +126,14 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
 
     Refused with ``ValueError`` before anything is simulated: a plan that is not finite or whose time
     does not increase, parameters (model or plant) that are not finite or not positive.  MuJoCo's
-    warnings go to ``summary["mujoco_warnings"]``, not to a ``MUJOCO_LOG.TXT`` in the working folder."""
+    warnings go to ``summary["mujoco_warnings"]``, not to a ``MUJOCO_LOG.TXT`` in the working folder.
+
+    ``loop``: ``"c"`` (default: the 1 kHz loop in C, :mod:`sim.c`, one call per run, ~0.25 s of CPU for
+    a 3.5 s stand-up) or ``"python"`` (the reference, ~10x slower).  The C loop takes the noise of every
+    period drawn up front from ``seed`` (numpy); ``noise_upfront=True`` gives the Python loop the same
+    draws (both then give the same run, to the last bit: ``tests/test_sim_c.py``), else it draws per
+    period as it always did (the same verdicts within the noise).  Every argument is a number, an
+    array, a name or a dataclass (picklable) except ``replan``."""
     import mujoco
     model = _model(model)
     _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params, model)
@@ -231,7 +239,7 @@ def _simulate(mujoco, t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, sea
         noise = (rng.integers(-encoder_noise, encoder_noise + 1, (n, nq)),
                  rng.normal(0.0, fsr_noise, (n, 8)) if fsr_noise else None)
     if loop == "c":
-        rec = _loop_c(m, d, model, sm, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids)
+        rec = _loop_c(m, d, model, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids)
     else:
         rec = _loop_python(m, d, mujoco, model, servos, ctl, encoders, theta0, n, substeps, delay_cycles,
                            rng, fsr_noise, noise, ids, links)
@@ -286,7 +294,7 @@ def _loop_python(m, d, mujoco, model, servos, ctl, encoders, theta0, n, substeps
     return {k: np.array(v) for k, v in rec.items()}
 
 
-def _loop_c(m, d, model, sm, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids) -> dict:
+def _loop_c(m, d, model, servos, ctl, enc, theta0, n, substeps, delay_cycles, noise, ids) -> dict:
     """The same loop in C (sim/c/mj_loop.c): one call; the log preallocated here."""
     import ctypes
     from .c import calibration_struct, mujoco_loop, servos_struct

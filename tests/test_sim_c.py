@@ -216,7 +216,8 @@ def test_c_loop_steps_the_bindings_mujoco_and_its_warnings_reach_the_summary_hoo
     m = mujoco.MjModel.from_xml_string(build_mjcf(p, q[0]).xml)
     d = mujoco.MjData(m)
     d.qvel[3] = np.nan
-    ctl = Controller(trajectory_blob(t, q, qd, qdd, 0.001, model), default_config(model, p, r), template_sequence().joints[0])
+    ctl = Controller(trajectory_blob(t, q, qd, qdd, 0.001, model), default_config(model, p, r),
+                     template_sequence().joints[0])
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "seat", "hip_mass")]
     s = lp.Setup(n_periods=3, substeps=10, delay_cycles=1, adr_force=0, adr_torque=3, geom_floor=ids[0],
                  geom_seat=ids[1], geom_hip=ids[2], link_qpos=3, fallen_tip=1.0, fallen_lift=1.0,

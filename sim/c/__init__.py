@@ -119,7 +119,8 @@ def mujoco_loop(model) -> MuJoCoLoop:
         return _CACHE[key]
     flags = ("-O2", f"-I{CONTROLLER_DIR}", f"-I{C_DIR}", f"-isystem{inc}",
              f"-DSL_MUJOCO_VERSION_{version.replace('.', '_')}")
-    path = model.build_shared(extra_sources=[CONTROLLER_DIR / "standup_controller.c", C_DIR / "mj_loop.c"], cflags=flags)
+    path = model.build_shared(extra_sources=[CONTROLLER_DIR / "standup_controller.c", C_DIR / "mj_loop.c"],
+                              cflags=flags)
     import generated
     lib = generated.load_library(path)
     _check_library(lib, model, "MuJoCo loop")
