@@ -132,8 +132,8 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
     a 3.5 s stand-up) or ``"python"`` (the reference, ~10x slower).  The C loop takes the noise of every
     period drawn up front from ``seed`` (numpy); ``noise_upfront=True`` gives the Python loop the same
     draws (both then give the same run, to the last bit: ``tests/test_sim_c.py``), else it draws per
-    period as it always did (the same verdicts within the noise).  Every argument is a number, an
-    array, a name or a dataclass (picklable) except ``replan``."""
+    period as it always did (the same verdicts within the noise).  For another process (a pool), pass
+    numbers, arrays and the model's name: all picklable (``replan`` is a callable)."""
     import mujoco
     model = _model(model)
     _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params, model)
