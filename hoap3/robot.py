@@ -121,7 +121,14 @@ class Robot:
             if not isinstance(table, dict):
                 continue
             values = {"g": self.g, "h": self.ankle_height}
-            values.update({k: v for k, v in table.items() if k in ("m", "l", "c", "d", "I")})
+            for k, v in table.items():
+                if k in ("m", "l", "c", "d", "I"):
+                    vals = v if isinstance(v, list) else [v]
+                    bad = next((x for x in vals if isinstance(x, bool) or not isinstance(x, (int, float))), None)
+                    if bad is not None or not vals:
+                        raise ValueError(f"{self.path} [models.{model.name}.{set_name}] {k} = {v!r}: need a list "
+                                         "of numbers, one per link" + (f" ({bad!r} is not a number)" if vals else ""))
+                    values[k] = v
             sets[set_name] = values
         return sets
 
@@ -147,7 +154,7 @@ class Robot:
             known = ", ".join(k for k in table if k != "source")
             raise ValueError(f"{self.path} [sagittal]: HOAP-3 has no joint for the model's joint {name!r} "
                              f"(mapped: {known})")
-        return table[name]
+        return _sagittal(table, name, self.path)
 
     def joint_limits(self, model) -> np.ndarray:
         """(N, 2) rad: limits of the model's relative joint angles, 1 deg (margin) inside the manual's."""
@@ -204,6 +211,32 @@ class Robot:
         return out
 
 
+def _sagittal(table: dict, name: str, path) -> str:
+    """robot.toml [sagittal] ``name`` = "<HOAP-3 joint>", checked: a string, and no other model joint of
+    the table mapped to the same HOAP-3 joint (which would give both the same range and servo)."""
+    stem = table[name]
+    if not isinstance(stem, str) or not stem:
+        raise ValueError(f"{path} [sagittal] {name} = {stem!r}: need the name of a HOAP-3 joint (a [joints] key "
+                         "stem such as \"hip_pitch\")")
+    twins = [k for k, v in table.items() if k not in (name, "source") and v == stem]
+    if twins:
+        raise ValueError(f"{path} [sagittal]: {name} and {twins[0]} are both mapped to HOAP-3's {stem!r}; each "
+                         "model joint needs its own HOAP-3 joint")
+    return stem
+
+
+def _number(data: dict, table: str, key: str, path, lo: float, hi: float) -> float:
+    """robot.toml [table] key: a real number (not a bool) with lo <= value <= hi, else a ValueError naming
+    the file, table and key."""
+    t = data.get(table)
+    if not isinstance(t, dict) or key not in t:
+        raise ValueError(f"{path}: missing [{table}] {key}")
+    v = t[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
+        raise ValueError(f"{path} [{table}] {key} = {v!r}: need a number in [{lo:g}, {hi:g}]")
+    return float(v)
+
+
 def _joint_names(model) -> tuple:
     names = getattr(model, "joint_names", None)
     if names is None:
@@ -251,7 +284,7 @@ def _servo(data: dict, stem: str, path, what: str = "") -> dict:
 def _joint_limits(data: dict, names, stems, path, model_name: str) -> np.ndarray:
     """(N, 2) rad: theta limits of the model joints ``names`` (HOAP-3 joints ``stems``), the manual's DH
     ranges less the margin."""
-    margin = data["joints"]["margin_deg"]
+    margin = _number(data, "joints", "margin_deg", path, 0.0, 30.0)
     rows = []
     for jn, stem in zip(names, stems):
         lo, hi = _dh_range(data, stem, path, f"the joint {jn!r} of model {model_name}, [sagittal] {jn} = {stem!r}")
@@ -263,19 +296,29 @@ def _torque_limits(data: dict, stems, torque: str, path, model_name: str) -> np.
     key = {"peak": "peak", "average": "avg"}.get(torque)
     if key is None:
         raise ValueError(f"torque = {torque!r}: use 'peak' or 'average'")
-    t = data["torque"]
+    t = data.get("torque", {})
     missing = [f"{s}_{key}_Nm" for s in stems if f"{s}_{key}_Nm" not in t]
     if missing:
         raise ValueError(f"{path} [torque]: no {', '.join(missing)} for model {model_name}; add it from the "
                          "manual's Table 6.5-1")
-    return np.array([t["legs"] * t[f"{s}_{key}_Nm"] for s in stems], dtype=float)
+    legs = _number(data, "torque", "legs", path, 1, 2)
+    return np.array([legs * _number(data, "torque", f"{s}_{key}_Nm", path, 1e-6, 1e4) for s in stems], dtype=float)
 
 
 def load_robot(path: str | Path = ROBOT_TOML) -> Robot:
     """HOAP-3's numbers from ``robot.toml`` in the pendulum's conventions."""
     path = Path(path)
-    data = tomllib.loads(path.read_text())
-    foot = data["foot"]
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the robot file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    foot = {k: _number(data, "foot", k, path, 0.0, 1.0)
+            for k in ("ankle_height_m", "heel_from_ankle_m", "toe_from_ankle_m")}
+    g = _number(data, "gravity", "g_m_s2", path, 0.1, 100.0)
     # the default model's joints, by the same per-joint code as Robot.joint_limits / torque_limits
     from derive import DEFAULT_MODEL, Model
     table = data.get("sagittal", {})
@@ -283,7 +326,7 @@ def load_robot(path: str | Path = ROBOT_TOML) -> Robot:
     missing = [jn for jn in names if jn not in table]
     if missing:
         raise ValueError(f"{path} [sagittal]: HOAP-3 has no joint for the model's joint {missing[0]!r}")
-    stems = [table[jn] for jn in names]
+    stems = [_sagittal(table, jn, path) for jn in names]
     theta = _joint_limits(data, names, stems, path, DEFAULT_MODEL)
     avg, peak = (_torque_limits(data, stems, which, path, DEFAULT_MODEL) for which in ("average", "peak"))
     k = {abs(_servo(data, s, path)["counts_per_deg"]) for s, v in data.get("servos", {}).items() if isinstance(v, dict)}
@@ -294,7 +337,7 @@ def load_robot(path: str | Path = ROBOT_TOML) -> Robot:
     t1 = next((v for v in sets.values() if isinstance(v, dict)), None)
     if t1 is None or "m" not in t1 or "l" not in t1:
         raise ValueError(f"{path}: no parameter set [models.{DEFAULT_MODEL}.<set>] with m and l for the default model")
-    return Robot(mass=np.array(t1["m"], dtype=float), length=np.array(t1["l"], dtype=float), g=data["gravity"]["g_m_s2"],
+    return Robot(mass=np.array(t1["m"], dtype=float), length=np.array(t1["l"], dtype=float), g=g,
                  ankle_height=foot["ankle_height_m"], support=(-foot["heel_from_ankle_m"], foot["toe_from_ankle_m"]),
                  theta_limits=theta, torque_limit_avg=avg, torque_limit_peak=peak,
                  counts_per_deg=k.pop(), raw=data, path=path)
