@@ -293,6 +293,14 @@ def _cmd_report(args) -> int:
         raise InputError(f"{run}: the report covers runs with human demonstrations (run, demonstrations, solve, "
                          "baseline, compare); this is an identify folder: see its results.json "
                          "and figures")
+    # the report shows what the run folder holds: a damaged record (params of another length, a plan
+    # file that is truncated or does not end standing) is refused as export and simulate refuse it
+    from .runfiles import load_problem, load_trajectory, run_model
+    model = run_model(run, results)
+    if "problem" in results:
+        load_problem(run, results, model)
+    if "deployed" in results or any(run.glob("trajectory_ocp_*.npz")):
+        load_trajectory(run, results, model)
     ctx = RunContext(load_config(run / "config.toml"), run, _say(args))
     ctx.results = results
     try:

@@ -477,3 +477,23 @@ def test_export_refuses_a_run_whose_files_disagree_on_the_model_or_a_truncated_p
     rc, out, err = run_cli(capsys, "export", run2)
     assert_named(rc, err, "trajectory_ocp_chair_trapezoidal.npz", "off the run's standing posture", "truncated")
     assert not (run2 / "standup_sequence.csv").exists()
+
+
+@pytest.mark.parametrize("kind", ["truncated", "NaN q"])
+def test_report_refuses_a_run_folder_whose_plan_file_is_damaged(tmp_path, capsys, kind):
+    run = fake_run(tmp_path / "run")
+    path = run / "trajectory_ocp_trapezoidal.npz"
+    _bad_npz(path, kind)
+    rc, out, err = run_cli(capsys, "report", run)
+    assert_named(rc, err, path)
+    assert not (run / "report.html").exists()
+
+
+def test_report_refuses_params_of_another_length(tmp_path, capsys):
+    run = fake_run(tmp_path / "run")
+    res = json.loads((run / "results.json").read_text())
+    res["problem"]["params"] = res["problem"]["params"][:-1]
+    (run / "results.json").write_text(json.dumps(res))
+    rc, out, err = run_cli(capsys, "report", run)
+    assert_named(rc, err, run / "results.json", "params has 7 values")
+    assert not (run / "report.html").exists()
