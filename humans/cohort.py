@@ -93,6 +93,7 @@ def read_trial_file(path, table) -> MarkerData:
         for name in (f"{path.stem}.mot", f"{path.stem}.sto", f"{path.stem}_grf.mot", f"{path.stem}_grf.sto"):
             if (path.parent / name).is_file():
                 md.forces = read_grf(path.parent / name)
+                md.notes.extend(md.forces.notes)
                 break
     return md
 

@@ -24,7 +24,7 @@ GRF ``.mot``/``.sto``: a header ending in ``endheader``, then a tab- or space-se
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +190,7 @@ class ForcePlateData:
     cop: np.ndarray
     path: str
     vertical: int = 2             # lab column of the vertical axis (for the CoP weighting)
+    notes: list = field(default_factory=list)   # what the reader noticed and how it was read
 
 
 _GRF = re.compile(r"^(?:(\d+)_)?ground_force_([vp])([xyz])$")
@@ -261,7 +262,13 @@ def read_grf(path, vertical: int | None = None) -> ForcePlateData:
     fp = [(a[:, [v["vx"], v["vy"], v["vz"]]], a[:, [v["px"], v["py"], v["pz"]]]) for v in plates.values()]
     if vertical is None:
         vertical = int(np.argmax(np.abs(sum(f for f, _ in fp)).mean(axis=0)))
-    return combine_plates(t, fp, str(path), vertical)
+    out = combine_plates(t, fp, str(path), vertical)
+    # the header's counts, as TRC's NumFrames: a disagreement is noted (the rows and columns are used)
+    head = dict(ln.split("=", 1) for ln in (x.strip() for x in lines[:end]) if "=" in ln)
+    for key, have, what in (("nRows", len(rows), "rows"), ("nColumns", len(cols), "columns")):
+        if key in head and head[key].strip() != str(have):
+            out.notes.append(f"{path}: {key} = {head[key].strip()} in the header, {have} {what}: used the {what}")
+    return out
 
 
 def write_grf(path, t, force, cop, plates: int = 1) -> Path:

@@ -437,3 +437,16 @@ def test_a_force_plate_file_that_does_not_cover_a_rise_is_said(tmp_path):
     notes = [n for n in res.notes if "no force-plate check" in n]
     assert notes and "do not cover the rise" in notes[0], res.notes
     assert len(res.force_plates) < 2
+
+
+def test_a_mot_header_that_disagrees_with_its_rows_is_noted(tmp_path, single):
+    tr, _ = single
+    force, cop = synthetic_forces(SUBJ, tr.t, tr.q)
+    write_grf(tmp_path / "g.mot", tr.t, force, cop)
+    assert read_grf(tmp_path / "g.mot").notes == []
+    text = (tmp_path / "g.mot").read_text()
+    k = len(tr.t)
+    assert f"nRows={k}" in text
+    g = read_grf(_write(tmp_path / "h.mot", text.replace(f"nRows={k}", f"nRows={k + 5}")))
+    assert g.notes == [f"{tmp_path / 'h.mot'}: nRows = {k + 5} in the header, {k} rows: used the rows"]
+    np.testing.assert_allclose(g.force, force, atol=2e-5)
