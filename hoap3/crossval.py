@@ -206,8 +206,9 @@ def plot_cv(cv: CVResult, path, robot: Robot | None = None):
         ax.set_ylabel("ZMP (mm)")
         ax.legend(fontsize=7, loc="lower right")
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"Cross-validation, {cv.kind}: measured vs predicted ZMP of the held-out "
-                 + ("run" if cv.kind == "leave-one-run-out" else "block (NOT independent runs)"), fontsize=10)
+    fig.suptitle(f"Cross-validation, {cv.kind}" + ("" if cv.kind == "leave-one-run-out" else ": NOT independent runs")
+                 + "\nmeasured vs predicted ZMP of each held-out " + ("run" if cv.kind == "leave-one-run-out" else "block"),
+                 fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     return path

@@ -82,7 +82,8 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
         if labs[j] in nid:
             rows.append(np.eye(len(use))[i])
     il = [i for i, k in enumerate(kinds) if k == "l"]
-    if "+".join(labs[use[i]] for i in il) in nid:
+    sum_key = "+".join(labs[use[i]] for i in il)
+    if sum_key in nid:
         rows.append(np.array([sc[j] if k == "l" else 0.0 for j, k in zip(use, kinds)]))
     def local(C):
         free_b = np.linalg.svd(C)[2][np.linalg.matrix_rank(C):].T
@@ -120,6 +121,8 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
                 a, b = sorted((float(lo_p[j]), float(hi_p[j])))
                 row.update(lo=a, hi=b, method="profile" + (" (at least)" if ends else ""),
                            why=f"along the weakest direction (component {weak[j]:+.2f}): " + row["why"])
+        if row["identified"] and _kind(names[j]) == "l" and sum_key in nid:
+            row["why"] = f"given {sum_key} on {nid[sum_key]} (the sum is not identified)"
         if lab in nid:          # one-sided: from the bound into the box, the parameter freed (scale fixed)
             h0 = float(np.sqrt(dsse * cov_scale[i, i]) * sc[j])
             lo, hi = (v - h0, v) if "upper" in nid[lab] else (v, v + h0)

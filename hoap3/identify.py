@@ -184,7 +184,8 @@ class IdentificationResult:
                 "model": self.model, "rmse_mm": self.rmse * 1e3, "max_abs_u_Nm": self.max_abs_u,
                 "success": self.success, "status": self.status, "message": self.message, "nfev": self.nfev,
                 "nit": self.nit, "wall_time_s": self.wall_time, "zmp_mode": self.zmp_mode,
-                "total_mass_kg": self.total_mass, "not_identified": dict(self.not_identified)}
+                "total_mass_kg": self.total_mass, "not_identified": dict(self.not_identified),
+                **{k: self.extra[k] for k in ("runs", "run_weights", "prior") if k in self.extra}}
 
     def summary(self) -> str:
         """One line: the parameters, the RMSE, and which parameters sit on a bound (not identified)."""

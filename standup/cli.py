@@ -68,27 +68,67 @@ def _cmd_demonstrations(args) -> int:
 
 
 def _cmd_identify(args) -> int:
-    from .pipeline import SHARED_DEFAULT
-    if _data_dir(args) is None:
-        print(f"error: no HOAP-3 recording (looked in {SHARED_DEFAULT}); pass --data DIR", file=sys.stderr)
+    from .pipeline import SHARED_DEFAULT, InputError
+    run_dirs = list(args.run_dirs or [])
+    files = {k: str(getattr(args, k)) for k in ("sequence", "encoders", "sensors") if getattr(args, k, None)}
+    if files and len(run_dirs) != 1:
+        raise InputError(f"--{', --'.join(files)}: name a file of one run: give exactly one RUN_DIR "
+                         f"({len(run_dirs)} given)")
+    for d in run_dirs:
+        if not Path(d).is_dir():
+            raise InputError(f"RUN_DIR {d}: " + ("not a folder" if Path(d).exists() else "no such folder"))
+    if run_dirs and args.data:
+        raise InputError("give RUN_DIR folders or --data DIR (the shared layout), not both")
+    if not run_dirs and _data_dir(args) is None:
+        print(f"error: no HOAP-3 recording (looked in {SHARED_DEFAULT}); pass RUN_DIR or --data DIR", file=sys.stderr)
         return 2
     with _context(args, "identify") as (cfg, ctx):
-        _identify(args, cfg, ctx)
+        i = cfg["identification"]
+        if run_dirs:
+            i["runs"] = [str(Path(d).resolve()) for d in run_dirs]
+        for key, value in (("angles", args.angles), ("prior", args.prior)):
+            if value is not None:
+                i[key] = value
+        if args.cv is not None:
+            i["cv"] = args.cv
+        if args.blocks is not None:
+            i["cv_blocks"] = args.blocks
+        cfg["robot"]["parameters"], i["enabled"] = "identified", True
+        _identify(args, cfg, ctx, files)
     return 0
 
 
-def _identify(args, cfg, ctx):
+def _identify(args, cfg, ctx, files=None):
     from .pipeline import stage_identify
-    if args.de:
-        from hoap3.identify import identify_de, load_identification_data
-        i = cfg["identification"]
-        data = load_identification_data(ctx.data_dir, angles=i["angles"], combine=i["combine"],
-                                        window="all" if i["whole_run"] else "after_seat_off")
-        de = identify_de(data, zmp_mode=i["zmp"], maxiter=args.de_maxiter, seed=cfg["baseline"]["seed"])
-        ctx.results["identification_de"] = de.as_dict()
-        ctx.step(f"DE identification: RMSE {de.rmse * 1e3:.2f} mm, {de.nit} generations, {de.wall_time:.1f} s")
-    stage_identify(ctx)
+    kw = {**({"files": files} if files else {}), **({"method": args.method} if args.method != "lsq" else {})}
+    stage_identify(ctx, **kw)
+    ident = ctx.results.get("identification", {})
+    ctx.save_json("identification.json", ident)
     ctx.save_json("results.json", ctx.results)
+    say = ctx.say
+    ls, iv = ident.get("least_squares", {}), ident.get("identifiability", {}).get("intervals", {})
+    if iv:
+        say(f"parameters of {ident['model']} ({ls.get('method')}; ZMP RMSE {ls.get('rmse_mm', float('nan')):.2f} mm; "
+            f"interval: RMSE +{100 * ident['identifiability'].get('interval_rise', 0.01):g} %):")
+        for k, v in iv.items():
+            say(f"  {k:>4} = {v['value']:9.4f}  [{v['lo']:9.4f}, {v['hi']:9.4f}]  ({v['method']})  "
+                + ("identified" + (f" {v['why']}" if v["why"] else "") if v["identified"] else f"NOT IDENTIFIED: {v['why']}"))
+        say(f"  mass scale: NOT IDENTIFIED: {ident['identifiability']['mass_scale']['why']}")
+    cv = ident.get("cross_validation")
+    if cv:
+        say("")
+        say(_cv_markdown(cv))
+
+
+def _cv_markdown(cv: dict) -> str:
+    """The cross-validation table of results.json as markdown (one row per held-out run or block)."""
+    rows = cv["rows"]
+    keys = list(rows[0])
+    lines = [f"cross-validation ({cv['kind']}, {cv['method']}; reference {cv['reference']}): held-out ZMP RMSE [mm]",
+             "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        lines.append("| " + " | ".join(str(v) if isinstance(v, (str, int)) else f"{v:.2f}" for v in r.values()) + " |")
+    return "\n".join(lines + [cv["verdict"]])
 
 
 def _solve_common(args, name, with_ocp=True, with_de=False):
@@ -347,9 +387,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--markers", help="marker table: a preset (paper, plugin_gait, opensim) or a TOML file "
                                      "(default: markers.toml in --trials, else the paper's set)")
     s.set_defaults(func=_cmd_demonstrations)
-    s = common(sub.add_parser("identify", help="identify the pendulum from the HOAP-3 recording (Table I)"))
-    s.add_argument("--de", action="store_true", help="also run Differential Evolution (the paper's method)")
-    s.add_argument("--de-maxiter", type=_number(1, kind=int), default=300)
+    s = common(sub.add_parser("identify", help="identify the pendulum from HOAP-3 runs (Table I), cross-validated"))
+    s.add_argument("run_dirs", nargs="*", metavar="RUN_DIR", help="run folders as the robot's tools write them "
+                   "(sequence file, readsequence encoder log, readsensors raw log; ZMP files optional), fitted "
+                   "jointly (default: --data, the shared layout)")
+    s.add_argument("--sequence", type=Path, help="the run's sequence file (one RUN_DIR)")
+    s.add_argument("--encoders", type=Path, help="the run's encoder log (readsequence layout; one RUN_DIR)")
+    s.add_argument("--sensors", type=Path, help="the run's raw sensor log (readsensors layout; one RUN_DIR)")
+    s.add_argument("--angles", choices=("commanded", "encoders"), help="joint angles fitted (default: the config's)")
+    s.add_argument("--method", choices=("lsq", "de"), default="lsq",
+                   help="least squares (Ipopt, default) or Differential Evolution (the paper's)")
+    s.add_argument("--prior", help="none, or a robot.toml parameter set with a spread: table1, table1:10%%, table1:0.2")
+    s.add_argument("--cv", action=argparse.BooleanOptionalAction, default=None,
+                   help="cross-validate (leave-one-run-out; one run: contiguous blocks); default: the config's")
+    s.add_argument("--blocks", type=_number(2, 50, kind=int), help="blocks of a single run's cross-validation")
     s.set_defaults(func=_cmd_identify)
     s = common(sub.add_parser("solve", help="the reward-matching OCP (Ipopt)"))
     s.add_argument("--export", action="store_true", help="also write the HOAP-3 sequence file")

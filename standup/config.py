@@ -31,8 +31,8 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Field:
-    """One configuration key: ``kind`` is bool, int, float, str, choice or folder (a string naming a
-    folder, or empty); numbers must lie in [lo, hi] (``lo_open`` / ``hi_open``: the bound itself is
+    """One configuration key: ``kind`` is bool, int, float, str, choice, folder (a string naming a
+    folder, or empty) or folders (a list of them); numbers must lie in [lo, hi] (``lo_open`` / ``hi_open``: the bound itself is
     excluded); ``length``: a list of that many numbers (``increasing``: strictly)."""
     kind: str
     meaning: str
@@ -119,6 +119,11 @@ SCHEMA: dict[tuple[str, str], Field] = {
                                   "model): auto = lengths and masses of a point-mass model, masses of a model with "
                                   "COM offsets (its geometry is the robot's)", choices=("auto", "lengths_masses", "masses", "all")),
     ("identification", "bootstrap"): _F("int", "bootstrap refits", lo=2, hi=10000),
+    ("identification", "runs"): _F("folders", "HOAP-3 run folders fitted jointly (empty: the shared recording, --data)"),
+    ("identification", "prior"): _F("str", "Gaussian prior of the fit: \"none\" or a robot.toml parameter set with a "
+                                    "spread, e.g. \"table1:10%\""),
+    ("identification", "cv"): _F("bool", "cross-validate the identification (leave-one-run-out; one run: blocks)"),
+    ("identification", "cv_blocks"): _F("int", "contiguous blocks of a single run's cross-validation", lo=2, hi=50),
     ("sil", "enabled"): _F("bool", "software-in-the-loop check"),
     ("sil", "servo_kp_Nm_per_rad"): _F("float", "joint servo stiffness [N m/rad]", lo=0, lo_open=True, per_joint=True),
     ("sil", "servo_kd_Nms_per_rad"): _F("float", "joint servo damping [N m s/rad]", lo=0, per_joint=True),
@@ -171,6 +176,10 @@ def check_value(section: str, key: str, value, source="configuration"):
         if not isinstance(value, bool):
             raise ConfigError(f"{where} = {value!r}: expected bool (true or false) ({f.meaning})")
         return value
+    if f.kind == "folders":
+        if not (isinstance(value, list) and all(isinstance(v, str) and v for v in value)):
+            raise ConfigError(f"{where} = {value!r}: expected a list of folder names ({f.meaning})")
+        return list(value)
     if f.kind in ("str", "choice", "folder"):
         if not isinstance(value, str):
             raise ConfigError(f"{where} = {value!r}: expected str ({f.meaning})")
@@ -263,10 +272,11 @@ def check_paths(cfg: dict, source="configuration") -> None:
     ``config.toml`` is read back)."""
     for (section, key), f in SCHEMA.items():
         value = cfg[section][key]
-        if f.kind == "folder" and value and not Path(value).is_dir():
-            what = "no such folder" if not Path(value).exists() else "not a folder"
-            rel = "" if Path(value).is_absolute() else f"; a relative path is taken from the working directory {os.getcwd()}"
-            raise ConfigError(f"{_where(source, section, key)} = {value!r}: {what} ({f.meaning}){rel}")
+        for v in (value if f.kind == "folders" else [value] if f.kind == "folder" else []):
+            if v and not Path(v).is_dir():
+                what = "no such folder" if not Path(v).exists() else "not a folder"
+                rel = "" if Path(v).is_absolute() else f"; a relative path is taken from the working directory {os.getcwd()}"
+                raise ConfigError(f"{_where(source, section, key)} = {v!r}: {what} ({f.meaning}){rel}")
 
 
 #: a configuration is a few kB; anything far larger is not one (and /dev/zero must not fill memory)

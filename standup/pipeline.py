@@ -247,12 +247,17 @@ def _save_recording_figures(ctx: RunContext, cohort) -> None:
             c.trial: {"rmse_mm": 1e3 * c.rmse, "rmse_after_seat_off_mm": 1e3 * c.rmse_after_seat_off} for c in fp}
 
 
-def stage_identify(ctx: RunContext):
-    """The model's parameters: identified from the shared recording when present (starting from, and
-    holding what is not fitted at, the robot's first parameter set for the model), else that set
-    (fatip3: the paper's Table I), or the set ``[robot] parameters`` names."""
+def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "lsq"):
+    """The model's parameters: identified from the HOAP-3 runs (``[identification] runs``, default the
+    shared recording; ``files``: :func:`hoap3.runs.find_run`'s options naming a single run's files),
+    jointly over the runs, starting from and holding what is not fitted at the robot's first parameter
+    set for the model, cross-validated (``[identification] cv``), else that set (fatip3: the paper's
+    Table I), or the set ``[robot] parameters`` names.  ``method``: ``lsq`` (Ipopt) or ``de`` (the
+    paper's DE; its result is then the one used)."""
     from hoap3 import load_robot
-    from hoap3.identify import bootstrap, identifiability, identify_lsq, load_identification_data, plot_fit, rmse
+    from hoap3.crossval import cross_validate, plot_cv
+    from hoap3.identify import Prior, bootstrap, identifiability, identify_de, identify_lsq, plot_fit, rmse
+    from hoap3.runs import load_runs
     robot = load_robot()
     model = ctx.model
     sets = robot.parameter_sets(model)
@@ -261,22 +266,29 @@ def stage_identify(ctx: RunContext):
     ref_name = next(iter(sets)) if use == "identified" else use
     p_ref = robot.model_params(model, ref_name)
     label = "Table I" if ref_name == "table1" else f"robot.toml {model.name}.{ref_name}"
-    if use != "identified" or not icfg["enabled"] or ctx.data_dir is None:
+    folders = [Path(r) for r in icfg["runs"]] or ([ctx.data_dir] if ctx.data_dir is not None else [])
+    if use != "identified" or not icfg["enabled"] or not folders:
         why = ("configured" if use != "identified" or not icfg["enabled"] else
                f"no HOAP-3 recording at {ctx.data_dir or SHARED_DEFAULT}")
         ctx.step(f"model {model.name}: parameters {label} ({why})")
         ctx.results["identification"] = {"used": ref_name, "reason": why, "model": model.name}
         return p_ref, label
+    try:
+        prior = Prior.parse(icfg["prior"])
+    except ValueError as exc:
+        raise InputError(f"[identification] prior = {icfg['prior']!r}: {exc}") from None
     choice = icfg["fit"]
     if choice == "auto":
         choice = "masses" if model.spec.com_offset else "lengths_masses"
     fit = {"all": None, "lengths_masses": ("l", "m"), "masses": ("m",)}[choice]
     ctx.step(f"identifying {model.name}'s " + {"all": "parameters", "lengths_masses": "lengths and masses",
                                                "masses": "masses"}[choice]
-             + f" from {ctx.data_dir} (least squares, Ipopt; reference {label})")
+             + f" from {len(folders)} run{'s' if len(folders) > 1 else ''} ({', '.join(map(str, folders))}; "
+             + ("least squares, Ipopt" if method == "lsq" else "Differential Evolution") + f"; reference {label}"
+             + (f"; prior {prior.describe()}" if prior else "") + ")")
     try:
-        data = load_identification_data(ctx.data_dir, robot, angles=icfg["angles"], combine=icfg["combine"],
-                                        window="all" if icfg["whole_run"] else "after_seat_off", model=model)
+        runs = load_runs(folders, robot=robot, model=model, angles=icfg["angles"], combine=icfg["combine"],
+                         window="all" if icfg["whole_run"] else "after_seat_off", **(files or {}))
     except ValueError as exc:
         from hoap3.files import HoapFileError
         if isinstance(exc, HoapFileError):
@@ -285,20 +297,38 @@ def stage_identify(ctx: RunContext):
                          "set [robot] parameters to one of the model's parameter sets, or "
                          "[identification] enabled = false") from None
     kw = dict(model=model, p_ref=p_ref, fit=fit)
-    ls = identify_lsq(data, zmp_mode=icfg["zmp"], **kw)
-    info = identifiability(data, ls.theta, icfg["zmp"], **kw)
-    boot = bootstrap(data, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], **kw)
+    if method == "de":
+        ls = identify_de(runs, zmp_mode=icfg["zmp"], seed=ctx.cfg["baseline"]["seed"], **kw)
+    else:
+        ls = identify_lsq(runs, zmp_mode=icfg["zmp"], prior=prior, **kw)
+    info = identifiability(runs, ls.theta, icfg["zmp"], **kw)
+    boot = bootstrap(runs, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], prior=prior, **kw)
     from hoap3.identify import _theta_ref   # the reference set in the fit's order (same total mass)
     theta_ref = _theta_ref(model, p_ref, model.total_mass(p_ref))
-    ref = rmse(data, theta_ref, icfg["zmp"], model=model, p_ref=p_ref)
+    ref = rmse(runs, theta_ref, icfg["zmp"], model=model, p_ref=p_ref)
     ctx.save("fig2_identification_zmp.png", lambda p: plot_fit(
-        data, {f"{label}" + (" (paper)" if label == "Table I" else ""): theta_ref, "least squares (this tool)": ls.theta},
+        runs[0], {f"{label}" + (" (paper)" if label == "Table I" else ""): theta_ref,
+                  ("least squares" if method == "lsq" else "DE") + " (this tool)": ls.theta},
         p, robot, icfg["zmp"], model=model, p_ref=p_ref))
+    cv = None
+    if icfg["cv"]:
+        cv = cross_validate(runs, method, prior=prior, blocks=icfg["cv_blocks"], model=model, robot=robot, p_ref=p_ref,
+                            zmp_mode=icfg["zmp"], fit=fit, reference=ref_name if ref_name in sets else None,
+                            de_options={"seed": ctx.cfg["baseline"]["seed"]})
+        ctx.save("identification_cv.png", lambda p: plot_cv(cv, p, robot))
+        ctx.save("identification_cv.csv", cv.csv())
+        ctx.step(f"cross-validation ({cv.kind}, {cv.wall_time:.1f} s): {cv.verdict()}")
     ctx.results["identification"] = {"used": "identified" if ls.success else ref_name, "model": model.name,
-                                     "reference": label, "data": data.description,
+                                     "reference": label, "data": runs[0].description if len(runs) == 1 else
+                                     [r.description for r in runs],
+                                     "runs": [{"run": r.description.get("run"), "files": r.description.get("files"),
+                                               "samples": int(r.window.sum()), "seat_off_s": r.seat_off_t}
+                                              for r in runs],
+                                     "method": method, "prior": prior.describe() if prior else None,
                                      "least_squares": ls.as_dict(), "names": list(ls.names),
                                      "table1_rmse_mm": ref * 1e3, "reference_rmse_mm": ref * 1e3,
-                                     "identifiability": info, "bootstrap": boot}
+                                     "identifiability": info, "bootstrap": boot,
+                                     "cross_validation": cv.as_dict() if cv else None}
     ctx.step(f"identified: ZMP RMSE {ls.rmse * 1e3:.2f} mm ({label}: {ref * 1e3:.2f} mm) in {ls.wall_time:.2f} s")
     ctx.step(f"           {ls.summary()}")
     if not ls.success:

@@ -215,13 +215,29 @@ def write_report(ctx) -> Path:
         boot = ident.get("bootstrap", {})
         names = ident.get("names") or [k for k in ls if k[:1] in "lmcdI" and k[1:].isdigit()]
         nid = ls.get("not_identified", {})
-        rows = [{"parameter": k, "value": ls[k], "bootstrap std": boot.get("std", {}).get(k),
-                 "5 %": boot.get("p05", {}).get(k), "95 %": boot.get("p95", {}).get(k),
-                 "identified": "no: " + str(nid[k]) if k in nid else "yes"}
+        iv = ident.get("identifiability", {}).get("intervals", {})
+
+        def said(k):
+            if k in iv:
+                return ("yes" + (f" ({iv[k]['why']})" if iv[k]["why"] else "")) if iv[k]["identified"] else "no: " + iv[k]["why"]
+            return "no: " + str(nid[k]) if k in nid else "yes"
+        rows = [{"parameter": k, "value": ls[k], "interval": f"{_fmt(iv[k]['lo'])} .. {_fmt(iv[k]['hi'])} ({iv[k]['method']})"
+                 if k in iv else None, "bootstrap std": boot.get("std", {}).get(k),
+                 "5 %": boot.get("p05", {}).get(k), "95 %": boot.get("p95", {}).get(k), "identified": said(k)}
                 for k in names]
+        runs = ident.get("runs") or []
         parts.append(f"<p>Model <b>{html.escape(str(ident.get('model', '')))}</b>; reference: "
-                     f"{html.escape(str(ident.get('reference', 'Table I')))}.</p>")
-        parts.append(_table(rows, ["parameter", "value", "bootstrap std", "5 %", "95 %", "identified"]))
+                     f"{html.escape(str(ident.get('reference', 'Table I')))}"
+                     + (f"; {len(runs)} run{'s' if len(runs) > 1 else ''} fitted jointly: "
+                        + html.escape(", ".join(f"{r.get('run')} ({r.get('samples')} samples)" for r in runs)) if runs else "")
+                     + (f"; prior {html.escape(str(ident['prior']))}" if ident.get("prior") else "") + ".</p>")
+        parts.append(_table(rows, ["parameter", "value", "interval", "bootstrap std", "5 %", "95 %", "identified"]))
+        if iv:
+            parts.append(f"<p>Interval: the range over which the ZMP RMSE rises by at most "
+                         f"{100 * ident['identifiability'].get('interval_rise', 0.01):g} % with the other parameters "
+                         "re-fitted (linearised; one-sided from a bound; or the exact profile along the weakest "
+                         "direction). The mass scale is not identified: "
+                         f"{html.escape(ident['identifiability']['mass_scale']['why'])}.</p>")
         info = ident["identifiability"]
         parts.append(f"<p>ZMP RMSE {ls['rmse_mm']:.2f} mm ({html.escape(str(ident.get('reference', 'Table I')))} on the same window: "
                      f"{ident.get('reference_rmse_mm', ident.get('table1_rmse_mm')):.2f} mm)."
@@ -231,6 +247,18 @@ def write_report(ctx) -> Path:
                      f"{info['condition_scale_fixed']:.0f}: a 1 % rise of the RMSE allows moves of "
                      f"{info['weak_range_1pct'][0]:+.2f}..{info['weak_range_1pct'][1]:+.2f} in log-parameters along "
                      "the weakest direction.</p>")
+        cv = ident.get("cross_validation")
+        if cv:
+            parts.append(f"<h3>Cross-validation ({html.escape(cv['kind'])}, {html.escape(cv['method'])})</h3>")
+            parts.append("<p>ZMP prediction RMSE [mm] of each held-out " + ("run" if cv["kind"] == "leave-one-run-out"
+                         else "block (contiguous blocks of one run: not independent runs)") + " by the model fitted on "
+                         f"the others, and by {html.escape(cv['reference'])}: {html.escape(cv['verdict'])}.</p>")
+            parts.append(_table(cv["rows"], list(cv["rows"][0])))
+            if (out / "identification_cv.png").exists():
+                cap = "Cross-validation: measured vs predicted ZMP of each held-out " + (
+                    "run" if cv["kind"] == "leave-one-run-out" else "block")
+                parts.append(f"<figure><img src='identification_cv.png' alt='{html.escape(cap)}'><figcaption>"
+                             f"{html.escape(cap)}</figcaption></figure>")
     else:
         parts.append(f"<p>Not identified: {html.escape(str(ident.get('reason', '')))}; the paper's Table I is used.</p>")
     parts.append("<h2>Problem</h2><pre>" + html.escape(json.dumps(res.get("problem", {}), indent=1,

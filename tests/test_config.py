@@ -199,6 +199,8 @@ def _value(f, default, n_joints=3):
         return st.sampled_from(f.choices)
     if f.kind in ("str", "folder"):
         return st.text(max_size=30)
+    if f.kind == "folders":
+        return st.lists(st.text(min_size=1, max_size=30), max_size=3)
     lo = f.lo if f.lo is not None else -1e6
     hi = f.hi if f.hi is not None else 1e6
     if f.kind == "int":
