@@ -143,17 +143,20 @@ def _sniff(path: Path):
             return "zmp", "3 whitespace-separated numbers per line (x_mm y_mm force)"
         except ValueError:
             return None, "3 columns that are not all numbers"
-    shapes = set()
-    rows = []
-    for ln in lines:
+    shapes, rows, first_bad = [], [], None
+    for i, ln in enumerate(lines):
         toks = [t.strip() for t in re.split(r"[;,]", ln.strip()) if t.strip()]
         n = next((i for i, t in enumerate(toks) if not re.fullmatch(r"[+-]?[0-9]+", t)), len(toks))
         flags = toks[n:]
         if flags and not all(re.fullmatch(r"[A-Za-z]+", f) for f in flags):
-            return None, f"line {lines.index(ln) + 1}: fields {flags[:3]} are neither integers nor letter flags"
-        shapes.add((n, bool(flags)))
+            # a bad field (NaN, a decimal): the layout is the other lines'; the file's reader names it
+            first_bad = first_bad or f"line {i + 1}: fields {flags[:3]} are neither integers nor letter flags"
+            continue
+        shapes.append((n, bool(flags)))
         rows.append([int(t) for t in toks[:n]])
-    n, flagged = max(shapes, key=lambda s: sum(1 for r in rows if len(r) == s[0]))
+    if not shapes or len(shapes) < 0.5 * len(lines):
+        return None, first_bad or "no integer columns"
+    n, flagged = max(set(shapes), key=shapes.count)
     if flagged and n >= 24:
         return "sequence", f"{n} integer columns and trailing letter flags (a sequence line)"
     if n == len(JOINTS) and not flagged:
@@ -603,6 +606,8 @@ def write_run(folder, t, joints_commanded, joints_measured, fsr_left_raw, fsr_ri
         if meta is not None:
             (tmp / "run.json").write_text(json.dumps(meta, indent=2, default=_jsonable) + "\n")
         os.replace(tmp, folder)              # onto a missing or empty folder: the complete run appears at once
+    except HoapFileError as exc:             # name the file the user asked for, not the temporary one
+        raise HoapFileError(str(exc).replace(str(tmp), str(folder))) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return find_run(folder)
