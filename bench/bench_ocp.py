@@ -6,7 +6,8 @@ On the default problem (built-in cohort target, HOAP-3 Table I, real seated/stan
 build time, cold solve time and iterations (N = 100, both transcriptions), warm re-solve, one DE
 fitness evaluation (a 1 kHz rollout), DE run to scipy's convergence criterion (tol 0.01) over 3
 seeds, the KL of both, the effect of the regularisation, and a sweep of 17 problems, each also solved
-from 8 starting points (the main job's multi-start).  Then the same default problem on the 4-link
+from 8 starting points (the main job's multi-start),
+through ``standup.executor`` (local processes; ``--scheduler ADDRESS``: a Dask cluster).  Then the same default problem on the 4-link
 chain4 model (2-D COM offsets, inertias; the lifted formulation): build and cold solve at N = 100.
 ``--model-only`` runs the fatip3 OCP lines and the 4-link case, without DE and the sweep.
 """
@@ -26,7 +27,9 @@ sys.path.insert(0, str(ROOT))
 from humans import build_cohort  # noqa: E402
 from ocp.baseline import Baseline, BaselineConfig, solve_baseline  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
-from ocp.problem import ProblemError, hoap3_problem, relative_angles, absolute_angles  # noqa: E402
+from ocp.problem import hoap3_problem, relative_angles, absolute_angles  # noqa: E402
+from standup.executor import Executor  # noqa: E402
+from standup.sweep import ocp_sweep  # noqa: E402
 
 
 def med(xs):
@@ -37,6 +40,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--model-only", action="store_true", help="the OCP lines of fatip3 and chain4 only")
+    ap.add_argument("--scheduler", help="run the problem sweep on this Dask scheduler (default: local processes)")
+    ap.add_argument("--workers", type=int, default=None, help="local processes for the sweep (default: one per core)")
     args = ap.parse_args()
     cohort = build_cohort()
     tg = cohort.target
@@ -104,22 +109,25 @@ def main():
     problems.append(("duration 2.5 s", prob.with_(duration=2.5)))
     ok = feasible = 0
     gains, ms_times = [], []
-    for name, p in problems:
-        try:
-            r = o.solve(p, verify=False)
-        except ProblemError as exc:
-            print(f"  {name:22s} refused as infeasible: {exc}")
+    t_sweep = time.perf_counter()
+    with Executor(args.scheduler, args.workers) as ex:      # standup.executor: local processes by default
+        rows = ocp_sweep(problems, o.config, starts=8, executor=ex)   # 8: the main job's default ([ocp] starts)
+    t_sweep = time.perf_counter() - t_sweep
+    for r in rows:
+        name = r["name"]
+        if r["refused"]:
+            print(f"  {name:22s} refused as infeasible: {r['refused']}")
             continue
         feasible += 1
-        ok += r.success
-        m = o.solve_multistart(p, starts=8, verify=False)        # the main job's default ([ocp] starts)
-        ms_times.append(m.wall_time)
-        if r.success and m.success:
-            gains.append(m.kl / r.kl)
-        print(f"  {name:22s} success {r.success}, KL {r.kl:.5f}, {r.nit} it, {r.wall_time * 1e3:.0f} ms"
-              + ("" if r.success else f" ({r.message})")
-              + f" | 8 starts: KL {m.kl:.5f} ({m.wall_time:.2f} s)")
-    print(f"  solved {ok} of {feasible} feasible problems ({len(problems)} posed)")
+        ok += r["success"]
+        ms_times.append(r["ms_wall_s"])
+        if r["success"] and r["ms_success"]:
+            gains.append(r["ms_kl"] / r["kl"])
+        print(f"  {name:22s} success {r['success']}, KL {r['kl']:.5f}, {r['nit']} it, {r['wall_s'] * 1e3:.0f} ms"
+              + ("" if r["success"] else f" ({r['message']})")
+              + f" | 8 starts: KL {r['ms_kl']:.5f} ({r['ms_wall_s']:.2f} s)")
+    print(f"  solved {ok} of {feasible} feasible problems ({len(problems)} posed); the sweep took {t_sweep:.1f} s "
+          f"wall on {ex.describe()}")
     g = np.array(gains)
     print(f"  multi-start (8): KL lower than the single start on {int(np.sum(g < 0.999))} of {g.size} problems; "
           f"KL ratio best/single median {np.median(g):.3f}, min {g.min():.3f}; median {med(ms_times):.2f} s per problem")

@@ -3,7 +3,7 @@
 Stages: ``derive`` (regenerate / check the C code), ``demonstrations`` (the built-in human cohort and
 its target profile), ``identify`` (the pendulum from the HOAP-3 recording), ``solve`` (the OCP),
 ``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``export`` (deployment files
-from a run), ``simulate`` (a run's plan on the MuJoCo robot), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
+from a run), ``simulate`` (a run's plan on the MuJoCo robot), ``robustness`` (its Monte Carlo), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
 ``standup/default.toml``) and writes into a run folder under ``--runs`` (default ``runs/``).
 
 Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input or configuration;
@@ -46,7 +46,7 @@ def _context(args, name):
     no half-written result ever looks complete (:func:`standup.pipeline.run_folder`)."""
     from .config import load_config
     from .pipeline import run_folder
-    cfg = load_config(args.config)
+    cfg = _compute(args, load_config(args.config))
     if getattr(args, "trials", None):
         cfg["cohort"]["folder"] = str(args.trials)
     if getattr(args, "markers", None):
@@ -136,7 +136,7 @@ def _cmd_compare(args) -> int:
 def _cmd_run(args) -> int:
     from .config import load_config
     from .pipeline import failed_checks, run_main_job
-    cfg = load_config(args.config)
+    cfg = _compute(args, load_config(args.config))
     say = _say(args)
     say("standup: the main job on built-in defaults (see standup/default.toml)")
     final = run_main_job(cfg, Path(args.runs), say=say, verbose=args.verbose, data_dir=_data_dir(args),
@@ -150,12 +150,34 @@ def _replanner(run: Path, params, duration: float, say=print):
     what it needs."""
     import numpy as np
     from ocp.collocation import StandupOCP, interpolate_solution
+    spec = _replan_problem(run, params, say)
+    if spec is None:
+        print(f"error: {run} lacks target_profile.csv or config.toml, needed to re-plan", file=sys.stderr)
+        return None
+    problem, ocp_cfg = spec
+    ocp = StandupOCP.for_problem(problem, ocp_cfg)
+
+    def replan(q_seated):
+        res = ocp.solve(problem.with_(q_start=q_seated, duration=duration), verify=False)
+        say(f"re-planned from the measured seated posture {np.degrees(q_seated).round(2).tolist()} deg: "
+            f"{res.message}, KL {res.kl:.4f}, {res.wall_time:.2f} s")
+        if not res.success:
+            raise ValueError(f"re-plan from the measured seated posture failed: {res.message}")
+        t = np.arange(0.0, res.duration + 1e-9, 0.001)
+        return (t, *interpolate_solution(res.t, res.q, res.qd, res.qdd, "trapezoidal", t))
+    return replan
+
+
+def _replan_problem(run: Path, params, say=print):
+    """(problem, OCPConfig) of a run's deployed OCP re-solved from a measured seated posture (its
+    config, target profile and pendulum; fixed time, trapezoidal); None if the run lacks
+    target_profile.csv or config.toml."""
+    import numpy as np
     from .config import load_config
     from .pipeline import RunContext, ocp_config, stage_problem
     from dataclasses import replace
     tp = run / "target_profile.csv"
     if not tp.is_file() or not (run / "config.toml").is_file():
-        print(f"error: {run} lacks target_profile.csv or config.toml, needed to re-plan", file=sys.stderr)
         return None
     cfg = load_config(run / "config.toml")
     from .pipeline import InputError
@@ -172,18 +194,7 @@ def _replanner(run: Path, params, duration: float, say=print):
     problem = stage_problem(RunContext(cfg, run, say), _Target, np.asarray(params, float))
     if cfg["deploy"]["chair_model"]:
         problem = replace(problem, zmp_margin=cfg["deploy"]["zmp_margin_m"])
-    ocp = StandupOCP.for_problem(problem, ocp_config(cfg, transcription="trapezoidal", free_time=False,
-                                                     chair=cfg["deploy"]["chair_model"]))
-
-    def replan(q_seated):
-        res = ocp.solve(problem.with_(q_start=q_seated, duration=duration), verify=False)
-        say(f"re-planned from the measured seated posture {np.degrees(q_seated).round(2).tolist()} deg: "
-            f"{res.message}, KL {res.kl:.4f}, {res.wall_time:.2f} s")
-        if not res.success:
-            raise ValueError(f"re-plan from the measured seated posture failed: {res.message}")
-        t = np.arange(0.0, res.duration + 1e-9, 0.001)
-        return (t, *interpolate_solution(res.t, res.q, res.qd, res.qdd, "trapezoidal", t))
-    return replan
+    return problem, ocp_config(cfg, transcription="trapezoidal", free_time=False, chair=cfg["deploy"]["chair_model"])
 
 
 def _cmd_simulate(args) -> int:
@@ -230,6 +241,69 @@ def _cmd_simulate(args) -> int:
                f"{sm['final_error_deg']:.2f} deg, foot lift {sm['foot_lift_mm']:.2f} mm, tip {sm['foot_tip_deg']:.2f} "
                f"deg, torque peaks {', '.join(f'{v:.2f}' for v in sm['torque_peak_Nm'])} N m; {fig}")
     return 0 if sm["stood_up"] else 1
+
+
+def _compute(args, cfg: dict) -> dict:
+    """The command line's ``--scheduler`` / ``--workers`` over the configuration's [compute] table."""
+    from .config import check_value
+    for key in ("scheduler", "workers"):
+        value = getattr(args, key, None)
+        if value is not None:
+            cfg["compute"][key] = check_value("compute", key, value, f"--{key}")
+    return cfg
+
+
+def _cmd_robustness(args) -> int:
+    """The robustness Monte Carlo of a run folder's deployed plan on the MuJoCo robot (sim/robustness.py):
+    ``--runs`` perturbed stand-ups through the executor, success rates with confidence intervals."""
+    import time
+    import numpy as np
+    from ocp.collocation import interpolate_solution
+    from sim.robustness import ReplanSpec, StudyPlan, monte_carlo_perturbations, run_study, write_study
+    from .config import load_config
+    from .executor import Executor
+    from .runfiles import load_problem, load_results, load_trajectory, run_dir
+    say = _say(args)
+    run = run_dir(args.run_dir)
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        print("error: the robustness study needs the optional package mujoco: pip install -e '.[sim]'", file=sys.stderr)
+        return 2
+    res = load_results(run)
+    path, transcription, data = load_trajectory(run, res)
+    pr = load_problem(run, res)
+    cfg = _compute(args, load_config(run / "config.toml") if (run / "config.toml").is_file() else load_config(None))
+    duration = float(data["t"][-1])
+    t = np.arange(0.0, duration + 1e-9, 0.001)
+    q, qd, qdd = interpolate_solution(data["t"], data["q"], data["qd"], data["qdd"], transcription, t)
+    spec = _replan_problem(run, pr["params"], say)
+    if spec is None:
+        say(f"note: {run} lacks target_profile.csv or config.toml: the chair is not re-planned")
+    model = pr["model"]
+    plan = StudyPlan(t, q, qd, qdd, pr["params"], pr["u_max"], tuple(pr["support"]), pr["seat_off"] * duration,
+                     model.name, str(model.root), model.hash, cfg["mujoco"]["delay_cycles"],
+                     ReplanSpec(*spec, duration=duration) if spec else None)
+    perts = monte_carlo_perturbations(replan=spec is not None)
+    out = _out_dir(args.out, run)
+    t0, shown = time.perf_counter(), [0]
+
+    def progress(done, total):
+        if done * 10 // total > shown[0] or done == total:
+            shown[0] = done * 10 // total
+            el = time.perf_counter() - t0
+            say(f"  {done}/{total} runs, {el:.0f} s" + (f", ~{el / done * (total - done):.0f} s to go" if done < total else ""))
+    with Executor.from_config(cfg) as ex:
+        say(f"robustness of {path.name}: {args.runs} runs over {len(perts)} perturbations on {ex.describe()}")
+        study = run_study(plan, perts, args.runs, seed=args.seed, executor=ex, confidence=args.confidence,
+                          interval=args.interval, progress=progress)
+    paths = write_study(out, study, title=f"Robustness of {path.stem.replace('trajectory_', '')}")
+    for r in study.rates:
+        say(f"  {r['perturbation']:38s} {r['stood_up']:4d}/{r['runs']:<4d} {r['rate'] * 100:5.1f} %  "
+            f"[{r['ci_low'] * 100:5.1f}, {r['ci_high'] * 100:5.1f}]" + (
+                "  " + "; ".join(f"{k} ({v})" for k, v in r["failures"].items()) if r["failures"] else ""))
+    say(f"{study.wall_s:.1f} s wall ({ex.describe()}); {paths['csv']}, {paths['json'].name}, {paths['png'].name}")
+    return 0
 
 
 def _out_dir(out, run: Path) -> Path:
@@ -323,6 +397,11 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     ap.add_argument("-v", "--verbose", action="store_true", help="print solver iterations and every DE generation")
+    scheduler_help = ("run the sweeps (robustness, bootstrap) on the Dask cluster of this scheduler (tcp://host:port; "
+                      "pip install -e '.[cluster]'); default: [compute] scheduler, empty: this machine")
+    workers_help = "local worker processes for the sweeps (0: one per core, 1: serial); default: [compute] workers"
+    ap.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
+    ap.add_argument("--workers", type=_number(0, 1024, int), help=workers_help)
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("derive", help="regenerate generated/ from derive/models.toml (or --check it)")
@@ -385,6 +464,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="once seated, re-solve the run's OCP from the posture the encoders measure (what to do "
                         "on a chair of another height)")
     s.set_defaults(func=_cmd_simulate)
+    s = sub.add_parser("robustness", help="the robustness Monte Carlo of a run's deployed plan on the MuJoCo robot: "
+                                          "success rates with confidence intervals (robustness.csv/.json/.png)")
+    s.add_argument("run_dir", help="a run folder (standup run / solve)")
+    s.add_argument("--runs", type=_number(1, 10**6, int), default=100, help="stand-ups in total, spread evenly "
+                   "over the perturbations (default: %(default)s)")
+    s.add_argument("--seed", type=_number(0, kind=int), default=0, help="the study's seed (each run's own seed "
+                   "derives from it and the run's index; >= 0)")
+    s.add_argument("--confidence", type=_number(0.5, 0.999), default=0.95, help="of the intervals [0.5, 0.999]")
+    s.add_argument("--interval", choices=("wilson", "clopper-pearson"), default="wilson")
+    s.add_argument("--out", help="folder for robustness.csv/.json/.png (default: the run folder)")
+    s.add_argument("--scheduler", metavar="ADDRESS", default=argparse.SUPPRESS, help=scheduler_help)
+    s.add_argument("--workers", type=_number(0, 1024, int), default=argparse.SUPPRESS, help=workers_help)
+    s.set_defaults(func=_cmd_robustness)
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")
     s.set_defaults(func=_cmd_report)
@@ -423,10 +515,17 @@ def _main(argv) -> int:
         from ocp.problem import ProblemError
         from .config import ConfigError
         from .pipeline import InputError
+        from .executor import ExecutorError, SchedulerError
         try:
             rc = args.func(args)
             interrupt.check()
             return rc
+        except SchedulerError as exc:          # a scheduler that cannot be reached: bad input
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except ExecutorError as exc:           # a run that raised, a worker that died
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
         except (ConfigError, SpecError, ModelError, InputError, FileNotFoundError, HoapFileError, C3DError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

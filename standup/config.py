@@ -137,6 +137,10 @@ SCHEMA: dict[tuple[str, str], Field] = {
     ("export", "range_tolerance_deg"): _F("float", "joint-range tolerance between nodes [deg] (below the "
                                           "manual's margin, robot.toml [joints])", lo=0, hi=_JOINT_MARGIN_DEG,
                                           hi_open=True),
+    ("compute", "scheduler"): _F("str", "a Dask scheduler address for the sweeps (tcp://host:port); empty: this "
+                                 "machine"),
+    ("compute", "workers"): _F("int", "local worker processes for the sweeps (0: one per core, 1: serial)", lo=0,
+                               hi=1024),
 }
 del _F
 

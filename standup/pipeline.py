@@ -101,7 +101,8 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
     """SHA-256 of everything a run depends on: the configuration, the generated model, the HOAP-3
     recording (``data_dir``) and the human trials (``[cohort] folder``), file names and contents."""
     from .config import config_model
-    h = hashlib.sha256(dumps_toml(cfg).encode())
+    # [compute] (where the sweeps run) changes no result: not an input
+    h = hashlib.sha256(dumps_toml({k: v for k, v in cfg.items() if k != "compute"}).encode())
     h.update(config_model(cfg).hash.encode())
     for label, folder in (("data", data_dir), ("trials", cfg["cohort"]["folder"] or None)):
         if folder is None:
@@ -567,46 +568,26 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
 
 
 def _mujoco_robustness(ctx: RunContext, problem, res):
-    """A short robustness check of the deployed plan (bench/bench_sim.py has the full study): the
+    """A short robustness check of the deployed plan (``standup robustness`` has the Monte Carlo): the
     simulated robot off the model, slower commands, noisier sensors, and a chair of another height
-    with the plan re-solved from the seated posture the encoders measure."""
-    from sim.closed_loop import simulate_standup
+    with the plan re-solved from the seated posture the encoders measure (sim/robustness.py
+    :func:`check_cases`), run through the configuration's executor ([compute])."""
+    from sim.robustness import ReplanSpec, RunItem, StudyPlan, check_cases, run_items
+    from .executor import Executor
     c = ctx.cfg["mujoco"]
     t, q, qd, qdd = _sampled(res)
-    args = (problem.params, problem.u_max, problem.support, problem.seat_off * res.duration)
-    model = problem.model
-
-    def replan(q_seated):
-        ocp = ctx.deploy_ocp
-        pl = ocp.solve(problem.with_(q_start=q_seated), verify=False) if ocp is not None else None
-        if pl is None or not pl.success:
-            raise ValueError("re-plan from the measured seated posture failed"
-                             + (f": {pl.message}" if pl is not None else " (no OCP to re-solve)"))
-        return _sampled(pl)
-
-    def plant(kind, f):
-        return model.scaled(problem.params, **{{"m": "mass", "l": "length"}[kind]: f})
-    cases = {"all masses +10 %": {"plant_params": plant("m", 1.1)},
-             "all masses -10 %": {"plant_params": plant("m", 0.9)},
-             "all lengths +10 %": {"plant_params": plant("l", 1.1)},
-             "all lengths -10 %": {"plant_params": plant("l", 0.9)},
-             "command delay 5 cycles": {"delay_cycles": 5},
-             "sensor noise x5": {"encoder_noise": 5, "fsr_noise": 5.0}}
-    if ctx.deploy_ocp is not None:
-        cases["chair +1 cm, re-planned"] = {"chair_offset": 0.01, "replan": replan}
-        cases["chair -1 cm, re-planned"] = {"chair_offset": -0.01, "replan": replan}
-    rows = {}
-    for name, kw in cases.items():
-        kw = {"delay_cycles": c["delay_cycles"], "seed": c["seed"], "model": model, **kw}
-        try:
-            sm = simulate_standup(t, q, qd, qdd, *args, **kw).summary
-        except ValueError as exc:
-            rows[name] = {"stood_up": False, "why_not": str(exc)}
-            continue
-        rows[name] = {k: sm[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg", "torque_peak_Nm")}
+    ocp = ctx.deploy_ocp
+    replan = ReplanSpec(problem, ocp.config) if ocp is not None else None
+    plan = StudyPlan.from_plan(t, q, qd, qdd, problem, delay_cycles=c["delay_cycles"], replan=replan,
+                               duration=res.duration)
+    cases = check_cases(replan=ocp is not None)
+    with Executor.from_config(ctx.cfg) as ex:
+        out = run_items(plan, [RunItem(i, p, c["seed"]) for i, p in enumerate(cases)], ex)
+    rows = {r["perturbation"]: {k: r[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg",
+                                                   "torque_peak_Nm")} for r in out}
     ok = sum(r["stood_up"] for r in rows.values())
-    ctx.step(f"MuJoCo robustness of the deployed plan: stood up in {ok} of {len(rows)} perturbed cases"
-             + "".join(f"; {n}: {r['why_not']}" for n, r in rows.items() if not r["stood_up"]))
+    ctx.step(f"MuJoCo robustness of the deployed plan: stood up in {ok} of {len(rows)} perturbed cases "
+             f"({ex.describe()})" + "".join(f"; {n}: {r['why_not']}" for n, r in rows.items() if not r["stood_up"]))
     return rows
 
 
