@@ -211,9 +211,10 @@ def _plant(model, params, mass, length):
 
 def run_one(plan: StudyPlan, item: RunItem) -> dict:
     """One perturbed stand-up in MuJoCo: a row (the perturbation's name, the run's index, seed and draw,
-    :data:`ROW_KEYS` of its summary, ``error`` when the run could not be simulated, ``wall_s``)."""
+    :data:`ROW_KEYS` of its summary, ``error`` when the run could not be simulated, its ``wall_s`` and
+    ``cpu_s``: the only fields that differ between executors)."""
     from sim.closed_loop import simulate_standup
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     pert = item.perturbation
     model = plan.model()
     draw = pert.sample(np.random.default_rng([item.seed, 1]), model.n)
@@ -237,7 +238,7 @@ def run_one(plan: StudyPlan, item: RunItem) -> dict:
     except ValueError as exc:            # refused (the hip cannot reach the seat) or the re-plan failed
         row.update({k: None for k in ROW_KEYS})
         row.update({"stood_up": False, "why_not": str(exc), "error": str(exc)})
-    row["wall_s"] = time.perf_counter() - t0
+    row["wall_s"], row["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     return row
 
 
@@ -281,6 +282,7 @@ class Study:
         return {"runs": len(self.rows), "seed": self.seed, "confidence": self.confidence, "interval": self.interval,
                 "executor": self.executor, "wall_s": self.wall_s,
                 "run_wall_s_median": float(np.median([r["wall_s"] for r in self.rows])) if self.rows else None,
+                "run_cpu_s_total": float(sum(r["cpu_s"] for r in self.rows)),
                 "perturbations": [asdict(p) for p in self.perturbations], "rates": self.rates, "rows": self.rows}
 
 

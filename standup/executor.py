@@ -128,15 +128,19 @@ class Executor:
     scheduler : a Dask scheduler address (``tcp://host:port``); None or "" runs locally.
     workers : local processes; None or 0: one per core (:func:`default_workers`); 1: in this process.
         With a scheduler, the cluster's workers are used (``workers`` is ignored).
-    timeout : [s] to reach the scheduler.
+    timeout : [s] to reach the scheduler (default :attr:`CONNECT_TIMEOUT_S`).
     chunks_per_worker : items are sent in about this many chunks per worker (``common`` goes once per
         chunk, not once per item; more chunks balance uneven items better).
     """
 
-    def __init__(self, scheduler: str | None = None, workers: int | None = None, timeout: float = 10.0,
+    #: [s] to reach a scheduler when no ``timeout`` is given
+    CONNECT_TIMEOUT_S = 10.0
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, timeout: float | None = None,
                  chunks_per_worker: int = 4):
         if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0):
             raise ValueError(f"workers = {workers!r}: an integer >= 0 (0: one per core)")
+        timeout = self.CONNECT_TIMEOUT_S if timeout is None else timeout
         if not (timeout > 0):
             raise ValueError(f"timeout = {timeout!r}: must be > 0 s")
         self.scheduler = (scheduler or "").strip() or None

@@ -151,7 +151,7 @@ def study_plan():
 
 
 def _without_wall(rows):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]
 
 
 def test_robustness_study_is_equal_on_every_executor(executors, study_plan):
