@@ -129,12 +129,15 @@ class Executor:
     workers : local processes; None or 0: one per core (:func:`default_workers`); 1: in this process.
         With a scheduler, the cluster's workers are used (``workers`` is ignored).
     timeout : [s] to reach the scheduler (default :attr:`CONNECT_TIMEOUT_S`).
-    chunks_per_worker : items are sent in about this many chunks per worker (``common`` goes once per
-        chunk, not once per item; more chunks balance uneven items better).
+    chunks_per_worker : items are sent in about this many chunks per worker, of at most
+        :attr:`MAX_CHUNK` items (``common`` goes once per chunk, not once per item; more chunks balance
+        uneven items better).
     """
 
     #: [s] to reach a scheduler when no ``timeout`` is given
     CONNECT_TIMEOUT_S = 10.0
+    #: at most this many items a chunk: the last chunks do not leave workers idle, progress is frequent
+    MAX_CHUNK = 8
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None, timeout: float | None = None,
                  chunks_per_worker: int = 4):
@@ -241,7 +244,7 @@ class Executor:
                 if progress:
                     progress(i + 1, len(items))
             return out
-        size = max(1, math.ceil(len(items) / (self.workers * self.chunks_per_worker)))
+        size = max(1, min(self.MAX_CHUNK, math.ceil(len(items) / (self.workers * self.chunks_per_worker))))
         chunks = [list(enumerate(items))[k:k + size] for k in range(0, len(items), size)]
         if self.kind == "dask":
             return self._map_dask(fn, has_common, common, chunks, items, progress)
