@@ -244,12 +244,16 @@ def _cmd_simulate(args) -> int:
 
 
 def _compute(args, cfg: dict) -> dict:
-    """The command line's ``--scheduler`` / ``--workers`` over the configuration's [compute] table."""
+    """The command line's ``--scheduler`` / ``--workers`` over the configuration's [compute] table; a
+    scheduler is reached once here, before any stage runs (SchedulerError, exit 2, naming it)."""
     from .config import check_value
+    from .executor import Executor
     for key in ("scheduler", "workers"):
         value = getattr(args, key, None)
         if value is not None:
             cfg["compute"][key] = check_value("compute", key, value, f"--{key}")
+    if cfg["compute"]["scheduler"].strip():
+        Executor.from_config(cfg).close()
     return cfg
 
 

@@ -161,6 +161,10 @@ def test_robustness_command_writes_rates_and_names_a_bad_scheduler(run_folder, t
     err = capsys.readouterr().err
     assert rc == 2 and f"--scheduler tcp://127.0.0.1:{port}: cannot reach the Dask scheduler" in err, err
     assert not (tmp_path / "bad" / "robustness.json").exists()
+    # the main job reaches its scheduler before the first stage: refused at once, no run folder
+    rc = cli.main(["--scheduler", f"tcp://127.0.0.1:{port}", "run", "--runs", str(tmp_path / "runs")])
+    assert rc == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").iterdir())
     assert cli.main(["robustness", str(tmp_path / "nowhere"), "--runs", "2"]) == 2
     assert "no such run folder" in capsys.readouterr().err
     assert cli.main(["robustness", str(run_folder), "--runs", "0"]) == 2
