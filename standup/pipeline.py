@@ -101,7 +101,8 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
     """SHA-256 of everything a run depends on: the configuration, the generated model, the HOAP-3
     recording (``data_dir``) and the human trials (``[cohort] folder``), file names and contents."""
     from .config import config_model
-    h = hashlib.sha256(dumps_toml(cfg).encode())
+    # [compute] (where the sweeps run) changes no result: not an input
+    h = hashlib.sha256(dumps_toml({k: v for k, v in cfg.items() if k != "compute"}).encode())
     h.update(config_model(cfg).hash.encode())
     for label, folder in (("data", data_dir), ("trials", cfg["cohort"]["folder"] or None)):
         if folder is None:
@@ -247,12 +248,17 @@ def _save_recording_figures(ctx: RunContext, cohort) -> None:
             c.trial: {"rmse_mm": 1e3 * c.rmse, "rmse_after_seat_off_mm": 1e3 * c.rmse_after_seat_off} for c in fp}
 
 
-def stage_identify(ctx: RunContext):
-    """The model's parameters: identified from the shared recording when present (starting from, and
-    holding what is not fitted at, the robot's first parameter set for the model), else that set
-    (fatip3: the paper's Table I), or the set ``[robot] parameters`` names."""
+def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "lsq"):
+    """The model's parameters: identified from the HOAP-3 runs (``[identification] runs``, default the
+    shared recording; ``files``: :func:`hoap3.runs.find_run`'s options naming a single run's files),
+    jointly over the runs, starting from and holding what is not fitted at the robot's first parameter
+    set for the model, cross-validated (``[identification] cv``), else that set (fatip3: the paper's
+    Table I), or the set ``[robot] parameters`` names.  ``method``: ``lsq`` (Ipopt) or ``de`` (the
+    paper's DE; its result is then the one used)."""
     from hoap3 import load_robot
-    from hoap3.identify import bootstrap, identifiability, identify_lsq, load_identification_data, plot_fit, rmse
+    from hoap3.crossval import cross_validate, plot_cv
+    from hoap3.identify import Prior, bootstrap, identifiability, identify_de, identify_lsq, plot_fit, rmse
+    from hoap3.runs import load_runs
     robot = load_robot()
     model = ctx.model
     sets = robot.parameter_sets(model)
@@ -261,22 +267,29 @@ def stage_identify(ctx: RunContext):
     ref_name = next(iter(sets)) if use == "identified" else use
     p_ref = robot.model_params(model, ref_name)
     label = "Table I" if ref_name == "table1" else f"robot.toml {model.name}.{ref_name}"
-    if use != "identified" or not icfg["enabled"] or ctx.data_dir is None:
+    folders = [Path(r) for r in icfg["runs"]] or ([ctx.data_dir] if ctx.data_dir is not None else [])
+    if use != "identified" or not icfg["enabled"] or not folders:
         why = ("configured" if use != "identified" or not icfg["enabled"] else
                f"no HOAP-3 recording at {ctx.data_dir or SHARED_DEFAULT}")
         ctx.step(f"model {model.name}: parameters {label} ({why})")
         ctx.results["identification"] = {"used": ref_name, "reason": why, "model": model.name}
         return p_ref, label
+    try:
+        prior = Prior.parse(icfg["prior"])
+    except ValueError as exc:
+        raise InputError(f"[identification] prior = {icfg['prior']!r}: {exc}") from None
     choice = icfg["fit"]
     if choice == "auto":
         choice = "masses" if model.spec.com_offset else "lengths_masses"
     fit = {"all": None, "lengths_masses": ("l", "m"), "masses": ("m",)}[choice]
     ctx.step(f"identifying {model.name}'s " + {"all": "parameters", "lengths_masses": "lengths and masses",
                                                "masses": "masses"}[choice]
-             + f" from {ctx.data_dir} (least squares, Ipopt; reference {label})")
+             + f" from {len(folders)} run{'s' if len(folders) > 1 else ''} ({', '.join(map(str, folders))}; "
+             + ("least squares, Ipopt" if method == "lsq" else "Differential Evolution") + f"; reference {label}"
+             + (f"; prior {prior.describe()}" if prior else "") + ")")
     try:
-        data = load_identification_data(ctx.data_dir, robot, angles=icfg["angles"], combine=icfg["combine"],
-                                        window="all" if icfg["whole_run"] else "after_seat_off", model=model)
+        runs = load_runs(folders, robot=robot, model=model, angles=icfg["angles"], combine=icfg["combine"],
+                         window="all" if icfg["whole_run"] else "after_seat_off", **(files or {}))
     except ValueError as exc:
         from hoap3.files import HoapFileError
         if isinstance(exc, HoapFileError):
@@ -285,20 +298,38 @@ def stage_identify(ctx: RunContext):
                          "set [robot] parameters to one of the model's parameter sets, or "
                          "[identification] enabled = false") from None
     kw = dict(model=model, p_ref=p_ref, fit=fit)
-    ls = identify_lsq(data, zmp_mode=icfg["zmp"], **kw)
-    info = identifiability(data, ls.theta, icfg["zmp"], **kw)
-    boot = bootstrap(data, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], **kw)
+    if method == "de":
+        ls = identify_de(runs, zmp_mode=icfg["zmp"], seed=ctx.cfg["baseline"]["seed"], **kw)
+    else:
+        ls = identify_lsq(runs, zmp_mode=icfg["zmp"], prior=prior, **kw)
+    info = identifiability(runs, ls.theta, icfg["zmp"], **kw)
+    boot = bootstrap(runs, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], prior=prior, **kw)
     from hoap3.identify import _theta_ref   # the reference set in the fit's order (same total mass)
     theta_ref = _theta_ref(model, p_ref, model.total_mass(p_ref))
-    ref = rmse(data, theta_ref, icfg["zmp"], model=model, p_ref=p_ref)
+    ref = rmse(runs, theta_ref, icfg["zmp"], model=model, p_ref=p_ref)
     ctx.save("fig2_identification_zmp.png", lambda p: plot_fit(
-        data, {f"{label}" + (" (paper)" if label == "Table I" else ""): theta_ref, "least squares (this tool)": ls.theta},
+        runs[0], {f"{label}" + (" (paper)" if label == "Table I" else ""): theta_ref,
+                  ("least squares" if method == "lsq" else "DE") + " (this tool)": ls.theta},
         p, robot, icfg["zmp"], model=model, p_ref=p_ref))
+    cv = None
+    if icfg["cv"]:
+        cv = cross_validate(runs, method, prior=prior, blocks=icfg["cv_blocks"], model=model, robot=robot, p_ref=p_ref,
+                            zmp_mode=icfg["zmp"], fit=fit, reference=ref_name if ref_name in sets else None,
+                            de_options={"seed": ctx.cfg["baseline"]["seed"]})
+        ctx.save("identification_cv.png", lambda p: plot_cv(cv, p, robot))
+        ctx.save("identification_cv.csv", cv.csv())
+        ctx.step(f"cross-validation ({cv.kind}, {cv.wall_time:.1f} s): {cv.verdict()}")
     ctx.results["identification"] = {"used": "identified" if ls.success else ref_name, "model": model.name,
-                                     "reference": label, "data": data.description,
+                                     "reference": label, "data": runs[0].description if len(runs) == 1 else
+                                     [r.description for r in runs],
+                                     "runs": [{"run": r.description.get("run"), "files": r.description.get("files"),
+                                               "samples": int(r.window.sum()), "seat_off_s": r.seat_off_t}
+                                              for r in runs],
+                                     "method": method, "prior": prior.describe() if prior else None,
                                      "least_squares": ls.as_dict(), "names": list(ls.names),
                                      "table1_rmse_mm": ref * 1e3, "reference_rmse_mm": ref * 1e3,
-                                     "identifiability": info, "bootstrap": boot}
+                                     "identifiability": info, "bootstrap": boot,
+                                     "cross_validation": cv.as_dict() if cv else None}
     ctx.step(f"identified: ZMP RMSE {ls.rmse * 1e3:.2f} mm ({label}: {ref * 1e3:.2f} mm) in {ls.wall_time:.2f} s")
     ctx.step(f"           {ls.summary()}")
     if not ls.success:
@@ -567,46 +598,26 @@ def stage_mujoco(ctx: RunContext, problem, deployed, baseline=None):
 
 
 def _mujoco_robustness(ctx: RunContext, problem, res):
-    """A short robustness check of the deployed plan (bench/bench_sim.py has the full study): the
+    """A short robustness check of the deployed plan (``standup robustness`` has the Monte Carlo): the
     simulated robot off the model, slower commands, noisier sensors, and a chair of another height
-    with the plan re-solved from the seated posture the encoders measure."""
-    from sim.closed_loop import simulate_standup
+    with the plan re-solved from the seated posture the encoders measure (sim/robustness.py
+    :func:`check_cases`), run through the configuration's executor ([compute])."""
+    from sim.robustness import ReplanSpec, RunItem, StudyPlan, check_cases, run_items
+    from .executor import Executor
     c = ctx.cfg["mujoco"]
     t, q, qd, qdd = _sampled(res)
-    args = (problem.params, problem.u_max, problem.support, problem.seat_off * res.duration)
-    model = problem.model
-
-    def replan(q_seated):
-        ocp = ctx.deploy_ocp
-        pl = ocp.solve(problem.with_(q_start=q_seated), verify=False) if ocp is not None else None
-        if pl is None or not pl.success:
-            raise ValueError("re-plan from the measured seated posture failed"
-                             + (f": {pl.message}" if pl is not None else " (no OCP to re-solve)"))
-        return _sampled(pl)
-
-    def plant(kind, f):
-        return model.scaled(problem.params, **{{"m": "mass", "l": "length"}[kind]: f})
-    cases = {"all masses +10 %": {"plant_params": plant("m", 1.1)},
-             "all masses -10 %": {"plant_params": plant("m", 0.9)},
-             "all lengths +10 %": {"plant_params": plant("l", 1.1)},
-             "all lengths -10 %": {"plant_params": plant("l", 0.9)},
-             "command delay 5 cycles": {"delay_cycles": 5},
-             "sensor noise x5": {"encoder_noise": 5, "fsr_noise": 5.0}}
-    if ctx.deploy_ocp is not None:
-        cases["chair +1 cm, re-planned"] = {"chair_offset": 0.01, "replan": replan}
-        cases["chair -1 cm, re-planned"] = {"chair_offset": -0.01, "replan": replan}
-    rows = {}
-    for name, kw in cases.items():
-        kw = {"delay_cycles": c["delay_cycles"], "seed": c["seed"], "model": model, **kw}
-        try:
-            sm = simulate_standup(t, q, qd, qdd, *args, **kw).summary
-        except ValueError as exc:
-            rows[name] = {"stood_up": False, "why_not": str(exc)}
-            continue
-        rows[name] = {k: sm[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg", "torque_peak_Nm")}
+    ocp = ctx.deploy_ocp
+    replan = ReplanSpec(problem, ocp.config) if ocp is not None else None
+    plan = StudyPlan.from_plan(t, q, qd, qdd, problem, delay_cycles=c["delay_cycles"], replan=replan,
+                               duration=res.duration)
+    cases = check_cases(replan=ocp is not None)
+    with Executor.from_config(ctx.cfg) as ex:
+        out = run_items(plan, [RunItem(i, p, c["seed"]) for i, p in enumerate(cases)], ex)
+    rows = {r["perturbation"]: {k: r[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg",
+                                                   "torque_peak_Nm")} for r in out}
     ok = sum(r["stood_up"] for r in rows.values())
-    ctx.step(f"MuJoCo robustness of the deployed plan: stood up in {ok} of {len(rows)} perturbed cases"
-             + "".join(f"; {n}: {r['why_not']}" for n, r in rows.items() if not r["stood_up"]))
+    ctx.step(f"MuJoCo robustness of the deployed plan: stood up in {ok} of {len(rows)} perturbed cases "
+             f"({ex.describe()})" + "".join(f"; {n}: {r['why_not']}" for n, r in rows.items() if not r["stood_up"]))
     return rows
 
 
