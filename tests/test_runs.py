@@ -304,7 +304,7 @@ def sil_runs(tmp_path_factory):
     for i, plan in enumerate(PLANS):
         t, q, qd, qdd = posture_plan(model, **plan)
         sil = run_sil(t, q, qd, qdd, p, robot.torque_limits(model, "peak"), robot.support, plan["t_lean"] + 0.2,
-                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=1, encoder_noise=0,
+                      template_sequence(robot).joints[0], model=model, settle_s=0.1, encoder_noise=0,
                       fsr_noise=0.0)
         run = write_sil_run(root / f"plan{i}", sil, meta={"params": p, "plan": plan})
         out.append((sil, run))
@@ -396,13 +396,16 @@ def _standard_errors(data_list, theta, fit_rmse, model):
     return fit_rmse * np.sqrt(np.diag(C) * J.shape[0] / k_eff)
 
 
-def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_errors(sil_runs):
+def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_errors(sil_runs, monkeypatch):
     """The pendulum identified from two SIL runs of different plans (their logs read like a real run's,
     measured angles: in the SIL they are the plant's within the quantisation), the mass scale fixed to
     the truth's and the fit started far from it: every parameter within 3 predicted standard errors of
     the truth, where the start was more than 3 away for several; the fit's RMSE no worse than the
     truth's."""
+    from hoap3 import identify
     from hoap3.identify import fit_names, identify_lsq, rmse
+    # CasADi's virtual machine, not a JIT build of the problem: the same numbers, 0.9 s instead of 14 s cold
+    monkeypatch.setitem(identify._JIT, "opts", {})
     model, robot, p, runs = sil_runs
     # a 0.05 s differentiation window: the SIL's servos move the links with content the default 0.1 s
     # smooths away (with it the fit is biased: m1 3.7 predicted errors off; 0.05 s: within 2)
