@@ -249,7 +249,7 @@ def find_run(folder, *, sequence=None, encoders=None, sensors=None, zmp=None) ->
             raise HoapFileError(f"zmp = {zmp!r}: give the (left, right) ZMP files (None: none for that foot), or "
                                 "False to use none")
         given["zmp_left"], given["zmp_right"] = zmp
-    paths, how, notes = {}, {}, []
+    paths, how, notes, skipped = {}, {}, [], []
     for role, g in given.items():
         if g is None:
             continue
@@ -262,10 +262,19 @@ def find_run(folder, *, sequence=None, encoders=None, sensors=None, zmp=None) ->
                                 + (f": {_KIND[kind]}" if kind else ""))
         paths[role], how[role] = p, f"given; {why}"
     candidates = {r: [] for r in ROLES}
-    skipped = []
-    files = sorted(p for p in folder.iterdir() if p.is_file() and not p.name.startswith("."))
-    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        files += sorted(p for p in sub.iterdir() if p.is_file() and not p.name.startswith("."))
+    def listing(d: Path) -> list:
+        try:
+            return sorted(p for p in d.iterdir() if not p.name.startswith("."))
+        except OSError as exc:               # an unreadable subfolder is skipped and said, the folder refused
+            if d == folder:
+                raise HoapFileError(f"{folder}: cannot be listed ({exc.strerror or exc})") from None
+            skipped.append(f"{d.relative_to(folder)}/: cannot be listed ({exc.strerror or exc})")
+            return []
+
+    top = listing(folder)
+    files = [p for p in top if p.is_file()]
+    for sub in (p for p in top if p.is_dir()):
+        files += [p for p in listing(sub) if p.is_file()]
     for p in files:
         kind, why = _sniff(p)
         if kind == "zmp":
