@@ -28,7 +28,7 @@ from .kl import DEFAULT_VARIANT, kl_divergence, trapezoid_weights
 from .problem import StandupProblem, relative_angles
 from .result import StandupResult
 from .reward import total_reward
-from .rollout import run_rollout
+from .rollout import SplineBatch, rollout_stats, run_rollout, run_spline_batch, stats_layout
 
 __all__ = ["BaselineConfig", "Baseline", "solve_baseline"]
 
@@ -36,6 +36,8 @@ __all__ = ["BaselineConfig", "Baseline", "solve_baseline"]
 #: PD gains (kp [N m / rad], kd [N m s / rad]) by joint name, tuned for HOAP-3's size; a joint of
 #: another name (above the hip, e.g. a lumbar joint) gets the hip's
 DEFAULT_GAINS = {"ankle": (60.0, 2.0), "knee": (60.0, 2.0), "hip": (40.0, 1.5)}
+#: how a fitness is computed (:attr:`BaselineConfig.evaluation`)
+EVALUATIONS = ("batch", "c", "python")
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,38 @@ class BaselineConfig:
     maxiter: int = 200
     tol: float = 0.01                   # scipy's convergence criterion (relative spread of the population)
     seed: int = 1
-    workers: int = 1
+    workers: int = 1                    # scipy's workers (processes); > 1 updates "deferred"
+    #: "batch": the spline and rollout in C, the whole population of a generation in one C call
+    #: (scipy ``vectorized``; needs ``updating = "deferred"``, and with ``workers`` > 1 each process
+    #: evaluates its points one at a time in C); "c": one C call per point; "python": scipy's CubicSpline
+    #: and the C rollout per point (the original path, kept as the reference)
+    evaluation: str = "batch"
+    #: scipy's population update: "immediate" (scipy's default: a better trial replaces its parent at
+    #: once) or "deferred" (once per generation); None: "deferred" when ``evaluation`` is "batch" or
+    #: ``workers`` > 1, else "immediate"
+    updating: str | None = None
+
+    def __post_init__(self):
+        if self.evaluation not in EVALUATIONS:
+            raise ValueError(f"baseline evaluation = {self.evaluation!r}: choose one of {', '.join(EVALUATIONS)}")
+        if self.updating not in (None, "immediate", "deferred"):
+            raise ValueError(f"baseline updating = {self.updating!r}: choose 'immediate' or 'deferred'")
+        if self.updating == "immediate" and (self.evaluation == "batch" or self.workers != 1):
+            raise ValueError(f"baseline updating = 'immediate' needs evaluation 'c' or 'python' and workers = 1 "
+                             f"(got evaluation {self.evaluation!r}, workers {self.workers}): a population evaluated "
+                             "at once is updated once per generation")
+
+    @property
+    def scipy_updating(self) -> str:
+        """The ``updating`` passed to scipy."""
+        if self.updating is not None:
+            return self.updating
+        return "deferred" if self.evaluation == "batch" or self.workers != 1 else "immediate"
+
+    @property
+    def vectorized(self) -> bool:
+        """scipy's ``vectorized``: the population in one call (batch evaluation, one process)."""
+        return self.evaluation == "batch" and self.workers == 1 and self.scipy_updating == "deferred"
 
     def gains(self, model) -> tuple[np.ndarray, np.ndarray]:
         """(kp, kd) (N,) for ``model``'s joints; ValueError when a given list has the wrong length."""
@@ -83,6 +116,7 @@ class Baseline:
         self.w = trapezoid_weights(self.s)
         self.th0, self.th1 = relative_angles(problem.q_start), relative_angles(problem.q_end)
         self.after = self.s >= problem.seat_off
+        self.k_after = int(np.argmax(self.after))      # s increases: "after seat-off" is k >= k_after
         self.kp, self.kd = config.gains(problem.model)
         self.weight = problem.total_mass * problem.gravity
         self.nfev = 0
@@ -105,50 +139,114 @@ class Baseline:
         return run_rollout(self.problem.params, self.kp, self.kd, self.problem.q_start, np.zeros(self.problem.model.n),
                            th, thd, thdd, self.config.dt, self.config.feedforward, model=self.problem.model)
 
+    def rollout_batch(self, X) -> SplineBatch:
+        """The rollouts of the via points X (M, N + 1) in one C call (spline in C too): torques, ZMP and
+        the constraints' statistics of each (:func:`ocp.rollout.run_spline_batch`)."""
+        pr = self.problem
+        return run_spline_batch(X, self.t, pr.duration, self.th0, self.th1, pr.params, self.kp, self.kd, pr.q_start,
+                                np.zeros(pr.model.n), self.config.dt, self.config.feedforward, self.k_after,
+                                model=pr.model)
+
+    def score(self, status, stats, u, zmp, kl_for: str = "all"):
+        """(KL (M,), constraint violations (M, 5)) of M rollouts: status (M,), their statistics (M, 5 N + 5)
+        (:func:`ocp.rollout.rollout_stats`), torques u (M, K, N) and ZMP (M, K); a failed rollout (status
+        != 0) scores 1e3 everywhere.  ``kl_for`` "feasible": the KL only of the rollouts scipy counts
+        feasible (the sum of the positive violations is not > 0; scipy never asks for the objective of
+        another), NaN for the rest."""
+        pr = self.problem
+        m = status.shape[0]
+        kl, viol = np.full(m, 1e3), np.full((m, 5), 1e3)
+        ok = np.flatnonzero(status == 0)
+        if ok.size == 0:
+            return kl, viol
+        L = stats_layout(pr.model.n)
+        st = stats[ok]
+        # each worst case over time from the extremes (max_k f(x_k) = f(extreme) for a monotone f, exactly)
+        exc_u = np.max(np.maximum(st[:, L["u_max"]], -st[:, L["u_min"]]) - pr.u_max_planned, axis=1)
+        lo, hi = pr.support_planned
+        exc_z = np.maximum(lo - st[:, L["z_min"]], st[:, L["z_max"]] - hi)
+        exc_z = np.where(st[:, L["lost_after"]] > 0, np.maximum(exc_z, 1.0), exc_z) * 1e3   # ZMP undefined: 1 m
+        exc_c = CONTACT_MARGIN * self.weight - st[:, L["fz_min"]]
+        lim = pr.theta_limits
+        exc_j = np.degrees(np.max(np.maximum(lim[:, 0] - st[:, L["th_min"]], st[:, L["th_max"]] - lim[:, 1]), axis=1))
+        exc_f = np.degrees(np.max(np.abs(st[:, L["th_end"]] - self.th1), axis=1)) - self.config.final_tolerance_deg
+        viol[ok] = np.column_stack([exc_u, exc_z, exc_c, exc_j, exc_f])
+        contact = st[:, L["lost"]] == 0                        # the reward needs the ZMP at every sample
+        need = contact.copy()
+        if kl_for == "feasible":
+            kl[ok[contact]] = np.nan
+            need &= ~(np.sum(np.maximum(viol[ok], 0.0), axis=1) > 0)
+        rows = ok[need]
+        if rows.size:
+            r = total_reward(self.s, zmp[rows], u[rows], pr.support, pr.u_max, pr.weights)
+            for j, i in enumerate(rows):
+                kl[i] = float(kl_divergence(self.p, r[j], self.s, self.config.kl_variant))
+        return kl, viol
+
     def evaluate(self, x):
         """(KL, constraint violations) of via point x = (theta_via (N), s_via); violations <= 0 is feasible:
-        torque [N m], ZMP after seat-off [mm], contact [N], joint limits [deg], final posture [deg]."""
-        key = np.asarray(x, dtype=float).tobytes()
-        if key in self._cache:
-            return self._cache[key]
+        torque [N m], ZMP after seat-off [mm], contact [N], joint limits [deg], final posture [deg].
+        ``config.evaluation`` "python": scipy's CubicSpline and :func:`ocp.rollout.run_rollout`; else the
+        spline and rollout in C (:meth:`rollout_batch` of one point)."""
+        return self._evaluate(x, True)
+
+    def _evaluate(self, x, need_kl):
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        got = self._cache.get(key)
+        if got is not None and not (need_kl and np.isnan(got[0])):
+            return got
         self.nfev += 1
-        pr = self.problem
-        ro = self.rollout(x)
-        if ro.status != 0:
-            out = (1e3, np.full(5, 1e3))
+        if self.config.evaluation == "python":
+            ro = self.rollout(x)
+            u, zmp = ro.u[None], ro.zmp[None]
+            stats = rollout_stats(relative_angles(ro.q)[None], u, zmp, ro.fz[None], self.k_after)
+            kl, viol = self.score(np.array([ro.status]), stats, u, zmp)
         else:
-            exc_u = float(np.max(np.abs(ro.u) - pr.u_max_planned))
-            lo, hi = pr.support_planned
-            with np.errstate(invalid="ignore"):
-                z = np.where(ro.fz > 0, ro.zmp, np.nan)
-                ez = np.maximum(lo - z, z - hi)
-            ez = np.where(np.isnan(ez), 1.0, ez)
-            exc_z = float(np.max(np.where(self.after, ez, -np.inf))) * 1e3
-            exc_c = float(np.max(CONTACT_MARGIN * self.weight - ro.fz))
-            th = relative_angles(ro.q)
-            exc_j = float(np.degrees(np.max(np.maximum(pr.theta_limits[:, 0] - th, th - pr.theta_limits[:, 1]))))
-            exc_f = float(np.degrees(np.max(np.abs(th[-1] - self.th1)))) - self.config.final_tolerance_deg
-            viol = np.array([exc_u, exc_z, exc_c, exc_j, exc_f])
-            if np.any(np.isnan(z)):
-                kl = 1e3
-            else:
-                r = total_reward(self.s, z, ro.u, pr.support, pr.u_max, pr.weights)
-                kl = float(kl_divergence(self.p, r, self.s, self.config.kl_variant))
-            out = (kl, viol)
+            b = self.rollout_batch(x[None, :])
+            kl, viol = self.score(b.status, b.stats, b.u, b.zmp, "all" if need_kl else "feasible")
+        out = (float(kl[0]), viol[0])
+        self._remember(key, out)
+        return out
+
+    def evaluate_batch(self, X, need_kl: bool = True):
+        """(KL (M,), violations (M, 5)) of the via points X (M, N + 1): the points not cached in one C
+        call; ``need_kl`` False: the KL only of the points scipy counts feasible (NaN for the rest)."""
+        X = np.ascontiguousarray(X, dtype=float)
+        keys = [row.tobytes() for row in X]
+        got = [self._cache.get(k) for k in keys]
+        todo = [i for i, g in enumerate(got) if g is None or (need_kl and np.isnan(g[0]))]
+        if todo:
+            b = self.rollout_batch(X[todo])
+            kl, viol = self.score(b.status, b.stats, b.u, b.zmp, "all" if need_kl else "feasible")
+            self.nfev += len(todo)
+            for j, i in enumerate(todo):
+                got[i] = (float(kl[j]), viol[j])
+                self._remember(keys[i], got[i])
+        return np.array([g[0] for g in got]), np.array([g[1] for g in got]).reshape(len(keys), 5)
+
+    def _remember(self, key, out):
         if len(self._cache) > 4096:      # scipy asks for objective and constraints of a point apart
             self._cache.clear()
         self._cache[key] = out
-        return out
 
 
 class _Objective:
-    """Picklable fitness (scipy's ``workers`` > 1 sends it to other processes)."""
+    """Picklable fitness (scipy's ``workers`` > 1 sends it to other processes); ``vectorized``: x is
+    (N + 1, S), the S points scipy asks about at once (one C call), or one point (N + 1,)."""
 
-    def __init__(self, base, index):
-        self.base, self.index = base, index
+    def __init__(self, base, index, vectorized=False):
+        self.base, self.index, self.vectorized = base, index, vectorized
+        self.points = 0           # points asked about (scipy's nfev when not vectorized)
 
     def __call__(self, x):
-        return self.base.evaluate(x)[self.index]
+        x = np.asarray(x, dtype=float)
+        if self.vectorized and x.ndim == 2:
+            self.points += x.shape[1]
+            out = self.base.evaluate_batch(x.T, self.index == 0)[self.index]
+            return out if self.index == 0 else out.T          # constraints: (5, S)
+        self.points += 1
+        return self.base._evaluate(x, self.index == 0)[self.index]
 
 
 def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineConfig(), progress=None) -> StandupResult:
@@ -159,7 +257,9 @@ def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineCon
     if problem.target is None:
         raise ValueError(f"{problem.name}: the DE baseline minimises the reward KL and needs a target profile")
     base = Baseline(problem, config)
-    cons = NonlinearConstraint(_Objective(base, 1), -np.inf, 0.0)
+    vec = config.vectorized
+    objective, constraint = _Objective(base, 0, vec), _Objective(base, 1, vec)
+    cons = NonlinearConstraint(constraint, -np.inf, 0.0)
     kw = {"rng": config.seed} if "rng" in inspect.signature(differential_evolution).parameters else {"seed": config.seed}
     gens = [0]
 
@@ -168,11 +268,11 @@ def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineCon
         if progress:
             progress(gens[0], intermediate_result)
 
-    res = differential_evolution(_Objective(base, 0), base.bounds(), constraints=cons,
+    res = differential_evolution(objective, base.bounds(), constraints=cons,
                                  popsize=config.popsize, maxiter=config.maxiter, tol=config.tol,
                                  mutation=(0.5, 1.0), recombination=0.7, polish=False, init="sobol",
-                                 callback=cb, workers=config.workers, updating="deferred" if config.workers != 1
-                                 else "immediate", **kw)
+                                 callback=cb, workers=config.workers, updating=config.scipy_updating,
+                                 vectorized=vec, **kw)
     wall = time.perf_counter() - t0
     x = res.x
     ro = base.rollout(x)
@@ -184,6 +284,7 @@ def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineCon
     message = str(res.message) if feasible else f"{res.message}; best via point infeasible: {ev.worst()}"
     return StandupResult("de_spline_pd", base.t, ro.q, ro.qd, ro.qdd, ro.u, ro.zmp, base.s, ev.reward, float(ev.kl),
                          float(kl), ev.max_violation, success, "converged" if res.success else "not converged",
-                         message, int(res.nit), int(res.nfev), wall, problem.duration, ev.violations,
+                         message, int(res.nit), int(res.nfev if not vec else objective.points), wall, problem.duration, ev.violations,
                          {"via_theta_deg": np.degrees(x[:-1]).tolist(), "via_s": float(x[-1]), "rollouts": base.nfev,
+                          "evaluation": config.evaluation, "updating": config.scipy_updating,
                           "final_posture_error_deg": float(viol[4] + config.final_tolerance_deg)})
