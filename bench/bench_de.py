@@ -20,7 +20,10 @@ scipy's criterion well before).  DE variants (ocp.baseline.BaselineConfig ``eval
 Also: one fitness evaluation by each path and the C rollout's cost per 1 ms step (with and without the
 feed-forward inverse dynamics).  Then the OCP (``ocp.StandupOCP.for_problem``, N = 100, trapezoidal):
 build once, cold solves (median of ``--reps``), and the ratio of the fastest DE's median to the OCP's.
-``--quick``: only the original and the batch variants.  Writes the numbers to ``--out`` (JSON).
+``--original DIR``: also the DE of another checkout (the code before the speed-ups), in a child process,
+taking its turn like the variants; the speed-up is quoted against it (else against ``python/immediate``,
+the same algorithm and evaluations with the original evaluation path).  ``--quick``: only the python
+and the batch variants.  Writes the numbers to ``--out`` (JSON).
 """
 from __future__ import annotations
 
@@ -57,21 +60,12 @@ def med(xs):
     return statistics.median(xs)
 
 
-def timed(fn, reps):
-    ts = []
-    for i in range(reps):
-        t0 = time.perf_counter()
-        fn(i)
-        ts.append(time.perf_counter() - t0)
-    return med(ts)
-
-
 def per_evaluation(prob, reps):
-    """Median time of one fitness evaluation by each path, and of the C rollout per step."""
+    """Median CPU time of one fitness evaluation by each path, and of the C rollout per step; the paths
+    take turns (one of each per repetition) so they share the machine's load."""
     rng = np.random.default_rng(0)
     base = Baseline(prob)
     lo, hi = np.array(base.bounds()).T
-    out = {}
     # points whose rollouts run to the end (a failed rollout stops early and would flatter the numbers)
     pts = []
     while len(pts) < 60:
@@ -79,97 +73,161 @@ def per_evaluation(prob, reps):
         if base.rollout_batch(x[None]).status[0] == 0:
             pts.append(x)
     X = np.array(pts)
-    for ev in ("python", "c"):
-        b = Baseline(prob, BaselineConfig(evaluation=ev))
-        out[f"evaluation_{ev}_ms"] = timed(lambda i: b.evaluate(X[i % 60] + 1e-12 * i), reps) * 1e3
-    b = Baseline(prob, BaselineConfig(evaluation="batch"))
-    out["evaluation_batch_ms_per_point"] = timed(lambda i: b.evaluate_batch(X + 1e-12 * (i + 1)), max(3, reps // 20)) \
-        * 1e3 / X.shape[0]
-    for ff in (True, False):
-        cfg = BaselineConfig(feedforward=ff)
-        b = Baseline(prob, cfg)
-        t = timed(lambda i: b.rollout_batch(X), max(3, reps // 20))
-        out[f"rollout_step_ns_feedforward_{'on' if ff else 'off'}"] = t / X.shape[0] / b.n * 1e9
-    out["steps_per_rollout"] = Baseline(prob).n
-    return out
+    bases = {ev: Baseline(prob, BaselineConfig(evaluation=ev)) for ev in ("python", "c", "batch")}
+    ff_off = Baseline(prob, BaselineConfig(feedforward=False))
+    times = {k: [] for k in ("python", "c", "batch", "rollout_on", "rollout_off")}
+    for i in range(reps):
+        for name, fn in (("python", lambda: bases["python"].evaluate(X[i % 60] + 1e-12 * i)),
+                         ("c", lambda: bases["c"].evaluate(X[i % 60] + 1e-12 * i)),
+                         ("batch", lambda: bases["batch"].evaluate_batch(X + 1e-12 * i)),
+                         ("rollout_on", lambda: base.rollout_batch(X)), ("rollout_off", lambda: ff_off.rollout_batch(X))):
+            t0 = time.process_time()
+            fn()
+            times[name].append(time.process_time() - t0)
+    n = base.n
+    return {"evaluation_python_ms": med(times["python"]) * 1e3, "evaluation_c_ms": med(times["c"]) * 1e3,
+            "evaluation_batch_ms_per_point": med(times["batch"]) * 1e3 / 60,
+            "rollout_step_ns_feedforward_on": med(times["rollout_on"]) / 60 / n * 1e9,
+            "rollout_step_ns_feedforward_off": med(times["rollout_off"]) / 60 / n * 1e9, "steps_per_rollout": n,
+            "reps": reps}
 
 
-def run_variant(prob, fields, seeds, maxiter):
-    rows = []
-    for seed in seeds:
-        cfg = BaselineConfig(maxiter=maxiter, seed=seed, **fields)
-        t0 = time.perf_counter()
-        r = solve_baseline(prob, cfg)
-        wall = time.perf_counter() - t0
-        rows.append({"seed": seed, "wall_s": wall, "generations": r.nit, "evaluations": r.extra["rollouts"],
-                     "objective_evaluations": r.nfev, "kl": r.kl, "converged": r.status == "converged",
-                     "feasible": r.max_violation == 0.0, "message": r.message})
-    return {"runs": rows, "median_wall_s": med(r["wall_s"] for r in rows),
+def cpu_now():
+    """CPU seconds of this process and its finished children (scipy's worker pool)."""
+    import resource
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
+def de_run(prob, fields, seed, maxiter):
+    cfg = BaselineConfig(maxiter=maxiter, seed=seed, **fields)
+    c0, t0 = cpu_now(), time.perf_counter()
+    r = solve_baseline(prob, cfg)
+    wall, cpu = time.perf_counter() - t0, cpu_now() - c0
+    return {"seed": seed, "wall_s": wall, "cpu_s": cpu, "generations": r.nit, "evaluations": r.extra["rollouts"],
+            "objective_evaluations": r.nfev, "kl": r.kl, "converged": r.status == "converged",
+            "feasible": r.max_violation == 0.0, "message": r.message}
+
+
+def summary(rows):
+    return {"runs": rows, "median_wall_s": med(r["wall_s"] for r in rows), "median_cpu_s": med(r["cpu_s"] for r in rows),
             "median_generations": med(r["generations"] for r in rows),
             "median_evaluations": med(r["evaluations"] for r in rows), "median_kl": med(r["kl"] for r in rows),
-            "best_kl": min(r["kl"] for r in rows), "all_converged": all(r["converged"] for r in rows)}
+            "best_kl": min(r["kl"] for r in rows), "all_converged": all(r["converged"] for r in rows),
+            "all_feasible": all(r["feasible"] for r in rows)}
+
+
+_ORIGINAL = """
+import json, sys, time
+from humans import build_cohort
+from ocp.baseline import BaselineConfig, solve_baseline
+from ocp.problem import hoap3_problem
+tg = build_cohort().target
+prob = hoap3_problem(tg.s, tg.mean)
+solve_baseline(prob, BaselineConfig(maxiter=1, seed=1))          # compile / load the rollout first
+c0, t0 = time.process_time(), time.perf_counter()
+r = solve_baseline(prob, BaselineConfig(maxiter=int(sys.argv[1]), seed=int(sys.argv[2])))
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+print(json.dumps({"wall_s": wall, "cpu_s": cpu, "generations": r.nit, "evaluations": r.extra["rollouts"], "objective_evaluations":
+                  r.nfev, "kl": r.kl, "converged": r.status == "converged", "feasible": r.max_violation == 0.0,
+                  "message": r.message}))
+"""
+
+
+def original_run(folder: Path, seed, maxiter):
+    """solve_baseline of another checkout (``--original``: the code before these speed-ups), in a child
+    process with that folder first on the path; its own timing of the call."""
+    import os
+    import subprocess
+    env = {**os.environ, "PYTHONPATH": str(folder)}
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", _ORIGINAL, str(maxiter), str(seed)], cwd=folder,
+                         env=env, capture_output=True, text=True, timeout=3600)
+    if out.returncode != 0:
+        raise SystemExit(f"--original {folder}: the run failed:\n{out.stderr[-2000:]}")
+    return {"seed": seed, **json.loads(out.stdout.strip().splitlines()[-1])}
+
+
+def ocp_cold(ocp, prob):
+    c0, t0 = time.process_time(), time.perf_counter()
+    r = ocp.solve(prob, verify=False)
+    return time.perf_counter() - t0, time.process_time() - c0, r
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--maxiter", type=int, default=300, help="DE generation cap ([baseline] full_maxiter)")
-    ap.add_argument("--reps", type=int, default=7, help="OCP cold solves (median)")
-    ap.add_argument("--quick", action="store_true", help="only the original and the batch DE")
+    ap.add_argument("--reps", type=int, default=7, help="at least this many OCP cold solves (median)")
+    ap.add_argument("--eval-reps", type=int, default=100, help="repetitions of the per-evaluation timings")
+    ap.add_argument("--quick", action="store_true", help="only the python and the batch DE")
+    ap.add_argument("--original", type=Path, help="a checkout of the code before the DE speed-ups (e.g. `git "
+                                                  "worktree add /tmp/old ed1fb64`): its DE joins the turns")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
-    if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1:
-        ap.error("need at least one seed, --reps >= 1 and --maxiter >= 1")
+    if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1 or args.eval_reps < 1:
+        ap.error("need at least one seed, --reps, --eval-reps and --maxiter >= 1")
     tg = build_cohort().target
     prob = hoap3_problem(tg.s, tg.mean)
     report = {"problem": "default (cohort target, Table I, real postures)", "seeds": args.seeds,
               "maxiter": args.maxiter, "popsize": BaselineConfig().popsize, "tol": BaselineConfig().tol}
-    print("== one fitness evaluation (3001-step 1 kHz rollout + reward + KL + constraints)")
-    pe = per_evaluation(prob, 200)
+    print("== one fitness evaluation (3001-step 1 kHz rollout + reward + KL + constraints), CPU time", flush=True)
+    pe = per_evaluation(prob, args.eval_reps)
     report["per_evaluation"] = pe
     print(f"  python (CubicSpline + C rollout): {pe['evaluation_python_ms']:.3f} ms | c (one C call): "
           f"{pe['evaluation_c_ms']:.3f} ms | batch of 60 (one C call): {pe['evaluation_batch_ms_per_point']:.3f} ms "
           f"per point | C rollout {pe['rollout_step_ns_feedforward_on']:.0f} ns per step "
-          f"({pe['rollout_step_ns_feedforward_off']:.0f} without the feed-forward inverse dynamics)")
-    print(f"== DE to scipy's convergence criterion (popsize {report['popsize']}, tol {report['tol']}, up to "
-          f"{args.maxiter} generations), seeds {args.seeds}")
-    report["de"] = {}
-    for name, fields in VARIANTS.items():
-        if args.quick and name not in QUICK:
-            continue
-        v = run_variant(prob, fields, args.seeds, args.maxiter)
-        report["de"][name] = v
-        print(f"  {name:17s} median {v['median_wall_s']:6.2f} s, {v['median_generations']:.0f} generations, "
-              f"{v['median_evaluations']:.0f} evaluations, KL median {v['median_kl']:.5f} best {v['best_kl']:.5f}, "
-              f"all converged {v['all_converged']} | per seed: "
-              + ", ".join(f"{r['wall_s']:.1f} s / {r['generations']} gen / KL {r['kl']:.5f}" for r in v["runs"]),
-              flush=True)
-    print("== OCP (StandupOCP.for_problem, N = 100, trapezoidal), cold solves")
+          f"({pe['rollout_step_ns_feedforward_off']:.0f} without the feed-forward inverse dynamics)", flush=True)
     t0 = time.perf_counter()
     ocp = StandupOCP.for_problem(prob)
     build = time.perf_counter() - t0
-    sols, walls = [], []
-    for _ in range(args.reps):
-        t0 = time.perf_counter()
-        sols.append(ocp.solve(prob, verify=False))
-        walls.append(time.perf_counter() - t0)
-    ocp_wall = med(walls)
-    report["ocp"] = {"build_s": build, "cold_solve_median_s": ocp_wall,
+    names = [n for n in VARIANTS if not args.quick or n in QUICK]
+    if args.original:
+        names.insert(0, "original")
+    print(f"== DE to scipy's convergence criterion (popsize {report['popsize']}, tol {report['tol']}, up to "
+          f"{args.maxiter} generations), seeds {args.seeds}; the variants take turns, one OCP cold solve after "
+          "each DE run", flush=True)
+    rows = {n: [] for n in names}
+    ocp_runs = []
+    for seed in args.seeds:
+        for name in names:
+            rows[name].append(original_run(args.original, seed, args.maxiter) if name == "original"
+                              else de_run(prob, VARIANTS[name], seed, args.maxiter))
+            r = rows[name][-1]
+            print(f"  seed {seed} {name:17s} {r['wall_s']:6.2f} s (cpu {r['cpu_s']:6.2f} s), {r['generations']} generations, "
+                  f"{r['evaluations']} evaluations, KL {r['kl']:.5f}, converged {r['converged']}", flush=True)
+            ocp_runs.append(ocp_cold(ocp, prob))
+    while len(ocp_runs) < args.reps:
+        ocp_runs.append(ocp_cold(ocp, prob))
+    report["de"] = {n: summary(rows[n]) for n in names}
+    for name, v in report["de"].items():
+        print(f"  {name:17s} median {v['median_wall_s']:6.2f} s (cpu {v['median_cpu_s']:6.2f} s), "
+              f"{v['median_generations']:.0f} generations, "
+              f"{v['median_evaluations']:.0f} evaluations, KL median {v['median_kl']:.5f} best {v['best_kl']:.5f}, "
+              f"all converged {v['all_converged']}, all feasible {v['all_feasible']}")
+    walls, cpus, sols = ([o[i] for o in ocp_runs] for i in range(3))
+    ocp_wall, ocp_cpu = med(walls), med(cpus)
+    report["ocp"] = {"build_s": build, "cold_solve_median_s": ocp_wall, "cold_solve_cpu_median_s": ocp_cpu,
                      "cold_solve_internal_median_s": med(s.wall_time for s in sols), "iterations": sols[0].nit,
-                     "kl": sols[0].kl, "success": all(s.success for s in sols), "reps": args.reps}
-    print(f"  build {build:.2f} s | cold solve median {ocp_wall * 1e3:.1f} ms (solver's own "
-          f"{report['ocp']['cold_solve_internal_median_s'] * 1e3:.1f} ms), {sols[0].nit} iterations, KL "
-          f"{sols[0].kl:.5f}, success {report['ocp']['success']}")
+                     "kl": sols[0].kl, "success": all(s.success for s in sols), "solves": len(sols)}
+    print(f"== OCP (StandupOCP.for_problem, N = 100, trapezoidal): build {build:.2f} s | cold solve median "
+          f"{ocp_wall * 1e3:.1f} ms (cpu {ocp_cpu * 1e3:.1f} ms) over {len(sols)} (solver's own {report['ocp']['cold_solve_internal_median_s'] * 1e3:.1f}"
+          f" ms), {sols[0].nit} iterations, KL {sols[0].kl:.5f}, success {report['ocp']['success']}")
     de = report["de"]
-    fastest = min(de, key=lambda k: de[k]["median_wall_s"])
-    orig = de["python/immediate"]
+    # the best DE: the fastest median among the variants that converged and ended feasible on every seed
+    ok = [k for k in de if de[k]["all_converged"] and de[k]["all_feasible"]] or list(de)
+    fastest = min(ok, key=lambda k: de[k]["median_wall_s"])
+    orig = de.get("original", de["python/immediate"])
+    report["original_is"] = "original" if "original" in de else "python/immediate"
     report["fastest_de"] = fastest
     report["de_speedup_vs_original"] = orig["median_wall_s"] / de[fastest]["median_wall_s"]
     report["ratio_de_over_ocp"] = de[fastest]["median_wall_s"] / ocp_wall
     report["ratio_original_de_over_ocp"] = orig["median_wall_s"] / ocp_wall
+    report["de_speedup_vs_original_cpu"] = orig["median_cpu_s"] / de[fastest]["median_cpu_s"]
+    report["ratio_de_over_ocp_cpu"] = de[fastest]["median_cpu_s"] / ocp_cpu
     report["ocp_kl_no_worse"] = bool(report["ocp"]["kl"] <= de[fastest]["best_kl"])
-    print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median | OCP vs "
-          f"fastest DE: {report['ratio_de_over_ocp']:.0f}x (vs the original DE: "
+    print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median (cpu "
+          f"{report['de_speedup_vs_original_cpu']:.1f}x) | OCP vs fastest DE: {report['ratio_de_over_ocp']:.0f}x (cpu "
+          f"{report['ratio_de_over_ocp_cpu']:.0f}x; vs the original DE: "
           f"{report['ratio_original_de_over_ocp']:.0f}x); KL OCP {report['ocp']['kl']:.5f} vs DE best "
           f"{de[fastest]['best_kl']:.5f} / median {de[fastest]['median_kl']:.5f}: OCP no worse "
           f"{report['ocp_kl_no_worse']}")

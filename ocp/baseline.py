@@ -13,6 +13,13 @@ Choices (documented in docs/method.md):
   two infeasible ones compare by violation), so there are no penalty weights to tune;
 * the same constraints as the OCP, evaluated at every 1 ms step, plus: the final posture within
   ``final_tolerance_deg`` of the standing one (tracking error).
+
+Speed (``BaselineConfig.evaluation``, docs/method.md "The baseline's speed"): by default the spline is
+evaluated in C inside the rollout, a whole population is rolled out in one C call
+(``standup_rollout_spline_batch``) that also keeps the extremes the constraints need, and the reward and
+KL are computed only for the rollouts scipy counts feasible (it never asks for the objective of
+another).  ``evaluation="python"`` keeps the original per-point path (scipy's CubicSpline, the sampled
+arrays) as the reference the fast paths are tested against.
 """
 from __future__ import annotations
 
@@ -284,7 +291,11 @@ def solve_baseline(problem: StandupProblem, config: BaselineConfig = BaselineCon
     message = str(res.message) if feasible else f"{res.message}; best via point infeasible: {ev.worst()}"
     return StandupResult("de_spline_pd", base.t, ro.q, ro.qd, ro.qdd, ro.u, ro.zmp, base.s, ev.reward, float(ev.kl),
                          float(kl), ev.max_violation, success, "converged" if res.success else "not converged",
-                         message, int(res.nit), int(res.nfev if not vec else objective.points), wall, problem.duration, ev.violations,
-                         {"via_theta_deg": np.degrees(x[:-1]).tolist(), "via_s": float(x[-1]), "rollouts": base.nfev,
+                         message, int(res.nit), int(res.nfev if not vec else objective.points), wall, problem.duration,
+                         ev.violations,
+                         {"via_theta_deg": np.degrees(x[:-1]).tolist(), "via_s": float(x[-1]),
+                          # workers > 1: scipy evaluates the constraints here and the objective in the workers
+                          # (their caches do not see ours: one more rollout per objective evaluation)
+                          "rollouts": base.nfev + (int(res.nfev) if config.workers != 1 else 0),
                           "evaluation": config.evaluation, "updating": config.scipy_updating,
                           "final_posture_error_deg": float(viol[4] + config.final_tolerance_deg)})

@@ -49,11 +49,11 @@ static int ro_step(ro_state *s, double dt, const double *p, const double *kp, co
                    const double *b, const double *c, int feedforward, double *q_out, double *qd_out, double *qdd_out,
                    double *th_out, double *u_out, double *zmp_out, double *fz_out) {
   double qdd[RO_NQ], th[RO_NQ], thd[RO_NQ], u[RO_NQ], tau[RO_NQ], f[2], xz;
-  double qr[RO_NQ], qdr[RO_NQ], qddr[RO_NQ], taur[RO_NQ];
   int i;
   th[0] = s->q[0]; thd[0] = s->qd[0];
   for (i = 1; i < RO_NQ; ++i) { th[i] = s->q[i] - s->q[i - 1]; thd[i] = s->qd[i] - s->qd[i - 1]; }
   if (feedforward) {
+    double qr[RO_NQ], qdr[RO_NQ], qddr[RO_NQ], taur[RO_NQ];
     qr[0] = a[0]; qdr[0] = b[0]; qddr[0] = c[0];
     for (i = 1; i < RO_NQ; ++i) { qr[i] = qr[i - 1] + a[i]; qdr[i] = qdr[i - 1] + b[i]; qddr[i] = qddr[i - 1] + c[i]; }
     if (sm_inverse_dynamics(qr, qdr, qddr, p, taur, s->u_ff) != SM_OK) return 1;
@@ -90,11 +90,11 @@ int standup_rollout(int n_steps, double dt, const double *p, const double *kp, c
                     const double *thetadd_ref, int feedforward, double *q_out, double *qd_out, double *qdd_out,
                     double *u_out, double *zmp_out, double *fz_out) {
   ro_state s;
-  int k, r;
+  int k;
   ro_init(&s, q0, qd0);
   for (k = 0; k < n_steps; ++k) {
     const size_t o = (size_t)RO_NQ * (size_t)k;
-    r = ro_step(&s, dt, p, kp, kd, theta_ref + o, thetad_ref + o, thetadd_ref + o, feedforward, q_out + o, qd_out + o,
+    const int r = ro_step(&s, dt, p, kp, kd, theta_ref + o, thetad_ref + o, thetadd_ref + o, feedforward, q_out + o, qd_out + o,
                 qdd_out + o, NULL, u_out + o, zmp_out + k, fz_out + k);
     if (r > 0) return 1 + k;
     if (r < 0) return -(1 + k);
