@@ -15,7 +15,8 @@ scipy's criterion well before).  DE variants (ocp.baseline.BaselineConfig ``eval
   change that batching needs);
 * ``batch/deferred``    the whole population's rollouts in one C call per generation (scipy
   ``vectorized``);
-* ``c/deferred x2``     two worker processes (scipy ``workers=2``), one C call per point.
+* ``c/deferred x2``     two worker processes (scipy ``workers=2``), one C call per point;
+* ``batch/deferred 2 threads``  the batch split between two threads (one C call each).
 
 Also: one fitness evaluation by each path and the C rollout's cost per 1 ms step (with and without the
 feed-forward inverse dynamics).  Then the OCP (``ocp.StandupOCP.for_problem``, N = 100, trapezoidal):
@@ -52,8 +53,10 @@ VARIANTS = {
     "c/deferred": dict(evaluation="c", updating="deferred"),
     "batch/deferred": dict(evaluation="batch", updating="deferred"),
     "c/deferred x2": dict(evaluation="c", updating="deferred", workers=2),
+    "batch/deferred 2 threads": dict(evaluation="batch", updating="deferred", threads=2),
 }
 QUICK = ("python/immediate", "batch/deferred")
+#: ``--variants`` names: any of VARIANTS
 
 
 def med(xs):
@@ -160,6 +163,7 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=7, help="at least this many OCP cold solves (median)")
     ap.add_argument("--eval-reps", type=int, default=100, help="repetitions of the per-evaluation timings")
     ap.add_argument("--quick", action="store_true", help="only the python and the batch DE")
+    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), help="run only these DE variants")
     ap.add_argument("--original", type=Path, help="a checkout of the code before the DE speed-ups (e.g. `git "
                                                   "worktree add /tmp/old ed1fb64`): its DE joins the turns")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
@@ -180,7 +184,9 @@ def main(argv=None):
     t0 = time.perf_counter()
     ocp = StandupOCP.for_problem(prob)
     build = time.perf_counter() - t0
-    names = [n for n in VARIANTS if not args.quick or n in QUICK]
+    names = [n for n in VARIANTS if (n in args.variants if args.variants else not args.quick or n in QUICK)]
+    if "python/immediate" not in names and not args.original:
+        ap.error("the speed-up is quoted against --original DIR or the python/immediate variant: give one")
     if args.original:
         names.insert(0, "original")
     print(f"== DE to scipy's convergence criterion (popsize {report['popsize']}, tol {report['tol']}, up to "
@@ -225,12 +231,13 @@ def main(argv=None):
     report["de_speedup_vs_original_cpu"] = orig["median_cpu_s"] / de[fastest]["median_cpu_s"]
     report["ratio_de_over_ocp_cpu"] = de[fastest]["median_cpu_s"] / ocp_cpu
     report["ocp_kl_no_worse"] = bool(report["ocp"]["kl"] <= de[fastest]["best_kl"])
+    report["ocp_kl_no_worse_than_any_de_run"] = bool(report["ocp"]["kl"] <= min(v["best_kl"] for v in de.values()))
     print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median (cpu "
           f"{report['de_speedup_vs_original_cpu']:.1f}x) | OCP vs fastest DE: {report['ratio_de_over_ocp']:.0f}x (cpu "
           f"{report['ratio_de_over_ocp_cpu']:.0f}x; vs the original DE: "
           f"{report['ratio_original_de_over_ocp']:.0f}x); KL OCP {report['ocp']['kl']:.5f} vs DE best "
           f"{de[fastest]['best_kl']:.5f} / median {de[fastest]['median_kl']:.5f}: OCP no worse "
-          f"{report['ocp_kl_no_worse']}")
+          f"{report['ocp_kl_no_worse']} (than every DE run: {report['ocp_kl_no_worse_than_any_de_run']})")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(args.out, json.dumps(report, indent=1))
     print(f"wrote {args.out}")

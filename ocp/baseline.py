@@ -72,8 +72,12 @@ class BaselineConfig:
     #: once) or "deferred" (once per generation); None: "deferred" when ``evaluation`` is "batch" or
     #: ``workers`` > 1, else "immediate"
     updating: str | None = None
+    #: threads sharing a batch's rollouts (C, in one process; the numbers do not depend on it)
+    threads: int = 1
 
     def __post_init__(self):
+        if not (isinstance(self.threads, int) and self.threads >= 1):
+            raise ValueError(f"baseline threads = {self.threads!r}: need an integer >= 1")
         if self.evaluation not in EVALUATIONS:
             raise ValueError(f"baseline evaluation = {self.evaluation!r}: choose one of {', '.join(EVALUATIONS)}")
         if self.updating not in (None, "immediate", "deferred"):
@@ -152,7 +156,7 @@ class Baseline:
         pr = self.problem
         return run_spline_batch(X, self.t, pr.duration, self.th0, self.th1, pr.params, self.kp, self.kd, pr.q_start,
                                 np.zeros(pr.model.n), self.config.dt, self.config.feedforward, self.k_after,
-                                model=pr.model)
+                                model=pr.model, threads=self.config.threads)
 
     def score(self, status, stats, u, zmp, kl_for: str = "all"):
         """(KL (M,), constraint violations (M, 5)) of M rollouts: status (M,), their statistics (M, 5 N + 5)

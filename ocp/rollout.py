@@ -122,13 +122,26 @@ class SplineBatch:
     stats: np.ndarray
 
 
+def _pool(threads: int):
+    """A thread pool of ``threads`` threads (one per process and size; ctypes releases the GIL in C)."""
+    if threads not in _POOLS:
+        from concurrent.futures import ThreadPoolExecutor
+        _POOLS[threads] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="standup-rollout")
+    return _POOLS[threads]
+
+
+_POOLS: dict = {}
+
+
 def run_spline_batch(x, t, duration, theta0, theta1, params, kp, kd, q0, qd0, dt, feedforward=True, k_after=0,
-                     model: Model | str | None = None) -> SplineBatch:
+                     model: Model | str | None = None, threads: int = 1) -> SplineBatch:
     """The DE baseline's population in one C call: for each row of ``x`` (M, N + 1) = (theta_via,
     s_via) the clamped cubic spline (relative angles) through ``theta0`` at t = 0, theta_via at
     s_via * ``duration`` and ``theta1`` at ``duration``, sampled at ``t`` (K,) and tracked from (q0,
     qd0) by the PD (+ feed-forward) rollout of :func:`run_rollout`; the ZMP statistics from step
-    ``k_after`` on.  Arrays are checked against the model's sizes (ValueError naming the one at fault)."""
+    ``k_after`` on.  ``threads`` > 1: the members split between that many threads, each one C call on
+    its share (the same numbers).  Arrays are checked against the model's sizes (ValueError naming the
+    one at fault)."""
     model = Model.load(model)
     load_rollout(model)
     batch = _LIB[(model.name, model.hash, str(model.root))][2]
@@ -142,6 +155,8 @@ def run_spline_batch(x, t, duration, theta0, theta1, params, kp, kd, q0, qd0, dt
     m, k = x.shape[0], t.size
     if not 0 <= int(k_after) <= k:
         raise ValueError(f"run_spline_batch: k_after = {k_after} must be in [0, {k}]")
+    if not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"run_spline_batch: threads = {threads!r} must be an integer >= 1")
     names = ("theta0", "theta1", "params", "kp", "kd", "q0", "qd0")
     shapes = ((n,), (n,), (model.n_params,), (n,), (n,), (n,), (n,))
     c = []
@@ -153,7 +168,16 @@ def run_spline_batch(x, t, duration, theta0, theta1, params, kp, kd, q0, qd0, dt
     u, zmp = np.empty((m, k, n)), np.empty((m, k))
     stats = np.empty((m, stats_layout(n)["size"]))
     status = np.zeros(m, dtype=np.intc)
-    batch(m, k, _ptr(t), float(duration), _ptr(x), _ptr(c[0]), _ptr(c[1]), float(dt), *map(_ptr, c[2:]),
-          int(bool(feedforward)), int(k_after), _ptr(u), _ptr(zmp), _ptr(stats),
-          status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+    def call(lo, hi):        # members lo..hi-1: row slices of C-contiguous arrays are contiguous
+        batch(hi - lo, k, _ptr(t), float(duration), _ptr(x[lo:hi]), _ptr(c[0]), _ptr(c[1]), float(dt),
+              *map(_ptr, c[2:]), int(bool(feedforward)), int(k_after), _ptr(u[lo:hi]), _ptr(zmp[lo:hi]),
+              _ptr(stats[lo:hi]), status[lo:hi].ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+
+    parts = min(threads, m)
+    if parts <= 1:
+        call(0, m)
+    else:
+        cuts = np.linspace(0, m, parts + 1).round().astype(int)
+        for f in [_pool(parts).submit(call, int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:])]:
+            f.result()
     return SplineBatch(status.astype(int), u, zmp, stats)

@@ -131,3 +131,16 @@ def test_batch_on_a_four_link_model(chain4_model, target):
         ks, vs = slow.evaluate(x)
         assert abs(k - ks) <= 1e-12 and np.max(np.abs(v - vs) / np.maximum(1.0, np.abs(vs))) <= 1e-12
     assert np.sum(kl_b < 1e3) >= 1
+
+
+def test_threads_give_the_same_numbers(problem):
+    """The batch split between threads (one C call each, in parallel) returns exactly the one-call batch."""
+    one = Baseline(problem)
+    two = Baseline(problem, BaselineConfig(threads=3))
+    X = random_via_points(one, 7, seed=8)
+    a, b = one.rollout_batch(X), two.rollout_batch(X)
+    assert np.array_equal(a.status, b.status) and np.array_equal(a.stats, b.stats)
+    ok = a.status == 0
+    assert np.array_equal(a.u[ok], b.u[ok]) and np.array_equal(a.zmp[ok], b.zmp[ok])
+    with pytest.raises(ValueError, match="baseline threads = 0: need an integer >= 1"):
+        BaselineConfig(threads=0)
