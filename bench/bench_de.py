@@ -83,7 +83,8 @@ def per_evaluation(prob, reps):
         for name, fn in (("python", lambda: bases["python"].evaluate(X[i % 60] + 1e-12 * i)),
                          ("c", lambda: bases["c"].evaluate(X[i % 60] + 1e-12 * i)),
                          ("batch", lambda: bases["batch"].evaluate_batch(X + 1e-12 * i)),
-                         ("rollout_on", lambda: base.rollout_batch(X)), ("rollout_off", lambda: ff_off.rollout_batch(X))):
+                         ("rollout_on", lambda: base.rollout_batch(X)),
+                         ("rollout_off", lambda: ff_off.rollout_batch(X))):
             t0 = time.process_time()
             fn()
             times[name].append(time.process_time() - t0)
@@ -113,7 +114,8 @@ def de_run(prob, fields, seed, maxiter):
 
 
 def summary(rows):
-    return {"runs": rows, "median_wall_s": med(r["wall_s"] for r in rows), "median_cpu_s": med(r["cpu_s"] for r in rows),
+    return {"runs": rows, "median_wall_s": med(r["wall_s"] for r in rows),
+            "median_cpu_s": med(r["cpu_s"] for r in rows),
             "median_generations": med(r["generations"] for r in rows),
             "median_evaluations": med(r["evaluations"] for r in rows), "median_kl": med(r["kl"] for r in rows),
             "best_kl": min(r["kl"] for r in rows), "all_converged": all(r["converged"] for r in rows),
@@ -131,9 +133,9 @@ solve_baseline(prob, BaselineConfig(maxiter=1, seed=1))          # compile / loa
 c0, t0 = time.process_time(), time.perf_counter()
 r = solve_baseline(prob, BaselineConfig(maxiter=int(sys.argv[1]), seed=int(sys.argv[2])))
 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-print(json.dumps({"wall_s": wall, "cpu_s": cpu, "generations": r.nit, "evaluations": r.extra["rollouts"], "objective_evaluations":
-                  r.nfev, "kl": r.kl, "converged": r.status == "converged", "feasible": r.max_violation == 0.0,
-                  "message": r.message}))
+print(json.dumps({"wall_s": wall, "cpu_s": cpu, "generations": r.nit, "evaluations": r.extra["rollouts"],
+                  "objective_evaluations": r.nfev, "kl": r.kl, "converged": r.status == "converged",
+                  "feasible": r.max_violation == 0.0, "message": r.message}))
 """
 
 
@@ -199,7 +201,8 @@ def main(argv=None):
             rows[name].append(original_run(args.original, seed, args.maxiter) if name == "original"
                               else de_run(prob, VARIANTS[name], seed, args.maxiter))
             r = rows[name][-1]
-            print(f"  seed {seed} {name:17s} {r['wall_s']:6.2f} s (cpu {r['cpu_s']:6.2f} s), {r['generations']} generations, "
+            print(f"  seed {seed} {name:17s} {r['wall_s']:6.2f} s (cpu {r['cpu_s']:6.2f} s), "
+                  f"{r['generations']} generations, "
                   f"{r['evaluations']} evaluations, KL {r['kl']:.5f}, converged {r['converged']}", flush=True)
             ocp_runs.append(ocp_cold(ocp, prob))
     while len(ocp_runs) < args.reps:
@@ -216,8 +219,9 @@ def main(argv=None):
                      "cold_solve_internal_median_s": med(s.wall_time for s in sols), "iterations": sols[0].nit,
                      "kl": sols[0].kl, "success": all(s.success for s in sols), "solves": len(sols)}
     print(f"== OCP (StandupOCP.for_problem, N = 100, trapezoidal): build {build:.2f} s | cold solve median "
-          f"{ocp_wall * 1e3:.1f} ms (cpu {ocp_cpu * 1e3:.1f} ms) over {len(sols)} (solver's own {report['ocp']['cold_solve_internal_median_s'] * 1e3:.1f}"
-          f" ms), {sols[0].nit} iterations, KL {sols[0].kl:.5f}, success {report['ocp']['success']}")
+          f"{ocp_wall * 1e3:.1f} ms (cpu {ocp_cpu * 1e3:.1f} ms) over {len(sols)} (solver's own "
+          f"{report['ocp']['cold_solve_internal_median_s'] * 1e3:.1f} ms), {sols[0].nit} iterations, KL "
+          f"{sols[0].kl:.5f}, success {report['ocp']['success']}")
     de = report["de"]
     # the best DE: the fastest median among the variants that converged and ended feasible on every seed
     ok = [k for k in de if de[k]["all_converged"] and de[k]["all_feasible"]] or list(de)
