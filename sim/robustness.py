@@ -19,6 +19,7 @@ plain data) once per process.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -305,7 +306,7 @@ def run_study(plan: StudyPlan, perturbations, runs: int, seed: int = 0, executor
 def success_rates(rows, confidence: float = 0.95, interval: str = "wilson") -> list[dict]:
     """Per perturbation (in the order they first appear): runs, stood_up, rate, ci_low, ci_high (the
     ``interval`` at ``confidence``: "wilson" or "clopper-pearson", :func:`scipy.stats.binomtest`), and
-    the failures by their first reason."""
+    the failures by their reasons (``why_not`` with its numbers as ``#``)."""
     from scipy.stats import binomtest
     if interval not in INTERVALS:
         raise ValueError(f"interval {interval!r}: one of {', '.join(INTERVALS)}")
@@ -319,8 +320,7 @@ def success_rates(rows, confidence: float = 0.95, interval: str = "wilson") -> l
         why: dict = {}
         for r in rs:
             if not r["stood_up"]:
-                reason = (r["why_not"] or "?").split(";")[0].strip()
-                reason = reason.split(" at ")[0] if reason.startswith("fell") else reason
+                reason = re.sub(r"[-+]?\d+(\.\d+)?", "#", (r["why_not"] or "?").strip())   # numbers vary per run
                 why[reason] = why.get(reason, 0) + 1
         out.append({"perturbation": name, "runs": n, "stood_up": k, "rate": k / n, "ci_low": float(ci.low),
                     "ci_high": float(ci.high), "failures": dict(sorted(why.items(), key=lambda kv: -kv[1]))})

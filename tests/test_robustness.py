@@ -35,7 +35,7 @@ def test_wilson_intervals_match_the_closed_form():
         assert r["ci_low"] == pytest.approx(lo, abs=1e-9) and r["ci_high"] == pytest.approx(hi, abs=1e-9)
     # 7/10 by hand: centre (0.7 + 0.19207) / 1.38415 = 0.64449, half-width 1.41600 x 0.17493 = 0.24770
     assert rates[0]["ci_low"] == pytest.approx(0.39677, abs=1e-4) and rates[0]["ci_high"] == pytest.approx(0.89222, abs=1e-4)
-    assert rates[0]["failures"] == {"fell": 3}
+    assert rates[0]["failures"] == {"fell at # s; foot tipped": 3}
 
 
 def test_clopper_pearson_bounds_at_zero_and_all_successes():
@@ -111,7 +111,7 @@ def test_study_files_are_written(tmp_path):
     assert lines[1] == "perturbation,runs,stood_up,rate,ci_low,ci_high,failures"
     assert lines[2].startswith('"a",4,3,0.7500,') and lines[3].startswith('"b",2,0,0.0000,0.0000,')
     data = json.loads(paths["json"].read_text())
-    assert data["runs"] == 6 and len(data["rows"]) == 6 and data["rates"][1]["failures"] == {"fell": 2}
+    assert data["runs"] == 6 and len(data["rows"]) == 6 and data["rates"][1]["failures"] == {"fell at # s; foot tipped": 2}
     assert_png(paths["png"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["robustness.csv", "robustness.json", "robustness.png"]
 
