@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -62,17 +63,19 @@ def cases(args) -> None:
     plan = StudyPlan(t, q, qd, qdd, pr["params"], pr["u_max"], tuple(pr["support"]), pr["seat_off"] * d, m.name,
                      str(m.root), m.hash, 1, ReplanSpec(*spec, duration=d) if spec else None)
     items = [RunItem(i, p, 0) for i, p in enumerate(check_cases(replan=spec is not None))]
-    rows, walls = {}, {}
-    for w in (1, args.workers):
+    rows, walls = {}, {1: [], args.workers: []}
+    run_items(plan, items[:1], Executor(workers=1))          # this process's imports and re-plan OCP: paid once
+    for w in (args.workers, 1, args.workers, 1):              # alternated: the machine's load drifts
         t0 = time.perf_counter()
-        with Executor(workers=w) as ex:
+        with Executor(workers=w) as ex:                       # a new pool each time: its start is counted
             rows[w] = run_items(plan, items, ex)
-        walls[w] = time.perf_counter() - t0
+        walls[w].append(time.perf_counter() - t0)
     strip = [[{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows[w]] for w in rows]
     ok = sum(r["stood_up"] for r in rows[1])
-    print(f"8 cases: stood up {ok}/{len(items)}; serial {walls[1]:.1f} s, {args.workers} processes "
-          f"{walls[args.workers]:.1f} s ({walls[1] / walls[args.workers]:.2f}x); rows equal: {strip[0] == strip[1]}; "
-          f"load average {os.getloadavg()[0]:.1f}")
+    s, p = statistics.median(walls[1]), statistics.median(walls[args.workers])
+    print(f"8 cases: stood up {ok}/{len(items)}; serial {s:.1f} s, {args.workers} processes (pool start included) "
+          f"{p:.1f} s (medians of 2; serial / processes {s / p:.2f}); rows equal: {strip[0] == strip[1]}; load average "
+          f"{os.getloadavg()[0]:.1f}")
 
 
 def main():

@@ -113,15 +113,23 @@ class ReplanSpec:
     config: object
     duration: float | None = None
 
+    def _key(self, problem):
+        import pickle
+        return ("replan-ocp", pickle.dumps((self.config, problem.model.name, str(problem.model.root),
+                                            problem.objective, problem.constraints)))
+
     def ocp(self):
         """The OCP of this spec, built once per worker process."""
-        import pickle
         from ocp.collocation import StandupOCP
         from standup.executor import worker_cache, worker_problem
         problem = worker_problem(self.problem)
-        key = ("replan-ocp", pickle.dumps((self.config, problem.model.name, str(problem.model.root),
-                                           problem.objective, problem.constraints)))
-        return problem, worker_cache(key, lambda: StandupOCP.for_problem(problem, self.config))
+        return problem, worker_cache(self._key(problem), lambda: StandupOCP.for_problem(problem, self.config))
+
+    def prime(self, ocp) -> None:
+        """Use ``ocp`` (built in this process for this spec's problem and configuration) for the re-plans
+        run in this process (a serial executor), instead of building another."""
+        from standup.executor import worker_cache
+        worker_cache(self._key(self.problem), lambda: ocp)
 
     def replanner(self, dt: float = 0.001):
         """``f(q_seated) -> (t, q, qd, qdd)`` at ``dt`` (:func:`sim.closed_loop.simulate_standup`'s
@@ -387,9 +395,9 @@ def plot_study(path, study: Study, title: str = "Robustness in MuJoCo") -> None:
     hi = np.array([r["ci_high"] for r in rates]) - rate
     ax.errorbar(rate * 100, y, xerr=[lo * 100, hi * 100], fmt="o", color="tab:blue", capsize=4)
     for yi, r in zip(y, rates):
-        ax.text(101.5, yi, f"{r['stood_up']}/{r['runs']}", va="center", fontsize=8)
+        ax.text(104, yi, f"{r['stood_up']}/{r['runs']}", va="center", fontsize=8)
     ax.set_yticks(y, [r["perturbation"] for r in rates], fontsize=8)
-    ax.set_xlim(-2, 112)
+    ax.set_xlim(-2, 116)
     ax.set_xlabel(f"stood up [%] ({study.confidence * 100:g} % {study.interval} interval)")
     ax.set_title(f"{title}: {len(study.rows)} runs", fontsize=10)
     ax.grid(axis="x", alpha=0.3)

@@ -580,8 +580,13 @@ def _mujoco_robustness(ctx: RunContext, problem, res):
     replan = ReplanSpec(problem, ocp.config) if ocp is not None else None
     plan = StudyPlan.from_plan(t, q, qd, qdd, problem, delay_cycles=c["delay_cycles"], replan=replan,
                                duration=res.duration)
+    if replan is not None:
+        replan.prime(ocp)              # a serial run re-plans on the deploy OCP already built
     cases = check_cases(replan=ocp is not None)
-    with Executor.from_config(ctx.cfg) as ex:
+    # eight ~0.3 s runs: a process pool's start costs more than it saves (docs/scale.md), so serial
+    # unless [compute] names a scheduler or a number of workers
+    auto = not ctx.cfg["compute"]["scheduler"].strip() and not ctx.cfg["compute"]["workers"]
+    with (Executor(workers=1) if auto else Executor.from_config(ctx.cfg)) as ex:
         out = run_items(plan, [RunItem(i, p, c["seed"]) for i, p in enumerate(cases)], ex)
     rows = {r["perturbation"]: {k: r[k] for k in ("stood_up", "why_not", "final_error_deg", "foot_tip_deg",
                                                    "torque_peak_Nm")} for r in out}
