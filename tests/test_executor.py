@@ -44,7 +44,7 @@ def cluster():
     import dask
     from distributed import LocalCluster
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
             yield c.scheduler_address
 
 
