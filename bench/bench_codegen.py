@@ -1,18 +1,20 @@
-"""Speed of the generated C and of the derivation (issue: foundation).
+"""Speed and size of the generated C, old (Lagrange) and new (Newton-Euler) forms in one run (issue 15).
 
-    .venv/bin/python bench/bench_codegen.py [--quick | --c-only | --models]
+    .venv/bin/python bench/bench_codegen.py [--quick] [--opt -O2|-O3] [--rounds R] [--calls C]
+    .venv/bin/python bench/bench_codegen.py --models      # only item 3
 
-1. inverse dynamics + ZMP for the committed fatip3, compiled -O2, timed in a C loop; the same pair of
-   evaluations through a CasADi Function call and through SymPy lambdify (numpy), per call.
-2. derivation + code generation time and generated C size for N = 2..8 links (point masses, and with
-   2-D COM offsets and inertias).
-3. derive + generate of each shipped model (derive/models.toml: fatip3, hoap3seg, chain4), each run in a
-   fresh process (no cache): the time of render_model inside it and the whole process (interpreter and
-   imports included).  Target (issue 16): hoap3seg <= 2 s.
-Medians over repeats (the machine is shared and noisy).  ``--c-only``: item 1's C figure alone (best
-and median of 9 repeats), e.g. to compare the generated code before and after a change.
-Every public function checks that its inputs and outputs are finite and that p is valid (the
-status codes of docs/codegen.md); those checks are inside the figure (about 6 ns per call).
+1. Per call, in a plain C loop (bench/c/bench_model.c, compiled with gcc ``--opt``, default -O2):
+   inverse dynamics + ZMP, and forward dynamics, for chains of N = 2..8 links with point masses and
+   with 2-D COM offsets and inertias, each generated twice, by the old generator (SymPy Lagrangian
+   through CasADi's code generator, :func:`derive.codegen.render_model_lagrange`) and the new one
+   (:func:`derive.codegen.render_model`), plus the committed fatip3.  The two binaries of a chain run
+   alternately, ``--rounds`` times (default 11) of 3 repeats each; medians over all repeats and their
+   ratio new / old.  Size: the generated .c files [KiB].
+2. Derive + generate time (``render_model``) of both forms, N = 2..8, median of 3 (``--quick``: 1).
+3. The shipped models (derive/models.toml), each in a fresh process: render_model's time and the
+   whole process (interpreter and imports included), median of 5.
+Every public function checks its inputs and outputs (the status codes of docs/codegen.md); those
+checks are inside the per-call figures.  The machine is shared and noisy: compare the ratios.
 """
 from __future__ import annotations
 
@@ -22,57 +24,105 @@ import subprocess
 import sys
 import tempfile
 import time
-import timeit
 from pathlib import Path
-
-import numpy as np
-import sympy as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import generated  # noqa: E402
-from derive import ModelSpec, casadi_functions, derive, load_specs  # noqa: E402
-from derive.codegen import render_model  # noqa: E402
+from derive import ModelSpec, load_specs  # noqa: E402
+from derive.codegen import render_model, render_model_lagrange  # noqa: E402
+
+BENCH_C = ROOT / "bench" / "c" / "bench_model.c"
+#: Parameter values of the benchmark chains, by kind (valid for every layout).
+VALUES = {"g": 9.80665, "h": 0.04, "m": 1.0, "l": 0.3, "c": 0.15, "d": 0.01, "I": 0.01}
+FATIP3_P = [9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264]
 
 
-def bench_c(tmp: Path, best: bool = False) -> float:
-    exe = tmp / "bench_id_zmp"
-    d = generated.model_dir("fatip3")
-    subprocess.run(["gcc", *generated.STRICT_CFLAGS, "-O2", f"-I{d}", str(ROOT / "bench/c/bench_id_zmp.c"),
-                    *map(str, generated.sources("fatip3")), "-o", str(exe), "-lm"], check=True)
-    out = subprocess.run([str(exe), "2000000", "9"], capture_output=True, text=True, check=True).stdout
-    values = [float(v) for v in out.split()]
-    return min(values) if best else statistics.median(values)
+def bench_params(spec: ModelSpec) -> list[float]:
+    return [VALUES[name.split("_")[0]] for name in spec.param_names()]
 
 
-def bench_python() -> tuple[float, float]:
-    spec = load_specs(ROOT / "derive/models.toml")[0]
-    sym = derive(spec)
-    fns = casadi_functions(sym)
-    p = np.array([9.80665, 0.04, 0.505, 0.5, 3.9, 0.167, 0.26, 0.264])
-    q, qd, qdd = np.array([0.4, -0.9, 0.2]), np.array([0.1, 0.3, -0.2]), np.array([1.0, 2.0, -3.0])
-    fid, fz = fns["id"], fns["zmp"]
-    t_cas = min(timeit.repeat(lambda: (fid(q, qd, qdd, p), fz(q, qd, qdd, p)), number=2000, repeat=7)) / 2000
-    args = [*sym.q, *sym.qd, *sym.qdd, *sym.runtime_params()]
-    lam = sp.lambdify(args, [*sym.tau, *sym.joint_torques, sym.zmp], "numpy")
-    vals = [*q, *qd, *qdd, *p]
-    t_sym = min(timeit.repeat(lambda: lam(*vals), number=2000, repeat=7)) / 2000
-    return t_cas, t_sym
+def write_files(files: dict, out: Path) -> None:
+    for rel, text in files.items():
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        (out / rel).write_text(text)
 
 
-def bench_derivation(ns, repeats: int, full: bool = False) -> list[tuple[int, float, int]]:
+def build(name: str, root: Path, exe: Path, opt: str) -> Path:
+    d = root / name
+    subprocess.run(["gcc", *generated.STRICT_CFLAGS, opt, f"-I{d}", str(BENCH_C), str(d / f"{name}.c"),
+                    str(d / f"{name}_casadi.c"), "-o", str(exe), "-lm"], check=True)
+    return exe
+
+
+def c_size(files: dict) -> float:
+    return sum(len(v.encode()) for k, v in files.items() if k.endswith(".c")) / 1024
+
+
+def alternate(exes: dict, p: list[float], rounds: int, calls: int) -> dict:
+    """{label: (median id+zmp ns, median fd ns)}: the binaries run in turn, ``rounds`` x 3 repeats."""
+    res = {k: ([], []) for k in exes}
+    for _ in range(rounds):
+        for label, exe in exes.items():
+            out = subprocess.run([str(exe), str(calls), "3", *map(repr, p)], capture_output=True, text=True,
+                                 check=True, timeout=300).stdout.split()
+            res[label][0].extend(map(float, out[0::2]))
+            res[label][1].extend(map(float, out[1::2]))
+    return {k: (statistics.median(a), statistics.median(b)) for k, (a, b) in res.items()}
+
+
+def bench_calls(ns, opt: str, rounds: int, calls: int) -> list[dict]:
     rows = []
-    for n in ns:
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            files = render_model(ModelSpec(name=f"chain{n}", n_links=n, com_offset=full, inertia=full))
-            times.append(time.perf_counter() - t0)
-        size = sum(len(v) for k, v in files.items() if k.endswith(".c"))
-        rows.append((n, statistics.median(times), size))
-        print(f"  N = {n}: derive + generate {rows[-1][1]:6.2f} s, generated C {size / 1024:7.1f} KiB", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        exes = {"old": build("fatip3", _old_fatip3(tmp), tmp / "fatip3_old", opt),
+                "new": build("fatip3", generated.ROOT, tmp / "fatip3_new", opt)}
+        t = alternate(exes, FATIP3_P, rounds, calls)
+        rows.append(_row("fatip3 (committed)", 3, t, None, None))
+        for full in (False, True):
+            for n in ns:
+                spec = ModelSpec(name=f"chain{n}{'full' if full else 'pm'}", n_links=n, com_offset=full, inertia=full)
+                sizes = {}
+                for form, render in (("old", render_model_lagrange), ("new", render_model)):
+                    files = render(spec)
+                    write_files(files, tmp / form)
+                    sizes[form] = c_size(files)
+                    exes[form] = build(spec.name, tmp / form, tmp / f"{spec.name}_{form}", opt)
+                t = alternate(exes, bench_params(spec), rounds, max(calls // n, 2000))
+                rows.append(_row(f"N = {n} {'offsets + inertias' if full else 'point masses'}", n, t,
+                                 sizes["old"], sizes["new"]))
     return rows
+
+
+def _old_fatip3(tmp: Path) -> Path:
+    spec = {s.name: s for s in load_specs(ROOT / "derive" / "models.toml")}["fatip3"]
+    write_files(render_model_lagrange(spec), tmp / "old_fatip3")
+    return tmp / "old_fatip3"
+
+
+def _row(label, n, t, size_old, size_new) -> dict:
+    row = {"label": label, "n": n, "old": t["old"], "new": t["new"], "size_old": size_old, "size_new": size_new}
+    size = f"{size_old:7.1f} -> {size_new:6.1f} KiB" if size_old is not None else " " * 22
+    print(f"  {label:30s} id+zmp {t['old'][0]:7.1f} -> {t['new'][0]:6.1f} ns ({t['new'][0] / t['old'][0]:.2f}x)   "
+          f"fd {t['old'][1]:7.1f} -> {t['new'][1]:6.1f} ns ({t['new'][1] / t['old'][1]:.2f}x)   {size}", flush=True)
+    return row
+
+
+def bench_generation(ns, repeats: int) -> None:
+    for full in (False, True):
+        print(f"  {'offsets + inertias' if full else 'point masses'}:")
+        for n in ns:
+            spec = ModelSpec(name=f"chain{n}", n_links=n, com_offset=full, inertia=full)
+            line = []
+            for form, render in (("old", render_model_lagrange), ("new", render_model)):
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    files = render(spec)
+                    times.append(time.perf_counter() - t0)
+                line.append(f"{form} {statistics.median(times):6.2f} s {c_size(files):6.1f} KiB")
+            print(f"    N = {n}: " + ",  ".join(line), flush=True)
 
 
 _FRESH = """
@@ -87,9 +137,7 @@ print(time.perf_counter() - t1, t1 - t0)
 """
 
 
-def bench_models(names, repeats: int) -> dict[str, tuple[float, float]]:
-    """{name: (median render_model time, median whole-process time)} [s], one fresh process per run."""
-    out = {}
+def bench_models(names, repeats: int) -> None:
     for name in names:
         inside, whole = [], []
         for _ in range(repeats):
@@ -98,40 +146,30 @@ def bench_models(names, repeats: int) -> dict[str, tuple[float, float]]:
                                  capture_output=True, text=True, check=True, cwd=ROOT, timeout=300)
             whole.append(time.perf_counter() - t0)
             inside.append(float(res.stdout.split()[0]))
-        out[name] = (statistics.median(inside), statistics.median(whole))
-        print(f"  {name:9s} derive + generate {out[name][0]:5.2f} s (whole process, imports included: "
-              f"{out[name][1]:5.2f} s), median of {repeats} fresh processes", flush=True)
-    return out
+        print(f"  {name:9s} derive + generate {statistics.median(inside):5.2f} s (whole process, imports included: "
+              f"{statistics.median(whole):5.2f} s), median of {repeats} fresh processes", flush=True)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="N = 2..6 only, one repeat")
-    ap.add_argument("--c-only", action="store_true", help="only the generated C figure (best and median)")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="N = 2, 3, 5, 8 only, fewer rounds and repeats")
     ap.add_argument("--models", action="store_true", help="only item 3: the shipped models in fresh processes")
+    ap.add_argument("--opt", default="-O2", choices=["-O2", "-O3"])
+    ap.add_argument("--rounds", type=int, default=None)
+    ap.add_argument("--calls", type=int, default=200000, help="calls per repeat for N = 1 (divided by N)")
     args = ap.parse_args()
     shipped = [s.name for s in load_specs(ROOT / "derive/models.toml")]
     if args.models:
-        print("derive + generate of the shipped models (target: hoap3seg <= 2 s):")
         bench_models(shipped, 5)
         return
-    if args.c_only:
-        with tempfile.TemporaryDirectory() as tmp:
-            print(f"inverse dynamics + ZMP, fatip3, generated C -O2: best {bench_c(Path(tmp), best=True):.1f} ns, "
-                  f"median {bench_c(Path(tmp)):.1f} ns per call")
-        return
-    with tempfile.TemporaryDirectory() as tmp:
-        c_ns = bench_c(Path(tmp))
-    t_cas, t_sym = bench_python()
-    print("inverse dynamics + ZMP, fatip3, per call (median of repeats):")
-    print(f"  generated C (-O2, C loop):  {c_ns:8.1f} ns   (target <= 150 ns)")
-    print(f"  CasADi Function call:       {t_cas * 1e9:8.0f} ns   ({t_cas * 1e9 / c_ns:,.0f}x the C)")
-    print(f"  SymPy lambdify (numpy):     {t_sym * 1e9:8.0f} ns   ({t_sym * 1e9 / c_ns:,.0f}x the C)")
-    print("derivation + code generation, point masses (median):")
-    bench_derivation(range(2, 7) if args.quick else range(2, 9), 1 if args.quick else 3)
-    print("derivation + code generation, 2-D COM offsets and inertias (median):")
-    bench_derivation(range(2, 7) if args.quick else range(2, 9), 1 if args.quick else 3, full=True)
-    print("derive + generate of the shipped models (target: hoap3seg <= 2 s):")
+    ns = [2, 3, 5, 8] if args.quick else list(range(2, 9))
+    rounds = args.rounds or (5 if args.quick else 11)
+    print(f"per call, gcc {args.opt}, old (Lagrange, CasADi codegen) -> new (Newton-Euler), medians of {rounds} x 3 "
+          "alternating repeats; C size old -> new:")
+    bench_calls(ns, args.opt, rounds, args.calls)
+    print("derive + generate (render_model), median of repeats:")
+    bench_generation(ns, 1 if args.quick else 3)
+    print("derive + generate of the shipped models:")
     bench_models(shipped, 3 if args.quick else 5)
 
 

@@ -34,7 +34,7 @@ import sympy as sp
 from .lagrange import SymbolicModel
 from .translate import to_casadi
 
-__all__ = ["casadi_functions", "FUNCTION_IO", "interleave", "cached_derive", "cached_functions"]
+__all__ = ["casadi_functions", "FUNCTION_IO", "FORMS", "interleave", "cached_derive", "cached_functions"]
 
 #: (inputs, outputs) of each generated function, by suffix.
 FUNCTION_IO = {
@@ -120,9 +120,21 @@ def cached_derive(spec) -> SymbolicModel:
     return _CACHE[k]
 
 
-def cached_functions(spec) -> dict[str, ca.Function]:
-    """:func:`casadi_functions` of ``spec`` (default names), built once per process."""
-    k = ("fns", _key(spec))
+#: The forms :func:`cached_functions` builds: "newton_euler" (derive/newton_euler.py, what the generated
+#: C evaluates; no SymPy, milliseconds to build) and "lagrange" (the SymPy derivation, the reference).
+FORMS = ("newton_euler", "lagrange")
+
+
+def cached_functions(spec, form: str = "newton_euler") -> dict[str, ca.Function]:
+    """The functions of :data:`FUNCTION_IO` of ``spec`` (default names) in ``form`` (:data:`FORMS`),
+    built once per process.  The two forms agree to 1e-12 (tests/test_derive_symbolic.py)."""
+    if form not in FORMS:
+        raise ValueError(f"form = {form!r}: one of {', '.join(FORMS)}")
+    k = ("fns", form, _key(spec))
     if k not in _CACHE:
-        _CACHE[k] = casadi_functions(cached_derive(spec))
+        if form == "lagrange":
+            _CACHE[k] = casadi_functions(cached_derive(spec))
+        else:
+            from .ne_casadi import ne_functions
+            _CACHE[k] = ne_functions(spec)
     return _CACHE[k]

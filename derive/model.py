@@ -246,7 +246,8 @@ class Model:
     @property
     def functions(self) -> dict:
         """The CasADi Functions of :data:`derive.FUNCTION_IO` (id, fd, zmp, com, terms, lin), built once per
-        process and spec."""
+        process and spec, in the Newton-Euler form the generated C evaluates (no SymPy; equal to the
+        Lagrangian reference to 1e-12: ``derive.cached_functions(spec, "lagrange")``)."""
         from .casadi_model import cached_functions
         return cached_functions(self.spec)
 

@@ -111,27 +111,77 @@ def sympy_reference(sym, inputs):
             "com_vel": lam(sp.Matrix([xcd, zcd])), "H": lam(sym.H), "bias": lam(sym.bias), "G": lam(sym.G)}
 
 
+def assert_outputs_close(c_out, ref, ok_zmp, tol=1e-12, solve_tol=None):
+    """Every output of the C within ``tol`` of ``ref`` relative to its largest entry (per state); the ZMP
+    through its moment x_zmp F_z, relative to the sample's largest moment (x_zmp = moment / F_z divides
+    by F_z, which passes near 0 at random accelerations and would amplify any rounding difference);
+    the forward dynamics and the linearisation within ``solve_tol`` (default ``tol``)."""
+    for key, val in ref.items():
+        if key == "x_zmp":
+            mom_c = (c_out["x_zmp"] * c_out["f"][:, 1:])[ok_zmp].reshape(1, -1)
+            mom_r = (val * ref["f"][:, 1:])[ok_zmp].reshape(1, -1)
+            assert rel_err(mom_c, mom_r) <= tol, "x_zmp F_z"
+        else:
+            limit = solve_tol if solve_tol is not None and key in ("qdd", "A", "B") else tol
+            assert rel_err(c_out[key], val) <= limit, key
+
+
 @pytest.mark.parametrize("which", ["fatip3", "hoap3seg", "chain4"])
 def test_consistency_generated_c_equals_casadi_and_sympy(which, tmp_path, rng):
+    """The C (Newton-Euler kernels, derive/c_source.py) against the CasADi functions it is generated from
+    (the same expression graphs: 1e-12), and against the SymPy Lagrangian reference through CasADi and
+    through lambdify (another derivation: 1e-12, the solves 1e-10 for H's conditioning)."""
+    from derive.ne_casadi import ne_functions
     spec, root = shipped_spec(which), generated.ROOT
     exe = build_harness(which, root, tmp_path, ["-O2"])
     inputs, c_out = run_harness(exe, spec, rng)
     sym = derive(spec)
-    fns = casadi_functions(sym)
     ok_zmp = c_out["f"][:, 1] > 0
     assert np.all(c_out["status"][:, [0, 1, 3, 4, 5]] == 0)
     assert np.all(c_out["status"][:, 6] == -1)          # every random parameter set is valid
     assert np.array_equal(c_out["status"][:, 2] == 0, ok_zmp) and np.all(c_out["status"][~ok_zmp, 2] == 2)
     assert np.all(np.isnan(c_out["x_zmp"][~ok_zmp]))
     assert 0 < ok_zmp.sum() < K                         # both branches exercised
-    ref = casadi_reference(fns, inputs)
-    for key, val in ref.items():
-        mask = ok_zmp if key == "x_zmp" else slice(None)
-        assert rel_err(c_out[key][mask], val[mask]) <= 1e-12, key
-    sref = sympy_reference(sym, inputs)
-    for key, val in sref.items():
-        mask = ok_zmp if key == "x_zmp" else slice(None)
-        assert rel_err(c_out[key][mask], val[mask]) <= 1e-12, key
+    assert_outputs_close(c_out, casadi_reference(ne_functions(spec), inputs), ok_zmp)
+    assert_outputs_close(c_out, casadi_reference(casadi_functions(sym), inputs), ok_zmp, solve_tol=1e-10)
+    assert_outputs_close(c_out, sympy_reference(sym, inputs), ok_zmp)
+
+
+SINCOS_TEST = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fatip3_casadi.c"
+int main(void) {
+  double worst = 0.0, big = 0.0, s, c;
+  long i;
+  srand(11);
+  for (i = 0; i < 2000000; ++i) {
+    double x = (rand() / (double)RAND_MAX - 0.5) * (i < 1000000 ? 20.0 : 2.0e5);
+    fatip3_sincos_(x, &s, &c);
+    if (fabs(s - sin(x)) > worst) worst = fabs(s - sin(x));
+    if (fabs(c - cos(x)) > worst) worst = fabs(c - cos(x));
+  }
+  for (i = 0; i < 6; ++i) {          /* beyond the fast range: libm's values exactly */
+    double x = (double[]){1e5, -1e5, 3.5e7, -1e300, 1e300, 1.0e5 + 0.5}[i];
+    fatip3_sincos_(x, &s, &c);
+    if (s != sin(x) || c != cos(x)) big = 1.0;
+  }
+  printf("%.3g %g\n", worst, big);
+  return 0;
+}
+"""
+
+
+def test_inline_sincos_agrees_with_libm(tmp_path):
+    """The generated code's own sin/cos (derive/emit_c.py: Cody-Waite reduction, Taylor polynomials)
+    within 2.5e-16 of libm on |x| <= 1e5 (random angles of a few turns and far out), libm itself beyond."""
+    src = tmp_path / "sincos_test.c"
+    src.write_text(SINCOS_TEST)
+    exe = tmp_path / "sincos_test"
+    gcc(["-std=c99", "-O2", f"-I{generated.model_dir('fatip3')}", src, "-o", exe, "-lm"])
+    worst, big = map(float, subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    assert worst <= 2.5e-16 and big == 0.0
 
 
 def test_generated_c_clean_under_address_and_undefined_sanitizers(tmp_path, rng):

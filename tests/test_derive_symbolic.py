@@ -33,8 +33,8 @@ def derived():
     return get
 
 
-def test_matches_paper_appendix_entry_by_entry(derived):
-    spec, sym, _ = derived(name="fatip3", n_links=3)
+def _appendix(sym):
+    """H, C, G of the paper's appendix (eqs. 32-43) for the 3-link point-mass chain, in sym's symbols."""
     q1, q2, q3 = sym.q
     m1, m2, m3 = sym.masses
     l1, l2, l3 = (sym.p(f"l_{i}") for i in (1, 2, 3))
@@ -49,6 +49,12 @@ def test_matches_paper_appendix_entry_by_entry(derived):
     C = sp.Matrix([[0, c12, c13], [-c12, 0, c23], [-c13, -c23, 0]])
     G = sp.Matrix([-g * l1 * (m1 + m2 + m3) * sp.sin(q1), -g * l2 * (m2 + m3) * sp.sin(q2),
                    -g * l3 * m3 * sp.sin(q3)])                                           # eqs. 41-43
+    return H, C, G
+
+
+def test_matches_paper_appendix_entry_by_entry(derived):
+    spec, sym, _ = derived(name="fatip3", n_links=3)
+    H, C, G = _appendix(sym)
     for i in range(3):
         assert sp.simplify(sym.G[i] - G[i]) == 0, f"g_{i + 1}"
         for j in range(3):
@@ -514,3 +520,94 @@ def test_folding_is_exact_for_any_product_of_sines_and_cosines(rng):
         for x in rng.uniform(-3, 3, (20, 4)):
             assert f1(*x) == pytest.approx(f0(*x), rel=1e-12, abs=1e-12), (e, folded)
     assert _compact(m * sp.sin(a) * sp.cos(b) - m * sp.cos(a) * sp.sin(b)) == m * sp.sin(a - b)
+
+
+# ---- the Newton-Euler form of derive/newton_euler.py (what the generated C evaluates) -----------------
+
+def _trig_zero(expr, q) -> bool:
+    """expr == 0 as a polynomial in sin q_i, cos q_i (angle sums expanded, cos^2 = 1 - sin^2)."""
+    e = sp.expand(sp.expand_trig(expr))
+    e = sp.expand(e.subs({sp.cos(v) ** 2: 1 - sp.sin(v) ** 2 for v in q}))
+    e = sp.expand(e.subs({sp.cos(v) ** 2: 1 - sp.sin(v) ** 2 for v in q}))
+    return e == 0
+
+
+def test_newton_euler_equals_the_paper_appendix_symbolically(derived):
+    """derive/newton_euler.py on SymPy symbols (the same code the C is built from, with sin q_i and
+    cos q_i given as symbols' functions): its generalised forces are H q'' + C q'^2 + G of the appendix,
+    and its inertia matrix is H (eqs. 32-43), identically."""
+    from derive import newton_euler as ne
+    _, sym, _ = derived(name="fatip3", n_links=3)
+    H, C, G = _appendix(sym)
+    chain = ne.chain_of(sym.spec, sym.p)
+    s, c = [sp.sin(v) for v in sym.q], [sp.cos(v) for v in sym.q]
+    tau, u, (fx, fz) = ne.rnea(chain, s, c, list(sym.qd), list(sym.qdd))
+    want = H * sym.qdd + C * sym.qd.applyfunc(lambda v: v ** 2) + G
+    for i in range(3):
+        assert _trig_zero(tau[i] - want[i], sym.q), f"tau_{i + 1}"
+        assert _trig_zero(u[i] - sum(want[i:], sp.Integer(0)), sym.q), f"u_{i + 1}"
+    Hn = ne.inertia_matrix(chain, s, c)
+    for i in range(3):
+        for j in range(3):
+            assert _trig_zero(Hn[i][j] - H[i, j], sym.q), f"h_{i + 1}{j + 1}"
+    # the ground force and the ZMP of eq. 1 against the Lagrangian module's own expressions
+    assert _trig_zero(fx - sym.ground_force[0], sym.q) and _trig_zero(fz - sym.ground_force[1], sym.q)
+    num = -(u[0] + chain.h * fx)
+    assert _trig_zero(num - sym.zmp * sym.ground_force[1], sym.q)
+
+
+def _ne_vs_lagrange(spec, lag, rng, k=40):
+    """Largest error of every output of the Newton-Euler functions against the Lagrangian ones, each
+    relative to a scale that does not vanish with the output: its own magnitude or, for the velocity
+    and gravity terms, the size of the terms it is a sum of; x_zmp through its moment x_zmp F_z; the
+    forward dynamics and the linearisation relative to cond(H) (an exact solve of two equal systems
+    can differ by that much)."""
+    from derive.ne_casadi import ne_functions
+    new = ne_functions(spec)
+    n = spec.n_links
+    worst = {}
+
+    def put(key, a, b, scale):
+        a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
+        worst[key] = max(worst.get(key, 0.0), float(np.max(np.abs(a - b))) / scale)
+
+    for _ in range(k):
+        p = random_params(spec, rng)
+        q, qd, qdd = (v[0] for v in random_states(n, 1, rng))
+        tau = rng.uniform(-10, 10, n)
+        x = np.column_stack([q, qd]).ravel()
+        H, bias, G = (np.asarray(v) for v in lag["terms"](q, qd, p))
+        kin = np.abs(H).max() * (1 + np.abs(qd).max() ** 2 + np.abs(qdd).max())   # N m, the size of each term
+        cond = np.linalg.cond(H)
+        for key, args in (("id", (q, qd, qdd, p)), ("terms", (q, qd, p)), ("com", (q, qd, p))):
+            for i, (a, b) in enumerate(zip(new[key](*args), lag[key](*args))):
+                b = np.asarray(b)
+                put(f"{key}[{i}]", a, b, max(np.abs(b).max(), kin if key != "com" else 0.0, 1e-300))
+        (xz_n, f_n), (xz_l, f_l) = new["zmp"](q, qd, qdd, p), lag["zmp"](q, qd, qdd, p)
+        f_l = np.asarray(f_l).ravel()
+        put("zmp.f", f_n, f_l, np.abs(f_l).max())
+        put("zmp.moment", float(xz_n) * float(f_n[1]), float(xz_l) * f_l[1], kin)
+        qdd_l = np.asarray(lag["fd"](q, qd, tau, p)).ravel()
+        put("fd", new["fd"](q, qd, tau, p), qdd_l, cond * np.abs(qdd_l).max())
+        for i, (a, b) in enumerate(zip(new["lin"](x, tau, p), lag["lin"](x, tau, p))):
+            put(f"lin[{i}]", a, b, cond * np.abs(np.asarray(b)).max())
+    return worst
+
+
+@pytest.mark.parametrize("kw", [dict(name="fatip3", n_links=3),
+                                dict(name="hoap3seg", n_links=3, com_offset=True, inertia=True),
+                                dict(name="chain4", n_links=4, com_offset=True, inertia=True),
+                                dict(name="r1", n_links=1, com_offset=True, inertia=True),
+                                dict(name="r2", n_links=2, com_offset=True, inertia=True),
+                                dict(name="r2o", n_links=2, com_offset=True),
+                                dict(name="r5", n_links=5, com_offset=True, inertia=True),
+                                dict(name="r6p", n_links=6),
+                                dict(name="r8", n_links=8, com_offset=True, inertia=True)],
+                         ids=["fatip3", "hoap3seg", "chain4", "n1", "n2", "n2_offsets", "n5_full", "n6", "n8_full"])
+def test_newton_euler_functions_equal_the_lagrangian_ones(kw, rng, derived):
+    """The CasADi functions of the Newton-Euler form (the form of the generated C) equal those of the
+    SymPy Lagrangian (derive/lagrange.py, the reference) to 1e-12 at random states and random signed
+    offsets, inertias and masses: every shipped model's structure and random chains up to N = 8."""
+    spec, _, lag = derived(**kw)
+    worst = _ne_vs_lagrange(spec, lag, rng, k=40 if spec.n_links <= 5 else 15)
+    assert max(worst.values()) <= 1e-12, worst
