@@ -40,7 +40,7 @@ def _ldl_c(name: str, up: str) -> list[str]:
         " * D and 1/D apart; the same operations in the same order as the unrolled form of",
         " * derive/newton_euler.py.  -1 when a pivot is not > 0 (H not positive definite, or NaN). */",
         f"static int {name}_ldl_(double *h, double *d, double *inv_d) {{",
-        "  int i, j, k;",
+        "  ptrdiff_t i, j, k;",
         f"  for (j = 0; j < {nq}; ++j) {{",
         f"    double dj = h[j * {nq} + j];",
         f"    for (k = 0; k < j; ++k) dj = dj - (h[j * {nq} + k] * h[j * {nq} + k]) * d[k];",
@@ -54,7 +54,7 @@ def _ldl_c(name: str, up: str) -> list[str]:
         "    }", "  }", "  return 0;", "}", "",
         "/* x = H^-1 x from the factors of ldl_. */",
         f"static void {name}_ldl_solve_(const double *l, const double *inv_d, double *x) {{",
-        "  int i, k;",
+        "  ptrdiff_t i, k;",
         f"  for (i = 0; i < {nq}; ++i)",
         f"    for (k = 0; k < i; ++k) x[i] = x[i] - l[i * {nq} + k] * x[k];",
         f"  for (i = 0; i < {nq}; ++i) x[i] = x[i] * inv_d[i];",
@@ -74,10 +74,10 @@ def _wrappers(spec: ModelSpec, forms: dict, sizes: dict, function_io: dict, publ
         fail = " ".join(f"{name}_nan_({o}, {sizes[o]});" for o in outs)
         body = [f"int {name}_{cname}({', '.join(args)}) {{"]
         if key == "fd" and forms["fd"] == "ldl":
-            body += [f"  double h[{n * n}], d[{n}], inv_d[{n}];", "  int i;"]
+            body += [f"  double h[{n * n}], d[{n}], inv_d[{n}];", "  ptrdiff_t i;"]
         elif key == "lin":
             body += [f"  double q[{n}], qd[{n}], h[{n * n}], b[{n}], d[{n}], inv_d[{n}], J[{2 * n * n}], col[{n}];",
-                     "  int i, j;"]
+                     "  ptrdiff_t i, j;"]
         body.append("  int flag;")
         finite_in = " || ".join(f"!{name}_finite_({a}, {sizes[a]})" for a in ins if a != "p")
         body.append(f"  if ({finite_in}) {{ {fail} return {up}_ERR_NONFINITE; }}")
@@ -137,7 +137,7 @@ def render_c(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict, public
                           f"#ifndef {guard}", f"#define {guard}", "", decls, "", f"#endif /* {guard} */", ""])
     kernel_c = "\n".join([stamp.rstrip("\n"), "#include <math.h>", f'#include "{name}_casadi.h"', "", defs])
     src = [stamp.rstrip("\n"), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
-           "#include <math.h>", "",
+           "#include <math.h>", "#include <stddef.h>", "",
            "/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
            " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
            f"static int {name}_finite_(const double *v, int n) {{",

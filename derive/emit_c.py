@@ -124,8 +124,15 @@ def sincos_c(name: str) -> str:
         pairs = [f"({c[i]} + r2 * {c[i + 1]})" for i in range(0, 8, 2)]
         return f"(({pairs[0]} + r4 * {pairs[1]}) + r8 * ({pairs[2]} + r4 * {pairs[3]}))"
 
+    inline = f"{name.upper()}INLINE"
     return "\n".join([
-        f"static inline void {name}(double x, double *s, double *c) {{",
+        "/* always inlined where GCC or Clang compile it: the kernels then interleave the N reductions */",
+        "#if defined(__GNUC__)",
+        f"#define {inline} static inline __attribute__((always_inline))",
+        "#else",
+        f"#define {inline} static inline",
+        "#endif",
+        f"{inline} void {name}(double x, double *s, double *c) {{",
         "  static const double sign_s[4] = {1.0, 1.0, -1.0, -1.0}, sign_c[4] = {1.0, -1.0, -1.0, 1.0};",
         "  double k, r, r2, r4, r8, v[2];",
         "  int quadrant;",

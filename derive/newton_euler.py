@@ -118,6 +118,10 @@ def rnea(chain: Chain, s, c, qd, qdd, gravity: bool = True):
         ex, ez, nx, nz = s[i], c[i], c[i], -s[i]
         rx, rz = _add(_mul(cc, ex), _mul(dd, nx)), _add(_mul(cc, ez), _mul(dd, nz))
         f_x, f_z = forces[i]
+        if cc is length and _is_zero(dd):     # COM at the tip: tau_i = l_i e_i x F_i (one cross product)
+            fx, fz = _add(fx, f_x), _add(fz, f_z)
+            tau[i] = _add(_mul(length, _sub(_mul(ez, fx), _mul(ex, fz))), _mul(inertia, qdd[i]))
+            continue
         tau[i] = _add(_sub(_mul(rz, f_x), _mul(rx, f_z)), _mul(inertia, qdd[i]),
                       _mul(length, _sub(_mul(ez, fx), _mul(ex, fz))))
         fx, fz = _add(fx, f_x), _add(fz, f_z)

@@ -3,6 +3,7 @@
 #include "chain4_casadi.h"
 
 #include <math.h>
+#include <stddef.h>
 
 /* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and
  * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */
@@ -22,7 +23,7 @@ static void chain4_nan_(double *v, int n) {
  * D and 1/D apart; the same operations in the same order as the unrolled form of
  * derive/newton_euler.py.  -1 when a pivot is not > 0 (H not positive definite, or NaN). */
 static int chain4_ldl_(double *h, double *d, double *inv_d) {
-  int i, j, k;
+  ptrdiff_t i, j, k;
   for (j = 0; j < CHAIN4_NQ; ++j) {
     double dj = h[j * CHAIN4_NQ + j];
     for (k = 0; k < j; ++k) dj = dj - (h[j * CHAIN4_NQ + k] * h[j * CHAIN4_NQ + k]) * d[k];
@@ -40,7 +41,7 @@ static int chain4_ldl_(double *h, double *d, double *inv_d) {
 
 /* x = H^-1 x from the factors of ldl_. */
 static void chain4_ldl_solve_(const double *l, const double *inv_d, double *x) {
-  int i, k;
+  ptrdiff_t i, k;
   for (i = 0; i < CHAIN4_NQ; ++i)
     for (k = 0; k < i; ++k) x[i] = x[i] - l[i * CHAIN4_NQ + k] * x[k];
   for (i = 0; i < CHAIN4_NQ; ++i) x[i] = x[i] * inv_d[i];
@@ -102,7 +103,7 @@ int chain4_dynamics_terms(const double *q, const double *qd, const double *p, do
 
 int chain4_linearize(const double *x, const double *tau, const double *p, double *A, double *B) {
   double q[4], qd[4], h[16], b[4], d[4], inv_d[4], J[32], col[4];
-  int i, j;
+  ptrdiff_t i, j;
   int flag;
   if (!chain4_finite_(x, 8) || !chain4_finite_(tau, 4)) { chain4_nan_(A, 64); chain4_nan_(B, 32); return CHAIN4_ERR_NONFINITE; }
   if (chain4_check_params(p) != -1) { chain4_nan_(A, 64); chain4_nan_(B, 32); return chain4_finite_(p, 22) ? CHAIN4_ERR_ARG : CHAIN4_ERR_NONFINITE; }

@@ -3,6 +3,7 @@
 #include "hoap3seg_casadi.h"
 
 #include <math.h>
+#include <stddef.h>
 
 /* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and
  * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */
@@ -22,7 +23,7 @@ static void hoap3seg_nan_(double *v, int n) {
  * D and 1/D apart; the same operations in the same order as the unrolled form of
  * derive/newton_euler.py.  -1 when a pivot is not > 0 (H not positive definite, or NaN). */
 static int hoap3seg_ldl_(double *h, double *d, double *inv_d) {
-  int i, j, k;
+  ptrdiff_t i, j, k;
   for (j = 0; j < HOAP3SEG_NQ; ++j) {
     double dj = h[j * HOAP3SEG_NQ + j];
     for (k = 0; k < j; ++k) dj = dj - (h[j * HOAP3SEG_NQ + k] * h[j * HOAP3SEG_NQ + k]) * d[k];
@@ -40,7 +41,7 @@ static int hoap3seg_ldl_(double *h, double *d, double *inv_d) {
 
 /* x = H^-1 x from the factors of ldl_. */
 static void hoap3seg_ldl_solve_(const double *l, const double *inv_d, double *x) {
-  int i, k;
+  ptrdiff_t i, k;
   for (i = 0; i < HOAP3SEG_NQ; ++i)
     for (k = 0; k < i; ++k) x[i] = x[i] - l[i * HOAP3SEG_NQ + k] * x[k];
   for (i = 0; i < HOAP3SEG_NQ; ++i) x[i] = x[i] * inv_d[i];
@@ -102,7 +103,7 @@ int hoap3seg_dynamics_terms(const double *q, const double *qd, const double *p, 
 
 int hoap3seg_linearize(const double *x, const double *tau, const double *p, double *A, double *B) {
   double q[3], qd[3], h[9], b[3], d[3], inv_d[3], J[18], col[3];
-  int i, j;
+  ptrdiff_t i, j;
   int flag;
   if (!hoap3seg_finite_(x, 6) || !hoap3seg_finite_(tau, 3)) { hoap3seg_nan_(A, 36); hoap3seg_nan_(B, 18); return HOAP3SEG_ERR_NONFINITE; }
   if (hoap3seg_check_params(p) != -1) { hoap3seg_nan_(A, 36); hoap3seg_nan_(B, 18); return hoap3seg_finite_(p, 17) ? HOAP3SEG_ERR_ARG : HOAP3SEG_ERR_NONFINITE; }

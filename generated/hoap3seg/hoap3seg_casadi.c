@@ -2,7 +2,13 @@
 #include <math.h>
 #include "hoap3seg_casadi.h"
 
-static inline void hoap3seg_sincos_(double x, double *s, double *c) {
+/* always inlined where GCC or Clang compile it: the kernels then interleave the N reductions */
+#if defined(__GNUC__)
+#define HOAP3SEG_SINCOS_INLINE static inline __attribute__((always_inline))
+#else
+#define HOAP3SEG_SINCOS_INLINE static inline
+#endif
+HOAP3SEG_SINCOS_INLINE void hoap3seg_sincos_(double x, double *s, double *c) {
   static const double sign_s[4] = {1.0, 1.0, -1.0, -1.0}, sign_c[4] = {1.0, -1.0, -1.0, 1.0};
   double k, r, r2, r4, r8, v[2];
   int quadrant;
