@@ -9,7 +9,8 @@
    through CasADi's code generator, :func:`derive.codegen.render_model_lagrange`) and the new one
    (:func:`derive.codegen.render_model`), plus the committed fatip3.  The two binaries of a chain run
    alternately, ``--rounds`` times (default 11) of 3 repeats each; medians over all repeats and their
-   ratio new / old.  Size: the generated .c files [KiB].
+   ratio new / old (and the best single repeat of each: less sensitive to the machine's load).  Size:
+   the generated .c files [KiB].
 2. Derive + generate time (``render_model``) of both forms, N = 2..8, median of 3 (``--quick``: 1).
 3. The shipped models (derive/models.toml), each in a fresh process: render_model's time and the
    whole process (interpreter and imports included), median of 5.
@@ -61,7 +62,8 @@ def c_size(files: dict) -> float:
 
 
 def alternate(exes: dict, p: list[float], rounds: int, calls: int) -> dict:
-    """{label: (median id+zmp ns, median fd ns)}: the binaries run in turn, ``rounds`` x 3 repeats."""
+    """{label: (median id+zmp ns, median fd ns, best id+zmp, best fd)}: the binaries run in turn,
+    ``rounds`` x 3 repeats."""
     res = {k: ([], []) for k in exes}
     for _ in range(rounds):
         for label, exe in exes.items():
@@ -69,7 +71,7 @@ def alternate(exes: dict, p: list[float], rounds: int, calls: int) -> dict:
                                  check=True, timeout=300).stdout.split()
             res[label][0].extend(map(float, out[0::2]))
             res[label][1].extend(map(float, out[1::2]))
-    return {k: (statistics.median(a), statistics.median(b)) for k, (a, b) in res.items()}
+    return {k: (statistics.median(a), statistics.median(b), min(a), min(b)) for k, (a, b) in res.items()}
 
 
 def bench_calls(ns, opt: str, rounds: int, calls: int) -> list[dict]:
@@ -104,8 +106,10 @@ def _old_fatip3(tmp: Path) -> Path:
 def _row(label, n, t, size_old, size_new) -> dict:
     row = {"label": label, "n": n, "old": t["old"], "new": t["new"], "size_old": size_old, "size_new": size_new}
     size = f"{size_old:7.1f} -> {size_new:6.1f} KiB" if size_old is not None else " " * 22
-    print(f"  {label:30s} id+zmp {t['old'][0]:7.1f} -> {t['new'][0]:6.1f} ns ({t['new'][0] / t['old'][0]:.2f}x)   "
-          f"fd {t['old'][1]:7.1f} -> {t['new'][1]:6.1f} ns ({t['new'][1] / t['old'][1]:.2f}x)   {size}", flush=True)
+    o, w = t["old"], t["new"]
+    print(f"  {label:28s} id+zmp {o[0]:7.1f} -> {w[0]:6.1f} ns ({w[0] / o[0]:.2f}x; best {o[2]:6.1f} -> {w[2]:6.1f})"
+          f"   fd {o[1]:7.1f} -> {w[1]:6.1f} ns ({w[1] / o[1]:.2f}x; best {o[3]:6.1f} -> {w[3]:6.1f})   {size}",
+          flush=True)
     return row
 
 

@@ -7,7 +7,7 @@ as its last input, so masses and lengths change without regeneration.
 function           inputs                      outputs
 =================  ==========================  ===========================================
 ``<name>_id``      q, qd, qdd, p               tau (generalised forces), u (joint torques)
-``<name>_fd``      q, qd, tau, p               qdd = H^-1 (tau - C q' - G), closed form (below)
+``<name>_fd``      q, qd, tau, p               qdd = H^-1 (tau - C q' - G)
 ``<name>_zmp``     q, qd, qdd, p               x_zmp [m], f = (F_x, F_z) [N]
 ``<name>_com``     q, qd, p                    com = (x, z) [m], com_vel [m/s]
 ``<name>_terms``   q, qd, p                    H (N x N), bias = C q' (N), G (N)
@@ -18,7 +18,11 @@ q, qd, qdd: absolute link angles [rad], [rad/s], [rad/s^2], each of length N.  `
 paper's interleaved state (q1, q1', q2, q2', ..., qN, qN').  ``x_zmp`` is meaningful only where
 F_z > 0 (callers must check; the C API returns an error code).
 
-Forward dynamics: ``ca.solve(H, b)`` on SX matrices is not a numeric linear solve at run time.
+These are the functions of the SymPy Lagrangian (the reference; ``cached_functions(spec, "lagrange")``).
+The Newton-Euler form the generated C and :attr:`derive.Model.functions` use has the same inputs and
+outputs (:func:`derive.ne_casadi.ne_functions`, forward dynamics by an unrolled LDL^T solve).
+
+Forward dynamics of the Lagrangian form: ``ca.solve(H, b)`` on SX matrices is not a numeric linear solve at run time.
 CasADi expands it symbolically into one closed-form expression, evaluated without pivoting: for
 N <= 3 Cramer's rule (cofactor expansion of det H, adjugate entries divided by it); for N >= 4 a
 modified Gram-Schmidt QR factorisation of H followed by back substitution.  H is symmetric positive

@@ -3,10 +3,10 @@
 CasADi's own code generator wraps every function in its calling convention (``arg``/``res`` pointer
 arrays checked for NULL on each read, a work vector, a dozen helper entry points and sparsity tables
 per function); for the small dense functions of a chain that frame is most of the file and part of
-the time.  Here each SX instruction becomes one C statement on a local double (one short line each: the
-file's size is about 13 bytes per operation); inputs are read and
-outputs written in place (matrices row-major, as the public API promises); sin and cos go to the
-model's own inline :data:`SINCOS_C` (one range reduction shared by both, see there).  The
+the time.  Here each SX instruction becomes one C statement on a local double (one short line each:
+about 13 bytes per operation); inputs are read and outputs written in place (matrices row-major, as
+the public API promises); sin and cos of a value go to one call of the model's own inline
+:func:`sincos_c` (one range reduction shared by both, see there).  The
 expression graph (and its common subexpressions) is CasADi's, evaluated in CasADi's order.
 """
 from __future__ import annotations
@@ -106,23 +106,23 @@ def sincos_c(name: str) -> str:
     x = k pi/2 + r with k the nearest integer of 2x/pi (the 1.5 * 2^52 rounding trick: needs IEEE
     double arithmetic in round-to-nearest, no -ffast-math) and r = x - k pi/2 by a three-part
     Cody-Waite split of pi/2 (P1 and P2 carry 33 bits each, so k P1 and k P2 are exact for |k| <
-    2^20), |r| <= pi/4; then Taylor polynomials of sin r (to r^17) and cos r (to r^18), whose next terms
-    are below 2e-18 on |r| <= pi/4, in Estrin's scheme; the quadrant k mod 4 picks (+-sin r, +-cos r)
+    2^20), |r| <= pi/4; then sin r = r + r^3 S(r^2) and cos r = 1 - r^2/2 + r^4 C(r^2) with S, C the
+    degree-5 polynomials :data:`SIN_COEFS`, :data:`COS_COEFS` (errors below 1e-17 on |r| <= pi/4), in
+    Estrin's scheme; the quadrant k mod 4 picks (+-sin r, +-cos r)
     without a branch.  Tested against
     libm in tests/test_codegen.py."""
     # P1, P2: pi/2 with the low 20 bits cleared, twice; P3 the rest (all three exact doubles)
     p1 = _chop(float(_HALF_PI))
     p2 = _chop(float(_HALF_PI - Fraction(p1)))
     p3 = float(_HALF_PI - Fraction(p1) - Fraction(p2))
-    s_coef = [_const((-1) ** i / math.factorial(2 * i + 1)) for i in range(1, 9)]     # r^3 .. r^17
-    c_coef = [_const((-1) ** i / math.factorial(2 * i)) for i in range(2, 10)]        # r^4 .. r^18
+    s_coef = [_const(v) for v in SIN_COEFS]
+    c_coef = [_const(v) for v in COS_COEFS]
 
-    def estrin(coefs):
-        """sum_i coefs[i] y^i for 8 coefficients in Estrin's scheme (y = r2, y2 = r4, y4 = r8): three
-        levels of independent products instead of Horner's chain of eight."""
-        c = coefs
-        pairs = [f"({c[i]} + r2 * {c[i + 1]})" for i in range(0, 8, 2)]
-        return f"(({pairs[0]} + r4 * {pairs[1]}) + r8 * ({pairs[2]} + r4 * {pairs[3]}))"
+    def estrin(c):
+        """c[0] + c[1] y + ... + c[5] y^5 (y = r2) in Estrin's scheme: (c0 + c1 y) + y^2 (c2 + c3 y) +
+        y^4 (c4 + c5 y), independent products instead of Horner's chain of six."""
+        pairs = [f"({c[i]} + r2 * {c[i + 1]})" for i in range(0, 6, 2)]
+        return f"(({pairs[0]} + r4 * {pairs[1]}) + r8 * {pairs[2]})"
 
     inline = f"{name.upper()}INLINE"
     return "\n".join([
@@ -149,6 +149,15 @@ def sincos_c(name: str) -> str:
         "  *c = v[1 - (quadrant & 1)] * sign_c[quadrant];",
         "}", ""])
 
+
+#: S(y) ~ (sin(sqrt y) - sqrt y) / y^1.5 and C(y) ~ (cos(sqrt y) - 1 + y/2) / y^2 on y in [0, (pi/4)^2],
+#: lowest degree first: Chebyshev fits of degree 5 (``mpmath.chebyfit(f, [0, (pi/4)^2], 6)`` at 40
+#: digits, rounded to doubles; tests/test_codegen.py recomputes them).  Their errors, times r^3 and r^4,
+#: are below 1e-17 and 5e-19 (Taylor series would need degree 7 for the same).
+SIN_COEFS = (-0.16666666666666666, 0.008333333333330948, -0.00019841269836758574, 2.755731610255244e-06,
+             -2.5051131845003624e-08, 1.5918129294866608e-10)
+COS_COEFS = (0.041666666666666664, -0.0013888888888887398, 2.480158729876569e-05, -2.7557317271729793e-07,
+             2.08761462684032e-09, -1.1382632425521717e-11)
 
 #: pi/2 to 52 decimal places, as an exact rational (the split P1 + P2 + P3 is computed from it)
 _HALF_PI = Fraction("1.5707963267948966192313216916397514420985846996875529")

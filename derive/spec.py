@@ -27,9 +27,9 @@ C_KEYWORDS = frozenset(
     "void volatile while _Bool _Complex _Imaginary".split()
 )
 _SPEC_KEYS = {"name", "n_links", "link_names", "joint_names", "com_offset", "inertia", "fixed", "description"}
-#: Largest chain derived: the SymPy derivation and the generated C grow steeply with N (N = 8 with
-#: 2-D offsets and inertias: about 4 s and 630 KiB of C on a 2-core machine, docs/codegen.md) and no
-#: humanoid sagittal chain needs more.
+#: Largest chain generated.  The generated C (Newton-Euler) grows about linearly with N (N = 8 with 2-D
+#: offsets and inertias: about 0.2 s and 85 KiB, docs/codegen.md); the SymPy reference derivation
+#: steeply (4 s at N = 8), and no humanoid sagittal chain needs more.
 MAX_LINKS = 12
 
 
@@ -117,7 +117,7 @@ class ModelSpec:
             raise SpecError(f"n_links = {self.n_links!r}: a chain needs an integer number of links >= 1")
         if self.n_links > MAX_LINKS:
             raise SpecError(f"n_links = {self.n_links}: at most {MAX_LINKS} links are supported (the symbolic "
-                            "derivation and the generated C grow steeply with N)")
+                            "reference derivation grows steeply with N)")
         if not isinstance(self.description, str):
             raise SpecError(f"description = {self.description!r} must be a string")
         if isinstance(self.link_names, (str, bytes)) or not isinstance(self.link_names, (list, tuple)):

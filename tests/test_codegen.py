@@ -173,6 +173,24 @@ int main(void) {
 """
 
 
+def test_sincos_coefficients_are_the_chebyshev_fits_they_claim():
+    """derive/emit_c.py's polynomial coefficients recomputed from their definition (mpmath, 40 digits)."""
+    import mpmath as mp
+    from derive.emit_c import COS_COEFS, SIN_COEFS
+    with mp.workdps(40):
+        top = (mp.pi / 4) ** 2
+
+        def s_fn(y):
+            return mp.mpf(-1) / 6 if y == 0 else (mp.sin(mp.sqrt(y)) - mp.sqrt(y)) / mp.sqrt(y) ** 3
+
+        def c_fn(y):
+            return mp.mpf(1) / 24 if y == 0 else (mp.cos(mp.sqrt(y)) - 1 + y / 2) / y ** 2
+        for fn, want in ((s_fn, SIN_COEFS), (c_fn, COS_COEFS)):
+            coefs, err = mp.chebyfit(fn, [0, top], 6, error=True)
+            assert tuple(float(c) for c in reversed(coefs)) == want
+            assert err * (mp.pi / 4) ** 3 < 1e-17
+
+
 def test_inline_sincos_agrees_with_libm(tmp_path):
     """The generated code's own sin/cos (derive/emit_c.py: Cody-Waite reduction, Taylor polynomials)
     within 2.5e-16 of libm on |x| <= 1e5 (random angles of a few turns and far out), libm itself beyond."""
