@@ -7,7 +7,7 @@ as its last input, so masses and lengths change without regeneration.
 function           inputs                      outputs
 =================  ==========================  ===========================================
 ``<name>_id``      q, qd, qdd, p               tau (generalised forces), u (joint torques)
-``<name>_fd``      q, qd, tau, p               qdd = H^-1 (tau - C q' - G), closed form (below)
+``<name>_fd``      q, qd, tau, p               qdd = H^-1 (tau - C q' - G)
 ``<name>_zmp``     q, qd, qdd, p               x_zmp [m], f = (F_x, F_z) [N]
 ``<name>_com``     q, qd, p                    com = (x, z) [m], com_vel [m/s]
 ``<name>_terms``   q, qd, p                    H (N x N), bias = C q' (N), G (N)
@@ -18,7 +18,11 @@ q, qd, qdd: absolute link angles [rad], [rad/s], [rad/s^2], each of length N.  `
 paper's interleaved state (q1, q1', q2, q2', ..., qN, qN').  ``x_zmp`` is meaningful only where
 F_z > 0 (callers must check; the C API returns an error code).
 
-Forward dynamics: ``ca.solve(H, b)`` on SX matrices is not a numeric linear solve at run time.
+These are the functions of the SymPy Lagrangian (the reference; ``cached_functions(spec, "lagrange")``).
+The Newton-Euler form the generated C and :attr:`derive.Model.functions` use has the same inputs and
+outputs (:func:`derive.ne_casadi.ne_functions`, forward dynamics by an unrolled LDL^T solve).
+
+Forward dynamics of the Lagrangian form: ``ca.solve(H, b)`` on SX matrices is not a numeric linear solve at run time.
 CasADi expands it symbolically into one closed-form expression, evaluated without pivoting: for
 N <= 3 Cramer's rule (cofactor expansion of det H, adjugate entries divided by it); for N >= 4 a
 modified Gram-Schmidt QR factorisation of H followed by back substitution.  H is symmetric positive
@@ -34,7 +38,7 @@ import sympy as sp
 from .lagrange import SymbolicModel
 from .translate import to_casadi
 
-__all__ = ["casadi_functions", "FUNCTION_IO", "interleave", "cached_derive", "cached_functions"]
+__all__ = ["casadi_functions", "FUNCTION_IO", "FORMS", "interleave", "cached_derive", "cached_functions"]
 
 #: (inputs, outputs) of each generated function, by suffix.
 FUNCTION_IO = {
@@ -120,9 +124,21 @@ def cached_derive(spec) -> SymbolicModel:
     return _CACHE[k]
 
 
-def cached_functions(spec) -> dict[str, ca.Function]:
-    """:func:`casadi_functions` of ``spec`` (default names), built once per process."""
-    k = ("fns", _key(spec))
+#: The forms :func:`cached_functions` builds: "newton_euler" (derive/newton_euler.py, what the generated
+#: C evaluates; no SymPy, milliseconds to build) and "lagrange" (the SymPy derivation, the reference).
+FORMS = ("newton_euler", "lagrange")
+
+
+def cached_functions(spec, form: str = "newton_euler") -> dict[str, ca.Function]:
+    """The functions of :data:`FUNCTION_IO` of ``spec`` (default names) in ``form`` (:data:`FORMS`),
+    built once per process.  The two forms agree to 1e-12 (tests/test_derive_symbolic.py)."""
+    if form not in FORMS:
+        raise ValueError(f"form = {form!r}: one of {', '.join(FORMS)}")
+    k = ("fns", form, _key(spec))
     if k not in _CACHE:
-        _CACHE[k] = casadi_functions(cached_derive(spec))
+        if form == "lagrange":
+            _CACHE[k] = casadi_functions(cached_derive(spec))
+        else:
+            from .ne_casadi import ne_functions
+            _CACHE[k] = ne_functions(spec)
     return _CACHE[k]
