@@ -552,7 +552,7 @@ from hoap3.controller import BlobError  # noqa: E402
 
 #: examples per property (HYPOTHESIS_PROFILE=deep for a deeper run)
 PROP = settings(max_examples=PROPERTY_EXAMPLES(60))
-NAMED = {"magic", "hash", "size", "checksum", "count", "dt", "sample", "reserved"}
+NAMED = {"magic", "hash", "size", "checksum", "count", "dt", "sample", "reserved", "nq"}
 finite = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6, width=64)
 
 
