@@ -1,63 +1,142 @@
-"""Speed of the pendulum identification on the shared HOAP-3 run (issue: HOAP-3 model from real data).
+"""Speed and quality of the pendulum identification (issue 14): one run and three runs jointly.
 
-    .venv/bin/python bench/bench_identify.py [--repeats 5] [--model hoap3seg [--fit m c d]]
+    .venv/bin/python bench/bench_identify.py [--repeats 5] [--de-runs 3] [--model fatip3 [--fit l m]]
 
-Least squares (Ipopt) cold (first call in the process: includes the symbolic derivation) and warm,
-and Differential Evolution to its convergence criterion (scipy tol 1e-8, maxiter 1000), seeded.
-``--model``: any generated model whose joints are the recording's (ankle, knee, hip), from robot.toml's
-first parameter set for it (start, total mass, the held parameters); ``--fit``: what is fitted (kinds,
-names or labels; default: everything the model has); the identifiability analysis is printed too.
+1. The shared HOAP-3 run, commanded vs encoder angles: fit RMSE, parameters on a bound, the
+   cross-validation by contiguous blocks (held-out RMSE of the fit, of Table I, of the fit with the
+   prior Table I +- 10 %).
+2. Three simulated stand-ups (the SIL on three posture plans, a known pendulum unlike Table I, written
+   as HOAP-3 logs and read back as run folders by hoap3.runs.load_runs): joint least squares cold
+   (first fit of these samples: build + JIT compile) and warm (the solver built; median of
+   ``--repeats``), DE over the three runs (seeds 1..N, median), leave-one-run-out cross-validation
+   cold (a new problem) and after the joint fit (the CLI's order), the truth against the intervals.
+Times are wall-clock medians of runs in this process (the machine is shared: compare the ratios).
 """
 from __future__ import annotations
 
 import argparse
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from derive import DEFAULT_MODEL, Model  # noqa: E402
+from hoap3 import identify as ident  # noqa: E402
 from hoap3 import load_robot  # noqa: E402
-from hoap3.identify import fit_names, identifiability, identify_de, identify_lsq, load_identification_data, rmse  # noqa: E402
+from hoap3.crossval import cross_validate  # noqa: E402
+from hoap3.identify import Prior, fit_names, identifiability, identify_de, identify_lsq, load_identification_data  # noqa: E402
+
+#: the simulated pendulum (tests/test_runs.py's known truth) and three posture plans
+TRUTH = {"m": [0.70, 0.75, 3.45605], "l": [0.170, 0.255, 0.260]}
+PLANS = ({"lean": 0.25, "t_lean": 1.2, "duration": 3.0}, {"lean": 0.25, "t_lean": 1.2, "duration": 2.6, "tilt": 0.05},
+         {"lean": 0.20, "t_lean": 1.4, "duration": 3.2})
+
+
+def _on_bounds(res) -> str:
+    return ", ".join(res.not_identified) or "none"
+
+
+def real_run(data_dir, model, fit, prior) -> None:
+    print("== the shared HOAP-3 run: commanded vs encoder angles ==")
+    print("| angles | fit RMSE mm | on a bound | CV held-out: fit mm | Table I mm | fit with prior mm |")
+    print("|---|---|---|---|---|---|")
+    for angles in ("commanded", "encoders"):
+        data = load_identification_data(data_dir, model=model, angles=angles)
+        res = identify_lsq(data, model=model, fit=fit)
+        cv = cross_validate([data], prior=prior, model=model, fit=fit)
+        print(f"| {angles} | {res.rmse * 1e3:.2f} | {_on_bounds(res)} | {cv.mean('rmse_identified_mm'):.2f} | "
+              f"{cv.mean('rmse_reference_mm'):.2f} | {cv.mean('rmse_prior_mm'):.2f} |")
+        print("  " + cv.verdict())
+
+
+def simulated_runs(folder: Path, model) -> tuple:
+    from hoap3.export import template_sequence
+    from hoap3.runs import load_runs
+    from hoap3.sil import run_sil, write_sil_run
+    from sim.plans import posture_plan
+    robot = load_robot()
+    p = model.pack({"g": robot.g, "h": robot.ankle_height, **TRUTH})
+    for i, plan in enumerate(PLANS):
+        t, q, qd, qdd = posture_plan(model, **plan)
+        sil = run_sil(t, q, qd, qdd, p, robot.torque_limits(model, "peak"), robot.support, plan["t_lean"] + 0.2,
+                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=2)
+        write_sil_run(folder / f"plan{i}", sil, meta={"params": p, "plan": plan})
+    runs = load_runs([folder / f"plan{i}" for i in range(len(PLANS))], model=model, angles="encoders",
+                     diff_window_s=0.05)
+    return p, runs
+
+
+def three_runs(model, args, prior) -> None:
+    print("\n== three simulated runs (SIL, known truth), measured angles ==")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        p, runs = simulated_runs(Path(tmp), model)
+        print(f"simulated and read back in {time.perf_counter() - t0:.1f} s: "
+              + ", ".join(f"{r.description['run']} ({int(r.window.sum())} samples)" for r in runs))
+    truth = np.array([p[model.index(n)] for n in fit_names(model)])
+    total = float(np.sum(model.masses(p)))
+    kw = dict(model=model, total_mass=total, fit=args.fit)
+    ident._PROBLEMS.clear()
+    t0 = time.perf_counter()
+    res = identify_lsq(runs, **kw)
+    cold = time.perf_counter() - t0
+    warm = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        identify_lsq(runs, **kw)
+        warm.append(time.perf_counter() - t0)
+    print(res.summary())
+    print(f"least squares over 3 runs: cold {cold:.2f} s (build + compile), warm median {statistics.median(warm):.3f} s "
+          f"over {len(warm)} (target <= 1 s); ratio cold/warm {cold / statistics.median(warm):.0f}x")
+    info = identifiability(runs, res.theta, model=model, fit=args.fit, total_mass=total)
+    for k, v in info["intervals"].items():
+        tv = truth[list(info["intervals"]).index(k)]
+        inside = v["lo"] <= tv <= v["hi"]
+        print(f"  {k}: {v['value']:.4f} [{v['lo']:.4f}, {v['hi']:.4f}] {v['method']}; truth {tv:.4f} "
+              f"{'inside' if inside else 'OUTSIDE'}; " + ("identified" if v["identified"] else f"NOT IDENTIFIED ({v['why']})"))
+    cv_after = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        cv = cross_validate(runs, model=model, total_mass=total, fit=args.fit)
+        cv_after.append(time.perf_counter() - t0)
+    ident._PROBLEMS.clear()
+    t0 = time.perf_counter()
+    cross_validate(runs, model=model, total_mass=total, fit=args.fit)
+    cv_cold = time.perf_counter() - t0
+    print(cv.markdown())
+    print(f"cross-validation of 3 runs (least squares): after the joint fit median {statistics.median(cv_after):.2f} s, "
+          f"cold (new problem, compile included) {cv_cold:.2f} s (target <= 5 s)")
+    cvp = cross_validate(runs, model=model, total_mass=total, fit=args.fit, prior=prior)
+    print("with the prior: " + cvp.verdict())
+    de = [identify_de(runs, seed=s, **kw) for s in range(1, args.de_runs + 1)]
+    for d in de:
+        print(f"DE: RMSE {d.rmse * 1e3:.3f} mm, {d.nit} generations, {d.nfev} evaluations, {d.wall_time:.1f} s")
+    print(f"DE over 3 runs: median {statistics.median(d.wall_time for d in de):.1f} s (target <= 30 s); ratio DE / LSQ "
+          f"warm {statistics.median(d.wall_time for d in de) / statistics.median(warm):.0f}x")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hoap3"))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--model", default=DEFAULT_MODEL)
     ap.add_argument("--fit", nargs="*", default=None, help="what to fit: kinds (m l c d I), names or labels")
     ap.add_argument("--de-runs", type=int, default=3, help="seeded DE runs (seeds 1..N)")
-    ap.add_argument("--de-maxiter", type=int, default=1000)
+    ap.add_argument("--skip-real", action="store_true")
+    ap.add_argument("--skip-sim", action="store_true")
     args = ap.parse_args()
     model = Model.load(args.model)
-    kw = {"model": model, "fit": args.fit}
-    t0 = time.perf_counter()
-    data = load_identification_data(args.data, model=model)
-    cold = identify_lsq(data, **kw)
-    t_cold = time.perf_counter() - t0
-    warm = [identify_lsq(data, **kw).wall_time for _ in range(args.repeats)]
-    r = load_robot()
-    p_ref = r.model_params(model)
-    ref = rmse(data, p_ref[[model.index(n) for n in fit_names(model)]], model=model)
-    print(f"model {model.name}; window: {data.description}")
-    print(f"reference ({next(iter(r.parameter_sets(model)))}) RMSE on this window: {ref * 1e3:.2f} mm")
-    print(cold.summary())
-    info = identifiability(data, cold.theta, model=model, fit=args.fit)
-    print(f"identifiability: singular values {', '.join(f'{v:.3g}' for v in info['singular_values'])}; flat "
-          f"directions {info['flat_directions']}; held {info['held']}; condition with the scale fixed "
-          f"{info['condition_scale_fixed']:.3g}")
-    print(f"least squares: RMSE {cold.rmse * 1e3:.3f} mm; cold (load + derive + solve) {t_cold:.2f} s, "
-          f"warm median {statistics.median(warm):.2f} s over {len(warm)} (target <= 2 s)", flush=True)
-    de_runs = [identify_de(data, maxiter=args.de_maxiter, seed=s, **kw) for s in range(1, args.de_runs + 1)]
-    for d in de_runs:
-        print(f"DE: RMSE {d.rmse * 1e3:.3f} mm, {d.nit} generations, {d.nfev} evaluations, {d.wall_time:.1f} s")
-    print(f"DE median wall time {statistics.median(d.wall_time for d in de_runs):.1f} s (target <= 60 s); "
-          f"ratio DE / LSQ warm {statistics.median(d.wall_time for d in de_runs) / statistics.median(warm):.0f}x")
+    prior = Prior(spread=0.10)
+    if not args.skip_real:
+        real_run(args.data, model, args.fit, prior)
+    if not args.skip_sim:
+        three_runs(model, args, prior)
 
 
 if __name__ == "__main__":

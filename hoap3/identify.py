@@ -338,13 +338,18 @@ class _Problem:
         g, h = float(model.param(p_ref, "g")), float(model.param(p_ref, "h"))
         zf = zmp_function(zmp_mode, h, g, model, p_ref).map(self.k, "serial")
         uf = _torque_function(model, p_ref).map(self.k, "serial")
-        Q, QD, QDD = (ca.DM(a.T) for a in (q, qd, qdd))
-        pred = zf(Q, QD, QDD, ca.repmat(th, 1, self.k)).T
-        u = uf(Q, QD, QDD, ca.repmat(th, 1, self.k))
+        # the samples are a parameter of the functions, not constants in them: the JIT-compiled code is one
+        # loop over the samples whatever their number (small, quick to compile)
+        n = model.n
+        self.data = ca.DM(np.vstack([q.T, qd.T, qdd.T, z[None, :]]))
+        D = ca.MX.sym("data", 3 * n + 1, self.k)
+        self._data_sym = D
+        pred = zf(D[:n, :], D[n:2 * n, :], D[2 * n:3 * n, :], ca.repmat(th, 1, self.k)).T
+        u = uf(D[:n, :], D[n:2 * n, :], D[2 * n:3 * n, :], ca.repmat(th, 1, self.k))
         self.theta = th
-        self.residual_expr = pred - ca.DM(z)
+        self.residual_expr = pred - D[3 * n, :].T
         self.u_expr = ca.vec(u)          # sample-major: u_1..u_N of sample 1, then sample 2, ...
-        self.residual = ca.Function("residual", [th], [self.residual_expr])
+        self._residual = ca.Function("residual", [th, D], [self.residual_expr])
         w = ca.MX.sym("w", self.k)
         self.w = w
         self.prior_a, self.prior_theta = ca.MX.sym("prior_a", nth), ca.MX.sym("prior_theta", nth)
@@ -352,16 +357,21 @@ class _Problem:
         self.objective = 1e6 * ca.dot(w, r2) / ca.sum1(w) + ca.sumsqr(self.prior_a * (th - self.prior_theta))
         active = ca.repmat(ca.gt(w, 0).T, model.n, 1)
         with _jit_build():
-            self.rmse_and_u = ca.Function("rmse_u", [th, w], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
-                                                             ca.mmax(ca.fabs(u) * active)], _jit_options())
+            self._rmse_and_u = ca.Function("rmse_u", [th, w, D], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
+                                                                 ca.mmax(ca.fabs(u) * active)], _jit_options())
         self._ones = ca.DM.ones(self.k)
         self._solvers: dict = {}
 
-    @property
-    def jac(self) -> ca.Function:
+    def residual(self, theta) -> ca.DM:
+        """Model minus measured ZMP [m] of every stacked windowed sample."""
+        return self._residual(theta, self.data)
+
+    def jac(self, theta) -> ca.DM:
+        """d residual / d theta (K x n)."""
         if not hasattr(self, "_jac"):
-            self._jac = ca.Function("residual_jacobian", [self.theta], [ca.jacobian(self.residual_expr, self.theta)])
-        return self._jac
+            self._jac = ca.Function("residual_jacobian", [self.theta, self._data_sym],
+                                    [ca.jacobian(self.residual_expr, self.theta)])
+        return self._jac(theta, self.data)
 
     def weights(self, run_weights: str = "sample", weights=None) -> np.ndarray:
         """Per-sample weights: ``sample`` (each sample counts once: a longer run counts more) or ``run``
@@ -381,7 +391,7 @@ class _Problem:
 
     def evaluate(self, theta, w=None) -> tuple[float, float]:
         """(ZMP RMSE [m], max |u| [N m]) over the samples of weight > 0 (default: all, equally)."""
-        r, u = self.rmse_and_u(theta, self._ones if w is None else w)
+        r, u = self._rmse_and_u(theta, self._ones if w is None else w, self.data)
         return float(r), float(u)
 
     def solver(self, il, im, with_torque: bool, verbose: bool = False):
@@ -394,7 +404,8 @@ class _Problem:
             opts = {"ipopt.print_level": 5 if verbose else 0, "print_time": False, "ipopt.tol": 1e-10,
                     "ipopt.max_iter": 200, "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0,
                     "ipopt.constr_viol_tol": 1e-10, **_jit_options()}
-            nlp = {"x": th, "f": self.objective, "g": g, "p": ca.vertcat(self.w, self.prior_a, self.prior_theta)}
+            nlp = {"x": th, "f": self.objective, "g": g,
+                   "p": ca.vertcat(self.w, self.prior_a, self.prior_theta, ca.vec(self._data_sym))}
             with _jit_build():
                 self._solvers[key] = ca.nlpsol("ident", "ipopt", nlp, opts)
         return self._solvers[key]
@@ -592,7 +603,8 @@ def identify_lsq(data, theta0=None, total_mass: float | None = None, zmp_mode: s
         umax_b = np.where(active, bounds.torque_max, np.inf) if with_torque else np.zeros(0)
         solver = prob.solver(il, im, with_torque, verbose)
         sol = solver(x0=theta0, lbx=lbx, ubx=ubx, lbg=np.concatenate([[0.0, total_mass], -umax_b]),
-                     ubg=np.concatenate([[bounds.sum_length_max, total_mass], umax_b]), p=np.concatenate([w, a, mean]))
+                     ubg=np.concatenate([[bounds.sum_length_max, total_mass], umax_b]),
+                     p=ca.vertcat(np.concatenate([w, a, mean]), ca.vec(prob.data)))
         stats = solver.stats()
         iters += int(stats["iter_count"])
         rounds.append("with torque limits" if with_torque else "without torque limits")
