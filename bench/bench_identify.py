@@ -15,6 +15,7 @@ Times are wall-clock medians of runs in this process (the machine is shared: com
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -36,6 +37,13 @@ from hoap3.identify import Prior, fit_names, identifiability, identify_de, ident
 TRUTH = {"m": [0.70, 0.75, 3.45605], "l": [0.170, 0.255, 0.260]}
 PLANS = ({"lean": 0.25, "t_lean": 1.2, "duration": 3.0}, {"lean": 0.25, "t_lean": 1.2, "duration": 2.6, "tilt": 0.05},
          {"lean": 0.20, "t_lean": 1.4, "duration": 3.2})
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (the JIT's compiler): on the shared machine
+    the wall-clock time waits for the other engineers' jobs, the CPU time does not."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def _on_bounds(res) -> str:
@@ -65,7 +73,8 @@ def simulated_runs(folder: Path, model) -> tuple:
     for i, plan in enumerate(PLANS):
         t, q, qd, qdd = posture_plan(model, **plan)
         sil = run_sil(t, q, qd, qdd, p, robot.torque_limits(model, "peak"), robot.support, plan["t_lean"] + 0.2,
-                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=2)
+                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=2, encoder_noise=0,
+                      fsr_noise=0.0)
         write_sil_run(folder / f"plan{i}", sil, meta={"params": p, "plan": plan})
     runs = load_runs([folder / f"plan{i}" for i in range(len(PLANS))], model=model, angles="encoders",
                      diff_window_s=0.05)
@@ -83,42 +92,51 @@ def three_runs(model, args, prior) -> None:
     total = float(np.sum(model.masses(p)))
     kw = dict(model=model, total_mass=total, fit=args.fit)
     ident._PROBLEMS.clear()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     res = identify_lsq(runs, **kw)
-    cold = time.perf_counter() - t0
-    warm = []
+    cold, cold_cpu = time.perf_counter() - t0, _cpu() - c0
+    warm, warm_cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         identify_lsq(runs, **kw)
         warm.append(time.perf_counter() - t0)
+        warm_cpu.append(_cpu() - c0)
     print(res.summary())
-    print(f"least squares over 3 runs: cold {cold:.2f} s (build + compile), warm median {statistics.median(warm):.3f} s "
-          f"over {len(warm)} (target <= 1 s); ratio cold/warm {cold / statistics.median(warm):.0f}x")
+    print(f"least squares over 3 runs: cold {cold:.2f} s wall, {cold_cpu:.2f} s CPU (build + compile); warm median "
+          f"{statistics.median(warm):.3f} s wall, {statistics.median(warm_cpu):.3f} s CPU over {len(warm)} (target <= 1 s); "
+          f"ratio cold/warm (wall) {cold / statistics.median(warm):.0f}x")
     info = identifiability(runs, res.theta, model=model, fit=args.fit, total_mass=total)
     for k, v in info["intervals"].items():
         tv = truth[list(info["intervals"]).index(k)]
         inside = v["lo"] <= tv <= v["hi"]
         print(f"  {k}: {v['value']:.4f} [{v['lo']:.4f}, {v['hi']:.4f}] {v['method']}; truth {tv:.4f} "
               f"{'inside' if inside else 'OUTSIDE'}; " + ("identified" if v["identified"] else f"NOT IDENTIFIED ({v['why']})"))
-    cv_after = []
+    cv_after, cv_after_cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         cv = cross_validate(runs, model=model, total_mass=total, fit=args.fit)
         cv_after.append(time.perf_counter() - t0)
+        cv_after_cpu.append(_cpu() - c0)
     ident._PROBLEMS.clear()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     cross_validate(runs, model=model, total_mass=total, fit=args.fit)
-    cv_cold = time.perf_counter() - t0
+    cv_cold, cv_cold_cpu = time.perf_counter() - t0, _cpu() - c0
     print(cv.markdown())
-    print(f"cross-validation of 3 runs (least squares): after the joint fit median {statistics.median(cv_after):.2f} s, "
-          f"cold (new problem, compile included) {cv_cold:.2f} s (target <= 5 s)")
+    print(f"cross-validation of 3 runs (least squares): after the joint fit median {statistics.median(cv_after):.2f} s wall, "
+          f"{statistics.median(cv_after_cpu):.2f} s CPU; cold (new problem, compile included) {cv_cold:.2f} s wall, "
+          f"{cv_cold_cpu:.2f} s CPU (target <= 5 s)")
     cvp = cross_validate(runs, model=model, total_mass=total, fit=args.fit, prior=prior)
     print("with the prior: " + cvp.verdict())
-    de = [identify_de(runs, seed=s, **kw) for s in range(1, args.de_runs + 1)]
-    for d in de:
-        print(f"DE: RMSE {d.rmse * 1e3:.3f} mm, {d.nit} generations, {d.nfev} evaluations, {d.wall_time:.1f} s")
-    print(f"DE over 3 runs: median {statistics.median(d.wall_time for d in de):.1f} s (target <= 30 s); ratio DE / LSQ "
-          f"warm {statistics.median(d.wall_time for d in de) / statistics.median(warm):.0f}x")
+    de, de_cpu = [], []
+    for s in range(1, args.de_runs + 1):
+        c0 = _cpu()
+        de.append(identify_de(runs, seed=s, **kw))
+        de_cpu.append(_cpu() - c0)
+    for d, c in zip(de, de_cpu):
+        print(f"DE: RMSE {d.rmse * 1e3:.3f} mm, {d.nit} generations, {d.nfev} evaluations, {d.wall_time:.1f} s wall, "
+              f"{c:.1f} s CPU")
+    print(f"DE over 3 runs: median {statistics.median(d.wall_time for d in de):.1f} s wall, {statistics.median(de_cpu):.1f} s "
+          f"CPU (target <= 30 s); ratio DE / LSQ warm (wall) {statistics.median(d.wall_time for d in de) / statistics.median(warm):.0f}x")
 
 
 def main() -> None:

@@ -275,6 +275,9 @@ def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "ls
         return p_ref, label
     try:
         prior = Prior.parse(icfg["prior"])
+        if prior is not None and prior.reference not in sets:
+            raise ValueError(f"prior reference {prior.reference!r}: model {model.name}'s parameter sets "
+                             f"(hoap3/robot.toml) are {', '.join(sets)}")
     except ValueError as exc:
         raise InputError(f"[identification] prior = {icfg['prior']!r}: {exc}") from None
     choice = icfg["fit"]
