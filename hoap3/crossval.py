@@ -19,10 +19,14 @@ import numpy as np
 
 from .atomic import save_figure
 from .identify import (Bounds, Prior, _problem_for, _resolve, _theta_ref, as_runs, identify_de, identify_lsq,
-                       labels, run_label)
+                       labels)
 from .robot import Robot, load_robot
 
 __all__ = ["CVFold", "CVResult", "cross_validate", "plot_cv"]
+
+#: a held-out RMSE within 1 % of another is the same (the folds' fits converge to 1e-10; 1 % is what a
+#: user could notice in a ZMP plot of a few mm)
+_SAME = 0.01
 
 
 @dataclass
@@ -106,7 +110,7 @@ class CVResult:
         if self.prior:
             c = self.mean("rmse_prior_mm")
             s += (f"; with the prior {self.prior}: {c:.2f} mm: the prior "
-                  + ("helps" if c < a * (1 - 1e-3) else "does not help" if c > a * (1 + 1e-3) else "changes nothing")
+                  + ("helps" if c < a * (1 - _SAME) else "does not help" if c > a * (1 + _SAME) else "changes nothing")
                   + f" ({(c - a) / a * 100:+.1f} %)")
         return s
 
