@@ -304,7 +304,7 @@ def sil_runs(tmp_path_factory):
     for i, plan in enumerate(PLANS):
         t, q, qd, qdd = posture_plan(model, **plan)
         sil = run_sil(t, q, qd, qdd, p, robot.torque_limits(model, "peak"), robot.support, plan["t_lean"] + 0.2,
-                      template_sequence(robot).joints[0], model=model, settle_s=0.1, substeps=2, encoder_noise=0,
+                      template_sequence(robot).joints[0], model=model, settle_s=0.1, encoder_noise=0,
                       fsr_noise=0.0)
         run = write_sil_run(root / f"plan{i}", sil, meta={"params": p, "plan": plan})
         out.append((sil, run))
@@ -396,13 +396,16 @@ def _standard_errors(data_list, theta, fit_rmse, model):
     return fit_rmse * np.sqrt(np.diag(C) * J.shape[0] / k_eff)
 
 
-def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_errors(sil_runs):
+def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_errors(sil_runs, monkeypatch):
     """The pendulum identified from two SIL runs of different plans (their logs read like a real run's,
     measured angles: in the SIL they are the plant's within the quantisation), the mass scale fixed to
     the truth's and the fit started far from it: every parameter within 3 predicted standard errors of
     the truth, where the start was more than 3 away for several; the fit's RMSE no worse than the
     truth's."""
-    from hoap3.identify import IdentificationData, fit_names, identify_lsq, rmse
+    from hoap3 import identify
+    from hoap3.identify import fit_names, identify_lsq, rmse
+    # CasADi's virtual machine, not a JIT build of the problem: the same numbers, 0.9 s instead of 14 s cold
+    monkeypatch.setitem(identify._JIT, "opts", {})
     model, robot, p, runs = sil_runs
     # a 0.05 s differentiation window: the SIL's servos move the links with content the default 0.1 s
     # smooths away (with it the fit is biased: m1 3.7 predicted errors off; 0.05 s: within 2)
@@ -411,13 +414,23 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     truth = np.array([p[model.index(n)] for n in fit_names(model)])
     total = float(np.sum(model.masses(p)))
     start = np.array([0.12, 0.30, 0.27, 1.6, 1.2, total - 2.8])
-    # the single-run fit on both runs' samples (each run's own seat-off window); the joint multi-run fit
-    # (identfit's identify_lsq(list, ...)) takes the list
-    cat = IdentificationData(*(np.concatenate([getattr(d, f) for d in data]) for f in ("t", "q", "qd", "qdd", "zmp", "window")),
-                             data[0].seat_off_t, {"runs": [d.description["run"] for d in data]})
-    res = identify_lsq(cat, theta0=start, total_mass=total, model=model)
+    res = identify_lsq(data, theta0=start, total_mass=total, model=model)      # the joint fit over the runs
     assert res.success
     se = _standard_errors(data, res.theta, res.rmse, model)
     assert np.all(np.abs(res.theta - truth) <= 3 * se), ((res.theta - truth) / se).round(2)
     assert np.sum(np.abs(start - truth) > 3 * se) >= 3               # the start was not already the answer
-    assert res.rmse <= rmse(cat, truth, model=model) + 1e-9
+    assert res.rmse <= rmse(data, truth, model=model) + 1e-9
+
+
+def test_differing_zmp_files_are_refused_and_can_be_left_out(shared, tmp_path):
+    """A second left-foot ZMP file with other values: refused naming both and the option; zmp=False reads
+    the run without ZMP files (they are optional), zmp=(left, None) with the chosen left one only."""
+    d = _flat(shared, tmp_path / "run")
+    shutil.copyfile(d / "ZMP_left_leg", d / "zmp_left_v2")
+    _edit(d / "zmp_left_v2", lambda ls: _set(ls, 5, 1, "-30.5", sep=" "))
+    with pytest.raises(HoapFileError, match=r"ZMP_left_leg and .*zmp_left_v2 are both the left foot's ZMP file and hold "
+                                            r"different data; pick one with zmp=\(LEFT, RIGHT\)"):
+        find_run(d)
+    assert set(find_run(d, zmp=False).paths) == {"sequence", "encoders", "sensors"}
+    run = find_run(d, zmp=(d / "ZMP_left_leg", None))
+    assert run["zmp_left"] == d / "ZMP_left_leg" and "zmp_right" not in run.paths
