@@ -145,7 +145,10 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
 
 def _bootstrap_fit(job: dict):
     """One bootstrap refit (a module-level function so that a process pool can run it)."""
-    res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **job["kw"])
+    from derive import Model
+    kw = dict(job["kw"])
+    kw["model"] = Model.load(kw.pop("model_name"), root=kw.pop("model_root"))
+    res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **kw)
     return res.theta if res.success else None
 
 
@@ -170,8 +173,8 @@ def bootstrap(data, theta0, n: int = 20, block_s: float = 0.2, seed: int = 0,
         plans.append((offset, k, b))
         offset += k
     jobs = []
-    kw = dict(zmp_mode=zmp_mode, total_mass=total_mass, model=model, p_ref=p, fit=fit, prior=prior,
-              run_weights=run_weights)
+    kw = dict(zmp_mode=zmp_mode, total_mass=total_mass, model_name=model.name, model_root=str(model.root), p_ref=p,
+              fit=fit, prior=prior, run_weights=run_weights)   # plain data: a job may be pickled to a worker
     for _ in range(n):
         counts = np.zeros(offset)
         for off, k, b in plans:

@@ -158,3 +158,18 @@ def test_bootstrap_runs_through_the_given_map(windows):
     b = bootstrap(windows, theta0, n=3, seed=2)
     assert calls == [3] and a["n"] == b["n"] == 3
     assert a["mean"] == pytest.approx(b["mean"], rel=1e-9)
+
+
+def test_bootstrap_jobs_are_plain_data(windows):
+    """What an executor sends to a worker is pickled: a bootstrap job survives it and refits the same."""
+    import pickle
+    from hoap3.identifiability import _bootstrap_fit
+    jobs = []
+
+    def grab(f, js):
+        jobs.extend(js)
+        return [f(j) for j in jobs]
+    theta0 = identify_lsq(windows).theta
+    bootstrap(windows, theta0, n=2, seed=4, map=grab)
+    again = pickle.loads(pickle.dumps(jobs[0]))
+    assert _bootstrap_fit(again) == pytest.approx(_bootstrap_fit(jobs[0]), abs=1e-12)
