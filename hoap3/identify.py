@@ -290,6 +290,19 @@ class _jit_build:
         return False
 
 
+def _built(make, opts: dict):
+    """``make(opts)`` JIT-compiled when the compiler works, else (or when this compile fails)
+    interpreted by CasADi: the same function, slower."""
+    jit = _jit_options()
+    if jit:
+        try:
+            with _jit_build():
+                return make({**opts, **jit})
+        except RuntimeError:
+            pass
+    return make(dict(opts))
+
+
 def _jit_options() -> dict:
     if "opts" not in _JIT:
         _JIT["opts"] = {}
@@ -356,9 +369,8 @@ class _Problem:
         r2 = self.residual_expr ** 2
         self.objective = 1e6 * ca.dot(w, r2) / ca.sum1(w) + ca.sumsqr(self.prior_a * (th - self.prior_theta))
         active = ca.repmat(ca.gt(w, 0).T, model.n, 1)
-        with _jit_build():
-            self._rmse_and_u = ca.Function("rmse_u", [th, w, D], [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)),
-                                                                 ca.mmax(ca.fabs(u) * active)], _jit_options())
+        outs = [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)), ca.mmax(ca.fabs(u) * active)]
+        self._rmse_and_u = _built(lambda opts: ca.Function("rmse_u", [th, w, D], outs, opts), {})
         self._ones = ca.DM.ones(self.k)
         self._solvers: dict = {}
 
@@ -403,11 +415,10 @@ class _Problem:
             g = ca.vertcat(sum(th[j] for j in il), sum(th[j] for j in im), *([self.u_expr] if with_torque else []))
             opts = {"ipopt.print_level": 5 if verbose else 0, "print_time": False, "ipopt.tol": 1e-10,
                     "ipopt.max_iter": 200, "ipopt.sb": "yes", "ipopt.bound_relax_factor": 0.0,
-                    "ipopt.constr_viol_tol": 1e-10, **_jit_options()}
+                    "ipopt.constr_viol_tol": 1e-10}
             nlp = {"x": th, "f": self.objective, "g": g,
                    "p": ca.vertcat(self.w, self.prior_a, self.prior_theta, ca.vec(self._data_sym))}
-            with _jit_build():
-                self._solvers[key] = ca.nlpsol("ident", "ipopt", nlp, opts)
+            self._solvers[key] = _built(lambda o: ca.nlpsol("ident", "ipopt", nlp, o), opts)
         return self._solvers[key]
 
     def p_of(self, theta) -> np.ndarray:
