@@ -16,7 +16,7 @@ __all__ = ["identifiability", "bootstrap"]
 def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = None,
                     profile_steps: int = 21, model=None, p_ref=None, fit=None, run_weights: str = "sample",
                     weights=None, bounds: "Bounds | None" = None, total_mass: float | None = None,
-                    rise: float = 0.01, max_relative: float = 0.25) -> dict:
+                    rise: float = 0.01, max_relative: float = 0.25, prior: dict | None = None) -> dict:
     """What the ZMP of one run or several (stacked as in :func:`identify_lsq`, same ``run_weights`` and
     ``weights``) determines about theta (:func:`fit_names` of ``model``).
 
@@ -39,6 +39,9 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
       (``method`` ``profile``: exact RMSE, no linearisation; ``at least`` when the profile's +-50 %
       log-steps end inside the 1 %).  Not identified too: a parameter on a bound of ``bounds`` (default
       :class:`Bounds`), in a flat direction (interval unbounded), or held.
+      ``prior``: a fit's ``extra["prior"]`` (:func:`identify_lsq` with a :class:`Prior`): the intervals
+      are then those of the fit's objective, data and prior (the prior's curvature added to J'J), and
+      the identified flag says what data and prior together determine.
     """
     robot, model, p, prob, _ = _setup(data, model, robot, zmp_mode, p_ref, None)
     bounds = Bounds() if bounds is None else bounds
@@ -85,11 +88,17 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
     sum_key = "+".join(labs[use[i]] for i in il)
     if sum_key in nid:
         rows.append(np.array([sc[j] if k == "l" else 0.0 for j, k in zip(use, kinds)]))
+    P = np.zeros((len(use), len(use)))     # the prior's curvature in SSE units: s^2 (scale / sigma)^2
+    if prior:
+        s2 = (float(prior["noise_mm"]) * 1e-3) ** 2
+        sig = np.array([prior["sigma"][labs[j]] for j in use])
+        P = np.diag(s2 * (sc[use] / sig) ** 2)
+
     def local(C):
         free_b = np.linalg.svd(C)[2][np.linalg.matrix_rank(C):].T
         if not free_b.shape[1]:
             return np.zeros((len(use), len(use))), np.zeros(len(use), bool), np.zeros(len(use), bool)
-        lam, vec = np.linalg.eigh((J @ free_b).T @ (J @ free_b))
+        lam, vec = np.linalg.eigh((J @ free_b).T @ (J @ free_b) + free_b.T @ P @ free_b)
         seen = lam > 1e-12 * lam.max()
         cov = free_b @ (vec[:, seen] / lam[seen]) @ vec[:, seen].T @ free_b.T
         flat_ = np.abs(free_b @ vec[:, ~seen]).max(axis=1) >= 0.05 if (~seen).any() else np.zeros(len(use), bool)
@@ -140,7 +149,8 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
             "mass_scale": {"identified": False, "total_mass_kg": mass,
                            "why": "the ZMP does not change when all masses (and inertias) scale together: fixed "
                                   f"by the total mass {mass:.3f} kg"},
-            "intervals": intervals, "interval_rise": rise, "runs": list(prob.labels)}
+            "intervals": intervals, "interval_rise": rise, "runs": list(prob.labels),
+            "intervals_with_prior": bool(prior)}
 
 
 def _bootstrap_fit(job: dict):

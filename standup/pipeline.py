@@ -305,7 +305,7 @@ def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "ls
         ls = identify_de(runs, zmp_mode=icfg["zmp"], seed=ctx.cfg["baseline"]["seed"], **kw)
     else:
         ls = identify_lsq(runs, zmp_mode=icfg["zmp"], prior=prior, **kw)
-    info = identifiability(runs, ls.theta, icfg["zmp"], **kw)
+    info = identifiability(runs, ls.theta, icfg["zmp"], prior=ls.extra.get("prior"), **kw)
     boot = bootstrap(runs, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], prior=prior, **kw)
     from hoap3.identify import _theta_ref   # the reference set in the fit's order (same total mass)
     theta_ref = _theta_ref(model, p_ref, model.total_mass(p_ref))
