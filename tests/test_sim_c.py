@@ -90,9 +90,11 @@ def test_c_loop_stops_where_the_python_loop_does_when_the_robot_falls(monkeypatc
 
 def test_sil_c_loop_gives_the_python_loops_run():
     """The SIL (plant: the generated forward dynamics in C; the Python loop: the CasADi function) for
-    the pendulum and the model with COM offsets and inertias: equal runs, to the last bit.  (Only a
-    plant that falls over, its vertical force <= 0, differs: the generated ZMP is then NaN, CasADi's
-    a number.)"""
+    the pendulum and the model with COM offsets and inertias: equal runs, the discrete signals (states,
+    faults, commands, encoder counts) exactly and the continuous ones to rounding (1e-12: the generated
+    C is the Newton-Euler form with its own sin/cos, CasADi's function evaluates the same expressions in
+    another order; measured 2e-15 N m on the torques).  (A plant that falls over, its vertical force
+    <= 0, differs: the generated ZMP is then NaN, CasADi's a number.)"""
     from types import SimpleNamespace
     from hoap3.sil import run_sil
     r = load_robot()
@@ -104,12 +106,19 @@ def test_sil_c_loop_gives_the_python_loops_run():
         kw = dict(model=model, seed=5, settle_s=0.05, delay_cycles=2)
         c = run_sil(*args, **kw)
         py = run_sil(*args, loop="python", noise_upfront=True, **kw)
-        for f in ("t", "q", "u", "zmp", "zmp_measured", "states", "faults", "commands", "encoders", "fsr_right_raw",
-                  "fsr_left_raw"):
+        for f in ("t", "states", "faults", "commands", "encoders"):
             assert np.array_equal(getattr(c, f), getattr(py, f), equal_nan=True), (name, f)
+        for f in ("q", "u", "zmp", "zmp_measured", "fsr_right_raw", "fsr_left_raw"):
+            np.testing.assert_allclose(getattr(c, f), getattr(py, f), rtol=1e-12, atol=1e-12, err_msg=f"{name} {f}")
         assert np.ptp(c.q[:, -1]) > 0.01 and np.all(np.isfinite(c.zmp))      # the trunk moved, the plant stood
         pr = SimpleNamespace(support=r.support, u_max=r.torque_limits(model, "peak"))
-        assert c.summary(pr) == py.summary(pr)
+        sc, sp = c.summary(pr), py.summary(pr)
+        assert sc.keys() == sp.keys()
+        for k in sc:
+            if isinstance(sc[k], (bool, str)):
+                assert sc[k] == sp[k], k
+            else:
+                np.testing.assert_allclose(sc[k], sp[k], rtol=1e-12, atol=1e-12, err_msg=k)
 
 
 def test_c_sensor_model_is_the_python_one():
