@@ -105,6 +105,7 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
         return cov, flat_, np.linalg.norm(free_b, axis=1) > 1e-9
 
     cov, unseen, movable = local(np.array(rows))
+    k_eff, sigma2 = _effective_samples(prob, theta, w)
     cov_scale, _, _ = local(wm[None, :])        # only the scale fixed: how far a parameter on a bound could move
     dsse = ((1 + rise) ** 2 - 1) * r0 ** 2 * w.sum()
     lo_p, hi_p = (moved(min(ok)), moved(max(ok))) if ok else (theta, theta)
@@ -117,7 +118,9 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
             continue
         i = use.index(j)
         half = float(np.sqrt(dsse * cov[i, i]) * sc[j])
-        row = {"value": v, "lo": v - half, "hi": v + half, "method": "linearised", "identified": True, "why": ""}
+        row = {"value": v, "lo": v - half, "hi": v + half, "method": "linearised", "identified": True, "why": "",
+               "se": float(np.sqrt(sigma2 * cov[i, i]) * sc[j]),
+               "se_unconstrained": float(np.sqrt(sigma2 * cov_scale[i, i]) * sc[j])}
         if not movable[i] and lab not in nid:
             row.update(identified=False, why="fixed by the constraints (the total mass and the parameters on their "
                                              "bounds), not by the data")
@@ -150,7 +153,38 @@ def identifiability(data, theta, zmp_mode: str = "eq1", robot: Robot | None = No
                            "why": "the ZMP does not change when all masses (and inertias) scale together: fixed "
                                   f"by the total mass {mass:.3f} kg"},
             "intervals": intervals, "interval_rise": rise, "runs": list(prob.labels),
+            "standard_errors": {"effective_samples": k_eff, "samples": int(np.count_nonzero(w)),
+                                "what": "se of each interval: the linearised covariance sigma^2 (J'J)^-1 with the "
+                                        "total mass fixed and the active bounds held (as the intervals), "
+                                        "se_unconstrained: the bounds not held (what the data alone determine); "
+                                        "sigma^2 = SSE / (K_eff - n) with K_eff the effective sample count (the "
+                                        "residual of a smoothed, quantised ZMP is correlated in time, not white)"},
             "intervals_with_prior": bool(prior)}
+
+
+def _effective_samples(prob, theta, w) -> tuple[float, float]:
+    """(effective sample count, sigma^2 of the weighted residual per effective sample) of a fit: per run,
+    K / (1 + 2 sum rho_lag) over the lags before the residual's autocorrelation first drops below 0.05
+    (at most 200 lags, the ZMP's 0.4 s at 2 ms); sigma^2 = SSE_w / (K_eff - n) with n the parameters."""
+    r = np.asarray(prob.residual(theta), dtype=float).ravel()
+    k_eff = 0.0
+    for sl in prob.slices:
+        x = r[sl][w[sl] > 0]
+        if x.size < 4 or not np.all(np.isfinite(x)):
+            k_eff += x.size
+            continue
+        x = x - x.mean()
+        den = float(x @ x)
+        rho_sum = 0.0
+        for lag in range(1, min(200, x.size - 1)):
+            rho = float(x[:-lag] @ x[lag:]) / den if den > 0 else 0.0
+            if rho < 0.05:
+                break
+            rho_sum += rho
+        k_eff += x.size / (1.0 + 2.0 * rho_sum)
+    sse = float(np.sum(w * r ** 2))
+    n = int(np.size(theta))
+    return float(k_eff), sse / max(k_eff - n, 1.0)
 
 
 def _bootstrap_fit(job: dict):

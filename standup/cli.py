@@ -111,9 +111,17 @@ def _identify(args, cfg, ctx, files=None):
         say(f"parameters of {ident['model']} ({ls.get('method')}; ZMP RMSE {ls.get('rmse_mm', float('nan')):.2f} mm; "
             f"interval: RMSE +{100 * ident['identifiability'].get('interval_rise', 0.01):g} %):")
         for k, v in iv.items():
-            say(f"  {k:>4} = {v['value']:9.4f}  [{v['lo']:9.4f}, {v['hi']:9.4f}]  ({v['method']})  "
+            se = ""
+            if isinstance(v.get("se"), float):
+                se = f"  se {v['se']:.4f}" + (f" ({v['se_unconstrained']:.4f} without the bounds)"
+                                               if v["se_unconstrained"] > 1.5 * v["se"] + 1e-12 else "")
+            say(f"  {k:>4} = {v['value']:9.4f}  [{v['lo']:9.4f}, {v['hi']:9.4f}]  ({v['method']}){se}  "
                 + ("identified" + (f" {v['why']}" if v["why"] else "") if v["identified"] else f"NOT IDENTIFIED: {v['why']}"))
         say(f"  mass scale: NOT IDENTIFIED: {ident['identifiability']['mass_scale']['why']}")
+        se = ident["identifiability"].get("standard_errors")
+        if se:
+            say(f"  se: linearised standard error, {se['effective_samples']:.0f} effective of {se['samples']} samples "
+                "(the total mass fixed, the active bounds held; without them: what the data alone determine)")
     cv = ident.get("cross_validation")
     if cv:
         say("")

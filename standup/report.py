@@ -222,7 +222,7 @@ def write_report(ctx) -> Path:
                 return ("yes" + (f" ({iv[k]['why']})" if iv[k]["why"] else "")) if iv[k]["identified"] else "no: " + iv[k]["why"]
             return "no: " + str(nid[k]) if k in nid else "yes"
         rows = [{"parameter": k, "value": ls[k], "interval": f"{_fmt(iv[k]['lo'])} .. {_fmt(iv[k]['hi'])} ({iv[k]['method']})"
-                 if k in iv else None, "bootstrap std": boot.get("std", {}).get(k),
+                 if k in iv else None, "standard error": iv.get(k, {}).get("se"), "bootstrap std": boot.get("std", {}).get(k),
                  "5 %": boot.get("p05", {}).get(k), "95 %": boot.get("p95", {}).get(k), "identified": said(k)}
                 for k in names]
         runs = ident.get("runs") or []
@@ -231,12 +231,14 @@ def write_report(ctx) -> Path:
                      + (f"; {len(runs)} run{'s' if len(runs) > 1 else ''} fitted jointly: "
                         + html.escape(", ".join(f"{r.get('run')} ({r.get('samples')} samples)" for r in runs)) if runs else "")
                      + (f"; prior {html.escape(str(ident['prior']))}" if ident.get("prior") else "") + ".</p>")
-        parts.append(_table(rows, ["parameter", "value", "interval", "bootstrap std", "5 %", "95 %", "identified"]))
+        parts.append(_table(rows, ["parameter", "value", "interval", "standard error", "bootstrap std", "5 %", "95 %",
+                                   "identified"]))
         if iv:
             parts.append(f"<p>Interval: the range over which the ZMP RMSE rises by at most "
                          f"{100 * ident['identifiability'].get('interval_rise', 0.01):g} % with the other parameters "
                          "re-fitted (linearised; one-sided from a bound; or the exact profile along the weakest "
-                         "direction). The mass scale is not identified: "
+                         "direction). Standard error: the linearised covariance with the total mass fixed and the "
+                         "bounds not held, over the residual's effective sample count. The mass scale is not identified: "
                          f"{html.escape(ident['identifiability']['mass_scale']['why'])}.</p>")
         info = ident["identifiability"]
         parts.append(f"<p>ZMP RMSE {ls['rmse_mm']:.2f} mm ({html.escape(str(ident.get('reference', 'Table I')))} on the same window: "

@@ -418,6 +418,14 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     assert res.success
     se = _standard_errors(data, res.theta, res.rmse, model)
     assert np.all(np.abs(res.theta - truth) <= 3 * se), ((res.theta - truth) / se).round(2)
+    # the tool's own identifiability analysis predicts the same errors (CasADi's Jacobian, not the
+    # differences above; its standard errors without the bounds: m1 and m2 end on mass_min here), and
+    # the truth lies within 3 of its standard errors too
+    from hoap3.identify import identifiability, labels
+    info = identifiability(data, res.theta, model=model, total_mass=total)
+    se_tool = np.array([info["intervals"][lab]["se_unconstrained"] for lab in labels(model)])
+    np.testing.assert_allclose(se_tool, se, rtol=0.25)
+    assert np.all(np.abs(res.theta - truth) <= 3 * se_tool), ((res.theta - truth) / se_tool).round(2)
     assert np.sum(np.abs(start - truth) > 3 * se) >= 3               # the start was not already the answer
     assert res.rmse <= rmse(data, truth, model=model) + 1e-9
 
