@@ -17,7 +17,10 @@ model parameters are NLP parameters, postures and limits are bounds: all change 
 """
 from __future__ import annotations
 
+import os
+import queue
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -52,7 +55,11 @@ class OCPConfig:
     seat_clearance_after: float = 0.05  # ... from this fraction of T after seat-off (a clean lift-off)
     lifted: bool | None = None          # joint torques and ZMP as variables (StandupOCP._build); None:
     #                                     lifted for models with COM offsets or inertias, not for point masses
-    ipopt: dict = field(default_factory=lambda: {"ipopt.mu_strategy": "monotone"})
+    ipopt: dict = field(default_factory=dict)   # Ipopt options, over the defaults of StandupOCP.solver_options
+    workers: int = 0                    # solve_multistart's threads; 0: one per CPU core
+    compiled: str = "no"                # the NLP's functions: "no" CasADi's virtual machine; "yes" compiled
+    #                                     C from the disk cache, compiled on a miss; "cached": only if cached
+    cache_dir: str | None = None        # the compiled NLPs' folder (ocp.cache.cache_dir; $STANDUP_CACHE_DIR wins)
 
     def __post_init__(self):
         if self.transcription not in ("trapezoidal", "hermite_simpson"):
@@ -63,6 +70,10 @@ class OCPConfig:
             raise ValueError("regularisation must be >= 0")
         if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
             raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
+        if self.compiled not in ("no", "yes", "cached"):
+            raise ValueError(f"compiled = {self.compiled!r}: use 'no', 'yes' or 'cached'")
+        if not (isinstance(self.workers, int) and self.workers >= 0):
+            raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
 
     @property
     def n_points(self) -> int:
@@ -104,6 +115,14 @@ def precheck(problem: StandupProblem) -> None:
             raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
                                f"{xz * 1e3:+.1f} mm, outside the sole [{zlo * 1e3:+.1f}, "
                                f"{zhi * 1e3:+.1f}] mm (less the margin) by {side * 1e3:.1f} mm")
+
+
+def _call(solver, kw: dict):
+    """One solver call: (its outputs as flat arrays, a copy of its stats, wall time [s])."""
+    t0 = time.perf_counter()
+    sol = solver(**kw)
+    wall = time.perf_counter() - t0
+    return {k: np.asarray(v).ravel() for k, v in sol.items()}, dict(solver.stats()), wall
 
 
 def _min_jerk(s):
@@ -156,7 +175,7 @@ class StandupOCP:
 
     _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np",
               "_s", "_warm", "_terms", "_constraints", "_key", "build_time",
-              "_lift", "_lifted")
+              "_lift", "_lifted", "_pool", "_library", "library_note")
 
     def __init__(self, config: OCPConfig = OCPConfig(), model: Model | str | None = None, objective=None,
                  constraints=()):
@@ -337,18 +356,37 @@ class StandupOCP:
             self._layout.update({"Uv": (n, K), "Zv": (1, K)})
         pvec = ca.vertcat(p_target, p_model, p_support, p_umax, p_wz, p_half, p_weights, *term_syms)
         self._np = pvec.shape[0]
-        opts = {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
-                "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
-                **cfg.ipopt}
+        opts = self.solver_options(cfg)
         self._nlp, self._opts = {"x": w, "f": J + reg, "g": g, "p": pvec}, opts
-        self.solver = ca.nlpsol("standup", "ipopt", self._nlp, opts)
+        self._library, self.library_note = None, "CasADi's virtual machine"
+        if cfg.compiled != "no":
+            from .cache import cache_dir, compiled_library
+            self._library, self.library_note = compiled_library(
+                self._nlp, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes",
+                make_solver=lambda: ca.nlpsol("standup", "ipopt", self._nlp, opts))
+        self.solver = self._make_solver("standup", opts)
         self._warm_solver = None
+        self._pool = []
         self._diag = ca.Function("diag", [w, pvec], [kl, reg, zmp, U, reward, Q, QD, Ap, ca.vertcat(*term_exprs)])
         self._lift = ca.Function("lift", [w, pvec], [lift["U"], lift["zmp"]]) if lifted else None
         self._terms, self._constraints = objective, constraints
         self._key = self.structure(model, objective, constraints)
         self._warm = None
         self.build_time = time.perf_counter() - t0
+
+    @staticmethod
+    def solver_options(cfg: OCPConfig) -> dict:
+        """Ipopt's options: the config's tolerance, iteration cap and print level, then ``cfg.ipopt``.
+        The barrier parameter's strategy: ``adaptive`` (Ipopt's Mehrotra-style update; on the default
+        problem 15 iterations instead of monotone's 21, the same optimum to < 1e-6 in KL), but
+        ``monotone`` with the chair model, where adaptive needs 4x as many (docs/method.md, "Speed")."""
+        return {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
+                "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
+                "ipopt.mu_strategy": "monotone" if cfg.chair else "adaptive", **cfg.ipopt}
+
+    def _make_solver(self, name: str, opts: dict):
+        """An Ipopt instance of the built NLP with ``opts`` (of its compiled library when there is one)."""
+        return ca.nlpsol(name, "ipopt", str(self._library) if self._library else self._nlp, opts)
 
     @staticmethod
     def _reward_expr(zmp, U, support, u_max, w_zmp, factor):
@@ -481,24 +519,38 @@ class StandupOCP:
                                *values])
 
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0,
-                         seed: int = 0, verify: bool = True) -> StandupResult:
+                         seed: int = 0, verify: bool = True, workers: int | None = None) -> StandupResult:
         """The problem is not convex: solve it from the minimum-jerk guess and ``starts - 1`` others
         (seeded random bumps of up to ``amplitude_deg`` on each joint, :meth:`initial_guess`) and
         return the successful solution of lowest KL (of lowest objective when the objective has a term
         besides the reward KL, e.g. a tracking term), with every start's outcome in
-        ``extra["multistart"]`` (the wall time is the sum).  If none succeeds, the first start's
-        result (with its message) is returned."""
+        ``extra["multistart"]`` (the wall time is the whole call's).  If none succeeds, the first
+        start's result (with its message) is returned.
+
+        The starts run on ``workers`` threads (default ``config.workers``; 0: one per CPU core, at
+        most ``starts``): CasADi releases the GIL inside a solver call, and each thread has its own
+        solver instance (the second and later are built once per OCP, on first use, in their
+        thread).  The starting points and the choice of the best do not depend on the thread count."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
+        precheck(problem)
+        self._select(problem)
         rng = np.random.default_rng(seed)
-        runs, best, best_k = [], None, 0
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         t0 = time.perf_counter()
-        for k in range(starts):
-            self._select(problem)
-            bump = None if k == 0 else np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n))
-            res = self.solve(problem, verify=False, initial_guess=self.initial_guess(problem, bump))
-            runs.append({"start": k, "bump_deg": [0.0] * self.model.n if bump is None else np.degrees(bump).tolist(),
+        bumps = [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n)) for _ in range(starts - 1)]
+        bounds, pv = self._bounds(problem), self.parameters(problem)
+        guesses = [self.initial_guess(problem, b) for b in bumps]
+        workers = self.config.workers if workers is None else workers
+        if not (isinstance(workers, int) and workers >= 0):
+            raise ValueError(f"workers = {workers!r}: need an integer >= 0 (0: one per CPU core)")
+        workers = min(starts, workers or os.cpu_count() or 1)
+        raw = self._run_parallel([dict(x0=x0, lbx=bounds[0], ubx=bounds[1], lbg=bounds[2], ubg=bounds[3], p=pv)
+                                  for x0 in guesses], workers)
+        runs, best, best_k = [], None, 0
+        for k, (sol, stats, wall) in enumerate(raw):
+            res = self._result(problem, sol, stats, wall, bounds, pv)
+            runs.append({"start": k, "bump_deg": [0.0] * self.model.n if bumps[k] is None else np.degrees(bumps[k]).tolist(),
                          "success": res.success, "kl": res.kl, "objective": res.objective, "iterations": res.nit,
                          "wall_time_s": res.wall_time})
             if k == 0 or (res.success and (not best.success or getattr(res, by) < getattr(best, by))):
@@ -508,9 +560,48 @@ class StandupOCP:
         best.wall_time = time.perf_counter() - t0
         best.extra["multistart"] = runs
         best.extra["multistart_best_start"] = best_k
+        best.extra["multistart_workers"] = workers
         if best.success:                      # the next warm start continues from the best one
             self._warm = best.extra["w"]
         return best
+
+    def _worker_solver(self, i: int):
+        """Worker ``i``'s own solver instance (0: :attr:`solver`); built on first use."""
+        while len(self._pool) <= i:
+            self._pool.append(None)
+        if i == 0:
+            return self.solver
+        if self._pool[i] is None:
+            self._pool[i] = self._make_solver(f"standup_w{i}", self._opts)
+        return self._pool[i]
+
+    def _run_parallel(self, calls: list, workers: int) -> list:
+        """Run the solver on each of ``calls`` (keyword dicts), on ``workers`` threads; results in order."""
+        out = [None] * len(calls)
+        if workers <= 1:
+            solver = self.solver
+            for k, kw in enumerate(calls):
+                out[k] = _call(solver, kw)
+            return out
+        jobs = queue.SimpleQueue()
+        for k in range(len(calls)):
+            jobs.put(k)
+        self._worker_solver(workers - 1)                        # grow the pool list (not the solvers) here
+
+        def work(i):
+            solver = None
+            while True:
+                try:
+                    k = jobs.get_nowait()
+                except queue.Empty:
+                    return
+                solver = solver or self._worker_solver(i)
+                out[k] = _call(solver, calls[k])
+
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            for f in [ex.submit(work, i) for i in range(workers)]:
+                f.result()
+        return out
 
     def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
               initial_guess=None) -> StandupResult:
@@ -520,7 +611,8 @@ class StandupOCP:
         precheck(problem)
         self._select(problem)
         t0 = time.perf_counter()
-        lbx, ubx, lbg, ubg = self._bounds(problem)
+        bounds = self._bounds(problem)
+        lbx, ubx, lbg, ubg = bounds
         pv = self.parameters(problem)
         warm = None
         if isinstance(warm_start, dict):
@@ -530,51 +622,52 @@ class StandupOCP:
         if warm is not None:
             # a warm start of an interior-point method needs the multipliers too, and a small mu
             if self._warm_solver is None:
-                self._warm_solver = ca.nlpsol("standup_warm", "ipopt", self._nlp,
-                                              {**self._opts, "ipopt.warm_start_init_point": "yes",
-                                               "ipopt.warm_start_bound_push": 1e-6,
-                                               "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-5})
-            solver = self._warm_solver
-            sol = solver(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"], lbx=lbx, ubx=ubx, lbg=lbg,
-                         ubg=ubg, p=pv)
+                self._warm_solver = self._make_solver("standup_warm", {
+                    **self._opts, "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-5})
+            sol, stats, _ = _call(self._warm_solver, dict(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"],
+                                                          lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         else:
-            solver = self.solver
             x0 = self.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
             if x0.shape != (self._nw,):
                 raise ValueError(f"initial_guess has {x0.size} entries; this OCP has {self._nw} decision variables")
-            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
-        wall = time.perf_counter() - t0
-        stats = solver.stats()
-        w = np.asarray(sol["x"]).ravel()
+            sol, stats, _ = _call(self.solver, dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
+        res = self._result(problem, sol, stats, time.perf_counter() - t0, bounds, pv)
+        if res.success:
+            self._warm = res.extra["w"]
+        if verify:
+            res.extra.update(self.verify(problem, res))
+        return res
+
+    def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv) -> StandupResult:
+        """The result of one solver call (``sol``: its outputs as arrays), evaluated against ``problem``."""
+        lbx, ubx, lbg, ubg = bounds
+        w = sol["x"]
         kl, reg, zmp, U, reward, Q, QD, A, terms = (np.asarray(v) for v in self._diag(w, pv))
         parts_sol, T = self._unpack(w)
         t_pts = self._s * T
         q, qd, a = Q.T, QD.T, A.T
         seat = parts_sol["Fs"].T if self.config.chair else None
         ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6, seat=seat)
-        nlp_worst = self._nlp_violation(np.asarray(sol["g"]).ravel(), lbg, ubg, t_pts)
+        nlp_worst = self._nlp_violation(sol["g"], lbg, ubg, t_pts)
         if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
             ev.violations["dynamics"] = nlp_worst
         success = bool(stats["success"]) and ev.max_violation <= 1e-6
-        warm_point = {"x": w, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
+        warm_point = {"x": w, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}
         if success:
-            self._warm = warm_point
             message = f"{stats['return_status']}"
         else:
             worst = ev.worst()
             message = (f"{stats['return_status']}: " + (f"cannot meet {worst}" if worst else
                                                         "the solver stopped without converging"))
-        res = StandupResult("ocp_" + self.config.transcription, t_pts, q, qd, a, ev.u, ev.zmp, self._s.copy(),
-                            ev.reward, float(ev.kl), float(sol["f"]), ev.max_violation, success,
-                            stats["return_status"], message, int(stats["iter_count"]),
-                            int(stats["n_call_nlp_f"]), wall, T, ev.violations,
-                            {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
-                             "build_time_s": self.build_time, "w": warm_point,
-                             "terms": {t.label: float(v) for t, v in zip(problem.objective, terms.ravel())},
-                             **({"seat_force": seat} if seat is not None else {})})
-        if verify:
-            res.extra.update(self.verify(problem, res))
-        return res
+        return StandupResult("ocp_" + self.config.transcription, t_pts, q, qd, a, ev.u, ev.zmp, self._s.copy(),
+                             ev.reward, float(ev.kl), float(sol["f"][0]), ev.max_violation, success,
+                             stats["return_status"], message, int(stats["iter_count"]),
+                             int(stats["n_call_nlp_f"]), wall, T, ev.violations,
+                             {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
+                              "build_time_s": self.build_time, "w": warm_point,
+                              "terms": {t.label: float(v) for t, v in zip(problem.objective, terms.ravel())},
+                              **({"seat_force": seat} if seat is not None else {})})
 
     def _nlp_violation(self, g, lbg, ubg, t_pts):
         """Worst violated NLP constraint row, named by its group and point (None if all hold to 1e-6)."""

@@ -124,7 +124,10 @@ def test_config_checks_and_mesh():
         (100, "trapezoidal", False, (1.0, 6.0), "generalised")
     assert (d.regularisation, d.tol, d.max_iter, d.print_level, d.chair, d.friction) == (1e-5, 1e-8, 500, 0, False, 0.5)
     assert (d.seat_clearance_m, d.seat_clearance_after) == (0.005, 0.05)
-    assert d.ipopt == {"ipopt.mu_strategy": "monotone"}
+    assert d.ipopt == {}
+    assert StandupOCP.solver_options(d)["ipopt.mu_strategy"] == "adaptive"
+    assert StandupOCP.solver_options(OCPConfig(chair=True))["ipopt.mu_strategy"] == "monotone"
+    assert (d.workers, d.compiled, d.cache_dir) == (0, "no", None)
 
 
 def test_precheck_names_constraint_and_amount(problem):
