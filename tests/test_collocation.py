@@ -565,7 +565,7 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ok = [r for r in runs if r["success"]]
     assert res.success and res.kl == min(r["kl"] for r in ok)
     assert runs[res.extra["multistart_best_start"]]["kl"] == res.kl
-    assert sum(r["wall_time_s"] for r in runs) * 0.99 <= res.wall_time <= took
+    assert max(r["wall_time_s"] for r in runs) <= res.wall_time <= took     # the starts may run in parallel
     assert "fine_grid_kl" in res.extra                          # the best one is verified
     for bad in (0, 1.5, None):
         with pytest.raises(ValueError, match=rf"^starts = {bad!r}: need an integer >= 1$"):

@@ -1,0 +1,151 @@
+"""The compiled-NLP disk cache (ocp/cache.py) and the OCP's speed levers (threads, compiled library).
+
+Expected values are hand-computed (a quadratic program's closed-form optimum) or come from the other
+path (the virtual machine's solution against the compiled library's, serial against threaded)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp.cache import cache_dir, compiled_library, compiler, structure_key
+from ocp.collocation import OCPConfig, StandupOCP
+from ocp.problem import hoap3_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
+
+
+def _qp(c: float = 1.0) -> dict:
+    """min (x0 - p0)^2 + c (x1 - p1)^2 s.t. x0 + x1 = 1 (closed-form optimum: _qp_optimum)."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    return {"x": x, "p": p, "f": (x[0] - p[0]) ** 2 + c * (x[1] - p[1]) ** 2, "g": x[0] + x[1]}
+
+
+def _qp_optimum(p, c):
+    # Lagrange: 2 (x0 - p0) = 2 c (x1 - p1) = lambda, x0 + x1 = 1  =>  x1 = (1 - p0 + c p1) / (1 + c)
+    x1 = (1 - p[0] + c * p[1]) / (1 + c)
+    return np.array([1 - x1, x1])
+
+
+def _solve_lib(lib, p):
+    s = ca.nlpsol("t", "ipopt", str(lib), {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+    return np.asarray(s(x0=[0, 0], lbg=1, ubg=1, p=p)["x"]).ravel()
+
+
+def test_cache_hit_miss_and_corrupt_files_rebuilt(tmp_path):
+    lib, how = compiled_library(_qp(), tmp_path)
+    assert how == "built" and lib.exists() and lib.parent == tmp_path
+    assert _solve_lib(lib, [0.2, 0.3]) == pytest.approx(_qp_optimum([0.2, 0.3], 1.0), abs=1e-7)   # (0.45, 0.55)
+    # the numbers are parameters: another p is the same library
+    assert compiled_library(_qp(), tmp_path) == (lib, "hit")
+    assert _solve_lib(lib, [2.0, -1.0]) == pytest.approx([2.0, -1.0], abs=1e-7)
+    # a structure change (another expression) is another key
+    lib2, how2 = compiled_library(_qp(3.0), tmp_path)
+    assert how2 == "built" and lib2 != lib
+    assert _solve_lib(lib2, [0.2, 0.3]) == pytest.approx(_qp_optimum([0.2, 0.3], 3.0), abs=1e-7)
+    # build=False never compiles
+    assert compiled_library(_qp(5.0), tmp_path, build=False) == (None, "not cached")
+    # a partial library (truncated) and a corrupt one (same size, other bytes) are detected and rebuilt
+    data = lib.read_bytes()
+    lib.write_bytes(data[: len(data) // 2])
+    assert compiled_library(_qp(), tmp_path) == (lib, "built")
+    good = lib.read_bytes()
+    lib.write_bytes(good[:-16] + bytes(16) if good[-16:] != bytes(16) else good[:-16] + b"x" * 16)
+    assert compiled_library(_qp(), tmp_path) == (lib, "built")
+    # a garbled or missing record too
+    meta = lib.with_suffix(".json")
+    meta.write_text("{not json")
+    assert compiled_library(_qp(), tmp_path)[1] == "built"
+    meta.unlink()
+    assert compiled_library(_qp(), tmp_path)[1] == "built"
+    assert json.loads(meta.read_text())["size"] == lib.stat().st_size
+    assert _solve_lib(lib, [0.2, 0.3]) == pytest.approx(_qp_optimum([0.2, 0.3], 1.0), abs=1e-7)
+    # no temporary files left
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".json", ".json", ".lock", ".lock", ".so", ".so"]
+
+
+def test_two_processes_building_one_key_at_once(tmp_path):
+    code = ("import sys, casadi as ca; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
+            "from ocp.cache import compiled_library;"
+            "x, p = ca.SX.sym('x', 2), ca.SX.sym('p', 2);"
+            "nlp = {'x': x, 'p': p, 'f': (x[0] - p[0])**2 + 7 * (x[1] - p[1])**2, 'g': x[0] + x[1]};"
+            "lib, how = compiled_library(nlp, Path(sys.argv[2])); print(how, lib)")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(ROOT), str(tmp_path)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    hows = sorted(o[0].split()[0] for o in outs)
+    libs = {o[0].split()[1] for o in outs}
+    assert hows == ["built", "hit"] and len(libs) == 1          # one compiled it, the other waited and found it
+    assert _solve_lib(libs.pop(), [0.2, 0.3]) == pytest.approx(_qp_optimum([0.2, 0.3], 7.0), abs=1e-7)
+
+
+def test_cache_folder_and_no_compiler(tmp_path, monkeypatch):
+    monkeypatch.delenv("STANDUP_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "standup" / "ocp"
+    assert cache_dir(tmp_path / "cfg") == tmp_path / "cfg"
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "env"))
+    assert cache_dir(tmp_path / "cfg") == tmp_path / "env"
+    monkeypatch.setenv("STANDUP_CC", "")
+    lib, how = compiled_library(_qp(), tmp_path)
+    assert lib is None and how.startswith("no C compiler")
+    # the OCP falls back to the virtual machine and says so
+    ocp = StandupOCP(OCPConfig(n_intervals=2, compiled="yes"))
+    assert ocp._library is None and ocp.library_note.startswith("no C compiler")
+    monkeypatch.setenv("STANDUP_CC", "false")                 # a "compiler" that fails
+    lib, how = compiled_library(_qp(), tmp_path)
+    assert lib is None and how.startswith("compiling failed (false exited with 1")
+    with pytest.raises(ValueError, match=r"^compiled = 'always': use 'no', 'yes' or 'cached'$"):
+        OCPConfig(compiled="always")
+
+
+def test_key_is_the_structure_not_the_numbers():
+    a, b = _qp(), _qp()
+    assert structure_key(a, "gcc") == structure_key(b, "gcc")
+    assert structure_key(a, "gcc") != structure_key(_qp(2.0), "gcc") != structure_key(a, "clang")
+
+
+def test_compiled_ocp_has_the_same_solution_on_different_problems(tmp_path, monkeypatch):
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    s = np.linspace(0, 1, 41)
+    base = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2)
+    problems = [base, base.with_(target=0.5 + 0.1 * s, u_max=base.u_max * 1.2),
+                base.with_(params=base.model.scaled(base.params, 1.1, 0.95), duration=3.5)]
+    vm = StandupOCP(OCPConfig(n_intervals=4))
+    cc = StandupOCP(OCPConfig(n_intervals=4, compiled="yes"))
+    assert cc.library_note == "built" and cc._library.parent == tmp_path
+    for prob in problems:
+        a, b = vm.solve(prob, verify=False), cc.solve(prob, verify=False)
+        assert a.success and b.success and a.nit == b.nit
+        assert b.q == pytest.approx(a.q, abs=1e-9) and b.kl == pytest.approx(a.kl, abs=1e-12)
+    again = StandupOCP(OCPConfig(n_intervals=4, compiled="cached"))
+    assert again.library_note == "hit" and again._library == cc._library
+    # another structure (N) is another library; "cached" does not compile it
+    other = StandupOCP(OCPConfig(n_intervals=5, compiled="cached"))
+    assert other._library is None and other.library_note == "not cached"
+
+
+def test_threaded_multistart_equals_serial():
+    s = np.linspace(0, 1, 41)
+    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2)
+    ocp = StandupOCP(OCPConfig(n_intervals=6))
+    one = ocp.solve_multistart(prob, starts=4, seed=3, verify=False, workers=1)
+    two = ocp.solve_multistart(prob, starts=4, seed=3, verify=False, workers=2)
+    assert one.extra["multistart_workers"] == 1 and two.extra["multistart_workers"] == 2
+    for a, b in zip(one.extra["multistart"], two.extra["multistart"]):
+        assert (a["start"], a["success"], a["iterations"], a["bump_deg"]) == (b["start"], b["success"], b["iterations"],
+                                                                                b["bump_deg"])
+        assert a["kl"] == pytest.approx(b["kl"], rel=1e-12)
+    assert one.extra["multistart_best_start"] == two.extra["multistart_best_start"]
+    assert two.q == pytest.approx(one.q, abs=1e-12)
+    with pytest.raises(ValueError, match=r"^workers = -1: need an integer >= 0 \(0: one per CPU core\)$"):
+        ocp.solve_multistart(prob, starts=2, workers=-1)
+    with pytest.raises(ValueError, match=r"^workers = 1.5: need an integer >= 0 \(0: one per CPU core\)$"):
+        OCPConfig(workers=1.5)
