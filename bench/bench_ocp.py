@@ -9,6 +9,10 @@ seeds, the KL of both, the effect of the regularisation, and a sweep of 17 probl
 from 8 starting points (the main job's multi-start).  Then the same default problem on the 4-link
 chain4 model (2-D COM offsets, inertias; the lifted formulation): build and cold solve at N = 100.
 ``--model-only`` runs the fatip3 OCP lines and the 4-link case, without DE and the sweep.
+``--levers`` (also part of every run) measures the speed levers of issue 15 in one run, medians of
+``--reps`` (default 7) with wall AND CPU time (the machine is shared; CPU time is the steadier one):
+Ipopt's barrier strategy, the lifted formulation, the compiled NLP library (``OCPConfig.compiled``;
+``--compile`` builds it if the cache lacks it, which takes minutes), threads for the 8 starts.
 """
 from __future__ import annotations
 
@@ -37,11 +41,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--model-only", action="store_true", help="the OCP lines of fatip3 and chain4 only")
+    ap.add_argument("--levers", action="store_true", help="the speed levers only")
+    ap.add_argument("--reps", type=int, default=7, help="repeats of each timing in the levers section")
+    ap.add_argument("--compile", action="store_true", help="compile the NLP libraries the cache lacks (slow)")
     args = ap.parse_args()
     cohort = build_cohort()
     tg = cohort.target
     prob = hoap3_problem(tg.s, tg.mean)
     reps = 3 if args.quick else 7
+    if args.levers:
+        levers(prob, args.reps, args.compile)
+        return
     print("== OCP, default problem (Table I, real postures, N = 100)")
     ocps = {}
     for tr in ("trapezoidal", "hermite_simpson"):
@@ -63,6 +73,7 @@ def main():
               f"{v.extra['fine_grid_max_violation']:.3g} ({v.extra['fine_grid_worst'][:40]}), tracking drift "
               f"{v.extra['tracking_drift_max_deg']:.3f} deg")
     o = ocps["trapezoidal"]
+    levers(prob, max(reps, 5), args.compile)
     if args.model_only:
         four_links(tg, reps)
         return
@@ -124,6 +135,65 @@ def main():
     print(f"  multi-start (8): KL lower than the single start on {int(np.sum(g < 0.999))} of {g.size} problems; "
           f"KL ratio best/single median {np.median(g):.3f}, min {g.min():.3f}; median {med(ms_times):.2f} s per problem")
     four_links(tg, reps)
+
+
+def _timed(fn, reps):
+    """(median wall [s], median CPU [s], last result) of ``reps`` calls of fn()."""
+    walls, cpus = [], []
+    for _ in range(reps):
+        c0, t0 = time.process_time(), time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return med(walls), med(cpus), out
+
+
+def levers(prob, reps, compile_missing=False):
+    """Issue 15's OCP levers on the default problem (N = 100, trapezoidal), in one run: cold solve of
+    today's settings (Ipopt monotone) against each lever and their combination; warm re-solve;
+    8 starts serial against threaded; build and cached build.  Wall and CPU medians of ``reps``."""
+    import os
+    print(f"== speed levers, default problem, N = 100, trapezoidal (medians of {reps}; wall | cpu; "
+          f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+    mono = {"ipopt.mu_strategy": "monotone"}
+    configs = {"today (monotone)": OCPConfig(ipopt=mono), "adaptive mu (default)": OCPConfig(),
+               "adaptive + lifted": OCPConfig(lifted=True)}
+    for name, lifted in (("adaptive + compiled", False), ("adaptive + lifted + compiled", True)):
+        configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
+    ref = None
+    rows = {}
+    for name, cfg in configs.items():
+        bw, bc, o = _timed(lambda: StandupOCP(cfg), 3 if cfg.compiled == "no" else 5)
+        if cfg.compiled != "no" and o._library is None:
+            print(f"  {name:30s} skipped: {o.library_note} (run with --compile to build it)")
+            continue
+        w, c, r = _timed(lambda: o.solve(prob, verify=False), reps)
+        ref = ref or (w, c, r)
+        st = o.solver.stats()
+        ev = sum(st[f"t_wall_{k}"] for k in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))
+        rows[name] = o
+        print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
+              f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
+              f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
+    o = rows["adaptive mu (default)"]
+    new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
+    o.solve(prob, verify=False)
+    o.solve(new, warm_start=True, verify=False)                        # the warm solver is built once
+    for name, oo in (("today (monotone)", rows["today (monotone)"]), ("adaptive mu (default)", o)):
+        start = oo.solve(prob, verify=False).extra["w"]
+        w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
+        print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
+    for name, oo in rows.items():
+        if name == "today (monotone)":
+            continue
+        oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
+        for workers in (1, 0):
+            w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
+            print(f"  8 starts, {name:30s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
+                  f"KL {r.kl:.10f}")
+    today = rows["today (monotone)"]
+    w, c, r = _timed(lambda: today.solve_multistart(prob, starts=8, verify=False, workers=1), max(3, reps // 2))
+    print(f"  8 starts, {'today (monotone)':30s} workers 1: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, KL {r.kl:.10f}")
 
 
 def four_links(tg, reps):

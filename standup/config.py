@@ -99,6 +99,10 @@ SCHEMA: dict[tuple[str, str], Field] = {
     ("ocp", "starts"): _F("int", "multi-start: number of starting points", lo=1, hi=1000),
     ("ocp", "start_amplitude_deg"): _F("float", "multi-start: bump of each joint [deg]", lo=0, hi=90),
     ("ocp", "start_seed"): _F("int", "multi-start: seed", lo=0),
+    ("ocp", "workers"): _F("int", "multi-start: threads (0: one per CPU core)", lo=0, hi=256),
+    ("ocp", "compiled"): _F("choice", "the NLP's functions compiled to C and cached on disk",
+                            choices=("no", "yes", "cached")),
+    ("ocp", "cache_dir"): _F("str", "folder of the compiled NLPs (empty: $STANDUP_CACHE_DIR or ~/.cache/standup/ocp)"),
     ("ocp", "similarity_weight"): _F("float", "weight of the kinematic-similarity term (0: off; the objective "
                                      "is the reward KL alone)", lo=0),
     ("baseline", "enabled"): _F("bool", "run the DE baseline"),

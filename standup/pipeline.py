@@ -376,7 +376,8 @@ def ocp_config(cfg: dict, verbose: bool = False, **overrides):
     kw = dict(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
               duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
-              print_level=5 if verbose else 0)
+              print_level=5 if verbose else 0, workers=o.get("workers", 0), compiled=o.get("compiled", "no"),
+              cache_dir=o.get("cache_dir") or None)
     return OCPConfig(**{**kw, **overrides})
 
 
@@ -387,6 +388,7 @@ def stage_solve(ctx: RunContext, problem):
     ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']}, model {problem.model.name})")
     ocp = StandupOCP.for_problem(problem, cfg)
     ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt"
+             + ("" if cfg.compiled == "no" else f" (compiled NLP library: {ocp.library_note})")
              + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
     res = _solve(ocp, problem, o)
     ctx.step(f"OCP: {res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s; worst violation "
