@@ -73,10 +73,10 @@ def main():
               f"{v.extra['fine_grid_max_violation']:.3g} ({v.extra['fine_grid_worst'][:40]}), tracking drift "
               f"{v.extra['tracking_drift_max_deg']:.3f} deg")
     o = ocps["trapezoidal"]
-    levers(prob, max(reps, 5), args.compile)
     if args.model_only:
         four_links(tg, reps)
         return
+    levers(prob, max(reps, 5), args.compile)
     print("== regularisation effect (trapezoidal)")
     for reg in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
         r = StandupOCP(OCPConfig(regularisation=reg)).solve(prob, verify=False)
@@ -156,8 +156,8 @@ def levers(prob, reps, compile_missing=False):
     print(f"== speed levers, default problem, N = 100, trapezoidal (medians of {reps}; wall | cpu; "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
     mono = {"ipopt.mu_strategy": "monotone"}
-    configs = {"today (monotone)": OCPConfig(ipopt=mono), "adaptive mu (default)": OCPConfig(),
-               "adaptive + lifted": OCPConfig(lifted=True)}
+    configs = {"today (monotone, plain)": OCPConfig(ipopt=mono, lifted=False),
+               "adaptive mu, plain": OCPConfig(lifted=False), "adaptive + lifted (default)": OCPConfig()}
     for name, lifted in (("adaptive + compiled", False), ("adaptive + lifted + compiled", True)):
         configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
     ref = None
@@ -175,25 +175,33 @@ def levers(prob, reps, compile_missing=False):
         print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
               f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
               f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
-    o = rows["adaptive mu (default)"]
+    o = rows["adaptive + lifted (default)"]
     new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
     o.solve(prob, verify=False)
     o.solve(new, warm_start=True, verify=False)                        # the warm solver is built once
-    for name, oo in (("today (monotone)", rows["today (monotone)"]), ("adaptive mu (default)", o)):
+    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("adaptive + lifted (default)", o)):
         start = oo.solve(prob, verify=False).extra["w"]
         w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
         print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
     for name, oo in rows.items():
-        if name == "today (monotone)":
+        if name.startswith("today"):
             continue
         oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
         for workers in (1, 0):
             w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
             print(f"  8 starts, {name:30s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
                   f"KL {r.kl:.10f}")
-    today = rows["today (monotone)"]
+    today = rows["today (monotone, plain)"]
     w, c, r = _timed(lambda: today.solve_multistart(prob, starts=8, verify=False, workers=1), max(3, reps // 2))
-    print(f"  8 starts, {'today (monotone)':30s} workers 1: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, KL {r.kl:.10f}")
+    print(f"  8 starts, {'today (monotone, plain)':30s} workers 1: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, KL {r.kl:.10f}")
+    from ocp.fatrop import FatropOCP
+    plain = StandupOCP(OCPConfig(lifted=False))
+    bw, bc, fo = _timed(lambda: FatropOCP(plain), 1)
+    w, c, fr = _timed(lambda: fo.solve(prob), reps)
+    wi, ci, ri = _timed(lambda: plain.solve(prob, verify=False), reps)
+    print(f"  fatrop (stage-wise, structure detection) build {bw:.2f} | {bc:.2f} s, cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, "
+          f"{fr['iterations']} it, KL {fr['kl']:.10f}, success {fr['success']} | Ipopt on the same NLP (plain): "
+          f"{wi * 1e3:6.1f} | {ci * 1e3:6.1f} ms, {ri.nit} it, KL {ri.kl:.10f}")
 
 
 def four_links(tg, reps):

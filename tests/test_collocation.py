@@ -598,7 +598,8 @@ def test_chair_and_free_time_solves(problem, ocp_for):
     assert np.max(np.abs(res.u - ref["u"])) > 0.1                 # not the chair-less torques
     free = StandupOCP(OCPConfig(n_intervals=8, free_time=True, duration_bounds=(1.5, 4.0)))
     r = free.solve(problem, verify=False)
-    assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
+    # (Ipopt relaxes every bound by bound_relax_factor = 1e-8 of its size: T may end 4e-8 s beyond it)
+    assert r.success and 1.5 - 1.5e-8 <= r.duration <= 4.0 + 4e-8 and r.duration != problem.duration
     assert r.t == pytest.approx(np.linspace(0, r.duration, 9), abs=1e-12)
 
 
@@ -639,8 +640,14 @@ def test_starting_points_are_used(problem, solved, ocp_for):
     ocp = ocp_for()
     warm = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
     assert warm.success and warm.nit <= 3 and warm.kl == pytest.approx(solved.kl, rel=1e-6)
-    cold = ocp.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
-    assert cold.success and cold.nit < solved.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+    # the monotone barrier update (mu from its initial value down) is the one for which a cold start
+    # from the optimum provably saves iterations; the adaptive one (the default) restarts mu from the
+    # point's complementarity and may not
+    mono = StandupOCP(OCPConfig(n_intervals=N, ipopt={"ipopt.mu_strategy": "monotone"}))
+    first = mono.solve(problem, verify=False)
+    cold = mono.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
+    assert cold.success and cold.nit < first.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+    assert first.kl == pytest.approx(solved.kl, rel=1e-6)
 
 
 def test_the_configured_kl_variant_is_reported(problem, ocp_for):
