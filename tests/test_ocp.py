@@ -134,7 +134,7 @@ def test_free_final_time(problem):
     ocp = StandupOCP(OCPConfig(n_intervals=40, free_time=True, duration_bounds=(1.5, 4.0)))
     res = ocp.solve(problem, verify=False)
     assert res.success, res.message
-    assert 1.5 - 1e-9 <= res.duration <= 4.0 + 1e-9
+    assert 1.5 - 1.5e-8 <= res.duration <= 4.0 + 4e-8        # Ipopt's bound_relax_factor: 1e-8 of the bound
     assert res.t[-1] == pytest.approx(res.duration)
     assert np.all(np.abs(res.u) <= problem.u_max * (1 + 1e-6))
 
