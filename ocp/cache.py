@@ -28,6 +28,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -93,6 +94,18 @@ def _valid(so: Path, meta: Path) -> bool:
         return False
 
 
+def _remove_stale(folder: Path, hours: float = 6.0) -> None:
+    """Remove this module's own temporary folders (``.build.*``, ``.<key>.so.*.tmp``) older than
+    ``hours``: what a build killed mid-way (SIGKILL, power loss) left behind.  Nothing else."""
+    now = time.time()
+    for d in list(folder.glob(".build.*")) + list(folder.glob(".*.so.*.tmp")) + list(folder.glob(".*.json.*.tmp")):
+        try:
+            if d.is_dir() and now - d.stat().st_mtime > hours * 3600:
+                shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            pass
+
+
 def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
     or, with no library, the reason ("no C compiler ...", "not cached", "compiling failed: ...").
@@ -113,6 +126,7 @@ def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=No
             fcntl.flock(lock, fcntl.LOCK_EX)         # a second process building this key waits here ...
             if _valid(so, meta):                     # ... and finds the first one's library
                 return so, "hit"
+            _remove_stale(folder)
             with tempfile.TemporaryDirectory(prefix=".build.", dir=folder) as tmp:
                 src = Path(tmp) / "nlp.c"
                 cwd = os.getcwd()

@@ -149,3 +149,19 @@ def test_threaded_multistart_equals_serial():
         ocp.solve_multistart(prob, starts=2, workers=-1)
     with pytest.raises(ValueError, match=r"^workers = 1.5: need an integer >= 0 \(0: one per CPU core\)$"):
         OCPConfig(workers=1.5)
+
+
+def test_a_killed_builds_leftovers_are_removed_when_old(tmp_path):
+    import os
+    import time
+    old, new = tmp_path / ".build.abc", tmp_path / ".0123.so.xyz.tmp"
+    keep = tmp_path / "mine.txt"                                  # not the cache's: never touched
+    for d in (old, new):
+        d.mkdir()
+        (d / "nlp.c").write_text("/* partial */")
+    keep.write_text("x")
+    past = time.time() - 7 * 3600
+    os.utime(old, (past, past))
+    os.utime(keep, (past, past))
+    compiled_library(_qp(11.0), tmp_path)
+    assert not old.exists() and new.exists() and keep.read_text() == "x"
