@@ -157,29 +157,37 @@ def levers(prob, reps, compile_missing=False):
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
     mono = {"ipopt.mu_strategy": "monotone"}
     configs = {"today (monotone, plain)": OCPConfig(ipopt=mono, lifted=False),
-               "adaptive mu, plain": OCPConfig(lifted=False), "adaptive + lifted (default)": OCPConfig()}
+               "adaptive mu (default)": OCPConfig(), "adaptive + lifted": OCPConfig(lifted=True)}
     for name, lifted in (("adaptive + compiled", False), ("adaptive + lifted + compiled", True)):
         configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
-    ref = None
-    rows = {}
+    rows, builds = {}, {}
     for name, cfg in configs.items():
         bw, bc, o = _timed(lambda: StandupOCP(cfg), 3 if cfg.compiled == "no" else 5)
         if cfg.compiled != "no" and o._library is None:
             print(f"  {name:30s} skipped: {o.library_note} (run with --compile to build it)")
             continue
-        w, c, r = _timed(lambda: o.solve(prob, verify=False), reps)
+        rows[name], builds[name] = o, (bw, bc)
+    # the cold solves round-robin (each configuration sees the same load over the run)
+    times = {name: [] for name in rows}
+    for _ in range(reps):
+        for name, o in rows.items():
+            times[name].append(_timed(lambda: o.solve(prob, verify=False), 1))
+    ref = None
+    for name, o in rows.items():
+        w, c, r = med(t[0] for t in times[name]), med(t[1] for t in times[name]), times[name][-1][2]
         ref = ref or (w, c, r)
+        o.solve(prob, verify=False)
         st = o.solver.stats()
         ev = sum(st[f"t_wall_{k}"] for k in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))
-        rows[name] = o
+        bw, bc = builds[name]
         print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
               f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
               f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
-    o = rows["adaptive + lifted (default)"]
+    o = rows["adaptive mu (default)"]
     new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
     o.solve(prob, verify=False)
     o.solve(new, warm_start=True, verify=False)                        # the warm solver is built once
-    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("adaptive + lifted (default)", o)):
+    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("adaptive mu (default)", o)):
         start = oo.solve(prob, verify=False).extra["w"]
         w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
         print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
