@@ -529,8 +529,9 @@ class StandupOCP:
 
         The starts run on ``workers`` threads (default ``config.workers``; 0: one per CPU core, at
         most ``starts``): CasADi releases the GIL inside a solver call, and each thread has its own
-        solver instance (the second and later are built once per OCP, on first use, in their
-        thread).  The starting points and the choice of the best do not depend on the thread count."""
+        solver instance (the second and later are built once per OCP, on first use: 0.5 s each, 10 ms
+        from a compiled library).  The starting points and the choice of the best do not depend on
+        the thread count."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
         precheck(problem)
@@ -586,17 +587,17 @@ class StandupOCP:
         jobs = queue.SimpleQueue()
         for k in range(len(calls)):
             jobs.put(k)
-        self._worker_solver(workers - 1)                        # grow the pool list (not the solvers) here
+        # the solvers are built here, in this thread: building one derives CasADi expressions, which
+        # are not safe to touch from two threads; calling built ones concurrently is
+        solvers = [self._worker_solver(i) for i in range(workers)]
 
         def work(i):
-            solver = None
             while True:
                 try:
                     k = jobs.get_nowait()
                 except queue.Empty:
                     return
-                solver = solver or self._worker_solver(i)
-                out[k] = _call(solver, calls[k])
+                out[k] = _call(solvers[i], calls[k])
 
         with ThreadPoolExecutor(max_workers=workers) as ex:
             for f in [ex.submit(work, i) for i in range(workers)]:
