@@ -156,9 +156,11 @@ def levers(prob, reps, compile_missing=False):
     print(f"== speed levers, default problem, N = 100, trapezoidal (medians of {reps}; wall | cpu; "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
     mono = {"ipopt.mu_strategy": "monotone"}
+    adap = {"ipopt.mu_strategy": "adaptive"}
     configs = {"today (monotone, plain)": OCPConfig(ipopt=mono, lifted=False),
-               "adaptive mu (default)": OCPConfig(), "adaptive + lifted": OCPConfig(lifted=True)}
-    for name, lifted in (("adaptive + compiled", False), ("adaptive + lifted + compiled", True)):
+               "adaptive mu, plain": OCPConfig(ipopt=adap, lifted=False), "monotone + lifted": OCPConfig(lifted=True),
+               "adaptive + lifted": OCPConfig(ipopt=adap, lifted=True)}
+    for name, lifted in (("monotone + compiled", False), ("monotone + lifted + compiled", True)):
         configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
     rows, builds = {}, {}
     for name, cfg in configs.items():
@@ -183,25 +185,21 @@ def levers(prob, reps, compile_missing=False):
         print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
               f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
               f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
-    o = rows["adaptive mu (default)"]
+    o = StandupOCP(OCPConfig())                                        # the default: adaptive warm re-solves
     new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
-    o.solve(prob, verify=False)
-    o.solve(new, warm_start=True, verify=False)                        # the warm solver is built once
-    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("adaptive mu (default)", o)):
+    for oo in (o, rows["today (monotone, plain)"]):
+        oo.solve(prob, verify=False)
+        oo.solve(new, warm_start=True, verify=False)                   # the warm solver is built once
+    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("default (adaptive warm)", o)):
         start = oo.solve(prob, verify=False).extra["w"]
         w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
         print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
-    for name, oo in rows.items():
-        if name.startswith("today"):
-            continue
+    for name, oo in [("default", o)] + [(k, v) for k, v in rows.items() if not k.startswith("today")]:
         oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
         for workers in (1, 0):
             w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
             print(f"  8 starts, {name:30s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
                   f"KL {r.kl:.10f}")
-    today = rows["today (monotone, plain)"]
-    w, c, r = _timed(lambda: today.solve_multistart(prob, starts=8, verify=False, workers=1), max(3, reps // 2))
-    print(f"  8 starts, {'today (monotone, plain)':30s} workers 1: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, KL {r.kl:.10f}")
     from ocp.fatrop import FatropOCP
     plain = StandupOCP(OCPConfig(lifted=False))
     bw, bc, fo = _timed(lambda: FatropOCP(plain), 1)

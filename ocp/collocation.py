@@ -375,14 +375,17 @@ class StandupOCP:
         self.build_time = time.perf_counter() - t0
 
     @staticmethod
-    def solver_options(cfg: OCPConfig) -> dict:
+    def solver_options(cfg: OCPConfig, warm: bool = False) -> dict:
         """Ipopt's options: the config's tolerance, iteration cap and print level, then ``cfg.ipopt``.
-        The barrier parameter's strategy: ``adaptive`` (Ipopt's Mehrotra-style update; on the default
-        problem 15 iterations instead of monotone's 21, the same optimum to < 1e-6 in KL), but
-        ``monotone`` with the chair model, where adaptive needs 4x as many (docs/method.md, "Speed")."""
+        The barrier parameter's update: ``monotone`` for cold solves and the multi-start (adaptive
+        takes 15 instead of 21 iterations from the minimum-jerk guess, but as many over the 8 starts
+        at a higher cost per iteration, and 4x as many with the chair); ``adaptive`` for warm
+        re-solves (4 iterations instead of 10, the same optimum to < 1e-7 in KL) but with the chair
+        (docs/method.md, "Speed")."""
+        adaptive = warm and not cfg.chair
         return {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
                 "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
-                "ipopt.mu_strategy": "monotone" if cfg.chair else "adaptive", **cfg.ipopt}
+                "ipopt.mu_strategy": "adaptive" if adaptive else "monotone", **cfg.ipopt}
 
     def _make_solver(self, name: str, opts: dict):
         """An Ipopt instance of the built NLP with ``opts`` (of its compiled library when there is one)."""
@@ -624,7 +627,8 @@ class StandupOCP:
             # a warm start of an interior-point method needs the multipliers too, and a small mu
             if self._warm_solver is None:
                 self._warm_solver = self._make_solver("standup_warm", {
-                    **self._opts, "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                    **self.solver_options(self.config, warm=True), "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
                     "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-5})
             sol, stats, _ = _call(self._warm_solver, dict(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"],
                                                           lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))

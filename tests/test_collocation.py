@@ -125,8 +125,10 @@ def test_config_checks_and_mesh():
     assert (d.regularisation, d.tol, d.max_iter, d.print_level, d.chair, d.friction) == (1e-5, 1e-8, 500, 0, False, 0.5)
     assert (d.seat_clearance_m, d.seat_clearance_after) == (0.005, 0.05)
     assert d.ipopt == {}
-    assert StandupOCP.solver_options(d)["ipopt.mu_strategy"] == "adaptive"
-    assert StandupOCP.solver_options(OCPConfig(chair=True))["ipopt.mu_strategy"] == "monotone"
+    assert StandupOCP.solver_options(d)["ipopt.mu_strategy"] == "monotone"
+    assert StandupOCP.solver_options(d, warm=True)["ipopt.mu_strategy"] == "adaptive"
+    assert StandupOCP.solver_options(OCPConfig(chair=True), warm=True)["ipopt.mu_strategy"] == "monotone"
+    assert StandupOCP.solver_options(OCPConfig(ipopt={"ipopt.mu_strategy": "x"}), warm=True)["ipopt.mu_strategy"] == "x"
     assert (d.workers, d.compiled, d.cache_dir) == (0, "no", None)
 
 
@@ -640,9 +642,9 @@ def test_starting_points_are_used(problem, solved, ocp_for):
     ocp = ocp_for()
     warm = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
     assert warm.success and warm.nit <= 3 and warm.kl == pytest.approx(solved.kl, rel=1e-6)
-    # the monotone barrier update (mu from its initial value down) is the one for which a cold start
-    # from the optimum provably saves iterations; the adaptive one (the default) restarts mu from the
-    # point's complementarity and may not
+    # the monotone barrier update (the default; mu from its initial value down) is the one for which a
+    # cold start from the optimum saves iterations; the adaptive one restarts mu from the point's
+    # complementarity and may not
     mono = StandupOCP(OCPConfig(n_intervals=N, ipopt={"ipopt.mu_strategy": "monotone"}))
     first = mono.solve(problem, verify=False)
     cold = mono.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
