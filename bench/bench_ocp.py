@@ -10,6 +10,10 @@ from 8 starting points (the main job's multi-start),
 through ``standup.executor`` (local processes; ``--scheduler ADDRESS``: a Dask cluster).  Then the same default problem on the 4-link
 chain4 model (2-D COM offsets, inertias; the lifted formulation): build and cold solve at N = 100.
 ``--model-only`` runs the fatip3 OCP lines and the 4-link case, without DE and the sweep.
+``--levers`` (also part of every run) measures the speed levers of issue 15 in one run, medians of
+``--reps`` (default 7) with wall AND CPU time (the machine is shared; CPU time is the steadier one):
+Ipopt's barrier strategy, the lifted formulation, the compiled NLP library (``OCPConfig.compiled``;
+``--compile`` builds it if the cache lacks it, which takes minutes), threads for the 8 starts.
 """
 from __future__ import annotations
 
@@ -42,11 +46,17 @@ def main():
     ap.add_argument("--model-only", action="store_true", help="the OCP lines of fatip3 and chain4 only")
     ap.add_argument("--scheduler", help="run the problem sweep on this Dask scheduler (default: local processes)")
     ap.add_argument("--workers", type=int, default=None, help="local processes for the sweep (default: one per core)")
+    ap.add_argument("--levers", action="store_true", help="the speed levers only")
+    ap.add_argument("--reps", type=int, default=7, help="repeats of each timing in the levers section")
+    ap.add_argument("--compile", action="store_true", help="compile the NLP libraries the cache lacks (slow)")
     args = ap.parse_args()
     cohort = build_cohort()
     tg = cohort.target
     prob = hoap3_problem(tg.s, tg.mean)
     reps = 3 if args.quick else 7
+    if args.levers:
+        levers(prob, args.reps, args.compile)
+        return
     print("== OCP, default problem (Table I, real postures, N = 100)")
     ocps = {}
     for tr in ("trapezoidal", "hermite_simpson"):
@@ -71,6 +81,7 @@ def main():
     if args.model_only:
         four_links(tg, reps)
         return
+    levers(prob, max(reps, 5), args.compile)
     print("== regularisation effect (trapezoidal)")
     for reg in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
         r = StandupOCP(OCPConfig(regularisation=reg)).solve(prob, verify=False)
@@ -132,6 +143,79 @@ def main():
     print(f"  multi-start (8): KL lower than the single start on {int(np.sum(g < 0.999))} of {g.size} problems; "
           f"KL ratio best/single median {np.median(g):.3f}, min {g.min():.3f}; median {med(ms_times):.2f} s per problem")
     four_links(tg, reps)
+
+
+def _timed(fn, reps):
+    """(median wall [s], median CPU [s], last result) of ``reps`` calls of fn()."""
+    walls, cpus = [], []
+    for _ in range(reps):
+        c0, t0 = time.process_time(), time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return med(walls), med(cpus), out
+
+
+def levers(prob, reps, compile_missing=False):
+    """Issue 15's OCP levers on the default problem (N = 100, trapezoidal), in one run: cold solve of
+    today's settings (Ipopt monotone) against each lever and their combination; warm re-solve;
+    8 starts serial against threaded; build and cached build.  Wall and CPU medians of ``reps``."""
+    import os
+    print(f"== speed levers, default problem, N = 100, trapezoidal (medians of {reps}; wall | cpu; "
+          f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+    mono = {"ipopt.mu_strategy": "monotone"}
+    adap = {"ipopt.mu_strategy": "adaptive"}
+    configs = {"today (monotone, plain)": OCPConfig(ipopt=mono, lifted=False),
+               "adaptive mu, plain": OCPConfig(ipopt=adap, lifted=False), "monotone + lifted": OCPConfig(lifted=True),
+               "adaptive + lifted": OCPConfig(ipopt=adap, lifted=True)}
+    for name, lifted in (("monotone + compiled", False), ("monotone + lifted + compiled", True)):
+        configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
+    rows, builds = {}, {}
+    for name, cfg in configs.items():
+        bw, bc, o = _timed(lambda: StandupOCP(cfg), 3 if cfg.compiled == "no" else 5)
+        if cfg.compiled != "no" and o._library is None:
+            print(f"  {name:30s} skipped: {o.library_note} (run with --compile to build it)")
+            continue
+        rows[name], builds[name] = o, (bw, bc)
+    # the cold solves round-robin (each configuration sees the same load over the run)
+    times = {name: [] for name in rows}
+    for _ in range(reps):
+        for name, o in rows.items():
+            times[name].append(_timed(lambda: o.solve(prob, verify=False), 1))
+    ref = None
+    for name, o in rows.items():
+        w, c, r = med(t[0] for t in times[name]), med(t[1] for t in times[name]), times[name][-1][2]
+        ref = ref or (w, c, r)
+        o.solve(prob, verify=False)
+        st = o.solver.stats()
+        ev = sum(st[f"t_wall_{k}"] for k in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))
+        bw, bc = builds[name]
+        print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
+              f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
+              f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
+    o = StandupOCP(OCPConfig())                                        # the default: adaptive warm re-solves
+    new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
+    for oo in (o, rows["today (monotone, plain)"]):
+        oo.solve(prob, verify=False)
+        oo.solve(new, warm_start=True, verify=False)                   # the warm solver is built once
+    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("default (adaptive warm)", o)):
+        start = oo.solve(prob, verify=False).extra["w"]
+        w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
+        print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
+    for name, oo in [("default", o)] + [(k, v) for k, v in rows.items() if not k.startswith("today")]:
+        oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
+        for workers in (1, 0):
+            w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
+            print(f"  8 starts, {name:30s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
+                  f"KL {r.kl:.10f}")
+    from ocp.fatrop import FatropOCP
+    plain = StandupOCP(OCPConfig(lifted=False))
+    bw, bc, fo = _timed(lambda: FatropOCP(plain), 1)
+    w, c, fr = _timed(lambda: fo.solve(prob), reps)
+    wi, ci, ri = _timed(lambda: plain.solve(prob, verify=False), reps)
+    print(f"  fatrop (stage-wise, structure detection) build {bw:.2f} | {bc:.2f} s, cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, "
+          f"{fr['iterations']} it, KL {fr['kl']:.10f}, success {fr['success']} | Ipopt on the same NLP (plain): "
+          f"{wi * 1e3:6.1f} | {ci * 1e3:6.1f} ms, {ri.nit} it, KL {ri.kl:.10f}")
 
 
 def four_links(tg, reps):

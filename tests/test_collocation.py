@@ -124,7 +124,12 @@ def test_config_checks_and_mesh():
         (100, "trapezoidal", False, (1.0, 6.0), "generalised")
     assert (d.regularisation, d.tol, d.max_iter, d.print_level, d.chair, d.friction) == (1e-5, 1e-8, 500, 0, False, 0.5)
     assert (d.seat_clearance_m, d.seat_clearance_after) == (0.005, 0.05)
-    assert d.ipopt == {"ipopt.mu_strategy": "monotone"}
+    assert d.ipopt == {}
+    assert StandupOCP.solver_options(d)["ipopt.mu_strategy"] == "monotone"
+    assert StandupOCP.solver_options(d, warm=True)["ipopt.mu_strategy"] == "adaptive"
+    assert StandupOCP.solver_options(OCPConfig(chair=True), warm=True)["ipopt.mu_strategy"] == "monotone"
+    assert StandupOCP.solver_options(OCPConfig(ipopt={"ipopt.mu_strategy": "x"}), warm=True)["ipopt.mu_strategy"] == "x"
+    assert (d.workers, d.compiled, d.cache_dir) == (0, "no", None)
 
 
 def test_precheck_names_constraint_and_amount(problem):
@@ -562,7 +567,7 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
     ok = [r for r in runs if r["success"]]
     assert res.success and res.kl == min(r["kl"] for r in ok)
     assert runs[res.extra["multistart_best_start"]]["kl"] == res.kl
-    assert sum(r["wall_time_s"] for r in runs) * 0.99 <= res.wall_time <= took
+    assert max(r["wall_time_s"] for r in runs) <= res.wall_time <= took     # the starts may run in parallel
     assert "fine_grid_kl" in res.extra                          # the best one is verified
     for bad in (0, 1.5, None):
         with pytest.raises(ValueError, match=rf"^starts = {bad!r}: need an integer >= 1$"):
@@ -595,7 +600,8 @@ def test_chair_and_free_time_solves(problem, ocp_for):
     assert np.max(np.abs(res.u - ref["u"])) > 0.1                 # not the chair-less torques
     free = StandupOCP(OCPConfig(n_intervals=8, free_time=True, duration_bounds=(1.5, 4.0)))
     r = free.solve(problem, verify=False)
-    assert r.success and 1.5 - 1e-9 <= r.duration <= 4.0 + 1e-9 and r.duration != problem.duration
+    # (Ipopt relaxes every bound by bound_relax_factor = 1e-8 of its size: T may end 4e-8 s beyond it)
+    assert r.success and 1.5 - 1.5e-8 <= r.duration <= 4.0 + 4e-8 and r.duration != problem.duration
     assert r.t == pytest.approx(np.linspace(0, r.duration, 9), abs=1e-12)
 
 
@@ -636,8 +642,14 @@ def test_starting_points_are_used(problem, solved, ocp_for):
     ocp = ocp_for()
     warm = ocp.solve(problem, warm_start=solved.extra["w"], verify=False)
     assert warm.success and warm.nit <= 3 and warm.kl == pytest.approx(solved.kl, rel=1e-6)
-    cold = ocp.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
-    assert cold.success and cold.nit < solved.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+    # the monotone barrier update (the default; mu from its initial value down) is the one for which a
+    # cold start from the optimum saves iterations; the adaptive one restarts mu from the point's
+    # complementarity and may not
+    mono = StandupOCP(OCPConfig(n_intervals=N, ipopt={"ipopt.mu_strategy": "monotone"}))
+    first = mono.solve(problem, verify=False)
+    cold = mono.solve(problem, initial_guess=solved.extra["w"]["x"], verify=False)
+    assert cold.success and cold.nit < first.nit and cold.kl == pytest.approx(solved.kl, rel=1e-6)
+    assert first.kl == pytest.approx(solved.kl, rel=1e-6)
 
 
 def test_the_configured_kl_variant_is_reported(problem, ocp_for):
