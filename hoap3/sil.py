@@ -19,7 +19,62 @@ from .fsr import load_calibration, raw_from_zmp
 from .atomic import save_figure
 from .robot import load_robot
 
-__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains", "write_sil_run"]
+__all__ = ["SILResult", "run_sil", "plot_sil", "default_servo_gains", "write_sil_run", "check_loop_settings"]
+
+#: the longest closed-loop run either simulator accepts [s] (plan + settling): a bound on the arrays
+MAX_SIMULATED_S = 600.0
+
+
+def _real(name, v, lo, hi, integer=False):
+    """A real number (an integer when ``integer``) with lo <= v <= hi, else a ValueError naming ``name``
+    (NaN fails the comparison, so it is refused)."""
+    ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+    if ok and integer:
+        ok = float(v).is_integer() if np.isfinite(float(v)) else False
+    if not (ok and lo <= v <= hi):
+        kind = "a whole number" if integer else "a number"
+        raise ValueError(f"{name} = {v!r}: need {kind} in [{lo:g}, {hi:g}]")
+    return int(v) if integer else float(v)
+
+
+def check_loop_settings(model, u_max, support, kp, kd, delay_cycles, encoder_noise, fsr_noise, seed, dt,
+                        settle_s, t_end, hold_counts=None) -> None:
+    """The closed loops' settings (the SIL's and MuJoCo's), checked before anything is built: per-joint
+    ``u_max`` finite and > 0, ``kp`` finite and > 0, ``kd`` finite and >= 0 (None: the default gains),
+    ``support`` two finite numbers heel < toe, ``delay_cycles`` 1..1000, ``encoder_noise`` 0..1000 counts,
+    ``fsr_noise`` 0..1000 raw units, ``seed`` a whole number >= 0, ``dt`` 1e-5..0.1 s, ``settle_s``
+    0..60 s, the run (``t_end`` + ``settle_s``) at most :data:`MAX_SIMULATED_S`, ``hold_counts`` (when
+    given) the 23 finite whole joint counts of a sequence line.  ValueError naming the setting."""
+    nq = model.n
+    for name, v, strict in (("u_max", u_max, True), ("kp", kp, True), ("kd", kd, False)):
+        if v is None and name != "u_max":
+            continue
+        a = np.asarray(v, dtype=float)
+        if a.shape != (nq,):
+            raise ValueError(f"{name}: shape {a.shape}, need one value per joint of model {model.name} ({nq})")
+        bad = ~(np.isfinite(a) & ((a > 0) if strict else (a >= 0)))
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{name}[{j}] ({model.joint_names[j]}) = {float(a[j])!r}: must be finite and "
+                             + ("> 0" if strict else ">= 0"))
+    sup = np.asarray(support, dtype=float)
+    if not (sup.shape == (2,) and np.all(np.isfinite(sup)) and sup[0] < sup[1]):
+        raise ValueError(f"support = {support!r}: need (heel, toe) [m] about the ankle, finite, heel < toe")
+    _real("delay_cycles", delay_cycles, 1, 1000, integer=True)
+    _real("encoder_noise", encoder_noise, 0, 1000, integer=True)
+    _real("fsr_noise", fsr_noise, 0, 1000)
+    _real("seed", seed, 0, 2**63 - 1, integer=True)
+    _real("dt", dt, 1e-5, 0.1)
+    _real("settle_s", settle_s, 0, 60)
+    if not (float(t_end) + float(settle_s) <= MAX_SIMULATED_S):
+        raise ValueError(f"the run lasts {float(t_end) + float(settle_s):g} s (plan + settle_s): at most "
+                         f"{MAX_SIMULATED_S:g} s")
+    if hold_counts is not None:
+        h = np.asarray(hold_counts, dtype=float)
+        if h.shape != (N_JOINTS,) or not np.all(np.isfinite(h)) or not np.all(h == np.rint(h)):
+            raise ValueError(f"hold_counts: need the {N_JOINTS} whole joint counts of a sequence line, got "
+                             f"shape {h.shape}" + ("" if h.shape != (N_JOINTS,) else " with a value that is not a "
+                                                   "finite whole number"))
 
 
 @dataclass
@@ -97,6 +152,8 @@ def run_sil(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat_off_s: f
     q_ref = np.asarray(q_ref, dtype=float)
     if q_ref.ndim != 2 or q_ref.shape[1] != nq:
         raise ValueError(f"q_ref: shape {q_ref.shape}, model {model.name} has {nq} joints ({', '.join(model.joint_names)})")
+    check_loop_settings(model, u_max, support, kp, kd, delay_cycles, encoder_noise, fsr_noise, seed, dt, settle_s,
+                        np.asarray(t_ref, dtype=float)[-1] if np.size(t_ref) else 0.0, hold_counts)
     kp0, kd0 = default_servo_gains(model)
     kp, kd = (np.asarray(v if v is not None else v0, dtype=float) for v, v0 in ((kp, kp0), (kd, kd0)))
     u_max = np.asarray(u_max, dtype=float)

@@ -135,8 +135,11 @@ def simulate_standup(t_ref, q_ref, qd_ref, qdd_ref, params, u_max, support, seat
     period as it always did (the same verdicts within the noise).  For another process (a pool), pass
     numbers, arrays and the model's name: all picklable (``replan`` is a callable)."""
     import mujoco
+    from hoap3.sil import check_loop_settings
     model = _model(model)
     _check_inputs(t_ref, q_ref, qd_ref, qdd_ref, params, plant_params, model)
+    check_loop_settings(model, u_max, support, kp, kd, delay_cycles, encoder_noise, fsr_noise, seed, dt, settle_s,
+                        float(np.asarray(t_ref, dtype=float)[-1]), hold_counts)
     warnings = []
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(warnings.append)        # MuJoCo's default writes MUJOCO_LOG.TXT into the cwd

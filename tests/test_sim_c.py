@@ -244,3 +244,44 @@ def test_c_loop_steps_the_bindings_mujoco_and_its_warnings_reach_the_summary_hoo
         mujoco.set_mju_user_warning(previous)
     assert rc == 3 and any("QVEL" in w for w in seen), seen
     assert np.all(np.isfinite(d.qvel)) and d.time > 0
+
+
+BAD_SETTINGS = [
+    ("u_max", np.full(3, np.nan), r"u_max\[0\] \(ankle\) = nan: must be finite and > 0"),
+    ("u_max", np.array([9.0, -1.0, 6.0]), r"u_max\[1\] \(knee\) = -1.0: must be finite and > 0"),
+    ("kp", np.array([np.nan, 1.0, 1.0]), r"kp\[0\] \(ankle\) = nan"),
+    ("kd", np.array([1.0, 1.0, -0.1]), r"kd\[2\] \(hip\) = -0.1: must be finite and >= 0"),
+    ("support", (0.1, -0.1), r"support = \(0.1, -0.1\): need \(heel, toe\)"),
+    ("support", (np.nan, 0.1), r"support = .*heel < toe"),
+    ("delay_cycles", 10**9, r"delay_cycles = 1000000000: need a whole number in \[1, 1000\]"),
+    ("delay_cycles", 1.5, r"delay_cycles = 1.5: need a whole number"),
+    ("delay_cycles", float("nan"), r"delay_cycles = nan"),
+    ("settle_s", 1e9, r"settle_s = 1000000000.0: need a number in \[0, 60\]"),
+    ("settle_s", -10, r"settle_s = -10"),
+    ("settle_s", float("nan"), r"settle_s = nan"),
+    ("encoder_noise", -1, r"encoder_noise = -1: need a whole number in \[0, 1000\]"),
+    ("encoder_noise", 10**7, r"encoder_noise = 10000000"),
+    ("fsr_noise", float("nan"), r"fsr_noise = nan"),
+    ("fsr_noise", -1.0, r"fsr_noise = -1.0"),
+    ("seed", -1, r"seed = -1: need a whole number"),
+    ("dt", float("nan"), r"dt = nan: need a number in \[1e-05, 0.1\]"),
+    ("hold_counts", np.zeros(10), r"hold_counts: need the 23 whole joint counts of a sequence line, got shape \(10,\)"),
+    ("hold_counts", np.full(23, np.nan), r"hold_counts: .* not a finite whole number"),
+]
+
+
+@pytest.mark.parametrize("simulator", ["sil", "mujoco"])
+@pytest.mark.parametrize("key, value, message", BAD_SETTINGS, ids=[f"{k}={v!r}"[:40] for k, v, _ in BAD_SETTINGS])
+def test_bad_loop_settings_are_refused_naming_the_setting(simulator, key, value, message):
+    """Both closed loops refuse a setting out of range before anything runs (probe: a NaN u_max used to
+    run the SIL with no torque limit, a huge delay to allocate the FIFO until memory ran out)."""
+    from hoap3.sil import run_sil
+    r = load_robot()
+    model = Model.load("fatip3")
+    t, q, qd, qdd = (a[:201] for a in posture_plan(model))
+    kw = dict(params=r.model_params(model), u_max=r.torque_limits(model, "peak"), support=r.support, seat_off_s=0.1,
+              hold_counts=template_sequence().joints[0], model=model)
+    kw[key] = value
+    run = run_sil if simulator == "sil" else simulate_standup
+    with pytest.raises(ValueError, match=message):
+        run(t, q, qd, qdd, **kw)
