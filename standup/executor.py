@@ -23,7 +23,11 @@ import concurrent.futures as cf
 import math
 import multiprocessing as mp
 import os
+import re
 import signal
+import socket
+import sys
+import threading
 import traceback
 from dataclasses import dataclass, replace
 
@@ -36,6 +40,34 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 
 class ExecutorError(RuntimeError):
     """A sweep that could not run to its end (the message says which item or which scheduler)."""
+
+
+_ADDRESS = re.compile(r"^(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})/?$")
+
+
+def _address(address: str) -> tuple[str, int]:
+    """(host, port) of a scheduler address ``[tcp://]host:port`` (``tls://`` too; an IPv6 host in
+    brackets); SchedulerError naming it otherwise, before anything connects."""
+    m = _ADDRESS.match(str(address).strip())
+    if not m or not (0 < int(m.group(3)) < 65536):
+        raise SchedulerError(f"--scheduler {address!r}: not a scheduler address; use tcp://HOST:PORT (e.g. "
+                             "tcp://10.0.0.5:8786)")
+    return m.group(2).strip("[]"), int(m.group(3))
+
+
+def _quiet_failed_clients() -> None:
+    """A Dask Client whose construction failed complains from its __del__ when collected (an 'Exception
+    ignored in Client.__del__' traceback after our own error message): drop exactly those."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_standup", False):
+        return
+
+    def hook(u):
+        if "Client.__del__" in repr(getattr(u, "object", "")) or "Client.__del__" in str(getattr(u, "err_msg", "")):
+            return
+        previous(u)
+    hook._standup = True
+    sys.unraisablehook = hook
 
 
 class SchedulerError(ExecutorError):
@@ -196,16 +228,38 @@ class Executor:
             self._client = None
 
     def _connect(self):
+        host, port = _address(self.scheduler)
         try:
             from distributed import Client
         except ImportError:
             raise SchedulerError(f"--scheduler {self.scheduler}: the Dask client is not installed "
                                  "(pip install -e '.[cluster]')") from None
-        try:
-            self._client = Client(self.scheduler, timeout=self.timeout, set_as_default=False)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise SchedulerError(f"--scheduler {self.scheduler}: cannot reach the Dask scheduler within "
-                                 f"{self.timeout:g} s ({type(exc).__name__}: {exc})") from None
+        try:    # nothing listening: say so at once, not after the client's own timeout
+            socket.create_connection((host, port), timeout=min(self.timeout, 5.0)).close()
+        except OSError as exc:
+            raise SchedulerError(f"--scheduler {self.scheduler}: nothing answers at {host}:{port} "
+                                 f"({exc.strerror or type(exc).__name__})") from None
+        _quiet_failed_clients()
+        # something listens: the Dask handshake, in a thread with a deadline (a listener that is not a
+        # Dask scheduler may accept and never answer, or answer garbage the client chokes on)
+        box: dict = {}
+
+        def attempt():
+            try:
+                box["client"] = Client(self.scheduler, timeout=self.timeout, set_as_default=False)
+            except BaseException as exc:      # noqa: BLE001  reported below, whatever it is
+                box["error"] = exc
+        th = threading.Thread(target=attempt, name="dask-connect", daemon=True)
+        th.start()
+        th.join(self.timeout + 5.0)
+        if "client" in box:
+            self._client = box["client"]
+            return
+        exc = box.get("error")
+        why = (f"{type(exc).__name__}: {str(exc)[:200]}" if exc is not None
+               else f"no answer within {self.timeout + 5.0:g} s")
+        raise SchedulerError(f"--scheduler {self.scheduler}: {host}:{port} accepts connections but is not a "
+                             f"Dask scheduler that answers ({why})") from None
 
     def _processes(self):
         if self._pool is None:

@@ -114,9 +114,54 @@ def _closed_port() -> int:
 def test_an_unreachable_scheduler_is_named_within_the_timeout():
     addr = f"tcp://127.0.0.1:{_closed_port()}"
     t0 = time.perf_counter()
-    with pytest.raises(SchedulerError, match=f"--scheduler {addr}: cannot reach the Dask scheduler within 1 s"):
+    with pytest.raises(SchedulerError, match=f"--scheduler {addr}: nothing answers at 127.0.0.1:"):
         Executor(addr, timeout=1.0)
     assert time.perf_counter() - t0 < 8
+
+
+@pytest.mark.parametrize("addr", ["notanaddress", "garbage://::", "tcp://host", "tcp://h:99999", ""])
+def test_a_malformed_scheduler_address_is_refused_at_once(addr):
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerError, match="not a scheduler address; use tcp://HOST:PORT"):
+        Executor._connect(type("E", (), {"scheduler": addr, "timeout": 1.0})())
+    assert time.perf_counter() - t0 < 1
+
+
+@pytest.mark.parametrize("reply", [None, b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n"])
+def test_a_listener_that_is_not_a_dask_scheduler_is_named_not_a_hang(reply):
+    """Something accepts the connection but never answers (or answers HTTP): a SchedulerError within the
+    deadline (probe: it hung, or ended in a 3 EiB allocation traceback)."""
+    import threading
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(5)
+    port = srv.getsockname()[1]
+    stop = threading.Event()
+
+    def serve():
+        srv.settimeout(0.2)
+        conns = []
+        while not stop.is_set():
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                continue
+            conns.append(c)
+            if reply:
+                c.sendall(reply)
+        for c in conns:
+            c.close()
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    t0 = time.perf_counter()
+    try:
+        with pytest.raises(SchedulerError, match=f"127.0.0.1:{port} accepts connections but is not a Dask scheduler"):
+            Executor(f"tcp://127.0.0.1:{port}", timeout=1.0)
+    finally:
+        stop.set()
+        th.join(2)
+        srv.close()
+    assert time.perf_counter() - t0 < 10
 
 
 def test_from_config_command_line_over_the_table():
