@@ -393,6 +393,14 @@ def load_runs(folders, **kw) -> list[IdentificationData]:
     name in front, then ``#2``, ``#3``."""
     out = [load_run(f, **kw) for f in folders]
     paths = [Path(f.folder if isinstance(f, RunFiles) else f) for f in folders]
+    # one recording given twice (the same folder, or a copy) would count twice in the joint fit and make
+    # a leave-one-run-out cross-validation predict a run it was fitted on
+    for i in range(len(out)):
+        for j in range(i):
+            a, b = out[i], out[j]
+            if a.q.shape == b.q.shape and np.array_equal(a.q, b.q) and np.array_equal(a.zmp, b.zmp, equal_nan=True):
+                raise HoapFileError(f"{paths[i]} and {paths[j]} hold the same recording (equal angles and ZMP): "
+                                    "give each run once")
     labels = [d.description["run"] for d in out]
     dup = {lab for lab in labels if labels.count(lab) > 1}
     labels = [f"{paths[i].resolve().parent.name}/{lab}" if lab in dup else lab for i, lab in enumerate(labels)]

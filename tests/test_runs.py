@@ -138,6 +138,16 @@ def test_several_runs_get_unique_labels_and_their_own_seat_off(shared, tmp_path)
     assert ra.seat_off_t - rb.seat_off_t == pytest.approx(0.2, abs=1e-9)
 
 
+def test_the_same_recording_twice_is_refused(shared, tmp_path):
+    """The same folder twice, or a copy of it, would count twice in the joint fit and let a leave-one-
+    run-out cross-validation predict a run it was fitted on (probe finding)."""
+    a = _flat(shared, tmp_path / "a" / "run")
+    b = _flat(shared, tmp_path / "b" / "run")
+    for pair in ([a, a], [a, b]):
+        with pytest.raises(HoapFileError, match=r"hold the same recording \(equal angles and ZMP\): give each run once"):
+            load_runs(pair)
+
+
 # --- data checks: one bad copy of the real run per check ------------------------------------------------------
 
 @pytest.mark.parametrize("case, msg", [
