@@ -528,6 +528,29 @@ def _check_logs_agree(seq, encoders, enc_path, sensors) -> None:
                                 f"{knee[i]}, the encoder log {enc_path}:{i + 1} column {kc + 1} reads {encoders[i, kc]}: "
                                 "the sensor log is not of the same lines (shifted, time running backwards, or of "
                                 "another run)")
+        lag, at0, best = _best_lag(knee.astype(float), encoders[:, kc].astype(float))
+        if lag:
+            raise HoapFileError(f"{sensors.path}: the sensor log is {abs(lag)} line(s) {'behind' if lag > 0 else 'ahead of'} "
+                                f"the encoder log {enc_path}: its column 25 (the right knee's count) matches the "
+                                f"encoder log's column {kc + 1} best shifted by {lag} lines (mean difference "
+                                f"{best:.1f} counts, {at0:.1f} as the lines stand); the logs must be of the same lines")
+
+
+def _best_lag(a, b, max_lag: int = 250) -> tuple[int, float, float]:
+    """(lag, mean |a - b| as they stand, at the lag): the shift L in -max_lag..max_lag (lines; a[k] vs
+    b[k - L]) that makes two logs of one signal agree best, 0 unless it is clearly better (its mean
+    difference below half of the unshifted one's less 1 count: a knee that does not move matches at every
+    lag, and the real recording agrees within 3 counts as it stands)."""
+    n = a.size
+    at0 = float(np.mean(np.abs(a - b)))
+    best, lag = at0, 0
+    for L in range(-min(max_lag, n // 3), min(max_lag, n // 3) + 1):
+        if L == 0:
+            continue
+        d = float(np.mean(np.abs(a[L:] - b[:n - L]))) if L > 0 else float(np.mean(np.abs(a[:n + L] - b[-L:])))
+        if d < best:
+            best, lag = d, L
+    return (lag, at0, best) if best < 0.5 * at0 - 1.0 else (0, at0, at0)
 
 
 def _columns(joints_path, seq):

@@ -148,6 +148,19 @@ def test_the_same_recording_twice_is_refused(shared, tmp_path):
             load_runs(pair)
 
 
+def test_a_sensor_log_a_few_lines_out_of_step_is_refused(shared, tmp_path):
+    """The sensor log 5 lines (10 ms) ahead of the encoders, same length (its first lines dropped, its
+    last repeated) and no ZMP files to compare with: within the knee column's 2 deg everywhere, but its
+    column 25 matches the encoders best 5 lines later (probe: a 100 ms shift moved l1 by 4 cm)."""
+    d = _flat(shared, tmp_path / "run")
+    for z in ("ZMP_left_leg", "ZMP_right_leg"):
+        (d / z).unlink()
+    assert load_run(d).t.size == 1487
+    _edit(d / "readsensors.csv", lambda ls: ls[5:] + ls[-5:])
+    with pytest.raises(HoapFileError, match=r"readsensors.csv: the sensor log is 5 line\(s\) ahead of the encoder log"):
+        load_run(d)
+
+
 # --- data checks: one bad copy of the real run per check ------------------------------------------------------
 
 @pytest.mark.parametrize("case, msg", [
