@@ -284,6 +284,12 @@ def find_run(folder, *, sequence=None, encoders=None, sensors=None, zmp=None) ->
                 continue
         if kind is None:
             skipped.append(f"{p.relative_to(folder)}: {why}")
+            named = next((r for r, ns in _TOOL_NAMES.items() if p.name.lower() in ns), None)
+            if named is None and "zmp" in p.name.lower():
+                named = "zmp_left"
+            if named is not None:       # e.g. a damaged optional ZMP file: never dropped without a word
+                notes.append(f"{p.relative_to(folder)}: named like {_WHAT[named].split(' (')[0]}, but not "
+                             f"read: {why}")
             continue
         names = {n for r, ns in _TOOL_NAMES.items() if r != kind for n in ns}
         if p.name.lower() in names:

@@ -300,6 +300,9 @@ def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "ls
         raise InputError(f"identification ([robot] parameters = \"identified\") of model {model.name}: {exc}; "
                          "set [robot] parameters to one of the model's parameter sets, or "
                          "[identification] enabled = false") from None
+    for r in runs:                 # how each run's files were chosen, and files named like logs but not read
+        for note in r.description.get("file_notes", []):
+            ctx.step(f"note: {r.description.get('run')}: {note}")
     kw = dict(model=model, p_ref=p_ref, fit=fit)
     if method == "de":
         ls = identify_de(runs, zmp_mode=icfg["zmp"], seed=ctx.cfg["baseline"]["seed"], **kw)

@@ -138,6 +138,14 @@ def test_several_runs_get_unique_labels_and_their_own_seat_off(shared, tmp_path)
     assert ra.seat_off_t - rb.seat_off_t == pytest.approx(0.2, abs=1e-9)
 
 
+def test_a_damaged_optional_zmp_file_is_said_not_dropped(shared, tmp_path):
+    d = _flat(shared, tmp_path / "run")
+    (d / "ZMP_left_leg").write_text("1 2\nfoo\n")
+    run = find_run(d)
+    assert "zmp_left" not in run.paths and "zmp_right" in run.paths
+    assert any(n.startswith("ZMP_left_leg: named like the left foot's ZMP file, but not read: ") for n in run.notes), run.notes
+
+
 def test_the_same_recording_twice_is_refused(shared, tmp_path):
     """The same folder twice, or a copy of it, would count twice in the joint fit and let a leave-one-
     run-out cross-validation predict a run it was fitted on (probe finding)."""
