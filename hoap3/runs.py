@@ -43,7 +43,9 @@ _RECORDED = ("ankle_pitch", "knee", "hip_pitch")
 # Data checks before a fit (the recorded run spans: FSR channels constant for at most 47 lines in a row,
 # i.e. 3 % of the run; the sagittal joints move 1182..10681 counts; the hip rises by 0.093 m; the ZMP
 # files agree with the raw sensors to 1e-3 mm).
-_FROZEN_SHARE = 0.5        # an FSR channel constant over this share of the run is frozen
+# an FSR channel constant for this long is frozen or disconnected (the recorded run's longest constant
+# stretch is 47 lines, 94 ms; a raw ADC value with its noise never holds still for half a second)
+_FROZEN_S = 0.5
 _MIN_JOINT_MOTION_DEG = 2.0  # the largest sagittal joint excursion of a stand-up is tens of degrees
 _MIN_HIP_RISE = 0.02       # [m] with Table I's lengths; a stand-up raises the hip
 _ZMP_FILE_TOL_MM = 1.0     # the ZMP files are computed from the raw sensors by the author's code
@@ -474,9 +476,10 @@ def check_run(seq, joints, joints_path, q, sensors, robot: Robot) -> None:
             edges = np.concatenate([[0], change + 1, [k]])
             j = int(np.argmax(np.diff(edges)))
             a, b = int(edges[j]), int(edges[j + 1])
-            if b - a >= _FROZEN_SHARE * k:
+            if (b - a) * float(period[0]) >= _FROZEN_S and b - a >= 3:
                 raise HoapFileError(f"{sensors.path}:{a + 1}..{b}: column {cols[ch] + 1} ({foot} FSR CH{ch}) stays at "
-                                    f"{x[a]} for {b - a} of {k} lines: a frozen or disconnected sensor")
+                                    f"{x[a]} for {b - a} of {k} lines ({(b - a) * float(period[0]):.2f} s; a working "
+                                    f"sensor never holds still for {_FROZEN_S:g} s): a frozen or disconnected sensor")
     _check_counts(joints, joints_path, seq)
     l1, l2 = robot.length[0], robot.length[1]
     hip = l1 * np.cos(q[:, 0]) + l2 * np.cos(q[:, 1])

@@ -172,7 +172,9 @@ def test_a_sensor_log_a_few_lines_out_of_step_is_refused(shared, tmp_path):
 # --- data checks: one bad copy of the real run per check ------------------------------------------------------
 
 @pytest.mark.parametrize("case, msg", [
-    ("frozen", r"readsensors.csv:1..1487: column 9 \(left FSR CH2\) stays at 250 for 1487 of 1487 lines: a frozen"),
+    ("frozen", r"readsensors.csv:1..1487: column 9 \(left FSR CH2\) stays at 250 for 1487 of 1487 lines \(2.97 s; "
+               r"a working sensor never holds still for 0.5 s\): a frozen"),
+    ("frozen 40 %", r"readsensors.csv:701..1300: column 2 \(right FSR CH1\) stays at 300 for 600 of 1487 lines \(1.20 s"),
     ("degrees", r"readsequence.csv: the right leg's hip pitch, knee and ankle pitch \(columns 3, 4, 5\) move by at most "
                 r"5\d counts .*column 3, r_hip_pitch, 65 at line 1 to 17 at line 14\d\d\): values in degrees or radians"),
     ("radians", r"levantate.csv: the right leg's .* move by at most [012] counts .*: values in degrees or radians"),
@@ -199,6 +201,8 @@ def test_bad_runs_are_refused_naming_file_line_and_channel(shared, tmp_path, cas
     angles = "commanded"
     if case == "frozen":
         _edit(sen, lambda ls: _set_col(ls, 8, "250"))
+    elif case == "frozen 40 %":             # a drop-out of 1.2 s in the middle of the run (probe finding)
+        _edit(sen, lambda ls: ls[:700] + _set_col(ls[700:1300], 1, "300") + ls[1300:])
     elif case == "degrees":                 # the encoder log in degrees (counts / 209), read as the angles
         _edit(enc, lambda ls: [",".join(str(round(int(v) / 209)) for v in ln.split(",")) for ln in ls])
         angles = "encoders"
