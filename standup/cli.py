@@ -89,6 +89,12 @@ def _cmd_identify(args) -> int:
         for key, value in (("angles", args.angles), ("prior", args.prior)):
             if value is not None:
                 i[key] = value
+        if args.prior is not None:          # named as the option it came from, not as the config key
+            from hoap3.identify import Prior
+            try:
+                Prior.parse(args.prior)
+            except ValueError as exc:
+                raise InputError(f"--prior {args.prior!r}: {exc}") from None
         if args.cv is not None:
             i["cv"] = args.cv
         if args.blocks is not None:
