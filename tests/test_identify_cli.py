@@ -17,11 +17,16 @@ def _run(capsys, *args):
 
 @pytest.fixture(scope="module")
 def two_copies(tmp_path_factory):
-    """The shared run copied into two run folders (as the robot's tools leave them)."""
+    """The shared run copied into two run folders (as the robot's tools leave them); the second without
+    its first 100 lines in every file (the same recording twice is refused: a fake cross-validation)."""
     src = need_shared() / "data" / "hoap3"
     root = tmp_path_factory.mktemp("runs")
     for name in ("first", "second"):
         shutil.copytree(src, root / name, ignore=shutil.ignore_patterns("*.md"))
+    for f in (root / "second").rglob("*"):
+        if f.is_file():
+            lines = f.read_text().splitlines()
+            f.write_text("\n".join(lines[100:]) + "\n")
     return root / "first", root / "second"
 
 
@@ -42,9 +47,9 @@ def test_bad_input_exits_2_and_names_it(tmp_path, capsys, two_copies, args, need
 
 
 def test_two_run_folders_fitted_jointly_and_cross_validated(tmp_path, capsys, two_copies):
-    """Two copies of one run: the joint fit is the single run's fit (same samples twice, per-sample
-    weights), and each leave-one-run-out fold, fitted on the other copy, predicts its run with exactly
-    that fit's RMSE."""
+    """Two run folders (one recording, the second without its first 0.2 s): fitted jointly, each
+    leave-one-run-out fold predicts its held-out run within twice the joint fit's RMSE (the runs overlap),
+    with the reference's RMSE beside it; the table, figure and CSV are written."""
     a, b = two_copies
     rc, out, err = _run(capsys, "identify", a, b, "--runs", tmp_path)
     assert rc == 0, err
@@ -55,8 +60,9 @@ def test_two_run_folders_fitted_jointly_and_cross_validated(tmp_path, capsys, tw
     single = ident["least_squares"]["rmse_mm"]
     cv = res["cross_validation"]
     assert cv["kind"] == "leave-one-run-out" and [r["held_out"] for r in cv["rows"]] == ["first", "second", "all"]
-    for row in cv["rows"][:2]:
-        assert row["identified_mm"] == pytest.approx(single, rel=1e-6)
+    first, second = cv["rows"][:2]
+    assert 0 < second["identified_mm"] < 2 * single and 0 < first["identified_mm"] < 2 * single
+    assert all(row["reference_mm"] > 0 for row in cv["rows"])
     assert "NOT IDENTIFIED" in out and "mass scale" in out and "| first | run |" in out
     for name in ("identification_cv.png", "identification_cv.csv", "fig2_identification_zmp.png"):
         assert (folder / name).stat().st_size > 100

@@ -159,11 +159,11 @@ def test_robustness_command_writes_rates_and_names_a_bad_scheduler(run_folder, t
     rc = cli.main(["--scheduler", f"tcp://127.0.0.1:{port}", "robustness", str(run_folder), "--runs", "2",
                    "--out", str(tmp_path / "bad")])
     err = capsys.readouterr().err
-    assert rc == 2 and f"--scheduler tcp://127.0.0.1:{port}: cannot reach the Dask scheduler" in err, err
+    assert rc == 2 and f"--scheduler tcp://127.0.0.1:{port}: nothing answers at 127.0.0.1:{port}" in err, err
     assert not (tmp_path / "bad" / "robustness.json").exists()
     # the main job reaches its scheduler before the first stage: refused at once, no run folder
     rc = cli.main(["--scheduler", f"tcp://127.0.0.1:{port}", "run", "--runs", str(tmp_path / "runs")])
-    assert rc == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert rc == 2 and "nothing answers at" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").iterdir())
     assert cli.main(["robustness", str(tmp_path / "nowhere"), "--runs", "2"]) == 2
     assert "no such run folder" in capsys.readouterr().err
