@@ -112,16 +112,22 @@ def _wrappers(spec: ModelSpec, forms: dict, sizes: dict, function_io: dict, publ
         else:
             body.append(f"  flag = {cs}{key}({', '.join(ins + outs)});")
         body.append(f"  if (flag) {{ {fail} return {up}_ERR_EVAL; }}")
-        if key == "zmp":   # F_z decides contact; x_zmp is checked only where the ZMP exists
-            body += [f"  if (!{name}_finite_(f, 2)) {{ {fail} return {up}_ERR_NONFINITE; }}",
-                     f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}",
-                     f"  if (!{name}_finite_(x_zmp, 1)) {{ {fail} return {up}_ERR_NONFINITE; }}"]
-        else:
-            finite_out = " || ".join(f"!{name}_finite_({o}, {sizes[o]})" for o in outs)
-            body.append(f"  if ({finite_out}) {{ {fail} return {up}_ERR_NONFINITE; }}")
-        body += [f"  return {up}_OK;", "}", ""]
+        body += output_checks(key, name, up, fail, outs, sizes)
         out += body
     return out
+
+
+def output_checks(key: str, name: str, up: str, fail: str, outs: list, sizes: dict) -> list[str]:
+    """The end of a public wrapper (both generators): outputs finite, else ``fail`` and the error code;
+    the ZMP's contact rule (F_z decides contact; x_zmp is checked only where the ZMP exists)."""
+    if key == "zmp":
+        body = [f"  if (!{name}_finite_(f, 2)) {{ {fail} return {up}_ERR_NONFINITE; }}",
+                f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}",
+                f"  if (!{name}_finite_(x_zmp, 1)) {{ {fail} return {up}_ERR_NONFINITE; }}"]
+    else:
+        finite_out = " || ".join(f"!{name}_finite_({o}, {sizes[o]})" for o in outs)
+        body = [f"  if ({finite_out}) {{ {fail} return {up}_ERR_NONFINITE; }}"]
+    return body + [f"  return {up}_OK;", "}", ""]
 
 
 def render_c(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict, public_api: dict,

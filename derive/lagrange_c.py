@@ -11,6 +11,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .c_source import output_checks
 from .casadi_model import FUNCTION_IO, casadi_functions
 from .lagrange import derive
 from .spec import ModelSpec, param_rule
@@ -66,14 +67,7 @@ def _source(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict) -> str:
             r, c = _ROW_MAJOR[o]
             body += [f"  {{ int i, j; for (i = 0; i < {r * n}; ++i) for (j = 0; j < {c * n}; ++j)",
                      f"      {o}[i * {c * n} + j] = {o}_cm[i + j * {r * n}]; }}"]
-        if key == "zmp":   # F_z decides contact; x_zmp is checked only where the ZMP exists
-            body += [f"  if (!{name}_finite_(f, 2)) {{ {fail} return {up}_ERR_NONFINITE; }}",
-                     f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}",
-                     f"  if (!{name}_finite_(x_zmp, 1)) {{ {fail} return {up}_ERR_NONFINITE; }}"]
-        else:
-            finite_out = " || ".join(f"!{name}_finite_({o}, {sizes[o]})" for o in outs)
-            body.append(f"  if ({finite_out}) {{ {fail} return {up}_ERR_NONFINITE; }}")
-        body += [f"  return {up}_OK;", "}", ""]
+        body += output_checks(key, name, up, fail, outs, sizes)
         out += body
     checks = []
     units = spec.param_names()
