@@ -758,5 +758,13 @@ def plot_fit(data: IdentificationData, fits: dict, path, robot: Robot | None = N
 
 __all__ += ["Prior", "as_runs", "run_label"]
 
-# the identifiability analysis and the bootstrap live in hoap3/identifiability.py (re-exported here)
-from .identifiability import bootstrap, identifiability  # noqa: E402
+
+
+def __getattr__(name):
+    """The identifiability analysis and the bootstrap live in hoap3/identifiability.py, re-exported here
+    lazily: that module imports this one, so a process whose first import is hoap3.identifiability (a
+    worker unpickling a bootstrap job) would otherwise meet a half-initialised module."""
+    if name in ("bootstrap", "identifiability"):
+        from . import identifiability as _module
+        return getattr(_module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -309,7 +309,12 @@ def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "ls
     else:
         ls = identify_lsq(runs, zmp_mode=icfg["zmp"], prior=prior, **kw)
     info = identifiability(runs, ls.theta, icfg["zmp"], prior=ls.extra.get("prior"), **kw)
-    boot = bootstrap(runs, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], prior=prior, **kw)
+    # the bootstrap's refits through the configuration's executor when [compute] names a scheduler or a
+    # number of workers (else here: ten small refits do not pay for a pool)
+    from .executor import Executor
+    auto = not ctx.cfg["compute"]["scheduler"].strip() and not ctx.cfg["compute"]["workers"]
+    with (Executor(workers=1) if auto else Executor.from_config(ctx.cfg)) as ex:
+        boot = bootstrap(runs, ls.theta, n=icfg["bootstrap"], zmp_mode=icfg["zmp"], prior=prior, map=ex.map, **kw)
     from hoap3.identify import _theta_ref   # the reference set in the fit's order (same total mass)
     theta_ref = _theta_ref(model, p_ref, model.total_mass(p_ref))
     ref = rmse(runs, theta_ref, icfg["zmp"], model=model, p_ref=p_ref)

@@ -237,3 +237,16 @@ def test_ocp_sweep_is_equal_on_every_executor(executors):
     assert len({r["kl"] for r in serial}) == 3 and all(np.isfinite(r["kl"]) for r in serial)
     for kind in ("processes", "dask"):
         assert strip(ocp_sweep(problems, cfg, executor=executors[kind])) == serial, kind
+
+
+def test_identification_bootstrap_is_equal_on_every_executor(executors):
+    """The block bootstrap's refits (plain-data jobs: the model by name) on local processes and on Dask
+    give the serial refits exactly (three resamples of the shared run, seed 4)."""
+    from conftest import need_shared
+    from hoap3.identify import bootstrap, identify_lsq, load_identification_data
+    data = load_identification_data(need_shared() / "data" / "hoap3")
+    theta = identify_lsq(data).theta
+    serial = bootstrap(data, theta, n=3, seed=4, map=executors["serial"].map)
+    assert serial["n"] == 3 and all(v > 0 for v in serial["std"].values())
+    for kind in ("processes", "dask"):
+        assert bootstrap(data, theta, n=3, seed=4, map=executors[kind].map) == serial, kind
