@@ -74,6 +74,15 @@ class OCPConfig:
             raise ValueError(f"compiled = {self.compiled!r}: use 'no', 'yes' or 'cached'")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
+        if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
+            raise ValueError(f"tol = {self.tol!r}: need Ipopt's tolerance, a number in (0, 1)")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 0):     # 0: only evaluate the start
+            raise ValueError(f"max_iter = {self.max_iter!r}: need an integer >= 0")
+        lo, hi = self.duration_bounds
+        if not (0 < lo < hi < float("inf")):
+            raise ValueError(f"duration_bounds = {self.duration_bounds!r}: need 0 < lower < upper, finite [s]")
+        if not (self.friction > 0):
+            raise ValueError(f"friction = {self.friction!r}: need a coefficient > 0")
 
     @property
     def n_points(self) -> int:

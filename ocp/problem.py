@@ -94,9 +94,21 @@ class StandupProblem:
             raise ProblemError(f"{self.name}: {exc}") from None
         if not np.all(self.u_max > 0):
             raise ProblemError(f"{self.name}: u_max = {self.u_max} must be > 0 for every joint")
-        lo, hi = self.support
+        try:
+            sup = np.asarray(self.support, dtype=float)
+        except (TypeError, ValueError):
+            sup = np.full(0, np.nan)
+        if sup.shape != (2,) or not np.all(np.isfinite(sup)):
+            raise ProblemError(f"{self.name}: support must be (heel, toe) [m] about the ankle, two finite numbers, "
+                               f"got {self.support!r}")
+        lo, hi = (float(v) for v in sup)
         if not lo < hi:
             raise ProblemError(f"{self.name}: support interval ({lo}, {hi}) is empty")
+        object.__setattr__(self, "support", (lo, hi))
+        try:                                    # the model's parameter rules (derive.spec.PARAM_RULES)
+            self.model.pack(self.model.unpack(self.params), where=f"{self.name}: params (model {self.model.name})")
+        except ValueError as exc:               # e.g. a negative mass or length
+            raise ProblemError(str(exc)) from None
         if not np.all(self.theta_limits[:, 0] < self.theta_limits[:, 1]):
             raise ProblemError(f"{self.name}: theta_limits rows must be (lower, upper) with lower < upper")
         if (self.target_s is None) != (self.target is None):
