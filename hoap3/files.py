@@ -162,7 +162,7 @@ def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False)
         toks = _split(line)
         nums, rest = toks[:n_numeric], toks[n_numeric:]
         if len(nums) < n_numeric or (rest and not allow_flags):
-            raise HoapFileError(f"{path}:{i}: {len(toks)} columns, a {what} line has "
+            raise HoapFileError(f"{path}:{i}: {len(toks)} columns, {'an' if what[0] in 'aeiou' else 'a'} {what} line has "
                                 f"{n_numeric}{' plus optional flags' if allow_flags else ''}")
         if not all(map(_INTEGER.fullmatch, nums)):
             bad = next(j for j, v in enumerate(nums) if not _INTEGER.fullmatch(v))

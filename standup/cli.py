@@ -192,7 +192,8 @@ def _cmd_run(args) -> int:
     from .pipeline import failed_checks, run_main_job
     cfg = _compute(args, load_config(args.config))
     say = _say(args)
-    say("standup: the main job on built-in defaults (see standup/default.toml)")
+    say(f"standup: the main job on {args.config} over the built-in defaults (standup/default.toml)" if args.config
+        else "standup: the main job on built-in defaults (see standup/default.toml)")
     final = run_main_job(cfg, Path(args.runs), say=say, verbose=args.verbose, data_dir=_data_dir(args),
                          full_baseline=args.full)
     return _verdict(failed_checks(json.loads((final / "results.json").read_text())))
@@ -300,8 +301,10 @@ def _cmd_simulate(args) -> int:
 def _compute(args, cfg: dict) -> dict:
     """The command line's ``--scheduler`` / ``--workers`` over the configuration's [compute] table; a
     scheduler is reached once here, before any stage runs (SchedulerError, exit 2, naming it)."""
-    from .config import check_value
+    from .config import check_paths, check_value
     from .executor import Executor
+    # the folders the configuration names, with the file that names them (before any stage runs)
+    check_paths(cfg, source=str(args.config) if getattr(args, "config", None) else "configuration")
     for key in ("scheduler", "workers"):
         value = getattr(args, key, None)
         if value is not None:

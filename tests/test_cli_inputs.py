@@ -497,3 +497,13 @@ def test_report_refuses_params_of_another_length(tmp_path, capsys):
     rc, out, err = run_cli(capsys, "report", run)
     assert_named(rc, err, run / "results.json", "params has 7 values")
     assert not (run / "report.html").exists()
+
+
+def test_a_missing_folder_in_a_config_file_names_the_file(tmp_path, capsys):
+    """[identification] runs (and any folder key) that does not exist: the error names the config file
+    that gave it (probe: it said only 'configuration'), exit 2, no run folder."""
+    cfg = tmp_path / "my.toml"
+    cfg.write_text('[identification]\nruns = ["/no/such/run"]\n')
+    rc, out, err = run_cli(capsys, "run", "--config", cfg, "--runs", tmp_path / "runs")
+    assert_named(rc, err, f"{cfg}: [identification] runs = '/no/such/run': no such folder")
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())

@@ -253,7 +253,7 @@ def test_reader_details_by_hand(tmp_path, monkeypatch):
     with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a sequence line has 25 plus optional flags$"):
         read_sequence(p)
     p.write_text(",".join(["0"] * 23) + ",R\n")
-    with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, a encoder log line has 23$"):
+    with pytest.raises(HoapFileError, match="s.csv:1: 24 columns, an encoder log line has 23$"):
         read_encoders(p)
     row = ["300"] * 25
     row[12], row[16] = str(-(2**31)), str(2**31 - 1)
