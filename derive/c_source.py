@@ -117,6 +117,16 @@ def _wrappers(spec: ModelSpec, forms: dict, sizes: dict, function_io: dict, publ
     return out
 
 
+def c_helpers(name: str) -> list[str]:
+    """The wrappers' static helpers (both generators): ``<name>_finite_`` and ``<name>_nan_``."""
+    return ["/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
+            " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
+            f"static int {name}_finite_(const double *v, int n) {{",
+            "  double z = 0.0;", "  int i;", "  for (i = 0; i < n; ++i) z += 0.0 * v[i];", "  return z == 0.0;", "}", "",
+            f"static void {name}_nan_(double *v, int n) {{",
+            "  int i;", "  for (i = 0; i < n; ++i) v[i] = NAN;", "}", ""]
+
+
 def output_checks(key: str, name: str, up: str, fail: str, outs: list, sizes: dict) -> list[str]:
     """The end of a public wrapper (both generators): outputs finite, else ``fail`` and the error code;
     the ZMP's contact rule (F_z decides contact; x_zmp is checked only where the ZMP exists)."""
@@ -143,13 +153,7 @@ def render_c(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict, public
                           f"#ifndef {guard}", f"#define {guard}", "", decls, "", f"#endif /* {guard} */", ""])
     kernel_c = "\n".join([stamp.rstrip("\n"), "#include <math.h>", f'#include "{name}_casadi.h"', "", defs])
     src = [stamp.rstrip("\n"), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
-           "#include <math.h>", "#include <stddef.h>", "",
-           "/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
-           " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
-           f"static int {name}_finite_(const double *v, int n) {{",
-           "  double z = 0.0;", "  int i;", "  for (i = 0; i < n; ++i) z += 0.0 * v[i];", "  return z == 0.0;", "}", "",
-           f"static void {name}_nan_(double *v, int n) {{",
-           "  int i;", "  for (i = 0; i < n; ++i) v[i] = NAN;", "}", ""]
+           "#include <math.h>", "#include <stddef.h>", ""] + c_helpers(name)
     src += _ldl_c(name, up)
     src += _wrappers(spec, forms, sizes, function_io, public_api)
     checks = []

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .c_source import output_checks
+from .c_source import c_helpers, output_checks
 from .casadi_model import FUNCTION_IO, casadi_functions
 from .lagrange import derive
 from .spec import ModelSpec, param_rule
@@ -32,13 +32,7 @@ def _source(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict) -> str:
     name, up, n = spec.name, spec.name.upper(), spec.n_links
     cs = f"{name}_cs_"
     out = [stamp.rstrip("\n"), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
-           "#include <math.h>", "",
-           "/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
-           " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
-           f"static int {name}_finite_(const double *v, int n) {{",
-           "  double z = 0.0;", "  int i;", "  for (i = 0; i < n; ++i) z += 0.0 * v[i];", "  return z == 0.0;", "}", "",
-           f"static void {name}_nan_(double *v, int n) {{",
-           "  int i;", "  for (i = 0; i < n; ++i) v[i] = NAN;", "}", ""]
+           "#include <math.h>", ""] + c_helpers(name)
     for key, cname in public_api.items():
         ins, outs = FUNCTION_IO[key]
         f = f"{cs}{key}"
