@@ -39,7 +39,7 @@ __all__ = ["cache_dir", "structure_key", "compiled_library", "compiler", "CFLAGS
 
 #: optimisation level: the NLP's C is large (one flat function of every point); -O1 compiles in a
 #: fraction of -O2's time and runs about as fast (docs/method.md, "Speed")
-CFLAGS = ("-O1", "-fPIC", "-shared")
+CFLAGS = ("-O2", "-fPIC", "-shared")
 ENV_DIR = "STANDUP_CACHE_DIR"
 ENV_CC = "STANDUP_CC"
 
@@ -66,12 +66,14 @@ def compiler() -> str | None:
     return None
 
 
-def structure_key(nlp: dict, cc: str) -> str:
+def structure_key(nlp: dict, cc: str, extra: tuple = ()) -> str:
     """sha256 of what the compiled library depends on: CasADi's version, the compiler and flags, the
-    NLP's expressions (not the values of its parameters)."""
+    NLP's expressions (not the values of its parameters) and the ``extra`` derivative Functions
+    handed to the solver.  Serialising the NLP's matrix graph (MX, its per-point functions as
+    mapped calls) is cheap: a few ms."""
     f = ca.Function("nlp_key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     h = hashlib.sha256()
-    for part in (ca.__version__, Path(cc).name, " ".join(CFLAGS), f.serialize()):
+    for part in (ca.__version__, Path(cc).name, " ".join(CFLAGS), f.serialize(), *(e.serialize() for e in extra)):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
@@ -106,15 +108,16 @@ def _remove_stale(folder: Path, hours: float = 6.0) -> None:
             pass
 
 
-def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=None) -> tuple[Path | None, str]:
+def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=None,
+                     extra: tuple = ()) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
     or, with no library, the reason ("no C compiler ...", "not cached", "compiling failed: ...").
     ``make_solver()`` -> an nlpsol of ``nlp`` (its functions are generated), called on a miss only;
-    default an Ipopt instance."""
+    default an Ipopt instance; ``extra``: the derivative Functions it is given (part of the key)."""
     cc = compiler()
     if cc is None:
         return None, "no C compiler (cc, gcc or clang; or $STANDUP_CC): the NLP runs in CasADi's virtual machine"
-    key = structure_key(nlp, cc)
+    key = structure_key(nlp, cc, extra)
     so, meta = folder / f"{key}.so", folder / f"{key}.json"
     if _valid(so, meta):
         return so, "hit"
@@ -134,11 +137,16 @@ def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=No
                     os.chdir(tmp)
                     solver = make_solver() if make_solver else ca.nlpsol("nlp", "ipopt", nlp)
                     solver.generate_dependencies("nlp.c")
+                    # the derivative Functions the solver was handed are not among its generated
+                    # dependencies: each its own file, under its own name (e.g. nlp_hess_l)
+                    for i, e in enumerate(extra):
+                        e.generate(f"extra{i}.c")
                 finally:
                     os.chdir(cwd)
+                sources = [str(src)] + [str(Path(tmp) / f"extra{i}.c") for i in range(len(extra))]
 
                 def compile_to(out: Path):
-                    run = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
+                    run = subprocess.run([cc, *CFLAGS, *sources, "-o", str(out), "-lm"], capture_output=True, text=True)
                     if run.returncode != 0:
                         raise RuntimeError(f"{Path(cc).name} exited with {run.returncode}: {run.stderr.strip()[-400:]}")
 

@@ -184,7 +184,7 @@ class StandupOCP:
 
     _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np",
               "_s", "_warm", "_terms", "_constraints", "_key", "build_time",
-              "_lift", "_lifted", "_pool", "_library", "library_note")
+              "_lift", "_lifted", "_pool", "_library", "library_note", "derivatives")
 
     def __init__(self, config: OCPConfig = OCPConfig(), model: Model | str | None = None, objective=None,
                  constraints=()):
@@ -221,7 +221,7 @@ class StandupOCP:
         else:
             self._build(problem.model, problem.objective, problem.constraints)
 
-    def _build(self, model: Model, objective: tuple, constraints: tuple) -> None:
+    def _build(self, model: Model, objective: tuple, constraints: tuple, symbolic=None) -> None:
         t0 = time.perf_counter()
         cfg = self.config
         self.model = model
@@ -230,105 +230,78 @@ class StandupOCP:
         N, K = cfg.n_intervals, cfg.n_points
         s_pts = cfg.point_s()
         nx = 2 * n
+        # CasADi's scalar graph (SX) for the virtual machine; for the compiled library a matrix graph
+        # (MX) whose model functions stay mapped calls of one point's code (compact C, ocp/cache.py)
+        S = symbolic or (ca.MX if cfg.compiled != "no" else ca.SX)
         # states: RELATIVE joint angles and rates (theta, theta'), so joint limits are plain bounds;
         # q = A theta (cumulative sum) feeds the model.  Controls: theta''.
-        Xn = ca.SX.sym("Xn", nx, N + 1)
-        An = ca.SX.sym("An", n, N + 1)
+        Xn = S.sym("Xn", nx, N + 1)
+        An = S.sym("An", n, N + 1)
         if cfg.transcription == "hermite_simpson":
-            Xm = ca.SX.sym("Xm", nx, N)
-            Am = ca.SX.sym("Am", n, N)
-        T = ca.SX.sym("T")
-        p_target = ca.SX.sym("target", K)
-        p_model = ca.SX.sym("params", model.n_params)
+            Xm = S.sym("Xm", nx, N)
+            Am = S.sym("Am", n, N)
+        T = S.sym("T")
+        p_target = S.sym("target", K)
+        p_model = S.sym("params", model.n_params)
         h = T / N
 
-        def fdyn(x, a):
-            return ca.vertcat(x[n:nx], a)
-
-        eqs = []
+        # the defects of all intervals as matrix expressions (one column per interval; vec() stacks
+        # them interval by interval: the same rows, in the same order, as one interval at a time)
         if cfg.transcription == "hermite_simpson":
             # separated Hermite-Simpson: midpoint states are variables (sparser than the compressed form)
-            for k in range(N):
-                fk, fk1, fm = fdyn(Xn[:, k], An[:, k]), fdyn(Xn[:, k + 1], An[:, k + 1]), fdyn(Xm[:, k], Am[:, k])
-                eqs.append(Xm[:, k] - (Xn[:, k] + Xn[:, k + 1]) / 2 - h / 8 * (fk - fk1))
-                eqs.append(Xn[:, k + 1] - Xn[:, k] - h / 6 * (fk + 4 * fm + fk1))
-            cols_x, cols_a = [Xn[:, 0]], [An[:, 0]]
-            for k in range(N):
-                cols_x += [Xm[:, k], Xn[:, k + 1]]
-                cols_a += [Am[:, k], An[:, k + 1]]
-            Xp, Ap = ca.horzcat(*cols_x), ca.horzcat(*cols_a)
+            X0, X1 = Xn[:, :N], Xn[:, 1:]
+            g_dyn = ca.vec(self._defects(X0, An[:, :N], X1, An[:, 1:], h, Xm, Am))
+            # the points in time order: node, midpoint, node, ...
+            Xp = ca.horzcat(ca.reshape(ca.vertcat(X0, Xm), nx, 2 * N), Xn[:, N])
+            Ap = ca.horzcat(ca.reshape(ca.vertcat(An[:, :N], Am), n, 2 * N), An[:, N])
         else:
-            for k in range(N):
-                eqs.append(Xn[:, k + 1] - Xn[:, k] - h / 2 * (fdyn(Xn[:, k], An[:, k]) + fdyn(Xn[:, k + 1], An[:, k + 1])))
+            g_dyn = ca.vec(self._defects(Xn[:, :N], An[:, :N], Xn[:, 1:], An[:, 1:], h))
             Xp, Ap = Xn, An
         Lc = ca.DM(np.tril(np.ones((n, n))))
         Xp = ca.vertcat(ca.mtimes(Lc, Xp[0:n, :]), ca.mtimes(Lc, Xp[n:nx, :]))
         Ap = ca.mtimes(Lc, Ap)
         Q, QD = Xp[0:n, :], Xp[n:nx, :]
-        P = ca.repmat(p_model, 1, K)
-        zmp, force = f["zmp"].map(K)(Q, QD, Ap, P)     # eq. 1, with the I alpha terms when the model has them
-        TAU, U = f["id"].map(K)(Q, QD, Ap, P)
-        weight = model.total_mass(p_model) * model.gravity(p_model)
-        p_umax = ca.SX.sym("u_max", n)
-        lift = {"U": U, "zmp": zmp}                  # the model's own values, for the lifted variables' guess
-        g_lift = None
+        p_umax = S.sym("u_max", n)
+        # support and u_max enter the reward, so they are parameters too (limits proper are bounds)
+        p_support = S.sym("support", 2)
+        self._s = s_pts
+        p_wz = S.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
+        p_half = S.sym("factor")
         self._lifted = lifted = bool(cfg.lifted if cfg.lifted is not None else
                                      (model.spec.com_offset or model.spec.inertia))
-        if lifted:
-            # lifted: the joint torques and the ZMP are variables, defined by equality rows (the torques
-            # of the inverse dynamics; the ZMP by the foot's moment balance x_zmp F_z = -(u_1 + h F_x),
-            # which is eq. 1 without its division); the reward, the torque and the ZMP rows are then
-            # simple functions of variables, and the exact Hessian stays small for any model
-            Uv, Zv = ca.SX.sym("Uv", n, K), ca.SX.sym("Zv", 1, K)
-            g_lift = ca.vertcat(ca.vec((Uv - U) / ca.repmat(p_umax, 1, K)),
-                                ca.vec((Zv * force[1, :] + Uv[0, :] + model.ankle_height(p_model) * force[0, :])
-                                       / (weight * _ZMP_SCALE)))
-            U, zmp = Uv, Zv
-            TAU = ca.vertcat(U[:-1, :] - U[1:, :], U[-1, :])
-        fz = force[1, :]
-        # the reward is made of the chair-less pendulum's ZMP and torques, the quantities the human
-        # profiles are computed from; the chair model changes the constraints, not the reward
-        reward_zmp, reward_U = zmp, U
-        if cfg.chair:
-            # the chair's force (f_x, f_z) on the hip point before seat-off: controls; u = A^T (ID - J_hip^T f)
-            Fs = ca.SX.sym("Fs", 2, K)
-            ls = model.lengths(p_model)
-            rows = [ls[j] * (ca.cos(Q[j, :]) * Fs[0, :] - ca.sin(Q[j, :]) * Fs[1, :]) if j < model.hip_joint
-                    else ca.SX.zeros(1, K) for j in range(n)]
-            TC = TAU - ca.vertcat(*rows)
-            U = ca.vertcat(*[ca.sum1(TC[i:, :]) for i in range(n)])
-            fz = force[1, :] - Fs[1, :]
-            # the feet's centre of pressure (the foot's moment balance about the ankle)
-            zmp = -(U[0, :] + model.ankle_height(p_model) * (force[0, :] - Fs[0, :])) / fz
-        # support and u_max enter the reward, so they are parameters too (limits proper are bounds)
-        p_support = ca.SX.sym("support", 2)
-        self._s = s_pts
-        p_wz = ca.SX.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
-        p_half = ca.SX.sym("factor")
-        reward = self._reward_expr(reward_zmp, reward_U, p_support, p_umax, p_wz, p_half)
+        Uv, Zv = (S.sym("Uv", n, K), S.sym("Zv", 1, K)) if lifted else (S.zeros(n, K), S.zeros(1, K))
+        Fs = S.sym("Fs", 2, K) if cfg.chair else S.zeros(2, K)
+        args = (Q, QD, Ap, ca.repmat(p_model, 1, K), ca.repmat(p_umax, 1, K), ca.repmat(p_support, 1, K), p_wz.T,
+                ca.repmat(p_half, 1, K), Uv, Zv, Fs)
+        if S is ca.SX:
+            outs = self._point_quantities(*args)
+        else:
+            # one point's quantities as one SX function (compact code), called on all points by map
+            one = [ca.SX.sym(f"a{i}", v.shape[0]) for i, v in enumerate(args)]
+            outs = ca.Function("point", one, list(self._point_quantities(*one))).map(K)(*args)
+        U, zmp, fz, reward, g_lift_u, g_lift_z, lift_u, lift_z, x_hip, z_hip = outs
+        reward = ca.vec(reward)
+        weight = model.total_mass(p_model) * model.gravity(p_model)
+        lift = {"U": lift_u, "zmp": lift_z}          # the model's own values, for the lifted variables' guess
         # the objective: the terms' weighted sum; weights and the terms' numbers are NLP parameters
         pts = Points(model, s_pts, cfg.transcription, T, Q, QD, Ap, U, zmp, reward.T, p_target.T, p_umax, p_model,
                      cfg.kl_variant)
-        p_weights = ca.SX.sym("term_weights", len(objective))
+        p_weights = S.sym("term_weights", len(objective))
         term_syms, term_exprs = [], []
         for j, term in enumerate(objective):
-            sym = ca.SX.sym(f"term{j}", term.n_values(n, K))
+            sym = S.sym(f"term{j}", term.n_values(n, K))
             term_syms.append(sym)
             term_exprs.append(term.expression(pts, sym))
-        J = sum((p_weights[j] * e for j, e in enumerate(term_exprs)), ca.SX(0))
+        J = sum((p_weights[j] * e for j, e in enumerate(term_exprs)), S(0))
         # regularisation: int |d q'' / ds|^2 ds by differences between consecutive points; it damps the
         # control chattering between points that neither the reward nor the constraints see
-        ds = np.diff(s_pts)
-        dA = (Ap[:, 1:] - Ap[:, :-1])
-        reg = cfg.regularisation * ca.dot(ca.DM(1.0 / ds), ca.sum1(dA**2).T)
-        kl = next((e for t, e in zip(objective, term_exprs) if isinstance(t, RewardKL)), ca.SX(np.nan))
-        g_dyn = ca.vertcat(*eqs)
-        g_u = ca.vec(U)
-        g_z = ca.vec(zmp) / _ZMP_SCALE
-        g_c = ca.vec(fz) / weight
-        groups = [("dynamics", g_dyn), ("torque", g_u), ("zmp", g_z), ("contact", g_c)]
-        if g_lift is not None:
-            groups.append(("lifted", g_lift))
+        reg = self._regularisation(Ap, ca.DM(1.0 / np.diff(s_pts)))
+        kl = next((e for t, e in zip(objective, term_exprs) if isinstance(t, RewardKL)), S(np.nan))
+        rows = self._point_rows(U, zmp, fz, weight, g_lift_u, g_lift_z, x_hip, z_hip)
+        groups = [("dynamics", g_dyn), ("torque", ca.vec(rows["torque"])), ("zmp", ca.vec(rows["zmp"])),
+                  ("contact", ca.vec(rows["contact"]))]
+        if lifted:
+            groups.append(("lifted", ca.vertcat(ca.vec(rows["lifted_u"]), ca.vec(rows["lifted_z"]))))
         if cfg.chair:
             mu = cfg.friction
             groups.append(("friction", ca.vertcat(ca.vec(Fs[0, :] - mu * Fs[1, :]), ca.vec(-Fs[0, :] - mu * Fs[1, :]))))
@@ -336,8 +309,7 @@ class StandupOCP:
             # where it sat (height and, without sliding, place); with the feet on the floor the legs
             # therefore keep their posture and only the trunk moves, as in a human's flexion phase;
             # after seat-off the hip may rise but not sink into the seat
-            x_hip, z_hip = model.joint_position(Q, p_model, model.hip_joint)
-            groups.append(("seat", ca.vertcat(ca.vec(z_hip), ca.vec(x_hip))))
+            groups.append(("seat", ca.vertcat(ca.vec(rows["seat_z"]), ca.vec(rows["seat_x"]))))
         for c in constraints:
             groups.append((f"user:{c.name}", ca.vec(pts.per_point(c.fn, c.name))))
         g = ca.vertcat(*[e for _, e in groups])
@@ -368,11 +340,24 @@ class StandupOCP:
         opts = self.solver_options(cfg)
         self._nlp, self._opts = {"x": w, "f": J + reg, "g": g, "p": pvec}, opts
         self._library, self.library_note = None, "CasADi's virtual machine"
-        if cfg.compiled != "no":
+        self.derivatives = "CasADi's of the scalar graph"     # how grad f, jac g and the Hessian are made
+        if S is ca.MX:
             from .cache import cache_dir, compiled_library
+            from .separable import derivative_functions, unsupported
+            why = unsupported(self, objective, constraints)
+            derivs = {} if why else derivative_functions(self, objective)
+            nlp = derivs.pop("nlp", self._nlp)     # the same f and g, as maps of one point's functions
             self._library, self.library_note = compiled_library(
-                self._nlp, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes",
-                make_solver=lambda: ca.nlpsol("standup", "ipopt", self._nlp, opts))
+                nlp, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes",
+                make_solver=lambda: ca.nlpsol("standup", "ipopt", nlp, {**opts, **derivs}),
+                extra=tuple(derivs.values()))
+            if self._library is None:           # no library: the scalar graph in the virtual machine
+                note = self.library_note
+                self._build(model, objective, constraints, symbolic=ca.SX)
+                self.library_note = note
+                return
+            self.derivatives = ("assembled point by point" if not why
+                                else f"CasADi's of the matrix graph ({why}: not separable point by point)")
         self.solver = self._make_solver("standup", opts)
         self._warm_solver = None
         self._pool = []
@@ -399,6 +384,73 @@ class StandupOCP:
     def _make_solver(self, name: str, opts: dict):
         """An Ipopt instance of the built NLP with ``opts`` (of its compiled library when there is one)."""
         return ca.nlpsol(name, "ipopt", str(self._library) if self._library else self._nlp, opts)
+
+    def _defects(self, X0, A0, X1, A1, h, Xm=None, Am=None):
+        """The collocation defects of intervals (one column each: from node X0, A0 to node X1, A1; with
+        the midpoints Xm, Am: Hermite-Simpson's midpoint rows, then Simpson's), step h."""
+        n = self.model.n
+        F0, F1 = ca.vertcat(X0[n:, :], A0), ca.vertcat(X1[n:, :], A1)     # f(x, a) = (theta', theta'')
+        if Xm is None:
+            return X1 - X0 - h / 2 * (F0 + F1)
+        Fm = ca.vertcat(Xm[n:, :], Am)
+        return ca.vertcat(Xm - (X0 + X1) / 2 - h / 8 * (F0 - F1), X1 - X0 - h / 6 * (F0 + 4 * Fm + F1))
+
+    def _regularisation(self, Ap, inv_ds):
+        """reg * int |d q'' / ds|^2 ds by differences between consecutive points (absolute q'' at the
+        points, ``inv_ds`` 1 / the steps of s between them)."""
+        dA = Ap[:, 1:] - Ap[:, :-1]
+        return self.config.regularisation * ca.dot(inv_ds, ca.sum1(dA**2).T)
+
+    @staticmethod
+    def _point_rows(U, zmp, fz, weight, g_lift_u, g_lift_z, x_hip, z_hip) -> dict:
+        """The nonlinear constraint rows at the points (rows x points), by group: torques, ZMP / 0.1 m,
+        F_z / weight, the lifted rows, the hip's height and place (chair)."""
+        return {"torque": U, "zmp": zmp / _ZMP_SCALE, "contact": fz / weight, "lifted_u": g_lift_u,
+                "lifted_z": g_lift_z, "seat_z": z_hip, "seat_x": x_hip}
+
+    def _point_quantities(self, Q, QD, Ap, P, umax, support, wz, half, Uv, Zv, Fs):
+        """What the constraints and terms need at the points, from the columns of absolute angles, rates,
+        accelerations, parameters (repeated per column), the lifted variables and the chair's force:
+        (U, zmp, F_z, reward (1, K), lifted rows (torques, ZMP), the model's own U and ZMP,
+        hip x, z).  Per-column arithmetic only, so it serves one point (the compiled NLP's mapped
+        function) and all points at once (the virtual machine's flat graph) alike."""
+        model, cfg, n = self.model, self.config, self.model.n
+        f = model.functions
+        K = Q.shape[1]
+        S = type(Q)
+        zmp, force = f["zmp"].map(K)(Q, QD, Ap, P)     # eq. 1, with the I alpha terms when the model has them
+        TAU, U = f["id"].map(K)(Q, QD, Ap, P)
+        p_model, p_umax = P[:, 0], umax[:, 0]
+        weight = model.total_mass(p_model) * model.gravity(p_model)
+        lift_u, lift_z = U, zmp
+        g_lift_u, g_lift_z = S.zeros(n, K), S.zeros(1, K)
+        if self._lifted:
+            # lifted: the joint torques and the ZMP are variables, defined by equality rows (the torques
+            # of the inverse dynamics; the ZMP by the foot's moment balance x_zmp F_z = -(u_1 + h F_x),
+            # which is eq. 1 without its division); the reward, the torque and the ZMP rows are then
+            # simple functions of variables, and the exact Hessian stays small for any model
+            g_lift_u = (Uv - U) / ca.repmat(p_umax, 1, K)
+            g_lift_z = (Zv * force[1, :] + Uv[0, :] + model.ankle_height(p_model) * force[0, :]) / (weight * _ZMP_SCALE)
+            U, zmp = Uv, Zv
+            TAU = ca.vertcat(U[:-1, :] - U[1:, :], U[-1, :])
+        fz = force[1, :]
+        # the reward is made of the chair-less pendulum's ZMP and torques, the quantities the human
+        # profiles are computed from; the chair model changes the constraints, not the reward
+        reward = self._reward_expr(zmp, U, support[:, 0], p_umax, ca.vec(wz), half[0, 0])
+        x_hip, z_hip = S.zeros(1, K), S.zeros(1, K)
+        if cfg.chair:
+            # the chair's force (f_x, f_z) on the hip point before seat-off: controls; u = A^T (ID - J_hip^T f)
+            ls = model.lengths(p_model)
+            rows = [ls[j] * (ca.cos(Q[j, :]) * Fs[0, :] - ca.sin(Q[j, :]) * Fs[1, :]) if j < model.hip_joint
+                    else S.zeros(1, K) for j in range(n)]
+            TC = TAU - ca.vertcat(*rows)
+            U = ca.vertcat(*[ca.sum1(TC[i:, :]) for i in range(n)])
+            fz = force[1, :] - Fs[1, :]
+            # the feet's centre of pressure (the foot's moment balance about the ankle)
+            zmp = -(U[0, :] + model.ankle_height(p_model) * (force[0, :] - Fs[0, :])) / fz
+            x_hip, z_hip = model.joint_position(Q, p_model, model.hip_joint)
+        return (U, zmp, fz, reward.T, g_lift_u, g_lift_z, lift_u, lift_z,
+                ca.reshape(x_hip, 1, K), ca.reshape(z_hip, 1, K))
 
     @staticmethod
     def _reward_expr(zmp, U, support, u_max, w_zmp, factor):

@@ -20,10 +20,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["VARIANTS", "DEFAULT_VARIANT", "kl_divergence", "trapezoid_weights"]
+__all__ = ["VARIANTS", "DEFAULT_VARIANT", "SEPARABLE", "kl_divergence", "kl_integrand", "trapezoid_weights"]
 
 VARIANTS = ("literal", "normalised", "generalised")
 DEFAULT_VARIANT = "generalised"
+SEPARABLE = ("literal", "generalised")     # the variants that are an integral of a function of (p(s), q(s))
 
 
 def trapezoid_weights(s) -> np.ndarray:
@@ -36,6 +37,16 @@ def trapezoid_weights(s) -> np.ndarray:
     w[:-1] += h / 2
     w[1:] += h / 2
     return w
+
+
+def kl_integrand(p, q, variant: str = DEFAULT_VARIANT):
+    """The integrand of a separable variant (``SEPARABLE``) at samples p, q (NumPy or CasADi)."""
+    log = ca.log if isinstance(q, (ca.SX, ca.MX, ca.DM)) or isinstance(p, (ca.SX, ca.MX, ca.DM)) else np.log
+    if variant == "literal":
+        return p * log(p / q)
+    if variant == "generalised":
+        return p * log(p / q) - p + q
+    raise ValueError(f"KL variant {variant!r} is not an integral of a pointwise function: use one of {', '.join(SEPARABLE)}")
 
 
 def kl_divergence(p, q, s, variant: str = DEFAULT_VARIANT):
@@ -60,9 +71,7 @@ def kl_divergence(p, q, s, variant: str = DEFAULT_VARIANT):
             raise ValueError("reward profiles must be finite and > 0 for the KL divergence")
     else:
         p, q = ca.vec(p), ca.vec(q)
-    if variant == "literal":
-        return integral(p * log(p / q))
-    if variant == "generalised":
-        return integral(p * log(p / q) - p + q)
+    if variant in SEPARABLE:
+        return integral(kl_integrand(p, q, variant))
     pn, qn = p / integral(p), q / integral(q)
     return integral(pn * log(pn / qn))
