@@ -11,9 +11,10 @@ through ``standup.executor`` (local processes; ``--scheduler ADDRESS``: a Dask c
 chain4 model (2-D COM offsets, inertias; the lifted formulation): build and cold solve at N = 100.
 ``--model-only`` runs the fatip3 OCP lines and the 4-link case, without DE and the sweep.
 ``--levers`` (also part of every run) measures the speed levers of issue 15 in one run, medians of
-``--reps`` (default 7) with wall AND CPU time (the machine is shared; CPU time is the steadier one):
-Ipopt's barrier strategy, the lifted formulation, the compiled NLP library (``OCPConfig.compiled``;
-``--compile`` builds it if the cache lacks it, which takes minutes), threads for the 8 starts.
+``--reps`` (default 7; 3 with ``--quick``) with wall AND CPU time (the machine is shared; CPU time is the
+steadier one): the compiled NLP library (``OCPConfig.compiled``, the default) against CasADi's virtual
+machine, Ipopt options, the lifted formulation, warm re-solve, threads for the 8 starts,
+Hermite-Simpson, build and cached load, the KL against the reference optimum.
 """
 from __future__ import annotations
 
@@ -48,14 +49,13 @@ def main():
     ap.add_argument("--workers", type=int, default=None, help="local processes for the sweep (default: one per core)")
     ap.add_argument("--levers", action="store_true", help="the speed levers only")
     ap.add_argument("--reps", type=int, default=7, help="repeats of each timing in the levers section")
-    ap.add_argument("--compile", action="store_true", help="compile the NLP libraries the cache lacks (slow)")
     args = ap.parse_args()
     cohort = build_cohort()
     tg = cohort.target
     prob = hoap3_problem(tg.s, tg.mean)
     reps = 3 if args.quick else 7
     if args.levers:
-        levers(prob, args.reps, args.compile)
+        levers(prob, 3 if args.quick else args.reps)
         return
     print("== OCP, default problem (Table I, real postures, N = 100)")
     ocps = {}
@@ -81,7 +81,7 @@ def main():
     if args.model_only:
         four_links(tg, reps)
         return
-    levers(prob, max(reps, 5), args.compile)
+    levers(prob, max(reps, 5))
     print("== regularisation effect (trapezoidal)")
     for reg in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
         r = StandupOCP(OCPConfig(regularisation=reg)).solve(prob, verify=False)
@@ -156,65 +156,90 @@ def _timed(fn, reps):
     return med(walls), med(cpus), out
 
 
-def levers(prob, reps, compile_missing=False):
-    """Issue 15's OCP levers on the default problem (N = 100, trapezoidal), in one run: cold solve of
-    today's settings (Ipopt monotone) against each lever and their combination; warm re-solve;
-    8 starts serial against threaded; build and cached build.  Wall and CPU medians of ``reps``."""
+REFERENCE_KL = 0.0049908995       # the default problem's cold-solve optimum (issue 15: the same within 1e-6)
+
+
+def levers(prob, reps):
+    """Issue 15's OCP levers and targets on the default problem (N = 100, trapezoidal), in one run, wall
+    AND CPU medians of ``reps``: the NLP in CasADi's virtual machine (the scalar graph) against the
+    compiled library (one point's and one interval's code in a loop, ocp/separable.py; compiled into a
+    fresh temporary cache, so the first build includes the compiler), Ipopt options, the lifted
+    formulation; warm re-solve; 8 starts serial and threaded; Hermite-Simpson; build and cached load."""
     import os
+    import tempfile
     print(f"== speed levers, default problem, N = 100, trapezoidal (medians of {reps}; wall | cpu; "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
-    mono = {"ipopt.mu_strategy": "monotone"}
-    adap = {"ipopt.mu_strategy": "adaptive"}
-    configs = {"today (monotone, plain)": OCPConfig(ipopt=mono, lifted=False),
-               "adaptive mu, plain": OCPConfig(ipopt=adap, lifted=False), "monotone + lifted": OCPConfig(lifted=True),
-               "adaptive + lifted": OCPConfig(ipopt=adap, lifted=True)}
-    for name, lifted in (("monotone + compiled", False), ("monotone + lifted + compiled", True)):
-        configs[name] = OCPConfig(lifted=lifted, compiled="yes" if compile_missing else "cached")
-    rows, builds = {}, {}
-    for name, cfg in configs.items():
-        bw, bc, o = _timed(lambda: StandupOCP(cfg), 3 if cfg.compiled == "no" else 5)
-        if cfg.compiled != "no" and o._library is None:
-            print(f"  {name:30s} skipped: {o.library_note} (run with --compile to build it)")
-            continue
-        rows[name], builds[name] = o, (bw, bc)
-    # the cold solves round-robin (each configuration sees the same load over the run)
-    times = {name: [] for name in rows}
-    for _ in range(reps):
+    with tempfile.TemporaryDirectory(prefix="bench-ocp-cache-") as tmp:
+        cache = {"cache_dir": tmp}
+        os.environ.pop("STANDUP_CACHE_DIR", None)         # the bench's own fresh cache (config cache_dir)
+        configs = {"VM (scalar graph)": OCPConfig(compiled="no"),
+                   "VM + lifted": OCPConfig(compiled="no", lifted=True),
+                   "compiled (default)": OCPConfig(compiled="yes", **cache),
+                   "compiled + lifted": OCPConfig(compiled="yes", lifted=True, **cache),
+                   "compiled + adaptive mu": OCPConfig(compiled="yes", ipopt={"ipopt.mu_strategy": "adaptive"}, **cache),
+                   "compiled + relaxed fixed vars": OCPConfig(
+                       compiled="yes", ipopt={"ipopt.fixed_variable_treatment": "relax_bounds"}, **cache),
+                   "compiled + MUMPS PORD": OCPConfig(compiled="yes", ipopt={"ipopt.mumps_pivot_order": 4}, **cache)}
+        rows, builds = {}, {}
+        for name, cfg in configs.items():
+            first = None
+            if cfg.compiled == "yes":
+                c0, t0 = time.process_time(), time.perf_counter()
+                o = StandupOCP(cfg)
+                first = (time.perf_counter() - t0, time.process_time() - c0, o.library_note)
+            bw, bc, o = _timed(lambda: StandupOCP(cfg), 5)
+            if cfg.compiled == "yes" and o._library is None:
+                print(f"  {name:30s} no library: {o.library_note}")
+            rows[name], builds[name] = o, (bw, bc, first)
+        # the cold solves round-robin (each configuration sees the same load over the run)
+        times = {name: [] for name in rows}
+        for _ in range(reps):
+            for name, o in rows.items():
+                times[name].append(_timed(lambda: o.solve(prob, verify=False), 1))
+        ref = None
         for name, o in rows.items():
-            times[name].append(_timed(lambda: o.solve(prob, verify=False), 1))
-    ref = None
-    for name, o in rows.items():
-        w, c, r = med(t[0] for t in times[name]), med(t[1] for t in times[name]), times[name][-1][2]
-        ref = ref or (w, c, r)
-        o.solve(prob, verify=False)
-        st = o.solver.stats()
-        ev = sum(st[f"t_wall_{k}"] for k in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))
-        bw, bc = builds[name]
-        print(f"  {name:30s} build {bw:.2f} | {bc:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
-              f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
-              f"KL {r.kl:.10f} (dKL {r.kl - ref[2].kl:+.1e}), success {r.success}")
-    o = StandupOCP(OCPConfig())                                        # the default: adaptive warm re-solves
-    new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
-    for oo in (o, rows["today (monotone, plain)"]):
-        oo.solve(prob, verify=False)
-        oo.solve(new, warm_start=True, verify=False)                   # the warm solver is built once
-    for name, oo in (("today (monotone, plain)", rows["today (monotone, plain)"]), ("default (adaptive warm)", o)):
-        start = oo.solve(prob, verify=False).extra["w"]
-        w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
-        print(f"  warm re-solve (new target), {name:22s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
-    for name, oo in [("default", o)] + [(k, v) for k, v in rows.items() if not k.startswith("today")]:
-        oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
-        for workers in (1, 0):
-            w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
-            print(f"  8 starts, {name:30s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
-                  f"KL {r.kl:.10f}")
+            w, c, r = med(t[0] for t in times[name]), med(t[1] for t in times[name]), times[name][-1][2]
+            ref = ref or (w, c, r)
+            o.solve(prob, verify=False)
+            st = o.solver.stats()
+            ev = sum(st[f"t_wall_{k}"] for k in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"))
+            bw, bc, first = builds[name]
+            fb = f"first build (compiling) {first[0]:.2f} | {first[1]:.2f} s, " if first else ""
+            print(f"  {name:30s} {fb}build {bw:.3f} | {bc:.3f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms "
+                  f"(x{ref[0] / w:.2f} | x{ref[1] / c:.2f}), {r.nit} it, evaluations {ev * 1e3:.1f} ms | "
+                  f"KL {r.kl:.10f} (vs reference {r.kl - REFERENCE_KL:+.1e}), success {r.success}")
+        vm, cc = rows["VM (scalar graph)"], rows["compiled (default)"]
+        new = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
+        for name, oo in (("VM", vm), ("compiled", cc)):
+            oo.solve(new, warm_start=oo.solve(prob, verify=False).extra["w"], verify=False)     # the warm solver, once
+            start = oo.solve(prob, verify=False).extra["w"]
+            w, c, r = _timed(lambda: oo.solve(new, warm_start=start, verify=False), reps)
+            print(f"  warm re-solve (new target), {name:9s} {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
+        for name, oo in (("VM", vm), ("compiled", cc)):
+            oo.solve_multistart(prob, starts=8, verify=False)                  # the per-thread solvers, once
+            for workers in (1, 0):
+                w, c, r = _timed(lambda: oo.solve_multistart(prob, starts=8, verify=False, workers=workers),
+                                 max(3, reps // 2))
+                print(f"  8 starts, {name:9s} workers {r.extra['multistart_workers']}: {w * 1e3:6.0f} | {c * 1e3:6.0f} ms, "
+                      f"KL {r.kl:.10f}, {sum(m['iterations'] for m in r.extra['multistart'])} iterations in all")
+        hs = {}
+        for name, cfg in (("VM", OCPConfig(transcription="hermite_simpson", compiled="no")),
+                          ("compiled", OCPConfig(transcription="hermite_simpson", compiled="yes", **cache))):
+            t0 = time.perf_counter()
+            StandupOCP(cfg)
+            first = time.perf_counter() - t0
+            bw, bc, hs[name] = _timed(lambda: StandupOCP(cfg), 3)
+            print(f"  Hermite-Simpson {name:9s} build {'(first, compiling) %.2f s, ' % first if cfg.compiled == 'yes' else ''}"
+                  f"{bw:.3f} | {bc:.3f} s", end="")
+            w, c, r = _timed(lambda: hs[name].solve(prob, verify=False), reps)
+            print(f" | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r.nit} it, KL {r.kl:.10f}")
     from ocp.fatrop import FatropOCP
-    plain = StandupOCP(OCPConfig(lifted=False))
+    plain = StandupOCP(OCPConfig(lifted=False, compiled="no"))
     bw, bc, fo = _timed(lambda: FatropOCP(plain), 1)
     w, c, fr = _timed(lambda: fo.solve(prob), reps)
     wi, ci, ri = _timed(lambda: plain.solve(prob, verify=False), reps)
     print(f"  fatrop (stage-wise, structure detection) build {bw:.2f} | {bc:.2f} s, cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, "
-          f"{fr['iterations']} it, KL {fr['kl']:.10f}, success {fr['success']} | Ipopt on the same NLP (plain): "
+          f"{fr['iterations']} it, KL {fr['kl']:.10f}, success {fr['success']} | Ipopt on the same NLP (VM): "
           f"{wi * 1e3:6.1f} | {ci * 1e3:6.1f} ms, {ri.nit} it, KL {ri.kl:.10f}")
 
 

@@ -72,9 +72,14 @@ def structure_key(nlp: dict, cc: str, extra: tuple = ()) -> str:
     handed to the solver.  Serialising the NLP's matrix graph (MX, its per-point functions as
     mapped calls) is cheap: a few ms."""
     f = ca.Function("nlp_key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    return _key_of(cc, [f.serialize(), *(e.serialize() for e in extra)])
+
+
+def _key_of(cc: str, parts: list) -> str:
+    """sha256 of CasADi's version, the compiler and flags and ``parts`` (str or bytes)."""
     h = hashlib.sha256()
-    for part in (ca.__version__, Path(cc).name, " ".join(CFLAGS), f.serialize(), *(e.serialize() for e in extra)):
-        h.update(part.encode())
+    for part in (ca.__version__, Path(cc).name, " ".join(CFLAGS), *parts):
+        h.update(part.encode() if isinstance(part, str) else part)
         h.update(b"\0")
     return h.hexdigest()
 
@@ -108,16 +113,19 @@ def _remove_stale(folder: Path, hours: float = 6.0) -> None:
             pass
 
 
-def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=None,
-                     extra: tuple = ()) -> tuple[Path | None, str]:
+def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_solver=None, extra: tuple = (),
+                     key_parts: list | None = None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
     or, with no library, the reason ("no C compiler ...", "not cached", "compiling failed: ...").
-    ``make_solver()`` -> an nlpsol of ``nlp`` (its functions are generated), called on a miss only;
-    default an Ipopt instance; ``extra``: the derivative Functions it is given (part of the key)."""
+    ``make_solver()`` -> an nlpsol of ``nlp`` (its functions are generated), or (that nlpsol, the
+    derivative Functions it was handed, each generated too), called on a miss only; default an Ipopt
+    instance; ``extra``: derivative Functions known in advance (part of the key).  ``key_parts``
+    (strings or bytes): the key is made of these instead of the serialised ``nlp`` (then ``nlp`` may
+    be None), for a caller that can say what its NLP depends on without building it."""
     cc = compiler()
     if cc is None:
         return None, "no C compiler (cc, gcc or clang; or $STANDUP_CC): the NLP runs in CasADi's virtual machine"
-    key = structure_key(nlp, cc, extra)
+    key = structure_key(nlp, cc, extra) if key_parts is None else _key_of(cc, key_parts)
     so, meta = folder / f"{key}.so", folder / f"{key}.json"
     if _valid(so, meta):
         return so, "hit"
@@ -136,6 +144,8 @@ def compiled_library(nlp: dict, folder: Path, build: bool = True, make_solver=No
                 try:                                 # generate_dependencies writes into the working folder
                     os.chdir(tmp)
                     solver = make_solver() if make_solver else ca.nlpsol("nlp", "ipopt", nlp)
+                    if isinstance(solver, tuple):
+                        solver, extra = solver
                     solver.generate_dependencies("nlp.c")
                     # the derivative Functions the solver was handed are not among its generated
                     # dependencies: each its own file, under its own name (e.g. nlp_hess_l)

@@ -36,6 +36,7 @@ from .terms import Points, RewardKL, check_terms
 __all__ = ["OCPConfig", "StandupOCP", "precheck", "interpolate_solution"]
 
 _ZMP_SCALE = 0.1  # m: the ZMP constraint rows are x_zmp / 0.1 m, of order one
+ENV_COMPILED = "STANDUP_OCP_COMPILED"   # the default of OCPConfig.compiled (the test suite: "no")
 
 
 @dataclass(frozen=True)
@@ -57,8 +58,11 @@ class OCPConfig:
     #                                     lifted for models with COM offsets or inertias, not for point masses
     ipopt: dict = field(default_factory=dict)   # Ipopt options, over the defaults of StandupOCP.solver_options
     workers: int = 0                    # solve_multistart's threads; 0: one per CPU core
-    compiled: str = "no"                # the NLP's functions: "no" CasADi's virtual machine; "yes" compiled
-    #                                     C from the disk cache, compiled on a miss; "cached": only if cached
+    compiled: str = field(default_factory=lambda: os.environ.get(ENV_COMPILED) or "yes")
+    #                                     the NLP's functions: "yes" compiled C from the disk cache, compiled
+    #                                     on a miss (a few s, once per structure); "cached": only if cached;
+    #                                     "no": CasADi's virtual machine.  Default "yes" ($STANDUP_OCP_COMPILED
+    #                                     overrides the default); the VM whenever there is no library
     cache_dir: str | None = None        # the compiled NLPs' folder (ocp.cache.cache_dir; $STANDUP_CACHE_DIR wins)
 
     def __post_init__(self):
@@ -71,7 +75,8 @@ class OCPConfig:
         if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
             raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
         if self.compiled not in ("no", "yes", "cached"):
-            raise ValueError(f"compiled = {self.compiled!r}: use 'no', 'yes' or 'cached'")
+            src = f" (from ${ENV_COMPILED})" if self.compiled == os.environ.get(ENV_COMPILED) else ""
+            raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
         if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
@@ -343,21 +348,30 @@ class StandupOCP:
         self.derivatives = "CasADi's of the scalar graph"     # how grad f, jac g and the Hessian are made
         if S is ca.MX:
             from .cache import cache_dir, compiled_library
-            from .separable import derivative_functions, unsupported
+            from .separable import Blocks, unsupported
             why = unsupported(self, objective, constraints)
-            derivs = {} if why else derivative_functions(self, objective)
-            nlp = derivs.pop("nlp", self._nlp)     # the same f and g, as maps of one point's functions
+            if why:                              # CasADi's own derivatives of the matrix graph: no faster
+                self._build(model, objective, constraints, symbolic=ca.SX)
+                self.library_note = f"CasADi's virtual machine: the compiled NLP needs a structure separable point by point (not {why})"
+                self.build_time = time.perf_counter() - t0
+                return
+            blocks = Blocks(self, objective)
+
+            def generate():
+                fns = blocks.functions()                 # the same f and g, as maps of one point's functions
+                nlp = fns.pop("nlp")
+                return ca.nlpsol("standup", "ipopt", nlp, {**opts, **fns}), tuple(fns.values())
+
             self._library, self.library_note = compiled_library(
-                nlp, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes",
-                make_solver=lambda: ca.nlpsol("standup", "ipopt", nlp, {**opts, **derivs}),
-                extra=tuple(derivs.values()))
+                None, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes", make_solver=generate,
+                key_parts=blocks.key_parts())
             if self._library is None:           # no library: the scalar graph in the virtual machine
                 note = self.library_note
                 self._build(model, objective, constraints, symbolic=ca.SX)
                 self.library_note = note
+                self.build_time = time.perf_counter() - t0
                 return
-            self.derivatives = ("assembled point by point" if not why
-                                else f"CasADi's of the matrix graph ({why}: not separable point by point)")
+            self.derivatives = "assembled point by point (ocp/separable.py)"
         self.solver = self._make_solver("standup", opts)
         self._warm_solver = None
         self._pool = []

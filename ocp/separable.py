@@ -24,13 +24,15 @@ trajectory); otherwise CasADi derives the Hessian of the matrix graph itself.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 
 from .kl import SEPARABLE, kl_integrand, trapezoid_weights
 from .terms import RewardKL
 
-__all__ = ["unsupported", "derivative_functions"]
+__all__ = ["unsupported", "Blocks", "derivative_functions"]
 
 
 def unsupported(ocp, objective, constraints) -> str | None:
@@ -67,169 +69,190 @@ def _scatter(rows: np.ndarray, cols: np.ndarray, nrow: int, ncol: int, upper: bo
     return sp, M
 
 
-def derivative_functions(ocp, objective) -> dict:
-    """{"nlp", "grad_f", "jac_g", "hess_lag"}: the NLP {x, p, f, g} of maps of one point's and one
-    interval's functions (the same f and g as ``ocp``'s), (x, p) -> (f, grad f), (x, p) -> (g, jac g) and
-    (x, p, lam_f, lam_g) -> upper triangle of the Hessian of lam_f f + lam_g' g, of ``ocp``'s NLP
-    (built: ``ocp._layout``, ``ocp._slices`` set), assembled point by point and interval by interval;
-    named as CasADi's Ipopt interface names its own (``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``)."""
-    model, cfg = ocp.model, ocp.config
-    n, N, K = model.n, cfg.n_intervals, cfg.n_points
-    nx = 2 * n
-    hs = cfg.transcription == "hermite_simpson"
-    lifted, chair = ocp._lifted, cfg.chair
-    off = _offsets(ocp._layout)
-    nw = off["T"] + 1
-    sl = ocp._slices
-    ng = max(v.stop for v in sl.values())
-    Lc = ca.DM(np.tril(np.ones((n, n))))
-    nt = len(objective)
-    n_par = model.n_params
+class Blocks:
+    """One point's and one interval's pieces of ``ocp``'s NLP (built: ``ocp._layout``, ``ocp._slices``
+    set) as SX expressions, and where their variables and rows sit in the NLP: cheap to make
+    (tens of ms), and all that the compiled library depends on (:meth:`key_parts`)."""
 
-    # --- one point --------------------------------------------------------------------------------
-    nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0)
-    z = ca.SX.sym("z", nzp)
-    pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt)       # target, w_zmp, quadrature w, params, support, u_max, factor, weights
-    sigma = ca.SX.sym("sigma")
-    th, thd, thdd = z[0:n], z[n:2 * n], z[2 * n:3 * n]
-    j = 3 * n
-    Uv, Zv = (z[j:j + n], z[j + n]) if lifted else (ca.SX.zeros(n, 1), ca.SX.zeros(1, 1))
-    j += n + 1 if lifted else 0
-    Fs = z[j:j + 2] if chair else ca.SX.zeros(2, 1)
-    target, wz, qw = pp[0], pp[1], pp[2]
-    p_model = pp[3:3 + n_par]
-    q = 3 + n_par
-    support, umax, half, weights = pp[q:q + 2], pp[q + 2:q + 2 + n], pp[q + 2 + n], pp[q + 3 + n:q + 3 + n + nt]
-    U, zmp, fz, reward, g_lift_u, g_lift_z, _, _, x_hip, z_hip = ocp._point_quantities(
-        ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, thdd), p_model, umax, support, wz, half, Uv, Zv, Fs)
-    weight = model.total_mass(p_model) * model.gravity(p_model)
-    rows = ocp._point_rows(U, zmp, fz, weight, g_lift_u, g_lift_z, x_hip, z_hip)
-    groups = [("torque", n), ("zmp", 1), ("contact", 1)] + ([("lifted_u", n), ("lifted_z", 1)] if lifted else []) \
-        + ([("seat_z", 1), ("seat_x", 1)] if chair else [])
-    if chair:
-        mu = cfg.friction
-        rows["friction_a"], rows["friction_b"] = Fs[0] - mu * Fs[1], -Fs[0] - mu * Fs[1]
-        groups += [("friction_a", 1), ("friction_b", 1)]
-    r_pt = ca.vertcat(*[ca.vec(rows[g]) for g, _ in groups])
-    lam = ca.SX.sym("lam", r_pt.shape[0])
-    obj = ca.SX(0)
-    for k_t, t in enumerate(objective):
-        obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
-    Lp = sigma * obj + ca.dot(lam, r_pt)
-    Hp = ca.triu(ca.hessian(Lp, z)[0])
-    hp_r, hp_c = Hp.sparsity().get_triplet()
-    fp = ca.Function("hess_point", [z, pp, sigma, lam], [ca.vertcat(*Hp.nonzeros())])
-    Jp, Gp = ca.jacobian(r_pt, z), ca.gradient(obj, z)
-    jp_r, jp_c = Jp.sparsity().get_triplet()
-    fp_f, fp_g = ca.Function("point_f", [z, pp], [obj]), ca.Function("point_g", [z, pp], [r_pt])
-    fp_df = ca.Function("point_grad_f", [z, pp], [obj, Gp])
-    fp_dg = ca.Function("point_jac_g", [z, pp], [r_pt, ca.vertcat(*Jp.nonzeros())])
+    def __init__(self, ocp, objective):
+        model, cfg = ocp.model, ocp.config
+        n, N, K = model.n, cfg.n_intervals, cfg.n_points
+        nx = 2 * n
+        hs = cfg.transcription == "hermite_simpson"
+        lifted, chair = ocp._lifted, cfg.chair
+        off = _offsets(ocp._layout)
+        sl = ocp._slices
+        self.N, self.K, self.nw, self.ng, self.np = N, K, off["T"] + 1, max(v.stop for v in sl.values()), ocp._np
+        Lc = ca.DM(np.tril(np.ones((n, n))))
+        nt, n_par = len(objective), model.n_params
 
-    # global indices of each point's z and rows
-    zi = np.empty((nzp, K), dtype=int)
-    ri = np.empty((r_pt.shape[0], K), dtype=int)
-    for k in range(K):
-        if hs and k % 2:
-            xo, ao, col = off["Xm"], off["Am"], k // 2
-        else:
-            xo, ao, col = off["Xn"], off["An"], k // 2 if hs else k
-        idx = list(xo + nx * col + np.arange(nx)) + list(ao + n * col + np.arange(n))
-        if lifted:
-            idx += list(off["Uv"] + n * k + np.arange(n)) + [off["Zv"] + k]
+        # --- one point: z = (theta, theta', theta'' [, lifted U, ZMP] [, chair force]) ------------------
+        nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0)
+        z = self.z = ca.SX.sym("z", nzp)
+        # its parameters: target, w_zmp, quadrature weight, params, support, u_max, factor, term weights
+        pp = self.pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt)
+        th, thd, thdd = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+        j = 3 * n
+        Uv, Zv = (z[j:j + n], z[j + n]) if lifted else (ca.SX.zeros(n, 1), ca.SX.zeros(1, 1))
+        j += n + 1 if lifted else 0
+        Fs = z[j:j + 2] if chair else ca.SX.zeros(2, 1)
+        target, wz, qw = pp[0], pp[1], pp[2]
+        p_model = pp[3:3 + n_par]
+        q = 3 + n_par
+        support, umax, half, weights = pp[q:q + 2], pp[q + 2:q + 2 + n], pp[q + 2 + n], pp[q + 3 + n:q + 3 + n + nt]
+        U, zmp, fz, reward, g_lift_u, g_lift_z, _, _, x_hip, z_hip = ocp._point_quantities(
+            ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, thdd), p_model, umax, support, wz, half, Uv, Zv, Fs)
+        weight = model.total_mass(p_model) * model.gravity(p_model)
+        rows = ocp._point_rows(U, zmp, fz, weight, g_lift_u, g_lift_z, x_hip, z_hip)
+        groups = [("torque", n), ("zmp", 1), ("contact", 1)] + ([("lifted_u", n), ("lifted_z", 1)] if lifted else []) \
+            + ([("seat_z", 1), ("seat_x", 1)] if chair else [])
         if chair:
-            idx += list(off["Fs"] + 2 * k + np.arange(2))
-        zi[:, k] = idx
-        r = []
-        for g, m in groups:
-            base = sl[{"lifted_u": "lifted", "lifted_z": "lifted", "seat_z": "seat", "seat_x": "seat",
-                       "friction_a": "friction", "friction_b": "friction"}.get(g, g)].start
-            if g == "lifted_z":
-                base += n * K
-            if g in ("seat_x", "friction_b"):
-                base += K
-            r += list(base + m * k + np.arange(m))
-        ri[:, k] = r
+            mu = cfg.friction
+            rows["friction_a"], rows["friction_b"] = Fs[0] - mu * Fs[1], -Fs[0] - mu * Fs[1]
+            groups += [("friction_a", 1), ("friction_b", 1)]
+        self.r_pt = ca.vertcat(*[ca.vec(rows[g]) for g, _ in groups])
+        obj = ca.SX(0)
+        for k_t, t in enumerate(objective):
+            obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
+        self.obj = obj
 
-    # --- one interval -------------------------------------------------------------------------------
-    step = 2 if hs else 1
-    x0, a0, x1, a1 = ca.SX.sym("x0", nx), ca.SX.sym("a0", n), ca.SX.sym("x1", nx), ca.SX.sym("a1", n)
-    T = ca.SX.sym("T")
-    ziv = [x0, a0, x1, a1, T]
-    if hs:
-        xm, am = ca.SX.sym("xm", nx), ca.SX.sym("am", n)
-        ziv += [xm, am]
-        d = ocp._defects(x0, a0, x1, a1, T / N, xm, am)
-        Ap = ca.mtimes(Lc, ca.horzcat(a0, am, a1))
-    else:
-        d = ocp._defects(x0, a0, x1, a1, T / N)
-        Ap = ca.mtimes(Lc, ca.horzcat(a0, a1))
-    inv_ds = ca.SX.sym("inv_ds", step)
-    lam_i = ca.SX.sym("lam_i", d.shape[0])
-    zv = ca.vertcat(*ziv)
-    Li = sigma * ocp._regularisation(Ap, inv_ds) + ca.dot(lam_i, d)
-    Hi = ca.triu(ca.hessian(Li, zv)[0])
-    hi_r, hi_c = Hi.sparsity().get_triplet()
-    fi = ca.Function("hess_interval", [zv, inv_ds, sigma, lam_i], [ca.vertcat(*Hi.nonzeros())])
-    reg_i = ocp._regularisation(Ap, inv_ds)
-    Ji = ca.jacobian(d, zv)
-    ji_r, ji_c = Ji.sparsity().get_triplet()
-    fi_f, fi_g = ca.Function("interval_f", [zv, inv_ds], [reg_i]), ca.Function("interval_g", [zv, inv_ds], [d])
-    fi_df = ca.Function("interval_grad_f", [zv, inv_ds], [reg_i, ca.gradient(reg_i, zv)])
-    fi_dg = ca.Function("interval_jac_g", [zv, inv_ds], [d, ca.vertcat(*Ji.nonzeros())])
-    zvi = np.empty((zv.shape[0], N), dtype=int)
-    for i in range(N):
-        idx = list(off["Xn"] + nx * i + np.arange(nx)) + list(off["An"] + n * i + np.arange(n)) \
-            + list(off["Xn"] + nx * (i + 1) + np.arange(nx)) + list(off["An"] + n * (i + 1) + np.arange(n)) + [off["T"]]
+        # global indices of each point's z (columns: points) and of its rows
+        zi = np.empty((nzp, K), dtype=int)
+        ri = np.empty((self.r_pt.shape[0], K), dtype=int)
+        group_of = {"lifted_u": "lifted", "lifted_z": "lifted", "seat_z": "seat", "seat_x": "seat",
+                    "friction_a": "friction", "friction_b": "friction"}
+        for k in range(K):
+            if hs and k % 2:
+                xo, ao, col = off["Xm"], off["Am"], k // 2
+            else:
+                xo, ao, col = off["Xn"], off["An"], k // 2 if hs else k
+            idx = list(xo + nx * col + np.arange(nx)) + list(ao + n * col + np.arange(n))
+            if lifted:
+                idx += list(off["Uv"] + n * k + np.arange(n)) + [off["Zv"] + k]
+            if chair:
+                idx += list(off["Fs"] + 2 * k + np.arange(2))
+            zi[:, k] = idx
+            r = []
+            for g, m in groups:
+                base = sl[group_of.get(g, g)].start
+                if g == "lifted_z":
+                    base += n * K                   # the lifted group: n K torque rows, then K ZMP rows
+                if g in ("seat_x", "friction_b"):
+                    base += K                       # these groups: K rows, then K more
+                r += list(base + m * k + np.arange(m))
+            ri[:, k] = r
+        self.zi, self.ri = zi, ri
+
+        # --- one interval: zv = (x_k, a_k, x_k+1, a_k+1, T [, midpoint x, a]) ----------------------------
+        step = 2 if hs else 1
+        x0, a0, x1, a1 = ca.SX.sym("x0", nx), ca.SX.sym("a0", n), ca.SX.sym("x1", nx), ca.SX.sym("a1", n)
+        T = ca.SX.sym("T")
+        ziv = [x0, a0, x1, a1, T]
         if hs:
-            idx += list(off["Xm"] + nx * i + np.arange(nx)) + list(off["Am"] + n * i + np.arange(n))
-        zvi[:, i] = idx
-    rows_iv = d.shape[0]
-    rvi = sl["dynamics"].start + rows_iv * np.arange(N)[None, :] + np.arange(rows_iv)[:, None]
-    inv = (1.0 / np.diff(ocp._s)).reshape(N, step).T
+            xm, am = ca.SX.sym("xm", nx), ca.SX.sym("am", n)
+            ziv += [xm, am]
+            self.d = ocp._defects(x0, a0, x1, a1, T / N, xm, am)
+            Ap = ca.mtimes(Lc, ca.horzcat(a0, am, a1))
+        else:
+            self.d = ocp._defects(x0, a0, x1, a1, T / N)
+            Ap = ca.mtimes(Lc, ca.horzcat(a0, a1))
+        self.inv_ds = ca.SX.sym("inv_ds", step)
+        self.zv = ca.vertcat(*ziv)
+        self.reg = ocp._regularisation(Ap, self.inv_ds)
+        zvi = np.empty((self.zv.shape[0], N), dtype=int)
+        for i in range(N):
+            idx = list(off["Xn"] + nx * i + np.arange(nx)) + list(off["An"] + n * i + np.arange(n)) \
+                + list(off["Xn"] + nx * (i + 1) + np.arange(nx)) + list(off["An"] + n * (i + 1) + np.arange(n)) \
+                + [off["T"]]
+            if hs:
+                idx += list(off["Xm"] + nx * i + np.arange(nx)) + list(off["Am"] + n * i + np.arange(n))
+            zvi[:, i] = idx
+        rows_iv = self.d.shape[0]
+        self.zvi = zvi
+        self.rvi = sl["dynamics"].start + rows_iv * np.arange(N)[None, :] + np.arange(rows_iv)[:, None]
+        self.inv = (1.0 / np.diff(ocp._s)).reshape(N, step).T
+        self.qw = trapezoid_weights(ocp._s)
+        # the NLP parameters of each point (StandupOCP.parameters' order): offsets of its groups
+        self.po = np.cumsum([0, K, n_par, 2, n, K, 1, nt])
 
-    x, p, lf, lg = ca.MX.sym("x", nw), ca.MX.sym("p", ocp._np), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
-    # the NLP parameters of each point (StandupOCP.parameters' order)
-    po = np.cumsum([0, K, n_par, 2, n, K, 1, nt])
-    P_pt = ca.vertcat(ca.reshape(p[po[0]:po[1]], 1, K), ca.reshape(p[po[4]:po[5]], 1, K),
-                      ca.DM(trapezoid_weights(ocp._s)).T,
-                      ca.repmat(ca.vertcat(p[po[1]:po[2]], p[po[2]:po[3]], p[po[3]:po[4]], p[po[5]:po[6]],
-                                           p[po[6]:po[7]]), 1, K))
-    Zp = ca.reshape(x[zi.T.ravel().tolist()], nzp, K)
-    Lp_ = ca.reshape(lg[ri.T.ravel().tolist()], ri.shape[0], K)
-    Zv_ = ca.reshape(x[zvi.T.ravel().tolist()], zvi.shape[0], N)
-    Lv_ = ca.reshape(lg[rvi.T.ravel().tolist()], rows_iv, N)
-    hp_r, hp_c, jp_r, jp_c = (np.asarray(v, dtype=int) for v in (hp_r, hp_c, jp_r, jp_c))
-    hi_r, hi_c, ji_r, ji_c = (np.asarray(v, dtype=int) for v in (hi_r, hi_c, ji_r, ji_c))
-    inv_dm = ca.DM(inv)
-    # the Hessian: each block entry to its place in the NLP's upper triangle (summed where blocks share)
-    sp_h, M_h = _scatter(np.r_[zi[hp_r, :].T.ravel(), zvi[hi_r, :].T.ravel()],
-                         np.r_[zi[hp_c, :].T.ravel(), zvi[hi_c, :].T.ravel()], nw, nw, upper=True)
-    vals = ca.vertcat(ca.vec(fp.map(K)(Zp, P_pt, ca.repmat(lf, 1, K), Lp_)),
-                      ca.vec(fi.map(N)(Zv_, inv_dm, ca.repmat(lf, 1, N), Lv_)))
-    hess = ca.Function("nlp_hess_l", [x, p, lf, lg], [ca.MX(sp_h, ca.mtimes(M_h, vals))],
-                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    # values, gradient and Jacobian: every row of g is one point's or one interval's
-    row_all = np.r_[ri.T.ravel(), rvi.T.ravel()]
-    if not np.array_equal(np.sort(row_all), np.arange(ng)):
-        raise AssertionError("the point and interval rows do not cover the NLP's rows once each")   # a bug here
-    _, M_g = _scatter(row_all, np.zeros(row_all.size, dtype=int), ng, 1)
-    sp_f, M_f = _scatter(np.r_[zi.T.ravel(), zvi.T.ravel()], np.zeros(zi.size + zvi.size, dtype=int), nw, 1)
-    sp_j, M_j = _scatter(np.r_[ri[jp_r, :].T.ravel(), rvi[ji_r, :].T.ravel()],
-                         np.r_[zi[jp_c, :].T.ravel(), zvi[ji_c, :].T.ravel()], ng, nw)
+    def key_parts(self) -> list:
+        """What the compiled library depends on: the point's and the interval's expressions, the
+        places of their variables and rows, the numbers built in, this module's code."""
+        pt = ca.Function("point", [self.z, self.pp], [self.obj, self.r_pt])
+        iv = ca.Function("interval", [self.zv, self.inv_ds], [self.reg, self.d])
+        arrays = (self.zi, self.ri, self.zvi, self.rvi, self.inv, self.qw, self.po,
+                  np.array([self.nw, self.ng, self.np]))
+        return [pt.serialize(), iv.serialize(), *(np.ascontiguousarray(a).tobytes() for a in arrays),
+                Path(__file__).read_text()]
 
-    def objective_of(obj_p, reg_v):
-        return ca.sum2(obj_p) + ca.sum2(reg_v)
+    def functions(self) -> dict:
+        """{"nlp", "grad_f", "jac_g", "hess_lag"}: the NLP {x, p, f, g} as maps of the point's and the
+        interval's functions (the same f and g as the OCP's), (x, p) -> (f, grad f), (x, p) -> (g, jac g)
+        and (x, p, lam_f, lam_g) -> the upper triangle of the Hessian of lam_f f + lam_g' g, named as
+        CasADi's Ipopt interface names its own (``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``)."""
+        z, pp, zv, inv_ds = self.z, self.pp, self.zv, self.inv_ds
+        N, K, nw, ng = self.N, self.K, self.nw, self.ng
+        zi, ri, zvi, rvi, po = self.zi, self.ri, self.zvi, self.rvi, self.po
+        sigma = ca.SX.sym("sigma")
+        lam, lam_i = ca.SX.sym("lam", self.r_pt.shape[0]), ca.SX.sym("lam_i", self.d.shape[0])
+        Hp = ca.triu(ca.hessian(sigma * self.obj + ca.dot(lam, self.r_pt), z)[0])
+        Hi = ca.triu(ca.hessian(sigma * self.reg + ca.dot(lam_i, self.d), zv)[0])
+        Jp, Ji = ca.jacobian(self.r_pt, z), ca.jacobian(self.d, zv)
+        fp_h = ca.Function("hess_point", [z, pp, sigma, lam], [ca.vertcat(*Hp.nonzeros())])
+        fi_h = ca.Function("hess_interval", [zv, inv_ds, sigma, lam_i], [ca.vertcat(*Hi.nonzeros())])
+        fp_f, fp_g = ca.Function("point_f", [z, pp], [self.obj]), ca.Function("point_g", [z, pp], [self.r_pt])
+        fp_df = ca.Function("point_grad_f", [z, pp], [self.obj, ca.gradient(self.obj, z)])
+        fp_dg = ca.Function("point_jac_g", [z, pp], [self.r_pt, ca.vertcat(*Jp.nonzeros())])
+        fi_f, fi_g = ca.Function("interval_f", [zv, inv_ds], [self.reg]), ca.Function("interval_g", [zv, inv_ds], [self.d])
+        fi_df = ca.Function("interval_grad_f", [zv, inv_ds], [self.reg, ca.gradient(self.reg, zv)])
+        fi_dg = ca.Function("interval_jac_g", [zv, inv_ds], [self.d, ca.vertcat(*Ji.nonzeros())])
+        hp_r, hp_c, jp_r, jp_c = (np.asarray(v, dtype=int) for v in (*Hp.sparsity().get_triplet(), *Jp.sparsity().get_triplet()))
+        hi_r, hi_c, ji_r, ji_c = (np.asarray(v, dtype=int) for v in (*Hi.sparsity().get_triplet(), *Ji.sparsity().get_triplet()))
 
-    def rows_of(r_p, d_v):
-        return ca.mtimes(M_g, ca.vertcat(ca.vec(r_p), ca.vec(d_v)))
+        x, p, lf, lg = ca.MX.sym("x", nw), ca.MX.sym("p", self.np), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        P_pt = ca.vertcat(ca.reshape(p[po[0]:po[1]], 1, K), ca.reshape(p[po[4]:po[5]], 1, K), ca.DM(self.qw).T,
+                          ca.repmat(ca.vertcat(p[po[1]:po[2]], p[po[2]:po[3]], p[po[3]:po[4]], p[po[5]:po[6]],
+                                               p[po[6]:po[7]]), 1, K))
+        Zp = ca.reshape(x[zi.T.ravel().tolist()], zi.shape[0], K)
+        Lp = ca.reshape(lg[ri.T.ravel().tolist()], ri.shape[0], K)
+        Zv = ca.reshape(x[zvi.T.ravel().tolist()], zvi.shape[0], N)
+        Lv = ca.reshape(lg[rvi.T.ravel().tolist()], rvi.shape[0], N)
+        inv = ca.DM(self.inv)
+        # the Hessian: each block entry to its place in the NLP's upper triangle (summed where blocks share)
+        sp_h, M_h = _scatter(np.r_[zi[hp_r, :].T.ravel(), zvi[hi_r, :].T.ravel()],
+                             np.r_[zi[hp_c, :].T.ravel(), zvi[hi_c, :].T.ravel()], nw, nw, upper=True)
+        vals = ca.vertcat(ca.vec(fp_h.map(K)(Zp, P_pt, ca.repmat(lf, 1, K), Lp)),
+                          ca.vec(fi_h.map(N)(Zv, inv, ca.repmat(lf, 1, N), Lv)))
+        hess = ca.Function("nlp_hess_l", [x, p, lf, lg], [ca.MX(sp_h, ca.mtimes(M_h, vals))],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        # values, gradient and Jacobian: every row of g is one point's or one interval's
+        row_all = np.r_[ri.T.ravel(), rvi.T.ravel()]
+        if not np.array_equal(np.sort(row_all), np.arange(ng)):
+            raise AssertionError("the point and interval rows do not cover the NLP's rows once each")   # a bug here
+        _, M_g = _scatter(row_all, np.zeros(row_all.size, dtype=int), ng, 1)
+        sp_f, M_f = _scatter(np.r_[zi.T.ravel(), zvi.T.ravel()], np.zeros(zi.size + zvi.size, dtype=int), nw, 1)
+        sp_j, M_j = _scatter(np.r_[ri[jp_r, :].T.ravel(), rvi[ji_r, :].T.ravel()],
+                             np.r_[zi[jp_c, :].T.ravel(), zvi[ji_c, :].T.ravel()], ng, nw)
 
-    f = objective_of(fp_f.map(K)(Zp, P_pt), fi_f.map(N)(Zv_, inv_dm))
-    g = rows_of(fp_g.map(K)(Zp, P_pt), fi_g.map(N)(Zv_, inv_dm))
-    (obj_p, g_p), (reg_v, g_v) = fp_df.map(K)(Zp, P_pt), fi_df.map(N)(Zv_, inv_dm)
-    grad = ca.densify(ca.MX(sp_f, ca.mtimes(M_f, ca.vertcat(ca.vec(g_p), ca.vec(g_v)))))
-    (r_p, j_p), (d_v, j_v) = fp_dg.map(K)(Zp, P_pt), fi_dg.map(N)(Zv_, inv_dm)
-    jac = ca.MX(sp_j, ca.mtimes(M_j, ca.vertcat(ca.vec(j_p), ca.vec(j_v))))
-    return {"nlp": {"x": x, "p": p, "f": f, "g": g},
-            "grad_f": ca.Function("nlp_grad_f", [x, p], [objective_of(obj_p, reg_v), grad], ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("nlp_jac_g", [x, p], [rows_of(r_p, d_v), jac], ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": hess}
+        def objective_of(obj_p, reg_v):
+            return ca.sum2(obj_p) + ca.sum2(reg_v)
+
+        def rows_of(r_p, d_v):
+            return ca.mtimes(M_g, ca.vertcat(ca.vec(r_p), ca.vec(d_v)))
+
+        f = objective_of(fp_f.map(K)(Zp, P_pt), fi_f.map(N)(Zv, inv))
+        g = rows_of(fp_g.map(K)(Zp, P_pt), fi_g.map(N)(Zv, inv))
+        (obj_p, g_p), (reg_v, g_v) = fp_df.map(K)(Zp, P_pt), fi_df.map(N)(Zv, inv)
+        grad = ca.densify(ca.MX(sp_f, ca.mtimes(M_f, ca.vertcat(ca.vec(g_p), ca.vec(g_v)))))
+        (r_p, j_p), (d_v, j_v) = fp_dg.map(K)(Zp, P_pt), fi_dg.map(N)(Zv, inv)
+        jac = ca.MX(sp_j, ca.mtimes(M_j, ca.vertcat(ca.vec(j_p), ca.vec(j_v))))
+        return {"nlp": {"x": x, "p": p, "f": f, "g": g},
+                "grad_f": ca.Function("nlp_grad_f", [x, p], [objective_of(obj_p, reg_v), grad], ["x", "p"],
+                                      ["f", "grad_f_x"]),
+                "jac_g": ca.Function("nlp_jac_g", [x, p], [rows_of(r_p, d_v), jac], ["x", "p"], ["g", "jac_g_x"]),
+                "hess_lag": hess}
+
+
+def derivative_functions(ocp, objective) -> dict:
+    """:meth:`Blocks.functions` of ``ocp``'s NLP."""
+    return Blocks(ocp, objective).functions()

@@ -413,12 +413,13 @@ def similarity_term(problem, humans, weight: float, min_excursion_deg: float = 5
 
 def ocp_config(cfg: dict, verbose: bool = False, **overrides):
     """The OCPConfig of the configuration's [ocp] section (``overrides``: any OCPConfig field)."""
-    from ocp.collocation import OCPConfig
+    from ocp.collocation import ENV_COMPILED, OCPConfig
     o = cfg["ocp"]
     kw = dict(n_intervals=o["n_intervals"], transcription=o["transcription"], free_time=o["free_time"],
               duration_bounds=tuple(o["duration_bounds_s"]), kl_variant=o["kl_variant"],
               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
-              print_level=5 if verbose else 0, workers=o.get("workers", 0), compiled=o.get("compiled", "no"),
+              print_level=5 if verbose else 0, workers=o.get("workers", 0),
+              compiled=os.environ.get(ENV_COMPILED) or o.get("compiled", "yes"),     # the environment wins, as for cache_dir
               cache_dir=o.get("cache_dir") or None)
     return OCPConfig(**{**kw, **overrides})
 

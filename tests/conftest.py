@@ -1,5 +1,6 @@
 import functools
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,12 @@ def PROPERTY_EXAMPLES(n_ci: int) -> int:
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
+
+# The OCP compiles its NLP by default (a few s, once per structure, cached on disk); the suite builds
+# dozens of structures, so it uses CasADi's virtual machine unless a test asks for compiled="yes", and
+# compiles into a folder of its own, not the user's cache (both overridable from the environment).
+os.environ.setdefault("STANDUP_OCP_COMPILED", "no")
+os.environ.setdefault("STANDUP_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"standup-test-cache-{os.getuid()}"))
 
 
 @functools.lru_cache(maxsize=None)

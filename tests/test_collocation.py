@@ -129,7 +129,7 @@ def test_config_checks_and_mesh():
     assert StandupOCP.solver_options(d, warm=True)["ipopt.mu_strategy"] == "adaptive"
     assert StandupOCP.solver_options(OCPConfig(chair=True), warm=True)["ipopt.mu_strategy"] == "monotone"
     assert StandupOCP.solver_options(OCPConfig(ipopt={"ipopt.mu_strategy": "x"}), warm=True)["ipopt.mu_strategy"] == "x"
-    assert (d.workers, d.compiled, d.cache_dir) == (0, "no", None)
+    assert (d.workers, d.cache_dir) == (0, None)     # compiled: tests/test_ocp_cache.py
 
 
 def test_precheck_names_constraint_and_amount(problem):

@@ -165,3 +165,82 @@ def test_a_killed_builds_leftovers_are_removed_when_old(tmp_path):
     os.utime(keep, (past, past))
     compiled_library(_qp(11.0), tmp_path)
     assert not old.exists() and new.exists() and keep.read_text() == "x"
+
+
+def test_compiled_is_the_default_and_the_environment_overrides_it(monkeypatch):
+    monkeypatch.delenv("STANDUP_OCP_COMPILED", raising=False)
+    assert OCPConfig().compiled == "yes"
+    monkeypatch.setenv("STANDUP_OCP_COMPILED", "no")
+    assert OCPConfig().compiled == "no" and OCPConfig(compiled="cached").compiled == "cached"
+    monkeypatch.setenv("STANDUP_OCP_COMPILED", "fast")
+    with pytest.raises(ValueError, match=r"^compiled = 'fast' \(from \$STANDUP_OCP_COMPILED\): use 'no', 'yes' or 'cached'$"):
+        OCPConfig()
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(transcription="hermite_simpson"), dict(lifted=True), dict(chair=True),
+                                dict(free_time=True, chair=True, lifted=True, transcription="hermite_simpson"),
+                                dict(model="hoap3seg")])
+def test_assembled_derivatives_equal_casadis_own(kw):
+    """ocp/separable.py's f, g, gradient, Jacobian and Lagrangian Hessian (one point's and one interval's
+    SX derivatives, scattered) against CasADi's AD of the flat scalar graph, at a perturbed point and
+    random multipliers: the same sparsity and values to 1e-13."""
+    from ocp.separable import derivative_functions
+    kw = dict(kw)
+    model = kw.pop("model", None)
+    s = np.linspace(0, 1, 41)
+    o = StandupOCP(OCPConfig(n_intervals=5, compiled="no", **kw), model=model)
+    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2, model=o.model)
+    fns = derivative_functions(o, o._terms)
+    nlp, mine = o._nlp, fns["nlp"]
+    lam, sigma = ca.SX.sym("lam", nlp["g"].shape[0]), ca.SX.sym("sigma")
+    lag = sigma * nlp["f"] + ca.dot(lam, nlp["g"])
+    ref = {"fg": ca.Function("r", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]),
+           "grad_f": ca.Function("r", [nlp["x"], nlp["p"]], [nlp["f"], ca.gradient(nlp["f"], nlp["x"])]),
+           "jac_g": ca.Function("r", [nlp["x"], nlp["p"]], [nlp["g"], ca.jacobian(nlp["g"], nlp["x"])]),
+           "hess_lag": ca.Function("r", [nlp["x"], nlp["p"], sigma, lam], [ca.triu(ca.hessian(lag, nlp["x"])[0])])}
+    fns["fg"] = ca.Function("m", [mine["x"], mine["p"]], [mine["f"], mine["g"]])
+    rng = np.random.default_rng(7)
+    x = o.initial_guess(prob) + rng.normal(0, 0.05, o._nw)
+    pv = o.parameters(prob)
+    lg = rng.normal(0, 1, nlp["g"].shape[0])
+    for name, r in ref.items():
+        args = (x, pv, 0.7, lg) if name == "hess_lag" else (x, pv)
+        a, b = fns[name](*args), r(*args)
+        a, b = (a, b) if isinstance(a, tuple) else ((a,), (b,))
+        for u, v in zip(a, b):
+            assert u.sparsity().nnz() == v.sparsity().nnz() or name == "grad_f", name     # grad: densified
+            np.testing.assert_allclose(np.array(ca.densify(u)), np.array(ca.densify(v)), rtol=0, atol=1e-13,
+                                       err_msg=name)
+
+
+def test_compiled_ocp_equals_the_virtual_machine_with_chair_and_hermite_simpson(tmp_path, monkeypatch):
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    s = np.linspace(0, 1, 41)
+    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2)
+    cfg = dict(n_intervals=6, transcription="hermite_simpson", chair=True)
+    vm, cc = StandupOCP(OCPConfig(compiled="no", **cfg)), StandupOCP(OCPConfig(compiled="yes", **cfg))
+    assert cc.library_note == "built" and cc.derivatives.startswith("assembled point by point")
+    a, b = vm.solve(prob, verify=False), cc.solve(prob, verify=False)
+    assert a.success and b.success and a.nit == b.nit
+    assert b.kl == pytest.approx(a.kl, abs=1e-9) and b.q == pytest.approx(a.q, abs=1e-7)
+    w = cc.solve(prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1)), warm_start=True, verify=False)
+    assert w.success
+
+
+def test_a_structure_not_separable_point_by_point_stays_in_the_virtual_machine(tmp_path, monkeypatch):
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    o = StandupOCP(OCPConfig(n_intervals=4, compiled="yes", kl_variant="normalised"))
+    assert o._library is None and list(tmp_path.iterdir()) == []
+    assert o.library_note == ("CasADi's virtual machine: the compiled NLP needs a structure separable point by "
+                              "point (not KL variant 'normalised' (not separable over the points))")
+
+
+def test_the_key_is_made_without_the_derivatives_and_follows_the_structure():
+    from ocp.separable import Blocks
+    parts = {}
+    for name, kw in (("a", {}), ("b", {}), ("chair", {"chair": True}), ("N", {"n_intervals": 5})):
+        cfg = OCPConfig(n_intervals=kw.pop("n_intervals", 4), compiled="no", **kw)
+        o = StandupOCP(cfg)
+        parts[name] = Blocks(o, o._terms).key_parts()
+    assert parts["a"] == parts["b"]
+    assert parts["chair"] != parts["a"] and parts["N"] != parts["a"]
