@@ -391,8 +391,10 @@ class StandupOCP:
         re-solves (4 iterations instead of 10, the same optimum to < 1e-7 in KL) but with the chair
         (docs/method.md, "Speed")."""
         adaptive = warm and not cfg.chair
+        # no iterative refinement of the KKT solves unless their residual asks for it (Ipopt's default
+        # is at least one step): the same iterates on the reference problems, 5-15 % less CPU
         return {"ipopt.print_level": cfg.print_level, "print_time": False, "ipopt.tol": cfg.tol,
-                "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes",
+                "ipopt.max_iter": cfg.max_iter, "ipopt.sb": "yes", "ipopt.min_refinement_steps": 0,
                 "ipopt.mu_strategy": "adaptive" if adaptive else "monotone", **cfg.ipopt}
 
     def _make_solver(self, name: str, opts: dict):
