@@ -46,7 +46,8 @@ def kl_integrand(p, q, variant: str = DEFAULT_VARIANT):
         return p * log(p / q)
     if variant == "generalised":
         return p * log(p / q) - p + q
-    raise ValueError(f"KL variant {variant!r} is not an integral of a pointwise function: use one of {', '.join(SEPARABLE)}")
+    raise ValueError(f"KL variant {variant!r} is not an integral of a pointwise function: "
+                     f"use one of {', '.join(SEPARABLE)}")
 
 
 def kl_divergence(p, q, s, variant: str = DEFAULT_VARIANT):

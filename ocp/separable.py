@@ -203,11 +203,13 @@ class Blocks:
         fp_f, fp_g = ca.Function("point_f", [z, pp], [self.obj]), ca.Function("point_g", [z, pp], [self.r_pt])
         fp_df = ca.Function("point_grad_f", [z, pp], [self.obj, ca.gradient(self.obj, z)])
         fp_dg = ca.Function("point_jac_g", [z, pp], [self.r_pt, ca.vertcat(*Jp.nonzeros())])
-        fi_f, fi_g = ca.Function("interval_f", [zv, inv_ds], [self.reg]), ca.Function("interval_g", [zv, inv_ds], [self.d])
+        fi_f = ca.Function("interval_f", [zv, inv_ds], [self.reg])
+        fi_g = ca.Function("interval_g", [zv, inv_ds], [self.d])
         fi_df = ca.Function("interval_grad_f", [zv, inv_ds], [self.reg, ca.gradient(self.reg, zv)])
         fi_dg = ca.Function("interval_jac_g", [zv, inv_ds], [self.d, ca.vertcat(*Ji.nonzeros())])
-        hp_r, hp_c, jp_r, jp_c = (np.asarray(v, dtype=int) for v in (*Hp.sparsity().get_triplet(), *Jp.sparsity().get_triplet()))
-        hi_r, hi_c, ji_r, ji_c = (np.asarray(v, dtype=int) for v in (*Hi.sparsity().get_triplet(), *Ji.sparsity().get_triplet()))
+        def triplet(m):
+            return (np.asarray(v, dtype=int) for v in m.sparsity().get_triplet())
+        (hp_r, hp_c), (jp_r, jp_c), (hi_r, hi_c), (ji_r, ji_c) = (triplet(m) for m in (Hp, Jp, Hi, Ji))
 
         x, p, lf, lg = ca.MX.sym("x", nw), ca.MX.sym("p", self.np), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
         P_pt = ca.vertcat(ca.reshape(p[po[0]:po[1]], 1, K), ca.reshape(p[po[4]:po[5]], 1, K), ca.DM(self.qw).T,

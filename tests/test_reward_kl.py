@@ -249,3 +249,14 @@ def test_total_reward_casadi_hand_values():
         assert isinstance(expr, ca.SX)
         f = ca.Function("r", [ss, zs, us], [expr])
         assert np.asarray(f(S3, z, u.T)).ravel() == pytest.approx(expect, rel=1e-12)
+
+
+def test_kl_integrand_is_the_separable_variants_pointwise_term():
+    from ocp.kl import kl_integrand
+    p, q = np.array([0.2, 0.5]), np.array([0.4, 0.5])
+    # hand-computed: p log(p / q) (literal); p log(p / q) - p + q (generalised)
+    assert kl_integrand(p, q, "literal") == pytest.approx([0.2 * np.log(0.5), 0.0], abs=1e-15)
+    assert kl_integrand(p, q, "generalised") == pytest.approx([0.2 * np.log(0.5) + 0.2, 0.0], abs=1e-15)
+    with pytest.raises(ValueError, match=r"^KL variant 'normalised' is not an integral of a pointwise function: "
+                                         r"use one of literal, generalised$"):
+        kl_integrand(p, q, "normalised")
