@@ -40,8 +40,9 @@ from hoap3.atomic import write_atomic
 
 __all__ = ["cache_dir", "structure_key", "compiled_library", "compiler", "CFLAGS"]
 
-#: the NLP's C is one point's and one interval's code in loops (under 1 MB): -O2 compiles it in ~2 s
-CFLAGS = ("-O2", "-fPIC", "-shared")
+#: the NLP's C is one point's and one interval's code in loops (under 1 MB): -O1 compiles it in 1.3 s,
+#: -O2 / -O3 in 2-3 s, all three evaluate it as fast (docs/method.md, "Speed")
+CFLAGS = ("-O1", "-fPIC", "-shared")
 ENV_DIR = "STANDUP_CACHE_DIR"
 ENV_CC = "STANDUP_CC"
 
