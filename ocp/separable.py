@@ -2,8 +2,8 @@
 
 The NLP of :class:`ocp.collocation.StandupOCP` is a sum of pieces that each see a few variables:
 
-* at every point k, the objective's reward-KL integrand (the separable variants, ``ocp.kl.SEPARABLE``)
-  and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
+* at every point k, the objective's reward-KL integrand (the separable variants, ``ocp.kl.SEPARABLE``),
+  a ``Tracking`` term's integrand (reference over normalised time) and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
   of that point's relative angles, rates and accelerations (and its lifted torques and ZMP, its chair
   force): z_k;
 * over every interval i, the collocation defects and the regularisation are functions of its nodes'
@@ -19,8 +19,8 @@ interval's code in a loop: a few hundred kB, compiled in seconds (``ocp/cache.py
 15 MB of the flat graph's Hessian.
 
 Used for the compiled NLP (``OCPConfig.compiled``) when the structure allows it (:func:`unsupported`
-says why not: other objective terms or user constraints, whose expressions are written over the whole
-trajectory); otherwise CasADi derives the Hessian of the matrix graph itself.
+says why not: other objective terms or user constraints, not written per point yet); otherwise the OCP
+runs its scalar graph in CasADi's virtual machine.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .kl import SEPARABLE, kl_integrand, trapezoid_weights
-from .terms import RewardKL
+from .terms import RewardKL, Tracking, quadrature_weights
 
 __all__ = ["unsupported", "Blocks", "derivative_functions"]
 
@@ -40,8 +40,10 @@ def unsupported(ocp, objective, constraints) -> str | None:
     if constraints:
         return "user path constraints"
     for t in objective:
+        if isinstance(t, Tracking) and t.time_base == "s":
+            continue
         if not isinstance(t, RewardKL):
-            return f"objective term {t.label}"
+            return f"objective term {t.label}" + (" (a reference in time t)" if isinstance(t, Tracking) else "")
         if (t.variant or ocp.config.kl_variant) not in SEPARABLE:
             return f"KL variant {t.variant or ocp.config.kl_variant!r} (not separable over the points)"
     return None
@@ -90,7 +92,9 @@ class Blocks:
         nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0)
         z = self.z = ca.SX.sym("z", nzp)
         # its parameters: target, w_zmp, quadrature weight, params, support, u_max, factor, term weights
-        pp = self.pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt)
+        # the terms' own numbers at a point: a Tracking term's reference (n) and joint weights (n)
+        n_own = [2 * n if isinstance(t, Tracking) else 0 for t in objective]
+        pp = self.pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt + 1 + sum(n_own))
         th, thd, thdd = z[0:n], z[n:2 * n], z[2 * n:3 * n]
         j = 3 * n
         Uv, Zv = (z[j:j + n], z[j + n]) if lifted else (ca.SX.zeros(n, 1), ca.SX.zeros(1, 1))
@@ -111,9 +115,16 @@ class Blocks:
             rows["friction_a"], rows["friction_b"] = Fs[0] - mu * Fs[1], -Fs[0] - mu * Fs[1]
             groups += [("friction_a", 1), ("friction_b", 1)]
         self.r_pt = ca.vertcat(*[ca.vec(rows[g]) for g, _ in groups])
+        qw_s = pp[q + 3 + n + nt]                 # the transcription's quadrature weight (Points.integral_ds)
+        own = q + 4 + n + nt
         obj = ca.SX(0)
         for k_t, t in enumerate(objective):
-            obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
+            if isinstance(t, Tracking):           # int sum_i w_i (theta_i - ref_i)^2 ds (Tracking.expression)
+                ref, wj = pp[own:own + n], pp[own + n:own + 2 * n]
+                obj = obj + weights[k_t] * qw_s * ca.dot(wj, (th - ref) ** 2)
+            else:
+                obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
+            own += n_own[k_t]
         self.obj = obj
 
         # global indices of each point's z (columns: points) and of its rows
@@ -174,13 +185,21 @@ class Blocks:
         self.qw = trapezoid_weights(ocp._s)
         # the NLP parameters of each point (StandupOCP.parameters' order): offsets of its groups
         self.po = np.cumsum([0, K, n_par, 2, n, K, 1, nt])
+        self.qw_s = quadrature_weights(ocp._s, cfg.transcription)
+        # where each Tracking term's numbers sit in p (after the weights: the terms' values in order)
+        self.own, off_v = [], self.po[-1]
+        for t in objective:
+            m = t.n_values(n, K)
+            if isinstance(t, Tracking):
+                self.own.append((off_v, n))
+            off_v += m
 
     def key_parts(self) -> list:
         """What the compiled library depends on: the point's and the interval's expressions, the
         places of their variables and rows, the numbers built in, this module's code."""
         pt = ca.Function("point", [self.z, self.pp], [self.obj, self.r_pt])
         iv = ca.Function("interval", [self.zv, self.inv_ds], [self.reg, self.d])
-        arrays = (self.zi, self.ri, self.zvi, self.rvi, self.inv, self.qw, self.po,
+        arrays = (self.zi, self.ri, self.zvi, self.rvi, self.inv, self.qw, self.po, self.qw_s, np.array(self.own, dtype=int),
                   np.array([self.nw, self.ng, self.np]))
         return [pt.serialize(), iv.serialize(), *(np.ascontiguousarray(a).tobytes() for a in arrays),
                 Path(__file__).read_text()]
@@ -214,7 +233,10 @@ class Blocks:
         x, p, lf, lg = ca.MX.sym("x", nw), ca.MX.sym("p", self.np), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
         P_pt = ca.vertcat(ca.reshape(p[po[0]:po[1]], 1, K), ca.reshape(p[po[4]:po[5]], 1, K), ca.DM(self.qw).T,
                           ca.repmat(ca.vertcat(p[po[1]:po[2]], p[po[2]:po[3]], p[po[3]:po[4]], p[po[5]:po[6]],
-                                               p[po[6]:po[7]]), 1, K))
+                                               p[po[6]:po[7]]), 1, K),
+                          ca.DM(self.qw_s).T,
+                          *[ca.vertcat(ca.reshape(p[o:o + m * K], m, K), ca.repmat(p[o + m * K:o + m * K + m], 1, K))
+                            for o, m in self.own])
         Zp = ca.reshape(x[zi.T.ravel().tolist()], zi.shape[0], K)
         Lp = ca.reshape(lg[ri.T.ravel().tolist()], ri.shape[0], K)
         Zv = ca.reshape(x[zvi.T.ravel().tolist()], zvi.shape[0], N)

@@ -179,17 +179,24 @@ def test_compiled_is_the_default_and_the_environment_overrides_it(monkeypatch):
 
 @pytest.mark.parametrize("kw", [dict(), dict(transcription="hermite_simpson"), dict(lifted=True), dict(chair=True),
                                 dict(free_time=True, chair=True, lifted=True, transcription="hermite_simpson"),
-                                dict(model="hoap3seg")])
+                                dict(model="hoap3seg"), dict(tracking=True),
+                                dict(tracking=True, transcription="hermite_simpson", chair=True)])
 def test_assembled_derivatives_equal_casadis_own(kw):
     """ocp/separable.py's f, g, gradient, Jacobian and Lagrangian Hessian (one point's and one interval's
     SX derivatives, scattered) against CasADi's AD of the flat scalar graph, at a perturbed point and
-    random multipliers: the same sparsity and values to 1e-13."""
+    random multipliers: the same sparsity and values to 1e-13 (1e-12 relative with a Tracking term,
+    whose relative angles the flat graph takes as differences of absolute ones)."""
     from ocp.separable import derivative_functions
     kw = dict(kw)
     model = kw.pop("model", None)
     s = np.linspace(0, 1, 41)
-    o = StandupOCP(OCPConfig(n_intervals=5, compiled="no", **kw), model=model)
-    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2, model=o.model)
+    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2, model=model)
+    if kw.pop("tracking", False):                    # a kinematic-similarity term beside the KL
+        from ocp.terms import RewardKL, Tracking
+        ref = np.column_stack([np.linspace(0.3, 0.0, 5), np.linspace(-1.5, 0.0, 5), np.linspace(1.2, 0.1, 5)])
+        prob = prob.with_(objective=(RewardKL(), Tracking(theta_ref=ref, s_ref=np.linspace(0, 1, 5),
+                                                          joint_weights=(1.0, 2.0, 0.5), weight=0.3)))
+    o = StandupOCP.for_problem(prob, OCPConfig(n_intervals=5, compiled="no", **kw))
     fns = derivative_functions(o, o._terms)
     nlp, mine = o._nlp, fns["nlp"]
     lam, sigma = ca.SX.sym("lam", nlp["g"].shape[0]), ca.SX.sym("sigma")
@@ -209,7 +216,7 @@ def test_assembled_derivatives_equal_casadis_own(kw):
         a, b = (a, b) if isinstance(a, tuple) else ((a,), (b,))
         for u, v in zip(a, b):
             assert u.sparsity().nnz() == v.sparsity().nnz() or name == "grad_f", name     # grad: densified
-            np.testing.assert_allclose(np.array(ca.densify(u)), np.array(ca.densify(v)), rtol=0, atol=1e-13,
+            np.testing.assert_allclose(np.array(ca.densify(u)), np.array(ca.densify(v)), rtol=1e-12, atol=1e-13,
                                        err_msg=name)
 
 
@@ -244,3 +251,18 @@ def test_the_key_is_made_without_the_derivatives_and_follows_the_structure():
         parts[name] = Blocks(o, o._terms).key_parts()
     assert parts["a"] == parts["b"]
     assert parts["chair"] != parts["a"] and parts["N"] != parts["a"]
+
+
+def test_compiled_ocp_with_a_tracking_term_equals_the_virtual_machine(tmp_path, monkeypatch):
+    from ocp.terms import RewardKL, Tracking
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    s = np.linspace(0, 1, 41)
+    prob = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2)
+    ref = np.column_stack([np.linspace(0.3, 0.0, 5), np.linspace(-1.5, 0.0, 5), np.linspace(1.2, 0.1, 5)])
+    prob = prob.with_(objective=(RewardKL(), Tracking(theta_ref=ref, s_ref=np.linspace(0, 1, 5), weight=0.05)))
+    vm = StandupOCP.for_problem(prob, OCPConfig(n_intervals=6, compiled="no"))
+    cc = StandupOCP.for_problem(prob, OCPConfig(n_intervals=6, compiled="yes"))
+    assert cc.library_note == "built"
+    a, b = vm.solve(prob, verify=False), cc.solve(prob, verify=False)
+    assert a.success and b.success and a.nit == b.nit
+    assert b.objective == pytest.approx(a.objective, abs=1e-12) and b.kl == pytest.approx(a.kl, abs=1e-12)
