@@ -14,13 +14,13 @@ from .spec import ModelSpec, param_rule
 __all__ = ["render_c", "DEFAULT_FORMS"]
 
 #: Which form each public function's C uses (chosen by measurement, docs/codegen.md "Which form").
-DEFAULT_FORMS = {"fd": "unrolled", "sincos": "inline"}
+DEFAULT_FORMS = {"fd": "unrolled", "sincos": "inline", "id_zmp": "shared"}
 
 
 def _kernel_c(spec: ModelSpec, forms: dict) -> tuple[str, str, dict]:
     """(definitions, declarations, kernels) of the model's kernels."""
     name = spec.name
-    kernels = c_kernels(spec, fd_form=forms["fd"])
+    kernels = c_kernels(spec, fd_form=forms["fd"], id_zmp_form=forms["id_zmp"])
     sincos = f"{name}_sincos_" if forms["sincos"] == "inline" else ""
     defs, decls = [], []
     if sincos:
@@ -129,9 +129,11 @@ def c_helpers(name: str) -> list[str]:
 
 def output_checks(key: str, name: str, up: str, fail: str, outs: list, sizes: dict) -> list[str]:
     """The end of a public wrapper (both generators): outputs finite, else ``fail`` and the error code;
-    the ZMP's contact rule (F_z decides contact; x_zmp is checked only where the ZMP exists)."""
-    if key == "zmp":
-        body = [f"  if (!{name}_finite_(f, 2)) {{ {fail} return {up}_ERR_NONFINITE; }}",
+    the ZMP's contact rule (``zmp``, ``id_zmp``: F_z decides contact; x_zmp is checked only where the
+    ZMP exists)."""
+    if "x_zmp" in outs:
+        finite_out = " || ".join(f"!{name}_finite_({o}, {sizes[o]})" for o in outs if o != "x_zmp")
+        body = [f"  if ({finite_out}) {{ {fail} return {up}_ERR_NONFINITE; }}",
                 f"  if (!(f[1] > 0.0)) {{ *x_zmp = NAN; return {up}_ERR_NO_CONTACT; }}",
                 f"  if (!{name}_finite_(x_zmp, 1)) {{ {fail} return {up}_ERR_NONFINITE; }}"]
     else:

@@ -26,10 +26,10 @@ from .outdir import check_tree, write_tree
 from .spec import ModelSpec
 
 __all__ = ["GENERATOR_VERSION", "model_hash", "render_model", "write_generated", "check_generated",
-           "StaleReport", "PUBLIC_API", "STATUS_CODES", "planned_paths"]
+           "StaleReport", "PUBLIC_API", "C_FUNCTION_IO", "STATUS_CODES", "planned_paths"]
 
 #: Bump when the generator's output format changes (the hash then changes everywhere).
-GENERATOR_VERSION = "4"     # 4: Newton-Euler kernels, own C emitter; 3: 2-D COM offsets (c_i, d_i), signed
+GENERATOR_VERSION = "5"     # 5: <name>_id_zmp; 4: Newton-Euler kernels, own C emitter; 3: 2-D COM offsets (c_i, d_i), signed
 
 #: public C name, casadi suffix, and the C parameter list (name, length expression, is_output)
 PUBLIC_API = {
@@ -39,6 +39,18 @@ PUBLIC_API = {
     "com": "com",
     "terms": "dynamics_terms",
     "lin": "linearize",
+    "id_zmp": "id_zmp",
+}
+
+#: (inputs, outputs) of every public C function, by key: the CasADi functions' (FUNCTION_IO) and the
+#: C-only ``id_zmp`` (inverse dynamics and ZMP in one call: sin/cos and the kinematics evaluated once).
+C_FUNCTION_IO = {**FUNCTION_IO, "id_zmp": (["q", "qd", "qdd", "p"], ["tau", "u", "x_zmp", "f"])}
+
+#: What a public function's header comment adds to its inputs and outputs.
+_NOTE = {
+    "id_zmp": ["inverse_dynamics and zmp in one pass; the outputs equal theirs bit for bit. Status: the",
+               "worse of the two: ERR_NONFINITE when any output is not finite (all set to NaN);",
+               "ERR_NO_CONTACT when F_z <= 0 (tau, u and f are set and finite, x_zmp = NaN)."],
 }
 
 
@@ -121,8 +133,9 @@ def _header(spec: ModelSpec, digest: str) -> str:
         lines.append(f"#define {up}_{code} {value}" + (f" /* {doc.format(name=spec.name)} */" if doc else ""))
     lines.append("")
     for key, cname in PUBLIC_API.items():
-        ins, outs = FUNCTION_IO[key]
+        ins, outs = C_FUNCTION_IO[key]
         lines.append(f"/* {cname}: " + ", ".join(ins) + " -> " + ", ".join(outs))
+        lines += [f" *   {text}" for text in _NOTE.get(key, [])]
         for a in ins + outs:
             lines.append(f" *   {a:8s}[{sizes[a]:>2}] {_DOC[a].replace('<NAME>', up)}")
         lines.append(" */")
@@ -179,9 +192,9 @@ def _manifest(spec: ModelSpec, digest: str, files: dict | None = None) -> str:
         "params": [{"name": p, "index": k, "unit": units[p]} for k, p in enumerate(spec.param_names())],
         "status_codes": {code: value for code, (value, _) in STATUS_CODES.items()},
         "functions": {key: {"c_name": f"{spec.name}_{PUBLIC_API[key]}", "casadi_name": f"{spec.name}_cs_{key}",
-                            "inputs": [[a, sizes[a]] for a in FUNCTION_IO[key][0]],
-                            "outputs": [[a, sizes[a]] for a in FUNCTION_IO[key][1]]}
-                      for key in FUNCTION_IO},
+                            "inputs": [[a, sizes[a]] for a in C_FUNCTION_IO[key][0]],
+                            "outputs": [[a, sizes[a]] for a in C_FUNCTION_IO[key][1]]}
+                      for key in C_FUNCTION_IO},
     }
     return json.dumps(data, indent=2, sort_keys=True) + "\n"
 
@@ -196,7 +209,7 @@ def render_model(spec: ModelSpec, progress=None, forms: dict | None = None) -> d
     digest = model_hash(spec)
     stamp = _stamp(spec, digest)
     files = {f"{spec.name}/{k}": v for k, v in
-             render_c(spec, stamp, _sizes(spec), FUNCTION_IO, PUBLIC_API, forms).items()}
+             render_c(spec, stamp, _sizes(spec), C_FUNCTION_IO, PUBLIC_API, forms).items()}
     files[f"{spec.name}/{spec.name}.h"] = _header(spec, digest)
     files[f"{spec.name}/{GENERIC_HEADER}"] = _generic_header(spec, digest)
     files[f"{spec.name}/{spec.name}.json"] = _manifest(spec, digest, files)
@@ -272,7 +285,7 @@ def render_model_lagrange(spec: ModelSpec) -> dict[str, str]:
     from .lagrange_c import render_lagrange_c
     digest = model_hash(spec)
     files = {f"{spec.name}/{k}": v for k, v in
-             render_lagrange_c(spec, _stamp(spec, digest), _sizes(spec), PUBLIC_API).items()}
+             render_lagrange_c(spec, _stamp(spec, digest), _sizes(spec), C_FUNCTION_IO, PUBLIC_API).items()}
     files[f"{spec.name}/{spec.name}.h"] = _header(spec, digest)
     files[f"{spec.name}/{GENERIC_HEADER}"] = _generic_header(spec, digest)
     files[f"{spec.name}/{spec.name}.json"] = _manifest(spec, digest, files)

@@ -28,13 +28,41 @@ _CASADI_PRAGMA = """#if defined(__GNUC__)
 """
 
 
-def _source(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict) -> str:
+def _id_zmp(name: str, up: str, sizes: dict, function_io: dict) -> list[str]:
+    """``<name>_id_zmp`` of this generator: the kernels of ``id`` and ``zmp`` one after the other (CasADi's
+    code generator shares nothing between functions), the checks once."""
+    ins, outs = function_io["id_zmp"]
+    args = [f"const double *{a}" for a in ins] + [f"double *{a}" for a in outs]
+    body = [f"int {name}_id_zmp({', '.join(args)}) {{"]
+    for key in ("id", "zmp"):
+        f = f"{name}_cs_{key}"
+        body += [f"  const double *arg_{key}[{f}_SZ_ARG + 1];", f"  double *res_{key}[{f}_SZ_RES + 1];",
+                 f"  casadi_int iw_{key}[{f}_SZ_IW + 1];", f"  double w_{key}[{f}_SZ_W + 1];"]
+    body.append("  int flag;")
+    fail = " ".join(f"{name}_nan_({o}, {sizes[o]});" for o in outs)
+    finite_in = " || ".join(f"!{name}_finite_({a}, {sizes[a]})" for a in ins if a != "p")
+    body.append(f"  if ({finite_in}) {{ {fail} return {up}_ERR_NONFINITE; }}")
+    body.append(f"  if ({name}_check_params(p) != -1) {{ {fail} "
+                f"return {name}_finite_(p, {sizes['p']}) ? {up}_ERR_ARG : {up}_ERR_NONFINITE; }}")
+    for key, res in (("id", ("tau", "u")), ("zmp", ("x_zmp", "f"))):
+        body += [f"  arg_{key}[{i}] = {a};" for i, a in enumerate(ins)]
+        body += [f"  res_{key}[{i}] = {o};" for i, o in enumerate(res)]
+    body.append(f"  flag = {name}_cs_id(arg_id, res_id, iw_id, w_id, 0) || "
+                f"{name}_cs_zmp(arg_zmp, res_zmp, iw_zmp, w_zmp, 0);")
+    body.append(f"  if (flag) {{ {fail} return {up}_ERR_EVAL; }}")
+    return body + output_checks("id_zmp", name, up, fail, outs, sizes)
+
+
+def _source(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict, public_api: dict) -> str:
     name, up, n = spec.name, spec.name.upper(), spec.n_links
     cs = f"{name}_cs_"
     out = [stamp.rstrip("\n"), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
            "#include <math.h>", ""] + c_helpers(name)
     for key, cname in public_api.items():
-        ins, outs = FUNCTION_IO[key]
+        if key == "id_zmp":
+            out += _id_zmp(name, up, sizes, function_io)
+            continue
+        ins, outs = function_io[key]
         f = f"{cs}{key}"
         args = [f"const double *{a}" for a in ins] + [f"double *{a}" for a in outs]
         body = [f"int {name}_{cname}({', '.join(args)}) {{",
@@ -73,7 +101,8 @@ def _source(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict) -> str:
     return "\n".join(out)
 
 
-def render_lagrange_c(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict) -> dict[str, str]:
+def render_lagrange_c(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict,
+                      public_api: dict) -> dict[str, str]:
     """{file name: text} of ``<name>_casadi.c``, ``<name>_casadi.h`` and ``<name>.c`` of the Lagrangian
     form (SymPy derivation, CasADi's code generator)."""
     fns = casadi_functions(derive(spec), prefix=f"{spec.name}_cs_")
@@ -86,5 +115,5 @@ def render_lagrange_c(spec: ModelSpec, stamp: str, sizes: dict, public_api: dict
         gen.generate(tmp + "/")
         files = {f"{base}{ext}": stamp + (_CASADI_PRAGMA if ext == ".c" else "") + Path(tmp, base + ext).read_text()
                  for ext in (".c", ".h")}
-    files[f"{spec.name}.c"] = _source(spec, stamp, sizes, public_api)
+    files[f"{spec.name}.c"] = _source(spec, stamp, sizes, function_io, public_api)
     return files

@@ -12,11 +12,17 @@ import casadi as ca
 from . import newton_euler as ne
 from .spec import ModelSpec
 
-__all__ = ["ne_functions", "c_kernels", "Kernel", "FD_FORMS"]
+__all__ = ["ne_functions", "c_kernels", "Kernel", "FD_FORMS", "ID_ZMP_FORMS"]
 
 #: How the C computes the forward dynamics: "unrolled": one SX expression (H, the bias and an
 #: unrolled LDL^T solve), "ldl": the C evaluates H and the bias and solves with a loop.
 FD_FORMS = ("unrolled", "ldl")
+
+#: How the combined kernel ``id_zmp`` (inverse dynamics and ZMP in one pass) gets the ZMP: "shared": the
+#: ``zmp`` kernel's own expressions in the graph of ``id`` (sin/cos and the forward pass shared by common
+#: subexpression elimination, so every output is the same operations as the separate kernels': equal to
+#: the bit); "u1": from the backward pass's u_1 and F_1 (fewer operations, x_zmp and f rounded differently).
+ID_ZMP_FORMS = ("shared", "u1")
 
 
 class _Symbols:
@@ -109,19 +115,27 @@ class Kernel:
         self.fn, self.ins, self.outs, self.row_major = fn, list(ins), list(outs), tuple(row_major)
 
 
-def c_kernels(spec: ModelSpec, fd_form: str = "unrolled") -> dict[str, Kernel]:
+def c_kernels(spec: ModelSpec, fd_form: str = "unrolled", id_zmp_form: str = "shared") -> dict[str, Kernel]:
     """The kernels of the generated C, keyed by name: ``id``, ``zmp``, ``com``, ``terms`` (as the public
     functions), ``fd`` (``fd_form`` "unrolled": the whole forward dynamics; "ldl": H and the bias
     H q'' = tau - bias, the C solves), ``hb`` (H and that bias, for ``lin``) and ``dtau_dx`` (dID/dx at
-    given q'', N x 2N in the order of x: column 2j is d/dq_j, 2j+1 d/dq_j')."""
+    given q'', N x 2N in the order of x: column 2j is d/dq_j, 2j+1 d/dq_j'), ``id_zmp`` (both outputs of
+    ``id`` and of ``zmp`` from one graph: sin/cos and the kinematics once; ``id_zmp_form``:
+    :data:`ID_ZMP_FORMS`)."""
     if fd_form not in FD_FORMS:
         raise ValueError(f"fd_form = {fd_form!r}: one of {', '.join(FD_FORMS)}")
+    if id_zmp_form not in ID_ZMP_FORMS:
+        raise ValueError(f"id_zmp_form = {id_zmp_form!r}: one of {', '.join(ID_ZMP_FORMS)}")
     sym = _Symbols(spec)
     n = sym.n
     q, qd, qdd, tau, p = sym.q, sym.qd, sym.qdd, sym.tau, sym.p
     opts = {"cse": True}
-    t, u, _ = sym.rnea(sym.QD, sym.QDD)
+    t, u, ground = sym.rnea(sym.QD, sym.QDD)
     x_zmp, force = sym.zmp()
+    if id_zmp_form == "shared":
+        both_zmp, both_force = x_zmp, force
+    else:
+        both_zmp, both_force = ne.zmp_of(sym.chain, u[0], ground), ground
     (xc, zc), (vx, vz) = ne.com(sym.chain, sym.s, sym.c, sym.QD)
     H = _mat(sym.inertia())
     b = _vec(sym.rnea(sym.QD, sym.zero)[0])
@@ -130,6 +144,9 @@ def c_kernels(spec: ModelSpec, fd_form: str = "unrolled") -> dict[str, Kernel]:
                      ["tau", "u"]),
         "zmp": Kernel(ca.Function("zmp", [q, qd, qdd, p], [_vec([x_zmp]), _vec(force)], opts),
                       ["q", "qd", "qdd", "p"], ["x_zmp", "f"]),
+        "id_zmp": Kernel(ca.Function("id_zmp", [q, qd, qdd, p],
+                                     [_vec(t), _vec(u), _vec([both_zmp]), _vec(both_force)], opts),
+                         ["q", "qd", "qdd", "p"], ["tau", "u", "x_zmp", "f"]),
         "com": Kernel(ca.Function("com", [q, qd, p], [_vec([xc, zc]), _vec([vx, vz])], opts), ["q", "qd", "p"],
                       ["com", "com_vel"]),
         "terms": Kernel(ca.Function("terms", [q, qd, p],

@@ -47,11 +47,16 @@ def build_harness(name, root, out, flags):
     return exe
 
 
-def run_harness(exe, spec, rng, k=K):
+def run_harness(exe, spec, rng, k=K, inputs=None):
+    """Every public function at k random states (or at ``inputs`` = (q, qd, qdd, tau, p), k rows each)."""
     n = spec.n_links
-    q, qd, qdd = random_states(n, k, rng)
-    tau = rng.uniform(-10, 10, (k, n))
-    p = np.array([random_params(spec, rng) for _ in range(k)])
+    if inputs is None:
+        q, qd, qdd = random_states(n, k, rng)
+        tau = rng.uniform(-10, 10, (k, n))
+        p = np.array([random_params(spec, rng) for _ in range(k)])
+    else:
+        q, qd, qdd, tau, p = inputs
+        k = q.shape[0]
     text = "\n".join(" ".join(f"{v:.17g}" for v in row) for row in np.hstack([q, qd, qdd, tau, p]))
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=1", UBSAN_OPTIONS="halt_on_error=1")
     proc = subprocess.run([str(exe)], input=text + "\n", capture_output=True, text=True, env=env, timeout=120)
@@ -59,8 +64,9 @@ def run_harness(exe, spec, rng, k=K):
     assert proc.stderr == ""
     rows = np.array([[float(v) for v in line.split()] for line in proc.stdout.splitlines()])
     assert rows.shape[0] == k
-    sizes = [("status", 7), ("tau", n), ("u", n), ("qdd", n), ("x_zmp", 1), ("f", 2), ("com", 2),
-             ("com_vel", 2), ("H", n * n), ("bias", n), ("G", n), ("A", 4 * n * n), ("B", 2 * n * n)]
+    sizes = [("status", 8), ("tau", n), ("u", n), ("qdd", n), ("x_zmp", 1), ("f", 2), ("com", 2),
+             ("com_vel", 2), ("H", n * n), ("bias", n), ("G", n), ("A", 4 * n * n), ("B", 2 * n * n),
+             ("id_zmp.tau", n), ("id_zmp.u", n), ("id_zmp.x_zmp", 1), ("id_zmp.f", 2)]
     out, c = {}, 0
     for key, size in sizes:
         out[key] = rows[:, c:c + size]

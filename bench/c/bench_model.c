@@ -1,6 +1,7 @@
-/* Time sm_inverse_dynamics + sm_zmp (and, separately, sm_forward_dynamics) of any generated model per
- * call in a plain C loop.  Compile with -I generated/<name>.
- * Usage: bench_model CALLS REPEATS p_0 .. p_{NP-1}; prints "id_zmp_ns fd_ns" per repeat. */
+/* Time sm_inverse_dynamics + sm_zmp (two calls), sm_id_zmp (the same outputs in one call) and
+ * sm_forward_dynamics of any generated model per call in a plain C loop, the three loops in turn.
+ * Compile with -I generated/<name>.
+ * Usage: bench_model CALLS REPEATS p_0 .. p_{NP-1}; prints "separate_ns fd_ns combined_ns" per repeat. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -36,7 +37,7 @@ int main(int argc, char **argv) {
       qdd[k][j] = (rand() / (double)RAND_MAX - 0.5) * 20.0;
     }
   for (r = 0; r < reps; ++r) {
-    double t0 = now_ns(), t1, t2;
+    double t0 = now_ns(), t1, t2, t3;
     for (i = 0; i < calls; ++i) {
       k = (int)(i & (NS - 1));
       sm_inverse_dynamics(q[k], qd[k], qdd[k], p, tau, u);
@@ -50,7 +51,13 @@ int main(int argc, char **argv) {
       sink += acc[0];
     }
     t2 = now_ns();
-    printf("%.2f %.2f\n", (t1 - t0) / calls, (t2 - t1) / calls);
+    for (i = 0; i < calls; ++i) {
+      k = (int)(i & (NS - 1));
+      sm_id_zmp(q[k], qd[k], qdd[k], p, tau, u, &xz, f);
+      sink += u[0] + xz;
+    }
+    t3 = now_ns();
+    printf("%.2f %.2f %.2f\n", (t1 - t0) / calls, (t2 - t1) / calls, (t3 - t2) / calls);
   }
   fprintf(stderr, "checksum %g\n", sink);
   return 0;

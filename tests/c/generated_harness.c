@@ -1,5 +1,5 @@
 /* Reads states written by tests/test_codegen.py, calls every public function of one generated model
- * and prints the results, one line per state.  Built with -DMODEL=<name> -DMODEL_H="<name>.h"
+ * and prints the results, one line per state (the combined id_zmp's status and outputs last).  Built with -DMODEL=<name> -DMODEL_H="<name>.h"
  * -DNQ=.. -DNP=.. (and once with -fsanitize=address,undefined). */
 #include <stdio.h>
 #include <stdlib.h>
@@ -17,8 +17,8 @@ static void put(const double *v, int n) {
 int main(void) {
   double q[NQ], qd[NQ], qdd[NQ], tau_in[NQ], p[NP], x[2 * NQ];
   double tau[NQ], u[NQ], qdd_fd[NQ], xz, f[2], com[2], comv[2], H[NQ * NQ], bias[NQ], G[NQ];
-  double A[4 * NQ * NQ], B[2 * NQ * NQ];
-  int i, s[6];
+  double A[4 * NQ * NQ], B[2 * NQ * NQ], tau2[NQ], u2[NQ], xz2, f2[2];
+  int i, s[7];
   for (;;) {
     double *all[5];
     int sizes[5], k, j;
@@ -34,9 +34,11 @@ int main(void) {
     s[3] = F(_com)(q, qd, p, com, comv);
     s[4] = F(_dynamics_terms)(q, qd, p, H, bias, G);
     s[5] = F(_linearize)(x, tau_in, p, A, B);
-    printf("%d %d %d %d %d %d %d", s[0], s[1], s[2], s[3], s[4], s[5], F(_check_params)(p));
+    s[6] = F(_id_zmp)(q, qd, qdd, p, tau2, u2, &xz2, f2);
+    printf("%d %d %d %d %d %d %d %d", s[0], s[1], s[2], s[3], s[4], s[5], F(_check_params)(p), s[6]);
     put(tau, NQ); put(u, NQ); put(qdd_fd, NQ); put(&xz, 1); put(f, 2); put(com, 2); put(comv, 2);
     put(H, NQ * NQ); put(bias, NQ); put(G, NQ); put(A, 4 * NQ * NQ); put(B, 2 * NQ * NQ);
+    put(tau2, NQ); put(u2, NQ); put(&xz2, 1); put(f2, 2);
     printf("\n");
   }
 }
