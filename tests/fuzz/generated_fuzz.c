@@ -4,6 +4,8 @@
  *   - OK: every output is finite;  ERR_ARG / ERR_NONFINITE: every output is NaN;
  *   - zmp ERR_NO_CONTACT: x_zmp is NaN and F_z is finite and <= 0;  OK: F_z > 0;
  *   - a non-finite input gives ERR_NONFINITE, a finite p refused by check_params gives ERR_ARG;
+ *   - id_zmp (the combined call): the status of inverse_dynamics if that is not OK, else that of zmp;
+ *     where it answers (OK, ERR_NO_CONTACT) the separate calls' outputs exactly, else every output NaN;
  * and no crash, no sanitizer report.  Any violation calls abort(), which libFuzzer reports as a crash.
  *
  * Input layout: byte 0 selects the decoding.  Odd: raw IEEE-754 doubles, 8 bytes each (NaN, Inf,
@@ -62,6 +64,14 @@ static int all_finite(const double *v, int n) {
   return 1;
 }
 
+/* a and b equal, entry by entry (NaN equals NaN) */
+static int same(const double *a, const double *b, int n) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!(a[i] == b[i] || (isnan(a[i]) && isnan(b[i])))) return 0;
+  return 1;
+}
+
 static int all_nan(const double *v, int n) {
   int i;
   for (i = 0; i < n; ++i)
@@ -90,9 +100,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   static const double p_lo[2] = {0.0, 0.0}, p_hi[2] = {12.0, 0.1};
   double q[NQ], qd[NQ], acc[NQ], p[NP], x[2 * NQ];
   double tau[NQ], u[NQ], qdd[NQ], xz, f[2], com[2], comv[2], H[NQ * NQ], bias[NQ], G[NQ];
-  double A[4 * NQ * NQ], B[2 * NQ * NQ];
+  double A[4 * NQ * NQ], B[2 * NQ * NQ], tau2[NQ], u2[NQ], xz2, f2[2];
   reader r;
-  int i, s, fin_q, fin_qd, fin_acc, fin_p, valid_p;
+  int i, s, s_id, s_both, fin_q, fin_qd, fin_acc, fin_p, valid_p;
   r.data = data; r.size = size; r.pos = 0;
   r.raw = byte_at(&r) & 1;
   for (i = 0; i < NQ; ++i) q[i] = next(&r, -3.2, 3.2);
@@ -105,7 +115,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   valid_p = F(_check_params)(p) == -1;
   if (valid_p && !fin_p) abort();              /* check_params must refuse NaN and Inf */
 
-  s = F(_inverse_dynamics)(q, qd, acc, p, tau, u);
+  s = s_id = F(_inverse_dynamics)(q, qd, acc, p, tau, u);
   expect(s, fin_q && fin_qd && fin_acc, fin_p, valid_p, tau, NQ, u, NQ);
   s = F(_forward_dynamics)(q, qd, acc, p, qdd);
   expect(s, fin_q && fin_qd && fin_acc, fin_p, valid_p, qdd, NQ, qdd, 0);
@@ -123,6 +133,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   } else {
     expect(s, fin_q && fin_qd && fin_acc, fin_p, valid_p, &xz, 1, f, 2);
     if (s == UP(OK) && !(f[1] > 0.0)) abort();
+  }
+  s_both = F(_id_zmp)(q, qd, acc, p, tau2, u2, &xz2, f2);
+  if (s_both != (s_id != UP(OK) ? s_id : s)) abort();
+  if (s_both == UP(OK) || s_both == UP(ERR_NO_CONTACT)) {
+    if (!same(tau2, tau, NQ) || !same(u2, u, NQ) || !same(&xz2, &xz, 1) || !same(f2, f, 2)) abort();
+  } else if (!all_nan(tau2, NQ) || !all_nan(u2, NQ) || !isnan(xz2) || !all_nan(f2, 2)) {
+    abort();
   }
   return 0;
 }
