@@ -1,6 +1,7 @@
 """Speed and size of the generated C, old (Lagrange) and new (Newton-Euler) forms in one run (issue 15).
 
     .venv/bin/python bench/bench_codegen.py [--quick] [--opt -O2|-O3] [--rounds R] [--calls C]
+    .venv/bin/python bench/bench_codegen.py --combined [--opt ..] [--rounds R]   # only item 1, new form
     .venv/bin/python bench/bench_codegen.py --models      # only item 3
 
 1. Per call, in a plain C loop (bench/c/bench_model.c, compiled with gcc ``--opt``, default -O2):
@@ -10,7 +11,10 @@
    (:func:`derive.codegen.render_model`), plus the committed fatip3.  The two binaries of a chain run
    alternately, ``--rounds`` times (default 11) of 3 repeats each; medians over all repeats and their
    ratio new / old (and the best single repeat of each: less sensitive to the machine's load).  Size:
-   the generated .c files [KiB].
+   the generated .c files [KiB].  In each binary, and in each repeat, the same states also go through
+   the combined call ``sm_id_zmp`` (one kernel for both: sin/cos and the kinematics once, the checks
+   once): "separate -> combined" is that against the two calls, medians and their ratio, same binary,
+   same run.  ``--combined``: only the new form's separate vs combined (no SymPy: a quick run).
 2. Derive + generate time (``render_model``) of both forms, N = 2..8, median of 3 (``--quick``: 1).
 3. The shipped models (derive/models.toml), each in a fresh process: render_model's time and the
    whole process (interpreter and imports included), median of 5.
@@ -61,32 +65,42 @@ def c_size(files: dict) -> float:
     return sum(len(v.encode()) for k, v in files.items() if k.endswith(".c")) / 1024
 
 
+#: what bench_model prints per repeat, in order: id + zmp (two calls), forward dynamics, id_zmp (one call)
+_COLUMNS = ("sep", "fd", "both")
+
+
 def alternate(exes: dict, p: list[float], rounds: int, calls: int) -> dict:
-    """{label: (median id+zmp ns, median fd ns, best id+zmp, best fd)}: the binaries run in turn,
-    ``rounds`` x 3 repeats."""
-    res = {k: ([], []) for k in exes}
+    """{label: (median id+zmp ns, median fd ns, best id+zmp, best fd, median id_zmp ns, best id_zmp)}: the
+    binaries run in turn, ``rounds`` x 3 repeats."""
+    res = {k: {c: [] for c in _COLUMNS} for k in exes}
     for _ in range(rounds):
         for label, exe in exes.items():
             out = subprocess.run([str(exe), str(calls), "3", *map(repr, p)], capture_output=True, text=True,
-                                 check=True, timeout=300).stdout.split()
-            res[label][0].extend(map(float, out[0::2]))
-            res[label][1].extend(map(float, out[1::2]))
-    return {k: (statistics.median(a), statistics.median(b), min(a), min(b)) for k, (a, b) in res.items()}
+                                 check=True, timeout=300).stdout
+            for line in out.splitlines():
+                for c, v in zip(_COLUMNS, line.split(), strict=True):
+                    res[label][c].append(float(v))
+    med, best = statistics.median, min
+    return {k: (med(r["sep"]), med(r["fd"]), best(r["sep"]), best(r["fd"]), med(r["both"]), best(r["both"]))
+            for k, r in res.items()}
 
 
-def bench_calls(ns, opt: str, rounds: int, calls: int) -> list[dict]:
+def bench_calls(ns, opt: str, rounds: int, calls: int, old: bool = True) -> list[dict]:
+    """Item 1; ``old``: also the Lagrangian form (else only the new form's separate vs combined)."""
     rows = []
+    forms = (("old", render_model_lagrange), ("new", render_model)) if old else (("new", render_model),)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        exes = {"old": build("fatip3", _old_fatip3(tmp), tmp / "fatip3_old", opt),
-                "new": build("fatip3", generated.ROOT, tmp / "fatip3_new", opt)}
+        exes = {"new": build("fatip3", generated.ROOT, tmp / "fatip3_new", opt)}
+        if old:
+            exes = {"old": build("fatip3", _old_fatip3(tmp), tmp / "fatip3_old", opt), **exes}
         t = alternate(exes, FATIP3_P, rounds, calls)
         rows.append(_row("fatip3 (committed)", 3, t, None, None))
         for full in (False, True):
             for n in ns:
                 spec = ModelSpec(name=f"chain{n}{'full' if full else 'pm'}", n_links=n, com_offset=full, inertia=full)
-                sizes = {}
-                for form, render in (("old", render_model_lagrange), ("new", render_model)):
+                sizes = {"old": None}
+                for form, render in forms:
                     files = render(spec)
                     write_files(files, tmp / form)
                     sizes[form] = c_size(files)
@@ -104,12 +118,19 @@ def _old_fatip3(tmp: Path) -> Path:
 
 
 def _row(label, n, t, size_old, size_new) -> dict:
-    row = {"label": label, "n": n, "old": t["old"], "new": t["new"], "size_old": size_old, "size_new": size_new}
+    row = {"label": label, "n": n, "old": t.get("old"), "new": t["new"], "size_old": size_old, "size_new": size_new}
+    w = t["new"]
+    combined = (f"separate -> combined {w[0]:6.1f} -> {w[4]:6.1f} ns ({w[4] / w[0]:.2f}x; "
+                f"best {w[2]:6.1f} -> {w[5]:6.1f})")
+    if "old" not in t:
+        size = f"   {size_new:6.1f} KiB" if size_new is not None else ""
+        print(f"  {label:28s} {combined}{size}", flush=True)
+        return row
     size = f"{size_old:7.1f} -> {size_new:6.1f} KiB" if size_old is not None else " " * 22
-    o, w = t["old"], t["new"]
+    o = t["old"]
     print(f"  {label:28s} id+zmp {o[0]:7.1f} -> {w[0]:6.1f} ns ({w[0] / o[0]:.2f}x; best {o[2]:6.1f} -> {w[2]:6.1f})"
-          f"   fd {o[1]:7.1f} -> {w[1]:6.1f} ns ({w[1] / o[1]:.2f}x; best {o[3]:6.1f} -> {w[3]:6.1f})   {size}",
-          flush=True)
+          f"   fd {o[1]:7.1f} -> {w[1]:6.1f} ns ({w[1] / o[1]:.2f}x; best {o[3]:6.1f} -> {w[3]:6.1f})   {size}"
+          f"   new {combined}", flush=True)
     return row
 
 
@@ -158,6 +179,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="N = 2, 3, 5, 8 only, fewer rounds and repeats")
     ap.add_argument("--models", action="store_true", help="only item 3: the shipped models in fresh processes")
+    ap.add_argument("--combined", action="store_true",
+                    help="only item 1, new form: id + zmp (two calls) against id_zmp (one call), N = 2..8")
     ap.add_argument("--opt", default="-O2", choices=["-O2", "-O3"])
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--calls", type=int, default=200000, help="calls per repeat for N = 1 (divided by N)")
@@ -168,6 +191,11 @@ def main() -> None:
         return
     ns = [2, 3, 5, 8] if args.quick else list(range(2, 9))
     rounds = args.rounds or (5 if args.quick else 11)
+    if args.combined:
+        print(f"per call, gcc {args.opt}, Newton-Euler form: inverse dynamics + ZMP as two calls (separate) and "
+              f"as id_zmp (combined), same binary, medians of {rounds} x 3 repeats; C size:")
+        bench_calls(ns, args.opt, rounds, args.calls, old=False)
+        return
     print(f"per call, gcc {args.opt}, old (Lagrange, CasADi codegen) -> new (Newton-Euler), medians of {rounds} x 3 "
           "alternating repeats; C size old -> new:")
     bench_calls(ns, args.opt, rounds, args.calls)
