@@ -248,7 +248,7 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
   const sc_trajectory *tr;
   double t, s, th[SM_NQ], th_deg[SM_NQ], q[SM_NQ], qd[SM_NQ], qdd[SM_NQ], tau[SM_NQ], u[SM_NQ], f[2], xz;
   double xr, yr, fr, xl, yl, fl, zmp = NAN, w;
-  int i, j, kk, ok_r, ok_l, vr, vl, ref_ok;
+  int i, j, kk, ok_r, ok_l, vr, vl, ref_ok, model_status;
 
   if (!c || !enc || !fsr_r || !fsr_l || !cmd) return SC_ERR_ARG;
   if (c->state == SC_IDLE || !c->traj) return SC_IDLE;
@@ -309,9 +309,11 @@ int sc_step(sc_controller *c, const int32_t *enc, const double *fsr_r, const dou
     qd[j] = tr->qd[kk][j] + s * (tr->qd[kk + 1][j] - tr->qd[kk][j]);
     qdd[j] = tr->qdd[kk][j] + s * (tr->qdd[kk + 1][j] - tr->qdd[kk][j]);
   }
-  if (sm_inverse_dynamics(q, qd, qdd, g->params, tau, u) != SM_OK)
+  /* inverse dynamics and ZMP in one call (generated/<model>: the same numbers as the two calls) */
+  model_status = sm_id_zmp(q, qd, qdd, g->params, tau, u, &xz, f);
+  if (model_status != SM_OK && model_status != SM_ERR_NO_CONTACT)
     for (j = 0; j < SM_NQ; ++j) u[j] = NAN;
-  if (sm_zmp(q, qd, qdd, g->params, &xz, f) != SM_OK) xz = NAN;
+  if (model_status != SM_OK) xz = NAN;
 
   /* commands: clamp to the joint ranges, then the slew limit; never a non-finite value */
   th[0] = q[0];
