@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_codegen.py [--quick] [--opt -O2|-O3] [--rounds R] [--calls C]
     .venv/bin/python bench/bench_codegen.py --combined [--opt ..] [--rounds R]   # only item 1, new form
+    .venv/bin/python bench/bench_codegen.py --instructions [--opt ..]   # the same, counted (valgrind)
     .venv/bin/python bench/bench_codegen.py --models      # only item 3
 
 1. Per call, in a plain C loop (bench/c/bench_model.c, compiled with gcc ``--opt``, default -O2):
@@ -15,6 +16,8 @@
    the combined call ``sm_id_zmp`` (one kernel for both: sin/cos and the kinematics once, the checks
    once): "separate -> combined" is that against the two calls, medians and their ratio, same binary,
    same run.  ``--combined``: only the new form's separate vs combined (no SymPy: a quick run).
+   ``--instructions``: the same pairs as instructions per call (valgrind's callgrind, inclusive counts
+   of the public functions over 2000 calls): independent of the machine's load.
 2. Derive + generate time (``render_model``) of both forms, N = 2..8, median of 3 (``--quick``: 1).
 3. The shipped models (derive/models.toml), each in a fresh process: render_model's time and the
    whole process (interpreter and imports included), median of 5.
@@ -111,6 +114,43 @@ def bench_calls(ns, opt: str, rounds: int, calls: int, old: bool = True) -> list
     return rows
 
 
+def _callgrind(exe: Path, p: list[float], prefix: str, calls: int = 2000) -> dict:
+    """Instructions per call of ``prefix`` + inverse_dynamics, zmp and id_zmp (inclusive, callgrind)."""
+    import re
+    out = exe.with_suffix(".callgrind")
+    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(exe), str(calls), "1",
+                    *map(repr, p)], capture_output=True, check=True, timeout=600)
+    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], capture_output=True, text=True,
+                          check=True).stdout
+    counts = {}
+    for key in ("inverse_dynamics", "zmp", "id_zmp"):
+        m = re.search(rf"^\s*([\d,]+) .*:{prefix}_{key} \[", text, re.M)
+        if m is None:
+            raise RuntimeError(f"callgrind_annotate lists no {prefix}_{key}")
+        counts[key] = int(m.group(1).replace(",", "")) / calls
+    return counts
+
+
+def bench_instructions(ns, opt: str) -> None:
+    import shutil
+    if shutil.which("valgrind") is None or shutil.which("callgrind_annotate") is None:
+        raise SystemExit("--instructions needs valgrind (apt: valgrind)")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        chains = [("fatip3 (committed)", "fatip3", generated.ROOT, FATIP3_P)]
+        for full in (False, True):
+            for n in ns:
+                spec = ModelSpec(name=f"chain{n}{'full' if full else 'pm'}", n_links=n, com_offset=full, inertia=full)
+                write_files(render_model(spec), tmp)
+                chains.append((f"N = {n} {'offsets + inertias' if full else 'point masses'}", spec.name, tmp,
+                               bench_params(spec)))
+        for label, name, root, p in chains:
+            c = _callgrind(build(name, root, tmp / f"{name}_exe", opt), p, name)
+            sep = c["inverse_dynamics"] + c["zmp"]
+            print(f"  {label:28s} instructions per call: separate {c['inverse_dynamics']:.0f} + {c['zmp']:.0f} = "
+                  f"{sep:.0f} -> combined {c['id_zmp']:.0f} ({c['id_zmp'] / sep:.2f}x)", flush=True)
+
+
 def _old_fatip3(tmp: Path) -> Path:
     spec = {s.name: s for s in load_specs(ROOT / "derive" / "models.toml")}["fatip3"]
     write_files(render_model_lagrange(spec), tmp / "old_fatip3")
@@ -181,6 +221,8 @@ def main() -> None:
     ap.add_argument("--models", action="store_true", help="only item 3: the shipped models in fresh processes")
     ap.add_argument("--combined", action="store_true",
                     help="only item 1, new form: id + zmp (two calls) against id_zmp (one call), N = 2..8")
+    ap.add_argument("--instructions", action="store_true",
+                    help="as --combined, counted in instructions per call by valgrind's callgrind")
     ap.add_argument("--opt", default="-O2", choices=["-O2", "-O3"])
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--calls", type=int, default=200000, help="calls per repeat for N = 1 (divided by N)")
@@ -191,6 +233,10 @@ def main() -> None:
         return
     ns = [2, 3, 5, 8] if args.quick else list(range(2, 9))
     rounds = args.rounds or (5 if args.quick else 11)
+    if args.instructions:
+        print(f"instructions per call, gcc {args.opt}, Newton-Euler form (valgrind --tool=callgrind):")
+        bench_instructions(ns, args.opt)
+        return
     if args.combined:
         print(f"per call, gcc {args.opt}, Newton-Euler form: inverse dynamics + ZMP as two calls (separate) and "
               f"as id_zmp (combined), same binary, medians of {rounds} x 3 repeats; C size:")
