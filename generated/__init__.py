@@ -20,6 +20,9 @@ A doctest (run by ``tests/test_codegen.py``): HOAP-3 sitting still, torques and 
 (0.10595, 48.102)
 >>> lib.call("zmp", [np.nan, 0.0, 0.0], still, still, p)[0] == lib.ERR_NONFINITE
 True
+>>> status, (tau2, u2, x_zmp2, f2) = lib.call("id_zmp", q, still, still, p)   # both in one call
+>>> status == lib.OK and np.array_equal(u2, u) and x_zmp2[0] == x_zmp[0] and np.array_equal(f2, f)
+True
 """
 from __future__ import annotations
 
@@ -200,7 +203,8 @@ class CModel:
         self.lib[f"{name}_check_params"].restype = ctypes.c_int
 
     def call(self, key: str, *inputs) -> tuple[int, list[np.ndarray]]:
-        """Call a generated function by its key (id, fd, zmp, com, terms, lin); returns (status, outputs)."""
+        """Call a generated function by its key (id, fd, zmp, com, terms, lin, id_zmp); returns (status,
+        outputs)."""
         fn, info = self._fns[key]
         args = []
         if len(inputs) != len(info["inputs"]):
