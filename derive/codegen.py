@@ -29,7 +29,8 @@ __all__ = ["GENERATOR_VERSION", "model_hash", "render_model", "write_generated",
            "StaleReport", "PUBLIC_API", "C_FUNCTION_IO", "STATUS_CODES", "planned_paths"]
 
 #: Bump when the generator's output format changes (the hash then changes everywhere).
-GENERATOR_VERSION = "5"     # 5: <name>_id_zmp; 4: Newton-Euler kernels, own C emitter; 3: 2-D COM offsets (c_i, d_i), signed
+#: 5: <name>_id_zmp; 4: Newton-Euler kernels, own C emitter; 3: 2-D COM offsets (c_i, d_i), signed
+GENERATOR_VERSION = "5"
 
 #: public C name, casadi suffix, and the C parameter list (name, length expression, is_output)
 PUBLIC_API = {
