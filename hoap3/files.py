@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_atomic
+from .userfiles import read_user_text
 
 __all__ = ["HoapFileError", "JOINTS", "Sequence", "read_sequence", "write_sequence", "read_encoders",
            "write_encoders", "SensorLog", "read_sensors", "write_sensors", "read_zmp_file", "write_zmp_file", "counts_to_q", "q_to_counts", "SAGITTAL", "FSR_COLUMNS",
@@ -136,25 +137,9 @@ def _check_ranges(path, joints: np.ndarray, line_numbers) -> None:
         raise HoapFileError(f"{path}:{line_numbers[k]}: {JOINTS[col]} = {joints[k, col]} counts is out of range")
 
 
-def _read_text(path: Path, what: str) -> str:
-    if path.is_dir():
-        raise HoapFileError(f"{path}: is a directory, not a {what} file")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise HoapFileError(f"{path}: no such {what} file") from None
-    except OSError as exc:
-        raise HoapFileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise HoapFileError(f"{path}: not a text file (byte {exc.start + 1} is not UTF-8; expected a HOAP-3 "
-                            f"{what} file)") from None
-
-
 def _read_rows(path: Path, n_numeric: int, what: str, allow_flags: bool = False):
     path = Path(path)
-    text = _read_text(path, what)
+    text = read_user_text(path, f"{what} file", HoapFileError)
     rows, flags, numbers = [], [], []
     for i, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -366,7 +351,7 @@ def read_zmp_file(path) -> np.ndarray:
     """A per-foot ZMP file (K, 3): lateral x [mm], sagittal y [mm] (forward of the ankle), force; whitespace
     separated.  Refuses non-numbers, NaN, infinities and values beyond any foot (|v| > 1e4)."""
     path = Path(path)
-    text = _read_text(path, "ZMP")
+    text = read_user_text(path, "ZMP file", HoapFileError)
     rows = []
     for i, line in enumerate(text.splitlines(), start=1):
         toks = line.split()

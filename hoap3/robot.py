@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .userfiles import read_user_text
+
 try:  # Python >= 3.11
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -309,11 +311,7 @@ def load_robot(path: str | Path = ROBOT_TOML) -> Robot:
     """HOAP-3's numbers from ``robot.toml`` in the pendulum's conventions."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the robot file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+        data = tomllib.loads(read_user_text(path, "robot file", ValueError))
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     foot = {k: _number(data, "foot", k, path, 0.0, 1.0)

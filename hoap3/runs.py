@@ -33,6 +33,7 @@ from .files import (COUNTS_PER_DEG, FSR_COLUMNS, JOINTS, SAGITTAL, HoapFileError
 from .fsr import combine_feet, foot_zmp, load_calibration, raw_range
 from .robot import Robot, load_robot
 from .signals import seat_off_index, smooth_derivatives
+from .userfiles import decode_user_text
 
 __all__ = ["IdentificationData", "load_identification_data", "check_run", "RunFiles", "find_run", "load_run",
            "load_runs", "write_run", "ROLES", "LOG_PERIOD_S"]
@@ -126,14 +127,9 @@ def _sniff(path: Path):
             head = fh.read(_SNIFF_BYTES)
     except OSError as exc:
         return None, f"cannot be read ({exc.strerror or exc})"
-    if b"\0" in head:
-        return None, "binary"
-    try:
-        text = head.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        if exc.start < len(head) - 4:          # not only a character cut at the end of the sniffed bytes
-            return None, "not UTF-8 text"
-        text = head[:exc.start].decode("utf-8-sig")
+    text, why = decode_user_text(head, cut=len(head) == _SNIFF_BYTES)
+    if why is not None:
+        return None, why
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if len(head) == _SNIFF_BYTES and len(lines) > 1:
         lines = lines[:-1]                     # the last sniffed line may be cut

@@ -32,6 +32,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hoap3.userfiles import read_user_text
+
 try:
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -115,13 +117,10 @@ def load_marker_table(path=MARKERS_TOML) -> MarkerTable:
     if isinstance(path, str) and path in PRESETS:
         path = PRESETS[path]
     path = Path(path)
+    text = read_user_text(path, "marker table", MarkerTableError, hint=f" (presets: {', '.join(PRESETS)})")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MarkerTableError(f"{path}: no such marker table (presets: {', '.join(PRESETS)})") from None
-    except IsADirectoryError:
-        raise MarkerTableError(f"{path}: is a directory, not a marker table") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise MarkerTableError(f"{path}: not a TOML marker table ({exc})") from None
     labels = data.get("labels", {})
     if not isinstance(labels, dict) or not labels:

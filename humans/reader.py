@@ -39,6 +39,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
+from hoap3.userfiles import read_user_text
+
 from .anthropometry import DEMPSTER_WINTER, FOOT, Subject, support_from_foot_length
 from .c3d import C3DError, MarkerData
 from .markers import MarkerTable, load_marker_table
@@ -394,22 +396,6 @@ def fit_subject_pendulum(subject: Subject, trials: list[SagittalTrial], table=DE
                            int(sum(v.size for v in lengths[:1])))
 
 
-def _read_text(path: Path, what: str, error) -> str:
-    """The text of a user's file (UTF-8, a byte-order mark allowed), or ``error`` naming what is wrong."""
-    if path.is_dir():
-        raise error(f"{path}: is a directory, not a {what}")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise error(f"{path}: not a text file (byte {exc.start + 1} is not UTF-8); expected a {what}") from None
-
-
 def _csv_rows(text: str, delimiter: str = ","):
     """(line number, fields) of the non-blank rows of a CSV text."""
     rdr = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
@@ -430,7 +416,7 @@ def read_markers_csv(path, rate: float) -> MarkerData:
     path = Path(path)
     if not (np.isfinite(rate) and rate > 0):
         raise C3DError(f"{path}: frame rate {rate!r} Hz: must be a positive number")
-    text = _read_text(path, "marker CSV file", C3DError)
+    text = read_user_text(path, "marker CSV file", C3DError)
     try:
         rows = _csv_rows(text)
     except ValueError as exc:
@@ -481,7 +467,7 @@ def read_subject_rows(path) -> list[tuple[int, Subject]]:
     """The subjects of a table with their line numbers: CSV with header ``id,mass_kg,height_m`` (other
     columns ignored; ``,`` or ``;`` separated; a UTF-8 byte-order mark allowed)."""
     path = Path(path)
-    text = _read_text(path, "subject table (CSV id,mass_kg,height_m)", SubjectTableError)
+    text = read_user_text(path, "subject table (CSV id,mass_kg,height_m)", SubjectTableError)
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise SubjectTableError(f"{path}: empty; a subject table has the header id,mass_kg,height_m and one line "

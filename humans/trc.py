@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from hoap3.atomic import write_atomic
+from hoap3.userfiles import read_user_text
 from .c3d import C3DError, MarkerData
 
 __all__ = ["read_trc", "write_trc", "ForcePlateData", "read_grf", "write_grf", "TRC_UNITS"]
@@ -38,8 +39,7 @@ TRC_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 
 def _text(path: Path, what: str) -> str:
-    from .reader import _read_text        # the one reader of a user's text file in humans/
-    return _read_text(path, what, C3DError)
+    return read_user_text(path, what, C3DError)
 
 
 def _number(path, ln, col, name, v, what):

@@ -14,6 +14,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from hoap3.userfiles import read_user_text
+
 try:
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -292,24 +294,7 @@ _MAX_CONFIG_BYTES = 1 << 20
 
 
 def _read_toml(path: Path) -> dict:
-    if path.exists() and not path.is_dir() and not path.is_file():
-        raise ConfigError(f"{path}: not a regular file (a device, FIFO or socket); a configuration is a TOML file")
-    try:
-        if path.is_file() and path.stat().st_size > _MAX_CONFIG_BYTES:
-            raise ConfigError(f"{path}: {path.stat().st_size} bytes, too large for a configuration file "
-                              f"(at most {_MAX_CONFIG_BYTES} bytes)")
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such configuration file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a folder, not a configuration file") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the configuration file ({exc.strerror or exc})") from None
-    try:
-        text = data.decode("utf-8-sig")        # a UTF-8 byte-order mark (Windows editors) is accepted
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start}: {data[exc.start:exc.start + 1]!r}); "
-                          "a configuration is TOML text") from None
+    text = read_user_text(path, "configuration file", ConfigError, max_bytes=_MAX_CONFIG_BYTES)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

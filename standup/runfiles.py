@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hoap3.userfiles import read_user_text
+
 from .pipeline import InputError
 
 __all__ = ["run_dir", "load_results", "load_trajectory", "load_problem"]
@@ -31,16 +33,7 @@ def load_results(run: Path, required: bool = True) -> dict | None:
         if required:
             raise InputError(f"{run} is not a run folder (no results.json)")
         return None
-    try:
-        text = path.read_text(encoding="utf-8")
-    except IsADirectoryError:
-        raise InputError(f"{path}: a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text (binary?)") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if not text.strip():
-        raise InputError(f"{path}: empty file")
+    text = read_user_text(path, "results file (JSON)", InputError, empty_ok=False)
     try:
         res = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -138,7 +138,7 @@ def test_file_level_errors_name_the_file_and_line(tmp_path, monkeypatch):
         load_config(tmp_path / "nope.toml")
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
-    with pytest.raises(ConfigError, match=rf"{binary}: not a UTF-8 text file \(byte 0"):
+    with pytest.raises(ConfigError, match=rf"{binary}: not a UTF-8 text file \(binary: a NUL byte at line 3, byte offset 8\)"):
         load_config(binary)
     bad = tmp_path / "s.toml"
     bad.write_text("[ocp]\ntol = 1e-3\nmax_iter = = 5\n")
@@ -157,7 +157,7 @@ def test_file_level_errors_name_the_file_and_line(tmp_path, monkeypatch):
             raise PermissionError(13, "Permission denied", str(self))
         return real(self)
     monkeypatch.setattr(Path, "read_bytes", deny)
-    with pytest.raises(ConfigError, match=rf"{unreadable}: cannot read the configuration file \(Permission denied\)"):
+    with pytest.raises(ConfigError, match=rf"{unreadable}: cannot be read \(Permission denied\)"):
         load_config(unreadable)
 
 

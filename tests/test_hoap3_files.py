@@ -125,7 +125,7 @@ def test_other_bad_files(tmp_path):
     with pytest.raises(HoapFileError, match="2 columns"):
         read_zmp_file(tmp_path / "zmp")
     (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00\x01")
-    with pytest.raises(HoapFileError, match="not a text file"):
+    with pytest.raises(HoapFileError, match="bin.csv: not a UTF-8 text file .UTF-16"):
         read_sensors(tmp_path / "bin.csv")
 
 
@@ -140,10 +140,10 @@ def test_huge_integers_directories_and_unreadable_logs(tmp_path):
             read_sequence(tmp_path / "seq.csv")
     for reader, what in ((read_sequence, "sequence"), (read_encoders, "encoder log"), (read_sensors, "sensor log"),
                          (read_zmp_file, "ZMP")):
-        with pytest.raises(HoapFileError, match=f"is a directory, not a {what} file"):
+        with pytest.raises(HoapFileError, match=f"is a folder, not an? {what} file"):
             reader(tmp_path)
     (tmp_path / "nul.csv").write_bytes(b"2,2,\x00\x00\n")
-    with pytest.raises(HoapFileError, match=r"nul.csv:1: \d+ columns"):
+    with pytest.raises(HoapFileError, match=r"nul.csv: not a UTF-8 text file \(binary: a NUL byte at line 1, byte offset 4\)"):
         read_sequence(tmp_path / "nul.csv")
 
 
@@ -267,7 +267,7 @@ def test_reader_details_by_hand(tmp_path, monkeypatch):
     with pytest.raises(HoapFileError, match="z: empty ZMP file"):
         read_zmp_file(tmp_path / "z")
     (tmp_path / "b.csv").write_bytes(b"2,2\xff")
-    with pytest.raises(HoapFileError, match=r"b.csv: not a text file \(byte 4 is not UTF-8; expected a HOAP-3 sequence"):
+    with pytest.raises(HoapFileError, match=r"b.csv: not a UTF-8 text file \(line 1, byte offset 3: b'\\xff' is not UTF-8\); expected a sequence file"):
         read_sequence(tmp_path / "b.csv")
 
     def deny(self):

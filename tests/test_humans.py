@@ -206,10 +206,10 @@ def test_subject_table_bom_semicolons_and_unreadable_files(tmp_path):
         assert [(ln, s.id, s.mass, s.height) for ln, s in got] == [(2, *want[0]), (3, *want[1])]
     with pytest.raises(SubjectTableError, match="nope.csv: no such subject table"):
         read_subject_table(tmp_path / "nope.csv")
-    with pytest.raises(SubjectTableError, match="is a directory, not a subject table"):
+    with pytest.raises(SubjectTableError, match="is a folder, not a subject table"):
         read_subject_table(tmp_path)
     (tmp_path / "bin.csv").write_bytes(b"id,mass_kg\xff\xfe\x00")
-    with pytest.raises(SubjectTableError, match=r"bin.csv: not a text file \(byte 11 is not UTF-8\)"):
+    with pytest.raises(SubjectTableError, match=r"bin.csv: not a UTF-8 text file \(binary: a NUL byte at line 1, byte offset 12\)"):
         read_subject_table(tmp_path / "bin.csv")
 
 
@@ -257,9 +257,9 @@ def test_bad_marker_csv_rows_and_frames(tmp_path, one_trial):
         with pytest.raises(C3DError, match=msg):
             read_markers_csv(tmp_path / f"{name}.csv", 240.0)
     (tmp_path / "bin.csv").write_bytes(b"frame,\x00\xff\xfe")
-    with pytest.raises(C3DError, match="bin.csv: not a text file"):
+    with pytest.raises(C3DError, match="bin.csv: not a UTF-8 text file"):
         read_markers_csv(tmp_path / "bin.csv", 240.0)
-    with pytest.raises(C3DError, match="is a directory, not a marker CSV file"):
+    with pytest.raises(C3DError, match="is a folder, not a marker CSV file"):
         read_markers_csv(tmp_path, 240.0)
     (tmp_path / "ok.csv").write_text(_csv_text(pts))
     with pytest.raises(C3DError, match="frame rate nan Hz"):
@@ -381,7 +381,7 @@ def test_subject_table_csv_errors_and_trial_file_order(tmp_path, one_trial):
     with pytest.raises(SubjectTableError, match="subjects.csv:2: 2 fields, the header has 3"):   # open quote
         read_subject_table(tmp_path / "subjects.csv")
     (tmp_path / "subjects.csv").write_text(_HEAD + "P1,68.3,1.79\x00\n")
-    with pytest.raises(SubjectTableError, match=r"subjects.csv:2: column 3 \(height_m\) = '1.79\\x00' is not a number"):
+    with pytest.raises(SubjectTableError, match=r"subjects.csv: not a UTF-8 text file \(binary: a NUL byte at line 2, byte offset 32\)"):
         read_subject_table(tmp_path / "subjects.csv")
     (tmp_path / "subjects.csv").write_text("id,mass_kg,height_m,id\nP1,68.3,1.79,P2\n")
     with pytest.raises(SubjectTableError, match="subjects.csv:1: column 'id' appears twice in the header"):
