@@ -32,7 +32,8 @@ from .robot import Robot, load_robot
 
 __all__ = ["CONTROLLER_DIR", "write_trajectory_blob", "trajectory_blob", "default_config", "Controller",
            "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics", "MAX_SAMPLES", "joint_ranges_counts",
-           "error_name", "load_trajectory_blob", "BlobError", "binding", "Binding", "sagittal_order"]
+           "error_name", "load_trajectory_blob", "BlobError", "binding", "Binding", "sagittal_order",
+           "ScCalibration", "fsr_calibration"]
 
 CONTROLLER_DIR = Path(__file__).resolve().parent / "controller"
 FAULTS = {0: "none", 1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking",
@@ -268,7 +269,9 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _cal(foot: str) -> ScCalibration:
+def fsr_calibration(foot: str) -> ScCalibration:
+    """The controller's ``sc_fsr_calibration`` record of one foot (``left`` or ``right``) from
+    ``hoap3/fsr.toml`` (lengths in metres), as ``sc_config`` and the C loops (sim/c) take it."""
     c = load_calibration(foot)
     return ScCalibration((ctypes.c_double * 4)(*c.a), (ctypes.c_double * 4)(*c.b), (ctypes.c_double * 4)(*c.c),
                          (ctypes.c_double * 3)(*c.L), c.LX, c.LY, c.MX, c.MY, c.kgf, c.threshold)
@@ -354,7 +357,7 @@ def default_config(model=None, params=None, robot: Robot | None = None, period_s
                    v["tracking_limit_deg"], v["stale_time_s"], fsr[0], fsr[1], _ANY_RANGE,
                    (i32 * ns)(*sm.columns.ravel().tolist()), (i32 * ns)(*sm.offset.ravel().tolist()),
                    (d * ns)(*sm.counts_per_deg.ravel().tolist()), (i32 * ns)(*sm.lo.ravel().tolist()),
-                   (i32 * ns)(*sm.hi.ravel().tolist()), _cal("right"), _cal("left"), v["start_blend_s"])
+                   (i32 * ns)(*sm.hi.ravel().tolist()), fsr_calibration("right"), fsr_calibration("left"), v["start_blend_s"])
     rc = b.lib.sc_check_config(ctypes.byref(cfg))
     if rc != 0:
         field = error_name(rc, model)

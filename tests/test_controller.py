@@ -737,3 +737,31 @@ def test_chain4_controller_runs_on_a_robot_that_maps_lumbar(chain4_model, tmp_pa
                                            round(-209 * th[3])]
     assert list(st.cmd[[14, 13, 12]]) == list(-st.cmd[[4, 3, 2]]) and st.cmd[7] == 321
     assert len(st.diag.u_model) == 4 and np.all(np.isfinite(st.diag.u_model))
+
+
+def test_fsr_calibration_record_is_fsr_toml_and_no_module_uses_the_controllers_private_names():
+    """hoap3.controller.fsr_calibration: the fields of hoap3/fsr.toml read here directly (lengths mm -> m);
+    outside hoap3/controller.py (and tests) nothing imports a private name of hoap3.controller (sim/c did: _cal)."""
+    import ast
+    import tomllib
+    from hoap3.controller import ScCalibration, fsr_calibration
+    root = Path(__file__).resolve().parents[1]
+    toml = tomllib.loads((root / "hoap3" / "fsr.toml").read_text())
+    for foot in ("left", "right"):
+        rec, want = fsr_calibration(foot), toml[foot]
+        assert isinstance(rec, ScCalibration)
+        for k in ("a", "b", "c", "L"):
+            assert list(getattr(rec, k)) == want[k], (foot, k)
+        for k in ("LX", "LY", "MX", "MY"):
+            assert getattr(rec, k) == want[f"{k}_mm"] / 1000.0, (foot, k)
+        assert (rec.kgf, rec.threshold) == (toml["kgf"], toml["force_threshold"])
+    private = []
+    for path in sorted(root.glob("*/**/*.py")):
+        if {".venv", "tests"} & set(path.relative_to(root).parts) or path == root / "hoap3" / "controller.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.module in ("hoap3.controller", "controller") and \
+                    (node.module == "hoap3.controller" or node.level == 1 and path.parent.name == "hoap3"):
+                private += [f"{path.relative_to(root)}: {a.name}" for a in node.names if a.name.startswith("_")]
+    assert private == []
+

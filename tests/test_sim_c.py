@@ -125,14 +125,14 @@ def test_c_sensor_model_is_the_python_one():
     """The C encoders, commands and FSR inversion (sim/c/sensors.h) against hoap3's Python: 1000 random
     per-channel loads (-30 .. 400 N: some beyond the calibration, refused by both), raw values to 1e-9;
     random postures' counts (with noise) and counts' angles exactly."""
-    from hoap3.controller import _cal
+    from hoap3.controller import fsr_calibration
     from sim.c import servos_struct, sil_loop
     model = Model.load()
     lp = sil_loop(model)
     rng = np.random.default_rng(0)
     refused = 0
     for foot in ("right", "left"):
-        cal, ccal = load_calibration(foot), _cal(foot)
+        cal, ccal = load_calibration(foot), fsr_calibration(foot)
         for loads in rng.uniform(-30, 400, (500, 4)):
             raw = np.zeros(4)
             rc = lp.lib.sl_fsr_raw(ctypes.addressof(ccal), loads.ctypes.data, raw.ctypes.data)

@@ -45,8 +45,8 @@ def servos_struct(Servos, servo_map):
 
 def calibration_struct(foot: str):
     """The controller's ``sc_fsr_calibration`` of one foot (hoap3/fsr.toml)."""
-    from hoap3.controller import _cal
-    return _cal(foot)
+    from hoap3.controller import fsr_calibration
+    return fsr_calibration(foot)
 
 
 def _check_library(lib, model, what: str) -> None:
@@ -126,8 +126,7 @@ def mujoco_loop(model) -> MuJoCoLoop:
     _check_library(lib, model, "MuJoCo loop")
     nq = model.n
     Servos = _servos_type(nq)
-    from hoap3.controller import _cal
-    Cal = type(_cal("right"))
+    from hoap3.controller import ScCalibration as Cal
 
     class Setup(ctypes.Structure):
         _fields_ = [("n_periods", _I32), ("substeps", _I32), ("delay_cycles", _I32), ("adr_force", _I32),
@@ -164,8 +163,7 @@ def sil_loop(model) -> SILLoop:
     _check_library(lib, model, "SIL loop")
     nq = model.n
     Servos = _servos_type(nq)
-    from hoap3.controller import _cal
-    Cal = type(_cal("right"))
+    from hoap3.controller import ScCalibration as Cal
 
     class Setup(ctypes.Structure):
         _fields_ = [("n_periods", _I32), ("substeps", _I32), ("delay_cycles", _I32), ("fsr_noise_on", _I32),
