@@ -18,6 +18,7 @@ import math
 import operator
 import re
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from .robot import Robot, load_robot
 __all__ = ["CONTROLLER_DIR", "write_trajectory_blob", "trajectory_blob", "default_config", "Controller",
            "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics", "MAX_SAMPLES", "joint_ranges_counts",
            "error_name", "load_trajectory_blob", "BlobError", "binding", "Binding", "sagittal_order",
-           "ScCalibration", "fsr_calibration"]
+           "ScCalibration", "fsr_calibration", "blob_checksum"]
 
 CONTROLLER_DIR = Path(__file__).resolve().parent / "controller"
 FAULTS = {0: "none", 1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking",
@@ -72,10 +73,12 @@ def _model(model) -> Model:
     return Model.load(DEFAULT_MODEL if model is None else model)
 
 
-def _fnv1a(data: bytes, h: int = 2166136261) -> int:
-    for b in data:
-        h = ((h ^ b) * 16777619) & 0xFFFFFFFF
-    return h
+def blob_checksum(blob) -> int:
+    """The checksum a trajectory blob carries at ``SC_BLOB_AT_CHECKSUM``: CRC-32 (zlib's, as
+    standup_controller.c's ``crc32_update``) of the header before it, then of the samples.  ``blob``:
+    bytes, bytearray or memoryview of a whole blob (its checksum field is not read)."""
+    mv = memoryview(blob)
+    return zlib.crc32(mv[HEADER:], zlib.crc32(mv[:_H["SC_BLOB_AT_CHECKSUM"]]))
 
 
 def _finite_array(name, a, shape) -> np.ndarray:
@@ -95,7 +98,7 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model=None, model_hash: str | None
     """Resample (q, qd, qdd)(t) every ``dt`` seconds (from t = 0, linear interpolation) into the
     controller's checked binary format (standup_controller.h: magic, count, sizes, dt, the model
     hash's first 16 characters, the model's NQ, then n x (q[NQ], qd[NQ], qdd[NQ]) little-endian
-    doubles, and an FNV-1a checksum over all of it).
+    doubles, and a CRC-32 checksum over all of it: :func:`blob_checksum`).
 
     ``model``: the :class:`derive.Model` (or name) the plan is for (default: the default model); a
     controller built for another refuses the blob.  ``model_hash`` overrides the hash written (tests).
@@ -149,9 +152,9 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model=None, model_hash: str | None
     head[_H["SC_BLOB_AT_HASH"]:_H["SC_BLOB_AT_HASH"] + 16] = model_hash[:16].encode()
     struct.pack_into("<I", head, _H["SC_BLOB_AT_HEADER_BYTES"], HEADER)
     struct.pack_into("<I", head, _H["SC_BLOB_AT_NQ"], nq)
-    at = _H["SC_BLOB_AT_CHECKSUM"]
-    struct.pack_into("<I", head, at, _fnv1a(payload, _fnv1a(bytes(head[:at]))))
-    return bytes(head) + payload
+    blob = bytearray(head + payload)
+    struct.pack_into("<I", blob, _H["SC_BLOB_AT_CHECKSUM"], blob_checksum(blob))
+    return bytes(blob)
 
 
 def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model=None, model_hash=None) -> Path:
@@ -433,6 +436,9 @@ def _load(b: Binding, blob: bytes, period_s: float, model_hash, traj) -> None:
         extra = {-7: f" (the controller's period is {period_s} s)",
                  -11: f" (the controller is built for {b.model.name}, {b.nq} joints)",
                  -3: f" (the controller is built for {b.model.name}, hash {b.model.hash[:16]})"}.get(rc, "")
+        if rc == -2 and blob[:6] == MAGIC[:6]:
+            extra = (f" (it is {blob[:8].decode('ascii', 'replace')}, an older or newer format: write it again with "
+                     "this version, e.g. standup export)")
         raise BlobError(rc, f"trajectory blob refused: {error_name(rc, b.model)}{extra}")
 
 

@@ -270,8 +270,8 @@ def test_blob_writer_refuses_plans_longer_than_the_controller_holds():
 
 
 def _reseal(b: bytearray) -> bytes:
-    from hoap3.controller import _fnv1a
-    struct.pack_into("<I", b, 60, _fnv1a(bytes(b[64:]), _fnv1a(bytes(b[:60]))))
+    from hoap3.controller import blob_checksum
+    struct.pack_into("<I", b, 60, blob_checksum(b))
     return bytes(b)
 
 
@@ -584,8 +584,8 @@ def test_property_blob_round_trip(plan):
 @PROP
 @given(plans(), st.data())
 def test_property_any_changed_byte_is_refused_by_name(plan, data):
-    """One changed byte anywhere (header, checksum or payload) is refused with a named code: FNV-1a
-    changes its state bijectively at every byte, so a single change always changes the checksum."""
+    """One changed byte anywhere (header, checksum or payload) is refused with a named code: CRC-32
+    detects every error burst of up to 32 bits, so a single changed byte always changes the checksum."""
     t, (q, qd, qdd), dt = plan
     blob = bytearray(trajectory_blob(t, q, qd, qdd, dt))
     i = data.draw(st.integers(0, len(blob) - 1))
@@ -765,3 +765,37 @@ def test_fsr_calibration_record_is_fsr_toml_and_no_module_uses_the_controllers_p
                 private += [f"{path.relative_to(root)}: {a.name}" for a in node.names if a.name.startswith("_")]
     assert private == []
 
+
+def _crc32_bits(data: bytes, crc: int = 0) -> int:
+    """CRC-32 (IEEE, reflected 0xEDB88320) bit by bit, independent of zlib and of the controller's table."""
+    crc ^= 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
+def test_blob_checksum_is_crc32_of_the_header_and_samples_and_an_old_format_is_named():
+    from hoap3.controller import blob_checksum
+    assert _crc32_bits(b"123456789") == 0xCBF43926           # the published check value of CRC-32
+    t = np.arange(5) * 0.001
+    q = np.tile([0.48, -0.93, 0.2], (5, 1))
+    blob = trajectory_blob(t, q, 0 * q, 0 * q, 0.001)
+    assert blob[:8] == b"SUTRAJ04"
+    want = _crc32_bits(blob[64:], _crc32_bits(blob[:60]))
+    assert blob_checksum(blob) == want == struct.unpack_from("<I", blob, 60)[0]
+    assert load_trajectory_blob(blob, 0.001)[0] == 0.001
+    bad = bytearray(blob)                                     # a corrupted sample: the C loader refuses it
+    bad[64 + 3 * 8 + 2] ^= 0x10
+    with pytest.raises(BlobError, match="checksum: mismatch, the blob is corrupted") as info:
+        load_trajectory_blob(bytes(bad), 0.001)
+    assert info.value.code == -5
+    old = bytearray(blob)                                     # format 3 (FNV-1a), as earlier versions wrote it
+    old[:8] = b"SUTRAJ03"
+    h = 2166136261
+    for byte in bytes(old[:60]) + bytes(old[64:]):
+        h = ((h ^ byte) * 16777619) & 0xFFFFFFFF
+    struct.pack_into("<I", old, 60, h)
+    with pytest.raises(BlobError, match=r"magic: .*SUTRAJ04 \(it is SUTRAJ03, an older or newer format: write it again"):
+        load_trajectory_blob(bytes(old), 0.001)

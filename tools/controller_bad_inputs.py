@@ -45,16 +45,10 @@ t = np.arange(0, 0.2 + 1e-9, 0.001)
 q = np.tile([0.48, -0.93, 0.2] + [0.25] * (N - 3), (t.size, 1)); z = 0 * q
 hold = np.zeros(23, dtype=np.int64)
 fr = [400, 350, 410, 360]; fl = [380, 340, 390, 350]
-def fnv(b):
-    h = 2166136261
-    for x in b: h = ((h ^ x) * 16777619) & 0xFFFFFFFF
-    return h
 def reseal(b):
+    from hoap3.controller import blob_checksum
     b = bytearray(b)
-    if bytes(b[:8]) == b"SUTRAJ01":
-        struct.pack_into("<I", b, 36, fnv(bytes(b[64:])))
-    else:
-        struct.pack_into("<I", b, 60, 0); struct.pack_into("<I", b, 60, fnv(bytes(b[:60]) + bytes(b[64:])))
+    struct.pack_into("<I", b, 60, blob_checksum(b))
     return bytes(b)
 def dt_off():
     return 12 if trajectory_blob(t, q, z, z, 0.001)[:8] == b"SUTRAJ01" else 16

@@ -9,10 +9,20 @@
 #define PI 3.14159265358979323846
 #define DEG (PI / 180.0)
 
-static uint32_t fnv1a(uint32_t h, const unsigned char *p, size_t n) {
+/* CRC-32 of IEEE 802.3 (zlib's crc32: reflected polynomial 0xEDB88320, initial and final complement),
+ * continuing ``crc`` (0 to start; crc32(a + b) = crc32_update(crc32_update(0, a), b)); 4 bits a step */
+static uint32_t crc32_update(uint32_t crc, const unsigned char *p, size_t n) {
+  static const uint32_t t[16] = {
+      0x00000000u, 0x1db71064u, 0x3b6e20c8u, 0x26d930acu, 0x76dc4190u, 0x6b6b51f4u, 0x4db26158u, 0x5005713cu,
+      0xedb88320u, 0xf00f9344u, 0xd6d6a3e8u, 0xcb61b38cu, 0x9b64c2b0u, 0x86d3d2d4u, 0xa00ae278u, 0xbdbdf21cu};
   size_t i;
-  for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; }
-  return h;
+  crc = ~crc;
+  for (i = 0; i < n; ++i) {
+    crc ^= p[i];
+    crc = (crc >> 4) ^ t[crc & 15u];
+    crc = (crc >> 4) ^ t[crc & 15u];
+  }
+  return ~crc;
 }
 
 static uint32_t rd_u32(const unsigned char *p) {
@@ -50,7 +60,7 @@ int sc_load_trajectory(const unsigned char *blob, size_t len, const char *model_
       len != SC_BLOB_HEADER_BYTES + (size_t)n * SC_BLOB_SAMPLE_BYTES)
     return SC_ERR_SIZE;
   if (rd_u32(blob + SC_BLOB_AT_CHECKSUM) !=
-      fnv1a(fnv1a(2166136261u, blob, SC_BLOB_AT_CHECKSUM), blob + SC_BLOB_HEADER_BYTES, len - SC_BLOB_HEADER_BYTES))
+      crc32_update(crc32_update(0u, blob, SC_BLOB_AT_CHECKSUM), blob + SC_BLOB_HEADER_BYTES, len - SC_BLOB_HEADER_BYTES))
     return SC_ERR_CHECKSUM;
   for (k = SC_BLOB_AT_RESERVED; k < SC_BLOB_AT_CHECKSUM; ++k)
     if (blob[k] != 0) return SC_ERR_RESERVED;

@@ -35,14 +35,15 @@ extern "C" {
 #define SC_SERVOS_PER_JOINT 2         /* a model joint drives one servo per leg (the second may be none) */
 #define SC_N_SAGITTAL (SC_SERVOS_PER_JOINT * SM_NQ)   /* servo slots of sc_config: right leg, then left */
 
-/* Trajectory blob, format 3: a 64-byte header then n samples of 3 x SM_NQ little-endian doubles
+/* Trajectory blob, format 4: a 64-byte header then n samples of 3 x SM_NQ little-endian doubles
  * (q[NQ], qd[NQ], qdd[NQ]).  Header fields at these byte offsets (all little-endian):
- *   0 magic "SUTRAJ03" | 8 n u32 | 12 bytes per sample u32 (24 x NQ) | 16 dt f64 [s] |
+ *   0 magic "SUTRAJ04" | 8 n u32 | 12 bytes per sample u32 (24 x NQ) | 16 dt f64 [s] |
  *   24 model hash prefix, 16 ASCII characters | 40 header bytes u32 (64) | 44 NQ u32 (the model's
  *   joints) | 48..59 reserved, zero |
- *   60 FNV-1a (32 bit) of the whole blob except these 4 bytes: bytes [0, 60) then [64, end).
+ *   60 CRC-32 (IEEE 802.3, zlib's crc32) of the whole blob except these 4 bytes: bytes [0, 60) then
+ *      [64, end).  (Format 3 had FNV-1a there, byte-serial and slow to compute in Python.)
  * hoap3/controller.py reads these macros to write the same layout. */
-#define SC_BLOB_MAGIC "SUTRAJ03"
+#define SC_BLOB_MAGIC "SUTRAJ04"
 #define SC_BLOB_HEADER_BYTES 64
 #define SC_BLOB_BYTES_PER_JOINT 24     /* q, qd, qdd: one double each */
 #define SC_BLOB_SAMPLE_BYTES ((size_t)SC_BLOB_BYTES_PER_JOINT * SM_NQ)
@@ -75,7 +76,7 @@ enum sc_fault {
 enum sc_error {
   SC_OK = 0,
   SC_ERR_ARG = -1,              /* a NULL pointer, or period_s of sc_load_trajectory not in (0, 0.1] s */
-  SC_ERR_MAGIC = -2,            /* not a trajectory blob of this format ("SUTRAJ03") */
+  SC_ERR_MAGIC = -2,            /* not a trajectory blob of this format ("SUTRAJ04") */
   SC_ERR_HASH = -3,             /* the blob was made for another model (model hash prefix) */
   SC_ERR_SIZE = -4,             /* blob length != header + n x sample bytes, or a size field wrong */
   SC_ERR_CHECKSUM = -5,         /* checksum mismatch: the blob is corrupted */

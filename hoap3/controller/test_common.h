@@ -45,11 +45,18 @@ static inline void wr_u32(unsigned char *p, unsigned v) { p[0] = v; p[1] = v >> 
 static inline void wr_f64(unsigned char *p, double d) {
   unsigned long long u; int i; memcpy(&u, &d, 8); for (i = 0; i < 8; ++i) p[i] = (unsigned char)(u >> (8 * i));
 }
-static inline unsigned fnv(unsigned h, const unsigned char *p, size_t n) {
-  size_t i; for (i = 0; i < n; ++i) { h ^= p[i]; h *= 16777619u; } return h & 0xFFFFFFFFu;
+/* CRC-32 (IEEE, reflected 0xEDB88320) bit by bit: an implementation independent of the controller's table */
+static inline unsigned crc32_bits(unsigned crc, const unsigned char *p, size_t n) {
+  size_t i; int k;
+  crc = ~crc & 0xFFFFFFFFu;
+  for (i = 0; i < n; ++i) {
+    crc ^= p[i];
+    for (k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+  }
+  return ~crc & 0xFFFFFFFFu;
 }
 /* checksum over the header's first 60 bytes and the payload, at byte 60 */
-static inline void reseal(unsigned char *b, size_t len) { wr_u32(b + 60, fnv(fnv(2166136261u, b, 60), b + 64, len - 64)); }
+static inline void reseal(unsigned char *b, size_t len) { wr_u32(b + 60, crc32_bits(crc32_bits(0u, b, 60), b + 64, len - 64)); }
 
 extern double knee_extra;           /* added to q2 at the end: drives the knee past its limit */
 
@@ -77,7 +84,7 @@ static inline void write_samples(unsigned char *b, int n) {
 }
 static inline void write_header(unsigned char *b, int n, double dt) {
   memset(b, 0, 64);
-  memcpy(b, "SUTRAJ03", 8);
+  memcpy(b, SC_BLOB_MAGIC, 8);
   wr_u32(b + 8, (unsigned)n);
   wr_u32(b + 12, 24 * NQ);
   wr_f64(b + 16, dt);

@@ -42,6 +42,10 @@ static void test_blob(void) {
   CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_MAGIC, "bad magic");
   memcpy(blob, "SUTRAJ01", 8); reseal(blob, len);
   CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_MAGIC, "format 1 refused");
+  memcpy(blob, "SUTRAJ03", 8); reseal(blob, len);
+  CHECK(sc_load_trajectory(blob, len, NULL, 0.002, &traj2) == SC_ERR_MAGIC, "format 3 (FNV-1a checksum) refused");
+  CHECK(crc32_bits(0u, (const unsigned char *)"123456789", 9) == 0xCBF43926u,
+        "the tests' CRC-32 gives the published check value of \"123456789\"");
   len = make_blob(400, 0.002);
   /* dt must be the control period within 1e-9 s (the checksum is valid: a writer's mistake) */
   {
@@ -101,8 +105,7 @@ static void test_blob(void) {
   CHECK(sc_load_trajectory(blob, len, NULL, 0.1, &traj2) == SC_ERR_DT, "period 0.1 s is a valid argument");
   wr_u32(blob + 8, 0); reseal(blob, 64);
   CHECK(sc_load_trajectory(blob, 64, NULL, 0.002, &traj2) == SC_ERR_COUNT, "a bare header: its count is checked");
-  /* every single-byte change of a small blob is refused (FNV-1a: each step is a bijection of the state,
-   * so one changed byte always changes the checksum) */
+  /* every single-bit change of a small blob is refused (CRC-32 detects every error burst of up to 32 bits) */
   len = make_blob(3, 0.002);
   for (i = 0; i < len; ++i)
     for (bit = 0; bit < 8; ++bit) {

@@ -20,7 +20,7 @@ sys.path.insert(0, str(HERE.parents[1]))
 
 from derive import Model, pack_params  # noqa: E402
 from hoap3 import load_robot  # noqa: E402
-from hoap3.controller import _fnv1a, default_config, trajectory_blob  # noqa: E402
+from hoap3.controller import blob_checksum, default_config, trajectory_blob  # noqa: E402
 from derive import Model  # noqa: E402
 SPEC = Model.load().spec  # the default model
 
@@ -28,7 +28,7 @@ HASH = "0123456789abcdef" + "0" * 48
 
 
 def reseal(b: bytearray) -> bytes:
-    struct.pack_into("<I", b, 60, _fnv1a(bytes(b[64:]), _fnv1a(bytes(b[:60]))))
+    struct.pack_into("<I", b, 60, blob_checksum(b))
     return bytes(b)
 
 
