@@ -106,13 +106,14 @@ def _cmd_identify(args) -> int:
 
 def _identify(args, cfg, ctx, files=None):
     from .pipeline import stage_identify
+    from .runfiles import identification_fit
     kw = {**({"files": files} if files else {}), **({"method": args.method} if args.method != "lsq" else {})}
     stage_identify(ctx, **kw)
     ident = ctx.results.get("identification", {})
     ctx.save_json("identification.json", ident)
     ctx.save_json("results.json", ctx.results)
     say = ctx.say
-    ls, iv = ident.get("least_squares", {}), ident.get("identifiability", {}).get("intervals", {})
+    ls, iv = identification_fit(ident), ident.get("identifiability", {}).get("intervals", {})
     if iv:
         say(f"parameters of {ident['model']} ({ls.get('method')}; ZMP RMSE {ls.get('rmse_mm', float('nan')):.2f} mm; "
             f"interval: RMSE +{100 * ident['identifiability'].get('interval_rise', 0.01):g} %):")

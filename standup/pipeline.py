@@ -337,7 +337,7 @@ def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "ls
                                                "samples": int(r.window.sum()), "seat_off_s": r.seat_off_t}
                                               for r in runs],
                                      "method": method, "prior": prior.describe() if prior else None,
-                                     "least_squares": ls.as_dict(), "names": list(ls.names),
+                                     "fit": ls.as_dict(), "names": list(ls.names),   # lsq or DE: "method"
                                      "table1_rmse_mm": ref * 1e3, "reference_rmse_mm": ref * 1e3,
                                      "identifiability": info, "bootstrap": boot,
                                      "cross_validation": cv.as_dict() if cv else None}

@@ -210,8 +210,9 @@ def write_report(ctx) -> Path:
                                  f"{html.escape(caption)}</figcaption></figure>")
     ident = res.get("identification", {})
     parts.append("<h2>Pendulum identification</h2>")
-    if ident.get("least_squares"):
-        ls = ident["least_squares"]
+    from .runfiles import identification_fit
+    ls = identification_fit(ident)
+    if ls:
         boot = ident.get("bootstrap", {})
         names = ident.get("names") or [k for k in ls if k[:1] in "lmcdI" and k[1:].isdigit()]
         nid = ls.get("not_identified", {})

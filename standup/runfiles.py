@@ -50,6 +50,14 @@ def load_results(run: Path, required: bool = True) -> dict | None:
     return res
 
 
+def identification_fit(ident: dict) -> dict:
+    """The identified fit in results.json's ``identification`` (``ls.as_dict()``: its ``method``, the
+    parameters, the RMSE...): the key ``fit``, whatever the method; results of earlier versions stored
+    it as ``least_squares``, also for ``--method de``.  {} if there is none."""
+    fit = ident.get("fit", ident.get("least_squares")) if isinstance(ident, dict) else None
+    return fit if isinstance(fit, dict) else {}
+
+
 def _vector(path, res, key, n, positive=False, increasing=False):
     v = res.get(key)
     if not (isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) and not isinstance(x, bool)

@@ -57,7 +57,7 @@ def test_two_run_folders_fitted_jointly_and_cross_validated(tmp_path, capsys, tw
     ident = json.loads((folder / "identification.json").read_text())
     assert [r["run"] for r in ident["runs"]] == ["first", "second"]
     res = json.loads((folder / "results.json").read_text())["identification"]
-    single = ident["least_squares"]["rmse_mm"]
+    single = ident["fit"]["rmse_mm"]
     cv = res["cross_validation"]
     assert cv["kind"] == "leave-one-run-out" and [r["held_out"] for r in cv["rows"]] == ["first", "second", "all"]
     first, second = cv["rows"][:2]
@@ -66,3 +66,25 @@ def test_two_run_folders_fitted_jointly_and_cross_validated(tmp_path, capsys, tw
     assert "NOT IDENTIFIED" in out and "mass scale" in out and "| first | run |" in out
     for name in ("identification_cv.png", "identification_cv.csv", "fig2_identification_zmp.png"):
         assert (folder / name).stat().st_size > 100
+
+
+def test_de_result_is_stored_as_the_fit_and_old_least_squares_results_still_read(tmp_path, capsys, two_copies,
+                                                                                 monkeypatch):
+    """`identify --method de` stores its fit under "fit" (with its method), not under "least_squares"
+    (what earlier versions did, whatever the method); the readers take "fit" and an old "least_squares"."""
+    import hoap3.identify as hi
+    from standup.runfiles import identification_fit
+    real = hi.identify_de
+    monkeypatch.setattr(hi, "identify_de", lambda *a, **kw: real(*a, **{**kw, "maxiter": 3, "popsize": 5}))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[identification]\ncv = false\nbootstrap = 2\n")
+    rc, out, err = _run(capsys, "identify", two_copies[0], "--method", "de", "--config", cfg, "--runs", tmp_path / "runs")
+    assert rc == 0, err
+    folder = next((tmp_path / "runs").glob("*-identify"))
+    ident = json.loads((folder / "results.json").read_text())["identification"]
+    assert ident["method"] == "de" and ident["fit"]["method"] == "differential_evolution"
+    assert "least_squares" not in ident
+    assert "(differential_evolution; ZMP RMSE" in out
+    old = {k: v for k, v in ident.items() if k != "fit"} | {"least_squares": ident["fit"]}
+    assert identification_fit(old) == identification_fit(ident) == ident["fit"]
+    assert identification_fit({}) == {} and identification_fit({"fit": "garbage"}) == {}
