@@ -312,6 +312,15 @@ def _compute(args, cfg: dict) -> dict:
             cfg["compute"][key] = check_value("compute", key, value, f"--{key}")
     if cfg["compute"]["scheduler"].strip():
         Executor.from_config(cfg).close()
+    else:                   # more local processes than this machine can use: refused here (exit 2)
+        from .config import ConfigError
+        from .executor import check_workers
+        src = "--workers" if getattr(args, "workers", None) is not None else \
+            f"{args.config if getattr(args, 'config', None) else 'configuration'}: [compute] workers ="
+        try:
+            check_workers(cfg["compute"]["workers"], src)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     return cfg
 
 
@@ -356,7 +365,7 @@ def _cmd_robustness(args) -> int:
             el = time.perf_counter() - t0
             say(f"  {done}/{total} runs, {el:.0f} s" + (f", ~{el / done * (total - done):.0f} s to go" if done < total else ""))
     with Executor.from_config(cfg) as ex:
-        say(f"robustness of {path.name}: {args.runs} runs over {len(perts)} perturbations on {ex.describe()}")
+        say(f"robustness of {path.name}: {args.runs} runs over {len(perts)} perturbations on {ex.describe(args.runs)}")
         study = run_study(plan, perts, args.runs, seed=args.seed, executor=ex, confidence=args.confidence,
                           interval=args.interval, progress=progress)
     paths = write_study(out, study, title=f"Robustness of {path.stem.replace('trajectory_', '')}")
@@ -364,7 +373,7 @@ def _cmd_robustness(args) -> int:
         say(f"  {r['perturbation']:38s} {r['stood_up']:4d}/{r['runs']:<4d} {r['rate'] * 100:5.1f} %  "
             f"[{r['ci_low'] * 100:5.1f}, {r['ci_high'] * 100:5.1f}]" + (
                 "  " + "; ".join(f"{k} ({v})" for k, v in r["failures"].items()) if r["failures"] else ""))
-    say(f"{study.wall_s:.1f} s wall ({ex.describe()}); {paths['csv']}, {paths['json'].name}, {paths['png'].name}")
+    say(f"{study.wall_s:.1f} s wall ({ex.describe(args.runs)}); {paths['csv']}, {paths['json'].name}, {paths['png'].name}")
     return 0
 
 
@@ -471,7 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
                       "pip install -e '.[cluster]'); default: [compute] scheduler, empty: this machine")
     workers_help = "local worker processes for the sweeps (0: one per core, 1: serial); default: [compute] workers"
     ap.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
-    ap.add_argument("--workers", type=_number(0, 1024, int), help=workers_help)
+    ap.add_argument("--workers", type=_number(0, None, int), help=workers_help)
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("derive", help="regenerate generated/ from derive/models.toml (or --check it)")
@@ -556,7 +565,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--interval", choices=("wilson", "clopper-pearson"), default="wilson")
     s.add_argument("--out", help="folder for robustness.csv/.json/.png (default: the run folder)")
     s.add_argument("--scheduler", metavar="ADDRESS", default=argparse.SUPPRESS, help=scheduler_help)
-    s.add_argument("--workers", type=_number(0, 1024, int), default=argparse.SUPPRESS, help=workers_help)
+    s.add_argument("--workers", type=_number(0, None, int), default=argparse.SUPPRESS, help=workers_help)
     s.set_defaults(func=_cmd_robustness)
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")

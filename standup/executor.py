@@ -32,7 +32,7 @@ import traceback
 from dataclasses import dataclass, replace
 
 __all__ = ["Executor", "ExecutorError", "SchedulerError", "TaskError", "WorkerDied", "default_workers",
-           "worker_cache", "worker_problem"]
+           "max_local_workers", "check_workers", "worker_cache", "worker_problem"]
 
 #: BLAS / OpenMP pools of a worker: one thread each (the workers already use the cores)
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -94,6 +94,32 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:          # pragma: no cover  (not Linux)
         return max(1, os.cpu_count() or 1)
+
+
+#: local processes per core at most: the sweeps are CPU-bound, so more processes than cores only cost
+#: memory (a MuJoCo or OCP worker holds 100-200 MB) and start-up time; more machines: a Dask scheduler
+MAX_WORKERS_PER_CORE = 4
+
+
+def max_local_workers() -> int:
+    """The most local worker processes an :class:`Executor` starts: :data:`MAX_WORKERS_PER_CORE` per core
+    this process may use."""
+    return MAX_WORKERS_PER_CORE * default_workers()
+
+
+def check_workers(workers, name: str = "workers =") -> int:
+    """``workers`` (local processes: an integer >= 0, 0 or None: one per core) as an int, or ValueError
+    starting with ``name`` (e.g. ``--workers``): not an integer, negative, or above :func:`max_local_workers`."""
+    if workers is None:
+        return 0
+    if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0):
+        raise ValueError(f"{name} {workers!r}: an integer >= 0 (0: one per core)")
+    if workers > max_local_workers():
+        cores = default_workers()
+        raise ValueError(f"{name} {workers}: more local worker processes than this machine can use (at most "
+                         f"{max_local_workers()}: {MAX_WORKERS_PER_CORE} per core, {cores} core{'s' * (cores != 1)} "
+                         "here; 0: one per core); for more, run the sweeps on a Dask cluster (--scheduler)")
+    return workers
 
 
 _CACHE: dict = {}
@@ -158,8 +184,9 @@ class Executor:
     """``map(fn, items)`` in order, serially, on local processes or on a Dask cluster (see the module).
 
     scheduler : a Dask scheduler address (``tcp://host:port``); None or "" runs locally.
-    workers : local processes; None or 0: one per core (:func:`default_workers`); 1: in this process.
-        With a scheduler, the cluster's workers are used (``workers`` is ignored).
+    workers : local processes; None or 0: one per core (:func:`default_workers`); 1: in this process;
+        at most :func:`max_local_workers` (ValueError above it); a map starts no more processes than it
+        has items.  With a scheduler, the cluster's workers are used (``workers`` is ignored).
     timeout : [s] to reach the scheduler (default :attr:`CONNECT_TIMEOUT_S`).
     chunks_per_worker : items are sent in about this many chunks per worker, of at most
         :attr:`MAX_CHUNK` items (``common`` goes once per chunk, not once per item; more chunks balance
@@ -173,7 +200,9 @@ class Executor:
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None, timeout: float | None = None,
                  chunks_per_worker: int = 4):
-        if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0):
+        if not (scheduler or "").strip():
+            check_workers(workers)
+        elif workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0):
             raise ValueError(f"workers = {workers!r}: an integer >= 0 (0: one per core)")
         timeout = self.CONNECT_TIMEOUT_S if timeout is None else timeout
         if not (timeout > 0):
@@ -202,11 +231,15 @@ class Executor:
         where = f" at {self.scheduler}" if self.scheduler else ""
         return f"Executor({self.kind}{where}, {self.workers} worker{'s' * (self.workers != 1)})"
 
-    def describe(self) -> str:
-        """``serial``, ``2 local processes`` or ``Dask at ADDRESS (W workers)``."""
+    def describe(self, tasks: int | None = None) -> str:
+        """``serial``, ``2 local processes`` or ``Dask at ADDRESS (W workers)``; with ``tasks``, the
+        local processes a map of that many items starts (no more than its items)."""
         if self.kind == "dask":
             return f"Dask at {self.scheduler} ({self.workers} worker threads)"
-        return "serial (this process)" if self.kind == "serial" else f"{self.workers} local processes"
+        if self.kind == "serial":
+            return "serial (this process)"
+        n = self.workers if tasks is None else max(1, min(self.workers, int(tasks)))
+        return f"{n} local process{'es' * (n != 1)}" + (f" (one per task; {self.workers} allowed)" if n < self.workers else "")
 
     # lifetime ---------------------------------------------------------------------------------------
     def __enter__(self):
@@ -262,6 +295,8 @@ class Executor:
                              f"Dask scheduler that answers ({why})") from None
 
     def _processes(self):
+        """The pool of up to ``workers`` processes; with the forkserver / spawn start methods it starts a
+        process only when a submitted chunk finds none idle, so a map of n chunks starts at most n."""
         if self._pool is None:
             method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
             self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method),

@@ -250,3 +250,24 @@ def test_identification_bootstrap_is_equal_on_every_executor(executors):
     assert serial["n"] == 3 and all(v > 0 for v in serial["std"].values())
     for kind in ("processes", "dask"):
         assert bootstrap(data, theta, n=3, seed=4, map=executors[kind].map) == serial, kind
+
+
+def test_worker_count_capped_by_the_tasks_and_refused_above_the_machines_limit(monkeypatch):
+    """At most MAX_WORKERS_PER_CORE (4) local processes per core, else a ValueError naming the count
+    and the limit; a map starts no more processes than it has chunks (3 items: 3 processes of 8)."""
+    from standup import executor as exm
+    monkeypatch.setattr(exm, "default_workers", lambda: 2)
+    assert exm.max_local_workers() == 8
+    with pytest.raises(ValueError, match=r"^workers = 9: more local worker processes than this machine can use "
+                                         r"\(at most 8: 4 per core, 2 cores here; 0: one per core\)"):
+        Executor(workers=9)
+    with pytest.raises(ValueError, match=r"^--workers 1000: more local"):
+        exm.check_workers(1000, "--workers")
+    with pytest.raises(ValueError, match=r"^workers = True: an integer >= 0"):
+        exm.check_workers(True)
+    assert exm.check_workers(8) == 8 and exm.check_workers(0) == 0 and exm.check_workers(None) == 0
+    with Executor(workers=8) as ex:
+        assert ex.describe() == "8 local processes"
+        assert ex.describe(3) == "3 local processes (one per task; 8 allowed)" and ex.describe(1) == "1 local process (one per task; 8 allowed)"
+        assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
+        assert 1 <= len(ex._pool._processes) <= 3            # processes start on demand, one per chunk at most

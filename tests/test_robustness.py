@@ -168,3 +168,22 @@ def test_robustness_command_writes_rates_and_names_a_bad_scheduler(run_folder, t
     assert cli.main(["robustness", str(tmp_path / "nowhere"), "--runs", "2"]) == 2
     assert "no such run folder" in capsys.readouterr().err
     assert cli.main(["robustness", str(run_folder), "--runs", "0"]) == 2
+
+
+def test_robustness_refuses_more_workers_than_the_machine_can_use(run_folder, tmp_path, capsys, monkeypatch):
+    """`--workers 1000` (or [compute] workers = 1000 in the configuration) is refused before any run
+    (exit 2, the limit named; it started one process per run and said "1000 local processes")."""
+    from standup import cli, executor
+    monkeypatch.setattr(executor, "default_workers", lambda: 2)
+    out = tmp_path / "out"
+    rc = cli.main(["robustness", str(run_folder), "--runs", "4", "--workers", "1000", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--workers 1000: more local worker processes than this machine can use (at most 8: 4 per " \
+                      "core, 2 cores here" in err, err
+    assert "Traceback" not in err and not out.exists()
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[compute]\nworkers = 1000\n")
+    rc = cli.main(["solve", "--config", str(cfg), "--runs", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"{cfg}: [compute] workers = 1000: more local worker processes" in err, err
+    assert not (tmp_path / "runs").exists()
