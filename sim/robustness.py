@@ -308,7 +308,7 @@ def run_study(plan: StudyPlan, perturbations, runs: int, seed: int = 0, executor
     rows = run_items(plan, items, executor, progress)
     wall = time.perf_counter() - t0
     return Study(rows, success_rates(rows, confidence, interval), confidence, interval, seed,
-                 executor.describe() if executor is not None else "serial (this process)", wall, perturbations)
+                 executor.describe(len(items)) if executor is not None else "serial (this process)", wall, perturbations)
 
 
 def success_rates(rows, confidence: float = 0.95, interval: str = "wilson") -> list[dict]:
