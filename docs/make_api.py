@@ -11,7 +11,7 @@ from pathlib import Path
 MODULES = ["derive", "derive.spec", "derive.lagrange", "derive.casadi_model", "derive.codegen", "derive.params",
            "derive.linearize", "derive.newton_euler", "derive.ne_casadi", "generated", "humans.anthropometry", "humans.markers", "humans.c3d", "humans.reader",
            "humans.synthetic", "humans.cohort", "humans.profiles", "humans.trc", "humans.pelvis", "humans.segment",
-           "humans.likeness", "hoap3.robot", "hoap3.atomic", "hoap3.files", "hoap3.fsr",
+           "humans.likeness", "hoap3.robot", "hoap3.atomic", "hoap3.userfiles", "hoap3.files", "hoap3.fsr",
            "hoap3.signals", "hoap3.runs", "hoap3.identify", "hoap3.identifiability", "hoap3.crossval", "hoap3.export", "hoap3.controller", "hoap3.sil", "ocp.reward",
            "ocp.kl", "ocp.problem", "ocp.terms", "ocp.collocation", "ocp.baseline", "ocp.evaluate", "ocp.result", "ocp.plots",
            "ocp.rollout", "sim.mjcf", "sim.closed_loop", "sim.plans", "sim.logs", "sim.robustness",

@@ -166,6 +166,9 @@ def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model=None, mo
 
 
 class ScCalibration(ctypes.Structure):
+    """The C ``sc_fsr_calibration`` of one foot (standup_controller.h): polynomial coefficients a, b, c
+    of the four FSRs, L of the force, the sensor geometry LX, LY, MX, MY [m], kgf and the force
+    threshold; made by :func:`fsr_calibration`."""
     _fields_ = [("a", ctypes.c_double * 4), ("b", ctypes.c_double * 4), ("c", ctypes.c_double * 4),
                 ("L", ctypes.c_double * 3), ("LX", ctypes.c_double), ("LY", ctypes.c_double),
                 ("MX", ctypes.c_double), ("MY", ctypes.c_double), ("kgf", ctypes.c_double),
