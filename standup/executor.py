@@ -363,9 +363,15 @@ class Executor:
                 try:
                     value = f.result()
                 except BrokenProcessPool:
-                    first = chunks[k][0][0]
+                    # a dead worker breaks the whole pool: every unfinished chunk fails, in any order, so
+                    # which item killed it is not known; name the items that had not finished
+                    left = [ch for j, ch in enumerate(chunks) if results[j] is None]
+                    spans = ", ".join(f"{ch[0][0]}" if len(ch) == 1 else f"{ch[0][0]}-{ch[-1][0]}" for ch in left[:8])
+                    more = f" and {len(left) - 8} more chunks" if len(left) > 8 else ""
+                    first = left[0][0][0]
                     raise WorkerDied(f"a worker process died (killed, out of memory or a crash in C code) while "
-                                     f"running items {first}-{chunks[k][-1][0]} (first: {_text(items[first])})") from None
+                                     f"running one of the unfinished items {spans}{more} (first: "
+                                     f"{_text(items[first])})") from None
                 done += self._collect(k, value, chunks, results, items)
                 if progress:
                     progress(done, len(items))

@@ -100,7 +100,12 @@ def test_a_worker_that_dies_is_reported(executors, kind):
     ex = executors[kind]
     with pytest.raises(WorkerDied, match="died") as err:
         ex.map(die_on_three, list(range(6)))
-    assert "3" in str(err.value)
+    msg = str(err.value)
+    # the items named are those that may have killed it: item 3 among them, the finished ones not
+    named = msg.split("items ", 1)[1].split(" (first")[0]
+    spans = [tuple(int(v) for v in part.split("-")) for part in named.replace(" and", "").split(", ")
+             if part[0].isdigit() and "more" not in part]
+    assert any(sp[0] <= 3 <= sp[-1] for sp in spans), msg
     time.sleep(0.5 if kind == "dask" else 0)           # the nanny restarts the worker
     assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
 
