@@ -1,130 +1,432 @@
-"""The default OCP in stage-wise form for fatrop (a structure-exploiting interior-point solver), to
-compare with Ipopt on the same problem (``bench/bench_ocp.py --levers``; docs/method.md, "Speed").
+"""The default OCP in stage-wise form for fatrop (a structure-exploiting interior-point solver),
+the same problem as :class:`ocp.collocation.StandupOCP` solves with Ipopt (docs/solvers.md).
 
-Only the default structure: trapezoidal, fixed time, no chair, not lifted, the reward KL as the one
-objective term, no user constraints.  The trapezoidal rule couples q''_k and q''_k+1 in one interval,
-which fatrop's x_k+1 = F(x_k, u_k) cannot take directly, so the stage state carries the acceleration:
-x_k = (theta_k, theta'_k, theta''_k), u_k = theta''_k+1, and
+Only the default structure: trapezoidal, fixed time, no chair, not lifted, the reward KL (generalised
+variant: a sum over the points) as the one objective term, no user constraints.  The trapezoidal rule
+couples q''_k and q''_k+1 in one interval, which fatrop's x_k+1 = F(x_k, u_k) cannot take directly,
+so the stage state carries the acceleration: x_k = (theta_k, theta'_k, theta''_k), u_k = theta''_k+1,
+and
 
     theta'_k+1 = theta'_k + h/2 (theta''_k + u_k),  theta_k+1 = theta_k + h/2 (theta'_k + theta'_k+1),
     theta''_k+1 = u_k,
 
-the same equations as :class:`ocp.collocation.StandupOCP`'s trapezoidal rows.  The objective (the
-generalised KL is a sum over the points; the jerk regularisation couples x_k and u_k only) and the
-path constraints (torques, ZMP, contact) are stage-wise.  The NLP parameters are the OCP's own
-(``StandupOCP.parameters``), so one build serves every problem of the structure.
+the same equations as StandupOCP's trapezoidal rows.  The objective (the generalised KL is a sum
+over the points; the jerk regularisation couples x_k and u_k only) and the path constraints
+(torques, ZMP, contact) are stage-wise: one small SX function of (x_k, u_k) per stage
+(:func:`stage_functions`), the NLP built from it in one of two forms:
+
+``mapped`` (default)  an MX NLP over the stage function mapped over the N stages (plus the terminal
+                      point): its derivatives are the stage function's derivatives, mapped, so the
+                      generated C is small (tens of KiB) and compiles in seconds;
+``flat``              the stage function inlined at every point: one SX NLP over all points, run by
+                      CasADi's virtual machine (what this module did first; a lever to compare).
+
+The NLP parameters are the OCP's own (``StandupOCP.parameters``) plus the duration, so one build
+serves every problem of the structure.
 """
 from __future__ import annotations
 
+import os
+import queue
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
 
 from .collocation import StandupOCP, _ZMP_SCALE
-from .evaluate import CONTACT_MARGIN
-from .kl import kl_divergence
 from .problem import ProblemError, StandupProblem
 from .terms import RewardKL
 
-__all__ = ["FatropOCP"]
+__all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fatrop", "DEFAULT_OPTIONS", "WARM_OPTIONS"]
+
+#: fatrop's options over its defaults (docs/solvers.md, "Options": what each bought)
+DEFAULT_OPTIONS: dict = {"mu_init": 1e-2}
+#: over those, for a re-solve from a previous solution
+WARM_OPTIONS: dict = {"mu_init": 1e-5}
+
+
+def supported(ocp: StandupOCP) -> str | None:
+    """None when ``ocp``'s current structure is the one FatropOCP takes, else what is not supported."""
+    cfg = ocp.config
+    why = []
+    if cfg.transcription != "trapezoidal":
+        why.append(f"transcription {cfg.transcription!r} (only 'trapezoidal')")
+    if cfg.free_time:
+        why.append("free time (only a fixed duration)")
+    if cfg.chair:
+        why.append("the chair model")
+    if ocp._lifted:
+        why.append("the lifted formulation (lifted=False; a model with COM offsets or inertias lifts by default)")
+    kinds = tuple(type(t) for t in ocp._terms)
+    if kinds != (RewardKL,):
+        why.append("objective terms " + ", ".join(k.__name__ for k in kinds) + " (only RewardKL alone)")
+    elif (ocp._terms[0].variant or cfg.kl_variant) != "generalised":
+        why.append(f"KL variant {(ocp._terms[0].variant or cfg.kl_variant)!r} (only 'generalised': a sum over the points)")
+    if ocp._constraints:
+        why.append("path constraints " + ", ".join(c.name for c in ocp._constraints))
+    return "; ".join(why) or None
+
+
+def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
+    """(stage, terminal) SX functions of the default structure.
+
+    stage(x (3n), u (n), pk (4), pg) -> (objective_k, gap_k (3n), path_k (n + 2)),
+    terminal(x (3n), pk (4), pg) -> (objective_N, path_N (n + 2)),
+    pk = (target_k, w_zmp_k, trapezoid weight_k, regularisation / ds_k) the point's numbers,
+    pg = (model parameters, support (2), u_max (n), factor, KL weight, duration) the problem's.
+    path_k = (joint torques u (n), x_zmp / 0.1 m, vertical ground force / weight), the rows of
+    StandupOCP's torque, zmp and contact groups at point k."""
+    model = ocp.model
+    f = model.functions
+    n, N = model.n, ocp.config.n_intervals
+    x, u = ca.SX.sym("x", 3 * n), ca.SX.sym("u", n)
+    pk = ca.SX.sym("pk", 4)
+    pm, sup, umax = ca.SX.sym("params", model.n_params), ca.SX.sym("support", 2), ca.SX.sym("u_max", n)
+    half, wkl, T = ca.SX.sym("factor"), ca.SX.sym("kl_weight"), ca.SX.sym("T")
+    pg = ca.vertcat(pm, sup, umax, half, wkl, T)
+    Lc = ca.DM(np.tril(np.ones((n, n))))
+    th, thd, a = x[0:n], x[n:2 * n], x[2 * n:3 * n]
+    q, qd, qa = ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, a)
+    zmp, force = f["zmp"](q, qd, qa, pm)
+    torque = f["id"](q, qd, qa, pm)[1]
+    weight = model.total_mass(pm) * model.gravity(pm)
+    reward = StandupOCP._reward_expr(zmp, torque, sup, umax, pk[1], half)
+    target = pk[0]
+    # ocp.kl's generalised integrand p log(p / q) - p + q at this point, times its trapezoid weight
+    point_kl = pk[2] * (target * ca.log(target / reward) - target + reward)
+    path = ca.vertcat(torque, zmp / _ZMP_SCALE, force[1] / weight)
+    h = T / N
+    thd1 = thd + h / 2 * (a + u)
+    gap = ca.vertcat(th + h / 2 * (thd + thd1), thd1, u)       # x_k+1 = gap(x_k, u_k)
+    reg = pk[3] * ca.sumsqr(ca.mtimes(Lc, u - a))
+    stage = ca.Function("fatrop_stage", [x, u, pk, pg], [wkl * point_kl + reg, gap, path],
+                        ["x", "u", "pk", "pg"], ["obj", "gap", "path"])
+    terminal = ca.Function("fatrop_terminal", [x, pk, pg], [wkl * point_kl, path], ["x", "pk", "pg"], ["obj", "path"])
+    return stage, terminal
 
 
 class FatropOCP:
-    """fatrop on ``ocp``'s default-structure problem (see the module's docstring)."""
+    """fatrop on ``ocp``'s default-structure problem (see the module's docstring).
 
-    def __init__(self, ocp: StandupOCP, options: dict | None = None):
-        cfg = ocp.config
-        if (cfg.transcription != "trapezoidal" or cfg.free_time or cfg.chair or ocp._lifted
-                or tuple(type(t) for t in ocp._terms) != (RewardKL,) or ocp._constraints):
-            raise ProblemError("FatropOCP: only the default structure (trapezoidal, fixed time, no chair, not lifted, "
-                               "the reward KL alone, no path constraints)")
+    ``form``: "mapped" (default) or "flat"; ``compiled``: "no" (CasADi's virtual machine), "yes"
+    (the NLP's functions compiled to C, cached on disk, :mod:`ocp.fatrop_cache`), "cached" (only
+    if cached); ``options``: fatrop's own, over :data:`DEFAULT_OPTIONS`."""
+
+    def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str = "mapped",
+                 compiled: str = "no", cache_dir=None, structure: str = "manual"):
+        why = supported(ocp)
+        if why:
+            raise ProblemError(f"FatropOCP: not supported: {why}")
+        if form not in ("mapped", "flat"):
+            raise ValueError(f"form = {form!r}: use 'mapped' or 'flat'")
+        if compiled not in ("no", "yes", "cached"):
+            raise ValueError(f"compiled = {compiled!r}: use 'no', 'yes' or 'cached'")
         t0 = time.perf_counter()
         self.ocp = ocp
-        model = ocp.model
-        f = model.functions
-        n, N, K = model.n, cfg.n_intervals, cfg.n_points
-        s_pts = cfg.point_s()
-        p = ca.SX.sym("p", ocp._np)
-        off = 0
-
-        def take(m):
-            nonlocal off
-            out = p[off:off + m]
-            off += m
-            return out
-        p_target, p_model, p_support, p_umax, p_wz, p_half = take(K), take(model.n_params), take(2), take(n), take(K), take(1)
-        p_weight = take(1)
-        T = ca.SX.sym("T_fixed")          # the duration: a parameter too (appended), the time is fixed
-        h = T / N
-        X = [ca.SX.sym(f"x{k}", 3 * n) for k in range(N + 1)]
-        U = [ca.SX.sym(f"u{k}", n) for k in range(N)]
-        Lc = ca.DM(np.tril(np.ones((n, n))))
-        zmps, torques, g, eq = [], [], [], []
-        weight = model.total_mass(p_model) * model.gravity(p_model)
-        for k in range(N + 1):
-            th, thd, a = X[k][0:n], X[k][n:2 * n], X[k][2 * n:3 * n]
-            q, qd, qa = ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, a)
-            zmp, force = f["zmp"](q, qd, qa, p_model)
-            _, u = f["id"](q, qd, qa, p_model)
-            zmps.append(zmp)
-            torques.append(u)
-            if k < N:                     # fatrop: each stage's gap-closing rows first, then its path rows
-                thd1 = thd + h / 2 * (a + U[k])
-                nxt = ca.vertcat(th + h / 2 * (thd + thd1), thd1, U[k])
-                g.append(X[k + 1] - nxt)
-                eq += [True] * (3 * n)
-            g += [u, zmp / _ZMP_SCALE, force[1] / weight]
-            eq += [False] * (n + 2)
-        zmp_row, U_all = ca.horzcat(*zmps), ca.horzcat(*torques)
-        reward = StandupOCP._reward_expr(zmp_row, U_all, p_support, p_umax, p_wz, p_half)
-        kl = kl_divergence(p_target.T, reward.T, s_pts, cfg.kl_variant)
-        ds = np.diff(s_pts)
-        reg = sum(cfg.regularisation / ds[k] * ca.sumsqr(ca.mtimes(Lc, U[k] - X[k][2 * n:3 * n])) for k in range(N))
-        w = ca.vertcat(*[v for k in range(N) for v in (X[k], U[k])], X[N])
-        self._nlp = {"x": w, "p": ca.vertcat(p, T), "f": p_weight * kl + reg, "g": ca.vertcat(*g)}
-        self._n, self._N = n, N
-        opts = {"structure_detection": "auto", "equality": eq, "print_time": False,
-                "fatrop": {"print_level": 0, "tol": cfg.tol, "max_iter": cfg.max_iter, **(options or {})}}
-        self.solver = ca.nlpsol("standup_fatrop", "fatrop", self._nlp, opts)
+        cfg = ocp.config
+        n, N = ocp.model.n, cfg.n_intervals
+        self._n, self._N, self._key = n, N, ocp._key
+        stage, terminal = stage_functions(ocp)
+        self._np_all = ocp._np + 1
+        sym = ca.MX.sym if form == "mapped" else ca.SX.sym
+        w, p = sym("w", N * 4 * n + 3 * n), sym("p", self._np_all)
+        Xs, Us, PK, pg, XN = self._stage_inputs(w, p)
+        if form == "mapped":
+            from .fatrop_lib import TAG
+            smap = stage.map(f"fatrop_stages_{TAG}", "serial", N, [3], [0])
+            obj, gap, path = smap(Xs, Us, PK[:, :N], pg)
+        else:
+            outs = [stage(Xs[:, k], Us[:, k], PK[:, k], pg) for k in range(N)]
+            obj = sum(o[0] for o in outs)
+            gap, path = ca.horzcat(*[o[1] for o in outs]), ca.horzcat(*[o[2] for o in outs])
+        objN, pathN = terminal(XN, PK[:, N], pg)
+        X1 = ca.horzcat(Xs[:, 1:], XN)
+        # per stage: the gap-closing rows x_k+1 - F(x_k, u_k), then the path rows; the last point's path rows
+        g = ca.vertcat(ca.vec(ca.vertcat(X1 - gap, path)), pathN)
+        self._nlp = {"x": w, "p": p, "f": obj + objN, "g": g}
+        self._eq = np.r_[np.tile(np.r_[np.ones(3 * n), np.zeros(n + 2)], N), np.zeros(n + 2)].astype(bool)
+        self.options = {"print_level": 0, "tol": cfg.tol, "max_iter": cfg.max_iter, **DEFAULT_OPTIONS, **(options or {})}
+        if structure == "manual":
+            self._opts = {"structure_detection": "manual", "N": N, "nx": [3 * n] * (N + 1), "nu": [n] * N + [0],
+                          "ng": [n + 2] * (N + 1)}
+        else:
+            self._opts = {"structure_detection": "auto", "equality": self._eq.tolist()}
+        self._opts.update({"print_time": False, "fatrop": self.options})
+        self._library, self.library_note = None, "CasADi's virtual machine"
+        if compiled != "no":
+            if form != "mapped":
+                raise ValueError("compiled: only the 'mapped' form is compiled (the flat one is megabytes of C)")
+            from .fatrop_lib import compiled_library
+            self._library, self.library_note = compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
+                                                                self._stage_inputs, cache_dir, build=compiled == "yes")
+        self.solver = self._make_solver("standup_fatrop")
+        self._pool: list = []
+        self._warm, self._warm_solver, self._ocp_fg = None, None, None
         self.build_time = time.perf_counter() - t0
 
-    def _stage_vector(self, xn, an) -> np.ndarray:
-        n, N = self._n, self._N
-        out = []
-        for k in range(N):
-            out += [xn[:, k], an[:, k], an[:, k + 1]]
-        out += [xn[:, N], an[:, N]]
-        return np.concatenate(out)
+    def _stage_inputs(self, w, p):
+        """(Xs (3n, N), Us (n, N), PK (4, N + 1), pg, XN (3n)): the stage functions' inputs from the
+        stage-wise variables w and the parameters p (StandupOCP's own, then the duration)."""
+        o, n, N = self.ocp, self._n, self._N
+        cfg = o.config
+        ds = np.diff(cfg.point_s())
+        wq = np.zeros(N + 1)                           # ocp.kl's trapezoid weights over the points
+        wq[:-1] += ds / 2
+        wq[1:] += ds / 2
+        rs = np.r_[cfg.regularisation / ds, 0.0]
+        # StandupOCP.parameters' layout: target (K), model (n_params), support (2), u_max (n), w_zmp (K),
+        # factor, term weights, then the terms' own values (none for RewardKL)
+        K, npm = N + 1, o.model.n_params
+        o_m = K
+        o_s, o_u = o_m + npm, o_m + npm + 2
+        o_w = o_u + n
+        o_h = o_w + K
+        pg = ca.vertcat(p[o_m:o_m + npm], p[o_s:o_s + 2], p[o_u:o_u + n], p[o_h], p[o_h + 1], p[o._np])
+        PK = ca.vertcat(p[0:K].T, p[o_w:o_w + K].T, ca.DM(wq).T, ca.DM(rs).T)
+        Z = ca.reshape(w[:N * 4 * n], 4 * n, N)
+        return Z[:3 * n, :], Z[3 * n:, :], PK, pg, w[N * 4 * n:]
 
-    def solve(self, problem: StandupProblem) -> dict:
-        """Solve from the OCP's minimum-jerk guess: {"w" (StandupOCP's layout), "kl", "iterations",
-        "success", "status", "wall_time"}; the KL evaluated by the OCP's own diagnostic function."""
+    def _make_solver(self, name: str, extra: dict | None = None):
+        opts = dict(self._opts)
+        if extra:
+            opts["fatrop"] = {**opts["fatrop"], **extra}
+        return ca.nlpsol(name, "fatrop", str(self._library) if self._library else self._nlp, opts)
+
+    # layouts ----------------------------------------------------------------------------------------
+    def _stage_vector(self, xn, an) -> np.ndarray:
+        """Stage-wise w = (x_0, u_0, ..., x_N-1, u_N-1, x_N) from StandupOCP's Xn (2n, N+1), An (n, N+1)."""
+        N = self._N
+        Z = np.vstack([xn[:, :N], an[:, :N], an[:, 1:]])
+        return np.r_[Z.reshape(-1, order="F"), xn[:, N], an[:, N]]
+
+    def _from_stage(self, z) -> np.ndarray:
+        """StandupOCP's packed decision vector from a stage-wise one."""
+        n, N = self._n, self._N
+        Z = z[:N * 4 * n].reshape(4 * n, N, order="F")
+        xn = np.column_stack([Z[:3 * n, :], z[N * 4 * n:]])
+        return xn
+
+    def bounds(self, problem: StandupProblem):
+        """(lbx, ubx, lbg, ubg) of the stage-wise NLP: StandupOCP's own bounds, reordered."""
         o = self.ocp
         n, N = self._n, self._N
-        t0 = time.perf_counter()
-        parts, T = o._unpack(o.initial_guess(problem))
-        x0 = self._stage_vector(parts["Xn"], parts["An"])
         lbx_o, ubx_o, lbg_o, ubg_o = o._bounds(problem)
         lo, hi = o._unpack(lbx_o)[0], o._unpack(ubx_o)[0]
         lbx, ubx = self._stage_vector(lo["Xn"], lo["An"]), self._stage_vector(hi["Xn"], hi["An"])
         sl = o._slices
-        # torque/zmp/contact bounds from the OCP's rows, in stage order
-        lbg, ubg = [], []
         tq, zm, ct = (np.arange(sl[key].start, sl[key].stop) for key in ("torque", "zmp", "contact"))
-        for k in range(N + 1):
-            rows = np.r_[tq[k * n:(k + 1) * n], zm[k], ct[k]]
-            if k < N:
-                lbg.append(np.zeros(3 * n)), ubg.append(np.zeros(3 * n))
-            lbg.append(lbg_o[rows]), ubg.append(ubg_o[rows])
-        pv = np.r_[o.parameters(problem), problem.duration]
-        sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg), p=pv)
+        rows = np.column_stack([tq.reshape(N + 1, n), zm, ct])           # (N + 1, n + 2) row indices
+        lbp, ubp = lbg_o[rows], ubg_o[rows]
+        zeros = np.zeros((N, 3 * n))
+        lbg = np.r_[np.hstack([zeros, lbp[:N]]).ravel(), lbp[N]]
+        ubg = np.r_[np.hstack([zeros, ubp[:N]]).ravel(), ubp[N]]
+        return lbx, ubx, lbg, ubg
+
+    def _check(self, problem: StandupProblem):
+        self.ocp._select(problem)
+        if self.ocp._key != self._key:
+            raise ProblemError("FatropOCP: the problem's model or terms differ from the structure this FatropOCP "
+                               "was built for")
+
+    def _call(self, solver, x0, problem, lam=None):
+        lbx, ubx, lbg, ubg = self.bounds(problem)
+        pv = np.r_[self.ocp.parameters(problem), problem.duration]
+        kw = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+        if lam is not None:
+            kw.update(lam_x0=lam[0], lam_g0=lam[1])
+        t0 = time.perf_counter()
+        sol = solver(**kw)
         wall = time.perf_counter() - t0
-        st = self.solver.stats()
-        z = np.asarray(sol["x"]).ravel()
-        size = 4 * n
-        xn = np.column_stack([z[k * size:k * size + 3 * n] for k in range(N)] + [z[N * size:N * size + 3 * n]])
+        return {k: np.asarray(v).ravel() for k, v in sol.items()}, dict(solver.stats()), wall
+
+    def _out(self, problem, sol, st, wall) -> dict:
+        o = self.ocp
+        n = self._n
+        z = sol["x"]
+        xn = self._from_stage(z)
         w = o._pack({"Xn": xn[:2 * n], "An": xn[2 * n:]}, problem.duration)
         kl = float(o._diag(w, o.parameters(problem))[0])
-        return {"w": w, "kl": kl, "iterations": int(st.get("iter_count", -1)), "success": bool(st.get("success")),
-                "status": st.get("return_status"), "wall_time": wall}
+        return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
+                "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
+                "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}}
+
+    def solve(self, problem: StandupProblem, initial_guess=None) -> dict:
+        """Solve from the OCP's minimum-jerk guess (or ``initial_guess``, StandupOCP's packed layout):
+        {"w" (StandupOCP's layout), "kl", "objective", "iterations", "success", "status",
+        "wall_time", "stage_point"}; the KL evaluated by the OCP's own diagnostic function."""
+        self._check(problem)
+        t0 = time.perf_counter()
+        guess = self.ocp.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
+        parts, _ = self.ocp._unpack(guess)
+        sol, st, _ = self._call(self.solver, self._stage_vector(parts["Xn"], parts["An"]), problem)
+        out = self._out(problem, sol, st, time.perf_counter() - t0)
+        if out["success"]:
+            self._warm = out["stage_point"]
+        return out
+
+    def solve_warm(self, problem: StandupProblem, start: dict | None = None) -> dict:
+        """Re-solve from a previous solution (``start``: a result's ``stage_point``; default this
+        FatropOCP's last successful one), with fatrop's warm options (:data:`WARM_OPTIONS`; fatrop
+        through CasADi takes no multipliers, only the primal point).  Falls back to a cold solve when
+        there is no previous solution."""
+        self._check(problem)
+        start = self._warm if start is None else start
+        if start is None:
+            return self.solve(problem)
+        t0 = time.perf_counter()
+        if self._warm_solver is None:
+            self._warm_solver = self._make_solver("standup_fatrop_warm", WARM_OPTIONS)
+        sol, st, _ = self._call(self._warm_solver, np.asarray(start["x"], dtype=float), problem)
+        out = self._out(problem, sol, st, time.perf_counter() - t0)
+        if out["success"]:
+            self._warm = out["stage_point"]
+        return out
+
+    def _worker_solver(self, i: int):
+        """Worker ``i``'s own solver instance (0: :attr:`solver`), built on first use in the caller's thread."""
+        if i == 0:
+            return self.solver
+        while len(self._pool) < i:
+            self._pool.append(self._make_solver(f"standup_fatrop_w{len(self._pool) + 1}"))
+        return self._pool[i - 1]
+
+    def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0, seed: int = 0,
+                         workers: int = 0) -> dict:
+        """StandupOCP.solve_multistart's starting points (the minimum-jerk guess and ``starts - 1``
+        seeded bumps, :meth:`StandupOCP.initial_guess`), solved by fatrop on ``workers`` threads (0:
+        one per CPU core, at most ``starts``); the successful solution of lowest KL (else the
+        first start's), with every start's outcome in ``"multistart"`` and the whole call's wall time."""
+        if not (isinstance(starts, int) and starts >= 1):
+            raise ValueError(f"starts = {starts!r}: need an integer >= 1")
+        if not (isinstance(workers, int) and workers >= 0):
+            raise ValueError(f"workers = {workers!r}: need an integer >= 0 (0: one per CPU core)")
+        self._check(problem)
+        t0 = time.perf_counter()
+        o, n = self.ocp, self._n
+        rng = np.random.default_rng(seed)        # the same draws as StandupOCP.solve_multistart
+        bumps = [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, n)) for _ in range(starts - 1)]
+        x0s = []
+        for b in bumps:
+            parts, _ = o._unpack(o.initial_guess(problem, b))
+            x0s.append(self._stage_vector(parts["Xn"], parts["An"]))
+        workers = min(starts, workers or os.cpu_count() or 1)
+        solvers = [self._worker_solver(i) for i in range(workers)]
+        raw = [None] * starts
+        if workers == 1:
+            raw = [self._call(solvers[0], x0, problem) for x0 in x0s]
+        else:
+            jobs = queue.SimpleQueue()
+            for k in range(starts):
+                jobs.put(k)
+
+            def work(i):
+                while True:
+                    try:
+                        k = jobs.get_nowait()
+                    except queue.Empty:
+                        return
+                    raw[k] = self._call(solvers[i], x0s[k], problem)
+
+            with ThreadPoolExecutor(max_workers=workers) as ex:
+                for fut in [ex.submit(work, i) for i in range(workers)]:
+                    fut.result()
+        outs = [self._out(problem, *r) for r in raw]
+        best_k = 0
+        for k, r in enumerate(outs):
+            if r["success"] and (not outs[best_k]["success"] or r["kl"] < outs[best_k]["kl"]):
+                best_k = k
+        best = dict(outs[best_k])
+        best["multistart"] = [{"start": k, "success": r["success"], "kl": r["kl"], "iterations": r["iterations"],
+                               "wall_time_s": r["wall_time"]} for k, r in enumerate(outs)]
+        best["multistart_best_start"], best["multistart_workers"] = best_k, workers
+        best["wall_time"] = time.perf_counter() - t0
+        if best["success"]:
+            self._warm = best["stage_point"]
+        return best
+
+    # StandupOCP's result type --------------------------------------------------------------------
+    def to_ocp_point(self, problem: StandupProblem, out: dict) -> dict:
+        """StandupOCP's solver outputs {"x", "f", "g", "lam_x", "lam_g"} of a FatropOCP result: the
+        decision vector and the OCP's own rows at it (evaluated), the multipliers mapped from the
+        stage-wise rows (the theta row x_k+1 - F is the OCP's theta row plus h/2 its theta' row, so
+        lam_theta' = lam_s,theta' + h/2 lam_s,theta; the torque, ZMP and contact rows are the
+        same rows), so Ipopt can warm-start from it."""
+        o, n, N = self.ocp, self._n, self._N
+        pv = o.parameters(problem)
+        if self._ocp_fg is None:
+            self._ocp_fg = ca.Function("ocp_fg", [o._nlp["x"], o._nlp["p"]], [o._nlp["f"], o._nlp["g"]])
+        f, g = (np.asarray(v).ravel() for v in self._ocp_fg(out["w"], pv))
+        sp = out["stage_point"]
+        lx = self._from_stage(np.asarray(sp["lam_x"], dtype=float))
+        lam_x = o._pack({"Xn": lx[:2 * n], "An": lx[2 * n:]}, 0.0)
+        lg = np.asarray(sp["lam_g"], dtype=float)
+        L = lg[:N * (4 * n + 2)].reshape(4 * n + 2, N, order="F")
+        h = problem.duration / N
+        lam_th, lam_thd = L[:n], L[n:2 * n] + h / 2 * L[:n]
+        lam_g = np.zeros(g.size)
+        sl = o._slices
+        dyn = np.vstack([lam_th, lam_thd])                     # (2n, N): the OCP's rows per interval
+        lam_g[sl["dynamics"]] = dyn.reshape(-1, order="F")
+        path = np.column_stack([L[3 * n:], lg[N * (4 * n + 2):]])          # (n + 2, N + 1)
+        lam_g[sl["torque"]] = path[:n].reshape(-1, order="F")
+        lam_g[sl["zmp"]] = path[n]
+        lam_g[sl["contact"]] = path[n + 1]
+        return {"x": out["w"], "f": f, "g": g, "lam_x": lam_x, "lam_g": lam_g}
+
+    def to_result(self, problem: StandupProblem, out: dict, verify: bool = True):
+        """A :class:`ocp.result.StandupResult` of a FatropOCP result, made by StandupOCP's own
+        evaluation (constraints on the samples, KL, success = fatrop's and no violation > 1e-6);
+        method "ocp_trapezoidal", ``extra["solver"] = "fatrop"``."""
+        o = self.ocp
+        sol = self.to_ocp_point(problem, out)
+        stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
+                 "n_call_nlp_f": -1}
+        res = o._result(problem, sol, stats, out["wall_time"], o._bounds(problem), o.parameters(problem))
+        res.extra.update({"solver": "fatrop", "build_time_s": self.build_time, "library": self.library_note})
+        for key in ("multistart", "multistart_best_start", "multistart_workers"):
+            if key in out:
+                res.extra[key] = out[key]
+        if verify:
+            res.extra.update(o.verify(problem, res))
+        return res
+
+
+_FATROP: dict = {}
+
+
+def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
+    """The FatropOCP of ``ocp``'s NLP for ``problem``'s structure, built on first use and kept (per
+    OCP and structure); compiled as ``ocp.config.compiled`` says ("no": the flat SX form in CasADi's
+    virtual machine; "yes"/"cached": the mapped form's C library from the disk cache, the flat form
+    when there is none).  Raises ProblemError naming what is not supported."""
+    ocp._select(problem)
+    key = (id(ocp), ocp._key)
+    fo = _FATROP.get(key)
+    if fo is None or fo.ocp is not ocp:
+        cfg = ocp.config
+        fo = None
+        if cfg.compiled != "no":
+            fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir)
+            if fo._library is None:
+                fo = None
+        fo = fo or FatropOCP(ocp, form="flat")
+        _FATROP[key] = fo
+    return fo
+
+
+def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool = False, verify: bool = True,
+                 multistart: int = 0, workers: int = 0, seed: int = 0):
+    """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
+    fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: from
+    the last fatrop solution of this OCP (fatrop takes the primal point only)."""
+    from .collocation import precheck
+    precheck(problem)
+    fo = fatrop_for(ocp, problem)
+    if multistart:
+        out = fo.solve_multistart(problem, starts=multistart, workers=workers, seed=seed)
+    elif warm_start:
+        out = fo.solve_warm(problem)
+    else:
+        out = fo.solve(problem)
+    return fo.to_result(problem, out, verify=verify)
