@@ -16,10 +16,11 @@ over the points; the jerk regularisation couples x_k and u_k only) and the path 
 (:func:`stage_functions`), the NLP built from it in one of two forms:
 
 ``mapped`` (default)  an MX NLP over the stage function mapped over the N stages (plus the terminal
-                      point): its derivatives are the stage function's derivatives, mapped, so the
-                      generated C is small (tens of KiB) and compiles in seconds;
+                      point); compiled (``compiled="yes"``), its derivative functions are written
+                      from the stage function's own (``ocp/fatrop_lib.py``: 0.53 MB of C, 2-3 s to
+                      compile, cached on disk); in CasADi's virtual machine it is slower than flat;
 ``flat``              the stage function inlined at every point: one SX NLP over all points, run by
-                      CasADi's virtual machine (what this module did first; a lever to compare).
+                      CasADi's virtual machine (what :func:`fatrop_for` uses without a compiler).
 
 The NLP parameters are the OCP's own (``StandupOCP.parameters``) plus the duration, so one build
 serves every problem of the structure.
@@ -41,7 +42,7 @@ from .terms import RewardKL
 __all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fatrop", "DEFAULT_OPTIONS", "WARM_OPTIONS"]
 
 #: fatrop's options over its defaults (docs/solvers.md, "Options": what each bought)
-DEFAULT_OPTIONS: dict = {"mu_init": 1e-2}
+DEFAULT_OPTIONS: dict = {"mu_init": 5e-3, "linsol_it_ref": False}
 #: over those, for a re-solve from a previous solution
 WARM_OPTIONS: dict = {"mu_init": 1e-5}
 
@@ -110,8 +111,10 @@ class FatropOCP:
     """fatrop on ``ocp``'s default-structure problem (see the module's docstring).
 
     ``form``: "mapped" (default) or "flat"; ``compiled``: "no" (CasADi's virtual machine), "yes"
-    (the NLP's functions compiled to C, cached on disk, :mod:`ocp.fatrop_cache`), "cached" (only
-    if cached); ``options``: fatrop's own, over :data:`DEFAULT_OPTIONS`."""
+    (the mapped NLP's functions compiled to C, cached on disk, :func:`ocp.fatrop_lib.compiled_library`;
+    without a C compiler the virtual machine, ``library_note`` says why), "cached" (only if
+    cached); ``options``: fatrop's own, over :data:`DEFAULT_OPTIONS`; ``structure``: "manual"
+    (the stage dimensions given) or "auto" (CasADi detects them)."""
 
     def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str = "mapped",
                  compiled: str = "no", cache_dir=None, structure: str = "manual"):
@@ -122,6 +125,8 @@ class FatropOCP:
             raise ValueError(f"form = {form!r}: use 'mapped' or 'flat'")
         if compiled not in ("no", "yes", "cached"):
             raise ValueError(f"compiled = {compiled!r}: use 'no', 'yes' or 'cached'")
+        if structure not in ("manual", "auto"):
+            raise ValueError(f"structure = {structure!r}: use 'manual' or 'auto'")
         t0 = time.perf_counter()
         self.ocp = ocp
         cfg = ocp.config
@@ -292,11 +297,12 @@ class FatropOCP:
         return self._pool[i - 1]
 
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0, seed: int = 0,
-                         workers: int = 0) -> dict:
+                         workers: int = 1) -> dict:
         """StandupOCP.solve_multistart's starting points (the minimum-jerk guess and ``starts - 1``
         seeded bumps, :meth:`StandupOCP.initial_guess`), solved by fatrop on ``workers`` threads (0:
-        one per CPU core, at most ``starts``); the successful solution of lowest KL (else the
-        first start's), with every start's outcome in ``"multistart"`` and the whole call's wall time."""
+        one per CPU core, at most ``starts``; default 1: two threads took longer than one on the
+        2-core machine, docs/solvers.md); the successful solution of lowest KL (else the first
+        start's), with every start's outcome in ``"multistart"`` and the whole call's wall time."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
         if not (isinstance(workers, int) and workers >= 0):
@@ -416,7 +422,7 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
 
 
 def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool = False, verify: bool = True,
-                 multistart: int = 0, workers: int = 0, seed: int = 0):
+                 multistart: int = 0, workers: int = 1, seed: int = 0):
     """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
     fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: from
     the last fatrop solution of this OCP (fatrop takes the primal point only)."""
