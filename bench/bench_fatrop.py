@@ -119,7 +119,7 @@ def main():
     start = fo.solve(prob)["stage_point"]
     fo.solve_warm(new, start)
     w, c, rw = timed(lambda: fo.solve_warm(new, start), reps)
-    print(f"  warm re-solve (new target, primal start, mu_init 1e-5) {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, "
+    print(f"  warm re-solve (new target, primal start, mu_init 1e-7) {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, "
           f"{rw['iterations']} it, KL {rw['kl']:.10f}")
     fo.solve_multistart(prob, starts=8)
     for workers in (1, 0):

@@ -44,7 +44,7 @@ __all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fat
 #: fatrop's options over its defaults (docs/solvers.md, "Options": what each bought)
 DEFAULT_OPTIONS: dict = {"mu_init": 5e-3, "linsol_it_ref": False}
 #: over those, for a re-solve from a previous solution
-WARM_OPTIONS: dict = {"mu_init": 1e-5}
+WARM_OPTIONS: dict = {"mu_init": 1e-7}
 
 
 def supported(ocp: StandupOCP) -> str | None:
@@ -398,18 +398,17 @@ class FatropOCP:
         return res
 
 
-_FATROP: dict = {}
-
-
 def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
     """The FatropOCP of ``ocp``'s NLP for ``problem``'s structure, built on first use and kept (per
     OCP and structure); compiled as ``ocp.config.compiled`` says ("no": the flat SX form in CasADi's
     virtual machine; "yes"/"cached": the mapped form's C library from the disk cache, the flat form
-    when there is none).  Raises ProblemError naming what is not supported."""
+    when there is none).  Raises ProblemError naming what is not supported.  Kept on the OCP
+    object (``ocp._fatrop_solvers``), so they live as long as it does."""
     ocp._select(problem)
-    key = (id(ocp), ocp._key)
-    fo = _FATROP.get(key)
-    if fo is None or fo.ocp is not ocp:
+    kept = ocp.__dict__.setdefault("_fatrop_solvers", {})
+    key = ocp._key
+    fo = kept.get(key)
+    if fo is None:
         cfg = ocp.config
         fo = None
         if cfg.compiled != "no":
@@ -417,7 +416,7 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
             if fo._library is None:
                 fo = None
         fo = fo or FatropOCP(ocp, form="flat")
-        _FATROP[key] = fo
+        kept[key] = fo
     return fo
 
 
