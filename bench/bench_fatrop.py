@@ -60,11 +60,36 @@ def main():
     b0 = time.perf_counter()
     ipopt = StandupOCP(OCPConfig())
     ib = time.perf_counter() - b0
-    w, c, ri = timed(lambda: ipopt.solve(prob, verify=False), reps)
-    ev = evals_ms(ipopt.solver)
+    levers = [("flat SX NLP, VM, mu_init 0.1 (fatrop's default)", dict(form="flat", options={"mu_init": 0.1, "linsol_it_ref": True})),
+              ("mapped MX NLP, VM", dict(form="mapped", options={"mu_init": 0.1, "linsol_it_ref": True})),
+              ("mapped, own derivatives compiled to C", dict(compiled="yes", options={"mu_init": 0.1, "linsol_it_ref": True})),
+              ("  + mu_init 5e-3", dict(compiled="yes", options={"linsol_it_ref": True})),
+              ("  + linsol_it_ref false (the default)", dict(compiled="yes")),
+              ("flat SX NLP, VM, the default options (no compiler)", dict(form="flat"))]
+    built = []
+    for label, kw in levers:
+        b0, c0 = time.perf_counter(), time.process_time()
+        fo = FatropOCP(ipopt, **kw)
+        built.append((label, kw, fo, time.perf_counter() - b0, time.process_time() - c0))
+    comp = StandupOCP(OCPConfig(compiled="cached"))
+    # the cold solves round-robin over the solvers, so that each sees the same load
+    runs = [("Ipopt", lambda: ipopt.solve(prob, verify=False))]
+    if comp._library is not None:
+        runs.append(("Ipopt compiled", lambda: comp.solve(prob, verify=False)))
+    runs += [(label, (lambda fo=fo: fo.solve(prob))) for label, _, fo, _, _ in built]
+    times = {name: ([], []) for name, _ in runs}
+    last = {}
+    for _ in range(reps):
+        for name, fn in runs:
+            w, c, last[name] = timed(fn, 1)
+            times[name][0].append(w)
+            times[name][1].append(c)
+    med2 = {name: (statistics.median(a), statistics.median(b)) for name, (a, b) in times.items()}
+    ri = last["Ipopt"]
     ref = ri.kl
+    w, c = med2["Ipopt"]
     print(f"Ipopt (StandupOCP, VM)         build {ib:.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {ri.nit} it, "
-          f"evaluations {ev:.1f} ms, KL {ri.kl:.10f}")
+          f"evaluations {evals_ms(ipopt.solver):.1f} ms, KL {ri.kl:.10f}")
     ipopt.solve(new, warm_start=True, verify=False)                  # the warm solver, built once
     start = ipopt.solve(prob, verify=False).extra["w"]
     w, c, rw = timed(lambda: ipopt.solve(new, warm_start=start, verify=False), reps)
@@ -74,30 +99,21 @@ def main():
         w, c, rm = timed(lambda: ipopt.solve_multistart(prob, starts=8, verify=False, workers=workers), max(3, reps // 2))
         print(f"  8 starts, workers {rm.extra['multistart_workers']}                        {w * 1e3:6.0f} | "
               f"{c * 1e3:6.0f} ms, KL {rm.kl:.10f}")
-    comp = StandupOCP(OCPConfig(compiled="cached"))
     if comp._library is not None:
-        w, c, rc = timed(lambda: comp.solve(prob, verify=False), reps)
+        w, c = med2["Ipopt compiled"]
+        rc = last["Ipopt compiled"]
         print(f"Ipopt, compiled NLP (cache hit)            {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {rc.nit} it, "
               f"evaluations {evals_ms(comp.solver):.1f} ms, KL {rc.kl:.10f}")
     else:
         print(f"Ipopt, compiled NLP: not in the cache ({comp.library_note}; bench/bench_ocp.py --levers --compile)")
-
-    print("fatrop levers (each line adds to the one above unless it says otherwise):")
-    levers = [("flat SX NLP, VM, mu_init 0.1 (fatrop's default)", dict(form="flat", options={"mu_init": 0.1, "linsol_it_ref": True})),
-              ("mapped MX NLP, VM", dict(form="mapped", options={"mu_init": 0.1, "linsol_it_ref": True})),
-              ("mapped, own derivatives compiled to C", dict(compiled="yes", options={"mu_init": 0.1, "linsol_it_ref": True})),
-              ("  + mu_init 5e-3", dict(compiled="yes", options={"linsol_it_ref": True})),
-              ("  + linsol_it_ref false (the default)", dict(compiled="yes")),
-              ("flat SX NLP, VM, the default options (no compiler)", dict(form="flat"))]
+    print("fatrop levers (each line adds to the one above unless it says otherwise; cold solves round-robin with Ipopt's):")
     best = None
-    for label, kw in levers:
-        b0, c0 = time.perf_counter(), time.process_time()
-        fo = FatropOCP(ipopt, **kw)
-        bw, bc = time.perf_counter() - b0, time.process_time() - c0
-        w, c, r = timed(lambda: fo.solve(prob), reps)
+    for label, kw, fo, bw, bc in built:
+        w, c = med2[label]
+        r = last[label]
         note = f", library: {fo.library_note}" if kw.get("compiled") else ""
-        print(f"  {label:47s} build {bw:5.2f} | {bc:5.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms, {r['iterations']} it, "
-              f"evaluations {evals_ms(fo.solver):5.1f} ms, KL {r['kl']:.10f} (dKL {r['kl'] - ref:+.1e}){note}")
+        print(f"  {label:47s} build {bw:5.2f} | {bc:5.2f} s | cold {w * 1e3:6.1f} | {c * 1e3:6.1f} ms (x{med2['Ipopt'][1] / c:.2f} CPU), "
+              f"{r['iterations']} it, evaluations {evals_ms(fo.solver):5.1f} ms, KL {r['kl']:.10f} (dKL {r['kl'] - ref:+.1e}){note}")
         if "(the default)" in label:
             best = fo
     fo = best
