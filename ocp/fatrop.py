@@ -420,18 +420,23 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
     return fo
 
 
-def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool = False, verify: bool = True,
-                 multistart: int = 0, workers: int = 1, seed: int = 0):
+def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
+                 initial_guess=None, multistart: int = 0, workers: int = 1, seed: int = 0):
     """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
-    fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: from
-    the last fatrop solution of this OCP (fatrop takes the primal point only)."""
+    fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: True,
+    from the last fatrop solution of this OCP; or a result's ``extra["w"]`` (Ipopt's or fatrop's:
+    its primal point; fatrop takes no multipliers); ``initial_guess``: a packed decision vector as
+    ``StandupOCP.initial_guess`` returns, for a cold solve."""
     from .collocation import precheck
     precheck(problem)
     fo = fatrop_for(ocp, problem)
     if multistart:
         out = fo.solve_multistart(problem, starts=multistart, workers=workers, seed=seed)
+    elif isinstance(warm_start, dict):
+        parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
+        out = fo.solve_warm(problem, {"x": fo._stage_vector(parts["Xn"], parts["An"])})
     elif warm_start:
         out = fo.solve_warm(problem)
     else:
-        out = fo.solve(problem)
+        out = fo.solve(problem, initial_guess=initial_guess)
     return fo.to_result(problem, out, verify=verify)
