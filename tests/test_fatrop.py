@@ -112,14 +112,15 @@ def test_refuses_a_structure_it_does_not_take_and_names_it(config, objective, wo
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-def test_compiled_library_equals_the_virtual_machine(cohort, ocp, flat, tmp_path, monkeypatch):
+def test_compiled_library_equals_the_virtual_machine(cohort, tmp_path, monkeypatch):
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
     problem = _problems(cohort)["cohort"]
-    lib = FatropOCP(ocp, compiled="yes")
+    o = StandupOCP(OCPConfig(n_intervals=30))            # N = 30: compiles in about a second
+    lib = FatropOCP(o, compiled="yes")
     assert lib.library_note == "built" and lib._library.stat().st_size < 1_000_000
-    again = FatropOCP(ocp, compiled="cached")
+    again = FatropOCP(o, compiled="cached")
     assert again.library_note == "hit"
-    a, b = flat.solve(problem), again.solve(problem)
+    a, b = FatropOCP(o).solve(problem), again.solve(problem)
     assert b["success"] and b["iterations"] == a["iterations"]
     assert abs(a["kl"] - b["kl"]) < 1e-9 and np.max(np.abs(a["w"] - b["w"])) < 1e-6
 
