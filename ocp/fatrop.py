@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .collocation import StandupOCP, _ZMP_SCALE
+from .kl import kl_divergence, trapezoid_weights
 from .problem import ProblemError, StandupProblem
 from .terms import RewardKL
 
@@ -94,8 +95,9 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
     weight = model.total_mass(pm) * model.gravity(pm)
     reward = StandupOCP._reward_expr(zmp, torque, sup, umax, pk[1], half)
     target = pk[0]
-    # ocp.kl's generalised integrand p log(p / q) - p + q at this point, times its trapezoid weight
-    point_kl = pk[2] * (target * ca.log(target / reward) - target + reward)
+    # ocp.kl's generalised integrand at this point, times its trapezoid weight: kl_divergence over two
+    # samples at s = 0 and 2 (trapezoid weights 1 and 1), the second with p = q = 1, which adds 0
+    point_kl = pk[2] * kl_divergence(ca.vertcat(target, 1), ca.vertcat(reward, 1), np.array([0.0, 2.0]), "generalised")
     path = ca.vertcat(torque, zmp / _ZMP_SCALE, force[1] / weight)
     h = T / N
     thd1 = thd + h / 2 * (a + u)
@@ -176,9 +178,7 @@ class FatropOCP:
         o, n, N = self.ocp, self._n, self._N
         cfg = o.config
         ds = np.diff(cfg.point_s())
-        wq = np.zeros(N + 1)                           # ocp.kl's trapezoid weights over the points
-        wq[:-1] += ds / 2
-        wq[1:] += ds / 2
+        wq = trapezoid_weights(cfg.point_s())          # ocp.kl's weights over the points
         rs = np.r_[cfg.regularisation / ds, 0.0]
         # StandupOCP.parameters' layout: target (K), model (n_params), support (2), u_max (n), w_zmp (K),
         # factor, term weights, then the terms' own values (none for RewardKL)
