@@ -297,11 +297,10 @@ class FatropOCP:
         return self._pool[i - 1]
 
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0, seed: int = 0,
-                         workers: int = 1) -> dict:
+                         workers: int = 0) -> dict:
         """StandupOCP.solve_multistart's starting points (the minimum-jerk guess and ``starts - 1``
         seeded bumps, :meth:`StandupOCP.initial_guess`), solved by fatrop on ``workers`` threads (0:
-        one per CPU core, at most ``starts``; default 1: two threads took longer than one on the
-        2-core machine, docs/solvers.md); the successful solution of lowest KL (else the first
+        one per CPU core, at most ``starts``; CasADi releases the GIL in a fatrop call); the successful solution of lowest KL (else the first
         start's), with every start's outcome in ``"multistart"`` and the whole call's wall time."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
@@ -421,7 +420,7 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
 
 
 def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
-                 initial_guess=None, multistart: int = 0, workers: int = 1, seed: int = 0):
+                 initial_guess=None, multistart: int = 0, workers: int = 0, seed: int = 0):
     """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
     fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: True,
     from the last fatrop solution of this OCP; or a result's ``extra["w"]`` (Ipopt's or fatrop's:

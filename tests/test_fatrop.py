@@ -137,3 +137,17 @@ def test_without_a_c_compiler_it_runs_in_the_virtual_machine(cohort, tmp_path, m
     ref = o.solve(problem, verify=False)
     assert res.success and res.extra["solver"] == "fatrop" and abs(res.kl - ref.kl) < 1e-6
     assert not list(tmp_path.glob("*.so"))
+
+
+def test_multistart_threads_equal_serial_and_keep_the_best(cohort):
+    o = StandupOCP(OCPConfig(n_intervals=30))
+    fo = FatropOCP(o)
+    problem = _problems(cohort)["cohort"]
+    serial = fo.solve_multistart(problem, starts=3, workers=1)
+    threaded = fo.solve_multistart(problem, starts=3, workers=2)
+    assert threaded["multistart_workers"] == 2
+    assert [r["kl"] for r in serial["multistart"]] == [r["kl"] for r in threaded["multistart"]]
+    ok = [r["kl"] for r in serial["multistart"] if r["success"]]
+    assert ok and serial["kl"] == min(ok) and serial["success"]
+    ipopt = o.solve_multistart(problem, starts=3, verify=False, workers=1)
+    assert abs(serial["kl"] - ipopt.kl) < 1e-6
