@@ -15,7 +15,7 @@ over the points; the jerk regularisation couples x_k and u_k only) and the path 
 (torques, ZMP, contact) are stage-wise: one small SX function of (x_k, u_k) per stage
 (:func:`stage_functions`), the NLP built from it in one of two forms:
 
-``mapped`` (default)  an MX NLP over the stage function mapped over the N stages (plus the terminal
+``mapped``            an MX NLP over the stage function mapped over the N stages (plus the terminal
                       point); compiled (``compiled="yes"``), its derivative functions are written
                       from the stage function's own (``ocp/fatrop_lib.py``: 0.53 MB of C, 2-3 s to
                       compile, cached on disk); in CasADi's virtual machine it is slower than flat;
@@ -112,17 +112,19 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
 class FatropOCP:
     """fatrop on ``ocp``'s default-structure problem (see the module's docstring).
 
-    ``form``: "mapped" (default) or "flat"; ``compiled``: "no" (CasADi's virtual machine), "yes"
+    ``form``: "mapped" or "flat" (default: mapped when compiled, else flat, the faster in the
+    virtual machine); ``compiled``: "no" (CasADi's virtual machine), "yes"
     (the mapped NLP's functions compiled to C, cached on disk, :func:`ocp.fatrop_lib.compiled_library`;
     without a C compiler the virtual machine, ``library_note`` says why), "cached" (only if
     cached); ``options``: fatrop's own, over :data:`DEFAULT_OPTIONS`; ``structure``: "manual"
     (the stage dimensions given) or "auto" (CasADi detects them)."""
 
-    def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str = "mapped",
+    def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str | None = None,
                  compiled: str = "no", cache_dir=None, structure: str = "manual"):
         why = supported(ocp)
         if why:
             raise ProblemError(f"FatropOCP: not supported: {why}")
+        form = form or ("flat" if compiled == "no" else "mapped")
         if form not in ("mapped", "flat"):
             raise ValueError(f"form = {form!r}: use 'mapped' or 'flat'")
         if compiled not in ("no", "yes", "cached"):
@@ -414,7 +416,7 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
             fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir)
             if fo._library is None:
                 fo = None
-        fo = fo or FatropOCP(ocp, form="flat")
+        fo = fo or FatropOCP(ocp)
         kept[key] = fo
     return fo
 

@@ -29,7 +29,7 @@ def ocp():
 
 @pytest.fixture(scope="module")
 def flat(ocp):
-    return FatropOCP(ocp)          # the mapped form in the virtual machine
+    return FatropOCP(ocp)          # the flat form in the virtual machine
 
 
 def _problems(cohort):
@@ -141,7 +141,7 @@ def test_without_a_c_compiler_it_runs_in_the_virtual_machine(cohort, tmp_path, m
 
 def test_multistart_threads_equal_serial_and_keep_the_best(cohort):
     o = StandupOCP(OCPConfig(n_intervals=30))
-    fo = FatropOCP(o)
+    fo = FatropOCP(o, form="mapped")                 # the mapped form in the virtual machine
     problem = _problems(cohort)["cohort"]
     serial = fo.solve_multistart(problem, starts=3, workers=1)
     threaded = fo.solve_multistart(problem, starts=3, workers=2)
