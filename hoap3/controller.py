@@ -18,6 +18,7 @@ import math
 import operator
 import re
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +33,8 @@ from .robot import Robot, load_robot
 
 __all__ = ["CONTROLLER_DIR", "write_trajectory_blob", "trajectory_blob", "default_config", "Controller",
            "FAULTS", "SC_STATES", "ScConfig", "ScDiagnostics", "MAX_SAMPLES", "joint_ranges_counts",
-           "error_name", "load_trajectory_blob", "BlobError", "binding", "Binding", "sagittal_order"]
+           "error_name", "load_trajectory_blob", "BlobError", "binding", "Binding", "sagittal_order",
+           "ScCalibration", "fsr_calibration", "blob_checksum"]
 
 CONTROLLER_DIR = Path(__file__).resolve().parent / "controller"
 FAULTS = {0: "none", 1: "sensor NaN", 2: "sensor range", 3: "sensor stale", 4: "encoder range", 5: "tracking",
@@ -71,10 +73,12 @@ def _model(model) -> Model:
     return Model.load(DEFAULT_MODEL if model is None else model)
 
 
-def _fnv1a(data: bytes, h: int = 2166136261) -> int:
-    for b in data:
-        h = ((h ^ b) * 16777619) & 0xFFFFFFFF
-    return h
+def blob_checksum(blob) -> int:
+    """The checksum a trajectory blob carries at ``SC_BLOB_AT_CHECKSUM``: CRC-32 (zlib's, as
+    standup_controller.c's ``crc32_update``) of the header before it, then of the samples.  ``blob``:
+    bytes, bytearray or memoryview of a whole blob (its checksum field is not read)."""
+    mv = memoryview(blob)
+    return zlib.crc32(mv[HEADER:], zlib.crc32(mv[:_H["SC_BLOB_AT_CHECKSUM"]]))
 
 
 def _finite_array(name, a, shape) -> np.ndarray:
@@ -94,7 +98,7 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model=None, model_hash: str | None
     """Resample (q, qd, qdd)(t) every ``dt`` seconds (from t = 0, linear interpolation) into the
     controller's checked binary format (standup_controller.h: magic, count, sizes, dt, the model
     hash's first 16 characters, the model's NQ, then n x (q[NQ], qd[NQ], qdd[NQ]) little-endian
-    doubles, and an FNV-1a checksum over all of it).
+    doubles, and a CRC-32 checksum over all of it: :func:`blob_checksum`).
 
     ``model``: the :class:`derive.Model` (or name) the plan is for (default: the default model); a
     controller built for another refuses the blob.  ``model_hash`` overrides the hash written (tests).
@@ -148,9 +152,9 @@ def trajectory_blob(t, q, qd, qdd, dt: float, model=None, model_hash: str | None
     head[_H["SC_BLOB_AT_HASH"]:_H["SC_BLOB_AT_HASH"] + 16] = model_hash[:16].encode()
     struct.pack_into("<I", head, _H["SC_BLOB_AT_HEADER_BYTES"], HEADER)
     struct.pack_into("<I", head, _H["SC_BLOB_AT_NQ"], nq)
-    at = _H["SC_BLOB_AT_CHECKSUM"]
-    struct.pack_into("<I", head, at, _fnv1a(payload, _fnv1a(bytes(head[:at]))))
-    return bytes(head) + payload
+    blob = bytearray(head + payload)
+    struct.pack_into("<I", blob, _H["SC_BLOB_AT_CHECKSUM"], blob_checksum(blob))
+    return bytes(blob)
 
 
 def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model=None, model_hash=None) -> Path:
@@ -162,6 +166,9 @@ def write_trajectory_blob(path, t, q, qd, qdd, dt: float = 0.001, model=None, mo
 
 
 class ScCalibration(ctypes.Structure):
+    """The C ``sc_fsr_calibration`` of one foot (standup_controller.h): polynomial coefficients a, b, c
+    of the four FSRs, L of the force, the sensor geometry LX, LY, MX, MY [m], kgf and the force
+    threshold; made by :func:`fsr_calibration`."""
     _fields_ = [("a", ctypes.c_double * 4), ("b", ctypes.c_double * 4), ("c", ctypes.c_double * 4),
                 ("L", ctypes.c_double * 3), ("LX", ctypes.c_double), ("LY", ctypes.c_double),
                 ("MX", ctypes.c_double), ("MY", ctypes.c_double), ("kgf", ctypes.c_double),
@@ -268,7 +275,9 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _cal(foot: str) -> ScCalibration:
+def fsr_calibration(foot: str) -> ScCalibration:
+    """The controller's ``sc_fsr_calibration`` record of one foot (``left`` or ``right``) from
+    ``hoap3/fsr.toml`` (lengths in metres), as ``sc_config`` and the C loops (sim/c) take it."""
     c = load_calibration(foot)
     return ScCalibration((ctypes.c_double * 4)(*c.a), (ctypes.c_double * 4)(*c.b), (ctypes.c_double * 4)(*c.c),
                          (ctypes.c_double * 3)(*c.L), c.LX, c.LY, c.MX, c.MY, c.kgf, c.threshold)
@@ -354,7 +363,7 @@ def default_config(model=None, params=None, robot: Robot | None = None, period_s
                    v["tracking_limit_deg"], v["stale_time_s"], fsr[0], fsr[1], _ANY_RANGE,
                    (i32 * ns)(*sm.columns.ravel().tolist()), (i32 * ns)(*sm.offset.ravel().tolist()),
                    (d * ns)(*sm.counts_per_deg.ravel().tolist()), (i32 * ns)(*sm.lo.ravel().tolist()),
-                   (i32 * ns)(*sm.hi.ravel().tolist()), _cal("right"), _cal("left"), v["start_blend_s"])
+                   (i32 * ns)(*sm.hi.ravel().tolist()), fsr_calibration("right"), fsr_calibration("left"), v["start_blend_s"])
     rc = b.lib.sc_check_config(ctypes.byref(cfg))
     if rc != 0:
         field = error_name(rc, model)
@@ -430,6 +439,9 @@ def _load(b: Binding, blob: bytes, period_s: float, model_hash, traj) -> None:
         extra = {-7: f" (the controller's period is {period_s} s)",
                  -11: f" (the controller is built for {b.model.name}, {b.nq} joints)",
                  -3: f" (the controller is built for {b.model.name}, hash {b.model.hash[:16]})"}.get(rc, "")
+        if rc == -2 and blob[:6] == MAGIC[:6]:
+            extra = (f" (it is {blob[:8].decode('ascii', 'replace')}, an older or newer format: write it again with "
+                     "this version, e.g. standup export)")
         raise BlobError(rc, f"trajectory blob refused: {error_name(rc, b.model)}{extra}")
 
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hoap3.userfiles import read_user_text
+
 from .pipeline import InputError
 
 __all__ = ["run_dir", "load_results", "load_trajectory", "load_problem"]
@@ -31,16 +33,7 @@ def load_results(run: Path, required: bool = True) -> dict | None:
         if required:
             raise InputError(f"{run} is not a run folder (no results.json)")
         return None
-    try:
-        text = path.read_text(encoding="utf-8")
-    except IsADirectoryError:
-        raise InputError(f"{path}: a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text (binary?)") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if not text.strip():
-        raise InputError(f"{path}: empty file")
+    text = read_user_text(path, "results file (JSON)", InputError, empty_ok=False)
     try:
         res = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -55,6 +48,14 @@ def load_results(run: Path, required: bool = True) -> dict | None:
             got = check.get("passed") if isinstance(check, dict) else check
             raise InputError(f"{path}: checks.{name}.passed must be true or false, got {got!r}")
     return res
+
+
+def identification_fit(ident: dict) -> dict:
+    """The identified fit in results.json's ``identification`` (``ls.as_dict()``: its ``method``, the
+    parameters, the RMSE...): the key ``fit``, whatever the method; results of earlier versions stored
+    it as ``least_squares``, also for ``--method de``.  {} if there is none."""
+    fit = ident.get("fit", ident.get("least_squares")) if isinstance(ident, dict) else None
+    return fit if isinstance(fit, dict) else {}
 
 
 def _vector(path, res, key, n, positive=False, increasing=False):

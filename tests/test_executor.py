@@ -100,7 +100,12 @@ def test_a_worker_that_dies_is_reported(executors, kind):
     ex = executors[kind]
     with pytest.raises(WorkerDied, match="died") as err:
         ex.map(die_on_three, list(range(6)))
-    assert "3" in str(err.value)
+    msg = str(err.value)
+    # the items named are those that may have killed it: item 3 among them, the finished ones not
+    named = msg.split("items ", 1)[1].split(" (first")[0]
+    spans = [tuple(int(v) for v in part.split("-")) for part in named.replace(" and", "").split(", ")
+             if part[0].isdigit() and "more" not in part]
+    assert any(sp[0] <= 3 <= sp[-1] for sp in spans), msg
     time.sleep(0.5 if kind == "dask" else 0)           # the nanny restarts the worker
     assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
 
@@ -250,3 +255,24 @@ def test_identification_bootstrap_is_equal_on_every_executor(executors):
     assert serial["n"] == 3 and all(v > 0 for v in serial["std"].values())
     for kind in ("processes", "dask"):
         assert bootstrap(data, theta, n=3, seed=4, map=executors[kind].map) == serial, kind
+
+
+def test_worker_count_capped_by_the_tasks_and_refused_above_the_machines_limit(monkeypatch):
+    """At most MAX_WORKERS_PER_CORE (4) local processes per core, else a ValueError naming the count
+    and the limit; a map starts no more processes than it has chunks (3 items: 3 processes of 8)."""
+    from standup import executor as exm
+    monkeypatch.setattr(exm, "default_workers", lambda: 2)
+    assert exm.max_local_workers() == 8
+    with pytest.raises(ValueError, match=r"^workers = 9: more local worker processes than this machine can use "
+                                         r"\(at most 8: 4 per core, 2 cores here; 0: one per core\)"):
+        Executor(workers=9)
+    with pytest.raises(ValueError, match=r"^--workers 1000: more local"):
+        exm.check_workers(1000, "--workers")
+    with pytest.raises(ValueError, match=r"^workers = True: an integer >= 0"):
+        exm.check_workers(True)
+    assert exm.check_workers(8) == 8 and exm.check_workers(0) == 0 and exm.check_workers(None) == 0
+    with Executor(workers=8) as ex:
+        assert ex.describe() == "8 local processes"
+        assert ex.describe(3) == "3 local processes (one per task; 8 allowed)" and ex.describe(1) == "1 local process (one per task; 8 allowed)"
+        assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
+        assert 1 <= len(ex._pool._processes) <= 3            # processes start on demand, one per chunk at most
