@@ -3,7 +3,8 @@
 The NLP of :class:`ocp.collocation.StandupOCP` is a sum of pieces that each see a few variables:
 
 * at every point k, the objective's reward-KL integrand (the separable variants, ``ocp.kl.SEPARABLE``),
-  a ``Tracking`` term's integrand (reference over normalised time) and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
+  the ``Tracking`` and ``ControlEffort`` integrands (over time t: times T, then one of z_k's
+  variables) and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
   of that point's relative angles, rates and accelerations (and its lifted torques and ZMP, its chair
   force): z_k;
 * over every interval i, the collocation defects and the regularisation are functions of its nodes'
@@ -30,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from .kl import SEPARABLE, kl_integrand, trapezoid_weights
-from .terms import RewardKL, Tracking, quadrature_weights
+from .terms import ControlEffort, RewardKL, Tracking, quadrature_weights
 
 __all__ = ["unsupported", "Blocks", "derivative_functions"]
 
@@ -40,10 +41,10 @@ def unsupported(ocp, objective, constraints) -> str | None:
     if constraints:
         return "user path constraints"
     for t in objective:
-        if isinstance(t, Tracking) and t.time_base == "s":
+        if isinstance(t, (Tracking, ControlEffort)):
             continue
         if not isinstance(t, RewardKL):
-            return f"objective term {t.label}" + (" (a reference in time t)" if isinstance(t, Tracking) else "")
+            return f"objective term {t.label}"
         if (t.variant or ocp.config.kl_variant) not in SEPARABLE:
             return f"KL variant {t.variant or ocp.config.kl_variant!r} (not separable over the points)"
     return None
@@ -89,7 +90,10 @@ class Blocks:
         nt, n_par = len(objective), model.n_params
 
         # --- one point: z = (theta, theta', theta'' [, lifted U, ZMP] [, chair force]) ------------------
-        nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0)
+        # the duration T too where a term integrates over time (ControlEffort, Tracking over t)
+        timed = any(isinstance(t, ControlEffort) or (isinstance(t, Tracking) and t.time_base == "t")
+                    for t in objective)
+        nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0) + (1 if timed else 0)
         z = self.z = ca.SX.sym("z", nzp)
         # its parameters: target, w_zmp, quadrature weight, params, support, u_max, factor, term weights
         # the terms' own numbers at a point: a Tracking term's reference (n) and joint weights (n)
@@ -100,6 +104,7 @@ class Blocks:
         Uv, Zv = (z[j:j + n], z[j + n]) if lifted else (ca.SX.zeros(n, 1), ca.SX.zeros(1, 1))
         j += n + 1 if lifted else 0
         Fs = z[j:j + 2] if chair else ca.SX.zeros(2, 1)
+        T_pt = z[nzp - 1] if timed else None
         target, wz, qw = pp[0], pp[1], pp[2]
         p_model = pp[3:3 + n_par]
         q = 3 + n_par
@@ -119,9 +124,11 @@ class Blocks:
         own = q + 4 + n + nt
         obj = ca.SX(0)
         for k_t, t in enumerate(objective):
-            if isinstance(t, Tracking):           # int sum_i w_i (theta_i - ref_i)^2 ds (Tracking.expression)
+            if isinstance(t, Tracking):           # int sum_i w_i (theta_i - ref_i)^2 ds or dt (Tracking.expression)
                 ref, wj = pp[own:own + n], pp[own + n:own + 2 * n]
-                obj = obj + weights[k_t] * qw_s * ca.dot(wj, (th - ref) ** 2)
+                obj = obj + weights[k_t] * qw_s * ca.dot(wj, (th - ref) ** 2) * (T_pt if t.time_base == "t" else 1)
+            elif isinstance(t, ControlEffort):    # int sum_i (u_i / u_max,i)^2 dt (ControlEffort.expression)
+                obj = obj + weights[k_t] * qw_s * T_pt * ca.sumsqr(U / umax)
             else:
                 obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
             own += n_own[k_t]
@@ -142,6 +149,8 @@ class Blocks:
                 idx += list(off["Uv"] + n * k + np.arange(n)) + [off["Zv"] + k]
             if chair:
                 idx += list(off["Fs"] + 2 * k + np.arange(2))
+            if timed:
+                idx += [off["T"]]
             zi[:, k] = idx
             r = []
             for g, m in groups:

@@ -180,7 +180,8 @@ def test_compiled_is_the_default_and_the_environment_overrides_it(monkeypatch):
 @pytest.mark.parametrize("kw", [dict(), dict(transcription="hermite_simpson"), dict(lifted=True), dict(chair=True),
                                 dict(free_time=True, chair=True, lifted=True, transcription="hermite_simpson"),
                                 dict(model="hoap3seg"), dict(tracking=True),
-                                dict(tracking=True, transcription="hermite_simpson", chair=True)])
+                                dict(tracking=True, transcription="hermite_simpson", chair=True),
+                                dict(effort=True, free_time=True), dict(effort=True, transcription="hermite_simpson")])
 def test_assembled_derivatives_equal_casadis_own(kw):
     """ocp/separable.py's f, g, gradient, Jacobian and Lagrangian Hessian (one point's and one interval's
     SX derivatives, scattered) against CasADi's AD of the flat scalar graph, at a perturbed point and
@@ -196,6 +197,13 @@ def test_assembled_derivatives_equal_casadis_own(kw):
         ref = np.column_stack([np.linspace(0.3, 0.0, 5), np.linspace(-1.5, 0.0, 5), np.linspace(1.2, 0.1, 5)])
         prob = prob.with_(objective=(RewardKL(), Tracking(theta_ref=ref, s_ref=np.linspace(0, 1, 5),
                                                           joint_weights=(1.0, 2.0, 0.5), weight=0.3)))
+    if kw.pop("effort", False):                      # terms integrated over time t: T is a point's variable too
+        from ocp.terms import ControlEffort, RewardKL, Tracking
+        ref = np.column_stack([np.linspace(0.3, 0.0, 5), np.linspace(-1.5, 0.0, 5), np.linspace(1.2, 0.1, 5)])
+        terms = (RewardKL(), ControlEffort(weight=0.2))
+        if not kw.get("free_time"):
+            terms += (Tracking(theta_ref=ref, t_ref=np.linspace(0, prob.duration, 5), weight=0.1),)
+        prob = prob.with_(objective=terms)
     o = StandupOCP.for_problem(prob, OCPConfig(n_intervals=5, compiled="no", **kw))
     fns = derivative_functions(o, o._terms)
     nlp, mine = o._nlp, fns["nlp"]
