@@ -316,7 +316,7 @@ class StandupOCP:
                                      f"point by point (not {why})")
                 self.build_time = time.perf_counter() - t0
                 return
-            blocks = Blocks(self, objective)
+            blocks = Blocks(self, objective, constraints)
 
             def generate():
                 fns = blocks.functions()                 # the same f and g, as maps of one point's functions

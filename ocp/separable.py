@@ -3,8 +3,8 @@
 The NLP of :class:`ocp.collocation.StandupOCP` is a sum of pieces that each see a few variables:
 
 * at every point k, the objective's reward-KL integrand (the separable variants, ``ocp.kl.SEPARABLE``),
-  the ``Tracking`` and ``ControlEffort`` integrands (over time t: times T, then one of z_k's
-  variables) and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
+  the ``Tracking``, ``ControlEffort`` and ``Expression`` integrands (over time t, or seeing t:
+  T is then one of z_k's variables), the rows of the user's path constraints and the nonlinear rows (torques, ZMP, contact, the lifted rows, the chair's hip rows) are functions
   of that point's relative angles, rates and accelerations (and its lifted torques and ZMP, its chair
   force): z_k;
 * over every interval i, the collocation defects and the regularisation are functions of its nodes'
@@ -20,8 +20,8 @@ interval's code in a loop: a few hundred kB, compiled in seconds (``ocp/cache.py
 15 MB of the flat graph's Hessian.
 
 Used for the compiled NLP (``OCPConfig.compiled``) when the structure allows it (:func:`unsupported`
-says why not: other objective terms or user constraints, not written per point yet); otherwise the OCP
-runs its scalar graph in CasADi's virtual machine.
+says why not: the ``normalised`` KL, whose normalisations couple all points); otherwise the OCP runs
+its scalar graph in CasADi's virtual machine.
 """
 from __future__ import annotations
 
@@ -31,17 +31,15 @@ import casadi as ca
 import numpy as np
 
 from .kl import SEPARABLE, kl_integrand, trapezoid_weights
-from .terms import ControlEffort, RewardKL, Tracking, quadrature_weights
+from .terms import ControlEffort, Expression, RewardKL, Tracking, point_function, quadrature_weights
 
 __all__ = ["unsupported", "Blocks", "derivative_functions"]
 
 
 def unsupported(ocp, objective, constraints) -> str | None:
     """Why the Hessian cannot be assembled point by point for this structure (None: it can)."""
-    if constraints:
-        return "user path constraints"
     for t in objective:
-        if isinstance(t, (Tracking, ControlEffort)):
+        if isinstance(t, (Tracking, ControlEffort, Expression)):
             continue
         if not isinstance(t, RewardKL):
             return f"objective term {t.label}"
@@ -77,7 +75,7 @@ class Blocks:
     set) as SX expressions, and where their variables and rows sit in the NLP: cheap to make
     (tens of ms), and all that the compiled library depends on (:meth:`key_parts`)."""
 
-    def __init__(self, ocp, objective):
+    def __init__(self, ocp, objective, constraints=()):
         model, cfg = ocp.model, ocp.config
         n, N, K = model.n, cfg.n_intervals, cfg.n_points
         nx = 2 * n
@@ -90,15 +88,15 @@ class Blocks:
         nt, n_par = len(objective), model.n_params
 
         # --- one point: z = (theta, theta', theta'' [, lifted U, ZMP] [, chair force]) ------------------
-        # the duration T too where a term integrates over time (ControlEffort, Tracking over t)
-        timed = any(isinstance(t, ControlEffort) or (isinstance(t, Tracking) and t.time_base == "t")
-                    for t in objective)
+        # the duration T too where a term integrates over time or a user's function sees t
+        timed = bool(constraints) or any(isinstance(t, (ControlEffort, Expression)) or
+                                         (isinstance(t, Tracking) and t.time_base == "t") for t in objective)
         nzp = 3 * n + (n + 1 if lifted else 0) + (2 if chair else 0) + (1 if timed else 0)
         z = self.z = ca.SX.sym("z", nzp)
         # its parameters: target, w_zmp, quadrature weight, params, support, u_max, factor, term weights
         # the terms' own numbers at a point: a Tracking term's reference (n) and joint weights (n)
         n_own = [2 * n if isinstance(t, Tracking) else 0 for t in objective]
-        pp = self.pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt + 1 + sum(n_own))
+        pp = self.pp = ca.SX.sym("pp", 3 + n_par + 2 + n + 1 + nt + 3 + sum(n_own))
         th, thd, thdd = z[0:n], z[n:2 * n], z[2 * n:3 * n]
         j = 3 * n
         Uv, Zv = (z[j:j + n], z[j + n]) if lifted else (ca.SX.zeros(n, 1), ca.SX.zeros(1, 1))
@@ -109,8 +107,14 @@ class Blocks:
         p_model = pp[3:3 + n_par]
         q = 3 + n_par
         support, umax, half, weights = pp[q:q + 2], pp[q + 2:q + 2 + n], pp[q + 2 + n], pp[q + 3 + n:q + 3 + n + nt]
+        Qa, QDa, Aa = ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, thdd)     # absolute q, q', q''
         U, zmp, fz, reward, g_lift_u, g_lift_z, _, _, x_hip, z_hip = ocp._point_quantities(
-            ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, thdd), p_model, umax, support, wz, half, Uv, Zv, Fs)
+            Qa, QDa, Aa, p_model, umax, support, wz, half, Uv, Zv, Fs)
+        qw_s, s_k, end_k = pp[q + 3 + n + nt], pp[q + 4 + n + nt], pp[q + 5 + n + nt]   # quadrature weight, s, last?
+        t_k = s_k * T_pt if timed else None
+
+        def user(fn, name):                       # a user's fn(t, q, qd, qdd, u, zmp) at this point
+            return point_function(fn, n, name)(t_k, Qa, QDa, Aa, U, zmp)
         weight = model.total_mass(p_model) * model.gravity(p_model)
         rows = ocp._point_rows(U, zmp, fz, weight, g_lift_u, g_lift_z, x_hip, z_hip)
         groups = [("torque", n), ("zmp", 1), ("contact", 1)] + ([("lifted_u", n), ("lifted_z", 1)] if lifted else []) \
@@ -119,9 +123,11 @@ class Blocks:
             mu = cfg.friction
             rows["friction_a"], rows["friction_b"] = Fs[0] - mu * Fs[1], -Fs[0] - mu * Fs[1]
             groups += [("friction_a", 1), ("friction_b", 1)]
+        for c in constraints:                     # the user's path constraints: m rows at every point
+            rows[f"user:{c.name}"] = user(c.fn, c.name)
+            groups.append((f"user:{c.name}", rows[f"user:{c.name}"].shape[0]))
         self.r_pt = ca.vertcat(*[ca.vec(rows[g]) for g, _ in groups])
-        qw_s = pp[q + 3 + n + nt]                 # the transcription's quadrature weight (Points.integral_ds)
-        own = q + 4 + n + nt
+        own = q + 6 + n + nt
         obj = ca.SX(0)
         for k_t, t in enumerate(objective):
             if isinstance(t, Tracking):           # int sum_i w_i (theta_i - ref_i)^2 ds or dt (Tracking.expression)
@@ -129,6 +135,9 @@ class Blocks:
                 obj = obj + weights[k_t] * qw_s * ca.dot(wj, (th - ref) ** 2) * (T_pt if t.time_base == "t" else 1)
             elif isinstance(t, ControlEffort):    # int sum_i (u_i / u_max,i)^2 dt (ControlEffort.expression)
                 obj = obj + weights[k_t] * qw_s * T_pt * ca.sumsqr(U / umax)
+            elif isinstance(t, Expression):       # int fn dt, or fn at the end point (Expression.expression)
+                val = user(t.fn, t.name)
+                obj = obj + weights[k_t] * (end_k * val if t.over == "end" else qw_s * T_pt * val)
             else:
                 obj = obj + weights[k_t] * qw * kl_integrand(target, reward[0, 0], t.variant or cfg.kl_variant)
             own += n_own[k_t]
@@ -195,6 +204,7 @@ class Blocks:
         # the NLP parameters of each point (StandupOCP.parameters' order): offsets of its groups
         self.po = np.cumsum([0, K, n_par, 2, n, K, 1, nt])
         self.qw_s = quadrature_weights(ocp._s, cfg.transcription)
+        self.s_end = np.vstack([ocp._s, np.arange(K) == K - 1]).astype(float)    # s and "the end point" per point
         # where each Tracking term's numbers sit in p (after the weights: the terms' values in order)
         self.own, off_v = [], self.po[-1]
         for t in objective:
@@ -208,7 +218,8 @@ class Blocks:
         places of their variables and rows, the numbers built in, this module's code."""
         pt = ca.Function("point", [self.z, self.pp], [self.obj, self.r_pt])
         iv = ca.Function("interval", [self.zv, self.inv_ds], [self.reg, self.d])
-        arrays = (self.zi, self.ri, self.zvi, self.rvi, self.inv, self.qw, self.po, self.qw_s, np.array(self.own, dtype=int),
+        arrays = (self.zi, self.ri, self.zvi, self.rvi, self.inv, self.qw, self.po, self.qw_s, self.s_end,
+                  np.array(self.own, dtype=int),
                   np.array([self.nw, self.ng, self.np]))
         return [pt.serialize(), iv.serialize(), *(np.ascontiguousarray(a).tobytes() for a in arrays),
                 Path(__file__).read_text()]
@@ -243,7 +254,7 @@ class Blocks:
         P_pt = ca.vertcat(ca.reshape(p[po[0]:po[1]], 1, K), ca.reshape(p[po[4]:po[5]], 1, K), ca.DM(self.qw).T,
                           ca.repmat(ca.vertcat(p[po[1]:po[2]], p[po[2]:po[3]], p[po[3]:po[4]], p[po[5]:po[6]],
                                                p[po[6]:po[7]]), 1, K),
-                          ca.DM(self.qw_s).T,
+                          ca.DM(self.qw_s).T, ca.DM(self.s_end),
                           *[ca.vertcat(ca.reshape(p[o:o + m * K], m, K), ca.repmat(p[o + m * K:o + m * K + m], 1, K))
                             for o, m in self.own])
         Zp = ca.reshape(x[zi.T.ravel().tolist()], zi.shape[0], K)
@@ -286,6 +297,7 @@ class Blocks:
                 "hess_lag": hess}
 
 
-def derivative_functions(ocp, objective) -> dict:
-    """:meth:`Blocks.functions` of ``ocp``'s NLP."""
-    return Blocks(ocp, objective).functions()
+def derivative_functions(ocp, objective=None, constraints=None) -> dict:
+    """:meth:`Blocks.functions` of ``ocp``'s NLP (its built objective terms and constraints by default)."""
+    return Blocks(ocp, ocp._terms if objective is None else objective,
+                  ocp._constraints if constraints is None else constraints).functions()

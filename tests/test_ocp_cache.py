@@ -181,7 +181,8 @@ def test_compiled_is_the_default_and_the_environment_overrides_it(monkeypatch):
                                 dict(free_time=True, chair=True, lifted=True, transcription="hermite_simpson"),
                                 dict(model="hoap3seg"), dict(tracking=True),
                                 dict(tracking=True, transcription="hermite_simpson", chair=True),
-                                dict(effort=True, free_time=True), dict(effort=True, transcription="hermite_simpson")])
+                                dict(effort=True, free_time=True), dict(effort=True, transcription="hermite_simpson"),
+                                dict(user=True), dict(user=True, chair=True, free_time=True, transcription="hermite_simpson")])
 def test_assembled_derivatives_equal_casadis_own(kw):
     """ocp/separable.py's f, g, gradient, Jacobian and Lagrangian Hessian (one point's and one interval's
     SX derivatives, scattered) against CasADi's AD of the flat scalar graph, at a perturbed point and
@@ -204,6 +205,14 @@ def test_assembled_derivatives_equal_casadis_own(kw):
         if not kw.get("free_time"):
             terms += (Tracking(theta_ref=ref, t_ref=np.linspace(0, prob.duration, 5), weight=0.1),)
         prob = prob.with_(objective=terms)
+    superset = kw.get("user", False)                 # s_k T with s_0 = 0: a structural zero in the flat graph only
+    if kw.pop("user", False):                        # a user's terms and path constraint (functions of t too)
+        from ocp.terms import Expression, PathConstraint, RewardKL
+        prob = prob.with_(
+            objective=(RewardKL(), Expression(fn=lambda t, q, qd, qdd, u, zmp: qd[0] ** 2 + t * zmp, weight=0.3),
+                       Expression(fn=lambda t, q, qd, qdd, u, zmp: (q[2] - q[1]) ** 2, over="end", name="end")),
+            constraints=(PathConstraint(fn=lambda t, q, qd, qdd, u, zmp: ca.vertcat(u[0] * t, ca.sin(q[1]) * qdd[2]),
+                                        lower=-5.0, upper=5.0, name="mine", s_from=0.2),))
     o = StandupOCP.for_problem(prob, OCPConfig(n_intervals=5, compiled="no", **kw))
     fns = derivative_functions(o, o._terms)
     nlp, mine = o._nlp, fns["nlp"]
@@ -223,7 +232,8 @@ def test_assembled_derivatives_equal_casadis_own(kw):
         a, b = fns[name](*args), r(*args)
         a, b = (a, b) if isinstance(a, tuple) else ((a,), (b,))
         for u, v in zip(a, b):
-            assert u.sparsity().nnz() == v.sparsity().nnz() or name == "grad_f", name     # grad: densified
+            if name != "grad_f":                                                       # grad: densified
+                assert u.sparsity().nnz() == v.sparsity().nnz() or (superset and u.sparsity().nnz() > v.sparsity().nnz()), name
             np.testing.assert_allclose(np.array(ca.densify(u)), np.array(ca.densify(v)), rtol=1e-12, atol=1e-13,
                                        err_msg=name)
 
