@@ -65,6 +65,8 @@ class OCPConfig:
     #                                     "no": CasADi's virtual machine.  Default "yes" ($STANDUP_OCP_COMPILED
     #                                     overrides the default); the VM whenever there is no library
     cache_dir: str | None = None        # the compiled NLPs' folder (ocp.cache.cache_dir; $STANDUP_CACHE_DIR wins)
+    solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop: the default structure only, else a
+    #                                     ProblemError naming what it lacks); "auto": fatrop where it applies
 
     def __post_init__(self):
         if self.transcription not in ("trapezoidal", "hermite_simpson"):
@@ -75,6 +77,8 @@ class OCPConfig:
             raise ValueError("regularisation must be >= 0")
         if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
             raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
+        if self.solver not in ("ipopt", "fatrop", "auto"):
+            raise ValueError(f"solver = {self.solver!r}: use 'ipopt', 'fatrop' or 'auto' (fatrop where the structure allows)")
         if self.compiled not in ("no", "yes", "cached"):
             src = f" (from ${ENV_COMPILED})" if self.compiled == os.environ.get(ENV_COMPILED) else ""
             raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
@@ -343,6 +347,18 @@ class StandupOCP:
         self._warm = None
         self.build_time = time.perf_counter() - t0
 
+    def _use_fatrop(self) -> bool:
+        """Whether fatrop solves the current structure (``config.solver``); "fatrop" on a structure it
+        does not take is a ProblemError naming what it lacks."""
+        if self.config.solver == "ipopt":
+            return False
+        from .fatrop import supported
+        why = supported(self)
+        if why is not None and self.config.solver == "fatrop":
+            raise ProblemError(f"solver 'fatrop' takes the default structure only; this OCP has {why} "
+                               f"(use solver = 'ipopt', or 'auto' for fatrop where it applies)")
+        return why is None
+
     @staticmethod
     def solver_options(cfg: OCPConfig, warm: bool = False) -> dict:
         """Ipopt's options: the config's tolerance, iteration cap and print level, then ``cfg.ipopt``.
@@ -577,6 +593,10 @@ class StandupOCP:
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
         precheck(problem)
         self._select(problem)
+        if self._use_fatrop():
+            from .fatrop import solve_fatrop
+            return solve_fatrop(self, problem, verify=verify, multistart=starts, amplitude_deg=amplitude_deg,
+                                seed=seed, workers=self.config.workers if workers is None else workers)
         rng = np.random.default_rng(seed)
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         t0 = time.perf_counter()
@@ -649,9 +669,14 @@ class StandupOCP:
               initial_guess=None) -> StandupResult:
         """Solve ``problem``: cold from a minimum-jerk guess (or ``initial_guess``, a packed decision
         vector as :meth:`initial_guess` returns), or warm (``True``: from this OCP's last successful
-        solution; or a result's ``extra["w"]``: its primal point and multipliers)."""
+        solution; or a result's ``extra["w"]``: its primal point and multipliers).  With
+        ``config.solver`` "fatrop" (or "auto" on the default structure) fatrop solves it
+        (:func:`ocp.fatrop.solve_fatrop`; ``extra["solver"]`` says which solver did)."""
         precheck(problem)
         self._select(problem)
+        if self._use_fatrop():
+            from .fatrop import solve_fatrop
+            return solve_fatrop(self, problem, warm_start=warm_start, verify=verify, initial_guess=initial_guess)
         t0 = time.perf_counter()
         bounds = self._bounds(problem)
         lbx, ubx, lbg, ubg = bounds
@@ -708,7 +733,7 @@ class StandupOCP:
                              stats["return_status"], message, int(stats["iter_count"]),
                              int(stats["n_call_nlp_f"]), wall, T, ev.violations,
                              {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
-                              "build_time_s": self.build_time, "w": warm_point,
+                              "build_time_s": self.build_time, "w": warm_point, "solver": "ipopt",
                               "terms": {t.label: float(v) for t, v in zip(problem.objective, terms.ravel())},
                               **({"seat_force": seat} if seat is not None else {})})
 

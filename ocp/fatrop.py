@@ -422,7 +422,8 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
 
 
 def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
-                 initial_guess=None, multistart: int = 0, workers: int = 0, seed: int = 0):
+                 initial_guess=None, multistart: int = 0, workers: int = 0, seed: int = 0,
+                 amplitude_deg: float = 20.0):
     """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
     fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: True,
     from the last fatrop solution of this OCP; or a result's ``extra["w"]`` (Ipopt's or fatrop's:
@@ -432,7 +433,7 @@ def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | di
     precheck(problem)
     fo = fatrop_for(ocp, problem)
     if multistart:
-        out = fo.solve_multistart(problem, starts=multistart, workers=workers, seed=seed)
+        out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)
     elif isinstance(warm_start, dict):
         parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
         out = fo.solve_warm(problem, {"x": fo._stage_vector(parts["Xn"], parts["An"])})

@@ -104,6 +104,9 @@ SCHEMA: dict[tuple[str, str], Field] = {
     ("ocp", "workers"): _F("int", "multi-start: threads (0: one per CPU core)", lo=0, hi=256),
     ("ocp", "compiled"): _F("choice", "the NLP's functions compiled to C and cached on disk",
                             choices=("no", "yes", "cached")),
+    ("ocp", "solver"): _F("choice", "the NLP solver: ipopt; fatrop (the default structure only: trapezoidal, fixed "
+                          "time, no chair, the reward KL alone); auto (fatrop where it applies, else ipopt)",
+                          choices=("ipopt", "fatrop", "auto")),
     ("ocp", "cache_dir"): _F("str", "folder of the compiled NLPs (empty: $STANDUP_CACHE_DIR or ~/.cache/standup/ocp)"),
     ("ocp", "similarity_weight"): _F("float", "weight of the kinematic-similarity term (0: off; the objective "
                                      "is the reward KL alone)", lo=0),

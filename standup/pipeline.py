@@ -420,7 +420,7 @@ def ocp_config(cfg: dict, verbose: bool = False, **overrides):
               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
               print_level=5 if verbose else 0, workers=o.get("workers", 0),
               compiled=os.environ.get(ENV_COMPILED) or o.get("compiled", "yes"),     # the environment wins, as for cache_dir
-              cache_dir=o.get("cache_dir") or None)
+              cache_dir=o.get("cache_dir") or None, solver=o.get("solver", "ipopt"))
     return OCPConfig(**{**kw, **overrides})
 
 
@@ -430,7 +430,7 @@ def stage_solve(ctx: RunContext, problem):
     cfg = ocp_config(ctx.cfg, verbose=ctx.verbose)
     ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']}, model {problem.model.name})")
     ocp = StandupOCP.for_problem(problem, cfg)
-    ctx.step(f"built in {ocp.build_time:.2f} s; solving with Ipopt"
+    ctx.step(f"built in {ocp.build_time:.2f} s; solving with {'fatrop' if ocp._use_fatrop() else 'Ipopt'}"
              + ("" if cfg.compiled == "no" else f" (compiled NLP library: {ocp.library_note})")
              + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
     res = _solve(ocp, problem, o)

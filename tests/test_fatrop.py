@@ -151,3 +151,22 @@ def test_multistart_threads_equal_serial_and_keep_the_best(cohort):
     assert ok and serial["kl"] == min(ok) and serial["success"]
     ipopt = o.solve_multistart(problem, starts=3, verify=False, workers=1)
     assert abs(serial["kl"] - ipopt.kl) < 1e-6
+
+
+def test_config_solver_routes_solve_and_multistart(cohort, ocp):
+    """OCPConfig(solver=...): "fatrop" solves the default structure with fatrop (to Ipopt's optimum),
+    refuses another structure naming what it lacks; "auto" falls back to Ipopt there."""
+    problem = _problems(cohort)["cohort"]
+    ref = ocp.solve(problem, verify=False)
+    assert ref.extra["solver"] == "ipopt"
+    fo = StandupOCP(OCPConfig(solver="fatrop"))
+    res = fo.solve(problem, verify=False)
+    assert res.extra["solver"] == "fatrop" and res.success and abs(res.kl - ref.kl) < 1e-6
+    ms = fo.solve_multistart(problem, starts=2, verify=False, workers=1)
+    assert ms.extra["solver"] == "fatrop" and len(ms.extra["multistart"]) == 2 and ms.kl <= res.kl + 1e-9
+    with pytest.raises(ProblemError, match="solver 'fatrop' takes the default structure only.*the chair model"):
+        StandupOCP(OCPConfig(solver="fatrop", chair=True, n_intervals=20)).solve(problem, verify=False)
+    auto = StandupOCP(OCPConfig(solver="auto", chair=True, n_intervals=20)).solve(problem, verify=False)
+    assert auto.success and auto.extra["solver"] == "ipopt"
+    with pytest.raises(ValueError, match="solver = 'knitro'"):
+        OCPConfig(solver="knitro")
