@@ -437,7 +437,7 @@ def _problem_for(data, zmp_mode, model, p) -> _Problem:
     for i, r in enumerate(as_runs(data)):
         for a in (r.q, r.qd, r.qdd, r.zmp, r.window):
             h.update(np.ascontiguousarray(a).tobytes())
-        h.update(run_label(r, i).encode())
+        h.update(run_label(r, i).encode("utf-8", "surrogateescape"))     # a run folder's name may not be UTF-8
     key = (model.name, model.hash, str(model.root), zmp_mode, np.asarray(p, float).tobytes(), h.hexdigest())
     if key not in _PROBLEMS:
         while len(_PROBLEMS) >= 4:

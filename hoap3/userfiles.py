@@ -16,6 +16,8 @@ from pathlib import Path
 
 __all__ = ["read_user_text", "decode_user_text"]
 
+_HEAD = 1 << 16          # bytes looked at before the rest of a file is read
+
 _WIDE_BOMS = (b"\xff\xfe", b"\xfe\xff", b"\x00\x00\xfe\xff")      # UTF-16 LE / BE, UTF-32 BE (LE starts ff fe)
 
 
@@ -35,6 +37,17 @@ def decode_user_text(raw: bytes, cut: bool = False) -> tuple[str | None, str | N
         return None, "not a UTF-8 text file (UTF-16 or UTF-32 text, by its byte-order mark; save it as UTF-8)"
     nul = raw.find(b"\0")
     if nul >= 0:
+        head = raw[:256]
+        ev, od = head[0::2], head[1::2]
+
+        def mostly_nul(b):
+            return b.count(0) >= 0.9 * len(b)
+
+        def mostly_not(b):
+            return b.count(0) <= 0.1 * len(b)
+        if len(head) >= 4 and ((mostly_nul(od) and mostly_not(ev)) or (mostly_nul(ev) and mostly_not(od))):
+            return None, ("not a UTF-8 text file (it looks like UTF-16 text without a byte-order mark: every other "
+                          "byte is NUL; save it as UTF-8)")
         return None, f"not a UTF-8 text file (binary: a NUL byte at line {_line(raw, nul)}, byte offset {nul})"
     try:
         return raw.decode("utf-8-sig"), None
@@ -67,6 +80,12 @@ def read_user_text(path, what: str, error: type[Exception] = ValueError, *, empt
     if max_bytes is not None and st.st_size > max_bytes:
         raise error(f"{path}: {st.st_size} bytes, too large for {_a(what)} (at most {max_bytes} bytes)")
     try:
+        if st.st_size > _HEAD:
+            # the head first: a binary or UTF-16 file (a 1 GB sparse one) is refused without reading it all
+            with path.open("rb") as fh:
+                _, why = decode_user_text(fh.read(_HEAD), cut=True)
+            if why is not None:
+                raise error(f"{path}: {why}; expected {_a(what)}")
         raw = path.read_bytes()
     except FileNotFoundError:                     # removed since the stat
         raise error(f"{path}: no such {what}{hint}") from None

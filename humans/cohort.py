@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import tempfile
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,7 +92,7 @@ def read_trial_file(path, table) -> MarkerData:
         raise C3DError(f"{path}: not a .c3d, .trc or .csv recording")
     if md.forces is None and suffix != ".c3d":
         for name in (f"{path.stem}.mot", f"{path.stem}.sto", f"{path.stem}_grf.mot", f"{path.stem}_grf.sto"):
-            if (path.parent / name).is_file():
+            if os.path.lexists(path.parent / name):     # a folder, FIFO or broken link there is refused, not skipped
                 md.forces = read_grf(path.parent / name)
                 md.notes.extend(md.forces.notes)
                 break
@@ -159,7 +160,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
     if not folder.is_dir():
         raise C3DError(f"{folder}: no such folder of trials")
     if table is None:
-        table = folder / "markers.toml" if (folder / "markers.toml").is_file() else None
+        table = folder / "markers.toml" if os.path.lexists(folder / "markers.toml") else None   # not skipped when bad
     if not isinstance(table, MarkerTable):
         try:
             table = load_marker_table() if table is None else load_marker_table(table)

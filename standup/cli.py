@@ -47,10 +47,11 @@ def _context(args, name):
     from .config import load_config
     from .pipeline import run_folder
     cfg = _compute(args, load_config(args.config))
+    from .config import check_value
     if getattr(args, "trials", None):
-        cfg["cohort"]["folder"] = str(args.trials)
+        cfg["cohort"]["folder"] = check_value("cohort", "folder", str(args.trials), "--trials")
     if getattr(args, "markers", None):
-        cfg["cohort"]["markers"] = str(args.markers)
+        cfg["cohort"]["markers"] = check_value("cohort", "markers", str(args.markers), "--markers")
     with run_folder(cfg, args.runs, name, _say(args), args.verbose, _data_dir(args)) as ctx:
         yield cfg, ctx
     ctx.say(f"wrote {ctx.out}")

@@ -178,6 +178,17 @@ def _check_number(f: Field, where: str, value, shown) -> None:
         raise ConfigError(f"{where} = {shown!r}: must be {f.range_text()} ({f.meaning})")
 
 
+def _check_utf8(where: str, value: str) -> None:
+    """A name that is not UTF-8 (e.g. a Latin-1 file name from the command line: Python holds its bytes
+    as surrogates) cannot be written into the run's config.toml; say so instead of a traceback."""
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        shown = value.encode("utf-8", "surrogateescape").decode("latin-1")
+        raise ConfigError(f"{where} = {shown!r}: not valid UTF-8 (a Latin-1 or other legacy file name?); the run "
+                          f"records its configuration as UTF-8 TOML: rename it, or use a link with a UTF-8 name") from None
+
+
 def check_value(section: str, key: str, value, source="configuration"):
     """``value`` checked against :data:`SCHEMA`; returns it (ints given for floats as floats)."""
     f = SCHEMA.get((section, key))
@@ -192,10 +203,13 @@ def check_value(section: str, key: str, value, source="configuration"):
     if f.kind == "folders":
         if not (isinstance(value, list) and all(isinstance(v, str) and v for v in value)):
             raise ConfigError(f"{where} = {value!r}: expected a list of folder names ({f.meaning})")
+        for v in value:
+            _check_utf8(where, v)
         return list(value)
     if f.kind in ("str", "choice", "folder"):
         if not isinstance(value, str):
             raise ConfigError(f"{where} = {value!r}: expected str ({f.meaning})")
+        _check_utf8(where, value)
         if f.kind == "choice" and value not in f.choices:
             raise ConfigError(f"{where} = {value!r}: choose one of {', '.join(f.choices)}")
         return value

@@ -110,7 +110,7 @@ def inputs_hash(cfg: dict, data_dir: Path | None) -> str:
         h.update(label.encode())
         for p in sorted(Path(folder).rglob("*")):
             if p.is_file() and p.name != "README.md":
-                h.update(str(p.relative_to(folder)).encode() + b"\0")
+                h.update(os.fsencode(p.relative_to(folder)) + b"\0")      # any file name, UTF-8 or not
                 try:
                     h.update(hashlib.sha256(p.read_bytes()).digest())
                 except OSError as exc:

@@ -211,7 +211,7 @@ def write_report(ctx) -> Path:
     ident = res.get("identification", {})
     parts.append("<h2>Pendulum identification</h2>")
     from .runfiles import identification_fit
-    ls = identification_fit(ident)
+    ls = identification_fit(ident, ctx.out / "results.json")
     if ls:
         boot = ident.get("bootstrap", {})
         names = ident.get("names") or [k for k in ls if k[:1] in "lmcdI" and k[1:].isdigit()]

@@ -50,12 +50,29 @@ def load_results(run: Path, required: bool = True) -> dict | None:
     return res
 
 
-def identification_fit(ident: dict) -> dict:
+def identification_fit(ident: dict, where="results.json") -> dict:
     """The identified fit in results.json's ``identification`` (``ls.as_dict()``: its ``method``, the
     parameters, the RMSE...): the key ``fit``, whatever the method; results of earlier versions stored
-    it as ``least_squares``, also for ``--method de``.  {} if there is none."""
-    fit = ident.get("fit", ident.get("least_squares")) if isinstance(ident, dict) else None
-    return fit if isinstance(fit, dict) else {}
+    it as ``least_squares``, also for ``--method de``.  {} if there is none.  A fit of the wrong
+    kind (not an object; a parameter, RMSE or mass that is not a finite number) is an InputError
+    naming ``where``'s field, not a silent "not identified"."""
+    if ident is None or ident == {}:
+        return {}
+    if not isinstance(ident, dict):
+        raise InputError(f"{where}: \"identification\" must be an object, got {type(ident).__name__}")
+    key = "fit" if "fit" in ident else "least_squares" if "least_squares" in ident else None
+    if key is None:
+        return {}
+    fit = ident[key]
+    if not isinstance(fit, dict):
+        raise InputError(f"{where}: identification.{key} must be an object (the fitted parameters, method, RMSE), "
+                         f"got {type(fit).__name__} {fit!r:.60}")
+    names = ident.get("names") or [k for k in fit if k[:1] in "lmcdI" and k[1:].isdigit()]
+    for k in [*names, "rmse_mm", "total_mass_kg"]:
+        if k in fit and not (isinstance(fit[k], (int, float)) and not isinstance(fit[k], bool)
+                             and math.isfinite(fit[k])):
+            raise InputError(f"{where}: identification.{key}.{k} = {fit[k]!r}: expected a finite number")
+    return fit
 
 
 def _vector(path, res, key, n, positive=False, increasing=False):

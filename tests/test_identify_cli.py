@@ -1,6 +1,7 @@
 """`standup identify RUN_DIR [RUN_DIR ...]`: bad input exits 2 naming what is wrong; two run folders are
 fitted jointly, cross-validated and written into one run folder."""
 import json
+import re
 import shutil
 
 import pytest
@@ -87,4 +88,21 @@ def test_de_result_is_stored_as_the_fit_and_old_least_squares_results_still_read
     assert "(differential_evolution; ZMP RMSE" in out
     old = {k: v for k, v in ident.items() if k != "fit"} | {"least_squares": ident["fit"]}
     assert identification_fit(old) == identification_fit(ident) == ident["fit"]
-    assert identification_fit({}) == {} and identification_fit({"fit": "garbage"}) == {}
+    assert identification_fit({}) == {}
+
+
+@pytest.mark.parametrize("ident, field", [
+    ([1], '"identification" must be an object, got list'),
+    ({"fit": "garbage"}, "identification.fit must be an object"),
+    ({"fit": None, "least_squares": {"l1": 0.1}}, "identification.fit must be an object"),
+    ({"fit": {"l1": float("nan")}}, "identification.fit.l1 = nan: expected a finite number"),
+    ({"fit": {"l1": "0.12"}}, "identification.fit.l1 = '0.12': expected a finite number"),
+    ({"least_squares": {"rmse_mm": "x"}}, "identification.least_squares.rmse_mm = 'x'"),
+])
+def test_a_malformed_fit_in_results_is_named_not_read_as_not_identified(ident, field):
+    """A results.json whose fit is of the wrong kind is an InputError naming the field (the report
+    used to say "Not identified" of an identified run)."""
+    from standup.pipeline import InputError
+    from standup.runfiles import identification_fit
+    with pytest.raises(InputError, match=re.escape("r/results.json: " + field)):
+        identification_fit(ident, "r/results.json")

@@ -104,3 +104,45 @@ def test_every_reader_of_a_users_file_names_what_is_wrong_in_its_own_error_type(
         bad.mkdir()
         with pytest.raises(error, match=rf"{bad}: is a folder, not an? .*{what}"):
             reader(bad)
+
+
+def test_utf16_without_a_byte_order_mark_is_named(tmp_path):
+    (tmp_path / "x.txt").write_bytes("time,fx\n0.0,1.5\n".encode("utf-16-le"))
+    with pytest.raises(Oops, match="looks like UTF-16 text without a byte-order mark"):
+        read_user_text(tmp_path / "x.txt", "thing", Oops)
+
+
+def test_a_huge_binary_file_is_refused_from_its_head(tmp_path):
+    """A 1 GiB sparse file (NUL bytes) is refused by looking at its first 64 KiB, not read whole."""
+    import resource
+    big = tmp_path / "big.trc"
+    with big.open("wb") as fh:
+        fh.truncate(1 << 30)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(Oops, match=r"big.trc: not a UTF-8 text file \(binary: a NUL byte at line 1, byte offset 0\)"):
+        read_user_text(big, "thing", Oops)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000      # kB: far below 1 GiB
+
+
+def test_a_latin1_folder_name_from_the_command_line_is_refused_by_name(tmp_path, capsys):
+    from standup.cli import main
+    name = os.fsdecode(b"trials\xe9")            # how Python holds a Latin-1 name: a surrogate
+    (tmp_path / name).mkdir()
+    rc = main(["demonstrations", "--trials", str(tmp_path / name), "--runs", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--trials" in err and "not valid UTF-8" in err and "trialsé" in err
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo", "dangling link"])
+def test_a_force_plate_file_that_is_not_a_file_is_refused_not_skipped(tmp_path, kind):
+    """<trial>.mot beside a recording that is a folder, a FIFO or a broken link: named, not silently
+    left out (the force-plate check then vanished from the results without a word)."""
+    from humans.cohort import process_folder
+    from humans.synthetic import write_lab_session
+    write_lab_session(tmp_path, reps=1)
+    mot = next(tmp_path.glob("*.mot"))
+    mot.unlink()
+    {"folder": mot.mkdir, "fifo": lambda: os.mkfifo(mot), "dangling link": lambda: mot.symlink_to(tmp_path / "gone")}[kind]()
+    with pytest.raises(Exception, match=f"{mot.name}: (is a folder|not a regular file|no such)"):
+        process_folder(tmp_path)
