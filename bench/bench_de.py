@@ -1,7 +1,7 @@
 """The DE baseline run to scipy's convergence criterion, each speed-up measured apart, against the OCP's
 cold solve of the same problem, all in one run (issue 15, "OCP vs DE").
 
-    .venv/bin/python bench/bench_de.py [--seeds 1 2 3] [--quick] [--out bench/out/bench_de.json]
+    .venv/bin/python bench/bench_de.py [--seeds 1 2 3] [--quick] [--solver ipopt|fatrop] [--out bench/out/bench_de.json]
 
 Default problem (built-in cohort target, HOAP-3 Table I, real postures, no margins), the full budget
 (``standup baseline --full``: popsize 15, up to 300 generations, tol 0.01; every run here stops on
@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 from hoap3.atomic import write_atomic  # noqa: E402
 from humans import build_cohort  # noqa: E402
 from ocp.baseline import Baseline, BaselineConfig, solve_baseline  # noqa: E402
-from ocp.collocation import StandupOCP  # noqa: E402
+from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
 from ocp.problem import hoap3_problem  # noqa: E402
 
 #: name -> BaselineConfig fields (on top of the full budget)
@@ -168,6 +168,8 @@ def main(argv=None):
     ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), help="run only these DE variants")
     ap.add_argument("--original", type=Path, help="a checkout of the code before the DE speed-ups (e.g. `git "
                                                   "worktree add /tmp/old ed1fb64`): its DE joins the turns")
+    ap.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
+                    help="the OCP's solver (OCPConfig.solver; fatrop: the default structure, docs/solvers.md)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
     if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1 or args.eval_reps < 1:
@@ -184,7 +186,8 @@ def main(argv=None):
           f"per point | C rollout {pe['rollout_step_ns_feedforward_on']:.0f} ns per step "
           f"({pe['rollout_step_ns_feedforward_off']:.0f} without the feed-forward inverse dynamics)", flush=True)
     t0 = time.perf_counter()
-    ocp = StandupOCP.for_problem(prob)
+    ocp = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver))
+    report["ocp_solver"] = args.solver
     build = time.perf_counter() - t0
     names = [n for n in VARIANTS if (n in args.variants if args.variants else not args.quick or n in QUICK)]
     if "python/immediate" not in names and not args.original:
