@@ -691,8 +691,11 @@ class StandupOCP:
             if self._warm_solver is None:
                 self._warm_solver = self._make_solver("standup_warm", {
                     **self.solver_options(self.config, warm=True), "ipopt.warm_start_init_point": "yes",
-                    "ipopt.warm_start_bound_push": 1e-6,
-                    "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-5})
+                    # mu_init 1e-7 and pushes 1e-8 (were 1e-5, 1e-6): the same optima, and over 18 re-solves
+                    # (targets, torque limits, duration, seat-off; with and without the chair) 210
+                    # iterations instead of 257 (docs/method.md, "Speed")
+                    "ipopt.warm_start_bound_push": 1e-8,
+                    "ipopt.warm_start_mult_bound_push": 1e-8, "ipopt.mu_init": 1e-7})
             sol, stats, _ = _call(self._warm_solver, dict(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"],
                                                           lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         else:
