@@ -272,6 +272,9 @@ def find_run(folder, *, sequence=None, encoders=None, sensors=None, zmp=None) ->
     top = listing(folder)
     files = [p for p in top if p.is_file()]
     for sub in (p for p in top if p.is_dir()):
+        if sub.is_symlink():                 # a link to a folder elsewhere (/tmp, /): not part of this run
+            skipped.append(f"{sub.relative_to(folder)}/: a symbolic link to a folder, not searched")
+            continue
         files += [p for p in listing(sub) if p.is_file()]
     for p in files:
         kind, why = _sniff(p)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 
 import numpy as np
@@ -143,8 +144,12 @@ def read_markers(path) -> MarkerData:
     import ezc3d
     path = Path(path)
     if path.is_dir():
-        raise C3DError(f"{path}: is a directory, not a C3D file")
+        raise C3DError(f"{path}: is a folder, not a C3D file")
     if not path.is_file():
+        if os.path.lexists(path) and not path.is_symlink() or path.exists():
+            raise C3DError(f"{path}: not a regular file (a device, FIFO or socket); expected a C3D file")
+        if path.is_symlink():
+            raise C3DError(f"{path}: a broken or looping symbolic link; expected a C3D file")
         raise C3DError(f"{path}: no such C3D file")
     _check_complete(path)
     try:

@@ -275,7 +275,7 @@ def test_bad_c3d_header_directory_and_unreadable(tmp_path, one_trial):
     with pytest.raises(C3DError, match="nanrate.c3d: the header's frame rate is nan Hz"):
         read_markers(tmp_path / "nanrate.c3d")
     (tmp_path / "dir.c3d").mkdir()
-    with pytest.raises(C3DError, match="dir.c3d: is a directory, not a C3D file"):
+    with pytest.raises(C3DError, match="dir.c3d: is a folder, not a C3D file"):
         read_markers(tmp_path / "dir.c3d")
     with pytest.raises(C3DError, match="frame rate 0.0 Hz: must be a positive number"):
         write_markers(tmp_path / "zero.c3d", pts, 0.0)

@@ -477,3 +477,16 @@ def test_differing_zmp_files_are_refused_and_can_be_left_out(shared, tmp_path):
     assert set(find_run(d, zmp=False).paths) == {"sequence", "encoders", "sensors"}
     run = find_run(d, zmp=(d / "ZMP_left_leg", None))
     assert run["zmp_left"] == d / "ZMP_left_leg" and "zmp_right" not in run.paths
+
+
+def test_a_symlinked_subfolder_is_not_searched(shared, tmp_path):
+    """A link in the run folder to a folder elsewhere (here: one holding another run's sensor log) is
+    not part of the run: its files are not candidates (they were: 'both a readsensors raw log')."""
+    d = _flat(shared, tmp_path / "run", {})
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    raw = (d / "readsensors.csv").read_bytes()
+    (elsewhere / "x").write_bytes(raw[: len(raw) // 2])             # a different sensor log
+    (d / "extra ü.csv").symlink_to(elsewhere, target_is_directory=True)
+    run = find_run(d)
+    assert run["sensors"] == d / "readsensors.csv"

@@ -146,3 +146,18 @@ def test_a_force_plate_file_that_is_not_a_file_is_refused_not_skipped(tmp_path, 
     {"folder": mot.mkdir, "fifo": lambda: os.mkfifo(mot), "dangling link": lambda: mot.symlink_to(tmp_path / "gone")}[kind]()
     with pytest.raises(Exception, match=f"{mot.name}: (is a folder|not a regular file|no such)"):
         process_folder(tmp_path)
+
+
+@pytest.mark.parametrize("kind, says", [("fifo", "not a regular file"), ("loop", "a broken or looping symbolic link"),
+                                        ("dangling", "a broken or looping symbolic link"), ("missing", "no such C3D file")])
+def test_a_c3d_path_that_is_not_a_file_says_what_it_is(tmp_path, kind, says):
+    from humans.c3d import C3DError, read_markers
+    p = tmp_path / "t.c3d"
+    if kind == "fifo":
+        os.mkfifo(p)
+    elif kind == "loop":
+        p.symlink_to(p)
+    elif kind == "dangling":
+        p.symlink_to(tmp_path / "gone.c3d")
+    with pytest.raises(C3DError, match=f"t.c3d: {says}"):
+        read_markers(p)
