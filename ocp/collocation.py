@@ -144,6 +144,33 @@ def _call(solver, kw: dict):
     return {k: np.asarray(v).ravel() for k, v in sol.items()}, dict(solver.stats()), wall
 
 
+def on_threads(call, items: list, solvers: list) -> list:
+    """``call(solver, item)`` for every item, on one thread per solver (each thread calls only its own
+    solver instance: CasADi releases the GIL inside a solver call); results in the items' order.  One
+    solver: in this thread."""
+    out = [None] * len(items)
+    if len(solvers) <= 1:
+        for k, item in enumerate(items):
+            out[k] = call(solvers[0], item)
+        return out
+    jobs = queue.SimpleQueue()
+    for k in range(len(items)):
+        jobs.put(k)
+
+    def work(solver):
+        while True:
+            try:
+                k = jobs.get_nowait()
+            except queue.Empty:
+                return
+            out[k] = call(solver, items[k])
+
+    with ThreadPoolExecutor(max_workers=len(solvers)) as ex:
+        for f in [ex.submit(work, sv) for sv in solvers]:
+            f.result()
+    return out
+
+
 class StandupOCP:
     """The OCP, built for a mesh and transcription (``config``), a model and a structure of objective
     terms and path constraints; :meth:`solve` any problem.  A problem of another model or term
@@ -194,7 +221,6 @@ class StandupOCP:
         t0 = time.perf_counter()
         cfg = self.config
         self.model = model
-        f = model.functions
         n = model.n
         N, K = cfg.n_intervals, cfg.n_points
         s_pts = cfg.point_s()
@@ -597,10 +623,9 @@ class StandupOCP:
             from .fatrop import solve_fatrop
             return solve_fatrop(self, problem, verify=verify, multistart=starts, amplitude_deg=amplitude_deg,
                                 seed=seed, workers=self.config.workers if workers is None else workers)
-        rng = np.random.default_rng(seed)
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         t0 = time.perf_counter()
-        bumps = [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n)) for _ in range(starts - 1)]
+        bumps = self.start_bumps(starts, amplitude_deg, seed)
         bounds, pv = self._bounds(problem), self.parameters(problem)
         guesses = [self.initial_guess(problem, b) for b in bumps]
         workers = self.config.workers if workers is None else workers
@@ -639,31 +664,16 @@ class StandupOCP:
 
     def _run_parallel(self, calls: list, workers: int) -> list:
         """Run the solver on each of ``calls`` (keyword dicts), on ``workers`` threads; results in order."""
-        out = [None] * len(calls)
-        if workers <= 1:
-            solver = self.solver
-            for k, kw in enumerate(calls):
-                out[k] = _call(solver, kw)
-            return out
-        jobs = queue.SimpleQueue()
-        for k in range(len(calls)):
-            jobs.put(k)
         # the solvers are built here, in this thread: building one derives CasADi expressions, which
         # are not safe to touch from two threads; calling built ones concurrently is
-        solvers = [self._worker_solver(i) for i in range(workers)]
+        solvers = [self._worker_solver(i) for i in range(max(1, workers))]
+        return on_threads(lambda solver, kw: _call(solver, kw), calls, solvers)
 
-        def work(i):
-            while True:
-                try:
-                    k = jobs.get_nowait()
-                except queue.Empty:
-                    return
-                out[k] = _call(solvers[i], calls[k])
-
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            for f in [ex.submit(work, i) for i in range(workers)]:
-                f.result()
-        return out
+    def start_bumps(self, starts: int, amplitude_deg: float, seed: int) -> list:
+        """The multi-start's bumps (:meth:`initial_guess`'s ``bump``): None (the minimum-jerk guess)
+        and ``starts - 1`` seeded uniform draws of up to ``amplitude_deg`` on each joint [rad]."""
+        rng = np.random.default_rng(seed)
+        return [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n)) for _ in range(starts - 1)]
 
     def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
               initial_guess=None) -> StandupResult:

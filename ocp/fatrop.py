@@ -28,14 +28,12 @@ serves every problem of the structure.
 from __future__ import annotations
 
 import os
-import queue
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
 
-from .collocation import StandupOCP, _ZMP_SCALE
+from .collocation import StandupOCP, _ZMP_SCALE, on_threads
 from .kl import kl_divergence, trapezoid_weights
 from .problem import ProblemError, StandupProblem
 from .terms import RewardKL
@@ -310,34 +308,15 @@ class FatropOCP:
             raise ValueError(f"workers = {workers!r}: need an integer >= 0 (0: one per CPU core)")
         self._check(problem)
         t0 = time.perf_counter()
-        o, n = self.ocp, self._n
-        rng = np.random.default_rng(seed)        # the same draws as StandupOCP.solve_multistart
-        bumps = [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, n)) for _ in range(starts - 1)]
+        o = self.ocp
+        bumps = o.start_bumps(starts, amplitude_deg, seed)          # StandupOCP.solve_multistart's starts
         x0s = []
         for b in bumps:
             parts, _ = o._unpack(o.initial_guess(problem, b))
             x0s.append(self._stage_vector(parts["Xn"], parts["An"]))
         workers = min(starts, workers or os.cpu_count() or 1)
         solvers = [self._worker_solver(i) for i in range(workers)]
-        raw = [None] * starts
-        if workers == 1:
-            raw = [self._call(solvers[0], x0, problem) for x0 in x0s]
-        else:
-            jobs = queue.SimpleQueue()
-            for k in range(starts):
-                jobs.put(k)
-
-            def work(i):
-                while True:
-                    try:
-                        k = jobs.get_nowait()
-                    except queue.Empty:
-                        return
-                    raw[k] = self._call(solvers[i], x0s[k], problem)
-
-            with ThreadPoolExecutor(max_workers=workers) as ex:
-                for fut in [ex.submit(work, i) for i in range(workers)]:
-                    fut.result()
+        raw = on_threads(lambda solver, x0: self._call(solver, x0, problem), x0s, solvers)
         outs = [self._out(problem, *r) for r in raw]
         best_k = 0
         for k, r in enumerate(outs):
