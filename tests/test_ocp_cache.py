@@ -284,3 +284,22 @@ def test_compiled_ocp_with_a_tracking_term_equals_the_virtual_machine(tmp_path, 
     a, b = vm.solve(prob, verify=False), cc.solve(prob, verify=False)
     assert a.success and b.success and a.nit == b.nit
     assert b.objective == pytest.approx(a.objective, abs=1e-12) and b.kl == pytest.approx(a.kl, abs=1e-12)
+
+
+@pytest.mark.parametrize("chair", [False, True])
+def test_the_main_jobs_structures_compiled_equal_the_virtual_machine(tmp_path, monkeypatch, chair):
+    """The suite runs the virtual machine (tests/conftest.py); users get the compiled NLP by default.
+    At the main job's size (N = 100, trapezoidal; without and with the chair model) on the built-in
+    cohort's target: the same iterations, optimum and trajectory, a cold solve and a warm re-solve."""
+    from humans import build_cohort
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    tg = build_cohort(n_trials=5).target
+    prob = hoap3_problem(tg.s, tg.mean)
+    vm, cc = StandupOCP(OCPConfig(compiled="no", chair=chair)), StandupOCP(OCPConfig(compiled="yes", chair=chair))
+    assert cc.library_note == "built" and vm._library is None
+    a, b = vm.solve(prob, verify=False), cc.solve(prob, verify=False)
+    assert a.success and b.success and a.nit == b.nit
+    assert b.kl == pytest.approx(a.kl, abs=1e-10) and b.q == pytest.approx(a.q, abs=1e-8)
+    new = prob.with_(target=np.clip(tg.mean * 1.03, 1e-3, 1))
+    wa, wb = vm.solve(new, warm_start=True, verify=False), cc.solve(new, warm_start=True, verify=False)
+    assert wa.success and wb.success and wa.nit == wb.nit and wb.kl == pytest.approx(wa.kl, abs=1e-10)
