@@ -439,9 +439,19 @@ def _load(b: Binding, blob: bytes, period_s: float, model_hash, traj) -> None:
         extra = {-7: f" (the controller's period is {period_s} s)",
                  -11: f" (the controller is built for {b.model.name}, {b.nq} joints)",
                  -3: f" (the controller is built for {b.model.name}, hash {b.model.hash[:16]})"}.get(rc, "")
-        if rc == -2 and blob[:6] == MAGIC[:6]:
-            extra = (f" (it is {blob[:8].decode('ascii', 'replace')}, an older or newer format: write it again with "
-                     "this version, e.g. standup export)")
+        if rc == -2:
+            if blob[:6] == MAGIC[:6] and blob[6:8].isdigit():
+                extra = (f" (it is {blob[:8].decode('ascii')}, an older or newer format: write it again with "
+                         "this version, e.g. standup export)")
+            else:
+                extra = f" (its first bytes are {bytes(blob[:8])!r}, not {MAGIC!r}: not a trajectory blob, or corrupted)"
+        elif rc == -4 and len(blob) >= HEADER:
+            import struct
+            count, sample = struct.unpack_from("<II", blob, _H["SC_BLOB_AT_COUNT"])
+            extra = (f" ({len(blob)} bytes; its header says {count} samples of {sample} bytes after a "
+                     f"{HEADER}-byte header: {HEADER + count * sample} bytes; truncated, extended or a size field wrong)")
+        elif rc == -4:
+            extra = f" ({len(blob)} bytes, shorter than the {HEADER}-byte header)"
         raise BlobError(rc, f"trajectory blob refused: {error_name(rc, b.model)}{extra}")
 
 

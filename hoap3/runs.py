@@ -256,8 +256,8 @@ def find_run(folder, *, sequence=None, encoders=None, sensors=None, zmp=None) ->
             raise HoapFileError(f"{p}: {'no such file' if not p.exists() else 'not a file'} (given as the {role} file)")
         kind, why = _sniff(p)
         if (kind or "") != ("zmp" if role.startswith("zmp") else role):
-            raise HoapFileError(f"{p}: given as {_WHAT[role]}, but it holds {why}"
-                                + (f": {_KIND[kind]}" if kind else ""))
+            raise HoapFileError(f"{p}: given as {_WHAT[role]}, but " + (f"it holds {why}: {_KIND[kind]}" if kind
+                                                                        else f"it is not one ({why})"))
         paths[role], how[role] = p, f"given; {why}"
     candidates = {r: [] for r in ROLES}
     def listing(d: Path) -> list:
@@ -445,7 +445,8 @@ def load_identification_data(data_dir, robot: Robot | None = None, angles: str =
 
 def _same_length(path, n, ref_path, n_ref) -> None:
     if n != n_ref:
-        raise HoapFileError(f"{path} has {n} lines, {ref_path} has {n_ref} (line {min(n, n_ref) + 1} of the longer "
+        raise HoapFileError(f"{path} has {n} line{'s' if n != 1 else ''}, {ref_path} has {n_ref} (line "
+                            f"{min(n, n_ref) + 1} of the longer "
                             "has no counterpart): one line per sequence line is needed")
 
 

@@ -799,3 +799,17 @@ def test_blob_checksum_is_crc32_of_the_header_and_samples_and_an_old_format_is_n
     struct.pack_into("<I", old, 60, h)
     with pytest.raises(BlobError, match=r"magic: .*SUTRAJ04 \(it is SUTRAJ03, an older or newer format: write it again"):
         load_trajectory_blob(bytes(old), 0.001)
+
+
+@pytest.mark.parametrize("blob, says", [
+    (GOOD[:-1], rf"\({len(GOOD) - 1} bytes; its header says {T.size} samples of 72 bytes after a 64-byte header: "
+                rf"{len(GOOD)} bytes"),
+    (GOOD[:10], r"\(10 bytes, shorter than the 64-byte header\)"),
+    (GOOD[:6] + b"\xff4" + GOOD[8:], r"its first bytes are b'SUTRAJ\\xff4', not b'SUTRAJ04': not a trajectory blob, or corrupted"),
+    (_field(GOOD, "8s", 0, b"SUTRAJ03"), r"it is SUTRAJ03, an older or newer format"),
+])
+def test_size_and_magic_refusals_say_what_the_blob_is(blob, says):
+    """A size refusal gives the blob's length and the one its header implies; a corrupted magic is not
+    called 'an older or newer format' (probe findings)."""
+    with pytest.raises(BlobError, match=says):
+        load_trajectory_blob(blob, 0.001)

@@ -490,3 +490,12 @@ def test_a_symlinked_subfolder_is_not_searched(shared, tmp_path):
     (d / "extra ü.csv").symlink_to(elsewhere, target_is_directory=True)
     run = find_run(d)
     assert run["sensors"] == d / "readsensors.csv"
+
+
+def test_a_given_file_that_is_no_log_says_so_in_words(tmp_path):
+    """--sensors naming an empty file: 'it is not one (empty)' (was 'but it holds empty')."""
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "empty.csv").write_text("")
+    with pytest.raises(HoapFileError, match=r"empty.csv: given as .*, but it is not one \(empty\)"):
+        find_run(d, sensors=d / "empty.csv")
