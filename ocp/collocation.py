@@ -178,7 +178,7 @@ class StandupOCP:
     (postures, limits, parameters, targets, term weights, references and bounds) changes without a
     rebuild."""
 
-    _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np",
+    _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np", "_p_slices",
               "_s", "_warm", "_terms", "_constraints", "_key", "build_time",
               "_lift", "_lifted", "_pool", "_library", "library_note", "derivatives")
 
@@ -330,8 +330,16 @@ class StandupOCP:
             self._layout["Fs"] = (2, K)
         if lifted:
             self._layout.update({"Uv": (n, K), "Zv": (1, K)})
-        pvec = ca.vertcat(p_target, p_model, p_support, p_umax, p_wz, p_half, p_weights, *term_syms)
+        # the NLP parameters' layout, in :meth:`parameters`' order; ocp.separable and ocp.fatrop read it
+        p_parts = [("target", p_target), ("params", p_model), ("support", p_support), ("u_max", p_umax),
+                   ("w_zmp", p_wz), ("factor", p_half), ("term_weights", p_weights),
+                   *((f"term{j}", sym) for j, sym in enumerate(term_syms))]
+        pvec = ca.vertcat(*[sym for _, sym in p_parts])
         self._np = pvec.shape[0]
+        self._p_slices, off = {}, 0
+        for name, sym in p_parts:
+            self._p_slices[name] = slice(off, off + sym.shape[0])
+            off += sym.shape[0]
         opts = self.solver_options(cfg)
         self._nlp, self._opts = {"x": w, "f": J + reg, "g": g, "p": pvec}, opts
         self._library, self.library_note = None, "CasADi's virtual machine"

@@ -33,7 +33,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .collocation import StandupOCP, _ZMP_SCALE, on_threads
+from .collocation import StandupOCP, _ZMP_SCALE, _call, on_threads
 from .kl import kl_divergence, trapezoid_weights
 from .problem import ProblemError, StandupProblem
 from .terms import RewardKL
@@ -180,15 +180,10 @@ class FatropOCP:
         ds = np.diff(cfg.point_s())
         wq = trapezoid_weights(cfg.point_s())          # ocp.kl's weights over the points
         rs = np.r_[cfg.regularisation / ds, 0.0]
-        # StandupOCP.parameters' layout: target (K), model (n_params), support (2), u_max (n), w_zmp (K),
-        # factor, term weights, then the terms' own values (none for RewardKL)
-        K, npm = N + 1, o.model.n_params
-        o_m = K
-        o_s, o_u = o_m + npm, o_m + npm + 2
-        o_w = o_u + n
-        o_h = o_w + K
-        pg = ca.vertcat(p[o_m:o_m + npm], p[o_s:o_s + 2], p[o_u:o_u + n], p[o_h], p[o_h + 1], p[o._np])
-        PK = ca.vertcat(p[0:K].T, p[o_w:o_w + K].T, ca.DM(wq).T, ca.DM(rs).T)
+        ps = o._p_slices          # StandupOCP's parameter layout (RewardKL alone: one term weight)
+        pg = ca.vertcat(p[ps["params"]], p[ps["support"]], p[ps["u_max"]], p[ps["factor"]], p[ps["term_weights"]],
+                        p[o._np])
+        PK = ca.vertcat(p[ps["target"]].T, p[ps["w_zmp"]].T, ca.DM(wq).T, ca.DM(rs).T)
         Z = ca.reshape(w[:N * 4 * n], 4 * n, N)
         return Z[:3 * n, :], Z[3 * n:, :], PK, pg, w[N * 4 * n:]
 
@@ -240,10 +235,7 @@ class FatropOCP:
         kw = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
         if lam is not None:
             kw.update(lam_x0=lam[0], lam_g0=lam[1])
-        t0 = time.perf_counter()
-        sol = solver(**kw)
-        wall = time.perf_counter() - t0
-        return {k: np.asarray(v).ravel() for k, v in sol.items()}, dict(solver.stats()), wall
+        return _call(solver, kw)
 
     def _out(self, problem, sol, st, wall) -> dict:
         o = self.ocp

@@ -201,8 +201,10 @@ class Blocks:
         self.rvi = sl["dynamics"].start + rows_iv * np.arange(N)[None, :] + np.arange(rows_iv)[:, None]
         self.inv = (1.0 / np.diff(ocp._s)).reshape(N, step).T
         self.qw = trapezoid_weights(ocp._s)
-        # the NLP parameters of each point (StandupOCP.parameters' order): offsets of its groups
-        self.po = np.cumsum([0, K, n_par, 2, n, K, 1, nt])
+        # the NLP parameters of each point (StandupOCP's layout): offsets of its groups
+        ps = ocp._p_slices
+        self.po = np.array([ps[g].start for g in ("target", "params", "support", "u_max", "w_zmp", "factor",
+                                                  "term_weights")] + [ps["term_weights"].stop])
         self.qw_s = quadrature_weights(ocp._s, cfg.transcription)
         self.s_end = np.vstack([ocp._s, np.arange(K) == K - 1]).astype(float)    # s and "the end point" per point
         # where each Tracking term's numbers sit in p (after the weights: the terms' values in order)
