@@ -117,18 +117,22 @@ def _remove_stale(folder: Path, hours: float = 6.0) -> None:
 
 
 def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_solver=None, extra: tuple = (),
-                     key_parts: list | None = None) -> tuple[Path | None, str]:
+                     key_parts: list | None = None, flags: tuple | None = None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
     or, with no library, the reason ("no C compiler ...", "not cached", "compiling failed: ...").
     ``make_solver()`` -> an nlpsol of ``nlp`` (its functions are generated), or (that nlpsol, the
     derivative Functions it was handed, each generated too), called on a miss only; default an Ipopt
     instance; ``extra``: derivative Functions known in advance (part of the key).  ``key_parts``
     (strings or bytes): the key is made of these instead of the serialised ``nlp`` (then ``nlp`` may
-    be None), for a caller that can say what its NLP depends on without building it."""
+    be None), for a caller that can say what its NLP depends on without building it.  ``flags``:
+    the compiler's flags instead of :data:`CFLAGS` (part of the key)."""
     cc = compiler()
     if cc is None:
         return None, "no C compiler (cc, gcc or clang; or $STANDUP_CC): the NLP runs in CasADi's virtual machine"
+    flags = tuple(flags or CFLAGS)
     key = structure_key(nlp, cc, extra) if key_parts is None else _key_of(cc, key_parts)
+    if flags != CFLAGS:
+        key = _key_of(cc, [key, " ".join(flags)])
     so, meta = folder / f"{key}.so", folder / f"{key}.json"
     if _valid(so, meta):
         return so, "hit"
@@ -159,13 +163,13 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
                 sources = [str(src)] + [str(Path(tmp) / f"extra{i}.c") for i in range(len(extra))]
 
                 def compile_to(out: Path):
-                    run = subprocess.run([cc, *CFLAGS, *sources, "-o", str(out), "-lm"], capture_output=True, text=True)
+                    run = subprocess.run([cc, *flags, *sources, "-o", str(out), "-lm"], capture_output=True, text=True)
                     if run.returncode != 0:
                         raise RuntimeError(f"{Path(cc).name} exited with {run.returncode}: {run.stderr.strip()[-400:]}")
 
                 write_atomic(so, compile_to)
             write_atomic(meta, json.dumps({"size": so.stat().st_size, "sha256": _sha256(so), "casadi": ca.__version__,
-                                           "compiler": cc, "flags": list(CFLAGS)}, indent=1))
+                                           "compiler": cc, "flags": list(flags)}, indent=1))
     except (OSError, RuntimeError) as exc:
         return None, f"compiling failed ({exc}): the NLP runs in CasADi's virtual machine"
     return so, "built"

@@ -30,6 +30,7 @@ from derive import Model
 from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
+from . import SOLVERS
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
 from .terms import Points, RewardKL, check_terms
@@ -65,8 +66,9 @@ class OCPConfig:
     #                                     "no": CasADi's virtual machine.  Default "yes" ($STANDUP_OCP_COMPILED
     #                                     overrides the default); the VM whenever there is no library
     cache_dir: str | None = None        # the compiled NLPs' folder (ocp.cache.cache_dir; $STANDUP_CACHE_DIR wins)
-    solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop: the default structure only, else a
-    #                                     ProblemError naming what it lacks); "auto": fatrop where it applies
+    solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop) or "riccati" (ocp.riccati, the project's
+    #                                     own Riccati interior-point method): the default structure only, else a
+    #                                     ProblemError naming what it lacks; "auto": riccati where it applies
 
     def __post_init__(self):
         if self.transcription not in ("trapezoidal", "hermite_simpson"):
@@ -77,8 +79,9 @@ class OCPConfig:
             raise ValueError("regularisation must be >= 0")
         if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
             raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
-        if self.solver not in ("ipopt", "fatrop", "auto"):
-            raise ValueError(f"solver = {self.solver!r}: use 'ipopt', 'fatrop' or 'auto' (fatrop where the structure allows)")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver = {self.solver!r}: use 'ipopt', 'fatrop', 'riccati' or 'auto' (riccati where the "
+                             f"structure allows, else Ipopt)")
         if self.compiled not in ("no", "yes", "cached"):
             src = f" (from ${ENV_COMPILED})" if self.compiled == os.environ.get(ENV_COMPILED) else ""
             raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
@@ -381,17 +384,25 @@ class StandupOCP:
         self._warm = None
         self.build_time = time.perf_counter() - t0
 
-    def _use_fatrop(self) -> bool:
-        """Whether fatrop solves the current structure (``config.solver``); "fatrop" on a structure it
-        does not take is a ProblemError naming what it lacks."""
-        if self.config.solver == "ipopt":
-            return False
+    def _stage_backend(self) -> str | None:
+        """The stage-wise solver of the current structure (``config.solver``): "fatrop", "riccati" or
+        None (Ipopt); "fatrop" or "riccati" on a structure they do not take is a ProblemError naming
+        what it lacks; "auto": riccati where the structure allows."""
+        name = self.config.solver
+        if name == "ipopt":
+            return None
         from .fatrop import supported
         why = supported(self)
-        if why is not None and self.config.solver == "fatrop":
-            raise ProblemError(f"solver 'fatrop' takes the default structure only; this OCP has {why} "
-                               f"(use solver = 'ipopt', or 'auto' for fatrop where it applies)")
-        return why is None
+        if why is not None and name != "auto":
+            raise ProblemError(f"solver {name!r} takes the default structure only; this OCP has {why} "
+                               f"(use solver = 'ipopt', or 'auto' for riccati where it applies)")
+        if why is not None:
+            return None
+        return "riccati" if name == "auto" else name
+
+    def _use_fatrop(self) -> bool:
+        """Whether a stage-wise solver (fatrop or riccati) solves the current structure."""
+        return self._stage_backend() is not None
 
     @staticmethod
     def solver_options(cfg: OCPConfig, warm: bool = False) -> dict:
@@ -627,10 +638,11 @@ class StandupOCP:
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
         precheck(problem)
         self._select(problem)
-        if self._use_fatrop():
+        backend = self._stage_backend()
+        if backend:
             from .fatrop import solve_fatrop
             return solve_fatrop(self, problem, verify=verify, multistart=starts, amplitude_deg=amplitude_deg,
-                                seed=seed, workers=self.config.workers if workers is None else workers)
+                                seed=seed, workers=self.config.workers if workers is None else workers, backend=backend)
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         t0 = time.perf_counter()
         bumps = self.start_bumps(starts, amplitude_deg, seed)
@@ -692,9 +704,11 @@ class StandupOCP:
         (:func:`ocp.fatrop.solve_fatrop`; ``extra["solver"]`` says which solver did)."""
         precheck(problem)
         self._select(problem)
-        if self._use_fatrop():
+        backend = self._stage_backend()
+        if backend:
             from .fatrop import solve_fatrop
-            return solve_fatrop(self, problem, warm_start=warm_start, verify=verify, initial_guess=initial_guess)
+            return solve_fatrop(self, problem, warm_start=warm_start, verify=verify, initial_guess=initial_guess,
+                                backend=backend)
         t0 = time.perf_counter()
         bounds = self._bounds(problem)
         lbx, ubx, lbg, ubg = bounds

@@ -38,12 +38,18 @@ from .kl import kl_divergence, trapezoid_weights
 from .problem import ProblemError, StandupProblem
 from .terms import RewardKL
 
-__all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fatrop", "DEFAULT_OPTIONS", "WARM_OPTIONS"]
+__all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fatrop", "DEFAULT_OPTIONS", "WARM_OPTIONS",
+           "BACKENDS", "RICCATI_OPTIONS"]
 
 #: fatrop's options over its defaults (docs/solvers.md, "Options": what each bought)
 DEFAULT_OPTIONS: dict = {"mu_init": 5e-3, "linsol_it_ref": False}
 #: over those, for a re-solve from a previous solution
 WARM_OPTIONS: dict = {"mu_init": 1e-7}
+#: the stage-wise solvers FatropOCP drives: fatrop (CasADi's plugin) and the project's own
+#: Riccati interior-point method (ocp/riccati.py)
+BACKENDS = ("fatrop", "riccati")
+#: the riccati backend's options over ocp.riccati.DEFAULT_OPTIONS (docs/solvers.md, "riccati")
+RICCATI_OPTIONS: dict = {}
 
 
 def supported(ocp: StandupOCP) -> str | None:
@@ -118,10 +124,16 @@ class FatropOCP:
     (the stage dimensions given) or "auto" (CasADi detects them)."""
 
     def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str | None = None,
-                 compiled: str = "no", cache_dir=None, structure: str = "manual"):
+                 compiled: str = "no", cache_dir=None, structure: str = "manual", backend: str = "fatrop"):
         why = supported(ocp)
         if why:
             raise ProblemError(f"FatropOCP: not supported: {why}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend = {backend!r}: use one of {', '.join(map(repr, BACKENDS))}")
+        self.backend = backend
+        if backend == "riccati":
+            self._init_riccati(ocp, options, cache_dir, build=compiled != "cached")
+            return
         form = form or ("flat" if compiled == "no" else "mapped")
         if form not in ("mapped", "flat"):
             raise ValueError(f"form = {form!r}: use 'mapped' or 'flat'")
@@ -172,6 +184,32 @@ class FatropOCP:
         self._warm, self._warm_solver, self._ocp_fg = None, None, None
         self.build_time = time.perf_counter() - t0
 
+    def _init_riccati(self, ocp: StandupOCP, options, cache_dir, build: bool):
+        """The riccati backend (ocp/riccati.py): the stage functions and the C core in one library
+        (always compiled: it has no virtual-machine form); RuntimeError when there is none."""
+        from . import riccati
+        t0 = time.perf_counter()
+        self.ocp = ocp
+        cfg = ocp.config
+        n, N = ocp.model.n, cfg.n_intervals
+        self._n, self._N, self._key = n, N, ocp._key
+        self._np_all = ocp._np + 1
+        stage, terminal = stage_functions(ocp)
+        lib, self.library_note = riccati.compiled_library(stage, terminal, cache_dir, build=build)
+        if lib is None:
+            raise RuntimeError(f"riccati: no library ({self.library_note})")
+        self._library = lib
+        p, w = ca.SX.sym("p", self._np_all), ca.SX.sym("w", N * 4 * n + 3 * n)
+        _, _, PK, pg, _ = self._stage_inputs(w, p)
+        self._split = ca.Function("riccati_split", [p], [PK, pg])
+        self._pattern = riccati.gap_pattern(stage)
+        self.options = {**riccati.DEFAULT_OPTIONS, "tol": cfg.tol, "max_iter": cfg.max_iter, **RICCATI_OPTIONS,
+                        **(options or {})}
+        self.solver = self._make_solver("standup_riccati")
+        self._pool: list = []
+        self._warm, self._warm_solver, self._ocp_fg = None, None, None
+        self.build_time = time.perf_counter() - t0
+
     def _stage_inputs(self, w, p):
         """(Xs (3n, N), Us (n, N), PK (4, N + 1), pg, XN (3n)): the stage functions' inputs from the
         stage-wise variables w and the parameters p (StandupOCP's own, then the duration)."""
@@ -188,6 +226,11 @@ class FatropOCP:
         return Z[:3 * n, :], Z[3 * n:, :], PK, pg, w[N * 4 * n:]
 
     def _make_solver(self, name: str, extra: dict | None = None):
+        if self.backend == "riccati":
+            from . import riccati
+            opts = dict(self.options, **(riccati.WARM_OPTIONS if extra is not None else {}))
+            return riccati.RiccatiSolver(self._library, self._N, 3 * self._n, self._n, self._n + 2, self._split, opts,
+                                         warm=extra is not None, gap_pattern=self._pattern)
         opts = dict(self._opts)
         if extra:
             opts["fatrop"] = {**opts["fatrop"], **extra}
@@ -274,7 +317,14 @@ class FatropOCP:
         t0 = time.perf_counter()
         if self._warm_solver is None:
             self._warm_solver = self._make_solver("standup_fatrop_warm", WARM_OPTIONS)
-        sol, st, _ = self._call(self._warm_solver, np.asarray(start["x"], dtype=float), problem)
+        solver, lam = self._warm_solver, None
+        if self.backend == "riccati":
+            # the primal-dual point when there is one; a primal point alone: the cold options from it
+            if start.get("lam_x") is not None and start.get("lam_g") is not None:
+                lam = (np.asarray(start["lam_x"], dtype=float), np.asarray(start["lam_g"], dtype=float))
+            else:
+                solver = self.solver
+        sol, st, _ = self._call(solver, np.asarray(start["x"], dtype=float), problem, lam)
         out = self._out(problem, sol, st, time.perf_counter() - t0)
         if out["success"]:
             self._warm = out["stage_point"]
@@ -361,7 +411,7 @@ class FatropOCP:
         stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
                  "n_call_nlp_f": -1}
         res = o._result(problem, sol, stats, out["wall_time"], o._bounds(problem), o.parameters(problem))
-        res.extra.update({"solver": "fatrop", "build_time_s": self.build_time, "library": self.library_note})
+        res.extra.update({"solver": self.backend, "build_time_s": self.build_time, "library": self.library_note})
         for key in ("multistart", "multistart_best_start", "multistart_workers"):
             if key in out:
                 res.extra[key] = out[key]
@@ -370,39 +420,54 @@ class FatropOCP:
         return res
 
 
-def fatrop_for(ocp: StandupOCP, problem: StandupProblem) -> FatropOCP:
-    """The FatropOCP of ``ocp``'s NLP for ``problem``'s structure, built on first use and kept (per
-    OCP and structure); compiled as ``ocp.config.compiled`` says ("no": the flat SX form in CasADi's
-    virtual machine; "yes"/"cached": the mapped form's C library from the disk cache, the flat form
-    when there is none).  Raises ProblemError naming what is not supported.  Kept on the OCP
-    object (``ocp._fatrop_solvers``), so they live as long as it does."""
+def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop") -> FatropOCP:
+    """The FatropOCP of ``ocp``'s NLP for ``problem``'s structure and ``backend``, built on first use
+    and kept (per OCP, structure and backend).  fatrop: compiled as ``ocp.config.compiled`` says
+    ("no": the flat SX form in CasADi's virtual machine; "yes"/"cached": the mapped form's C library
+    from the disk cache, the flat form when there is none).  riccati: its library (built on a miss
+    unless ``compiled`` is "cached"); without one (no C compiler, a failed compile) fatrop serves
+    instead and its ``library_note`` says why.  Raises ProblemError naming what is not supported.
+    Kept on the OCP object (``ocp._fatrop_solvers``), so they live as long as it does."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend = {backend!r}: use one of {', '.join(map(repr, BACKENDS))}")
     ocp._select(problem)
     kept = ocp.__dict__.setdefault("_fatrop_solvers", {})
-    key = ocp._key
+    key = (backend, ocp._key)
     fo = kept.get(key)
     if fo is None:
         cfg = ocp.config
-        fo = None
-        if cfg.compiled != "no":
+        fo, why = None, None
+        if backend == "riccati":
+            why = supported(ocp)
+            if why:
+                raise ProblemError(f"FatropOCP: not supported: {why}")
+            try:
+                fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir, backend="riccati")
+            except RuntimeError as exc:
+                why = str(exc)
+        if fo is None and cfg.compiled != "no":
             fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir)
             if fo._library is None:
                 fo = None
         fo = fo or FatropOCP(ocp)
+        if why:
+            fo.library_note = f"{why}; fatrop instead ({fo.library_note})"
         kept[key] = fo
     return fo
 
 
 def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
                  initial_guess=None, multistart: int = 0, workers: int = 0, seed: int = 0,
-                 amplitude_deg: float = 20.0):
+                 amplitude_deg: float = 20.0, backend: str = "fatrop"):
     """``StandupOCP.solve`` (``multistart`` 0) or ``solve_multistart`` (``multistart`` starts) through
-    fatrop, for the default structure (:func:`supported`): a StandupResult.  ``warm_start``: True,
-    from the last fatrop solution of this OCP; or a result's ``extra["w"]`` (Ipopt's or fatrop's:
-    its primal point; fatrop takes no multipliers); ``initial_guess``: a packed decision vector as
+    a stage-wise solver (``backend``: "fatrop" or "riccati"), for the default structure
+    (:func:`supported`): a StandupResult.  ``warm_start``: True, from the last solution of this
+    OCP's stage-wise solver (riccati: its primal-dual point); or a result's ``extra["w"]`` (Ipopt's
+    or a stage-wise solver's: its primal point only); ``initial_guess``: a packed decision vector as
     ``StandupOCP.initial_guess`` returns, for a cold solve."""
     from .collocation import precheck
     precheck(problem)
-    fo = fatrop_for(ocp, problem)
+    fo = fatrop_for(ocp, problem, backend)
     if multistart:
         out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)
     elif isinstance(warm_start, dict):

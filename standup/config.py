@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hoap3.userfiles import read_user_text
+from ocp import SOLVERS
 
 try:
     import tomllib
@@ -104,9 +105,10 @@ SCHEMA: dict[tuple[str, str], Field] = {
     ("ocp", "workers"): _F("int", "multi-start: threads (0: one per CPU core)", lo=0, hi=256),
     ("ocp", "compiled"): _F("choice", "the NLP's functions compiled to C and cached on disk",
                             choices=("no", "yes", "cached")),
-    ("ocp", "solver"): _F("choice", "the NLP solver: ipopt; fatrop (the default structure only: trapezoidal, fixed "
-                          "time, no chair, the reward KL alone); auto (fatrop where it applies, else ipopt)",
-                          choices=("ipopt", "fatrop", "auto")),
+    ("ocp", "solver"): _F("choice", "the NLP solver: ipopt; fatrop or riccati (the project's own Riccati interior-point "
+                          "method; both the default structure only: trapezoidal, fixed time, no chair, the reward KL "
+                          "alone); auto (riccati where it applies, else ipopt)",
+                          choices=SOLVERS),
     ("ocp", "cache_dir"): _F("str", "folder of the compiled NLPs (empty: $STANDUP_CACHE_DIR or ~/.cache/standup/ocp)"),
     ("ocp", "similarity_weight"): _F("float", "weight of the kinematic-similarity term (0: off; the objective "
                                      "is the reward KL alone)", lo=0),

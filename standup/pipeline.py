@@ -430,7 +430,7 @@ def stage_solve(ctx: RunContext, problem):
     cfg = ocp_config(ctx.cfg, verbose=ctx.verbose)
     ctx.step(f"building the OCP ({o['transcription']}, N = {o['n_intervals']}, model {problem.model.name})")
     ocp = StandupOCP.for_problem(problem, cfg)
-    ctx.step(f"built in {ocp.build_time:.2f} s; solving with {'fatrop' if ocp._use_fatrop() else 'Ipopt'}"
+    ctx.step(f"built in {ocp.build_time:.2f} s; solving with {ocp._stage_backend() or 'Ipopt'}"
              + ("" if cfg.compiled == "no" else f" (compiled NLP library: {ocp.library_note})")
              + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
     res = _solve(ocp, problem, o)

@@ -1,0 +1,245 @@
+"""The project's own interior-point solver for stage-wise NLPs: Ipopt's method (barrier, filter line
+search, inertia correction) with its KKT systems solved by a Riccati recursion over the stages, in
+C (``ocp/c/riccati_ip.c``), compiled once with the problem's stage functions into one library in
+the disk cache (``ocp/cache.py``).  docs/solvers.md, "riccati".
+
+The NLP (:class:`ocp.fatrop.FatropOCP`'s stage-wise form, the same numbers fatrop gets)::
+
+    min  sum_k f_k(x_k, u_k) + f_N(x_N)
+    s.t. x_k+1 = F_k(x_k, u_k),  lbg <= g_k(x_k, u_k) <= ubg,  lbg <= g_N(x_N) <= ubg,  lbz <= z <= ubz
+
+with f, F, g given as SX functions of one stage (``stage(x, u, pk, pg) -> (f, F, g)``,
+``terminal(x, pk, pg) -> (f, g)``); ``pk`` a stage's own numbers (a column of ``PK``), ``pg`` the
+problem's.  Fixed variables (``lbz == ubz``) are held; of x_0 and the controls inside the recursion,
+of a later state (the terminal posture) by a Schur complement.
+
+:class:`RiccatiSolver` is called like a CasADi ``nlpsol`` (``solver(x0=..., lbx=..., ubx=..., lbg=...,
+ubg=..., p=..., lam_x0=..., lam_g0=...)`` -> ``{"x", "f", "g", "lam_x", "lam_g"}``, ``solver.stats()``)
+with fatrop's row layout (per stage the gap rows x_k+1 - F_k, then the path rows; the last point's
+path rows), so :class:`ocp.fatrop.FatropOCP` drives either solver.  Unlike fatrop through CasADi it
+takes the multipliers of a previous solution (a warm start of the primal-dual point).  The call
+releases the GIL (ctypes), so solver instances run in parallel threads.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "compiled_library", "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS",
+           "CORE"]
+
+#: the solver's C core (appended to the generated stage functions)
+CORE = Path(__file__).resolve().parent / "c" / "riccati_ip.c"
+#: -O2: the core's loops are the hot path (the generated stage functions compile as fast at -O1 or -O2)
+FLAGS = ("-O2", "-fPIC", "-shared")
+
+#: options (names as Ipopt's where they mean the same): tol, max_iter, mu_init, bound_push (the
+#: start pushed into the bounds), mult_bound_push (a warm start's bound multipliers at least this),
+#: acceptable_tol / acceptable_iter (0: off), mu_min (0: tol / 10)
+DEFAULT_OPTIONS: dict = {"tol": 1e-8, "max_iter": 3000, "mu_init": 0.1, "bound_push": 1e-2, "mult_bound_push": 1e-8,
+                         "acceptable_tol": 0.0, "acceptable_iter": 0, "mu_min": 0.0, "fixed_penalty": 1e4}
+#: over those, for a re-solve from a previous primal-dual solution
+WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
+
+_OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
+              "acceptable_iter", "mu_min")
+_STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
+          "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure")
+#: the C core's status codes
+STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step: "
+          "the problem may be locally infeasible)", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "
+          "from the others: infeasible)", 4: "Invalid_Number_Detected (an evaluation gave NaN or inf)",
+          5: "Invalid_Input (a bound is NaN, or a lower bound above its upper one, or inconsistent dimensions)",
+          6: "Out_Of_Memory", 7: "Regularisation_Failed (the Hessian could not be made positive definite)",
+          8: "Solved_To_Acceptable_Level"}
+
+
+def stage_ip_functions(stage: ca.Function, terminal: ca.Function) -> list[ca.Function]:
+    """The six SX functions the C core calls, by its names (dense outputs, column-major):
+    sip_stage_eval (x, u, pk, pg) -> (f, grad f, F, dF/dz, g, dg/dz); sip_stage_fg -> (f, F, g);
+    sip_stage_hess (x, u, pk, pg, sigma, lam_F, y) -> the Hessian of sigma f + lam_F . F + y . g in z = (x, u);
+    and the terminal point's: sip_term_eval (x, pk, pg) -> (f, grad, g, dg/dx), sip_term_fg, sip_term_hess."""
+    nx, nu = stage.size1_in(0), stage.size1_in(1)
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    pk, pg = ca.SX.sym("pk", stage.size1_in(2)), ca.SX.sym("pg", stage.size1_in(3))
+    obj, gap, path = stage(x, u, pk, pg)
+    ng = path.numel()
+    z = ca.vertcat(x, u)
+    sig, lF, y = ca.SX.sym("sigma"), ca.SX.sym("lam_F", nx), ca.SX.sym("y", ng)
+    d = ca.densify
+    lag = sig * obj + ca.dot(lF, gap) + ca.dot(y, path)
+    fns = [ca.Function("sip_stage_eval", [x, u, pk, pg], [obj, d(ca.gradient(obj, z)), gap, d(ca.jacobian(gap, z)), path,
+                                                          d(ca.jacobian(path, z))]),
+           ca.Function("sip_stage_fg", [x, u, pk, pg], [obj, gap, path]),
+           ca.Function("sip_stage_hess", [x, u, pk, pg, sig, lF, y], [d(ca.hessian(lag, z)[0])])]
+    objN, pathN = terminal(x, pk, pg)
+    if pathN.numel() != ng:
+        raise ValueError(f"riccati: the terminal point has {pathN.numel()} path rows, a stage {ng}: they must match")
+    lagN = sig * objN + ca.dot(y, pathN)
+    fns += [ca.Function("sip_term_eval", [x, pk, pg], [objN, d(ca.gradient(objN, x)), pathN, d(ca.jacobian(pathN, x))]),
+            ca.Function("sip_term_fg", [x, pk, pg], [objN, pathN]),
+            ca.Function("sip_term_hess", [x, pk, pg, sig, y], [d(ca.hessian(lagN, x)[0])])]
+    return fns
+
+
+def gap_pattern(stage: ca.Function) -> np.ndarray:
+    """The structural pattern of the gap's Jacobian dF/d(x, u) of ``stage`` (nx x nz, 0/1)."""
+    x, u = ca.SX.sym("x", stage.size1_in(0)), ca.SX.sym("u", stage.size1_in(1))
+    pk, pg = ca.SX.sym("pk", stage.size1_in(2)), ca.SX.sym("pg", stage.size1_in(3))
+    gap = stage(x, u, pk, pg)[1]
+    sp = ca.jacobian(gap, ca.vertcat(x, u)).sparsity()
+    return _pattern(sp)
+
+
+def _pattern(sp: ca.Sparsity) -> np.ndarray:
+    out = np.zeros((sp.size1(), sp.size2()))
+    rows, cols = sp.get_triplet()
+    out[rows, cols] = 1.0
+    return out
+
+
+class _Generator:
+    """What ``ocp.cache.compiled_library`` calls on a miss: the stage functions' C, then the core's."""
+
+    def __init__(self, functions):
+        self.functions = functions
+
+    def generate_dependencies(self, filename: str) -> None:
+        cg = ca.CodeGenerator(filename)
+        for fn in self.functions:
+            cg.add(fn)
+        cg.generate()
+        with open(filename, "a") as fh:
+            fh.write("\n/* ---- ocp/c/riccati_ip.c ---- */\n")
+            fh.write(CORE.read_text())
+
+
+def compiled_library(stage: ca.Function, terminal: ca.Function, folder=None, build: bool = True):
+    """(path of the library of the stage functions and the C core, or None; what happened), through
+    ``ocp.cache`` (folder, locking, atomic writes; no compiler or a failed compile: None and why).
+    Key: the six functions (serialised) and the core's source."""
+    from .cache import cache_dir, compiled_library as cached
+    fns = stage_ip_functions(stage, terminal)
+    parts = [f.serialize() for f in fns] + [hashlib.sha256(CORE.read_bytes()).hexdigest(), "riccati_ip"]
+    return cached(None, cache_dir(folder), build=build, make_solver=lambda: _Generator(fns), key_parts=parts,
+                  flags=FLAGS)
+
+
+class RiccatiSolver:
+    """The C core on one stage-wise NLP structure, called like a CasADi nlpsol (module docstring).
+    ``gap_pattern``: the structural nonzeros of dF/dz (nx x nz, :func:`gap_pattern`) for the
+    recursion's sparse products; default dense.
+
+    ``library``: :func:`compiled_library`'s path; ``N``, ``nx``, ``nu``, ``ng``: stages, state,
+    control, path rows per point; ``split(p) -> (PK (npk, N + 1), pg)``: a Function of the NLP
+    parameter vector; ``options``: over :data:`DEFAULT_OPTIONS` (``warm``: take ``lam_x0``/``lam_g0``)."""
+
+    def __init__(self, library, N: int, nx: int, nu: int, ng: int, split: ca.Function, options: dict | None = None,
+                 warm: bool = False, gap_pattern=None):
+        unknown = set(options or {}) - set(DEFAULT_OPTIONS)
+        if unknown:
+            raise ValueError(f"riccati: unknown options {sorted(unknown)} (known: {sorted(DEFAULT_OPTIONS)})")
+        self.options = {**DEFAULT_OPTIONS, **(options or {})}
+        self.warm = bool(warm)
+        self._lib = ctypes.CDLL(str(library))
+        fn = self._lib.sip_solve
+        dp = ctypes.POINTER(ctypes.c_double)
+        fn.argtypes = [ctypes.POINTER(ctypes.c_int)] + [dp] * 14
+        fn.restype = ctypes.c_int
+        self._fn = fn
+        self.N, self.nx, self.nu, self.ng = N, nx, nu, ng
+        self.npk, self.npg = split.size1_out(0), split.size1_out(1)
+        self._split = split
+        self._dims = (ctypes.c_int * 7)(N, nx, nu, ng, ng, self.npk, self.npg)
+        self.nw = N * (nx + nu) + nx
+        self.nr = N * (nx + ng) + ng
+        rows = np.arange(self.nr)
+        self._gap_rows = np.concatenate([k * (nx + ng) + np.arange(nx) for k in range(N)])
+        self._path_rows = np.setdiff1d(rows, self._gap_rows)
+        self._stats: dict = {}
+        # the gap Jacobian's structural pattern (nx x nz, column-major), the same at every stage; dense if not given
+        jm = np.ones((nx, nx + nu)) if gap_pattern is None else np.asarray(gap_pattern, dtype=float).reshape(nx, nx + nu)
+        self._jmask = np.ascontiguousarray(jm.reshape(-1, order="F"))
+
+    def _opts(self) -> np.ndarray:
+        o = dict(self.options, warm=1.0 if self.warm else 0.0)
+        return np.array([float(o[k]) for k in _OPT_ORDER])
+
+    def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None) -> dict:
+        nw, nr = self.nw, self.nr
+        as_vec = lambda v, n, fill, what: (np.full(n, fill) if v is None else  # noqa: E731
+                                           _vector(v, n, what))
+        z = np.array(as_vec(x0, nw, 0.0, "x0"), dtype=float, order="C")
+        lbz, ubz = as_vec(lbx, nw, -np.inf, "lbx"), as_vec(ubx, nw, np.inf, "ubx")
+        lg, ug = as_vec(lbg, nr, 0.0, "lbg"), as_vec(ubg, nr, 0.0, "ubg")
+        gr = self._gap_rows
+        if np.any(lg[gr] != 0) or np.any(ug[gr] != 0):
+            raise ValueError("riccati: the gap rows x_k+1 - F_k are equalities (bounds 0, 0)")
+        pr = self._path_rows
+        lbp, ubp = np.ascontiguousarray(lg[pr]), np.ascontiguousarray(ug[pr])
+        self._check_bounds(lbz, ubz, lbp, ubp)
+        PK, pg = self._split(as_vec(p, self._split.size1_in(0), 0.0, "p"))
+        PK = np.ascontiguousarray(np.asarray(PK, dtype=float).reshape(-1, order="F"))
+        pg = np.ascontiguousarray(np.asarray(pg, dtype=float).ravel())
+        lam = np.zeros(self.N * self.nx)
+        y = np.zeros(pr.size)
+        lz = np.zeros(nw)
+        if self.warm and lam_x0 is not None and lam_g0 is not None:
+            lgv = as_vec(lam_g0, nr, 0.0, "lam_g0")
+            lam = np.ascontiguousarray(-lgv[gr])       # CasADi's rows are x_k+1 - F_k, the core's F_k - x_k+1
+            y = np.ascontiguousarray(lgv[pr])
+            lz = np.array(as_vec(lam_x0, nw, 0.0, "lam_x0"), dtype=float)
+        gout = np.zeros(nr)
+        stats = np.zeros(len(_STATS))
+        opts = self._opts()
+        ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
+        keep = [np.ascontiguousarray(a, dtype=float) for a in (PK, pg, lbz, ubz, lbp, ubp)]
+        self._fn(self._dims, ptr(self._jmask), *[ptr(a) for a in keep], ptr(z), ptr(lam), ptr(y), ptr(lz), ptr(gout), ptr(opts), ptr(stats))
+        st = dict(zip(_STATS, stats.tolist()))
+        code = int(st["status"])
+        st.update(iter_count=int(st["iter_count"]), status_code=code, return_status=STATUS.get(code, f"status {code}"),
+                  success=code == 0, t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
+        self._stats = st
+        lam_g = np.zeros(nr)
+        lam_g[gr] = -lam
+        lam_g[pr] = y
+        return {"x": z, "f": np.array([st["objective"]]), "g": gout, "lam_x": lz, "lam_g": lam_g,
+                "lam_p": np.zeros(self._split.size1_in(0))}
+
+    def where(self, i: int) -> str:
+        """Variable ``i`` of the stage-wise vector, in words: "x_k[c]" or "u_k[c]"."""
+        nz = self.nx + self.nu
+        k, c = divmod(int(i), nz)
+        return f"x_{k}[{c}]" if c < self.nx else f"u_{k}[{c - self.nx}]"
+
+    def _check_bounds(self, lbz, ubz, lbp, ubp) -> None:
+        """ValueError naming the first variable or path row whose bounds are not usable."""
+        bad = np.flatnonzero(~(lbz <= ubz) | (lbz == np.inf) | (ubz == -np.inf))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"riccati: variable {i} ({self.where(i)}): bounds [{lbz[i]}, {ubz[i]}] (need lower <= upper, "
+                             f"no NaN){f'; {bad.size - 1} more' if bad.size > 1 else ''}")
+        bad = np.flatnonzero(~(lbp < ubp) | (lbp == np.inf) | (ubp == -np.inf))
+        if bad.size:
+            j = int(bad[0])
+            k, r = divmod(j, self.ng)
+            kind = "an equality path row (not supported: no interior for its slack)" if lbp[j] == ubp[j] else \
+                "need lower < upper, no NaN"
+            raise ValueError(f"riccati: path row {r} of point {k}: bounds [{lbp[j]}, {ubp[j]}]: {kind}"
+                             f"{f'; {bad.size - 1} more' if bad.size > 1 else ''}")
+
+    def stats(self) -> dict:
+        return dict(self._stats)
+
+
+def _vector(v, n: int, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float).ravel()
+    if a.size == 1 and n != 1:
+        a = np.full(n, float(a[0]))
+    if a.size != n:
+        raise ValueError(f"riccati: {what} has {a.size} numbers, the NLP needs {n}")
+    return a
