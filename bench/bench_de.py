@@ -1,7 +1,7 @@
 """The DE baseline run to scipy's convergence criterion, each speed-up measured apart, against the OCP's
 cold solve of the same problem, all in one run (issue 15, "OCP vs DE").
 
-    .venv/bin/python bench/bench_de.py [--seeds 1 2 3] [--quick] [--solver ipopt|fatrop] [--out bench/out/bench_de.json]
+    .venv/bin/python bench/bench_de.py [--seeds 1 2 3] [--quick] [--solver ipopt|fatrop|riccati] [--out bench/out/bench_de.json]
 
 Default problem (built-in cohort target, HOAP-3 Table I, real postures, no margins), the full budget
 (``standup baseline --full``: popsize 15, up to 300 generations, tol 0.01; every run here stops on
@@ -168,8 +168,8 @@ def main(argv=None):
     ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), help="run only these DE variants")
     ap.add_argument("--original", type=Path, help="a checkout of the code before the DE speed-ups (e.g. `git "
                                                   "worktree add /tmp/old ed1fb64`): its DE joins the turns")
-    ap.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
-                    help="the OCP's solver (OCPConfig.solver; fatrop: the default structure, docs/solvers.md)")
+    ap.add_argument("--solver", choices=("ipopt", "fatrop", "riccati"), default="ipopt",
+                    help="the OCP's solver (OCPConfig.solver; fatrop, riccati: the default structure, docs/solvers.md)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
     if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1 or args.eval_reps < 1:

@@ -71,6 +71,21 @@ def seat_generalised_force(q, seat, params, model: Model | None = None):
                             for j in range(model.n)])
 
 
+_MAPS: dict = {}
+
+
+def _mapped(model: Model, name: str, k: int):
+    """``model.functions[name].map(k)``, kept (building a map costs ~0.15 ms, a solve's evaluation
+    makes two): per model hash, function and length; at most 64 kept."""
+    key = (model.hash, name, k)
+    fn = _MAPS.get(key)
+    if fn is None:
+        if len(_MAPS) >= 64:
+            _MAPS.clear()
+        fn = _MAPS[key] = model.functions[name].map(k)
+    return fn
+
+
 def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str = DEFAULT_VARIANT,
                         tol: float = 0.0, boundary_tol_deg: float = 0.0, seat=None) -> TrajectoryEval:
     """ZMP, torques, reward (on s = t / T) and KL of a sampled trajectory, plus the worst violation of
@@ -88,8 +103,8 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     model = problem.model
     f = model.functions
     P = np.tile(problem.params[:, None], (1, k))
-    xz, force = (np.asarray(v) for v in f["zmp"].map(k)(q.T, qd.T, qdd.T, P))
-    tau, u = (np.asarray(v).T for v in f["id"].map(k)(q.T, qd.T, qdd.T, P))
+    xz, force = (np.asarray(v) for v in _mapped(model, "zmp", k)(q.T, qd.T, qdd.T, P))
+    tau, u = (np.asarray(v).T for v in _mapped(model, "id", k)(q.T, qd.T, qdd.T, P))
     xz, fz = xz.ravel(), force[1]
     xz_reward, u_reward = xz, u
     if seat is not None:

@@ -41,12 +41,13 @@ FLAGS = ("-O2", "-fPIC", "-shared")
 #: start pushed into the bounds), mult_bound_push (a warm start's bound multipliers at least this),
 #: acceptable_tol / acceptable_iter (0: off), mu_min (0: tol / 10)
 DEFAULT_OPTIONS: dict = {"tol": 1e-8, "max_iter": 3000, "mu_init": 0.1, "bound_push": 1e-2, "mult_bound_push": 1e-8,
-                         "acceptable_tol": 0.0, "acceptable_iter": 0, "mu_min": 0.0, "fixed_penalty": 1e4}
+                         "acceptable_tol": 0.0, "acceptable_iter": 0, "mu_min": 0.0, "fixed_penalty": 1e4,
+                         "mu_linear_decrease_factor": 0.2, "mu_superlinear_decrease_power": 1.5}
 #: over those, for a re-solve from a previous primal-dual solution
 WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
 
 _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
-              "acceptable_iter", "mu_min")
+              "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power")
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
           "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure")
 #: the C core's status codes

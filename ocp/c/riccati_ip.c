@@ -26,8 +26,10 @@
 #include <time.h>
 
 #define SIP_FILTER 512
-#define SIP_N_OPTS 10
-enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN };
+#define SIP_MAX_NZ 256            /* the largest stage (nx + nu) the core takes */
+#define SIP_N_OPTS 12
+enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
+       O_THETA_MU };
 #define SIP_N_STATS 14
 enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EVAL, S_T_TOTAL, S_N_REG, S_N_SOC,
        S_WORST, S_LS_FAIL };
@@ -562,7 +564,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   memset(W, 0, sizeof(*W));
   int N = dims[0], nx = dims[1], nu = dims[2], ng = dims[3], ngN = dims[4], npk = dims[5], npg = dims[6];
   for (int i = 0; i < SIP_N_STATS; i++) stats[i] = 0.0;
-  if (N < 1 || nx < 1 || nu < 0 || ng < 0 || ngN != ng || npk < 0 || npg < 0) { stats[S_STATUS] = SIP_BAD_INPUT; return SIP_BAD_INPUT; }
+  if (N < 1 || nx < 1 || nu < 0 || ng < 0 || ngN != ng || npk < 0 || npg < 0 || nx + nu > SIP_MAX_NZ) {
+    stats[S_STATUS] = SIP_BAD_INPUT;
+    return SIP_BAD_INPUT;
+  }
   int nz = nx + nu, nw = N * nz + nx, ngt = N * ng + ngN, nlam = N * nx;
   W->N = N; W->nx = nx; W->nu = nu; W->nz = nz; W->ng = ng; W->ngN = ngN; W->npk = npk; W->npg = npg;
   W->nw = nw; W->ngt = ngt; W->nlam = nlam; W->pk = pk; W->pg = pg;
@@ -571,6 +576,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0;
   int acc_iter = (int)opts[O_ACC_ITER];
   double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : tol / 10.0;
+  double kappa_mu = opts[O_KAPPA_MU] > 0 && opts[O_KAPPA_MU] < 1 ? opts[O_KAPPA_MU] : 0.2;
+  double theta_mu = opts[O_THETA_MU] > 1 && opts[O_THETA_MU] < 2 ? opts[O_THETA_MU] : 1.5;
 
   /* CasADi's work sizes: the largest over the six functions */
   casadi_int sa = 0, sr = 0, si = 0, sw = 0, a_, r_, i_, w_;
@@ -763,7 +770,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       for (;;) {
         double Emu = fmax(inf_du / sd, fmax(inf_pr, complmu / sc));
         if (Emu > 10.0 * mu || mu <= mu_min) break;
-        double mnew = fmax(mu_min, fmin(0.2 * mu, pow(mu, 1.5)));
+        double mnew = fmax(mu_min, fmin(kappa_mu * mu, pow(mu, theta_mu)));
         if (mnew >= mu) break;
         mu = mnew;
         tau = fmax(0.99, 1.0 - mu);
@@ -805,13 +812,16 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
           double *Hm = W->Hm + (size_t)k * nz * nz;
           const double *Hk = W->H + (size_t)k * nz * nz, *J = W->Jg + (size_t)k * ng * nz;
           memcpy(Hm, Hk, sizeof(double) * n_ * n_);
-          for (int r = 0; r < g_; r++) {                  /* + Jg' Sigma_s Jg */
-            double sig = sig_s[k * ng + r];
+          for (int r = 0; r < g_; r++) {                  /* + Jg' Sigma_s Jg, over the row's nonzeros */
+            double sig = sig_s[k * ng + r], jv[SIP_MAX_NZ];
+            int jc[SIP_MAX_NZ], nnz = 0;
             if (sig == 0.0) continue;
-            for (int j = 0; j < n_; j++) {
-              double a = sig * J[r + j * g_];
-              if (a == 0.0) continue;
-              for (int i = 0; i < n_; i++) Hm[i + j * n_] += a * J[r + i * g_];
+            for (int j = 0; j < n_; j++)
+              if (J[r + j * g_] != 0.0) { jc[nnz] = j; jv[nnz++] = J[r + j * g_]; }
+            for (int a = 0; a < nnz; a++) {
+              double va = sig * jv[a];
+              double *col = Hm + jc[a] * n_;
+              for (int b = 0; b < nnz; b++) col[jc[b]] += va * jv[b];
             }
           }
           for (int i = 0; i < n_; i++) {
