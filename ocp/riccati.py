@@ -49,7 +49,8 @@ WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
 _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
               "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power")
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
-          "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure")
+          "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure", "unused",
+          "t_factor", "t_schur", "t_solve", "t_line_search")
 #: the C core's status codes
 STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step: "
           "the problem may be locally infeasible)", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "

@@ -30,9 +30,9 @@
 #define SIP_N_OPTS 12
 enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
        O_THETA_MU };
-#define SIP_N_STATS 14
+#define SIP_N_STATS 19
 enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EVAL, S_T_TOTAL, S_N_REG, S_N_SOC,
-       S_WORST, S_LS_FAIL };
+       S_WORST, S_LS_FAIL, S_UNUSED, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS };
 /* status */
 enum { SIP_SOLVED = 0, SIP_MAXITER = 1, SIP_LS_FAIL = 2, SIP_FIXED_INFEASIBLE = 3, SIP_EVAL_ERROR = 4,
        SIP_BAD_INPUT = 5, SIP_NO_MEMORY = 6, SIP_REG_FAIL = 7, SIP_ACCEPTABLE = 8 };
@@ -54,7 +54,7 @@ typedef struct {
   casadi_real **res;
   casadi_int *iw;
   casadi_real *w;
-  double t_eval;
+  double t_eval, t_schur, t_solve;
 } sip_ws;
 
 static double sip_now(void) {
@@ -441,6 +441,7 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
   }
   int *perm = (int *)(W->nuv + m);
   if (!W->schur_ready) {                                 /* once per factorisation */
+    double t0 = sip_now();
     sip_schur_columns(W, fixed, W->M);
     for (int i = 0; i < m * m; i++) W->M[i] = -W->M[i];
     for (int j = 0; j < m; j++)
@@ -450,6 +451,7 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
       }
     W->schur_rank = pchol(m, W->M, perm, 1e-13);
     W->schur_ready = 1;
+    W->t_schur += sip_now() - t0;
   }
   int r = W->schur_rank;
   double *rhs = W->nuv;
@@ -559,7 +561,7 @@ static int sip_trial(sip_ws *W, const double *zt, const double *st, const double
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
               const double *lbg, const double *ubg, double *z, double *lam, double *y, double *lam_z,
               double *g_out, const double *opts, double *stats) {
-  double t_start = sip_now();
+  double t_start = sip_now(), t_factor = 0.0, t_ls = 0.0;
   sip_ws Wv, *W = &Wv;
   memset(W, 0, sizeof(*W));
   int N = dims[0], nx = dims[1], nu = dims[2], ng = dims[3], ngN = dims[4], npk = dims[5], npg = dims[6];
@@ -804,6 +806,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       for (int k = 0; k < N; k++)
         for (int i = 0; i < nx; i++) W->b[k * nx + i] = W->F[k * nx + i] - z[(k + 1) * nz + i];
       /* factorise, with inertia correction */
+      double tf0 = sip_now();
       double delta = 0.0;
       int ok = 0;
       for (int attempt = 0; attempt < 60; attempt++) {
@@ -842,11 +845,14 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         n_reg++;
         if (delta > 1e40) break;
       }
+      t_factor += sip_now() - tf0;
       if (!ok) { status = SIP_REG_FAIL; break; }
       delta_last = delta > 0.0 ? delta : delta_last;
       stats[S_REG] = delta;
       double fixworst = 0.0;
+      double ts0 = sip_now(), sch0 = W->t_schur;
       sip_step(W, fixed, &fixworst);
+      W->t_solve += sip_now() - ts0 - (W->t_schur - sch0);
       if (fixworst > 1e-8 * fmax(1.0, inf_pr)) { stats[S_WORST] = fixworst; status = SIP_FIXED_INFEASIBLE; break; }
       /* ds = Jg dz + (g - s); the new y; the bound multipliers' steps */
       sip_slack_step(W, W->dz, W->g, s, W->ds);
@@ -865,6 +871,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double adual = fmin(fmin(frac_mult(nw, vlz, dvlz, hlz, tau), frac_mult(nw, vuz, dvuz, huz, tau)),
                           fmin(frac_mult(ngt, vls, dvls, hls, tau), frac_mult(ngt, vus, dvus, hus, tau)));
       /* the filter line search */
+      double tl0 = sip_now();
       double fobj = 0.0;
       for (int k = 0; k <= N; k++) fobj += W->f[k];
       double phi0 = fobj + barrier(nw, z, lbz, ubz, hlz, huz, mu) + barrier(ngt, s, lbg, ubg, hls, hus, mu);
@@ -919,6 +926,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         }
         alpha *= 0.5;
       }
+      t_ls += sip_now() - tl0;
       if (!accepted) { status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break; }
       if (!ftype) {                                        /* augment the filter */
         double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
@@ -978,6 +986,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
 done:
   stats[S_STATUS] = status;
   stats[S_T_EVAL] = W->t_eval;
+  stats[S_T_FACTOR] = t_factor; stats[S_T_SCHUR] = W->t_schur; stats[S_T_SOLVE] = W->t_solve; stats[S_T_LS] = t_ls;
   stats[S_T_TOTAL] = sip_now() - t_start;
   free(mem); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
   free(fixed); free(hlz); free(huz); free(hls); free(hus);
