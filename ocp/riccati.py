@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import os
 from pathlib import Path
 
 import casadi as ca
@@ -35,7 +36,7 @@ __all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "compiled_libra
 #: the solver's C core (appended to the generated stage functions)
 CORE = Path(__file__).resolve().parent / "c" / "riccati_ip.c"
 #: -O2: the core's loops are the hot path (the generated stage functions compile as fast at -O1 or -O2)
-FLAGS = ("-O2", "-fPIC", "-shared")
+FLAGS = ("-O2", "-fPIC", "-shared", "-pthread")
 
 #: options (names as Ipopt's where they mean the same): tol, max_iter, mu_init, bound_push (the
 #: start pushed into the bounds), mult_bound_push (a warm start's bound multipliers at least this),
@@ -153,6 +154,10 @@ class RiccatiSolver:
         fn.argtypes = [ctypes.POINTER(ctypes.c_int)] + [dp] * 14
         fn.restype = ctypes.c_int
         self._fn = fn
+        batch = self._lib.sip_solve_batch
+        batch.argtypes = [ctypes.POINTER(ctypes.c_int)] + [dp] * 7 + [ctypes.c_int, ctypes.c_int] + [dp] * 7
+        batch.restype = ctypes.c_int
+        self._batch = batch
         self.N, self.nx, self.nu, self.ng = N, nx, nu, ng
         self.npk, self.npg = split.size1_out(0), split.size1_out(1)
         self._split = split
@@ -171,46 +176,77 @@ class RiccatiSolver:
         o = dict(self.options, warm=1.0 if self.warm else 0.0)
         return np.array([float(o[k]) for k in _OPT_ORDER])
 
-    def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None) -> dict:
+    def _problem(self, lbx, ubx, lbg, ubg, p) -> list:
+        """The C core's problem arrays (PK, pg, lbz, ubz, lbp, ubp), checked."""
         nw, nr = self.nw, self.nr
-        as_vec = lambda v, n, fill, what: (np.full(n, fill) if v is None else  # noqa: E731
-                                           _vector(v, n, what))
-        z = np.array(as_vec(x0, nw, 0.0, "x0"), dtype=float, order="C")
-        lbz, ubz = as_vec(lbx, nw, -np.inf, "lbx"), as_vec(ubx, nw, np.inf, "ubx")
-        lg, ug = as_vec(lbg, nr, 0.0, "lbg"), as_vec(ubg, nr, 0.0, "ubg")
+        lbz, ubz = _vector_or(lbx, nw, -np.inf, "lbx"), _vector_or(ubx, nw, np.inf, "ubx")
+        lg, ug = _vector_or(lbg, nr, 0.0, "lbg"), _vector_or(ubg, nr, 0.0, "ubg")
         gr = self._gap_rows
         if np.any(lg[gr] != 0) or np.any(ug[gr] != 0):
             raise ValueError("riccati: the gap rows x_k+1 - F_k are equalities (bounds 0, 0)")
         pr = self._path_rows
-        lbp, ubp = np.ascontiguousarray(lg[pr]), np.ascontiguousarray(ug[pr])
+        lbp, ubp = lg[pr], ug[pr]
         self._check_bounds(lbz, ubz, lbp, ubp)
-        PK, pg = self._split(as_vec(p, self._split.size1_in(0), 0.0, "p"))
-        PK = np.ascontiguousarray(np.asarray(PK, dtype=float).reshape(-1, order="F"))
-        pg = np.ascontiguousarray(np.asarray(pg, dtype=float).ravel())
-        lam = np.zeros(self.N * self.nx)
-        y = np.zeros(pr.size)
-        lz = np.zeros(nw)
+        PK, pg = self._split(_vector_or(p, self._split.size1_in(0), 0.0, "p"))
+        PK = np.asarray(PK, dtype=float).reshape(-1, order="F")
+        return [np.ascontiguousarray(a, dtype=float) for a in (PK, np.asarray(pg, dtype=float).ravel(), lbz, ubz, lbp, ubp)]
+
+    def _start(self, x0, lam_x0, lam_g0):
+        """(z, lam, y, lam_z) of a starting point: the multipliers when warm and given, else zeros."""
+        nw, nr = self.nw, self.nr
+        z = np.array(_vector_or(x0, nw, 0.0, "x0"), dtype=float)
+        lam, y, lz = np.zeros(self.N * self.nx), np.zeros(self._path_rows.size), np.zeros(nw)
         if self.warm and lam_x0 is not None and lam_g0 is not None:
-            lgv = as_vec(lam_g0, nr, 0.0, "lam_g0")
-            lam = np.ascontiguousarray(-lgv[gr])       # CasADi's rows are x_k+1 - F_k, the core's F_k - x_k+1
-            y = np.ascontiguousarray(lgv[pr])
-            lz = np.array(as_vec(lam_x0, nw, 0.0, "lam_x0"), dtype=float)
-        gout = np.zeros(nr)
-        stats = np.zeros(len(_STATS))
-        opts = self._opts()
-        ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
-        keep = [np.ascontiguousarray(a, dtype=float) for a in (PK, pg, lbz, ubz, lbp, ubp)]
-        self._fn(self._dims, ptr(self._jmask), *[ptr(a) for a in keep], ptr(z), ptr(lam), ptr(y), ptr(lz), ptr(gout), ptr(opts), ptr(stats))
-        st = dict(zip(_STATS, stats.tolist()))
+            lgv = _vector_or(lam_g0, nr, 0.0, "lam_g0")
+            lam = -lgv[self._gap_rows]                 # CasADi's rows are x_k+1 - F_k, the core's F_k - x_k+1
+            y = lgv[self._path_rows]
+            lz = np.array(_vector_or(lam_x0, nw, 0.0, "lam_x0"), dtype=float)
+        return z, lam, y, lz
+
+    def _finish(self, z, lam, y, lz, gout, stats) -> tuple[dict, dict]:
+        st = dict(zip(_STATS, np.asarray(stats).tolist()))
         code = int(st["status"])
         st.update(iter_count=int(st["iter_count"]), status_code=code, return_status=STATUS.get(code, f"status {code}"),
                   success=code == 0, t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
-        self._stats = st
-        lam_g = np.zeros(nr)
-        lam_g[gr] = -lam
-        lam_g[pr] = y
-        return {"x": z, "f": np.array([st["objective"]]), "g": gout, "lam_x": lz, "lam_g": lam_g,
-                "lam_p": np.zeros(self._split.size1_in(0))}
+        lam_g = np.zeros(self.nr)
+        lam_g[self._gap_rows] = -lam
+        lam_g[self._path_rows] = y
+        return ({"x": z, "f": np.array([st["objective"]]), "g": gout, "lam_x": lz, "lam_g": lam_g,
+                 "lam_p": np.zeros(self._split.size1_in(0))}, st)
+
+    def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None) -> dict:
+        prob = self._problem(lbx, ubx, lbg, ubg, p)
+        z, lam, y, lz = (np.ascontiguousarray(a) for a in self._start(x0, lam_x0, lam_g0))
+        gout, stats = np.zeros(self.nr), np.zeros(len(_STATS))
+        self._fn(self._dims, _ptr(self._jmask), *[_ptr(a) for a in prob], _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
+                 _ptr(gout), _ptr(self._opts()), _ptr(stats))
+        sol, self._stats = self._finish(z, lam, y, lz, gout, stats)
+        return sol
+
+    def solve_batch(self, x0s, lbx=None, ubx=None, lbg=None, ubg=None, p=None, threads: int = 0,
+                    lam_x0s=None, lam_g0s=None) -> list[tuple[dict, dict]]:
+        """One problem from several starting points, solved in one C call on ``threads`` threads (0:
+        one per CPU core; at most one per start): [(solution, stats)] in the starts' order, each what
+        :meth:`__call__` returns for that start alone.  No Python runs while they solve."""
+        if not (isinstance(threads, int) and threads >= 0):
+            raise ValueError(f"threads = {threads!r}: need an integer >= 0 (0: one per CPU core)")
+        x0s = list(x0s)
+        n = len(x0s)
+        if n == 0:
+            return []
+        prob = self._problem(lbx, ubx, lbg, ubg, p)
+        starts = [self._start(x0, None if lam_x0s is None else lam_x0s[i], None if lam_g0s is None else lam_g0s[i])
+                  for i, x0 in enumerate(x0s)]
+        Z, L, Y, LZ = (np.ascontiguousarray(np.concatenate([s[j] for s in starts])) for j in range(4))
+        G, ST = np.zeros(n * self.nr), np.zeros(n * len(_STATS))
+        threads = min(n, threads or os.cpu_count() or 1)
+        self._batch(self._dims, _ptr(self._jmask), *[_ptr(a) for a in prob], ctypes.c_int(n), ctypes.c_int(threads),
+                    _ptr(Z), _ptr(L), _ptr(Y), _ptr(LZ), _ptr(G), _ptr(self._opts()), _ptr(ST))
+        nw, nl, ny, nr, ns = self.nw, L.size // n, Y.size // n, self.nr, len(_STATS)
+        out = [self._finish(Z[i * nw:(i + 1) * nw], L[i * nl:(i + 1) * nl], Y[i * ny:(i + 1) * ny],
+                            LZ[i * nw:(i + 1) * nw], G[i * nr:(i + 1) * nr], ST[i * ns:(i + 1) * ns]) for i in range(n)]
+        self._stats = out[-1][1]
+        return out
 
     def where(self, i: int) -> str:
         """Variable ``i`` of the stage-wise vector, in words: "x_k[c]" or "u_k[c]"."""
@@ -236,6 +272,15 @@ class RiccatiSolver:
 
     def stats(self) -> dict:
         return dict(self._stats)
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def _vector_or(v, n: int, fill: float, what: str) -> np.ndarray:
+    """``v`` as n numbers (``fill`` when None)."""
+    return np.full(n, fill) if v is None else _vector(v, n, what)
 
 
 def _vector(v, n: int, what: str) -> np.ndarray:

@@ -252,6 +252,29 @@ def test_threads_give_the_serial_results(di_lib):
         assert np.array_equal(a, b)
 
 
+def test_batch_of_starts_equals_single_solves(di_lib):
+    """solve_batch (all starts in one C call on pthreads) returns, per start, what a single call
+    returns: the same point bit for bit, for 1, 2 and 3 threads and more threads than starts."""
+    stage, terminal, lib = di_lib
+    N = 20
+    lbx, ubx, lbg, ubg = _bounds_di(N, u_max=1.1)
+    nw = N * 3 + 2
+    solver = riccati.RiccatiSolver(lib, N, 2, 1, 1, _split(N), gap_pattern=riccati.gap_pattern(stage))
+    rng = np.random.default_rng(3)
+    x0s = [np.zeros(nw)] + [rng.uniform(-0.3, 0.3, nw) for _ in range(4)]
+    pv = _params(N, T=2.2)
+    single = [(solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv), solver.stats()) for x in x0s]
+    for threads in (1, 2, 3, 8):
+        batch = solver.solve_batch(x0s, lbx, ubx, lbg, ubg, pv, threads=threads)
+        assert len(batch) == len(x0s)
+        for (a, sa), (b, sb) in zip(single, batch):
+            assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["lam_g"], b["lam_g"])
+            assert sa["iter_count"] == sb["iter_count"] and sb["success"]
+    assert solver.solve_batch([], lbx, ubx, lbg, ubg, pv) == []
+    with pytest.raises(ValueError, match="threads"):
+        solver.solve_batch(x0s, lbx, ubx, lbg, ubg, pv, threads=-1)
+
+
 def test_the_cache_key_follows_the_core_source(di_lib, tmp_path, monkeypatch):
     stage, terminal, _ = di_lib
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))     # a folder of its own (the variable wins)

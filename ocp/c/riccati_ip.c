@@ -993,3 +993,51 @@ done:
   free(jcol); free(jrow);
   return status;
 }
+
+/* ---- many starts in one call, on threads ------------------------------------------------------ */
+#include <pthread.h>
+
+typedef struct {
+  const int *dims;
+  const double *jmask, *pk, *pg, *lbz, *ubz, *lbg, *ubg, *opts;
+  double *z, *lam, *y, *lam_z, *g_out, *stats;
+  int nstart, next;
+  size_t nw, nlam, ngt, nr;
+} sip_batch;
+
+static void *sip_batch_worker(void *arg) {
+  sip_batch *B = (sip_batch *)arg;
+  for (;;) {
+    int i = __atomic_fetch_add(&B->next, 1, __ATOMIC_SEQ_CST);
+    if (i >= B->nstart) break;
+    sip_solve(B->dims, B->jmask, B->pk, B->pg, B->lbz, B->ubz, B->lbg, B->ubg, B->z + i * B->nw, B->lam + i * B->nlam,
+              B->y + i * B->ngt, B->lam_z + i * B->nw, B->g_out + i * B->nr, B->opts, B->stats + (size_t)i * SIP_N_STATS);
+  }
+  return NULL;
+}
+
+/* sip_solve for nstart starting points (z, lam, y, lam_z: nstart blocks each; g_out: nstart blocks of
+ * N (nx + ng) + ng; stats: nstart blocks of SIP_N_STATS) on nthreads threads (each start's result is
+ * the one sip_solve gives alone: every call has its own workspace).  Returns the number of threads
+ * that ran (a thread that cannot be started leaves its share to the others). */
+int sip_solve_batch(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz,
+                    const double *ubz, const double *lbg, const double *ubg, int nstart, int nthreads, double *z,
+                    double *lam, double *y, double *lam_z, double *g_out, const double *opts, double *stats) {
+  int N = dims[0], nx = dims[1], nu = dims[2], ng = dims[3], ngN = dims[4];
+  sip_batch B;
+  B.dims = dims; B.jmask = jmask; B.pk = pk; B.pg = pg; B.lbz = lbz; B.ubz = ubz; B.lbg = lbg; B.ubg = ubg;
+  B.opts = opts; B.z = z; B.lam = lam; B.y = y; B.lam_z = lam_z; B.g_out = g_out; B.stats = stats;
+  B.nstart = nstart; B.next = 0;
+  B.nw = (size_t)N * (nx + nu) + nx; B.nlam = (size_t)N * nx; B.ngt = (size_t)N * ng + ngN;
+  B.nr = (size_t)N * (nx + ng) + ngN;
+  if (nthreads < 1) nthreads = 1;
+  if (nthreads > nstart) nthreads = nstart > 0 ? nstart : 1;
+  if (nthreads > 64) nthreads = 64;
+  pthread_t th[64];
+  int started = 0;
+  for (int t = 1; t < nthreads; t++)
+    if (pthread_create(&th[started], NULL, sip_batch_worker, &B) == 0) started++;
+  sip_batch_worker(&B);                                    /* this thread works too */
+  for (int t = 0; t < started; t++) pthread_join(th[t], NULL);
+  return started + 1;
+}
