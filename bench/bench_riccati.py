@@ -70,7 +70,7 @@ def main(argv=None):
         for name, o in ocps.items():
             w, c, r = timed(lambda: o.solve(prob, verify=False))
             rows[name]["cold"].append((w, c))
-            kl[name], iters[name] = r.kl, r.extra.get("iter_count", r.extra.get("iterations"))
+            kl[name], iters[name] = r.kl, r.nit
             if name == "riccati":
                 from ocp.fatrop import fatrop_for
                 rows[name]["core"].append(fatrop_for(o, prob, "riccati").solver.stats()["t_total"])
@@ -79,7 +79,7 @@ def main(argv=None):
             w, c, r = timed(lambda: o.solve(new, warm_start=True, verify=False))
             rows[name]["warm"].append((w, c))
             warm_kl[name] = r.kl
-            warm_it[name] = r.extra.get("iter_count", r.extra.get("iterations"))
+            warm_it[name] = r.nit
         for name, o in ocps.items():
             w, c, r = timed(lambda: o.solve_multistart(prob, 8, verify=False))
             rows[name]["starts"].append((w, c))

@@ -252,6 +252,24 @@ def test_tutorial_5_min_effort_squat(tmp_path, monkeypatch):
     assert_png(tmp_path / "angles.png")
 
 
+def test_tutorial_7_own_stagewise_ocp(tmp_path, monkeypatch):
+    """The user's own stage-wise problem (a pendulum swing-up, nonlinear RK4 dynamics, a power limit
+    as a path row): riccati's optimum is Ipopt's on the same NLP, the ends are met, the limits hold."""
+    from ocp.cache import compiler
+    if compiler() is None:
+        pytest.skip("no C compiler: the riccati solver is compiled C")
+    ns = run_inprocess("07_own_stagewise_ocp.py", tmp_path, monkeypatch)
+    st, sol = ns["st"], ns["sol"]
+    assert st["success"] and ns["ipopt"].stats()["success"]
+    assert abs(float(sol["f"][0]) - ns["ref_cost"]) <= 1e-6 * max(1.0, abs(ns["ref_cost"]))
+    assert np.max(np.abs(sol["x"] - np.asarray(ns["ref"]["x"]).ravel())) < 1e-4
+    assert sol["x"][-2] == pytest.approx(np.pi, abs=0) and sol["x"][-1] == 0.0
+    assert np.max(np.abs(ns["power"])) <= ns["P_max"] + 1e-6
+    assert np.max(np.abs(ns["torque"])) <= ns["u_max"] + 1e-9
+    assert ns["warm"].stats()["success"] and ns["warm"].stats()["iter_count"] < st["iter_count"]
+    assert all(s["success"] for _, s in ns["batch"])
+
+
 def test_api_reference_is_up_to_date_and_complete():
     proc = subprocess.run([sys.executable, str(ROOT / "docs" / "make_api.py"), "--check"], capture_output=True,
                           text=True, cwd=ROOT)
