@@ -392,7 +392,7 @@ class StandupOCP:
         if name == "ipopt":
             return None
         from .fatrop import supported
-        why = supported(self)
+        why = supported(self, "riccati" if name == "auto" else name)
         if why is not None and name != "auto":
             raise ProblemError(f"solver {name!r} takes the default structure only; this OCP has {why} "
                                f"(use solver = 'ipopt', or 'auto' for riccati where it applies)")

@@ -33,9 +33,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from .collocation import StandupOCP, _ZMP_SCALE, _call, on_threads
-from .kl import kl_divergence, trapezoid_weights
+from .collocation import StandupOCP, _call, on_threads
+from .kl import trapezoid_weights
 from .problem import ProblemError, StandupProblem
+from .stagewise_hs import (hs_bounds, hs_midpoint_gradient, hs_multipliers, hs_ocp_parts, hs_stage_functions,
+                           hs_stage_inputs, hs_stage_vector, point_terms, stage_symbols)
 from .terms import RewardKL
 
 __all__ = ["FatropOCP", "stage_functions", "supported", "fatrop_for", "solve_fatrop", "DEFAULT_OPTIONS", "WARM_OPTIONS",
@@ -52,12 +54,14 @@ BACKENDS = ("fatrop", "riccati")
 RICCATI_OPTIONS: dict = {}
 
 
-def supported(ocp: StandupOCP) -> str | None:
-    """None when ``ocp``'s current structure is the one FatropOCP takes, else what is not supported."""
+def supported(ocp: StandupOCP, backend: str = "fatrop") -> str | None:
+    """None when ``ocp``'s current structure is one FatropOCP takes with ``backend`` ("fatrop" or
+    "riccati"), else what is not supported.  Hermite-Simpson: the riccati backend only
+    (ocp/stagewise_hs.py)."""
     cfg = ocp.config
     why = []
-    if cfg.transcription != "trapezoidal":
-        why.append(f"transcription {cfg.transcription!r} (only 'trapezoidal')")
+    if cfg.transcription != "trapezoidal" and not (backend == "riccati" and cfg.transcription == "hermite_simpson"):
+        why.append(f"transcription {cfg.transcription!r} (only 'trapezoidal'; 'hermite_simpson' riccati only)")
     if cfg.free_time:
         why.append("free time (only a fixed duration)")
     if cfg.chair:
@@ -75,7 +79,8 @@ def supported(ocp: StandupOCP) -> str | None:
 
 
 def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
-    """(stage, terminal) SX functions of the default structure.
+    """(stage, terminal) SX functions of the default structure (Hermite-Simpson:
+    :func:`ocp.stagewise_hs.hs_stage_functions`).
 
     stage(x (3n), u (n), pk (4), pg) -> (objective_k, gap_k (3n), path_k (n + 2)),
     terminal(x (3n), pk (4), pg) -> (objective_N, path_N (n + 2)),
@@ -83,26 +88,14 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
     pg = (model parameters, support (2), u_max (n), factor, KL weight, duration) the problem's.
     path_k = (joint torques u (n), x_zmp / 0.1 m, vertical ground force / weight), the rows of
     StandupOCP's torque, zmp and contact groups at point k."""
+    if ocp.config.transcription == "hermite_simpson":
+        return hs_stage_functions(ocp)
     model = ocp.model
-    f = model.functions
     n, N = model.n, ocp.config.n_intervals
-    x, u = ca.SX.sym("x", 3 * n), ca.SX.sym("u", n)
-    pk = ca.SX.sym("pk", 4)
-    pm, sup, umax = ca.SX.sym("params", model.n_params), ca.SX.sym("support", 2), ca.SX.sym("u_max", n)
-    half, wkl, T = ca.SX.sym("factor"), ca.SX.sym("kl_weight"), ca.SX.sym("T")
-    pg = ca.vertcat(pm, sup, umax, half, wkl, T)
+    x, u, pk, (pg, pm, sup, umax, half, wkl, T) = stage_symbols(ocp, n, 4)
     Lc = ca.DM(np.tril(np.ones((n, n))))
     th, thd, a = x[0:n], x[n:2 * n], x[2 * n:3 * n]
-    q, qd, qa = ca.mtimes(Lc, th), ca.mtimes(Lc, thd), ca.mtimes(Lc, a)
-    zmp, force = f["zmp"](q, qd, qa, pm)
-    torque = f["id"](q, qd, qa, pm)[1]
-    weight = model.total_mass(pm) * model.gravity(pm)
-    reward = StandupOCP._reward_expr(zmp, torque, sup, umax, pk[1], half)
-    target = pk[0]
-    # ocp.kl's generalised integrand at this point, times its trapezoid weight: kl_divergence over two
-    # samples at s = 0 and 2 (trapezoid weights 1 and 1), the second with p = q = 1, which adds 0
-    point_kl = pk[2] * kl_divergence(ca.vertcat(target, 1), ca.vertcat(reward, 1), np.array([0.0, 2.0]), "generalised")
-    path = ca.vertcat(torque, zmp / _ZMP_SCALE, force[1] / weight)
+    point_kl, path = point_terms(model, th, thd, a, pk[0], pk[1], pk[2], pm, sup, umax, half)
     h = T / N
     thd1 = thd + h / 2 * (a + u)
     gap = ca.vertcat(th + h / 2 * (thd + thd1), thd1, u)       # x_k+1 = gap(x_k, u_k)
@@ -125,7 +118,7 @@ class FatropOCP:
 
     def __init__(self, ocp: StandupOCP, options: dict | None = None, form: str | None = None,
                  compiled: str = "no", cache_dir=None, structure: str = "manual", backend: str = "fatrop"):
-        why = supported(ocp)
+        why = supported(ocp, backend)
         if why:
             raise ProblemError(f"FatropOCP: not supported: {why}")
         if backend not in BACKENDS:
@@ -146,6 +139,7 @@ class FatropOCP:
         cfg = ocp.config
         n, N = ocp.model.n, cfg.n_intervals
         self._n, self._N, self._key = n, N, ocp._key
+        self._hs, self._nu, self._ng = False, n, n + 2
         stage, terminal = stage_functions(ocp)
         self._np_all = ocp._np + 1
         sym = ca.MX.sym if form == "mapped" else ca.SX.sym
@@ -193,15 +187,19 @@ class FatropOCP:
         cfg = ocp.config
         n, N = ocp.model.n, cfg.n_intervals
         self._n, self._N, self._key = n, N, ocp._key
+        # Hermite-Simpson (ocp/stagewise_hs.py): u_k = (theta''_k+1, theta''_m), the midpoint's rows in the stage's
+        self._hs = cfg.transcription == "hermite_simpson"
+        self._nu, self._ng = (2 * n, 3 * n + 4) if self._hs else (n, n + 2)
         self._np_all = ocp._np + 1
         stage, terminal = stage_functions(ocp)
         lib, self.library_note = riccati.compiled_library(stage, terminal, cache_dir, build=build)
         if lib is None:
             raise RuntimeError(f"riccati: no library ({self.library_note})")
         self._library = lib
-        p, w = ca.SX.sym("p", self._np_all), ca.SX.sym("w", N * 4 * n + 3 * n)
+        p, w = ca.SX.sym("p", self._np_all), ca.SX.sym("w", N * (3 * n + self._nu) + 3 * n)
         _, _, PK, pg, _ = self._stage_inputs(w, p)
         self._split = ca.Function("riccati_split", [p], [PK, pg])
+        self._mid_grad = hs_midpoint_gradient(ocp) if self._hs else None
         self._pattern = riccati.gap_pattern(stage)
         self.options = {**riccati.DEFAULT_OPTIONS, "tol": cfg.tol, "max_iter": cfg.max_iter, **RICCATI_OPTIONS,
                         **(options or {})}
@@ -212,7 +210,10 @@ class FatropOCP:
 
     def _stage_inputs(self, w, p):
         """(Xs (3n, N), Us (n, N), PK (4, N + 1), pg, XN (3n)): the stage functions' inputs from the
-        stage-wise variables w and the parameters p (StandupOCP's own, then the duration)."""
+        stage-wise variables w and the parameters p (StandupOCP's own, then the duration); Hermite-Simpson:
+        :func:`ocp.stagewise_hs.hs_stage_inputs`."""
+        if self._hs:
+            return hs_stage_inputs(self.ocp, w, p)
         o, n, N = self.ocp, self._n, self._N
         cfg = o.config
         ds = np.diff(cfg.point_s())
@@ -229,7 +230,7 @@ class FatropOCP:
         if self.backend == "riccati":
             from . import riccati
             opts = dict(self.options, **(riccati.WARM_OPTIONS if extra is not None else {}))
-            return riccati.RiccatiSolver(self._library, self._N, 3 * self._n, self._n, self._n + 2, self._split, opts,
+            return riccati.RiccatiSolver(self._library, self._N, 3 * self._n, self._nu, self._ng, self._split, opts,
                                          warm=extra is not None, gap_pattern=self._pattern)
         opts = dict(self._opts)
         if extra:
@@ -237,14 +238,28 @@ class FatropOCP:
         return ca.nlpsol(name, "fatrop", str(self._library) if self._library else self._nlp, opts)
 
     # layouts ----------------------------------------------------------------------------------------
-    def _stage_vector(self, xn, an) -> np.ndarray:
-        """Stage-wise w = (x_0, u_0, ..., x_N-1, u_N-1, x_N) from StandupOCP's Xn (2n, N+1), An (n, N+1)."""
+    def _stage_vector(self, xn, an, am=None) -> np.ndarray:
+        """Stage-wise w = (x_0, u_0, ..., x_N-1, u_N-1, x_N) from StandupOCP's Xn (2n, N+1), An (n, N+1)
+        (Hermite-Simpson: and Am (n, N))."""
+        if self._hs:
+            return hs_stage_vector(xn, an, am)
         N = self._N
         Z = np.vstack([xn[:, :N], an[:, :N], an[:, 1:]])
         return np.r_[Z.reshape(-1, order="F"), xn[:, N], an[:, N]]
 
+    def _stage_point(self, parts: dict) -> np.ndarray:
+        """Stage-wise w from StandupOCP's unpacked decision vector (its parts)."""
+        return self._stage_vector(parts["Xn"], parts["An"], parts.get("Am"))
+
+    def _ocp_parts(self, z, T: float) -> dict:
+        """StandupOCP's parts {"Xn", "An"} (Hermite-Simpson: and "Xm", "Am") of a stage-wise vector."""
+        if self._hs:
+            return hs_ocp_parts(z, self._n, self._N, T)
+        xn = self._from_stage(z)
+        return {"Xn": xn[:2 * self._n], "An": xn[2 * self._n:]}
+
     def _from_stage(self, z) -> np.ndarray:
-        """StandupOCP's packed decision vector from a stage-wise one."""
+        """The node states (theta, theta', theta'') (3n, N + 1) of a trapezoidal stage-wise vector."""
         n, N = self._n, self._N
         Z = z[:N * 4 * n].reshape(4 * n, N, order="F")
         xn = np.column_stack([Z[:3 * n, :], z[N * 4 * n:]])
@@ -253,6 +268,8 @@ class FatropOCP:
     def bounds(self, problem: StandupProblem):
         """(lbx, ubx, lbg, ubg) of the stage-wise NLP: StandupOCP's own bounds, reordered."""
         o = self.ocp
+        if self._hs:
+            return hs_bounds(o, problem)
         n, N = self._n, self._N
         lbx_o, ubx_o, lbg_o, ubg_o = o._bounds(problem)
         lo, hi = o._unpack(lbx_o)[0], o._unpack(ubx_o)[0]
@@ -282,10 +299,8 @@ class FatropOCP:
 
     def _out(self, problem, sol, st, wall) -> dict:
         o = self.ocp
-        n = self._n
         z = sol["x"]
-        xn = self._from_stage(z)
-        w = o._pack({"Xn": xn[:2 * n], "An": xn[2 * n:]}, problem.duration)
+        w = o._pack(self._ocp_parts(z, problem.duration), problem.duration)
         kl = float(o._diag(w, o.parameters(problem))[0])
         return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
                 "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
@@ -299,7 +314,7 @@ class FatropOCP:
         t0 = time.perf_counter()
         guess = self.ocp.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
         parts, _ = self.ocp._unpack(guess)
-        sol, st, _ = self._call(self.solver, self._stage_vector(parts["Xn"], parts["An"]), problem)
+        sol, st, _ = self._call(self.solver, self._stage_point(parts), problem)
         out = self._out(problem, sol, st, time.perf_counter() - t0)
         if out["success"]:
             self._warm = out["stage_point"]
@@ -355,7 +370,7 @@ class FatropOCP:
         x0s = []
         for b in bumps:
             parts, _ = o._unpack(o.initial_guess(problem, b))
-            x0s.append(self._stage_vector(parts["Xn"], parts["An"]))
+            x0s.append(self._stage_point(parts))
         workers = min(starts, workers or os.cpu_count() or 1)
         solvers = [self._worker_solver(i) for i in range(workers)]
         raw = on_threads(lambda solver, x0: self._call(solver, x0, problem), x0s, solvers)
@@ -386,6 +401,10 @@ class FatropOCP:
             self._ocp_fg = ca.Function("ocp_fg", [o._nlp["x"], o._nlp["p"]], [o._nlp["f"], o._nlp["g"]])
         f, g = (np.asarray(v).ravel() for v in self._ocp_fg(out["w"], pv))
         sp = out["stage_point"]
+        if self._hs:
+            PK, pg = (np.asarray(v) for v in self._split(np.r_[pv, problem.duration]))
+            lam_x, lam_g = hs_multipliers(o, sp, problem.duration, PK, pg, self._mid_grad, g.size)
+            return {"x": out["w"], "f": f, "g": g, "lam_x": lam_x, "lam_g": lam_g}
         lx = self._from_stage(np.asarray(sp["lam_x"], dtype=float))
         lam_x = o._pack({"Xn": lx[:2 * n], "An": lx[2 * n:]}, 0.0)
         lg = np.asarray(sp["lam_g"], dtype=float)
@@ -438,7 +457,7 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop"
         cfg = ocp.config
         fo, why = None, None
         if backend == "riccati":
-            why = supported(ocp)
+            why = supported(ocp, "riccati")
             if why:
                 raise ProblemError(f"FatropOCP: not supported: {why}")
             try:
@@ -472,7 +491,7 @@ def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | di
         out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)
     elif isinstance(warm_start, dict):
         parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
-        out = fo.solve_warm(problem, {"x": fo._stage_vector(parts["Xn"], parts["An"])})
+        out = fo.solve_warm(problem, {"x": fo._stage_point(parts)})
     elif warm_start:
         out = fo.solve_warm(problem)
     else:
