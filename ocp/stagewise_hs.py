@@ -26,8 +26,8 @@ import numpy as np
 from .collocation import StandupOCP, _ZMP_SCALE
 from .kl import kl_divergence, trapezoid_weights
 
-__all__ = ["point_terms", "stage_symbols", "hs_stage_functions", "hs_midpoint_gradient", "hs_stage_inputs", "hs_stage_vector",
-           "hs_ocp_parts", "hs_bounds", "hs_multipliers", "NPK"]
+__all__ = ["point_terms", "stage_symbols", "hs_stage_functions", "hs_midpoint_gradient", "hs_stage_inputs",
+           "hs_stage_vector", "hs_ocp_parts", "hs_bounds", "hs_multipliers", "NPK"]
 
 #: a stage's own numbers (PK's rows): node k's (target, w_zmp, trapezoid weight, regularisation / ds),
 #: then the midpoint's
@@ -106,14 +106,16 @@ def hs_stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
 def hs_midpoint_gradient(ocp: StandupOCP) -> ca.Function:
     """grad(xm (2n), am (n), pk (8), pg, y (n + 2)) -> the gradient in the midpoint state (theta_m,
     theta'_m) of its weighted KL term plus y . its path rows (the midpoint's part of the Lagrangian,
-    CasADi's sign convention), for the multipliers of StandupOCP's midpoint rows."""
+    CasADi's sign convention), for the multipliers of StandupOCP's midpoint rows; mapped over the N
+    midpoints (one column each)."""
     model = ocp.model
     n = model.n
     _, _, pk, (pg, pm, sup, umax, half, wkl, _T) = stage_symbols(ocp, 2 * n, NPK)
     xm, am, y = ca.SX.sym("xm", 2 * n), ca.SX.sym("am", n), ca.SX.sym("y", n + 2)
     kl_m, path_m = point_terms(model, xm[:n], xm[n:], am, pk[4], pk[5], pk[6], pm, sup, umax, half)
     lag = wkl * kl_m + ca.dot(y, path_m)
-    return ca.Function("riccati_hs_mid_grad", [xm, am, pk, pg, y], [ca.gradient(lag, xm)])
+    grad = ca.Function("riccati_hs_mid_grad", [xm, am, pk, pg, y], [ca.gradient(lag, xm)])
+    return grad.map(ocp.config.n_intervals)
 
 
 def hs_stage_inputs(ocp: StandupOCP, w, p):
@@ -179,13 +181,19 @@ def hs_bounds(ocp: StandupOCP, problem):
 
 def hs_multipliers(ocp: StandupOCP, sp: dict, T: float, PK, pg, grad: ca.Function, ng_out: int) -> tuple:
     """(lam_x, lam_g) of StandupOCP's NLP from a stage-wise primal-dual point ``sp`` ({"x", "lam_x",
-    "lam_g"}, CasADi's sign convention).  The stage's gap rows G are StandupOCP's rows recombined:
-    G_theta = S_theta + 2h/3 M_theta' + h/2 S_theta', G_theta' = S_theta' + h/6 G_a (S: Simpson rows,
-    M: midpoint rows, G_a = a_k+1 - u_k), so lam_S_theta = mu_theta, lam_S_theta' = mu_theta' +
-    h/2 mu_theta; the midpoint rows' multipliers from StandupOCP's stationarity in Xm:
-    lam_M = -(grad_Xm (midpoint KL + y . midpoint rows) + bound multipliers) + (0, 2h/3 lam_S_theta),
-    the bound multipliers of theta_m being the stage's theta_m rows'.  a_k+1 is twice a stage-wise
-    variable (x_k+1's and u_k's): its multiplier is the sum."""
+    "lam_g"}, CasADi's sign convention); ``PK``, ``pg``: the stage functions' numbers; ``grad``:
+    :func:`hs_midpoint_gradient`'s; ``ng_out``: StandupOCP's row count.
+
+    With the midpoint of StandupOCP's rows in the nodes, Xm = M(x_k, x_k+1), the stage's midpoint
+    is Xm(x_k, u_k) = M - P (x_k+1 - F) (P = dM/dx_k+1): its Lagrangian is StandupOCP's with the gap
+    multipliers mu' = mu - P' c, c = the midpoint's Lagrangian gradient in Xm (KL, y . its rows, the
+    theta_m rows' y as Xm's bound multipliers).  The gap rows G are StandupOCP's Simpson rows S and
+    midpoint rows M recombined (by hand: G_theta = S_theta + 2h/3 M_theta' + h/2 S_theta',
+    G_theta' = S_theta' + h/6 G_a, G_a = a_k+1 - u_k's copy), so lam_S_theta = mu'_theta,
+    lam_S_theta' = mu'_theta' + h/2 mu'_theta; and StandupOCP's stationarity in Xm gives
+    lam_M = -c + (0, 2h/3 lam_S_theta).  a_k+1 is twice a stage-wise variable (x_k+1's, u_k's): its
+    bound multiplier is the sum.  tests/test_riccati_hs.py checks StandupOCP's Lagrangian is
+    stationary at the result."""
     n, N = ocp.model.n, ocp.config.n_intervals
     h = T / N
     ng = 3 * n + 4
@@ -197,7 +205,7 @@ def hs_multipliers(ocp: StandupOCP, sp: dict, T: float, PK, pg, grad: ca.Functio
     mu_th, mu_thd = G[:n], G[n:2 * n]
     y_mid, y_lim = G[3 * n + n + 2:3 * n + 2 * n + 4], G[3 * n + 2 * n + 4:]
     parts = hs_ocp_parts(sp["x"], n, N, T)
-    gm = np.asarray(grad.map(N)(parts["Xm"], parts["Am"], PK[:, :N], pg, y_mid))       # (2n, N)
+    gm = np.asarray(grad(parts["Xm"], parts["Am"], PK[:, :N], pg, y_mid))       # (2n, N)
     c_th, c_thd = gm[:n] + y_lim, gm[n:]              # the midpoint's Lagrangian gradient, bounds included
     # the stage's theta_m(x_k, u_k) is StandupOCP's midpoint row in x_k+1 less P (x_k+1 - F): mu - P' c
     mu_th, mu_thd = mu_th - c_th / 2, mu_thd + h / 8 * c_th - c_thd / 2
