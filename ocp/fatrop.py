@@ -2,7 +2,8 @@
 the same problem as :class:`ocp.collocation.StandupOCP` solves with Ipopt (docs/solvers.md).
 
 Only the default structure: trapezoidal, fixed time, no chair, not lifted, the reward KL (generalised
-variant: a sum over the points) as the one objective term, no user constraints.  The trapezoidal rule
+variant: a sum over the points) as the one objective term, no user constraints; with the riccati
+backend also Hermite-Simpson (its stage-wise layout in ``ocp/stagewise_hs.py``).  The trapezoidal rule
 couples q''_k and q''_k+1 in one interval, which fatrop's x_k+1 = F(x_k, u_k) cannot take directly,
 so the stage state carries the acceleration: x_k = (theta_k, theta'_k, theta''_k), u_k = theta''_k+1,
 and
