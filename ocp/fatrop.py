@@ -34,6 +34,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from .cache import compiler
 from .collocation import StandupOCP, _call, on_threads
 from .kl import trapezoid_weights
 from .problem import ProblemError, StandupProblem
@@ -58,11 +59,15 @@ RICCATI_OPTIONS: dict = {}
 def supported(ocp: StandupOCP, backend: str = "fatrop") -> str | None:
     """None when ``ocp``'s current structure is one FatropOCP takes with ``backend`` ("fatrop" or
     "riccati"), else what is not supported.  Hermite-Simpson: the riccati backend only
-    (ocp/stagewise_hs.py)."""
+    (ocp/stagewise_hs.py), and only with a C compiler."""
     cfg = ocp.config
     why = []
     if cfg.transcription != "trapezoidal" and not (backend == "riccati" and cfg.transcription == "hermite_simpson"):
         why.append(f"transcription {cfg.transcription!r} (only 'trapezoidal'; 'hermite_simpson' riccati only)")
+    elif cfg.transcription == "hermite_simpson" and compiler() is None:
+        # riccati is compiled C and fatrop (its fallback without one) takes only the trapezoidal rule
+        why.append("transcription 'hermite_simpson' without a C compiler (riccati is compiled C; fatrop, its "
+                   "fallback, takes only 'trapezoidal')")
     if cfg.free_time:
         why.append("free time (only a fixed duration)")
     if cfg.chair:
@@ -446,7 +451,8 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop"
     ("no": the flat SX form in CasADi's virtual machine; "yes"/"cached": the mapped form's C library
     from the disk cache, the flat form when there is none).  riccati: its library (built on a miss
     unless ``compiled`` is "cached"); without one (no C compiler, a failed compile) fatrop serves
-    instead and its ``library_note`` says why.  Raises ProblemError naming what is not supported.
+    instead and its ``library_note`` says why; for Hermite-Simpson, which fatrop does not take, that
+    is a ProblemError saying why.  Raises ProblemError naming what is not supported.
     Kept on the OCP object (``ocp._fatrop_solvers``), so they live as long as it does."""
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: use one of {', '.join(map(repr, BACKENDS))}")
@@ -465,6 +471,9 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop"
                 fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir, backend="riccati")
             except RuntimeError as exc:
                 why = str(exc)
+                if supported(ocp, "fatrop"):            # Hermite-Simpson: no fallback stage-wise solver
+                    raise ProblemError(f"{why}: the {cfg.transcription!r} transcription has no other stage-wise "
+                                       f"solver (use solver = 'ipopt')") from None
         if fo is None and cfg.compiled != "no":
             fo = FatropOCP(ocp, compiled=cfg.compiled, cache_dir=cfg.cache_dir)
             if fo._library is None:

@@ -200,3 +200,20 @@ def test_auto_picks_riccati_for_hs_and_other_structures_are_named(cohort, ipopt)
         StandupOCP(OCPConfig(transcription=HS, solver="riccati", chair=True, n_intervals=10)).solve(problem, verify=False)
     auto = StandupOCP(OCPConfig(transcription=HS, solver="auto")).solve(problem, verify=False)
     assert auto.success and auto.extra["solver"] == "riccati"
+
+
+def test_without_a_library_hs_is_named_or_left_to_ipopt(cohort, tmp_path, monkeypatch):
+    """No C compiler: Hermite-Simpson is not the riccati backend's ('auto' gives it to Ipopt, 'riccati'
+    names why); a library not in the cache with compiled = "cached": a ProblemError saying so."""
+    problem = _problems(cohort)["cohort"]
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    cached = StandupOCP(OCPConfig(transcription=HS, solver="riccati", n_intervals=10, compiled="cached"))
+    with pytest.raises(ProblemError, match=r"riccati: no library \(not cached\): the 'hermite_simpson' "
+                                           r"transcription has no other stage-wise solver"):
+        cached.solve(problem, verify=False)
+    monkeypatch.setenv("STANDUP_CC", "")
+    with pytest.raises(ProblemError, match="hermite_simpson' without a C compiler"):
+        StandupOCP(OCPConfig(transcription=HS, solver="riccati", n_intervals=10)).solve(problem, verify=False)
+    auto = StandupOCP(OCPConfig(transcription=HS, solver="auto", n_intervals=10)).solve(problem, verify=False)
+    assert auto.success and auto.extra["solver"] == "ipopt"
+    assert not list(tmp_path.glob("*.so"))
