@@ -2,6 +2,12 @@
 (StandupOCP, compiled NLP), in one run.
 
     .venv/bin/python bench/bench_riccati_hs.py [--reps 7]
+    .venv/bin/python bench/bench_riccati_hs.py --trace 3     # riccati's iterates against Ipopt's
+
+``--trace SUBJECT`` (the default cohort's subject, -1: the built-in target): Ipopt on the same
+stage-wise NLP (the stage functions inlined) and riccati, each stopped after k = 1, 2, ...
+iterations from the same start: the largest difference of their iterates, Ipopt's and riccati's
+inertia correction (delta_w) at each iteration; where the two paths part.
 
 Default problem (built-in cohort target, HOAP-3 Table I, real postures), N = 100, Hermite-Simpson
 (2N + 1 points); for reference the trapezoidal riccati solve of the same problem.  Cold solves
@@ -22,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +36,8 @@ sys.path.insert(0, str(ROOT))
 
 from humans import build_cohort  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
-from ocp.fatrop import fatrop_for  # noqa: E402
+from ocp import riccati  # noqa: E402
+from ocp.fatrop import FatropOCP, fatrop_for, stage_functions  # noqa: E402
 from ocp.problem import hoap3_problem  # noqa: E402
 
 HS = "hermite_simpson"
@@ -39,10 +47,59 @@ def med(xs) -> float:
     return statistics.median(xs) * 1e3
 
 
+def stagewise_nlp(fo) -> dict:
+    """The stage-wise NLP that ``fo`` (riccati backend) solves, as one SX NLP for Ipopt."""
+    stage, terminal = stage_functions(fo.ocp)
+    n, N, nu = fo._n, fo._N, fo._nu
+    w, p = ca.SX.sym("w", N * (3 * n + nu) + 3 * n), ca.SX.sym("p", fo._np_all)
+    Xs, Us, PK, pg, XN = fo._stage_inputs(w, p)
+    f, g = 0, []
+    for k in range(N):
+        fk, Fk, gk = stage(Xs[:, k], Us[:, k], PK[:, k], pg)
+        f += fk
+        g += [(Xs[:, k + 1] if k + 1 < N else XN) - Fk, gk]
+    fN, gN = terminal(XN, PK[:, N], pg)
+    return {"x": w, "p": p, "f": f + fN, "g": ca.vertcat(*g, gN)}
+
+
+def trace(subject: int, iterations: int = 30) -> None:
+    cohort = build_cohort()
+    src = cohort.target if subject < 0 else cohort.subjects[subject]
+    prob = hoap3_problem(src.s, src.mean)
+    o = StandupOCP(OCPConfig(transcription=HS))
+    fo = FatropOCP(o, backend="riccati", compiled="yes")
+    nlp = stagewise_nlp(fo)
+    parts, _ = o._unpack(o.initial_guess(prob))
+    kw = dict(zip(("lbx", "ubx", "lbg", "ubg"), fo.bounds(prob)), x0=fo._stage_point(parts),
+              p=np.r_[o.parameters(prob), prob.duration])
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": o.config.tol, "ipopt.sb": "yes"}
+    full = ca.nlpsol("stagewise", "ipopt", nlp, opts)
+    full(**kw)
+    reg = full.stats()["iterations"]["regularization_size"]
+    print(f"== {'the built-in target' if subject < 0 else f'subject {subject}'}, Hermite-Simpson N = 100: "
+          f"Ipopt on the stage-wise NLP {full.stats()['iter_count']} it; stopped after k iterations:")
+    n_prev = 0
+    for k in range(1, iterations + 1):
+        ip = ca.nlpsol("stagewise", "ipopt", nlp, {**opts, "ipopt.max_iter": k})
+        xi = np.asarray(ip(**kw)["x"]).ravel()
+        rs = riccati.RiccatiSolver(fo._library, fo._N, 3 * fo._n, fo._nu, fo._ng, fo._split,
+                                   dict(fo.options, max_iter=k), gap_pattern=fo._pattern)
+        xr = rs(**kw)["x"]
+        st = rs.stats()
+        print(f"  k {k:2d}: max |x_ipopt - x_riccati| {np.max(np.abs(xi - xr)):.1e} | delta_w Ipopt "
+              f"{reg[k] if k < len(reg) else float('nan'):.0e}, riccati {st['regularisation']:.0e} "
+              f"({int(st['n_regularised']) - n_prev} attempts) | riccati mu {st['mu']:.0e}")
+        n_prev = int(st["n_regularised"])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--trace", type=int, default=None, metavar="SUBJECT")
     args = ap.parse_args()
+    if args.trace is not None:
+        trace(args.trace)
+        return
     reps = args.reps
     cohort = build_cohort()
     prob = hoap3_problem(cohort.target.s, cohort.target.mean)
