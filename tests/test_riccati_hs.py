@@ -217,3 +217,18 @@ def test_without_a_library_hs_is_named_or_left_to_ipopt(cohort, tmp_path, monkey
     auto = StandupOCP(OCPConfig(transcription=HS, solver="auto", n_intervals=10)).solve(problem, verify=False)
     assert auto.success and auto.extra["solver"] == "ipopt"
     assert not list(tmp_path.glob("*.so"))
+
+
+def test_multistart_threads_equal_serial_and_verify(cohort, ipopt, ric):
+    """StandupOCP's starting points through the Hermite-Simpson layout: two threads give the serial
+    results, and the best equals Ipopt's multi-start, StandupOCP's fine-grid re-check and 1 kHz
+    tracking re-simulation included."""
+    problem = _problems(cohort)["cohort"]
+    one = ric.solve_multistart(problem, 3, workers=1, verify=False)
+    two = ric.solve_multistart(problem, 3, workers=2)
+    assert [m["kl"] for m in one.extra["multistart"]] == [m["kl"] for m in two.extra["multistart"]]
+    assert two.success and two.extra["solver"] == "riccati" and two.kl == one.kl
+    ref = ipopt.solve_multistart(problem, 3, workers=1)
+    assert abs(two.kl - ref.kl) < 1e-6
+    assert abs(two.extra["fine_grid_max_violation"] - ref.extra["fine_grid_max_violation"]) < 1e-5
+    assert abs(two.extra["tracking_drift_max_deg"] - ref.extra["tracking_drift_max_deg"]) < 1e-4
