@@ -31,7 +31,7 @@ HERE = Path(__file__).resolve().parent
 DRIVER = HERE / "c" / "riccati_driver.c"
 MAGIC = 0x52494331
 SAN = ("-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
-       "-g", "-O1")
+       "-g", "-O0")
 #: what a sanitizer prints (ASan, LSan, UBSan)
 REPORTS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:", "SUMMARY: UndefinedBehaviorSanitizer")
 T_EVAL, T_TOTAL = 8, 9                       # the stats that are timings (differ run to run)
@@ -157,8 +157,9 @@ def _params(N, T=2.0):
 
 
 # ---- one call's raw inputs --------------------------------------------------------------------
-def record(solver: riccati.RiccatiSolver, **call) -> tuple[list, list]:
-    """(dims, the 14 arrays) that ``solver(**call)`` hands sip_solve (copied before the call)."""
+def record(solver: riccati.RiccatiSolver, call_real=True, **call) -> tuple[list, list]:
+    """(dims, the 14 arrays) that ``solver(**call)`` hands sip_solve (copied before the call;
+    ``call_real``: then the call is made, else skipped)."""
     seen = {}
     N, nx, ng = solver.N, solver.nx, solver.ng
     nw, nlam, ngt, nr = solver.nw, N * nx, (N + 1) * ng, solver.nr
@@ -169,7 +170,7 @@ def record(solver: riccati.RiccatiSolver, **call) -> tuple[list, list]:
     def fake(dims, *ptrs):
         seen["dims"] = list(dims)
         seen["arrays"] = [np.ctypeslib.as_array(p, shape=(n,)).copy() if n else np.zeros(0) for p, n in zip(ptrs, sizes)]
-        return real(dims, *ptrs)
+        return real(dims, *ptrs) if call_real else 0
     solver._fn = fake
     try:
         solver(**call)
@@ -192,6 +193,9 @@ def run_driver(exe: Path, dims, arrays, tmp: Path, timeout=60) -> tuple[int, lis
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:exitcode=86",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=86")
     run = subprocess.run([str(exe), str(inp), str(out)], capture_output=True, text=True, timeout=timeout, env=env)
+    if "LeakSanitizer has encountered a fatal error" in run.stderr:     # no ptrace (some containers): no leak check
+        env["ASAN_OPTIONS"] = env["ASAN_OPTIONS"].replace("detect_leaks=1", "detect_leaks=0")
+        run = subprocess.run([str(exe), str(inp), str(out)], capture_output=True, text=True, timeout=timeout, env=env)
     report = [r for r in REPORTS if r in run.stderr]
     assert not report and run.returncode == 0, f"sanitizer / driver (exit {run.returncode}):\n{run.stderr[-3000:]}"
     data = out.read_bytes()
@@ -465,3 +469,50 @@ def test_nan_warm_multipliers_are_not_a_success(built, tmp_path):
     dims, arrays = record(warm, **_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"], lam_g0=lam_g)
     status, out = check_case(b, dims, arrays, tmp_path)
     assert status != 0 or np.all(np.isfinite(out[8]))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: sip_solve trusts the caller's nx, nu, ng, npk, npg: the generated "
+                                       "functions write their own sizes into buffers sized by the caller's")
+def test_dims_other_than_the_librarys_are_refused(built, tmp_path):
+    """The double integrator's library (nx 2, nu 1, ng 1, npk 1, npg 2) called with nx = 1: the
+    stage functions write 2 numbers of F per stage into a workspace sized for 1.  The core knows
+    its functions' sizes (CasADi's *_sparsity_in/out): it must answer Invalid_Input."""
+    b = built("di")
+    N = 6
+    s = riccati.RiccatiSolver(b.lib, N, 1, 1, 1, _split(N))
+    nw, nr = s.nw, s.nr
+    lbg, ubg = np.zeros(nr), np.zeros(nr)
+    lbg[s._path_rows], ubg[s._path_rows] = -np.inf, np.inf
+    dims, arrays = record(s, call_real=False, x0=np.zeros(nw), lbx=np.full(nw, -1.0), ubx=np.full(nw, 1.0), lbg=lbg,
+                          ubg=ubg, p=_params(N))     # not through ctypes here: it would corrupt this process's heap
+    status, _ = run_driver(b.exe, dims, arrays, tmp_path)
+    assert status == STATUS["Invalid_Input"]
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed (Debian: apt-get install valgrind)")
+def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
+    """valgrind's memcheck on the driver built without sanitizers (what ASan does not see: a read
+    of uninitialised memory), one nonlinear problem with a warm start, fixed ends and path limits."""
+    b = built("di_nl")
+    exe = tmp_path / "plain_driver"
+    src = b.folder / "di_nl.c"
+    run = subprocess.run([SAN_CC, "-O0", "-g", str(DRIVER), str(src), "-o", str(exe), "-lm"], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-1000:]
+    N = 8
+    cold = b.solver(N)
+    sol = cold(**_di_call(N, u_max=1.5))
+    warm = b.solver(N, options=riccati.WARM_OPTIONS, warm=True)
+    dims, arrays = record(warm, **_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
+    status0, ref = run_ctypes(b.lib, dims, arrays)
+    inp, out = tmp_path / "in.bin", tmp_path / "out.bin"
+    with open(inp, "wb") as fh:
+        fh.write(struct.pack("<i7i", MAGIC, *dims))
+        for a in arrays:
+            fh.write(struct.pack("<q", a.size) + np.ascontiguousarray(a, dtype="<f8").tobytes())
+    vg = subprocess.run(["valgrind", "--error-exitcode=99", "--track-origins=yes", "--leak-check=full",
+                         "--errors-for-leak-kinds=definite", str(exe), str(inp), str(out)], capture_output=True,
+                        text=True, timeout=120)
+    assert vg.returncode == 0, vg.stderr[-3000:]
+    assert "ERROR SUMMARY: 0 errors" in vg.stderr
+    assert status0 == 0 and struct.unpack_from("<ii", out.read_bytes(), 0)[1] == 0
