@@ -136,6 +136,28 @@ def warm_lam_wrong_length():
 
 
 @case
+def threads_one_instance():
+    """One RiccatiSolver instance called from 8 threads at once (each with its own parameters)."""
+    import threading
+    import numpy as np
+    s, call, T = _di(N=30)
+    call = T._di_call(30, u_max=1.5)
+    params = [T._params(30, T=2.0 + 0.1 * i) for i in range(8)]
+    serial = [s(**dict(call, p=p))["x"] for p in params]
+    out = [None] * 8
+
+    def run(i):
+        for _ in range(20):
+            out[i] = s(**dict(call, p=params[i]))["x"]
+    th = [threading.Thread(target=run, args=(i,)) for i in range(8)]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    return f"status: equal to serial {all(np.array_equal(a, b) for a, b in zip(serial, out))}"
+
+
+@case
 def p_wrong_length():
     s, call, _ = _di()
     return _run(s, dict(call, p=call["p"][:-1]))
@@ -236,13 +258,32 @@ def ocp_torque_far_too_tight():
 
 @case
 def ocp_torque_tight_no_precheck():
-    """Limits that pass the static precheck (the seated ankle needs 3.26 of 9 N m) but are tight for the motion."""
+    """Limits that pass the static precheck (the seated knee needs 6.99 of 9 N m) but are tight for the motion."""
     import numpy as np
     o, tg, hp = _default()
     base = hp(tg.s, tg.mean)
-    prob = base.with_(u_max=np.asarray(base.u_max) * 0.37)
+    prob = base.with_(u_max=np.asarray(base.u_max) * 0.8)
     t0 = time.perf_counter()
     return _res(o.solve(prob), t0)
+
+
+@case
+def ocp_tight_torque_vs_ipopt():
+    """riccati against Ipopt on torque limits 0.8x and 0.75x (a silent wrong number would show)."""
+    import numpy as np
+    o, tg, hp = _default()
+    from ocp.collocation import OCPConfig, StandupOCP
+    ip = StandupOCP(OCPConfig())
+    base = hp(tg.s, tg.mean)
+    out = []
+    for f in (0.8, 0.75, 0.72):
+        prob = base.with_(u_max=np.asarray(base.u_max) * f)
+        try:
+            a, b = o.solve(prob), ip.solve(prob)
+            out.append(f"{f}: riccati {a.success} {a.kl:.8g} ({a.status[:20]}), ipopt {b.success} {b.kl:.8g}")
+        except Exception as exc:
+            out.append(f"{f}: {type(exc).__name__}: {str(exc)[:80]}")
+    return "status: " + "; ".join(out)
 
 
 @case
@@ -261,6 +302,34 @@ def ocp_duration_tiny():
     o, tg, hp = _default()
     t0 = time.perf_counter()
     return _res(o.solve(hp(tg.s, tg.mean, duration=0.05)), t0)
+
+
+@case
+def ocp_duration_tiny_ipopt():
+    """The same problem with Ipopt (the reference behaviour)."""
+    o, tg, hp = _default()
+    from ocp.collocation import OCPConfig, StandupOCP
+    o = StandupOCP(OCPConfig())
+    t0 = time.perf_counter()
+    return _res(o.solve(hp(tg.s, tg.mean, duration=0.05)), t0)
+
+
+@case
+def ocp_hip_torque_zero():
+    import numpy as np
+    o, tg, hp = _default()
+    base = hp(tg.s, tg.mean)
+    u = np.array(base.u_max, dtype=float)
+    u[-1] = 0.0
+    t0 = time.perf_counter()
+    return _res(o.solve(base.with_(u_max=u)), t0)
+
+
+@case
+def ocp_zmp_margin_past_the_sole():
+    o, tg, hp = _default()
+    t0 = time.perf_counter()
+    return _res(o.solve(hp(tg.s, tg.mean, zmp_margin=0.5)), t0)
 
 
 @case
@@ -349,15 +418,34 @@ def cli_solver_riccati_max_iter_0():
 
 
 @case
-def cli_solver_riccati_chair_refused():
+def cli_solver_riccati_default_deploy():
+    """[ocp] solver = "riccati" with the rest default: [deploy] chair_model = true needs the chair OCP."""
     with tempfile.TemporaryDirectory() as d:
         return _cli("""
         [ocp]
         solver = "riccati"
         starts = 1
-        [chair]
-        enabled = true
         [baseline]
+        enabled = false
+        [identification]
+        enabled = false
+        """, Path(d))
+
+
+@case
+def cli_solver_riccati_no_chair():
+    with tempfile.TemporaryDirectory() as d:
+        return _cli("""
+        [ocp]
+        solver = "riccati"
+        starts = 2
+        [deploy]
+        chair_model = false
+        [baseline]
+        enabled = false
+        [identification]
+        enabled = false
+        [mujoco]
         enabled = false
         """, Path(d))
 
@@ -371,6 +459,10 @@ def cli_solver_riccati_tiny_duration():
         [ocp]
         solver = "riccati"
         starts = 1
+        [deploy]
+        chair_model = false
+        [mujoco]
+        enabled = false
         [baseline]
         enabled = false
         [identification]
@@ -446,6 +538,23 @@ def cache_read_only_folder():
         root = os.geteuid() == 0
         ro.chmod(stat.S_IRWXU)
         return f"status: lib {lib is not None}; note {note[:120]!r}{' (as root: permissions do not bind)' if root else ''}"
+
+
+@case
+def cache_dir_unwritable_fs():
+    """A cache folder that cannot be made (under /proc: read-only even for root)."""
+    (lib, note), _ = _fresh_lib("/proc/standup-riccati-cache")
+    return f"status: lib {lib is not None}; note {note[:160]!r}"
+
+
+@case
+def ocp_riccati_cache_unwritable():
+    """solver = "riccati" with no library possible: what the user is told, what solves instead."""
+    os.environ["STANDUP_CACHE_DIR"] = "/proc/standup-riccati-cache"
+    o, tg, hp = _default()
+    t0 = time.perf_counter()
+    r = o.solve(hp(tg.s, tg.mean))
+    return _res(r, t0) + f" library note {str(r.extra.get('library'))[:160]!r}"
 
 
 @case
