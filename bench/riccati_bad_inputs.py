@@ -33,7 +33,6 @@ def case(fn):
 
 # ---- RiccatiSolver on the double integrator of tests/test_riccati_c.py ---------------------------
 def _di(N=10, **kw):
-    import numpy as np  # noqa: F401
     import test_riccati_c as T
     from ocp import riccati
     stage, term = T._di()
@@ -537,7 +536,8 @@ def cache_read_only_folder():
         (lib, note), _ = _fresh_lib(ro)
         root = os.geteuid() == 0
         ro.chmod(stat.S_IRWXU)
-        return f"status: lib {lib is not None}; note {note[:120]!r}{' (as root: permissions do not bind)' if root else ''}"
+        why = " (as root: permissions do not bind)" if root else ""
+        return f"status: lib {lib is not None}; note {note[:120]!r}{why}"
 
 
 @case
@@ -563,8 +563,8 @@ def cache_two_processes_build():
         code = ("import sys; sys.path[:0] = [%r, %r]; import os; os.environ.pop('STANDUP_CACHE_DIR', None); "
                 "import test_riccati_c as T; from ocp import riccati; s, t = T._di(); "
                 "print(riccati.compiled_library(s, t, %r)[1])" % (str(ROOT), str(ROOT / "tests"), d))
-        procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for _ in range(2)]
+        procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True) for _ in range(2)]
         outs = [p.communicate(timeout=300) for p in procs]
         notes = sorted(o[0].strip() for o in outs)
         files = sorted(p.name.split(".")[-1] for p in Path(d).iterdir())
@@ -590,7 +590,8 @@ def main(argv):
         print("\n".join(CASES))
         return 0
     if argv[:1] == ["--one"]:
-        os.environ.setdefault("STANDUP_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"standup-riccati-probe-{os.getuid()}"))
+        own = Path(tempfile.gettempdir()) / f"standup-riccati-probe-{os.getuid()}"
+        os.environ.setdefault("STANDUP_CACHE_DIR", str(own))
         try:
             print(CASES[argv[1]]())
         except Exception as exc:        # the outcome being probed: which error, with which message

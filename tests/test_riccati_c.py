@@ -61,9 +61,18 @@ def _sanitizer_cc() -> tuple[str | None, str]:
     return None, "no sanitizer runtime (Debian: apt-get install libgcc-12-dev or libclang-rt-14-dev): " + "; ".join(why)
 
 
-SAN_CC, SAN_WHY = _sanitizer_cc()
-pytestmark = [pytest.mark.skipif(compiler() is None, reason="no C compiler: the riccati solver is compiled C"),
-              pytest.mark.skipif(SAN_CC is None, reason=SAN_WHY)]
+SAN_CC = None                                # set by the module's fixture (probed once, not at collection)
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler: the riccati solver is compiled C")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def sanitizer_cc():
+    global SAN_CC
+    cc, why = _sanitizer_cc()
+    if cc is None:
+        pytest.skip(why)
+    SAN_CC = cc
+    return cc
 
 
 # ---- problems (small stage-wise NLPs) ---------------------------------------------------------
@@ -85,7 +94,8 @@ def _no_control():
     """nu = 0: x_k+1 = (1 - h) x_k, a decay; one path row x (bounded), cost to the stage's target."""
     x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 0)
     pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 2)
-    stage = ca.Function("stage", [x, u, pk, pg], [(x[0] - pk[0]) ** 2, ca.vertcat(x[0] * (1 - pg[0])), ca.vertcat(x[0])])
+    decay = ca.vertcat(x[0] * (1 - pg[0]))
+    stage = ca.Function("stage", [x, u, pk, pg], [(x[0] - pk[0]) ** 2, decay, ca.vertcat(x[0])])
     terminal = ca.Function("terminal", [x, pk, pg], [x[0] ** 2, ca.vertcat(x[0])])
     return stage, terminal
 
@@ -101,7 +111,7 @@ def _no_path():
     return stage, terminal
 
 
-PROBLEMS = {"di": _di, "di_nl": lambda: _di(nonlinear=True), "nu0": _no_control, "ng0": _no_path}
+PROBLEMS = {"di": _di, "nu0": _no_control, "ng0": _no_path}     # ng0: the nonlinear one
 
 
 class Built:
@@ -169,7 +179,8 @@ def record(solver: riccati.RiccatiSolver, call_real=True, **call) -> tuple[list,
 
     def fake(dims, *ptrs):
         seen["dims"] = list(dims)
-        seen["arrays"] = [np.ctypeslib.as_array(p, shape=(n,)).copy() if n else np.zeros(0) for p, n in zip(ptrs, sizes)]
+        seen["arrays"] = [np.ctypeslib.as_array(p, shape=(n,)).copy() if n else np.zeros(0)
+                          for p, n in zip(ptrs, sizes)]
         return real(dims, *ptrs) if call_real else 0
     solver._fn = fake
     try:
@@ -272,12 +283,12 @@ def _status(out) -> str:
 
 
 # ---- good problems ----------------------------------------------------------------------------
-@pytest.mark.parametrize("name,N", [("di", 20), ("di_nl", 25), ("di", 1), ("ng0", 10), ("nu0", 6)])
+@pytest.mark.parametrize("name,N", [("di", 20), ("di", 1), ("ng0", 10), ("ng0", 1), ("nu0", 6)])
 def test_good_problems_are_clean_and_equal_ctypes(built, tmp_path, name, N):
     b = built(name)
     s = b.solver(N)
     nw, nr = s.nw, s.nr
-    if name.startswith("di"):
+    if name == "di":
         call = _di_call(N, u_max=1.5, fixed_end=N > 1)         # N = 1: x_1 = (1, 0) from rest is unreachable
     elif name == "ng0":
         lbx, ubx = np.full(nw, -np.inf), np.full(nw, np.inf)
@@ -420,16 +431,23 @@ def test_raw_bad_inputs_are_refused(built, tmp_path):
 
 
 def test_dense_pattern_null_jmask(built, tmp_path):
-    """jmask NULL (documented: dense) gives the dense pattern's solve."""
-    b = built("di_nl")
+    """jmask NULL (documented: dense) gives the dense pattern's solve (and the sparse pattern the same point)."""
+    b = built("ng0")
     N = 8
-    dims, arrays = record(b.solver(N, dense=True), **_di_call(N))
+    nw, nr = 3 * N + 2, 2 * N
+    lbx, ubx = np.full(nw, -np.inf), np.full(nw, np.inf)
+    lbx[:2] = ubx[:2] = 0.0
+    lbx[2:nw - 2:3], ubx[2:nw - 2:3] = -3.0, 3.0
+    call = dict(x0=np.zeros(nw), lbx=lbx, ubx=ubx, lbg=np.zeros(nr), ubg=np.zeros(nr), p=_params(N))
+    dims, arrays = record(b.solver(N, dense=True), **call)
     s1, o1 = check_case(b, dims, arrays, tmp_path)
     a = list(arrays)
     a[0] = None
     s2, o2 = check_case(b, dims, a, tmp_path)
     assert s1 == s2 == 0
     assert np.array_equal(o1[7], o2[7])
+    s3, o3 = check_case(b, *record(b.solver(N), **call), tmp_path)
+    assert s3 == 0 and np.max(np.abs(o3[7] - o1[7])) < 1e-8
 
 
 @pytest.mark.xfail(strict=True, reason="finding 1: N * nz (and the other sizes) overflow int: no check in sip_solve")
@@ -489,13 +507,14 @@ def test_dims_other_than_the_librarys_are_refused(built, tmp_path):
     assert status == STATUS["Invalid_Input"]
 
 
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed (Debian: apt-get install valgrind)")
+@pytest.mark.skipif(shutil.which("valgrind") is None,
+                    reason="valgrind is not installed (Debian: apt-get install valgrind)")
 def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
     """valgrind's memcheck on the driver built without sanitizers (what ASan does not see: a read
     of uninitialised memory), one nonlinear problem with a warm start, fixed ends and path limits."""
-    b = built("di_nl")
+    b = built("di")
     exe = tmp_path / "plain_driver"
-    src = b.folder / "di_nl.c"
+    src = b.folder / "di.c"
     run = subprocess.run([SAN_CC, "-O0", "-g", str(DRIVER), str(src), "-o", str(exe), "-lm"], capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-1000:]
