@@ -111,7 +111,18 @@ def _no_path():
     return stage, terminal
 
 
-PROBLEMS = {"di": _di, "nu0": _no_control, "ng0": _no_path}     # ng0: the nonlinear one
+def _offset(C=1e8):
+    """x_k+1 = u_k, no path rows, a constant C in each stage's objective (it moves nothing)."""
+    x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
+    pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 2)
+    stage = ca.Function("stage", [x, u, pk, pg], [C + (x[0] - pk[0]) ** 2 + 0.01 * u[0] ** 2, ca.vertcat(u[0]),
+                                                  ca.SX(0, 1)])
+    terminal = ca.Function("terminal", [x, pk, pg], [(x[0] - pg[1]) ** 2, ca.SX(0, 1)])
+    return stage, terminal
+
+
+PROBLEMS = {"di": _di, "nu0": _no_control, "ng0": _no_path,      # ng0: the nonlinear one
+            "offset": _offset, "offset0": lambda: _offset(0.0)}
 
 
 class Built:
@@ -131,11 +142,18 @@ class Built:
             gen.generate_dependencies(src.name)
         finally:
             os.chdir(cwd)
-        self.exe = folder / f"{name}_driver"
-        run = subprocess.run([SAN_CC, *SAN, str(DRIVER), str(src), "-o", str(self.exe), "-lm"], capture_output=True,
-                             text=True, timeout=240)
-        assert run.returncode == 0, run.stderr[-2000:]
-        self.folder = folder
+        self.folder, self.src, self._exe = folder, src, None
+
+    @property
+    def exe(self) -> Path:
+        """The sanitized driver (compiled on first use)."""
+        if self._exe is None:
+            exe = self.folder / f"{self.src.stem}_driver"
+            run = subprocess.run([SAN_CC, *SAN, str(DRIVER), str(self.src), "-o", str(exe), "-lm"], capture_output=True,
+                                 text=True, timeout=240)
+            assert run.returncode == 0, run.stderr[-2000:]
+            self._exe = exe
+        return self._exe
 
     def solver(self, N, options=None, warm=False, dense=False):
         return riccati.RiccatiSolver(self.lib, N, self.nx, self.nu, self.ng, _split(N), options, warm=warm,
@@ -514,7 +532,7 @@ def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
     of uninitialised memory), one nonlinear problem with a warm start, fixed ends and path limits."""
     b = built("di")
     exe = tmp_path / "plain_driver"
-    src = b.folder / "di.c"
+    src = b.src
     run = subprocess.run([SAN_CC, "-O0", "-g", str(DRIVER), str(src), "-o", str(exe), "-lm"], capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-1000:]
@@ -535,3 +553,52 @@ def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
     assert vg.returncode == 0, vg.stderr[-3000:]
     assert "ERROR SUMMARY: 0 errors" in vg.stderr
     assert status0 == 0 and struct.unpack_from("<ii", out.read_bytes(), 0)[1] == 0
+
+
+@pytest.mark.parametrize("name", ["offset0", pytest.param("offset", marks=pytest.mark.xfail(
+    strict=True, reason="finding 8: a constant 1e8 in each stage's objective: the line search stalls, "
+                        "Maximum_Iterations_Exceeded after 3000 iterations (Ipopt: solved in 6)"))])
+def test_a_constant_in_the_objective_changes_nothing(built, name):
+    """x_k+1 = u_k, x in [-10, 10], x_0 = 0: the same optimum with and without a constant 1e8 per stage
+    (Ipopt on the same NLP: Solve_Succeeded in 6 iterations either way)."""
+    b = built(name)
+    N = 10
+    s = riccati.RiccatiSolver(b.lib, N, 1, 1, 0, _split(N), gap_pattern=riccati.gap_pattern(b.stage))
+    nw = s.nw
+    lbx, ubx = np.full(nw, -10.0), np.full(nw, 10.0)
+    lbx[0] = ubx[0] = 0.0
+    out = s(x0=np.zeros(nw), lbx=lbx, ubx=ubx, lbg=np.zeros(s.nr), ubg=np.zeros(s.nr),
+            p=np.r_[np.linspace(0, 1, N + 1), 0.1, 2.0])
+    st = s.stats()
+    assert st["success"], st["return_status"]
+    # by hand: u_k-1 = x_k, so x_j (0 < j < N) appears in (x_j - t_j)^2 + 0.01 x_j^2 alone: x_j = t_j / 1.01;
+    # x_N in 0.01 x_N^2 + (x_N - 2)^2: x_N = 2 / 1.01 (the bounds +-10 inactive)
+    t = np.linspace(0, 1, N + 1)
+    assert np.max(np.abs(out["x"][2::2] - np.r_[t[1:N], 2.0] / 1.01)) < 1e-6
+
+
+@pytest.mark.parametrize("opts", [pytest.param(o, id=i, marks=pytest.mark.xfail(
+    strict=True, reason="finding 6: RiccatiSolver checks the options' names, not their values"))
+    for i, o in (("tol_nan", {"tol": float("nan")}), ("tol_negative", {"tol": -1.0}),
+                 ("max_iter_negative", {"max_iter": -5}), ("max_iter_huge", {"max_iter": 1e30}),
+                 ("mu_init_zero", {"mu_init": 0.0}))])
+def test_bad_option_values_are_named(built, opts):
+    b = built("di")
+    with pytest.raises(ValueError, match=list(opts)[0]):
+        b.solver(4, options=opts)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 3: RiccatiSolver passes NaN warm-start multipliers to the core")
+def test_nan_warm_multipliers_through_python(built):
+    """The Python side of finding 3: a refusal naming lam_g0, or at least no success with NaN in lam_g."""
+    b = built("di")
+    N = 10
+    sol = b.solver(N)(**_di_call(N, u_max=1.5))
+    warm = b.solver(N, options=riccati.WARM_OPTIONS, warm=True)
+    try:
+        out = warm(**_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"],
+                   lam_g0=np.full(sol["lam_g"].size, np.nan))
+    except ValueError as exc:
+        assert "lam_g0" in str(exc)
+        return
+    assert not warm.stats()["success"] or np.all(np.isfinite(out["lam_g"]))
