@@ -381,7 +381,7 @@ def _hostile_call(b, N, spec):
 
 
 #: the cases that need a fix in the core (docs: the probe's report)
-XFAIL = {"huge_path_bounds": "finding 4: |path bounds| >= 1e15 (1e20 as 'no limit'): Line_Search_Failed at iteration 2",
+XFAIL = {"huge_path_bounds": "finding 4: |path bounds| >= 1e15 (1e20 as 'no limit'): Line_Search_Failed (Ipopt: solved)",
          "tiny_width_bound": "finding 5: a variable boxed in a width <= 1e-8: a false Fixed_Variable_Unreachable"}
 
 
@@ -556,8 +556,9 @@ def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["offset0", pytest.param("offset", marks=pytest.mark.xfail(
-    strict=True, reason="finding 8: a constant 1e8 in each stage's objective: the line search stalls, "
-                        "Maximum_Iterations_Exceeded after 3000 iterations (Ipopt: solved in 6)"))])
+    strict=True, reason="finding 8: a constant 1e8 in each stage's objective: the strict Armijo test loses the "
+                        "decrease to rounding, steps of 6e-11 accepted with no progress, Maximum_Iterations_Exceeded "
+                        "after 3000 iterations (Ipopt: solved in 6)"))])
 def test_a_constant_in_the_objective_changes_nothing(built, name):
     """x_k+1 = u_k, x in [-10, 10], x_0 = 0: the same optimum with and without a constant 1e8 per stage
     (Ipopt on the same NLP: Solve_Succeeded in 6 iterations either way)."""
