@@ -381,7 +381,7 @@ def _hostile_call(b, N, spec):
 
 
 #: the cases that need a fix in the core (docs: the probe's report)
-XFAIL = {"huge_path_bounds": "finding 4: |path bounds| >= 1e15 (1e20 as 'no limit'): Line_Search_Failed (Ipopt: solved)",
+XFAIL = {"huge_path_bounds": "finding 4: |path bounds| >= 1e15 (1e20 as 'no limit'): Line_Search_Failed",
          "tiny_width_bound": "finding 5: a variable boxed in a width <= 1e-8: a false Fixed_Variable_Unreachable"}
 
 
