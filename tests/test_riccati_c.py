@@ -533,8 +533,8 @@ def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
     b = built("di")
     exe = tmp_path / "plain_driver"
     src = b.src
-    run = subprocess.run([SAN_CC, "-O0", "-gdwarf-4", str(DRIVER), str(src), "-o", str(exe), "-lm"], capture_output=True,
-                         text=True, timeout=120)
+    run = subprocess.run([SAN_CC, "-O0", "-gdwarf-4", str(DRIVER), str(src), "-o", str(exe), "-lm"],
+                         capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-1000:]
     N = 8
     cold = b.solver(N)
