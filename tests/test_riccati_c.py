@@ -191,7 +191,8 @@ def record(solver: riccati.RiccatiSolver, call_real=True, **call) -> tuple[list,
     seen = {}
     N, nx, ng = solver.N, solver.nx, solver.ng
     nw, nlam, ngt, nr = solver.nw, N * nx, (N + 1) * ng, solver.nr
-    sizes = [nx * (nx + solver.nu), solver.npk * (N + 1), solver.npg, nw, nw, ngt, ngt, nw, nlam, ngt, nw, nr,
+    PK, pg = (np.asarray(v) for v in solver._split(call.get("p", 0.0)))    # the lengths of the buffers it passes
+    sizes = [nx * (nx + solver.nu), PK.size, pg.size, nw, nw, ngt, ngt, nw, nlam, ngt, nw, nr,
              len(riccati._OPT_ORDER), len(riccati._STATS)]
     real = solver._fn
 
@@ -603,3 +604,21 @@ def test_nan_warm_multipliers_through_python(built):
         assert "lam_g0" in str(exc)
         return
     assert not warm.stats()["success"] or np.all(np.isfinite(out["lam_g"]))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 9: RiccatiSolver does not check split's PK against (npk, N + 1): "
+                                       "the core reads past PK (ASan: heap-buffer-overflow)")
+def test_a_split_of_another_N_is_refused(built, tmp_path):
+    """A solver for N = 6 handed the split of N = 4: PK has 5 columns, the core reads 7.  The core
+    cannot tell (a pointer); RiccatiSolver can: a ValueError naming split / PK before the call."""
+    b = built("di")
+    s = riccati.RiccatiSolver(b.lib, 6, 2, 1, 1, _split(4))
+    call = _di_call(6)
+    call["p"] = _params(4)
+    try:
+        dims, arrays = record(s, call_real=False, **call)     # never through ctypes here: it would read past PK
+    except ValueError as exc:
+        assert "PK" in str(exc) or "split" in str(exc)
+        return
+    run_driver(b.exe, dims, arrays, tmp_path)                # the sanitizer's report: the finding
+    pytest.fail("the mismatched split reached the core")
