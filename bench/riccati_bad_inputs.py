@@ -222,6 +222,32 @@ def dims_mismatch_library():
                         p=T._params(10)))
 
 
+@case
+def dims_smaller_than_library():
+    """nx = 1 on the nx = 2 library (finding 7): the stage functions write past the core's buffers."""
+    import numpy as np
+    import test_riccati_c as T
+    from ocp import riccati
+    stage, term = T._di()
+    lib, _ = riccati.compiled_library(stage, term)
+    s = riccati.RiccatiSolver(lib, 30, 1, 1, 1, T._split(30))
+    lbg, ubg = np.zeros(s.nr), np.zeros(s.nr)
+    lbg[s._path_rows], ubg[s._path_rows] = -np.inf, np.inf
+    return _run(s, dict(x0=np.zeros(s.nw), lbx=np.full(s.nw, -1.0), ubx=np.full(s.nw, 1.0), lbg=lbg, ubg=ubg,
+                        p=T._params(30)))
+
+
+@case
+def split_of_another_N():
+    """A solver for N = 30 with the split of N = 10 (finding 9): the core reads past PK."""
+    import test_riccati_c as T
+    from ocp import riccati
+    stage, term = T._di()
+    lib, _ = riccati.compiled_library(stage, term)
+    s = riccati.RiccatiSolver(lib, 30, 2, 1, 1, T._split(10))
+    return _run(s, dict(T._di_call(30), p=T._params(10)))
+
+
 # ---- the default OCP ---------------------------------------------------------------------------
 def _default(**cfg):
     os.environ.setdefault("STANDUP_OCP_COMPILED", "no")
