@@ -34,7 +34,7 @@ SAN = ("-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recove
        "-g", "-O0")
 #: what a sanitizer prints (ASan, LSan, UBSan)
 REPORTS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:", "SUMMARY: UndefinedBehaviorSanitizer")
-T_EVAL, T_TOTAL = 8, 9                       # the stats that are timings (differ run to run)
+TIMINGS = [i for i, name in enumerate(riccati._STATS) if name.startswith("t_")]   # timings: differ run to run
 STATUS = {v.split(" ")[0]: k for k, v in riccati.STATUS.items()}
 
 
@@ -265,7 +265,7 @@ def check_case(b: Built, dims, arrays, tmp: Path, compare=True) -> tuple[int, li
             if a is None:
                 continue
             if i == 13:
-                a, c = np.delete(a, [T_EVAL, T_TOTAL]), np.delete(c, [T_EVAL, T_TOTAL])
+                a, c = np.delete(a, TIMINGS), np.delete(c, TIMINGS)
             if Path(SAN_CC).name == Path(compiler()).name:
                 assert np.array_equal(a, c, equal_nan=True), (i, np.max(np.abs(a - c)))
             else:                               # another compiler: the same arithmetic up to rounding
@@ -444,7 +444,7 @@ def test_raw_bad_inputs_are_refused(built, tmp_path):
         assert status == STATUS["Invalid_Input"]
     for bad in ([0, 2, 1, 1, 1, 1, 2], [N, 0, 1, 1, 1, 1, 2], [N, 2, -1, 1, 1, 1, 2], [N, 2, 1, 1, 0, 1, 2],
                 [N, 2, 1, -1, -1, 1, 2]):
-        tiny = [np.zeros(0) for _ in arrays[:13]] + [np.zeros(14)]
+        tiny = [np.zeros(0) for _ in arrays[:13]] + [np.zeros(len(riccati._STATS))]
         status, _ = check_case(b, bad, tiny, tmp_path)
         assert status == STATUS["Invalid_Input"]
 
