@@ -30,7 +30,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "compiled_library", "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS",
+__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library", "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS",
            "CORE"]
 
 #: the solver's C core (appended to the generated stage functions)
@@ -43,12 +43,14 @@ FLAGS = ("-O2", "-fPIC", "-shared", "-pthread")
 #: acceptable_tol / acceptable_iter (0: off), mu_min (0: tol / 10)
 DEFAULT_OPTIONS: dict = {"tol": 1e-8, "max_iter": 3000, "mu_init": 0.1, "bound_push": 1e-2, "mult_bound_push": 1e-8,
                          "acceptable_tol": 0.0, "acceptable_iter": 0, "mu_min": 0.0, "fixed_penalty": 1e4,
-                         "mu_linear_decrease_factor": 0.2, "mu_superlinear_decrease_power": 1.5}
+                         "mu_linear_decrease_factor": 0.2, "mu_superlinear_decrease_power": 1.5,
+                         "bound_relax_factor": 1e-8}
 #: over those, for a re-solve from a previous primal-dual solution
 WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
 
 _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
-              "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power")
+              "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power",
+              "bound_relax_factor")
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
           "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure", "unused",
           "t_factor", "t_schur", "t_solve", "t_line_search")
@@ -143,10 +145,7 @@ class RiccatiSolver:
 
     def __init__(self, library, N: int, nx: int, nu: int, ng: int, split: ca.Function, options: dict | None = None,
                  warm: bool = False, gap_pattern=None):
-        unknown = set(options or {}) - set(DEFAULT_OPTIONS)
-        if unknown:
-            raise ValueError(f"riccati: unknown options {sorted(unknown)} (known: {sorted(DEFAULT_OPTIONS)})")
-        self.options = {**DEFAULT_OPTIONS, **(options or {})}
+        self.options = check_options({**DEFAULT_OPTIONS, **(options or {})})
         self.warm = bool(warm)
         self._lib = ctypes.CDLL(str(library))
         fn = self._lib.sip_solve
@@ -159,7 +158,11 @@ class RiccatiSolver:
         batch.restype = ctypes.c_int
         self._batch = batch
         self.N, self.nx, self.nu, self.ng = N, nx, nu, ng
-        self.npk, self.npg = split.size1_out(0), split.size1_out(1)
+        self.npk, self.npg = split.size1_out(0), split.numel_out(1)
+        self._check_library(N)
+        if split.size2_out(0) != N + 1 or split.n_out() != 2:
+            raise ValueError(f"riccati: split must give (PK ({self.npk} x {N + 1}), pg): it gives PK "
+                             f"{split.size1_out(0)} x {split.size2_out(0)} for N = {N} stages")
         self._split = split
         self._dims = (ctypes.c_int * 7)(N, nx, nu, ng, ng, self.npk, self.npg)
         self.nw = N * (nx + nu) + nx
@@ -169,8 +172,30 @@ class RiccatiSolver:
         self._path_rows = np.setdiff1d(rows, self._gap_rows)
         self._stats: dict = {}
         # the gap Jacobian's structural pattern (nx x nz, column-major), the same at every stage; dense if not given
-        jm = np.ones((nx, nx + nu)) if gap_pattern is None else np.asarray(gap_pattern, dtype=float).reshape(nx, nx + nu)
+        jm = np.ones((nx, nx + nu)) if gap_pattern is None else np.asarray(gap_pattern, dtype=float)
+        if jm.shape != (nx, nx + nu) or not np.all(np.isfinite(jm)):
+            raise ValueError(f"riccati: gap_pattern has shape {jm.shape}, need ({nx}, {nx + nu}) finite numbers "
+                             f"(dF/d(x, u)'s structural nonzeros: gap_pattern(stage))")
         self._jmask = np.ascontiguousarray(jm.reshape(-1, order="F"))
+
+    def _check_library(self, N: int) -> None:
+        """ValueError when the dimensions given are not the library's (its stage functions' own)."""
+        lib = self._lib
+        have = {}
+        for name, fn, i, out in (("nx", "sip_stage_eval_sparsity_in", 0, 0), ("nu", "sip_stage_eval_sparsity_in", 1, 0),
+                                 ("npk", "sip_stage_eval_sparsity_in", 2, 0), ("npg", "sip_stage_eval_sparsity_in", 3, 0),
+                                 ("ng", "sip_stage_eval_sparsity_out", 4, 1)):
+            f = getattr(lib, fn)
+            f.restype = ctypes.POINTER(ctypes.c_longlong)
+            f.argtypes = [ctypes.c_longlong]
+            sp = f(i)
+            have[name] = int(sp[0]) * int(sp[1])
+        want = {"nx": self.nx, "nu": self.nu, "npk": self.npk, "npg": self.npg, "ng": self.ng}
+        bad = [f"{k} = {want[k]} (the library's: {have[k]})" for k in want if want[k] != have[k]]
+        if bad:
+            raise ValueError("riccati: dimensions not the library's stage functions': " + ", ".join(bad))
+        if not (isinstance(N, int) and 1 <= N <= 10_000_000):
+            raise ValueError(f"riccati: N = {N!r}: need an integer in [1, 1e7]")
 
     def _opts(self) -> np.ndarray:
         o = dict(self.options, warm=1.0 if self.warm else 0.0)
@@ -195,9 +220,16 @@ class RiccatiSolver:
         """(z, lam, y, lam_z) of a starting point: the multipliers when warm and given, else zeros."""
         nw, nr = self.nw, self.nr
         z = np.array(_vector_or(x0, nw, 0.0, "x0"), dtype=float)
+        bad = np.flatnonzero(~np.isfinite(z))
+        if bad.size:
+            raise ValueError(f"riccati: x0 has {z[bad[0]]} at {bad[0]} ({self.where(bad[0])}): need finite numbers")
         lam, y, lz = np.zeros(self.N * self.nx), np.zeros(self._path_rows.size), np.zeros(nw)
         if self.warm and lam_x0 is not None and lam_g0 is not None:
             lgv = _vector_or(lam_g0, nr, 0.0, "lam_g0")
+            for what, v in (("lam_g0", lgv), ("lam_x0", np.asarray(lam_x0, dtype=float).ravel())):
+                if not np.all(np.isfinite(v)):
+                    raise ValueError(f"riccati: {what} has {np.sum(~np.isfinite(v))} non-finite numbers (a warm "
+                                     f"start's multipliers must be finite)")
             lam = -lgv[self._gap_rows]                 # CasADi's rows are x_k+1 - F_k, the core's F_k - x_k+1
             y = lgv[self._path_rows]
             lz = np.array(_vector_or(lam_x0, nw, 0.0, "lam_x0"), dtype=float)
@@ -272,6 +304,38 @@ class RiccatiSolver:
 
     def stats(self) -> dict:
         return dict(self._stats)
+
+
+#: each option's check: (test, what it must be)
+_OPTION_CHECKS = {
+    "tol": (lambda v: 0 < v < 1, "a number in (0, 1)"),
+    "max_iter": (lambda v: float(v).is_integer() and 0 <= v <= 1e9, "an integer in [0, 1e9]"),
+    "mu_init": (lambda v: 0 < v < 1e10, "a number > 0"),
+    "bound_push": (lambda v: 0 < v <= 0.5, "a number in (0, 0.5]"),
+    "mult_bound_push": (lambda v: 0 < v < 1e10, "a number > 0"),
+    "acceptable_tol": (lambda v: 0 <= v < 1e10, "a number >= 0 (0: off)"),
+    "acceptable_iter": (lambda v: float(v).is_integer() and 0 <= v <= 1e9, "an integer in [0, 1e9] (0: off)"),
+    "mu_min": (lambda v: 0 <= v < 1, "a number in [0, 1) (0: tol / 10)"),
+    "fixed_penalty": (lambda v: 0 < v < 1e15, "a number > 0"),
+    "mu_linear_decrease_factor": (lambda v: 0 < v < 1, "a number in (0, 1)"),
+    "mu_superlinear_decrease_power": (lambda v: 1 < v < 2, "a number in (1, 2)"),
+    "bound_relax_factor": (lambda v: 0 <= v < 1, "a number in [0, 1)"),
+}
+
+
+def check_options(options: dict) -> dict:
+    """``options`` checked (names and values; ValueError naming the option): a new dict."""
+    unknown = set(options) - set(DEFAULT_OPTIONS)
+    if unknown:
+        raise ValueError(f"riccati: unknown options {sorted(unknown)} (known: {sorted(DEFAULT_OPTIONS)})")
+    out = {}
+    for key, value in options.items():
+        test, what = _OPTION_CHECKS[key]
+        ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+        if not (ok and np.isfinite(value) and test(value)):
+            raise ValueError(f"riccati: option {key} = {value!r}: need {what}")
+        out[key] = float(value)
+    return out
 
 
 def _ptr(a: np.ndarray):

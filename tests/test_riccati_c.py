@@ -345,7 +345,6 @@ HOSTILE = {
     # name: (expected status (a set), the call's changes)
     "nan_in_p": ({"Invalid_Number_Detected"}, lambda N: {"p": np.r_[np.full(N + 1, np.nan), 0.1, 1.0]}),
     "inf_in_pg": ({"Invalid_Number_Detected"}, lambda N: {"p": np.r_[np.zeros(N + 1), np.inf, 1.0]}),
-    "nan_inf_x0": ({"Solve_Succeeded"}, lambda N: {"x0": np.where(np.arange(3 * N + 2) % 2, np.nan, np.inf)}),
     "no_fixed": ({"Solve_Succeeded"}, lambda N: {"fixed_end": False, "lbx": None}),
     "max_iter_0": ({"Maximum_Iterations_Exceeded"}, lambda N: {"options": {"max_iter": 0}}),
     "max_iter_1": ({"Maximum_Iterations_Exceeded"}, lambda N: {"options": {"max_iter": 1}}),
@@ -382,8 +381,7 @@ def _hostile_call(b, N, spec):
 
 
 #: the cases that need a fix in the core (docs: the probe's report)
-XFAIL = {"huge_path_bounds": "finding 4: |path bounds| >= 1e15 (1e20 as 'no limit'): Line_Search_Failed",
-         "tiny_width_bound": "finding 5: a variable boxed in a width <= 1e-8: a false Fixed_Variable_Unreachable"}
+XFAIL: dict = {}          # findings 4 and 5 fixed (bounds >= 1e19 are none; bound relaxation, Schur refinement)
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=XFAIL[c])) if c in XFAIL
@@ -469,18 +467,16 @@ def test_dense_pattern_null_jmask(built, tmp_path):
     assert s3 == 0 and np.max(np.abs(o3[7] - o1[7])) < 1e-8
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1: N * nz (and the other sizes) overflow int: no check in sip_solve")
 def test_dims_whose_sizes_overflow_int_are_refused(built, tmp_path):
     """N * (nx + nu) past INT_MAX wraps to a small nw: the core must refuse the dims (Invalid_Input)
     before it reads an array (each given here at the wrapped, tiny length)."""
     b = built("di")
     N = 1431655766                                           # 3 N = 2^32 + 2: nw wraps to 4
-    tiny = [np.zeros(6), np.zeros(4), np.zeros(2)] + [np.zeros(4)] * 10 + [np.zeros(14)]
+    tiny = [np.zeros(6), np.zeros(4), np.zeros(2)] + [np.zeros(4)] * 10 + [np.zeros(len(riccati._STATS))]
     status, _ = run_driver(b.exe, [N, 2, 1, 1, 1, 1, 2], tiny, tmp_path)
     assert status == STATUS["Invalid_Input"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: max_iter is cast to int unchecked (1e30, NaN: undefined behaviour)")
 def test_max_iter_out_of_int_range_is_refused(built, tmp_path):
     b = built("di")
     N = 4
@@ -491,7 +487,6 @@ def test_max_iter_out_of_int_range_is_refused(built, tmp_path):
     assert status == STATUS["Invalid_Input"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: NaN warm-start multipliers are ignored by the convergence test")
 def test_nan_warm_multipliers_are_not_a_success(built, tmp_path):
     """A warm start at the optimum with NaN gap multipliers: the dual infeasibility is NaN, so the
     test must not call it solved (it does, at iteration 0, and returns the NaN multipliers)."""
@@ -503,27 +498,45 @@ def test_nan_warm_multipliers_are_not_a_success(built, tmp_path):
     warm = b.solver(N, options=riccati.WARM_OPTIONS, warm=True)
     lam_g = sol["lam_g"].copy()
     lam_g[:] = np.nan
-    dims, arrays = record(warm, **_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"], lam_g0=lam_g)
-    status, out = check_case(b, dims, arrays, tmp_path)
-    assert status != 0 or np.all(np.isfinite(out[8]))
+    with pytest.raises(ValueError, match="lam_g0 has 31 non-finite numbers"):      # Python refuses first
+        warm(**_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"], lam_g0=lam_g)
+    # the core alone: the same call with finite multipliers recorded, then NaN in them
+    dims, arrays = record(warm, **_di_call(N, u_max=1.5, x0=sol["x"]), lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
+    for idx in (8, 9):                                       # lam (the gap rows'), y (the path rows')
+        a = [x.copy() if x is not None else None for x in arrays]
+        a[idx][:] = np.nan
+        status, out = check_case(b, dims, a, tmp_path)
+        assert status == STATUS["Invalid_Input"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: sip_solve trusts the caller's nx, nu, ng, npk, npg: the generated "
-                                       "functions write their own sizes into buffers sized by the caller's")
+def test_a_non_finite_start_is_refused(built, tmp_path):
+    """NaN / inf in x0: a ValueError naming the entry (Python); the core alone: Invalid_Input."""
+    b = built("di")
+    N = 10
+    call = _di_call(N)
+    dims, arrays = record(b.solver(N), **call)
+    bad = dict(call, x0=np.where(np.arange(3 * N + 2) % 2, np.nan, np.inf))
+    with pytest.raises(ValueError, match=r"x0 has inf at 0 \(x_0\[0\]\)"):
+        b.solver(N)(**bad)
+    a = [x.copy() if x is not None else None for x in arrays]
+    a[7][3] = np.nan
+    status, _ = check_case(b, dims, a, tmp_path)
+    assert status == STATUS["Invalid_Input"]
+
+
 def test_dims_other_than_the_librarys_are_refused(built, tmp_path):
     """The double integrator's library (nx 2, nu 1, ng 1, npk 1, npg 2) called with nx = 1: the
     stage functions write 2 numbers of F per stage into a workspace sized for 1.  The core knows
     its functions' sizes (CasADi's *_sparsity_in/out): it must answer Invalid_Input."""
     b = built("di")
     N = 6
-    s = riccati.RiccatiSolver(b.lib, N, 1, 1, 1, _split(N))
-    nw, nr = s.nw, s.nr
-    lbg, ubg = np.zeros(nr), np.zeros(nr)
-    lbg[s._path_rows], ubg[s._path_rows] = -np.inf, np.inf
-    dims, arrays = record(s, call_real=False, x0=np.zeros(nw), lbx=np.full(nw, -1.0), ubx=np.full(nw, 1.0), lbg=lbg,
-                          ubg=ubg, p=_params(N))     # not through ctypes here: it would corrupt this process's heap
-    status, _ = run_driver(b.exe, dims, arrays, tmp_path)
-    assert status == STATUS["Invalid_Input"]
+    with pytest.raises(ValueError, match=r"dimensions not the library's stage functions': nx = 1 \(the library's: 2\)"):
+        riccati.RiccatiSolver(b.lib, N, 1, 1, 1, _split(N))
+    # the core alone: a correct call recorded, then handed with nx = 1 (it must refuse before reading)
+    dims, arrays = record(b.solver(N), **_di_call(N))
+    for bad in ((N, 1) + tuple(dims[2:]), tuple(dims[:5]) + (dims[5] + 1, dims[6]), tuple(dims[:6]) + (dims[6] - 1,)):
+        status, _ = run_driver(b.exe, list(bad), arrays, tmp_path)
+        assert status == STATUS["Invalid_Input"]
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None,
@@ -556,10 +569,7 @@ def test_memcheck_finds_no_uninitialised_read(built, tmp_path):
     assert status0 == 0 and struct.unpack_from("<ii", out.read_bytes(), 0)[1] == 0
 
 
-@pytest.mark.parametrize("name", ["offset0", pytest.param("offset", marks=pytest.mark.xfail(
-    strict=True, reason="finding 8: a constant 1e8 in each stage's objective: the strict Armijo test loses the "
-                        "decrease to rounding, steps of 6e-11 accepted with no progress, Maximum_Iterations_Exceeded "
-                        "after 3000 iterations (Ipopt: solved in 6)"))])
+@pytest.mark.parametrize("name", ["offset0", "offset"])      # finding 8 (fixed: Ipopt's Compare_le)
 def test_a_constant_in_the_objective_changes_nothing(built, name):
     """x_k+1 = u_k, x in [-10, 10], x_0 = 0: the same optimum with and without a constant 1e8 per stage
     (Ipopt on the same NLP: Solve_Succeeded in 6 iterations either way)."""
@@ -579,8 +589,7 @@ def test_a_constant_in_the_objective_changes_nothing(built, name):
     assert np.max(np.abs(out["x"][2::2] - np.r_[t[1:N], 2.0] / 1.01)) < 1e-6
 
 
-@pytest.mark.parametrize("opts", [pytest.param(o, id=i, marks=pytest.mark.xfail(
-    strict=True, reason="finding 6: RiccatiSolver checks the options' names, not their values"))
+@pytest.mark.parametrize("opts", [pytest.param(o, id=i)            # finding 6 (fixed: values checked)
     for i, o in (("tol_nan", {"tol": float("nan")}), ("tol_negative", {"tol": -1.0}),
                  ("max_iter_negative", {"max_iter": -5}), ("max_iter_huge", {"max_iter": 1e30}),
                  ("mu_init_zero", {"mu_init": 0.0}))])
@@ -590,7 +599,6 @@ def test_bad_option_values_are_named(built, opts):
         b.solver(4, options=opts)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: RiccatiSolver passes NaN warm-start multipliers to the core")
 def test_nan_warm_multipliers_through_python(built):
     """The Python side of finding 3: a refusal naming lam_g0, or at least no success with NaN in lam_g."""
     b = built("di")
@@ -606,19 +614,9 @@ def test_nan_warm_multipliers_through_python(built):
     assert not warm.stats()["success"] or np.all(np.isfinite(out["lam_g"]))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 9: RiccatiSolver does not check split's PK against (npk, N + 1): "
-                                       "the core reads past PK (ASan: heap-buffer-overflow)")
 def test_a_split_of_another_N_is_refused(built, tmp_path):
     """A solver for N = 6 handed the split of N = 4: PK has 5 columns, the core reads 7.  The core
     cannot tell (a pointer); RiccatiSolver can: a ValueError naming split / PK before the call."""
     b = built("di")
-    s = riccati.RiccatiSolver(b.lib, 6, 2, 1, 1, _split(4))
-    call = _di_call(6)
-    call["p"] = _params(4)
-    try:
-        dims, arrays = record(s, call_real=False, **call)     # never through ctypes here: it would read past PK
-    except ValueError as exc:
-        assert "PK" in str(exc) or "split" in str(exc)
-        return
-    run_driver(b.exe, dims, arrays, tmp_path)                # the sanitizer's report: the finding
-    pytest.fail("the mismatched split reached the core")
+    with pytest.raises(ValueError, match=r"split must give \(PK \(1 x 7\), pg\): it gives PK 1 x 5 for N = 6"):
+        riccati.RiccatiSolver(b.lib, 6, 2, 1, 1, _split(4))

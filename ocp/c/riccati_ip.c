@@ -24,12 +24,14 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <limits.h>
+#include <float.h>
 
 #define SIP_FILTER 512
 #define SIP_MAX_NZ 256            /* the largest stage (nx + nu) the core takes */
-#define SIP_N_OPTS 12
+#define SIP_N_OPTS 13
 enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
-       O_THETA_MU };
+       O_THETA_MU, O_RELAX };
 #define SIP_N_STATS 19
 enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EVAL, S_T_TOTAL, S_N_REG, S_N_SOC,
        S_WORST, S_LS_FAIL, S_UNUSED, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS };
@@ -61,6 +63,11 @@ static double sip_now(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* the number of entries of a CasADi sparsity pattern (nrow, ncol, ...): its dense size */
+static long long sip_numel(const casadi_int *sp) {
+  return sp ? (long long)sp[0] * (long long)sp[1] : -1;
 }
 
 /* ---- dense helpers (column-major, leading dimension = rows) ------------------------------------ */
@@ -470,11 +477,33 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
   memcpy(W->qh, W->q, sizeof(double) * nw);
   for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
   sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
+  /* refinement: the fixed rows' residual through the same Schur factor, twice at most (an
+   * ill-conditioned M, e.g. bounds a hair apart) */
+  for (int pass = 0; pass < 2; pass++) {
+    double res = 0.0, scale = 0.0;
+    for (int i = 0; i < m; i++) res = fmax(res, fabs(W->dz[W->fix_idx[i]]));
+    for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
+    if (!(res > 1e-12 * fmax(1.0, scale))) break;
+    for (int i = 0; i < m; i++) rhs[i] = W->dz[W->fix_idx[perm[i]]];
+    for (int i = 0; i < r; i++) {
+      double s2 = rhs[i];
+      for (int l = 0; l < i; l++) s2 -= W->M[i + l * m] * rhs[l];
+      rhs[i] = s2 / W->M[i + i * m];
+    }
+    for (int i = r - 1; i >= 0; i--) {
+      double s2 = rhs[i];
+      for (int l = i + 1; l < r; l++) s2 -= W->M[l + i * m] * rhs[l];
+      rhs[i] = s2 / W->M[i + i * m];
+    }
+    for (int i = r; i < m; i++) rhs[i] = 0.0;
+    for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
+    sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
+  }
   double wr = 0.0;
   for (int i = 0; i < m + W->m_implied; i++) {           /* the Schur rows, then the implied ones */
     double v = fabs(W->dz[W->fix_idx[i]]);
     W->dz[W->fix_idx[i]] = 0.0;
-    if (v > wr) wr = v;
+    if (!(v <= wr)) wr = v;                              /* NaN propagates */
   }
   *worst = wr;
   return 0;
@@ -537,6 +566,11 @@ static void sip_slack_step(sip_ws *W, const double *dz, const double *gv, const 
   mv(W->ngN, nx, W->Jg + (size_t)N * ng * nz, W->ngN, dz + N * nz, ds + N * ng, 1.0);
 }
 
+/* a <= b up to 10 machine epsilons of |base| */
+static int sip_le(double a, double b, double base) {
+  return a - b <= 10.0 * DBL_EPSILON * fabs(base);
+}
+
 /* the filter's verdict on the trial point (zt, st): 1 accepted.  phit, tht: its barrier objective
  * and infeasibility (NaN when an evaluation failed: the step is shortened) */
 static int sip_trial(sip_ws *W, const double *zt, const double *st, const double *lbz, const double *ubz,
@@ -554,8 +588,10 @@ static int sip_trial(sip_ws *W, const double *zt, const double *st, const double
   if (th > theta_max) return 0;
   for (int j = 0; j < nfilt; j++)
     if (th >= filt[2 * j] && ph >= filt[2 * j + 1]) return 0;
-  if (switching) return ph <= phi0 + 1e-8 * adphi;               /* Armijo on the barrier objective */
-  return th <= (1 - 1e-5) * th0 || ph <= phi0 - 1e-8 * th0;     /* enough progress in one of the two */
+  /* comparisons up to rounding of the values compared (Ipopt's Compare_le: a large constant in the
+   * objective must not make every step fail on its last digits) */
+  if (switching) return sip_le(ph, phi0 + 1e-8 * adphi, phi0);  /* Armijo on the barrier objective */
+  return sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);   /* progress in one */
 }
 
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
@@ -566,18 +602,35 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   memset(W, 0, sizeof(*W));
   int N = dims[0], nx = dims[1], nu = dims[2], ng = dims[3], ngN = dims[4], npk = dims[5], npg = dims[6];
   for (int i = 0; i < SIP_N_STATS; i++) stats[i] = 0.0;
-  if (N < 1 || nx < 1 || nu < 0 || ng < 0 || ngN != ng || npk < 0 || npg < 0 || nx + nu > SIP_MAX_NZ) {
+  stats[S_OBJ] = NAN;
+  /* the dimensions: positive, the library's own (its stage functions' inputs and path rows), and
+   * sizes that fit an int */
+  if (N < 1 || nx < 1 || nu < 0 || ng < 0 || ngN != ng || npk < 0 || npg < 0 || nx + nu > SIP_MAX_NZ ||
+      sip_numel(sip_stage_eval_sparsity_in(0)) != nx || sip_numel(sip_stage_eval_sparsity_in(1)) != nu ||
+      sip_numel(sip_stage_eval_sparsity_in(2)) != npk || sip_numel(sip_stage_eval_sparsity_in(3)) != npg ||
+      sip_numel(sip_stage_eval_sparsity_out(4)) != ng || sip_numel(sip_term_eval_sparsity_in(0)) != nx ||
+      sip_numel(sip_term_eval_sparsity_out(2)) != ngN ||
+      (long long)N * (nx + nu) * (nx + nu) > (long long)(INT_MAX / 8) || (long long)N * npk > (long long)(INT_MAX / 8)) {
     stats[S_STATUS] = SIP_BAD_INPUT;
     return SIP_BAD_INPUT;
   }
   int nz = nx + nu, nw = N * nz + nx, ngt = N * ng + ngN, nlam = N * nx;
   W->N = N; W->nx = nx; W->nu = nu; W->nz = nz; W->ng = ng; W->ngN = ngN; W->npk = npk; W->npg = npg;
   W->nw = nw; W->ngt = ngt; W->nlam = nlam; W->pk = pk; W->pg = pg;
+  /* options (the Python layer checks them; here: anything out of range is refused, NaN too) */
+  for (int i = 0; i < SIP_N_OPTS; i++)
+    if (!isfinite(opts[i])) { stats[S_STATUS] = SIP_BAD_INPUT; return SIP_BAD_INPUT; }
   double tol = opts[O_TOL], mu = opts[O_MU_INIT], push = opts[O_PUSH], mult_push = opts[O_MULT_PUSH];
+  if (!(tol > 0 && tol < 1 && mu > 0 && push > 0 && push <= 0.5 && mult_push > 0 && opts[O_MAXIT] >= 0 &&
+        opts[O_MAXIT] <= 1e9 && opts[O_ACC_ITER] >= 0 && opts[O_ACC_ITER] <= 1e9 && opts[O_RELAX] >= 0 && opts[O_RELAX] < 1)) {
+    stats[S_STATUS] = SIP_BAD_INPUT;
+    return SIP_BAD_INPUT;
+  }
   int maxit = (int)opts[O_MAXIT], warm = opts[O_WARM] != 0.0;
-  double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0;
+  double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0, relax = opts[O_RELAX];
   int acc_iter = (int)opts[O_ACC_ITER];
-  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : tol / 10.0;
+  /* Ipopt's mu_min 1e-11 when not given (below it the fraction to the boundary is 1 in double) */
+  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : fmax(tol / 10.0, 1e-11);
   double kappa_mu = opts[O_KAPPA_MU] > 0 && opts[O_KAPPA_MU] < 1 ? opts[O_KAPPA_MU] : 0.2;
   double theta_mu = opts[O_THETA_MU] > 1 && opts[O_THETA_MU] < 2 ? opts[O_THETA_MU] : 1.5;
 
@@ -592,26 +645,49 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   /* fixed variables: x_0's and the controls' are held in the recursion; later states' by Schur */
   unsigned char *fixed = calloc(nw, 1), *hlz = calloc(nw, 1), *huz = calloc(nw, 1);
   unsigned char *hls = calloc(ngt > 0 ? ngt : 1, 1), *hus = calloc(ngt > 0 ? ngt : 1, 1);
-  int m = 0, status = SIP_SOLVED;
+  double *bnd = calloc(2 * (size_t)nw + 2 * (size_t)(ngt > 0 ? ngt : 1), sizeof(double));
+  int m = 0, status = SIP_SOLVED, written = 0;
+  int *jcol = NULL, *jrow = NULL, *fix_idx = NULL;
+  double *mem = NULL;
+  if (!fixed || !hlz || !huz || !hls || !hus || !bnd) { status = SIP_NO_MEMORY; goto done; }
+  /* the bounds: |b| >= 1e19 is no bound (Ipopt's nlp_lower/upper_bound_inf); the others relaxed by
+   * relax max(1, |b|) (Ipopt's bound_relax_factor), fixed variables (lbz == ubz) held exactly */
+  double *lz_r = bnd, *uz_r = bnd + nw, *lg_r = bnd + 2 * nw, *ug_r = lg_r + (ngt > 0 ? ngt : 1);
   for (int i = 0; i < nw; i++) {
-    if (!(lbz[i] <= ubz[i]) || isnan(lbz[i]) || isnan(ubz[i]) || lbz[i] == INFINITY || ubz[i] == -INFINITY) status = SIP_BAD_INPUT;
+    if (!(lbz[i] <= ubz[i]) || lbz[i] >= 1e19 || ubz[i] <= -1e19) status = SIP_BAD_INPUT;
+    lz_r[i] = lbz[i]; uz_r[i] = ubz[i];
     if (lbz[i] == ubz[i]) {
       fixed[i] = 1;
       int k = i / nz, c = i % nz;
       if (k >= 1 && c < nx) m++;
     } else {
-      hlz[i] = isfinite(lbz[i]);
-      huz[i] = isfinite(ubz[i]);
+      hlz[i] = lbz[i] > -1e19;
+      huz[i] = ubz[i] < 1e19;
+      if (hlz[i]) lz_r[i] -= relax * fmax(1.0, fabs(lbz[i]));
+      if (huz[i]) uz_r[i] += relax * fmax(1.0, fabs(ubz[i]));
     }
   }
   for (int i = 0; i < ngt; i++) {
     /* a path row's bounds: lower < upper (an equality path row has no interior for its slack) */
-    if (!(lbg[i] < ubg[i]) || lbg[i] == INFINITY || ubg[i] == -INFINITY) status = SIP_BAD_INPUT;
-    hls[i] = isfinite(lbg[i]);
-    hus[i] = isfinite(ubg[i]);
+    if (!(lbg[i] < ubg[i]) || lbg[i] >= 1e19 || ubg[i] <= -1e19) status = SIP_BAD_INPUT;
+    hls[i] = lbg[i] > -1e19;
+    hus[i] = ubg[i] < 1e19;
+    lg_r[i] = hls[i] ? lbg[i] - relax * fmax(1.0, fabs(lbg[i])) : lbg[i];
+    ug_r[i] = hus[i] ? ubg[i] + relax * fmax(1.0, fabs(ubg[i])) : ubg[i];
   }
+  /* a warm start's numbers must be finite; a cold start's x0 too */
+  for (int i = 0; i < nw; i++)
+    if (!isfinite(z[i]) || (warm && !isfinite(lam_z[i]))) status = SIP_BAD_INPUT;
+  if (warm) {
+    for (int i = 0; i < nlam; i++) if (!isfinite(lam[i])) status = SIP_BAD_INPUT;
+    for (int i = 0; i < ngt; i++) if (!isfinite(y[i])) status = SIP_BAD_INPUT;
+  }
+  if (status != SIP_SOLVED) goto done;
+  const double *lbz0 = lbz, *ubz0 = ubz;                 /* the caller's, for the final point */
+  lbz = lz_r; ubz = uz_r; lbg = lg_r; ubg = ug_r;         /* from here on: the relaxed bounds */
   /* the gap Jacobian's pattern (jmask: nx x nz, nonzero where structurally nonzero; NULL: dense) */
-  int *jcol = calloc(nz + 1, sizeof(int)), *jrow = calloc((size_t)nx * nz, sizeof(int));
+  jcol = calloc(nz + 1, sizeof(int));
+  jrow = calloc((size_t)nx * nz, sizeof(int));
   if (jcol && jrow) {
     int e = 0;
     for (int c = 0; c < nz; c++) {
@@ -624,7 +700,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   W->jcol = jcol; W->jrow = jrow;
   /* the later fixed states: a row whose gap row touches only fixed variables of the stage before is
    * implied by the dynamics (checked after each step, not a Schur row) */
-  int m_all = m, *fix_idx = calloc(m_all > 0 ? m_all : 1, sizeof(int));
+  int m_all = m;
+  fix_idx = calloc(m_all > 0 ? m_all : 1, sizeof(int));
   if (fix_idx && jcol && jrow) {
     int a = 0, bq = m_all;
     for (int i = 0; i < nw; i++) {
@@ -648,10 +725,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   nd += nw + (size_t)((N + 1) * nx + N * nu + 2 * nx + nu) * (m > 0 ? m : 1) + (size_t)m * m + 2 * (size_t)m + 2;   /* Schur */
   /* iterate vectors */
   nd += 4 * (size_t)nw + 6 * (size_t)ngt + nlam + nw + ngt + (size_t)nlam + ngt + nw + ngt + nw + ngt + nw + ngt + 16 * (size_t)nw + 16 * (size_t)ngt + 4 * (size_t)nlam;
-  double *mem = calloc(nd + 64, sizeof(double));
+  mem = calloc(nd + 64, sizeof(double));
   W->arg = calloc(sa, sizeof(*W->arg)); W->res = calloc(sr, sizeof(*W->res));
   W->iw = calloc(si > 0 ? si : 1, sizeof(casadi_int)); W->w = calloc(sw > 0 ? sw : 1, sizeof(casadi_real));
-  if (!mem || !fix_idx || !jcol || !jrow || !W->arg || !W->res || !W->iw || !W->w || !fixed || !hlz || !huz || !hls || !hus) {
+  if (!mem || !fix_idx || !jcol || !jrow || !W->arg || !W->res || !W->iw || !W->w) {
     status = SIP_NO_MEMORY;
   }
   if (status != SIP_SOLVED) goto done;
@@ -678,7 +755,6 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     /* the starting point: fixed at their value, the rest pushed into their bounds (Ipopt's rule) */
     for (int i = 0; i < nw; i++) {
       if (fixed[i]) { z[i] = lbz[i]; continue; }
-      if (!isfinite(z[i])) z[i] = 0.0;
       double lo = lbz[i], hi = ubz[i];
       if (hlz[i] && huz[i]) {
         double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
@@ -731,15 +807,18 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       for (int k = 0; k < N; k++) mtv(ng, nz, W->Jg + (size_t)k * ng * nz, ng, y + k * ng, gz + k * nz, 1.0);
       mtv(ngN, nx, W->Jg + (size_t)N * ng * nz, ngN, y + N * ng, gz + N * nz, 1.0);
       double sum_mult = 0.0, nmult = 0.0, sum_v = 0.0, nv = 0.0;
+      int bad_num = 0;
       inf_du = 0.0;
       for (int i = 0; i < nw; i++) {
         if (fixed[i]) continue;
         double r = gz[i] - vlz[i] + vuz[i];
+        if (!isfinite(r)) bad_num = 1;
         if (fabs(r) > inf_du) inf_du = fabs(r);
         sum_v += vlz[i] + vuz[i]; nv += hlz[i] + huz[i];
       }
       for (int i = 0; i < ngt; i++) {
         double r = -y[i] - vls[i] + vus[i];
+        if (!isfinite(r)) bad_num = 1;
         if ((hls[i] || hus[i]) && fabs(r) > inf_du) inf_du = fabs(r);
         sum_v += vls[i] + vus[i]; nv += hls[i] + hus[i];
         sum_mult += fabs(y[i]); nmult += 1;
@@ -763,6 +842,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double sd = fmax(smax, (sum_mult + sum_v) / fmax(1.0, nmult + nv)) / smax;
       double sc = fmax(smax, sum_v / fmax(1.0, nv)) / smax;
       double E0 = fmax(inf_du / sd, fmax(inf_pr, compl0 / sc));
+      if (!isfinite(inf_du) || !isfinite(inf_pr) || !isfinite(compl0) || !isfinite(E0) || bad_num) {
+        status = SIP_EVAL_ERROR;                         /* a NaN must not pass for convergence */
+        break;
+      }
       if (E0 <= tol && inf_du <= 1.0 && inf_pr <= 1e-4 && compl0 <= 1e-4) { status = SIP_SOLVED; break; }
       if (acc_tol > 0 && E0 <= acc_tol && inf_pr <= 1e-2 && compl0 <= 1e-2) {
         if (++acc_count >= acc_iter && acc_iter > 0) { status = SIP_ACCEPTABLE; break; }
@@ -853,7 +936,15 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double ts0 = sip_now(), sch0 = W->t_schur;
       sip_step(W, fixed, &fixworst);
       W->t_solve += sip_now() - ts0 - (W->t_schur - sch0);
-      if (fixworst > 1e-8 * fmax(1.0, inf_pr)) { stats[S_WORST] = fixworst; status = SIP_FIXED_INFEASIBLE; break; }
+      {
+        double scale = 0.0;
+        for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
+        if (!(fixworst <= 1e-7 * fmax(1.0, fmax(inf_pr, scale)))) {   /* NaN fails too */
+          stats[S_WORST] = fixworst;
+          status = isfinite(fixworst) ? SIP_FIXED_INFEASIBLE : SIP_EVAL_ERROR;
+          break;
+        }
+      }
       /* ds = Jg dz + (g - s); the new y; the bound multipliers' steps */
       sip_slack_step(W, W->dz, W->g, s, W->ds);
       for (int i = 0; i < ngt; i++) dy[i] = sig_s[i] * W->ds[i] + gradphi_s[i] - y[i];
@@ -884,9 +975,22 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         alpha_min = fmin(1e-5, 1e-8 * th0 / (-dphi));
         if (th0 <= theta_min) alpha_min = fmin(alpha_min, pow(th0, 1.1) / pow(-dphi, 2.3));
       }
-      alpha_min *= 0.05;
+      alpha_min = fmax(0.05 * alpha_min, 1e-16);
+      /* a tiny step (Ipopt's tiny_step_tol): the iterate cannot move by more than rounding; take it */
+      int tiny = 0;
+      {
+        double rel = 0.0;
+        for (int i = 0; i < nw; i++) rel = fmax(rel, fabs(W->dz[i]) / (1.0 + fabs(z[i])));
+        for (int i = 0; i < ngt; i++) rel = fmax(rel, fabs(W->ds[i]) / (1.0 + fabs(s[i])));
+        tiny = rel < 10.0 * DBL_EPSILON && th0 <= 1e-4;
+      }
       int accepted = 0, ftype = 0, tried_soc = 0;
-      while (alpha >= alpha_min) {
+      if (tiny) {                                          /* accept the full step as it is */
+        for (int i = 0; i < nw; i++) zt[i] = fixed[i] ? z[i] : z[i] + alpha * W->dz[i];
+        for (int i = 0; i < ngt; i++) st[i] = s[i] + alpha * W->ds[i];
+        accepted = 1; ftype = 1;
+      }
+      while (!accepted && alpha >= alpha_min) {
         double phit, tht;
         int sw = dphi < 0 && th0 <= theta_min && alpha * pow(-dphi, 2.3) > pow(th0, 1.1);
         for (int i = 0; i < nw; i++) zt[i] = fixed[i] ? z[i] : z[i] + alpha * W->dz[i];
@@ -969,6 +1073,9 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       if (sip_eval(W, z)) { status = SIP_EVAL_ERROR; break; }
     }
     /* outputs: objective, g rows (fatrop's layout: x_k+1 - F_k, then path), lam_z */
+    written = 1;
+    for (int i = 0; i < nw; i++)                          /* the final point inside the caller's bounds */
+      if (!fixed[i]) z[i] = fmin(fmax(z[i], lbz0[i]), ubz0[i]);
     double fobj = 0.0;
     for (int k = 0; k <= N; k++) fobj += W->f[k];
     stats[S_OBJ] = fobj;
@@ -984,12 +1091,16 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc;
   }
 done:
+  if (!written) {                                         /* nothing computed: no numbers that look like a result */
+    long long nr = (long long)N * (nx + ng) + ngN;
+    for (long long i = 0; i < nr; i++) g_out[i] = NAN;
+  }
   stats[S_STATUS] = status;
   stats[S_T_EVAL] = W->t_eval;
   stats[S_T_FACTOR] = t_factor; stats[S_T_SCHUR] = W->t_schur; stats[S_T_SOLVE] = W->t_solve; stats[S_T_LS] = t_ls;
   stats[S_T_TOTAL] = sip_now() - t_start;
   free(mem); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
-  free(fixed); free(hlz); free(huz); free(hls); free(hus);
+  free(fixed); free(hlz); free(huz); free(hls); free(hus); free(bnd);
   free(jcol); free(jrow);
   return status;
 }
