@@ -362,8 +362,9 @@ class FatropOCP:
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0, seed: int = 0,
                          workers: int = 0) -> dict:
         """StandupOCP.solve_multistart's starting points (the minimum-jerk guess and ``starts - 1``
-        seeded bumps, :meth:`StandupOCP.initial_guess`), solved by fatrop on ``workers`` threads (0:
-        one per CPU core, at most ``starts``; CasADi releases the GIL in a fatrop call); the successful solution of lowest KL (else the first
+        seeded bumps, :meth:`StandupOCP.initial_guess`), solved on ``workers`` threads (0: one per CPU
+        core, at most ``starts``; fatrop: CasADi releases the GIL in a call; riccati: one C call on
+        pthreads, ``solve_batch``); the successful solution of lowest KL (else the first
         start's), with every start's outcome in ``"multistart"`` and the whole call's wall time."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
@@ -378,8 +379,16 @@ class FatropOCP:
             parts, _ = o._unpack(o.initial_guess(problem, b))
             x0s.append(self._stage_point(parts))
         workers = min(starts, workers or os.cpu_count() or 1)
-        solvers = [self._worker_solver(i) for i in range(workers)]
-        raw = on_threads(lambda solver, x0: self._call(solver, x0, problem), x0s, solvers)
+        if self.backend == "riccati":
+            # all starts in one C call on pthreads (ocp.riccati.RiccatiSolver.solve_batch): no Python, no GIL
+            # between them; each start's result is the one a single solve gives
+            lbx, ubx, lbg, ubg = self.bounds(problem)
+            pv = np.r_[self.ocp.parameters(problem), problem.duration]
+            raw = [(sol, st, st["t_total"])
+                   for sol, st in self.solver.solve_batch(x0s, lbx, ubx, lbg, ubg, pv, threads=workers)]
+        else:
+            solvers = [self._worker_solver(i) for i in range(workers)]
+            raw = on_threads(lambda solver, x0: self._call(solver, x0, problem), x0s, solvers)
         outs = [self._out(problem, *r) for r in raw]
         best_k = 0
         for k, r in enumerate(outs):
