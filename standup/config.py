@@ -23,7 +23,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["ConfigError", "Field", "SCHEMA", "load_config", "validate", "check_paths", "check_value", "check_model",
-           "config_model", "DEFAULT_TOML", "dumps_toml"]
+           "config_model", "check_solver", "DEFAULT_TOML", "dumps_toml"]
 
 DEFAULT_TOML = Path(__file__).resolve().parent / "default.toml"
 
@@ -252,7 +252,28 @@ def validate(cfg: dict, source="configuration") -> dict:
         if key not in cfg[section]:
             raise ConfigError(f"{source}: missing key [{section}] {key}")
     check_model(cfg, source)
+    check_solver(cfg, source)
     return cfg
+
+
+def check_solver(cfg: dict, source="configuration") -> None:
+    """[ocp] solver "fatrop" / "riccati" take the default structure only: refuse, naming both keys, a
+    configuration whose main job would pose them another (the chair model, free time; fatrop: also
+    Hermite-Simpson), instead of failing mid-run."""
+    solver = cfg["ocp"]["solver"]
+    if solver not in ("fatrop", "riccati"):
+        return
+    clash = []
+    if cfg["deploy"]["chair_model"]:
+        clash.append(f"{_where(source, 'deploy', 'chair_model')} = true (the deployed plan's chair model)")
+    if cfg["ocp"]["free_time"]:
+        clash.append(f"{_where(source, 'ocp', 'free_time')} = true")
+    if solver == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal":
+        clash.append(f"{_where(source, 'ocp', 'transcription')} = {cfg['ocp']['transcription']!r} (fatrop: trapezoidal "
+                     f"only)")
+    if clash:
+        raise ConfigError(f"{_where(source, 'ocp', 'solver')} = {solver!r} takes the default structure only, but "
+                          + "; ".join(clash) + ": use solver = \"auto\" (riccati where it applies, Ipopt elsewhere)")
 
 
 def config_model(cfg: dict, source="configuration"):

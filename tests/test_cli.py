@@ -90,6 +90,11 @@ def test_bad_configuration_names_the_key(tmp_path):
     cfg.write_text("[ocp]\nstarts = 0\n")
     proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
     assert proc.returncode == 2 and "[ocp] starts = 0: must be in [1, 1000]" in proc.stderr
+    # a stage-wise solver with the deployed plan's chair model: refused before any stage, both keys named
+    cfg.write_text("[ocp]\nsolver = 'riccati'\n")
+    proc = standup("solve", "--config", cfg, "--runs", tmp_path / "runs")
+    assert proc.returncode == 2 and "[ocp] solver = 'riccati' takes the default structure only" in proc.stderr
+    assert "[deploy] chair_model = true" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_infeasible_main_job_leaves_no_run_folder(tmp_path):

@@ -108,6 +108,27 @@ def test_schema_and_defaults_describe_the_same_keys():
     assert validate(load_config()) == DEFAULTS
 
 
+def test_stage_wise_solvers_only_with_their_structure():
+    """[ocp] solver fatrop / riccati: refused with the chair model or free time (riccati: Hermite-Simpson
+    is fine, fatrop: not), each clash named; "auto" and "ipopt" take everything."""
+    cfg = load_config()
+    cfg["ocp"]["solver"] = "riccati"
+    with pytest.raises(ConfigError, match=r"\[ocp\] solver = 'riccati' takes the default structure only, but "
+                                          r".*\[deploy\] chair_model = true.*use solver = \"auto\""):
+        validate(cfg, "x.toml")
+    cfg["deploy"]["chair_model"] = False
+    cfg["ocp"]["transcription"] = "hermite_simpson"
+    assert validate(cfg, "x.toml") is cfg
+    cfg["ocp"]["solver"], cfg["ocp"]["free_time"] = "fatrop", True
+    with pytest.raises(ConfigError, match=r"free_time = true; x.toml: \[ocp\] transcription = 'hermite_simpson' "
+                                          r"\(fatrop: trapezoidal only\)"):
+        validate(cfg, "x.toml")
+    for solver in ("auto", "ipopt"):
+        cfg = load_config()
+        cfg["ocp"]["solver"] = solver
+        assert validate(cfg, "x.toml") is cfg
+
+
 def test_unknown_missing_and_malformed_tables(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text("[ocp]\nn_interval = 5\n")
