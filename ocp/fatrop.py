@@ -420,8 +420,13 @@ class FatropOCP:
             PK, pg = (np.asarray(v) for v in self._split(np.r_[pv, problem.duration]))
             lam_x, lam_g = hs_multipliers(o, sp, problem.duration, PK, pg, self._mid_grad, g.size)
             return {"x": out["w"], "f": f, "g": g, "lam_x": lam_x, "lam_g": lam_g}
-        lx = self._from_stage(np.asarray(sp["lam_x"], dtype=float))
-        lam_x = o._pack({"Xn": lx[:2 * n], "An": lx[2 * n:]}, 0.0)
+        lxs = np.asarray(sp["lam_x"], dtype=float)
+        lx = self._from_stage(lxs)
+        # theta''_k+1 is both u_k and a part of x_k+1 (their gap row ties them): StandupOCP's bound multiplier
+        # of theta''_k+1 is the sum of the two (the fixed last acceleration: u_N-1's and x_N's)
+        an = lx[2 * n:].copy()
+        an[:, 1:] += lxs[:N * 4 * n].reshape(4 * n, N, order="F")[3 * n:]
+        lam_x = o._pack({"Xn": lx[:2 * n], "An": an}, 0.0)
         lg = np.asarray(sp["lam_g"], dtype=float)
         L = lg[:N * (4 * n + 2)].reshape(4 * n + 2, N, order="F")
         h = problem.duration / N

@@ -342,3 +342,20 @@ def test_structures_it_does_not_take_are_named(default_problem):
         StandupOCP(OCPConfig(solver="riccati", chair=True)).solve(default_problem, verify=False)
     auto = StandupOCP(OCPConfig(solver="auto", chair=True)).solve(default_problem, verify=False)
     assert auto.extra.get("solver", "ipopt") == "ipopt"
+
+
+def test_trapezoidal_multipliers_make_standupocps_lagrangian_stationary(ocps, default_problem):
+    """to_ocp_point's multipliers (gap rows recombined; theta''_k+1's bound multiplier = u_k's + x_k+1's)
+    make StandupOCP's Lagrangian stationary in every variable but the fixed duration."""
+    import casadi as ca
+    from ocp.fatrop import fatrop_for
+    ipopt, ric = ocps
+    fo = fatrop_for(ric, default_problem, "riccati")
+    out = fo.solve(default_problem)
+    sol = fo.to_ocp_point(default_problem, out)
+    nlp = ric._nlp
+    lg = ca.SX.sym("lg", nlp["g"].shape[0])
+    grad = ca.Function("gL", [nlp["x"], nlp["p"], lg], [ca.gradient(nlp["f"] + ca.dot(lg, nlp["g"]), nlp["x"])])
+    r = np.asarray(grad(sol["x"], ric.parameters(default_problem), sol["lam_g"])).ravel() + sol["lam_x"]
+    assert np.max(np.abs(sol["lam_x"])) > 1e-4 and np.max(np.abs(sol["lam_g"])) > 1e-3
+    assert np.max(np.abs(r[:-1])) < 1e-7
