@@ -1,7 +1,8 @@
 """The project's own interior-point solver for stage-wise NLPs: Ipopt's method (barrier, filter line
 search, inertia correction) with its KKT systems solved by a Riccati recursion over the stages, in
-C (``ocp/c/riccati_ip.c``), compiled once with the problem's stage functions into one library in
-the disk cache (``ocp/cache.py``).  docs/solvers.md, "riccati".
+C (``ocp/c/riccati_kkt.c``: the recursion; ``ocp/c/riccati_ip.c``: the method), compiled once with
+the problem's stage functions into one library in the disk cache (``ocp/cache.py``).
+docs/solvers.md, "riccati".
 
 The NLP (:class:`ocp.fatrop.FatropOCP`'s stage-wise form, the same numbers fatrop gets)::
 
@@ -30,11 +31,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library", "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS",
-           "CORE"]
+__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library",
+           "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS", "CORE"]
 
-#: the solver's C core (appended to the generated stage functions)
-CORE = Path(__file__).resolve().parent / "c" / "riccati_ip.c"
+#: the solver's C core, appended in this order to the generated stage functions: the linear algebra
+#: (the recursion, its solves, the Schur rows), then the interior-point method
+CORE = tuple(Path(__file__).resolve().parent / "c" / name for name in ("riccati_kkt.c", "riccati_ip.c"))
 #: -O2: the core's loops are the hot path (the generated stage functions compile as fast at -O1 or -O2)
 FLAGS = ("-O2", "-fPIC", "-shared", "-pthread")
 
@@ -119,8 +121,9 @@ class _Generator:
             cg.add(fn)
         cg.generate()
         with open(filename, "a") as fh:
-            fh.write("\n/* ---- ocp/c/riccati_ip.c ---- */\n")
-            fh.write(CORE.read_text())
+            for path in CORE:
+                fh.write(f"\n/* ---- ocp/c/{path.name} ---- */\n")
+                fh.write(path.read_text())
 
 
 def compiled_library(stage: ca.Function, terminal: ca.Function, folder=None, build: bool = True):
@@ -129,7 +132,7 @@ def compiled_library(stage: ca.Function, terminal: ca.Function, folder=None, bui
     Key: the six functions (serialised) and the core's source."""
     from .cache import cache_dir, compiled_library as cached
     fns = stage_ip_functions(stage, terminal)
-    parts = [f.serialize() for f in fns] + [hashlib.sha256(CORE.read_bytes()).hexdigest(), "riccati_ip"]
+    parts = [f.serialize() for f in fns] + [hashlib.sha256(p.read_bytes()).hexdigest() for p in CORE] + ["riccati_ip"]
     return cached(None, cache_dir(folder), build=build, make_solver=lambda: _Generator(fns), key_parts=parts,
                   flags=FLAGS)
 

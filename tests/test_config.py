@@ -236,8 +236,18 @@ def _value(f, default, n_joints=3):
     return lists.filter(lambda v: all(a < b for a, b in zip(v, v[1:]))) if f.increasing else lists
 
 
+def _solver_fits(cfg: dict) -> dict:
+    """A stage-wise solver only where its structure holds (config.check_solver's cross-key rule): else
+    "auto", which takes every structure."""
+    if cfg["ocp"]["solver"] in ("fatrop", "riccati") and (
+            cfg["deploy"]["chair_model"] or cfg["ocp"]["free_time"]
+            or (cfg["ocp"]["solver"] == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal")):
+        cfg["ocp"]["solver"] = "auto"
+    return cfg
+
+
 CONFIGS = st.fixed_dictionaries({s: st.fixed_dictionaries({k: (_MODEL_VALUES[(s, k)] if (s, k) in _MODEL_VALUES else _value(SCHEMA[(s, k)], DEFAULTS[s][k]))
-                                                           for k in DEFAULTS[s]}) for s in DEFAULTS})
+                                                           for k in DEFAULTS[s]}) for s in DEFAULTS}).map(_solver_fits)
 PROFILE = settings(max_examples=PROPERTY_EXAMPLES(60))     # HYPOTHESIS_PROFILE=deep for more
 
 

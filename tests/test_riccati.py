@@ -282,9 +282,9 @@ def test_the_cache_key_follows_the_core_source(di_lib, tmp_path, monkeypatch):
     assert note == "built"
     assert riccati.compiled_library(stage, terminal, tmp_path, build=False)[1] == "hit"
     core = tmp_path / "riccati_ip.c"
-    shutil.copy(riccati.CORE, core)
+    shutil.copy(riccati.CORE[1], core)
     core.write_text(core.read_text() + "\n/* changed */\n")
-    monkeypatch.setattr(riccati, "CORE", core)
+    monkeypatch.setattr(riccati, "CORE", (riccati.CORE[0], core))
     assert riccati.compiled_library(stage, terminal, tmp_path, build=False) == (None, "not cached")
 
 

@@ -1,4 +1,4 @@
-"""The riccati core (ocp/c/riccati_ip.c) under AddressSanitizer and UndefinedBehaviorSanitizer.
+"""The riccati core (ocp/c/riccati_kkt.c + riccati_ip.c) under AddressSanitizer and UndefinedBehaviorSanitizer.
 
 A small driver (tests/c/riccati_driver.c) reads one call's inputs from a file, calls ``sip_solve``
 and writes its outputs; it is compiled with the C that ``ocp.riccati._Generator`` writes for a

@@ -1,4 +1,4 @@
-/* riccati_driver.c: a main() around the riccati core's sip_solve (ocp/c/riccati_ip.c) for the
+/* riccati_driver.c: a main() around the riccati core's sip_solve (ocp/c/riccati_kkt.c + riccati_ip.c) for the
  * sanitizer build of tests/test_riccati_c.py.  Compiled with the C that ocp/riccati.py generates
  * for a problem's stage functions (which ends with the core), under -fsanitize=address,undefined.
  *
