@@ -101,7 +101,6 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     s = (t - t[0]) / T
     k = t.size
     model = problem.model
-    f = model.functions
     P = np.tile(problem.params[:, None], (1, k))
     xz, force = (np.asarray(v) for v in _mapped(model, "zmp", k)(q.T, qd.T, qdd.T, P))
     tau, u = (np.asarray(v).T for v in _mapped(model, "id", k)(q.T, qd.T, qdd.T, P))

@@ -31,6 +31,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .fatrop_lib import _Generator as _FunctionsGenerator
+
 __all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library",
            "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS", "CORE"]
 
@@ -109,17 +111,11 @@ def _pattern(sp: ca.Sparsity) -> np.ndarray:
     return out
 
 
-class _Generator:
+class _Generator(_FunctionsGenerator):
     """What ``ocp.cache.compiled_library`` calls on a miss: the stage functions' C, then the core's."""
 
-    def __init__(self, functions):
-        self.functions = functions
-
     def generate_dependencies(self, filename: str) -> None:
-        cg = ca.CodeGenerator(filename)
-        for fn in self.functions:
-            cg.add(fn)
-        cg.generate()
+        super().generate_dependencies(filename)
         with open(filename, "a") as fh:
             for path in CORE:
                 fh.write(f"\n/* ---- ocp/c/{path.name} ---- */\n")

@@ -94,6 +94,23 @@ static int sip_trial(sip_ws *W, const double *zt, const double *st, const double
   return sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);   /* progress in one */
 }
 
+/* the bound multipliers of x (n) along their steps (alpha), then kept within [mu / (1e10 d),
+ * 1e10 mu / d] of their distances d to the bounds (Ipopt's kappa_Sigma safeguard) */
+static void sip_mult_update(int n, const double *x, const double *lo, const double *hi, const unsigned char *hl,
+                            const unsigned char *hu, double *vl, double *vu, const double *dvl, const double *dvu,
+                            double alpha, double mu) {
+  for (int i = 0; i < n; i++) {
+    if (hl[i]) {
+      double d = x[i] - lo[i];
+      vl[i] = fmin(fmax(vl[i] + alpha * dvl[i], mu / (1e10 * d)), 1e10 * mu / d);
+    }
+    if (hu[i]) {
+      double d = hi[i] - x[i];
+      vu[i] = fmin(fmax(vu[i] + alpha * dvu[i], mu / (1e10 * d)), 1e10 * mu / d);
+    }
+  }
+}
+
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
               const double *lbg, const double *ubg, double *z, double *lam, double *y, double *lam_z,
               double *g_out, const double *opts, double *stats) {
@@ -546,30 +563,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       memcpy(s, st, sizeof(double) * ngt);
       for (int i = 0; i < nlam; i++) lam[i] += ap * W->dlam[i];
       for (int i = 0; i < ngt; i++) y[i] += ap * dy[i];
-      for (int i = 0; i < nw; i++) {
-        if (hlz[i]) {
-          vlz[i] += adual * dvlz[i];
-          double d = z[i] - lbz[i], lo = mu / (1e10 * d), hi = 1e10 * mu / d;
-          vlz[i] = fmin(fmax(vlz[i], lo), hi);
-        }
-        if (huz[i]) {
-          vuz[i] += adual * dvuz[i];
-          double d = ubz[i] - z[i], lo = mu / (1e10 * d), hi = 1e10 * mu / d;
-          vuz[i] = fmin(fmax(vuz[i], lo), hi);
-        }
-      }
-      for (int i = 0; i < ngt; i++) {
-        if (hls[i]) {
-          vls[i] += adual * dvls[i];
-          double d = s[i] - lbg[i], lo = mu / (1e10 * d), hi = 1e10 * mu / d;
-          vls[i] = fmin(fmax(vls[i], lo), hi);
-        }
-        if (hus[i]) {
-          vus[i] += adual * dvus[i];
-          double d = ubg[i] - s[i], lo = mu / (1e10 * d), hi = 1e10 * mu / d;
-          vus[i] = fmin(fmax(vus[i], lo), hi);
-        }
-      }
+      sip_mult_update(nw, z, lbz, ubz, hlz, huz, vlz, vuz, dvlz, dvuz, adual, mu);
+      sip_mult_update(ngt, s, lbg, ubg, hls, hus, vls, vus, dvls, dvus, adual, mu);
       if (sip_eval(W, z)) { status = SIP_EVAL_ERROR; break; }
     }
     /* outputs: objective, g rows (fatrop's layout: x_k+1 - F_k, then path), lam_z */

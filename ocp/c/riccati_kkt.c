@@ -427,6 +427,27 @@ static int pchol(int m, double *A, int *perm, double tol) {
   return r;
 }
 
+/* the fixed rows' multipliers for the step's fixed-row residual W->dz[idx]: -M nu = dz_fixed through
+ * the pivoted Cholesky factor of -M (its first schur_rank rows; dropped rows: nu = 0), added to the
+ * gradient W->qh */
+static void sip_schur_apply(sip_ws *W, const int *perm) {
+  int m = W->m, r = W->schur_rank;
+  double *rhs = W->nuv;
+  for (int i = 0; i < m; i++) rhs[i] = W->dz[W->fix_idx[perm[i]]];
+  for (int i = 0; i < r; i++) {                          /* L L' v = rhs on the first r (permuted) rows */
+    double s = rhs[i];
+    for (int l = 0; l < i; l++) s -= W->M[i + l * m] * rhs[l];
+    rhs[i] = s / W->M[i + i * m];
+  }
+  for (int i = r - 1; i >= 0; i--) {
+    double s = rhs[i];
+    for (int l = i + 1; l < r; l++) s -= W->M[l + i * m] * rhs[l];
+    rhs[i] = s / W->M[i + i * m];
+  }
+  for (int i = r; i < m; i++) rhs[i] = 0.0;
+  for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
+}
+
 /* the step of the system (W->q, W->b): dz, dlam (the gap rows' new multipliers) with the later
  * fixed variables held.  Their multipliers nu solve the Schur system -M nu = dz0_fixed (M: the
  * fixed rows of the unit-gradient solves, once per factorisation); the step is then one more
@@ -457,22 +478,8 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
     W->schur_ready = 1;
     W->t_schur += sip_now() - t0;
   }
-  int r = W->schur_rank;
-  double *rhs = W->nuv;
-  for (int i = 0; i < m; i++) rhs[i] = W->dz[W->fix_idx[perm[i]]];
-  for (int i = 0; i < r; i++) {                          /* L L' v = rhs on the first r (permuted) rows */
-    double s = rhs[i];
-    for (int l = 0; l < i; l++) s -= W->M[i + l * m] * rhs[l];
-    rhs[i] = s / W->M[i + i * m];
-  }
-  for (int i = r - 1; i >= 0; i--) {
-    double s = rhs[i];
-    for (int l = i + 1; l < r; l++) s -= W->M[l + i * m] * rhs[l];
-    rhs[i] = s / W->M[i + i * m];
-  }
-  for (int i = r; i < m; i++) rhs[i] = 0.0;
   memcpy(W->qh, W->q, sizeof(double) * nw);
-  for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
+  sip_schur_apply(W, perm);
   sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
   /* refinement: the fixed rows' residual through the same Schur factor, twice at most (an
    * ill-conditioned M, e.g. bounds a hair apart) */
@@ -481,19 +488,7 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
     for (int i = 0; i < m; i++) res = fmax(res, fabs(W->dz[W->fix_idx[i]]));
     for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
     if (!(res > 1e-12 * fmax(1.0, scale))) break;
-    for (int i = 0; i < m; i++) rhs[i] = W->dz[W->fix_idx[perm[i]]];
-    for (int i = 0; i < r; i++) {
-      double s2 = rhs[i];
-      for (int l = 0; l < i; l++) s2 -= W->M[i + l * m] * rhs[l];
-      rhs[i] = s2 / W->M[i + i * m];
-    }
-    for (int i = r - 1; i >= 0; i--) {
-      double s2 = rhs[i];
-      for (int l = i + 1; l < r; l++) s2 -= W->M[l + i * m] * rhs[l];
-      rhs[i] = s2 / W->M[i + i * m];
-    }
-    for (int i = r; i < m; i++) rhs[i] = 0.0;
-    for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
+    sip_schur_apply(W, perm);
     sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
   }
   double wr = 0.0;
