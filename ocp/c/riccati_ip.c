@@ -215,6 +215,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     jcol[nz] = e;
   }
   W->jcol = jcol; W->jrow = jrow;
+  W->perm = calloc(m > 0 ? (size_t)m : 1, sizeof(int));                   /* the Schur factor's pivots */
   /* the later fixed states: a row whose gap row touches only fixed variables of the stage before is
    * implied by the dynamics (checked after each step, not a Schur row) */
   int m_all = m;
@@ -245,7 +246,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   mem = calloc(nd + 64, sizeof(double));
   W->arg = calloc(sa, sizeof(*W->arg)); W->res = calloc(sr, sizeof(*W->res));
   W->iw = calloc(si > 0 ? si : 1, sizeof(casadi_int)); W->w = calloc(sw > 0 ? sw : 1, sizeof(casadi_real));
-  if (!mem || !fix_idx || !jcol || !jrow || !W->arg || !W->res || !W->iw || !W->w) {
+  if (!mem || !fix_idx || !jcol || !jrow || !W->perm || !W->arg || !W->res || !W->iw || !W->w) {
     status = SIP_NO_MEMORY;
   }
   if (status != SIP_SOLVED) goto done;
@@ -311,7 +312,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     double theta_max = 1e4 * fmax(1.0, theta0), theta_min = 1e-4 * fmax(1.0, theta0);
     int nfilt = 0;
     double filt[2 * SIP_FILTER];
-    double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl = 0;
+    double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl_inf = 0;
     int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0;
     double tau = fmax(0.99, 1.0 - mu);
     for (iter = 0; ; iter++) {
@@ -354,7 +355,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         if (hls[i]) { double c = (s[i] - lbg[i]) * vls[i]; compl0 = fmax(compl0, fabs(c)); complmu = fmax(complmu, fabs(c - mu)); }
         if (hus[i]) { double c = (ubg[i] - s[i]) * vus[i]; compl0 = fmax(compl0, fabs(c)); complmu = fmax(complmu, fabs(c - mu)); }
       }
-      compl = compl0;
+      compl_inf = compl0;
       double smax = 100.0;
       double sd = fmax(smax, (sum_mult + sum_v) / fmax(1.0, nmult + nv)) / smax;
       double sc = fmax(smax, sum_v / fmax(1.0, nv)) / smax;
@@ -582,7 +583,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     for (int i = 0; i < ngN; i++) g_out[(size_t)N * (nx + ng) + i] = W->g[N * ng + i];
     for (int i = 0; i < nw; i++) lam_z[i] = fixed[i] ? -gz[i] : vuz[i] - vlz[i];
     stats[S_ITER] = iter;
-    stats[S_INF_PR] = inf_pr; stats[S_INF_DU] = inf_du; stats[S_COMPL] = compl; stats[S_MU] = mu;
+    stats[S_INF_PR] = inf_pr; stats[S_INF_DU] = inf_du; stats[S_COMPL] = compl_inf; stats[S_MU] = mu;
     stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc;
   }
 done:
@@ -596,7 +597,7 @@ done:
   stats[S_T_TOTAL] = sip_now() - t_start;
   free(mem); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
   free(fixed); free(hlz); free(huz); free(hls); free(hus); free(bnd);
-  free(jcol); free(jrow);
+  free(jcol); free(jrow); free(W->perm);
   return status;
 }
 

@@ -47,7 +47,7 @@ typedef struct {
   /* Schur complement of the later fixed variables */
   int m, m_implied, *fix_idx, schur_ready, schur_rank;
   double *hp, *hk, *hx, *qh, *M, *nuv;
-  int *jcol, *jrow;
+  int *jcol, *jrow, *perm;
   /* CasADi's work */
   const casadi_real **arg;
   casadi_real **res;
@@ -170,7 +170,7 @@ static int sip_eval(sip_ws *W, const double *z) {
 static int sip_eval_fg(sip_ws *W, const double *z, double *fobj, double *Ft, double *gt) {
   double t0 = sip_now();
   int nz = W->nz, nx = W->nx, ng = W->ng, N = W->N;
-  double fk, tot = 0.0;
+  double fk = 0.0, tot = 0.0;
   for (int k = 0; k < N; k++) {
     W->arg[0] = z + k * nz; W->arg[1] = z + k * nz + nx; W->arg[2] = W->pk + k * W->npk; W->arg[3] = W->pg;
     W->res[0] = &fk; W->res[1] = Ft + k * nx; W->res[2] = gt + k * ng;
@@ -464,7 +464,7 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
     }
     return 0;
   }
-  int *perm = (int *)(W->nuv + m);
+  int *perm = W->perm;
   if (!W->schur_ready) {                                 /* once per factorisation */
     double t0 = sip_now();
     sip_schur_columns(W, fixed, W->M);
