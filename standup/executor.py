@@ -401,8 +401,14 @@ class Executor:
                     first = chunks[k][0][0]
                     what = type(exc).__name__
                     if what == "KilledWorker":
-                        raise WorkerDied(f"Dask workers died running items {first}-{chunks[k][-1][0]} (first: "
-                                         f"{_text(items[first])}): {exc}") from None
+                        # the first chunk Dask gives up on need not be the one that kills its workers (a worker
+                        # holds several; each it held fails): name every unfinished chunk, this one first
+                        left = [chunks[k]] + [ch for j, ch in enumerate(chunks)
+                                              if results[j] is None and j != k and futs[j].status != "finished"]
+                        spans = ", ".join(f"{ch[0][0]}-{ch[-1][0]}" for ch in left[:8])
+                        more = f" and {len(left) - 8} more chunks" if len(left) > 8 else ""
+                        raise WorkerDied(f"Dask workers died running one of the unfinished items {spans}{more} "
+                                         f"(first: {_text(items[first])}): {exc}") from None
                     raise ExecutorError(f"items {first}-{chunks[k][-1][0]} (first: {_text(items[first])}) could not "
                                         f"run on the Dask cluster at {self.scheduler}: {what}: {exc}") from None
                 done += self._collect(k, value, chunks, results, items)
