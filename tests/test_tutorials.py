@@ -254,15 +254,18 @@ def test_tutorial_5_min_effort_squat(tmp_path, monkeypatch):
 
 def test_tutorial_7_own_stagewise_ocp(tmp_path, monkeypatch):
     """The user's own stage-wise problem (a pendulum swing-up, nonlinear RK4 dynamics, a power limit
-    as a path row): riccati's optimum is Ipopt's on the same NLP, the ends are met, the limits hold."""
+    as a path row): riccati's point is a KKT point by CasADi's own derivatives of the NLP (the
+    Lagrangian's gradient with its multipliers), the best of its starts is no worse than Ipopt's cold
+    solve, the ends are met, the limits hold."""
     from ocp.cache import compiler
     if compiler() is None:
         pytest.skip("no C compiler: the riccati solver is compiled C")
     ns = run_inprocess("07_own_stagewise_ocp.py", tmp_path, monkeypatch)
     st, sol = ns["st"], ns["sol"]
     assert st["success"] and ns["ipopt"].stats()["success"]
-    assert abs(float(sol["f"][0]) - ns["ref_cost"]) <= 1e-6 * max(1.0, abs(ns["ref_cost"]))
-    assert np.max(np.abs(sol["x"] - np.asarray(ns["ref"]["x"]).ravel())) < 1e-4
+    assert ns["stationarity"] < 1e-6 and ns["violation"] < 1e-7
+    assert np.max(np.abs(sol["lam_x"][ns["free"]])) < 1e-6
+    assert min(ns["costs"]) <= ns["ref_cost"] + 1e-6 * max(1.0, abs(ns["ref_cost"]))
     assert sol["x"][-2] == pytest.approx(np.pi, abs=0) and sol["x"][-1] == 0.0
     assert np.max(np.abs(ns["power"])) <= ns["P_max"] + 1e-6
     assert np.max(np.abs(ns["torque"])) <= ns["u_max"] + 1e-9

@@ -92,6 +92,16 @@ wall_ipopt = time.perf_counter() - t0
 ref_cost = float(ref["f"])
 print(f"Ipopt:   {ipopt.stats()['return_status']}, {ipopt.stats()['iter_count']} iterations, cost {ref_cost:.6f}, "
       f"{wall_ipopt * 1e3:.1f} ms (the virtual machine)")
+# a swing-up has several local optima: from the same start the two solvers may end in different ones.
+# riccati's point checked with CasADi's own derivatives of the NLP: the Lagrangian's gradient with its
+# multipliers (stationarity), the rows and bounds (feasibility), the multipliers' signs at the bounds
+lg_sym = ca.SX.sym("lg", nr)
+grad_lag = ca.Function("grad_lag", [w, pp, lg_sym], [ca.gradient(cost + ca.dot(lg_sym, ca.vertcat(*rows)), w)])
+stationarity = np.max(np.abs(np.asarray(grad_lag(sol["x"], params, sol["lam_g"])).ravel() + sol["lam_x"]))
+violation = max(np.max(np.maximum(lbg - sol["g"], sol["g"] - ubg)), np.max(np.maximum(lbx - sol["x"], sol["x"] - ubx)))
+free = (lbx < ubx) & (np.abs(sol["x"] - lbx) > 1e-6) & (np.abs(sol["x"] - ubx) > 1e-6)
+print(f"KKT check of riccati's point: stationarity {stationarity:.1e}, violation {violation:.1e}, bound "
+      f"multipliers of free variables at most {np.max(np.abs(sol['lam_x'][free])):.1e}")
 
 # ---- a re-solve from the solution (its multipliers too) for a heavier pendulum, and 6 starts at once
 warm = riccati.RiccatiSolver(library, N, 2, 1, 1, split, riccati.WARM_OPTIONS, warm=True,
@@ -107,4 +117,5 @@ starts = [guess] + [guess + np.r_[np.tile([0.0, 0.0, 0.0], N), 0.0, 0.0] + rng.n
 batch = solver.solve_batch(starts, lbx, ubx, lbg, ubg, params)
 costs = [float(s["f"][0]) for s, _ in batch]
 print("6 starts (one C call, threads): costs " + ", ".join(f"{c:.4f}" for c in costs) +
-      f"; {sum(st['success'] for _, st in batch)} converged")
+      f"; {sum(st['success'] for _, st in batch)} converged; the best {min(costs):.6f} (Ipopt's one start "
+      f"{ref_cost:.6f})")

@@ -417,7 +417,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
           const double *Hk = W->H + (size_t)k * nz * nz, *J = W->Jg + (size_t)k * ng * nz;
           memcpy(Hm, Hk, sizeof(double) * n_ * n_);
           for (int r = 0; r < g_; r++) {                  /* + Jg' Sigma_s Jg, over the row's nonzeros */
-            double sig = sig_s[k * ng + r], jv[SIP_MAX_NZ];
+            double sig = sig_s[k * ng + r] + delta, jv[SIP_MAX_NZ];   /* delta_w on the slacks too (Ipopt) */
             int jc[SIP_MAX_NZ], nnz = 0;
             if (sig == 0.0) continue;
             for (int j = 0; j < n_; j++)
@@ -449,6 +449,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       t_factor += sip_now() - tf0;
       if (!ok) { status = SIP_REG_FAIL; break; }
       delta_last = delta > 0.0 ? delta : delta_last;
+      if (delta > 0.0) {                                   /* the slacks' regularised Sigma in the step too */
+        for (int i = 0; i < ngt; i++) sig_s[i] += delta;
+        sip_rhs(W, gradphi_z, gradphi_s, sig_s, W->g, s, rtmp);
+      }
       stats[S_REG] = delta;
       double fixworst = 0.0;
       double ts0 = sip_now(), sch0 = W->t_schur;
