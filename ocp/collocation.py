@@ -640,9 +640,10 @@ class StandupOCP:
         self._select(problem)
         backend = self._stage_backend()
         if backend:
-            from .fatrop import solve_fatrop
-            return solve_fatrop(self, problem, verify=verify, multistart=starts, amplitude_deg=amplitude_deg,
-                                seed=seed, workers=self.config.workers if workers is None else workers, backend=backend)
+            from .fatrop import _solve_stagewise          # prechecked above
+            return _solve_stagewise(self, problem, backend, verify=verify, multistart=starts, seed=seed,
+                                    amplitude_deg=amplitude_deg,
+                                    workers=self.config.workers if workers is None else workers)
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         t0 = time.perf_counter()
         bumps = self.start_bumps(starts, amplitude_deg, seed)
@@ -706,9 +707,9 @@ class StandupOCP:
         self._select(problem)
         backend = self._stage_backend()
         if backend:
-            from .fatrop import solve_fatrop
-            return solve_fatrop(self, problem, warm_start=warm_start, verify=verify, initial_guess=initial_guess,
-                                backend=backend)
+            from .fatrop import _solve_stagewise          # prechecked above
+            return _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify,
+                                    initial_guess=initial_guess)
         t0 = time.perf_counter()
         bounds = self._bounds(problem)
         lbx, ubx, lbg, ubg = bounds

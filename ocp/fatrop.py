@@ -141,13 +141,9 @@ class FatropOCP:
         if structure not in ("manual", "auto"):
             raise ValueError(f"structure = {structure!r}: use 'manual' or 'auto'")
         t0 = time.perf_counter()
-        self.ocp = ocp
-        cfg = ocp.config
-        n, N = ocp.model.n, cfg.n_intervals
-        self._n, self._N, self._key = n, N, ocp._key
+        cfg, n, N = self._bind(ocp)
         self._hs, self._nu, self._ng = False, n, n + 2
         stage, terminal = stage_functions(ocp)
-        self._np_all = ocp._np + 1
         sym = ca.MX.sym if form == "mapped" else ca.SX.sym
         w, p = sym("w", N * 4 * n + 3 * n), sym("p", self._np_all)
         Xs, Us, PK, pg, XN = self._stage_inputs(w, p)
@@ -179,7 +175,20 @@ class FatropOCP:
             from .fatrop_lib import compiled_library
             self._library, self.library_note = compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
                                                                 self._stage_inputs, cache_dir, build=compiled == "yes")
-        self.solver = self._make_solver("standup_fatrop")
+        self._ready("standup_fatrop", t0)
+
+    def _bind(self, ocp: StandupOCP):
+        """What both backends keep of ``ocp``: (its config, joints n, intervals N)."""
+        self.ocp = ocp
+        cfg = ocp.config
+        n, N = ocp.model.n, cfg.n_intervals
+        self._n, self._N, self._key = n, N, ocp._key
+        self._np_all = ocp._np + 1
+        return cfg, n, N
+
+    def _ready(self, name: str, t0: float) -> None:
+        """The solver instance, empty worker pool and warm state; the build time since ``t0``."""
+        self.solver = self._make_solver(name)
         self._pool: list = []
         self._warm, self._warm_solver, self._ocp_fg = None, None, None
         self.build_time = time.perf_counter() - t0
@@ -189,14 +198,10 @@ class FatropOCP:
         (always compiled: it has no virtual-machine form); RuntimeError when there is none."""
         from . import riccati
         t0 = time.perf_counter()
-        self.ocp = ocp
-        cfg = ocp.config
-        n, N = ocp.model.n, cfg.n_intervals
-        self._n, self._N, self._key = n, N, ocp._key
+        cfg, n, N = self._bind(ocp)
         # Hermite-Simpson (ocp/stagewise_hs.py): u_k = (theta''_k+1, theta''_m), the midpoint's rows in the stage's
         self._hs = cfg.transcription == "hermite_simpson"
         self._nu, self._ng = (2 * n, 3 * n + 4) if self._hs else (n, n + 2)
-        self._np_all = ocp._np + 1
         stage, terminal = stage_functions(ocp)
         lib, self.library_note = riccati.compiled_library(stage, terminal, cache_dir, build=build)
         if lib is None:
@@ -209,10 +214,7 @@ class FatropOCP:
         self._pattern = riccati.gap_pattern(stage)
         self.options = {**riccati.DEFAULT_OPTIONS, "tol": cfg.tol, "max_iter": cfg.max_iter, **RICCATI_OPTIONS,
                         **(options or {})}
-        self.solver = self._make_solver("standup_riccati")
-        self._pool: list = []
-        self._warm, self._warm_solver, self._ocp_fg = None, None, None
-        self.build_time = time.perf_counter() - t0
+        self._ready("standup_riccati", t0)
 
     def _stage_inputs(self, w, p):
         """(Xs (3n, N), Us (n, N), PK (4, N + 1), pg, XN (3n)): the stage functions' inputs from the
@@ -510,6 +512,14 @@ def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | di
     ``StandupOCP.initial_guess`` returns, for a cold solve."""
     from .collocation import precheck
     precheck(problem)
+    return _solve_stagewise(ocp, problem, backend, warm_start=warm_start, verify=verify, initial_guess=initial_guess,
+                            multistart=multistart, workers=workers, seed=seed, amplitude_deg=amplitude_deg)
+
+
+def _solve_stagewise(ocp: StandupOCP, problem: StandupProblem, backend: str, warm_start: bool | dict = False,
+                     verify: bool = True, initial_guess=None, multistart: int = 0, workers: int = 0, seed: int = 0,
+                     amplitude_deg: float = 20.0):
+    """:func:`solve_fatrop` for a problem already prechecked (StandupOCP.solve and solve_multistart check first)."""
     fo = fatrop_for(ocp, problem, backend)
     if multistart:
         out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)

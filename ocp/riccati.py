@@ -56,7 +56,7 @@ _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_pu
               "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power",
               "bound_relax_factor")
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
-          "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure", "unused",
+          "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure",
           "t_factor", "t_schur", "t_solve", "t_line_search")
 #: the C core's status codes
 STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step: "
