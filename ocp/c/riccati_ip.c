@@ -240,7 +240,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   nd += (size_t)N * nz * nz + nx * nx + nw + nlam + (size_t)(N + 1) * nx * nx + (size_t)N * nu * nx + (size_t)N * nu * nu;
   nd += (size_t)(N + 1) * nx + N * nu + nx * nx + 2 * (size_t)(nx * nx + nx * nz);
   nd += nw + nlam + ngt;                                          /* dz dlam ds */
-  nd += nw + (size_t)((N + 1) * nx + N * nu + 2 * nx + nu) * (m > 0 ? m : 1) + (size_t)m * m + 2 * (size_t)m + 2;   /* Schur */
+  nd += (size_t)((N + 1) * nx + N * nu) * (m > 0 ? m : 1) + (size_t)m * m + 2 * (size_t)m + 2;   /* Schur */
+  nd += (size_t)nw * m;                                           /* its unit solves */
   /* iterate vectors */
   nd += 4 * (size_t)nw + 6 * (size_t)ngt + nlam + nw + ngt + (size_t)nlam + ngt + nw + ngt + nw + ngt + nw + ngt + 16 * (size_t)nw + 16 * (size_t)ngt + 4 * (size_t)nlam;
   mem = calloc(nd + 64, sizeof(double));
@@ -259,7 +260,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     TAKE(W->K, (size_t)N * nu * nx); TAKE(W->Lr, (size_t)N * nu * nu); TAKE(W->p, (size_t)(N + 1) * nx); TAKE(W->kff, N * nu);
     TAKE(W->L0, nx * nx); TAKE(W->t1, nx * nx + nx * nz); TAKE(W->t2, nx * nx + nx * nz);
     TAKE(W->dz, nw); TAKE(W->dlam, nlam); TAKE(W->ds, ngt);
-    TAKE(W->hp, (size_t)(N + 1) * nx * (m > 0 ? m : 1)); TAKE(W->hk, (size_t)N * nu * (m > 0 ? m : 1)); TAKE(W->hx, (size_t)(2 * nx + nu) * (m > 0 ? m : 1)); TAKE(W->qh, nw); TAKE(W->M, (size_t)m * m); TAKE(W->nuv, 2 * (size_t)m + 2);
+    TAKE(W->hp, (size_t)(N + 1) * nx * (m > 0 ? m : 1)); TAKE(W->hk, (size_t)N * nu * (m > 0 ? m : 1)); TAKE(W->M, (size_t)m * m); TAKE(W->nuv, 2 * (size_t)m + 2);
+    TAKE(W->Dz, (size_t)nw * m);
     W->fix_idx = fix_idx;
 
     double *s, *vlz, *vuz, *vls, *vus, *gz, *dvlz, *dvuz, *dvls, *dvus, *zt, *st, *Ft, *gt, *dy;
@@ -416,18 +418,21 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
           double *Hm = W->Hm + (size_t)k * nz * nz;
           const double *Hk = W->H + (size_t)k * nz * nz, *J = W->Jg + (size_t)k * ng * nz;
           memcpy(Hm, Hk, sizeof(double) * n_ * n_);
-          for (int r = 0; r < g_; r++) {                  /* + Jg' Sigma_s Jg, over the row's nonzeros */
+          for (int r = 0; r < g_; r++) {                  /* + Jg' Sigma_s Jg, over the row's nonzeros: */
             double sig = sig_s[k * ng + r] + delta, jv[SIP_MAX_NZ];   /* delta_w on the slacks too (Ipopt) */
             int jc[SIP_MAX_NZ], nnz = 0;
             if (sig == 0.0) continue;
             for (int j = 0; j < n_; j++)
               if (J[r + j * g_] != 0.0) { jc[nnz] = j; jv[nnz++] = J[r + j * g_]; }
-            for (int a = 0; a < nnz; a++) {
+            for (int a = 0; a < nnz; a++) {               /* the upper triangle (jc ascending), mirrored below */
               double va = sig * jv[a];
               double *col = Hm + jc[a] * n_;
-              for (int b = 0; b < nnz; b++) col[jc[b]] += va * jv[b];
+              for (int b = 0; b <= a; b++) col[jc[b]] += va * jv[b];
             }
           }
+          if (g_ > 0)
+            for (int j = 0; j < n_; j++)
+              for (int i = j + 1; i < n_; i++) Hm[i + j * n_] = Hm[j + i * n_];   /* (the Hessian's upper triangle) */
           for (int i = 0; i < n_; i++) {
             int gi = k * nz + i;
             double d = 0.0;

@@ -46,7 +46,7 @@ typedef struct {
   double *dz, *dlam, *ds;
   /* Schur complement of the later fixed variables */
   int m, m_implied, *fix_idx, schur_ready, schur_rank;
-  double *hp, *hk, *hx, *qh, *M, *nuv;
+  double *hp, *hk, *M, *nuv, *Dz;
   int *jcol, *jrow, *perm;
   /* CasADi's work */
   const casadi_real **arg;
@@ -77,18 +77,6 @@ static void mtm(int m, int n, int k, const double *A, int lda, const double *B, 
       for (int l = 0; l < k; l++) s += a[l] * bb[l];
       C[i + j * ldc] = beta * C[i + j * ldc] + s;
     }
-}
-/* C (m x n) = A (m x k) B (k x n) */
-static void mm(int m, int n, int k, const double *A, int lda, const double *B, int ldb, double *C, int ldc) {
-  for (int j = 0; j < n; j++) {
-    double *c = C + j * ldc;
-    for (int i = 0; i < m; i++) c[i] = 0.0;
-    for (int l = 0; l < k; l++) {
-      double blj = B[l + j * ldb];
-      const double *a = A + l * lda;
-      for (int i = 0; i < m; i++) c[i] += a[i] * blj;
-    }
-  }
 }
 /* y (m) = A (m x n) x + beta y */
 static void mv(int m, int n, const double *A, int lda, const double *x, double *y, double beta) {
@@ -355,13 +343,16 @@ static void sip_backsolve(sip_ws *W, const unsigned char *fixed, const double *q
   }
 }
 
-/* The Schur matrix of the fixed later-state rows: column j = the fixed rows of the step for a unit
- * gradient on fixed variable j (b = 0, q = e_j), all m columns in one backward and one forward pass,
- * and only up to the last fixed stage.  Mout[i + j m] = dz^j[idx_i]. */
+/* The unit solves of the fixed later-state rows: column j = the step (dz, and the gap rows'
+ * multipliers) for a unit gradient on fixed variable j (b = 0, q = e_j), all m columns in one backward
+ * pass (up to the last fixed stage; beyond it the gradient is zero; its p vectors stay in W->hp) and
+ * one forward pass, dz kept whole in W->Dz (nw x m): a step with the fixed rows held is then the plain
+ * step plus their combination, no further solve (the solves are linear in q); its multipliers follow
+ * from it (sip_step).  Mout[i + j m] = Dz^j[idx_i]. */
 static void sip_schur_columns(sip_ws *W, const unsigned char *fixed, double *Mout) {
-  int nx = W->nx, nu = W->nu, nz = W->nz, m = W->m;
+  int N = W->N, nx = W->nx, nu = W->nu, nz = W->nz, m = W->m, nw = W->nw;
   int klast = W->fix_idx[m - 1] / nz;
-  double *Pm = W->hp, *Kf = W->hk, *dx = W->hx, *dxn = W->hx + (size_t)nx * m, *du = W->hx + 2 * (size_t)nx * m;
+  double *Pm = W->hp, *Kf = W->hk;
   memset(Pm, 0, sizeof(double) * (size_t)(klast + 1) * nx * m);
   for (int j = 0; j < m; j++) Pm[(size_t)(W->fix_idx[j] / nz) * nx * m + W->fix_idx[j] % nz + (size_t)j * nx] = 1.0;
   for (int k = klast - 1; k >= 0; k--) {
@@ -378,29 +369,26 @@ static void sip_schur_columns(sip_ws *W, const unsigned char *fixed, double *Mou
     chol_solve(nu, R, nu, kf, nu, m);
     for (int i = 0; i < nu * m; i++) kf[i] = -kf[i];       /* kff = -R^-1 ru */
   }
-  for (int j = 0; j < m; j++)
-    for (int i = 0; i < nx; i++) dx[i + j * nx] = fixed[i] ? 0.0 : -Pm[i + (size_t)j * nx];
-  chol_solve(nx, W->L0, nx, dx, nx, m);
-  for (int j = 0; j < m; j++)
-    for (int i = 0; i < nx; i++) if (fixed[i]) dx[i + j * nx] = 0.0;
-  int next = 0;                                            /* the next fixed row to record */
-  for (int k = 0; k < klast; k++) {
-    const double *JF = W->JF + (size_t)k * nx * nz, *Kk = W->K + (size_t)k * nu * nx, *kf = Kf + (size_t)k * nu * m;
-    mm(nu, m, nx, Kk, nu, dx, nx, du, nu);
-    for (int i = 0; i < nu * m; i++) du[i] += kf[i];
-    for (int j = 0; j < m; j++) {
-      double *y = dxn + (size_t)j * nx;
-      for (int i = 0; i < nx; i++) y[i] = 0.0;
-      sp_mv(W, JF, 0, nx, dx + (size_t)j * nx, y);
-      sp_mv(W, JF, nx, nu, du + (size_t)j * nu, y);
-    }
-    while (next < m && W->fix_idx[next] / nz == k + 1) {
-      int c = W->fix_idx[next] % nz;
-      for (int j = 0; j < m; j++) Mout[next + j * m] = dxn[c + (size_t)j * nx];
-      next++;
-    }
-    double *tmp = dx; dx = dxn; dxn = tmp;
+  double *Dz = W->Dz;
+  for (int j = 0; j < m; j++) {
+    double *dx = Dz + (size_t)j * nw;
+    for (int i = 0; i < nx; i++) dx[i] = fixed[i] ? 0.0 : -Pm[i + (size_t)j * nx];
+    chol_solve(nx, W->L0, nx, dx, nx, 1);
+    for (int i = 0; i < nx; i++) if (fixed[i]) dx[i] = 0.0;
   }
+  for (int k = 0; k < N; k++) {
+    const double *JF = W->JF + (size_t)k * nx * nz, *Kk = W->K + (size_t)k * nu * nx;
+    for (int j = 0; j < m; j++) {
+      double *dx = Dz + (size_t)j * nw + (size_t)k * nz, *u = dx + nx, *dxn = dx + nz;
+      for (int i = 0; i < nu; i++) u[i] = k < klast ? Kf[(size_t)k * nu * m + i + (size_t)j * nu] : 0.0;
+      mv(nu, nx, Kk, nu, dx, u, 1.0);                      /* du = K dx + kff */
+      for (int i = 0; i < nx; i++) dxn[i] = 0.0;
+      sp_mv(W, JF, 0, nx, dx, dxn);
+      sp_mv(W, JF, nx, nu, u, dxn);
+    }
+  }
+  for (int j = 0; j < m; j++)
+    for (int i = 0; i < m; i++) Mout[i + j * m] = Dz[(size_t)j * nw + W->fix_idx[i]];
 }
 
 /* pivoted Cholesky of the m x m positive semi-definite A (in place): rank, perm; pivots below
@@ -427,11 +415,11 @@ static int pchol(int m, double *A, int *perm, double tol) {
   return r;
 }
 
-/* the fixed rows' multipliers for the step's fixed-row residual W->dz[idx]: -M nu = dz_fixed through
- * the pivoted Cholesky factor of -M (its first schur_rank rows; dropped rows: nu = 0), added to the
- * gradient W->qh */
+/* the fixed rows' multipliers nu for the step's fixed-row residual W->dz[idx]: -M nu = dz_fixed
+ * through the pivoted Cholesky factor of -M (its first schur_rank rows; dropped rows: nu = 0); the
+ * step then gains their combination of the unit solves, dz += Dz nu; nu summed in W->nuv[m ..] */
 static void sip_schur_apply(sip_ws *W, const int *perm) {
-  int m = W->m, r = W->schur_rank;
+  int m = W->m, r = W->schur_rank, nw = W->nw;
   double *rhs = W->nuv;
   for (int i = 0; i < m; i++) rhs[i] = W->dz[W->fix_idx[perm[i]]];
   for (int i = 0; i < r; i++) {                          /* L L' v = rhs on the first r (permuted) rows */
@@ -444,8 +432,13 @@ static void sip_schur_apply(sip_ws *W, const int *perm) {
     for (int l = i + 1; l < r; l++) s -= W->M[l + i * m] * rhs[l];
     rhs[i] = s / W->M[i + i * m];
   }
-  for (int i = r; i < m; i++) rhs[i] = 0.0;
-  for (int i = 0; i < m; i++) W->qh[W->fix_idx[perm[i]]] += rhs[i];
+  for (int i = 0; i < r; i++) {
+    double v = rhs[i];
+    const double *dzj = W->Dz + (size_t)perm[i] * nw;
+    if (v == 0.0) continue;
+    W->nuv[m + perm[i]] += v;
+    for (int e = 0; e < nw; e++) W->dz[e] += v * dzj[e];
+  }
 }
 
 /* the step of the system (W->q, W->b): dz, dlam (the gap rows' new multipliers) with the later
@@ -455,7 +448,7 @@ static void sip_schur_apply(sip_ws *W, const int *perm) {
 static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
   int nw = W->nw, m = W->m;
   *worst = 0.0;
-  sip_backsolve(W, fixed, W->q, W->b, W->dz, W->dlam);
+  sip_backsolve(W, fixed, W->q, W->b, W->dz, m == 0 ? W->dlam : NULL);
   if (m == 0) {
     for (int i = 0; i < W->m_implied; i++) {
       double v = fabs(W->dz[W->fix_idx[i]]);
@@ -478,18 +471,31 @@ static int sip_step(sip_ws *W, const unsigned char *fixed, double *worst) {
     W->schur_ready = 1;
     W->t_schur += sip_now() - t0;
   }
-  memcpy(W->qh, W->q, sizeof(double) * nw);
+  for (int j = 0; j < m; j++) W->nuv[m + j] = 0.0;
   sip_schur_apply(W, perm);
-  sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
-  /* refinement: the fixed rows' residual through the same Schur factor, twice at most (an
-   * ill-conditioned M, e.g. bounds a hair apart) */
+  /* refinement: the fixed rows' residual through the same Schur factor and unit solves, twice at
+   * most (an ill-conditioned M, e.g. bounds a hair apart) */
   for (int pass = 0; pass < 2; pass++) {
     double res = 0.0, scale = 0.0;
     for (int i = 0; i < m; i++) res = fmax(res, fabs(W->dz[W->fix_idx[i]]));
     for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
     if (!(res > 1e-12 * fmax(1.0, scale))) break;
     sip_schur_apply(W, perm);
-    sip_backsolve(W, fixed, W->qh, W->b, W->dz, W->dlam);
+  }
+  {                                                      /* lam_k+1 = P dx_k+1 + p(q) + sum_j nu_j p^j */
+    int N = W->N, nx = W->nx, nz = W->nz, klast = W->fix_idx[m - 1] / nz;
+    for (int k = 0; k < N; k++) {
+      double *l = W->dlam + (size_t)k * nx;
+      const double *pn = W->p + (size_t)(k + 1) * nx;
+      for (int i = 0; i < nx; i++) l[i] = pn[i];
+      if (k + 1 <= klast)
+        for (int j = 0; j < m; j++) {
+          double v = W->nuv[m + j];
+          const double *pj = W->hp + (size_t)(k + 1) * nx * m + (size_t)j * nx;
+          if (v != 0.0) for (int i = 0; i < nx; i++) l[i] += v * pj[i];
+        }
+      mv(nx, nx, W->P + (size_t)(k + 1) * nx * nx, nx, W->dz + (size_t)(k + 1) * nz, l, 1.0);
+    }
   }
   double wr = 0.0;
   for (int i = 0; i < m + W->m_implied; i++) {           /* the Schur rows, then the implied ones */
