@@ -148,12 +148,16 @@ class Built:
     def exe(self) -> Path:
         """The sanitized driver (compiled on first use)."""
         if self._exe is None:
-            exe = self.folder / f"{self.src.stem}_driver"
-            run = subprocess.run([SAN_CC, *SAN, str(DRIVER), str(self.src), "-o", str(exe), "-lm"], capture_output=True,
-                                 text=True, timeout=240)
-            assert run.returncode == 0, run.stderr[-2000:]
-            self._exe = exe
+            self._exe = self.driver()
         return self._exe
+
+    def driver(self, *defines: str) -> Path:
+        """A sanitized driver built with ``defines`` (e.g. "SIP_FILTER=1")."""
+        exe = self.folder / (f"{self.src.stem}_driver" + "".join("_" + d.replace("=", "") for d in defines))
+        run = subprocess.run([SAN_CC, *SAN, *(f"-D{d}" for d in defines), str(DRIVER), str(self.src), "-o", str(exe),
+                              "-lm"], capture_output=True, text=True, timeout=240)
+        assert run.returncode == 0, run.stderr[-2000:]
+        return exe
 
     def solver(self, N, options=None, warm=False, dense=False):
         return riccati.RiccatiSolver(self.lib, N, self.nx, self.nu, self.ng, _split(N), options, warm=warm,
@@ -378,6 +382,24 @@ def _hostile_call(b, N, spec):
     if pw:                                                   # a path row with [0.3, 0.3 + width]
         call["lbg"][2], call["ubg"][2] = 0.3, 0.3 + pw
     return b.solver(N, options=opts), call
+
+
+@pytest.mark.parametrize("case", ["infeasible_path", "tol_tiny"])
+def test_the_filter_grows_clean(built, tmp_path, case):
+    """The filter starts with room for SIP_FILTER entries and doubles when full.  Built with room for
+    one, it grows in these two cases (they hold up to 3 and 2 entries at once: counted by an
+    instrumented build, 2026-12-15), clean under the sanitizers and with the default build's numbers."""
+    b = built("di")
+    solver, call = _hostile_call(b, 10, HOSTILE[case][1](10))
+    dims, arrays = record(solver, call_real=False, **call)
+    status1, out1 = run_driver(b.driver("SIP_FILTER=1"), dims, arrays, tmp_path)
+    status, out = run_driver(b.exe, dims, arrays, tmp_path)
+    assert status1 == status and riccati.STATUS[status].split(" ")[0] in HOSTILE[case][0]
+    for i, (x, y) in enumerate(zip(out1, out)):
+        if x is not None:
+            if i == 13:
+                x, y = np.delete(x, TIMINGS), np.delete(y, TIMINGS)
+            assert np.array_equal(x, y, equal_nan=True), i
 
 
 #: the cases that need a fix in the core (docs: the probe's report)

@@ -165,7 +165,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   double *bnd = calloc(2 * (size_t)nw + 2 * (size_t)(ngt > 0 ? ngt : 1), sizeof(double));
   int m = 0, status = SIP_SOLVED, written = 0;
   int *jcol = NULL, *jrow = NULL, *fix_idx = NULL;
-  double *mem = NULL;
+  double *mem = NULL, *filt = NULL;
   if (!fixed || !hlz || !huz || !hls || !hus || !bnd) { status = SIP_NO_MEMORY; goto done; }
   /* the bounds: |b| >= 1e19 is no bound (Ipopt's nlp_lower/upper_bound_inf); the others relaxed by
    * relax max(1, |b|) (Ipopt's bound_relax_factor), fixed variables (lbz == ubz) held exactly */
@@ -235,43 +235,36 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     W->m_implied = m_all - a;
   }
   W->m = m;
-  size_t nd = 0;
-  nd += (N + 1) + nw + N * nx + (size_t)N * nx * nz + ngt + (size_t)N * ng * nz + ngN * nx + (size_t)N * nz * nz + nx * nx; /* evals */
-  nd += (size_t)N * nz * nz + nx * nx + nw + nlam + (size_t)(N + 1) * nx * nx + (size_t)N * nu * nx + (size_t)N * nu * nu;
-  nd += (size_t)(N + 1) * nx + N * nu + nx * nx + 2 * (size_t)(nx * nx + nx * nz);
-  nd += nw + nlam + ngt;                                          /* dz dlam ds */
-  nd += (size_t)((N + 1) * nx + N * nu) * (m > 0 ? m : 1) + (size_t)m * m + 2 * (size_t)m + 2;   /* Schur */
-  nd += (size_t)nw * m;                                           /* its unit solves */
-  /* iterate vectors */
-  nd += 4 * (size_t)nw + 6 * (size_t)ngt + nlam + nw + ngt + (size_t)nlam + ngt + nw + ngt + nw + ngt + nw + ngt + 16 * (size_t)nw + 16 * (size_t)ngt + 4 * (size_t)nlam;
-  mem = calloc(nd + 64, sizeof(double));
   W->arg = calloc(sa, sizeof(*W->arg)); W->res = calloc(sr, sizeof(*W->res));
   W->iw = calloc(si > 0 ? si : 1, sizeof(casadi_int)); W->w = calloc(sw > 0 ? sw : 1, sizeof(casadi_real));
-  if (!mem || !fix_idx || !jcol || !jrow || !W->perm || !W->arg || !W->res || !W->iw || !W->w) {
+  if (!fix_idx || !jcol || !jrow || !W->perm || !W->arg || !W->res || !W->iw || !W->w) {
     status = SIP_NO_MEMORY;
   }
   if (status != SIP_SOLVED) goto done;
   {
-    double *cur = mem;
-#define TAKE(ptr, n) do { ptr = cur; cur += (n); } while (0)
-    TAKE(W->f, N + 1); TAKE(W->grad, nw); TAKE(W->F, N * nx); TAKE(W->JF, (size_t)N * nx * nz); TAKE(W->g, ngt);
-    TAKE(W->Jg, (size_t)N * ng * nz + ngN * nx); TAKE(W->H, (size_t)N * nz * nz + nx * nx);
-    TAKE(W->Hm, (size_t)N * nz * nz + nx * nx); TAKE(W->q, nw); TAKE(W->b, nlam); TAKE(W->P, (size_t)(N + 1) * nx * nx);
-    TAKE(W->K, (size_t)N * nu * nx); TAKE(W->Lr, (size_t)N * nu * nu); TAKE(W->p, (size_t)(N + 1) * nx); TAKE(W->kff, N * nu);
-    TAKE(W->L0, nx * nx); TAKE(W->t1, nx * nx + nx * nz); TAKE(W->t2, nx * nx + nx * nz);
-    TAKE(W->dz, nw); TAKE(W->dlam, nlam); TAKE(W->ds, ngt);
-    TAKE(W->hp, (size_t)(N + 1) * nx * (m > 0 ? m : 1)); TAKE(W->hk, (size_t)N * nu * (m > 0 ? m : 1)); TAKE(W->M, (size_t)m * m); TAKE(W->nuv, 2 * (size_t)m + 2);
-    TAKE(W->Dz, (size_t)nw * m);
-    W->fix_idx = fix_idx;
-
     double *s, *vlz, *vuz, *vls, *vus, *gz, *dvlz, *dvuz, *dvls, *dvus, *zt, *st, *Ft, *gt, *dy;
     double *gradphi_z, *gradphi_s, *sig_s, *rtmp, *dz_save, *b_save, *dl_save, *csoc, *ds_soc;
-    TAKE(s, ngt); TAKE(vlz, nw); TAKE(vuz, nw); TAKE(vls, ngt); TAKE(vus, ngt); TAKE(gz, nw);
-    TAKE(dvlz, nw); TAKE(dvuz, nw); TAKE(dvls, ngt); TAKE(dvus, ngt); TAKE(zt, nw); TAKE(st, ngt);
-    TAKE(Ft, nlam); TAKE(gt, ngt); TAKE(dy, ngt); TAKE(gradphi_z, nw); TAKE(gradphi_s, ngt);
-    TAKE(sig_s, ngt); TAKE(rtmp, 2 * (size_t)ngt); TAKE(dz_save, nw); TAKE(b_save, nlam); TAKE(dl_save, nlam);
-    TAKE(csoc, ngt); TAKE(ds_soc, ngt);
+    /* the workspace's layout, once to count (mem NULL), once to place the arrays in one block */
+    for (int pass = 0; pass < 2; pass++) {
+      size_t used = 0;
+#define TAKE(ptr, n) do { ptr = mem ? mem + used : NULL; used += (size_t)(n); } while (0)
+      TAKE(W->f, N + 1); TAKE(W->grad, nw); TAKE(W->F, N * nx); TAKE(W->JF, (size_t)N * nx * nz); TAKE(W->g, ngt);
+      TAKE(W->Jg, (size_t)N * ng * nz + ngN * nx); TAKE(W->H, (size_t)N * nz * nz + nx * nx);
+      TAKE(W->Hm, (size_t)N * nz * nz + nx * nx); TAKE(W->q, nw); TAKE(W->b, nlam); TAKE(W->P, (size_t)(N + 1) * nx * nx);
+      TAKE(W->K, (size_t)N * nu * nx); TAKE(W->Lr, (size_t)N * nu * nu); TAKE(W->p, (size_t)(N + 1) * nx); TAKE(W->kff, N * nu);
+      TAKE(W->L0, nx * nx); TAKE(W->t1, nx * nx + nx * nz); TAKE(W->t2, nx * nx + nx * nz);
+      TAKE(W->dz, nw); TAKE(W->dlam, nlam); TAKE(W->ds, ngt);
+      TAKE(W->hp, (size_t)(N + 1) * nx * (m > 0 ? m : 1)); TAKE(W->hk, (size_t)N * nu * (m > 0 ? m : 1));
+      TAKE(W->M, (size_t)m * m); TAKE(W->nuv, 2 * (size_t)m + 2); TAKE(W->Dz, (size_t)nw * m);
+      TAKE(s, ngt); TAKE(vlz, nw); TAKE(vuz, nw); TAKE(vls, ngt); TAKE(vus, ngt); TAKE(gz, nw);
+      TAKE(dvlz, nw); TAKE(dvuz, nw); TAKE(dvls, ngt); TAKE(dvus, ngt); TAKE(zt, nw); TAKE(st, ngt);
+      TAKE(Ft, nlam); TAKE(gt, ngt); TAKE(dy, ngt); TAKE(gradphi_z, nw); TAKE(gradphi_s, ngt);
+      TAKE(sig_s, ngt); TAKE(rtmp, 2 * (size_t)ngt); TAKE(dz_save, nw); TAKE(b_save, nlam); TAKE(dl_save, nlam);
+      TAKE(csoc, ngt); TAKE(ds_soc, ngt);
 #undef TAKE
+      if (pass == 0 && !(mem = calloc(used + 1, sizeof(double)))) { status = SIP_NO_MEMORY; goto done; }
+    }
+    W->fix_idx = fix_idx;
     /* the starting point: fixed at their value, the rest pushed into their bounds (Ipopt's rule) */
     for (int i = 0; i < nw; i++) {
       if (fixed[i]) { z[i] = lbz[i]; continue; }
@@ -312,8 +305,9 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
 
     double theta0 = theta_of(W, z, W->F, W->g, s);
     double theta_max = 1e4 * fmax(1.0, theta0), theta_min = 1e-4 * fmax(1.0, theta0);
-    int nfilt = 0;
-    double filt[2 * SIP_FILTER];
+    int nfilt = 0, cap_filt = SIP_FILTER;       /* the filter grows as it needs (its entries are pairs) */
+    filt = malloc(sizeof(double) * 2 * (size_t)cap_filt);
+    if (!filt) { status = SIP_NO_MEMORY; goto done; }
     double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl_inf = 0;
     int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0;
     double tau = fmax(0.99, 1.0 - mu);
@@ -565,7 +559,13 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         for (int j = 0; j < nfilt; j++)                    /* drop the entries the new one dominates */
           if (!(filt[2 * j] >= a && filt[2 * j + 1] >= bb)) { filt[2 * j2] = filt[2 * j]; filt[2 * j2 + 1] = filt[2 * j + 1]; j2++; }
         nfilt = j2;
-        if (nfilt < SIP_FILTER) { filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++; }
+        if (nfilt == cap_filt) {
+          double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
+          if (!more) { status = SIP_NO_MEMORY; break; }
+          filt = more;
+          cap_filt *= 2;
+        }
+        filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
       }
       /* the update: the accepted primal point (z_t, s_t), the multipliers along their steps */
       double ap = alpha;
@@ -604,7 +604,7 @@ done:
   stats[S_T_EVAL] = W->t_eval;
   stats[S_T_FACTOR] = t_factor; stats[S_T_SCHUR] = W->t_schur; stats[S_T_SOLVE] = W->t_solve; stats[S_T_LS] = t_ls;
   stats[S_T_TOTAL] = sip_now() - t_start;
-  free(mem); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
+  free(mem); free(filt); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
   free(fixed); free(hlz); free(huz); free(hls); free(hus); free(bnd);
   free(jcol); free(jrow); free(W->perm);
   return status;

@@ -24,7 +24,9 @@
 #include <limits.h>
 #include <float.h>
 
-#define SIP_FILTER 512
+#ifndef SIP_FILTER
+#define SIP_FILTER 64             /* the filter's first capacity (it grows; tests build with 1) */
+#endif
 #define SIP_MAX_NZ 256            /* the largest stage (nx + nu) the core takes */
 #define SIP_N_OPTS 13
 enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
