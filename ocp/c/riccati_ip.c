@@ -603,6 +603,7 @@ done:
   stats[S_STATUS] = status;
   stats[S_T_EVAL] = W->t_eval;
   stats[S_T_FACTOR] = t_factor; stats[S_T_SCHUR] = W->t_schur; stats[S_T_SOLVE] = W->t_solve; stats[S_T_LS] = t_ls;
+  stats[S_N_EVAL] = W->n_eval; stats[S_N_FG] = W->n_fg; stats[S_N_HESS] = W->n_hess;
   stats[S_T_TOTAL] = sip_now() - t_start;
   free(mem); free(filt); free(fix_idx); free(W->arg); free(W->res); free(W->iw); free(W->w);
   free(fixed); free(hlz); free(huz); free(hls); free(hus); free(bnd);

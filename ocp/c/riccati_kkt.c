@@ -31,9 +31,9 @@
 #define SIP_N_OPTS 13
 enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
        O_THETA_MU, O_RELAX };
-#define SIP_N_STATS 18
+#define SIP_N_STATS 21
 enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EVAL, S_T_TOTAL, S_N_REG, S_N_SOC,
-       S_WORST, S_LS_FAIL, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS };
+       S_WORST, S_LS_FAIL, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS, S_N_EVAL, S_N_FG, S_N_HESS };
 /* status */
 enum { SIP_SOLVED = 0, SIP_MAXITER = 1, SIP_LS_FAIL = 2, SIP_FIXED_INFEASIBLE = 3, SIP_EVAL_ERROR = 4,
        SIP_BAD_INPUT = 5, SIP_NO_MEMORY = 6, SIP_REG_FAIL = 7, SIP_ACCEPTABLE = 8 };
@@ -56,6 +56,7 @@ typedef struct {
   casadi_int *iw;
   casadi_real *w;
   double t_eval, t_schur, t_solve;
+  int n_eval, n_fg, n_hess;          /* calls of each over all stages (Ipopt's n_call_nlp_f ... ) */
 } sip_ws;
 
 static double sip_now(void) {
@@ -152,6 +153,7 @@ static int sip_eval(sip_ws *W, const double *z) {
   W->res[0] = W->f + N; W->res[1] = W->grad + N * nz; W->res[2] = W->g + N * ng; W->res[3] = W->Jg + (size_t)N * ng * nz;
   if (sip_term_eval(W->arg, W->res, W->iw, W->w, 0)) return -1;
   W->t_eval += sip_now() - t0;
+  W->n_eval++;
   return (sip_finite(W->f, N + 1) && sip_finite(W->grad, W->nw) && sip_finite(W->F, N * nx) &&
           sip_finite(W->g, W->ngt) && sip_finite(W->JF, N * nx * nz) && sip_finite(W->Jg, N * ng * nz + W->ngN * nx)) ? 0 : -1;
 }
@@ -173,6 +175,7 @@ static int sip_eval_fg(sip_ws *W, const double *z, double *fobj, double *Ft, dou
   tot += fk;
   *fobj = tot;
   W->t_eval += sip_now() - t0;
+  W->n_fg++;
   return (isfinite(tot) && sip_finite(Ft, N * nx) && sip_finite(gt, W->ngt)) ? 0 : -1;
 }
 
@@ -191,6 +194,7 @@ static int sip_hess(sip_ws *W, const double *z, const double *lam, const double 
   W->res[0] = W->H + (size_t)N * nz * nz;
   if (sip_term_hess(W->arg, W->res, W->iw, W->w, 0)) return -1;
   W->t_eval += sip_now() - t0;
+  W->n_hess++;
   return sip_finite(W->H, N * nz * nz + nx * nx) ? 0 : -1;
 }
 
