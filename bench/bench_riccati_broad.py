@@ -3,6 +3,7 @@ starting points, both solvers from the same start (issue 15; docs/solvers.md "Ho
 goes").
 
     .venv/bin/python bench/bench_riccati_broad.py [--problems 30] [--starts 3] [--seed 7]
+                                                  [--transcription trapezoidal|hermite_simpson]
                                                   [--out bench/out/bench_riccati_broad.json]
 
 A problem: the built-in cohort's subjects mixed with random (Dirichlet) weights as the target, the
@@ -63,6 +64,7 @@ def main(argv=None):
     ap.add_argument("--problems", type=int, default=30)
     ap.add_argument("--starts", type=int, default=3, help="starting points per problem (the first: minimum jerk)")
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--transcription", choices=("trapezoidal", "hermite_simpson"), default="trapezoidal")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_riccati_broad.json")
     args = ap.parse_args(argv)
     if args.problems < 1 or args.starts < 1:
@@ -70,7 +72,7 @@ def main(argv=None):
     rng = np.random.default_rng(args.seed)
     cohort = build_cohort()
     prob = hoap3_problem(cohort.target.s, cohort.target.mean)
-    ocps = {s: StandupOCP.for_problem(prob, OCPConfig(solver=s)) for s in SOLVERS}
+    ocps = {s: StandupOCP.for_problem(prob, OCPConfig(solver=s, transcription=args.transcription)) for s in SOLVERS}
     for o in ocps.values():
         o.solve(prob, verify=False)                              # build / load first
     rows = {s: [] for s in SOLVERS}
@@ -86,7 +88,7 @@ def main(argv=None):
     a, b = rows["ipopt"], rows["riccati"]
     both = [(x["kl"], y["kl"]) for x, y in zip(a, b) if x["success"] and y["success"]]
     d = np.array([y - x for x, y in both])
-    report = {"problems": args.problems, "starts": args.starts, "seed": args.seed,
+    report = {"problems": args.problems, "starts": args.starts, "seed": args.seed, "transcription": args.transcription,
               "solvers": {s: summary(rows[s]) for s in SOLVERS},
               "riccati_vs_ipopt_kl": {"both_succeeded": len(both), "same_within_1e-6": int(np.sum(np.abs(d) <= 1e-6)),
                                       "riccati_worse": int(np.sum(d > 1e-6)), "riccati_better": int(np.sum(d < -1e-6)),
