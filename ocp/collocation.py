@@ -31,7 +31,7 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
 from . import SOLVERS
-from .problem import ProblemError, StandupProblem, relative_angles
+from .problem import ProblemError, StandupProblem, cached, problem_key, relative_angles
 from .result import StandupResult
 from .terms import Points, RewardKL, check_terms
 
@@ -105,10 +105,19 @@ class OCPConfig:
         return np.linspace(0.0, 1.0, self.n_points)
 
 
+#: the content keys (ocp.problem.problem_key) of problems that passed :func:`precheck`; at most 64 kept
+_PRECHECKED: dict = {}
+
+
 def precheck(problem: StandupProblem) -> None:
     """Refuse problems that provably have no solution, naming the constraint, where and by how much:
     postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
-    the standing ZMP (= centre of mass) outside the sole."""
+    the standing ZMP (= centre of mass) outside the sole.  A problem whose content (every field, the
+    arrays' bytes: :func:`ocp.problem.problem_key`) passed before is not checked again."""
+    cached(_PRECHECKED, problem_key(problem), lambda: _precheck(problem) or True)
+
+
+def _precheck(problem: StandupProblem) -> None:
     model = problem.model
     f = model.functions
     names = model.joint_names
@@ -743,16 +752,24 @@ class StandupOCP:
             res.extra.update(self.verify(problem, res))
         return res
 
-    def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv) -> StandupResult:
-        """The result of one solver call (``sol``: its outputs as arrays), evaluated against ``problem``."""
+    def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv,
+                evaluation: dict | None = None) -> StandupResult:
+        """The result of one solver call (``sol``: its outputs as arrays), evaluated against ``problem``
+        (``evaluation``: ``ocp.prepared.ResultEvaluator``'s at ``sol["x"]`` and ``pv``, when made already)."""
         lbx, ubx, lbg, ubg = bounds
         w = sol["x"]
-        kl, reg, zmp, U, reward, Q, QD, A, terms = (np.asarray(v) for v in self._diag(w, pv))
+        if evaluation is None:
+            kl, reg, zmp, U, reward, Q, QD, A, terms = (np.asarray(v) for v in self._diag(w, pv))
+            dynamics = None
+        else:
+            kl, reg, zmp, U, reward, Q, QD, A, terms = evaluation["diag"]
+            dynamics = evaluation["dynamics"]
         parts_sol, T = self._unpack(w)
         t_pts = self._s * T
         q, qd, a = Q.T, QD.T, A.T
         seat = parts_sol["Fs"].T if self.config.chair else None
-        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6, seat=seat)
+        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6, seat=seat,
+                                 dynamics=dynamics)
         nlp_worst = self._nlp_violation(sol["g"], lbg, ubg, t_pts)
         if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
             ev.violations["dynamics"] = nlp_worst

@@ -86,8 +86,27 @@ def _mapped(model: Model, name: str, k: int):
     return fn
 
 
+def _at(exc, i: int) -> int:
+    """The column of row ``i``'s largest entry (the worst joint at sample i)."""
+    return int(np.argmax(exc[i]))
+
+
+_WEIGHTS: dict = {}
+
+
+def _weight(problem: StandupProblem) -> float:
+    """The model's weight m g [N] for the problem's parameters (kept per model and parameter values)."""
+    key = (problem.model, problem.params.tobytes())
+    w = _WEIGHTS.get(key)
+    if w is None:
+        if len(_WEIGHTS) >= 64:
+            _WEIGHTS.clear()
+        w = _WEIGHTS[key] = problem.total_mass * problem.gravity
+    return w
+
+
 def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str = DEFAULT_VARIANT,
-                        tol: float = 0.0, boundary_tol_deg: float = 0.0, seat=None) -> TrajectoryEval:
+                        tol: float = 0.0, boundary_tol_deg: float = 0.0, seat=None, dynamics=None) -> TrajectoryEval:
     """ZMP, torques, reward (on s = t / T) and KL of a sampled trajectory, plus the worst violation of
     each constraint of eq. 19 (violations <= tol are not reported; the start/end postures and rest
     are checked to ``boundary_tol_deg``, for trajectories that only track them).
@@ -95,16 +114,24 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     ``seat`` (K, 2): the chair's force on the hip [N] (chair model): the joint torques then carry it,
     ``zmp`` is the feet's centre of pressure and it must lie in the sole for the whole motion.  The
     reward keeps the pendulum's chair-less ZMP and joint torques, the quantities the human profiles
-    are made of (their inverse dynamics has no chair either)."""
+    are made of (their inverse dynamics has no chair either).
+
+    ``dynamics``: (x_zmp (K,), force (2, K), tau (K, N), u (K, N)), the model's ZMP and inverse
+    dynamics at these samples when the caller has evaluated them already (the same functions on the
+    same numbers: ``ocp.prepared.ResultEvaluator``); default evaluated here."""
     t = np.asarray(t, dtype=float)
     T = t[-1] - t[0]
     s = (t - t[0]) / T
     k = t.size
     model = problem.model
-    P = np.tile(problem.params[:, None], (1, k))
-    xz, force = (np.asarray(v) for v in _mapped(model, "zmp", k)(q.T, qd.T, qdd.T, P))
-    tau, u = (np.asarray(v).T for v in _mapped(model, "id", k)(q.T, qd.T, qdd.T, P))
-    xz, fz = xz.ravel(), force[1]
+    if dynamics is None:
+        P = np.tile(problem.params[:, None], (1, k))
+        xz, force = (np.asarray(v) for v in _mapped(model, "zmp", k)(q.T, qd.T, qdd.T, P))
+        tau, u = (np.asarray(v).T for v in _mapped(model, "id", k)(q.T, qd.T, qdd.T, P))
+        xz = xz.ravel()
+    else:
+        xz, force, tau, u = dynamics
+    fz = force[1]
     xz_reward, u_reward = xz, u
     if seat is not None:
         seat = np.asarray(seat, dtype=float)
@@ -113,7 +140,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
         fz = force[1] - seat[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             xz = -(u[:, 0] + model.ankle_height(problem.params) * (force[0] - seat[:, 0])) / fz
-    weight = problem.total_mass * problem.gravity
+    weight = _weight(problem)
     with np.errstate(invalid="ignore"):
         r = total_reward(s, np.where(force[1] > 0, xz_reward, np.nan), u_reward, problem.support, problem.u_max,
                          problem.weights)
@@ -124,17 +151,17 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     v = {}
     names = model.joint_names
     umax = problem.u_max_planned
-    exc = np.abs(u) - umax
-    jj = np.argmax(exc, axis=1)
-    v["torque"] = _worst("torque limit |u| <= u_max", exc.max(axis=1) - tol, t, "N m",
-                         lambda i: f"{names[jj[i]]} u = {u[i, jj[i]]:+.3f} N m, limit {umax[jj[i]]:.3f}")
+    exc_u = np.abs(u) - umax
+    # the worst joint of a sample is looked up only for the detail of a violation (_worst calls it then)
+    v["torque"] = _worst("torque limit |u| <= u_max", exc_u.max(axis=1) - tol, t, "N m",
+                         lambda i: f"{names[_at(exc_u, i)]} u = {u[i, _at(exc_u, i)]:+.3f} N m, limit "
+                                   f"{umax[_at(exc_u, i)]:.3f}")
     th = relative_angles(q)
     lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
-    exc = np.maximum(lo - th, th - hi)
-    jj = np.argmax(exc, axis=1)
-    v["joint"] = _worst("joint limit", np.degrees(exc.max(axis=1)) - tol, t, "deg",
-                        lambda i: f"{names[jj[i]]} angle {np.degrees(th[i, jj[i]]):+.2f} deg, range "
-                                  f"[{np.degrees(lo[jj[i]]):+.1f}, {np.degrees(hi[jj[i]]):+.1f}]")
+    exc_th = np.maximum(lo - th, th - hi)
+    v["joint"] = _worst("joint limit", np.degrees(exc_th.max(axis=1)) - tol, t, "deg",
+                        lambda i: f"{names[_at(exc_th, i)]} angle {np.degrees(th[i, _at(exc_th, i)]):+.2f} deg, range "
+                                  f"[{np.degrees(lo[_at(exc_th, i)]):+.1f}, {np.degrees(hi[_at(exc_th, i)]):+.1f}]")
     v["contact"] = _worst("vertical ground force F_z >= 5 % of weight", CONTACT_MARGIN * weight - fz - tol, t, "N",
                           lambda i: f"F_z = {fz[i]:.3f} N")
     after = s >= problem.seat_off if seat is None else np.ones_like(s, dtype=bool)

@@ -37,6 +37,7 @@ import numpy as np
 from .cache import compiler
 from .collocation import StandupOCP, _call, on_threads
 from .kl import trapezoid_weights
+from .prepared import ProblemCache, ProblemData, ResultEvaluator
 from .problem import ProblemError, StandupProblem
 from .stagewise_hs import (hs_bounds, hs_midpoint_gradient, hs_multipliers, hs_ocp_parts, hs_stage_functions,
                            hs_stage_inputs, hs_stage_vector, point_terms, stage_symbols)
@@ -190,7 +191,9 @@ class FatropOCP:
         """The solver instance, empty worker pool and warm state; the build time since ``t0``."""
         self.solver = self._make_solver(name)
         self._pool: list = []
-        self._warm, self._warm_solver, self._ocp_fg = None, None, None
+        self._warm, self._warm_solver, self._evaluator = None, None, None
+        # per problem content: parameters, bounds, riccati's prepared problem, the start (ocp/prepared.py)
+        self._problems = ProblemCache(self._problem_data)
         self.build_time = time.perf_counter() - t0
 
     def _init_riccati(self, ocp: StandupOCP, options, cache_dir, build: bool):
@@ -275,11 +278,15 @@ class FatropOCP:
 
     def bounds(self, problem: StandupProblem):
         """(lbx, ubx, lbg, ubg) of the stage-wise NLP: StandupOCP's own bounds, reordered."""
+        return self._stage_bounds(problem, None)
+
+    def _stage_bounds(self, problem: StandupProblem, ocp_bounds):
+        """:meth:`bounds` from StandupOCP's bounds ``ocp_bounds`` (None: computed here)."""
         o = self.ocp
         if self._hs:
             return hs_bounds(o, problem)
         n, N = self._n, self._N
-        lbx_o, ubx_o, lbg_o, ubg_o = o._bounds(problem)
+        lbx_o, ubx_o, lbg_o, ubg_o = o._bounds(problem) if ocp_bounds is None else ocp_bounds
         lo, hi = o._unpack(lbx_o)[0], o._unpack(ubx_o)[0]
         lbx, ubx = self._stage_vector(lo["Xn"], lo["An"]), self._stage_vector(hi["Xn"], hi["An"])
         sl = o._slices
@@ -297,33 +304,82 @@ class FatropOCP:
             raise ProblemError("FatropOCP: the problem's model or terms differ from the structure this FatropOCP "
                                "was built for")
 
-    def _call(self, solver, x0, problem, lam=None):
-        lbx, ubx, lbg, ubg = self.bounds(problem)
-        pv = np.r_[self.ocp.parameters(problem), problem.duration]
-        kw = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+    def _problem_data(self, problem: StandupProblem, key) -> ProblemData:
+        """What a solve of ``problem`` needs of its numbers (:class:`ocp.prepared.ProblemData`; kept per
+        problem content by :attr:`_problems`); riccati's checks of the bounds run here (its errors)."""
+        o = self.ocp
+        ob = o._bounds(problem)
+        pv = o.parameters(problem)
+        bounds = self._stage_bounds(problem, ob)
+        core = split = None
+        if self.backend == "riccati":
+            pvd = np.r_[pv, problem.duration]
+            core = self.solver.prepare(*bounds, pvd)
+            split = tuple(np.asarray(v) for v in self._split(pvd))
+
+        def start():
+            return self._stage_point(o._unpack(o.initial_guess(problem))[0])
+        return ProblemData(key, problem.duration, pv, ob, bounds, core, split, start)
+
+    def _call(self, solver, x0, data: ProblemData, lam=None):
+        if self.backend == "riccati":
+            kw = dict(x0=x0, problem=data.core)
+        else:
+            lbx, ubx, lbg, ubg = data.bounds
+            kw = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=data.pvd)
         if lam is not None:
             kw.update(lam_x0=lam[0], lam_g0=lam[1])
         return _call(solver, kw)
 
-    def _out(self, problem, sol, st, wall) -> dict:
+    def _evaluate(self, w, data: ProblemData) -> dict:
+        """:class:`ocp.prepared.ResultEvaluator`'s outputs at StandupOCP's ``w`` for ``data``'s problem."""
+        if self._evaluator is None:
+            cfg = self.ocp.config
+            # compiled when the OCP's NLP is (its matrix graph: 40 KB of C); the scalar graph in the machine
+            self._evaluator = ResultEvaluator(self.ocp, compiled=isinstance(self.ocp._nlp["x"], ca.MX),
+                                              build=cfg.compiled == "yes", cache_dir=cfg.cache_dir)
+        return self._evaluator(w, data.pv)
+
+    def _out(self, data: ProblemData, sol, st, wall) -> dict:
         o = self.ocp
         z = sol["x"]
-        w = o._pack(self._ocp_parts(z, problem.duration), problem.duration)
-        kl = float(o._diag(w, o.parameters(problem))[0])
+        w = o._pack(self._ocp_parts(z, data.duration), data.duration)
+        ev = self._evaluate(w, data)
+        kl = float(ev["diag"][0][0, 0])
         return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
                 "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
-                "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}}
+                "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]},
+                "evaluation": (data, ev)}
+
+    def _evaluation(self, data: ProblemData, out: dict) -> dict:
+        """The evaluation at ``out["w"]`` for ``data``'s problem: the one :meth:`_out` made when it was
+        for this problem's content (the same data, or an equal key), else made now."""
+        kept = out.get("evaluation")
+        if kept is not None:
+            if kept[0] is data:
+                return kept[1]
+            try:
+                if kept[0].key == data.key:
+                    return kept[1]
+            except (TypeError, ValueError):        # a key that cannot be compared: evaluate again
+                pass
+        return self._evaluate(np.asarray(out["w"], dtype=float), data)
 
     def solve(self, problem: StandupProblem, initial_guess=None) -> dict:
         """Solve from the OCP's minimum-jerk guess (or ``initial_guess``, StandupOCP's packed layout):
         {"w" (StandupOCP's layout), "kl", "objective", "iterations", "success", "status",
-        "wall_time", "stage_point"}; the KL evaluated by the OCP's own diagnostic function."""
+        "wall_time", "stage_point", "evaluation" (the problem's :class:`ocp.prepared.ProblemData` and
+        :class:`ocp.prepared.ResultEvaluator`'s outputs at w, what :meth:`to_result` takes for a
+        problem of that content)}; the KL evaluated by the OCP's own diagnostic function."""
         self._check(problem)
         t0 = time.perf_counter()
-        guess = self.ocp.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
-        parts, _ = self.ocp._unpack(guess)
-        sol, st, _ = self._call(self.solver, self._stage_point(parts), problem)
-        out = self._out(problem, sol, st, time.perf_counter() - t0)
+        data = self._problems.get(problem)
+        if initial_guess is None:
+            x0 = data.start()
+        else:
+            x0 = self._stage_point(self.ocp._unpack(np.asarray(initial_guess, dtype=float))[0])
+        sol, st, _ = self._call(self.solver, x0, data)
+        out = self._out(data, sol, st, time.perf_counter() - t0)
         if out["success"]:
             self._warm = out["stage_point"]
         return out
@@ -347,8 +403,9 @@ class FatropOCP:
                 lam = (np.asarray(start["lam_x"], dtype=float), np.asarray(start["lam_g"], dtype=float))
             else:
                 solver = self.solver
-        sol, st, _ = self._call(solver, np.asarray(start["x"], dtype=float), problem, lam)
-        out = self._out(problem, sol, st, time.perf_counter() - t0)
+        data = self._problems.get(problem)
+        sol, st, _ = self._call(solver, np.asarray(start["x"], dtype=float), data, lam)
+        out = self._out(data, sol, st, time.perf_counter() - t0)
         if out["success"]:
             self._warm = out["stage_point"]
         return out
@@ -375,6 +432,7 @@ class FatropOCP:
         self._check(problem)
         t0 = time.perf_counter()
         o = self.ocp
+        data = self._problems.get(problem)
         bumps = o.start_bumps(starts, amplitude_deg, seed)          # StandupOCP.solve_multistart's starts
         x0s = []
         for b in bumps:
@@ -384,14 +442,12 @@ class FatropOCP:
         if self.backend == "riccati":
             # all starts in one C call on pthreads (ocp.riccati.RiccatiSolver.solve_batch): no Python, no GIL
             # between them; each start's result is the one a single solve gives
-            lbx, ubx, lbg, ubg = self.bounds(problem)
-            pv = np.r_[self.ocp.parameters(problem), problem.duration]
             raw = [(sol, st, st["t_total"])
-                   for sol, st in self.solver.solve_batch(x0s, lbx, ubx, lbg, ubg, pv, threads=workers)]
+                   for sol, st in self.solver.solve_batch(x0s, problem=data.core, threads=workers)]
         else:
             solvers = [self._worker_solver(i) for i in range(workers)]
-            raw = on_threads(lambda solver, x0: self._call(solver, x0, problem), x0s, solvers)
-        outs = [self._out(problem, *r) for r in raw]
+            raw = on_threads(lambda solver, x0: self._call(solver, x0, data), x0s, solvers)
+        outs = [self._out(data, *r) for r in raw]
         best_k = 0
         for k, r in enumerate(outs):
             if r["success"] and (not outs[best_k]["success"] or r["kl"] < outs[best_k]["kl"]):
@@ -412,15 +468,16 @@ class FatropOCP:
         stage-wise rows (the theta row x_k+1 - F is the OCP's theta row plus h/2 its theta' row, so
         lam_theta' = lam_s,theta' + h/2 lam_s,theta; the torque, ZMP and contact rows are the
         same rows), so Ipopt can warm-start from it."""
+        return self._ocp_point(self._problems.get(problem), out)
+
+    def _ocp_point(self, data: ProblemData, out: dict) -> dict:
         o, n, N = self.ocp, self._n, self._N
-        pv = o.parameters(problem)
-        if self._ocp_fg is None:
-            self._ocp_fg = ca.Function("ocp_fg", [o._nlp["x"], o._nlp["p"]], [o._nlp["f"], o._nlp["g"]])
-        f, g = (np.asarray(v).ravel() for v in self._ocp_fg(out["w"], pv))
+        ev = self._evaluation(data, out)
+        f, g = ev["f"], ev["g"]
         sp = out["stage_point"]
         if self._hs:
-            PK, pg = (np.asarray(v) for v in self._split(np.r_[pv, problem.duration]))
-            lam_x, lam_g = hs_multipliers(o, sp, problem.duration, PK, pg, self._mid_grad, g.size)
+            PK, pg = data.split
+            lam_x, lam_g = hs_multipliers(o, sp, data.duration, PK, pg, self._mid_grad, g.size)
             return {"x": out["w"], "f": f, "g": g, "lam_x": lam_x, "lam_g": lam_g}
         lxs = np.asarray(sp["lam_x"], dtype=float)
         lx = self._from_stage(lxs)
@@ -431,7 +488,7 @@ class FatropOCP:
         lam_x = o._pack({"Xn": lx[:2 * n], "An": an}, 0.0)
         lg = np.asarray(sp["lam_g"], dtype=float)
         L = lg[:N * (4 * n + 2)].reshape(4 * n + 2, N, order="F")
-        h = problem.duration / N
+        h = data.duration / N
         lam_th, lam_thd = L[:n], L[n:2 * n] + h / 2 * L[:n]
         lam_g = np.zeros(g.size)
         sl = o._slices
@@ -448,10 +505,12 @@ class FatropOCP:
         evaluation (constraints on the samples, KL, success = fatrop's and no violation > 1e-6);
         method "ocp_trapezoidal", ``extra["solver"] = "fatrop"``."""
         o = self.ocp
-        sol = self.to_ocp_point(problem, out)
+        data = self._problems.get(problem)
+        sol = self._ocp_point(data, out)
         stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
                  "n_call_nlp_f": -1}
-        res = o._result(problem, sol, stats, out["wall_time"], o._bounds(problem), o.parameters(problem))
+        res = o._result(problem, sol, stats, out["wall_time"], data.ocp_bounds, data.pv,
+                        evaluation=self._evaluation(data, out))
         res.extra.update({"solver": self.backend, "build_time_s": self.build_time, "library": self.library_note})
         for key in ("multistart", "multistart_best_start", "multistart_workers"):
             if key in out:

@@ -12,7 +12,7 @@ import numpy as np
 from derive import Model
 from .reward import RewardWeights
 
-__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError"]
+__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "problem_key"]
 
 
 class ProblemError(ValueError):
@@ -158,6 +158,38 @@ class StandupProblem:
     @property
     def gravity(self) -> float:
         return float(self.model.gravity(self.params))
+
+
+#: StandupProblem's array fields (mutable in place although the dataclass is frozen)
+_ARRAYS = ("q_start", "q_end", "params", "u_max", "theta_limits", "target_s", "target")
+
+
+def problem_key(problem: StandupProblem):
+    """A key of ``problem``'s whole content, equal for two problems exactly when every field is: the
+    arrays' bytes (as they are now: an array changed in place gives another key), the other fields
+    themselves (compared by equality, not by a hash of them).  What the solvers' per-problem caches
+    (bounds, parameters, starting point, the prechecks) are keyed by (:func:`cached`).  ~3 us."""
+    arrays = []
+    for name in _ARRAYS:
+        a = getattr(problem, name)
+        arrays.append(None if a is None else (a.shape, a.dtype.str, a.tobytes()))
+    return (problem.model, tuple(arrays), problem.support, problem.seat_off, problem.duration, problem.weights,
+            problem.zmp_margin, problem.torque_margin, problem.objective, problem.constraints)
+
+
+def cached(kept: dict, key, make, size: int = 64):
+    """``kept[key]``, else ``make()`` kept under ``key`` (all dropped when ``size`` are kept); a key
+    that cannot be a dictionary key (a term holding something unhashable) is made afresh every time."""
+    try:
+        value = kept.get(key)
+    except TypeError:
+        return make()
+    if value is None:
+        value = make()
+        if len(kept) >= size:
+            kept.clear()
+        kept[key] = value
+    return value
 
 
 def hoap3_problem(target_s, target, robot=None, params=None, q_start=None, q_end=None, torque: str = "peak",

@@ -33,7 +33,7 @@ import numpy as np
 
 from .fatrop_lib import _Generator as _FunctionsGenerator
 
-__all__ = ["RiccatiSolver", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library",
+__all__ = ["RiccatiSolver", "Prepared", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library",
            "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS", "CORE"]
 
 #: the solver's C core, appended in this order to the generated stage functions: the linear algebra
@@ -200,6 +200,29 @@ class RiccatiSolver:
         o = dict(self.options, warm=1.0 if self.warm else 0.0)
         return np.array([float(o[k]) for k in _OPT_ORDER])
 
+    def prepare(self, lbx=None, ubx=None, lbg=None, ubg=None, p=None) -> "Prepared":
+        """The problem's arrays checked, split and laid out for the C core once (:class:`Prepared`,
+        read-only): pass it as ``problem=`` to :meth:`__call__` or :meth:`solve_batch` (of any solver
+        of these dimensions) instead of ``lbx, ubx, lbg, ubg, p`` to solve it again without the
+        checks, the split of ``p`` and the copies.  The same errors as a call with those arrays."""
+        return Prepared(self._problem(lbx, ubx, lbg, ubg, p), self._shape())
+
+    def _shape(self) -> tuple:
+        return (self.N, self.nx, self.nu, self.ng, self.npk, self.npg)
+
+    def _prepared(self, problem, lbx, ubx, lbg, ubg, p) -> "Prepared":
+        """``problem`` (a :class:`Prepared` of this solver's dimensions), or the arrays prepared now."""
+        if problem is None:
+            return self.prepare(lbx, ubx, lbg, ubg, p)
+        if not isinstance(problem, Prepared):
+            raise TypeError(f"riccati: problem = {type(problem).__name__}: need RiccatiSolver.prepare's result")
+        if any(v is not None for v in (lbx, ubx, lbg, ubg, p)):
+            raise ValueError("riccati: give either problem (prepared) or lbx, ubx, lbg, ubg, p, not both")
+        if problem.shape != self._shape():
+            raise ValueError(f"riccati: the prepared problem is of dimensions (N, nx, nu, ng, npk, npg) = "
+                             f"{problem.shape}, this solver's are {self._shape()}")
+        return problem
+
     def _problem(self, lbx, ubx, lbg, ubg, p) -> list:
         """The C core's problem arrays (PK, pg, lbz, ubz, lbp, ubp), checked."""
         nw, nr = self.nw, self.nr
@@ -239,39 +262,47 @@ class RiccatiSolver:
         code = int(st["status"])
         st.update(iter_count=int(st["iter_count"]), status_code=code, return_status=STATUS.get(code, f"status {code}"),
                   success=code == 0, t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
-        lam_g = np.zeros(self.nr)
-        lam_g[self._gap_rows] = -lam
-        lam_g[self._path_rows] = y
+        # CasADi's row order: per stage the gap rows (the core's lam, negated), then the path rows; the last
+        # point's path rows (the same as lam_g[gap_rows] = -lam, lam_g[path_rows] = y, without index arrays)
+        N, nx, ng = self.N, self.nx, self.ng
+        lam_g = np.empty(self.nr)
+        blocks = lam_g[:N * (nx + ng)].reshape(N, nx + ng)
+        np.negative(lam.reshape(N, nx), out=blocks[:, :nx])
+        blocks[:, nx:] = y[:N * ng].reshape(N, ng)
+        lam_g[N * (nx + ng):] = y[N * ng:]
         return ({"x": z, "f": np.array([st["objective"]]), "g": gout, "lam_x": lz, "lam_g": lam_g,
                  "lam_p": np.zeros(self._split.size1_in(0))}, st)
 
-    def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None) -> dict:
-        prob = self._problem(lbx, ubx, lbg, ubg, p)
+    def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None,
+                 problem: "Prepared | None" = None) -> dict:
+        """Solve from ``x0`` (``problem``: :meth:`prepare`'s result instead of lbx, ubx, lbg, ubg, p)."""
+        prob = self._prepared(problem, lbx, ubx, lbg, ubg, p)
         z, lam, y, lz = (np.ascontiguousarray(a) for a in self._start(x0, lam_x0, lam_g0))
         gout, stats = np.zeros(self.nr), np.zeros(len(_STATS))
-        self._fn(self._dims, _ptr(self._jmask), *[_ptr(a) for a in prob], _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
+        self._fn(self._dims, _ptr(self._jmask), *prob.pointers, _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
                  _ptr(gout), _ptr(self._opts()), _ptr(stats))
         sol, self._stats = self._finish(z, lam, y, lz, gout, stats)
         return sol
 
     def solve_batch(self, x0s, lbx=None, ubx=None, lbg=None, ubg=None, p=None, threads: int = 0,
-                    lam_x0s=None, lam_g0s=None) -> list[tuple[dict, dict]]:
+                    lam_x0s=None, lam_g0s=None, problem: "Prepared | None" = None) -> list[tuple[dict, dict]]:
         """One problem from several starting points, solved in one C call on ``threads`` threads (0:
         one per CPU core; at most one per start): [(solution, stats)] in the starts' order, each what
-        :meth:`__call__` returns for that start alone.  No Python runs while they solve."""
+        :meth:`__call__` returns for that start alone.  No Python runs while they solve.
+        ``problem``: :meth:`prepare`'s result instead of lbx, ubx, lbg, ubg, p."""
         if not (isinstance(threads, int) and threads >= 0):
             raise ValueError(f"threads = {threads!r}: need an integer >= 0 (0: one per CPU core)")
         x0s = list(x0s)
         n = len(x0s)
         if n == 0:
             return []
-        prob = self._problem(lbx, ubx, lbg, ubg, p)
+        prob = self._prepared(problem, lbx, ubx, lbg, ubg, p)
         starts = [self._start(x0, None if lam_x0s is None else lam_x0s[i], None if lam_g0s is None else lam_g0s[i])
                   for i, x0 in enumerate(x0s)]
         Z, L, Y, LZ = (np.ascontiguousarray(np.concatenate([s[j] for s in starts])) for j in range(4))
         G, ST = np.zeros(n * self.nr), np.zeros(n * len(_STATS))
         threads = min(n, threads or os.cpu_count() or 1)
-        self._batch(self._dims, _ptr(self._jmask), *[_ptr(a) for a in prob], ctypes.c_int(n), ctypes.c_int(threads),
+        self._batch(self._dims, _ptr(self._jmask), *prob.pointers, ctypes.c_int(n), ctypes.c_int(threads),
                     _ptr(Z), _ptr(L), _ptr(Y), _ptr(LZ), _ptr(G), _ptr(self._opts()), _ptr(ST))
         nw, nl, ny, nr, ns = self.nw, L.size // n, Y.size // n, self.nr, len(_STATS)
         out = [self._finish(Z[i * nw:(i + 1) * nw], L[i * nl:(i + 1) * nl], Y[i * ny:(i + 1) * ny],
@@ -303,6 +334,21 @@ class RiccatiSolver:
 
     def stats(self) -> dict:
         return dict(self._stats)
+
+
+class Prepared:
+    """One problem's arrays as the C core takes them (:meth:`RiccatiSolver.prepare`): ``arrays`` (PK,
+    pg, lbz, ubz, lbp, ubp; read-only, so a prepared problem never changes), their ``pointers`` and
+    the solver dimensions ``shape`` they were made for.  Shared by any number of calls and threads."""
+
+    __slots__ = ("arrays", "pointers", "shape")
+
+    def __init__(self, arrays, shape: tuple):
+        arrays = tuple(np.array(a, dtype=float, order="C") for a in arrays)    # own copies, then frozen
+        for a in arrays:
+            a.setflags(write=False)
+        self.arrays, self.shape = arrays, tuple(shape)
+        self.pointers = tuple(_ptr(a) for a in arrays)
 
 
 #: each option's check: (test, what it must be)
