@@ -5,8 +5,9 @@ less the C core's own (its stats' ``t_total``), issue 15's "1000x faster than DE
     .venv/bin/python bench/bench_overhead.py [--reps 60] [--ipopt] [--out bench/out/bench_overhead.json]
 
 Default problem (built-in cohort target), N = 100, trapezoidal, ``OCPConfig(solver="riccati")``
-(the NLP compiled: the default).  Each repetition runs every case once, round-robin (each sees the
-same load); per solve the difference wall - t_total, then medians over ``--reps`` (>= 30):
+(the NLP compiled: the default).  The cases take turns in ``--rounds`` rounds of ``reps / rounds``
+consecutive solves each (each case sees the same load; within a round a case runs as a loop of
+solves does); per solve the difference wall - t_total, then medians over ``--reps`` (>= 30):
 
 * ``cold``: the same problem again (what a re-plan of one problem costs: its bounds, parameters
   and start are served by the per-problem caches);
@@ -43,11 +44,14 @@ TARGET_US = 700.0          # the brief's: wall - t_total <= 0.7 ms (median, quie
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--reps", type=int, default=60)
+    ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--ipopt", action="store_true", help="also time Ipopt's cold solve")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_overhead.json")
     args = ap.parse_args(argv)
     if args.reps < 30:
         ap.error("--reps must be >= 30 (medians of at least 30 solves)")
+    if not 1 <= args.rounds <= args.reps:
+        ap.error("--rounds must be in [1, reps]")
     tg = build_cohort().target
     prob = hoap3_problem(tg.s, tg.mean)
     changed = prob.with_(target=np.clip(prob.target * 1.03, 1e-3, 1))
@@ -71,22 +75,25 @@ def main(argv=None):
         r["diff"].append(wall - t_core)
         return res
 
-    for k in range(args.reps):
-        one("cold", lambda: ocp.solve(prob, verify=False), core.solver)
-        new = prob.with_(target=prob.target * (1 + 1e-9 * (k + 1)))
-        one("cold_new", lambda: ocp.solve(new, verify=False), core.solver)
-        ocp.solve(prob, verify=False)
-        one("warm", lambda: ocp.solve(changed, warm_start=True, verify=False),
-            core._warm_solver if core._warm_solver is not None else core.solver)
-        if ipopt is not None:
+    ocp.solve(changed, warm_start=True, verify=False)           # makes the warm solver
+    per = [args.reps // args.rounds + (r < args.reps % args.rounds) for r in range(args.rounds)]
+    k = 0
+    for m in per:
+        for _ in range(m):
+            one("cold", lambda: ocp.solve(prob, verify=False), core.solver)
+        for _ in range(m):
+            k += 1
+            new = prob.with_(target=prob.target * (1 + 1e-9 * k))
+            one("cold_new", lambda: ocp.solve(new, verify=False), core.solver)
+        for _ in range(m):
+            ocp.solve(prob, verify=False)
+            one("warm", lambda: ocp.solve(changed, warm_start=True, verify=False), core._warm_solver)
+        for _ in range(m if ipopt is not None else 0):
             t0 = time.perf_counter()
             ipopt.solve(prob, verify=False)
             ip_wall.append(time.perf_counter() - t0)
-    # the warm solver exists from the first warm solve on: its first row may have read the cold one's stats
-    for key in ("wall", "core", "diff"):
-        rows["warm"][key] = rows["warm"][key][1:]
     med = {case: {f"{key}_ms": 1e3 * statistics.median(v) for key, v in r.items()} for case, r in rows.items()}
-    print(f"== riccati, default problem (N = 100, trapezoidal): medians of {args.reps} solves, round-robin")
+    print(f"== riccati, default problem (N = 100, trapezoidal): medians of {args.reps} solves in {args.rounds} rounds")
     print(f"{'case':10s} {'wall ms':>9s} {'core ms':>9s} {'wall-core us':>13s}")
     for case, m in med.items():
         print(f"{case:10s} {m['wall_ms']:9.3f} {m['core_ms']:9.3f} {1e3 * m['diff_ms']:13.1f}")

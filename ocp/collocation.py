@@ -31,7 +31,7 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
 from . import SOLVERS
-from .problem import ProblemError, StandupProblem, cached, problem_key, relative_angles
+from .problem import ProblemError, StandupProblem, cached, limits_key, relative_angles
 from .result import StandupResult
 from .terms import Points, RewardKL, check_terms
 
@@ -105,16 +105,16 @@ class OCPConfig:
         return np.linspace(0.0, 1.0, self.n_points)
 
 
-#: the content keys (ocp.problem.problem_key) of problems that passed :func:`precheck`; at most 64 kept
+#: the keys (ocp.problem.limits_key: what the checks read) of problems that passed :func:`precheck`; 64 kept
 _PRECHECKED: dict = {}
 
 
 def precheck(problem: StandupProblem) -> None:
     """Refuse problems that provably have no solution, naming the constraint, where and by how much:
     postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
-    the standing ZMP (= centre of mass) outside the sole.  A problem whose content (every field, the
-    arrays' bytes: :func:`ocp.problem.problem_key`) passed before is not checked again."""
-    cached(_PRECHECKED, problem_key(problem), lambda: _precheck(problem) or True)
+    the standing ZMP (= centre of mass) outside the sole.  A problem whose postures, limits and
+    parameters (the arrays' bytes: :func:`ocp.problem.limits_key`) passed before is not checked again."""
+    cached(_PRECHECKED, limits_key(problem), lambda: _precheck(problem) or True)
 
 
 def _precheck(problem: StandupProblem) -> None:

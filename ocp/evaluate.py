@@ -172,8 +172,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     v["zmp"] = _worst("ZMP inside the sole after seat-off", exc * 1e3 - tol, t, "mm",
                       lambda i: f"ZMP {xz[i] * 1e3:+.1f} mm, sole [{lo * 1e3:+.0f}, {hi * 1e3:+.0f}] mm"
                                 + (" (less the margin)" if problem.zmp_margin else ""))
-    bnd = np.concatenate([np.degrees(np.abs(q[0] - problem.q_start)), np.degrees(np.abs(q[-1] - problem.q_end)),
-                          np.degrees(np.abs(qd[0])), np.degrees(np.abs(qd[-1]))])
+    bnd = np.degrees(np.abs(np.concatenate([q[0] - problem.q_start, q[-1] - problem.q_end, qd[0], qd[-1]])))
     v["boundary"] = _worst("start/end postures at rest", np.array([bnd.max() - tol - boundary_tol_deg]), t[[0]],
                            "deg or deg/s",
                            lambda i: "start seated and end standing, both at rest")

@@ -37,7 +37,7 @@ import numpy as np
 from .cache import compiler
 from .collocation import StandupOCP, _call, on_threads
 from .kl import trapezoid_weights
-from .prepared import ProblemCache, ProblemData, ResultEvaluator
+from .prepared import Limits, ProblemCache, ProblemData, ResultEvaluator
 from .problem import ProblemError, StandupProblem
 from .stagewise_hs import (hs_bounds, hs_midpoint_gradient, hs_multipliers, hs_ocp_parts, hs_stage_functions,
                            hs_stage_inputs, hs_stage_vector, point_terms, stage_symbols)
@@ -193,7 +193,7 @@ class FatropOCP:
         self._pool: list = []
         self._warm, self._warm_solver, self._evaluator = None, None, None
         # per problem content: parameters, bounds, riccati's prepared problem, the start (ocp/prepared.py)
-        self._problems = ProblemCache(self._problem_data)
+        self._problems = ProblemCache(self._limits, self._problem_data, self.ocp.parameters)
         self.build_time = time.perf_counter() - t0
 
     def _init_riccati(self, ocp: StandupOCP, options, cache_dir, build: bool):
@@ -304,22 +304,27 @@ class FatropOCP:
             raise ProblemError("FatropOCP: the problem's model or terms differ from the structure this FatropOCP "
                                "was built for")
 
-    def _problem_data(self, problem: StandupProblem, key) -> ProblemData:
-        """What a solve of ``problem`` needs of its numbers (:class:`ocp.prepared.ProblemData`; kept per
-        problem content by :attr:`_problems`); riccati's checks of the bounds run here (its errors)."""
+    def _limits(self, problem: StandupProblem, key) -> Limits:
+        """What a solve of ``problem`` needs of its postures, limits and duration
+        (:class:`ocp.prepared.Limits`, kept per :func:`ocp.problem.limits_key` by :attr:`_problems`);
+        riccati's checks of the bounds run here (its errors)."""
         o = self.ocp
         ob = o._bounds(problem)
-        pv = o.parameters(problem)
         bounds = self._stage_bounds(problem, ob)
-        core = split = None
-        if self.backend == "riccati":
-            pvd = np.r_[pv, problem.duration]
-            core = self.solver.prepare(*bounds, pvd)
-            split = tuple(np.asarray(v) for v in self._split(pvd))
+        core = self.solver.prepare(*bounds) if self.backend == "riccati" else None
 
         def start():
             return self._stage_point(o._unpack(o.initial_guess(problem))[0])
-        return ProblemData(key, problem.duration, pv, ob, bounds, core, split, start)
+        return Limits(key, problem.duration, ob, bounds, core, start)
+
+    def _problem_data(self, limits: Limits, pv) -> ProblemData:
+        """:class:`ocp.prepared.ProblemData` of ``limits`` and the NLP parameters ``pv`` (riccati: split)."""
+        core = split = None
+        if self.backend == "riccati":
+            pvd = np.r_[pv, limits.duration]
+            core = self.solver.prepare_parameters(limits.core, pvd)
+            split = tuple(np.asarray(v) for v in self._split(pvd))
+        return ProblemData(limits, pv, core, split)
 
     def _call(self, solver, x0, data: ProblemData, lam=None):
         if self.backend == "riccati":
@@ -359,10 +364,11 @@ class FatropOCP:
             if kept[0] is data:
                 return kept[1]
             try:
-                if kept[0].key == data.key:
-                    return kept[1]
+                same = kept[0].limits.key == data.limits.key and np.array_equal(kept[0].pv, data.pv)
             except (TypeError, ValueError):        # a key that cannot be compared: evaluate again
-                pass
+                same = False
+            if same:
+                return kept[1]
         return self._evaluate(np.asarray(out["w"], dtype=float), data)
 
     def solve(self, problem: StandupProblem, initial_guess=None) -> dict:
@@ -504,8 +510,11 @@ class FatropOCP:
         """A :class:`ocp.result.StandupResult` of a FatropOCP result, made by StandupOCP's own
         evaluation (constraints on the samples, KL, success = fatrop's and no violation > 1e-6);
         method "ocp_trapezoidal", ``extra["solver"] = "fatrop"``."""
+        return self._to_result(problem, out, self._problems.get(problem), verify)
+
+    def _to_result(self, problem: StandupProblem, out: dict, data: ProblemData, verify: bool):
+        """:meth:`to_result` with ``problem``'s data at hand."""
         o = self.ocp
-        data = self._problems.get(problem)
         sol = self._ocp_point(data, out)
         stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
                  "n_call_nlp_f": -1}
@@ -589,4 +598,5 @@ def _solve_stagewise(ocp: StandupOCP, problem: StandupProblem, backend: str, war
         out = fo.solve_warm(problem)
     else:
         out = fo.solve(problem, initial_guess=initial_guess)
-    return fo.to_result(problem, out, verify=verify)
+    # the data the solve used (out["evaluation"]): no user code ran since, the problem is the one solved
+    return fo._to_result(problem, out, out["evaluation"][0], verify)

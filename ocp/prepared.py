@@ -2,10 +2,11 @@
 and the one CasADi call that evaluates a solution for its :class:`ocp.result.StandupResult`
 (docs/solvers.md, "Python overhead of a solve").
 
-* :class:`ProblemCache`: per problem content (:func:`ocp.problem.problem_key`: every field, the
-  arrays' bytes as they are at the call, so an array changed in place is a new problem), the NLP
-  parameters, StandupOCP's bounds, the stage-wise bounds, riccati's prepared (checked, split)
-  problem and the stage-wise minimum-jerk start: all read-only, shared by calls and threads.
+* :class:`ProblemCache`: per problem content, StandupOCP's bounds, the stage-wise bounds, riccati's
+  checked bounds and the stage-wise minimum-jerk start (per :func:`ocp.problem.limits_key`: the
+  postures, limits, parameters and duration, the arrays' bytes as they are at the call, so an array
+  changed in place is a new problem), and per NLP parameter vector (its bytes: the target, the
+  weights, the terms' numbers) riccati's split of it: all read-only, shared by calls and threads.
 * :class:`ResultEvaluator`: StandupOCP's f and g, its diagnostic function and the model's ZMP and
   inverse dynamics at the points, as one MX Function of (w, p) calling those same Functions (the same
   numbers as calling each of them), evaluated into one numpy buffer (CasADi's ``Function.buffer``:
@@ -17,9 +18,9 @@ import casadi as ca
 import numpy as np
 
 from .evaluate import _mapped
-from .problem import cached, problem_key
+from .problem import cached, limits_key
 
-__all__ = ["ProblemData", "ProblemCache", "ResultEvaluator", "frozen"]
+__all__ = ["Limits", "ProblemData", "ProblemCache", "ResultEvaluator", "frozen"]
 
 
 def frozen(a) -> np.ndarray:
@@ -29,43 +30,68 @@ def frozen(a) -> np.ndarray:
     return out
 
 
-class ProblemData:
-    """One problem's numbers as a stage-wise solve takes them (:meth:`ProblemCache.get`): ``key``
-    (its content key), ``duration``, ``pv`` (StandupOCP.parameters), ``pvd`` (those and the duration:
-    the stage-wise NLP's parameters), ``ocp_bounds`` (StandupOCP._bounds), ``bounds`` (the stage-wise
-    lbx, ubx, lbg, ubg), ``core`` (riccati's :class:`ocp.riccati.Prepared`, None for fatrop),
-    ``split`` ((PK, pg) of riccati's split, None for fatrop); :meth:`start` the minimum-jerk start."""
+class Limits:
+    """What a stage-wise solve takes of a problem's postures, limits and duration (kept per
+    :func:`ocp.problem.limits_key`): ``key``, ``duration``, ``ocp_bounds`` (StandupOCP._bounds),
+    ``bounds`` (the stage-wise lbx, ubx, lbg, ubg), ``core`` (riccati's :class:`ocp.riccati.Prepared`
+    of these bounds, checked; None for fatrop), :meth:`start` the minimum-jerk start; ``by_p``: the
+    :class:`ProblemData` made from them, per NLP parameter vector."""
 
-    __slots__ = ("key", "duration", "pv", "pvd", "ocp_bounds", "bounds", "core", "split", "_start", "_make_start")
+    __slots__ = ("key", "duration", "ocp_bounds", "bounds", "core", "by_p", "_start", "_make_start")
 
-    def __init__(self, key, duration, pv, ocp_bounds, bounds, core, split, make_start):
+    def __init__(self, key, duration, ocp_bounds, bounds, core, make_start):
         self.key, self.duration = key, float(duration)
-        self.pv = frozen(pv)
-        self.pvd = frozen(np.r_[pv, duration])
         self.ocp_bounds = tuple(frozen(a) for a in ocp_bounds)
         self.bounds = tuple(frozen(a) for a in bounds)
-        self.core, self.split = core, split
+        self.core, self.by_p = core, {}
         self._start, self._make_start = None, make_start
 
     def start(self) -> np.ndarray:
         """The stage-wise minimum-jerk starting point (read-only; made on first use: two threads may
-        both make it, the same numbers)."""
+        both make it, the same numbers).  It depends on the postures and the duration only (FatropOCP's
+        structures are never lifted: a lifted start would need the parameters too)."""
         if self._start is None:
             self._start = frozen(self._make_start())
         return self._start
 
 
-class ProblemCache:
-    """``make(problem, key) -> ProblemData`` once per problem content; at most ``size`` kept (all
-    dropped when full: a sweep over many problems does not grow it).  A problem with an unhashable
-    field is made afresh at every call (:func:`ocp.problem.cached`)."""
+class ProblemData:
+    """One problem's numbers as a stage-wise solve takes them (:meth:`ProblemCache.get`): ``limits``
+    (:class:`Limits`), ``duration``, ``ocp_bounds``, ``bounds`` (its), ``pv`` (StandupOCP.parameters),
+    ``pvd`` (those and the duration: the stage-wise NLP's parameters), ``core`` (riccati's prepared
+    problem: the limits' checked bounds with these parameters split; None for fatrop), ``split`` ((PK,
+    pg) of riccati's split, None for fatrop); :meth:`start` the limits' start."""
 
-    def __init__(self, make, size: int = 16):
-        self._make, self._size, self._kept = make, size, {}
+    __slots__ = ("limits", "duration", "ocp_bounds", "bounds", "pv", "pvd", "core", "split")
+
+    def __init__(self, limits: Limits, pv, core, split):
+        self.limits, self.duration = limits, limits.duration
+        self.ocp_bounds, self.bounds = limits.ocp_bounds, limits.bounds
+        self.pv = frozen(pv)
+        self.pvd = frozen(np.r_[pv, limits.duration])
+        self.core, self.split = core, split
+
+    def start(self) -> np.ndarray:
+        return self.limits.start()
+
+
+class ProblemCache:
+    """A problem's :class:`ProblemData`, made once per content: ``make_limits(problem, key) -> Limits``
+    once per :func:`ocp.problem.limits_key` (a new target reuses the bounds, the checks and the
+    start), ``make_data(limits, pv) -> ProblemData`` once per parameter vector ``pv`` (its bytes)
+    of those limits; ``parameters(problem)``: the NLP parameters (computed at every call: 10 us).
+    At most ``size`` of each kept (all dropped when full: a sweep does not grow it); a problem with
+    an unhashable field is made afresh at every call (:func:`ocp.problem.cached`)."""
+
+    def __init__(self, make_limits, make_data, parameters, size: int = 16):
+        self._make_limits, self._make_data, self._parameters = make_limits, make_data, parameters
+        self._size, self._kept = size, {}
 
     def get(self, problem) -> ProblemData:
-        key = problem_key(problem)
-        return cached(self._kept, key, lambda: self._make(problem, key), self._size)
+        key = limits_key(problem)
+        limits = cached(self._kept, key, lambda: self._make_limits(problem, key), self._size)
+        pv = np.asarray(self._parameters(problem), dtype=float)
+        return cached(limits.by_p, pv.tobytes(), lambda: self._make_data(limits, pv), self._size)
 
     def __len__(self) -> int:
         return len(self._kept)

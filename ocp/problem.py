@@ -12,7 +12,7 @@ import numpy as np
 from derive import Model
 from .reward import RewardWeights
 
-__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "problem_key"]
+__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "limits_key", "cached"]
 
 
 class ProblemError(ValueError):
@@ -160,21 +160,20 @@ class StandupProblem:
         return float(self.model.gravity(self.params))
 
 
-#: StandupProblem's array fields (mutable in place although the dataclass is frozen)
-_ARRAYS = ("q_start", "q_end", "params", "u_max", "theta_limits", "target_s", "target")
+#: the array fields the bounds, the prechecks and the starting point read (mutable in place although
+#: the dataclass is frozen)
+_LIMIT_ARRAYS = ("q_start", "q_end", "params", "u_max", "theta_limits")
 
 
-def problem_key(problem: StandupProblem):
-    """A key of ``problem``'s whole content, equal for two problems exactly when every field is: the
-    arrays' bytes (as they are now: an array changed in place gives another key), the other fields
-    themselves (compared by equality, not by a hash of them).  What the solvers' per-problem caches
-    (bounds, parameters, starting point, the prechecks) are keyed by (:func:`cached`).  ~3 us."""
-    arrays = []
-    for name in _ARRAYS:
-        a = getattr(problem, name)
-        arrays.append(None if a is None else (a.shape, a.dtype.str, a.tobytes()))
-    return (problem.model, tuple(arrays), problem.support, problem.seat_off, problem.duration, problem.weights,
-            problem.zmp_margin, problem.torque_margin, problem.objective, problem.constraints)
+def limits_key(problem: StandupProblem):
+    """A key of what ``problem``'s bounds, prechecks and starting point depend on: every field but the
+    target profile, the reward weights, the objective terms and the name (those reach a solve only
+    through the NLP parameters, ``StandupOCP.parameters``, which callers key by their bytes).  The
+    arrays by their bytes as they are now (an array changed in place gives another key), the other
+    fields themselves (compared by equality, not by a hash of them); for :func:`cached`.  ~3 us."""
+    arrays = tuple((a.shape, a.tobytes()) for a in (getattr(problem, name) for name in _LIMIT_ARRAYS))
+    return (problem.model, arrays, problem.support, problem.seat_off, problem.duration, problem.zmp_margin,
+            problem.torque_margin, problem.constraints)
 
 
 def cached(kept: dict, key, make, size: int = 64):

@@ -207,6 +207,17 @@ class RiccatiSolver:
         checks, the split of ``p`` and the copies.  The same errors as a call with those arrays."""
         return Prepared(self._problem(lbx, ubx, lbg, ubg, p), self._shape())
 
+    def prepare_parameters(self, prepared: "Prepared", p) -> "Prepared":
+        """``prepared``'s bounds (checked when it was made) with the NLP parameters ``p`` split: a new
+        :class:`Prepared` sharing the bounds' arrays (a new target without the bounds' checks again)."""
+        prepared = self._prepared(prepared, None, None, None, None, None)
+        return Prepared(self._split_p(p), self._shape(), bounds_of=prepared)
+
+    def _split_p(self, p) -> tuple:
+        """(PK column-major, pg) of the parameter vector ``p`` (the split Function)."""
+        PK, pg = self._split(_vector_or(p, self._split.size1_in(0), 0.0, "p"))
+        return np.asarray(PK, dtype=float).reshape(-1, order="F"), np.asarray(pg, dtype=float).ravel()
+
     def _shape(self) -> tuple:
         return (self.N, self.nx, self.nu, self.ng, self.npk, self.npg)
 
@@ -234,9 +245,8 @@ class RiccatiSolver:
         pr = self._path_rows
         lbp, ubp = lg[pr], ug[pr]
         self._check_bounds(lbz, ubz, lbp, ubp)
-        PK, pg = self._split(_vector_or(p, self._split.size1_in(0), 0.0, "p"))
-        PK = np.asarray(PK, dtype=float).reshape(-1, order="F")
-        return [np.ascontiguousarray(a, dtype=float) for a in (PK, np.asarray(pg, dtype=float).ravel(), lbz, ubz, lbp, ubp)]
+        PK, pg = self._split_p(p)
+        return [np.ascontiguousarray(a, dtype=float) for a in (PK, pg, lbz, ubz, lbp, ubp)]
 
     def _start(self, x0, lam_x0, lam_g0):
         """(z, lam, y, lam_z) of a starting point: the multipliers when warm and given, else zeros."""
@@ -339,16 +349,20 @@ class RiccatiSolver:
 class Prepared:
     """One problem's arrays as the C core takes them (:meth:`RiccatiSolver.prepare`): ``arrays`` (PK,
     pg, lbz, ubz, lbp, ubp; read-only, so a prepared problem never changes), their ``pointers`` and
-    the solver dimensions ``shape`` they were made for.  Shared by any number of calls and threads."""
+    the solver dimensions ``shape`` they were made for.  Shared by any number of calls and threads.
+    ``bounds_of``: another Prepared whose bounds these share (then ``arrays`` is (PK, pg) alone)."""
 
     __slots__ = ("arrays", "pointers", "shape")
 
-    def __init__(self, arrays, shape: tuple):
+    def __init__(self, arrays, shape: tuple, bounds_of: "Prepared | None" = None):
         arrays = tuple(np.array(a, dtype=float, order="C") for a in arrays)    # own copies, then frozen
         for a in arrays:
             a.setflags(write=False)
+        pointers = tuple(_ptr(a) for a in arrays)
+        if bounds_of is not None:
+            arrays, pointers = arrays + bounds_of.arrays[2:], pointers + bounds_of.pointers[2:]
         self.arrays, self.shape = arrays, tuple(shape)
-        self.pointers = tuple(_ptr(a) for a in arrays)
+        self.pointers = pointers
 
 
 #: each option's check: (test, what it must be)

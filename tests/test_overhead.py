@@ -113,16 +113,25 @@ def test_an_array_changed_in_place_is_not_served_stale(ric, problem):
     _same(_fields(ric.solve(prob, verify=False)), _fields(after))
 
 
-def test_problem_key_is_the_content(problem):
-    from ocp.problem import problem_key
+def test_limits_key_is_the_content(ric, problem):
+    """limits_key: equal for equal content, another for any posture, limit, margin, duration (one ulp
+    in place too); the target and the objective reach a solve through the NLP parameters instead,
+    keyed by their bytes: a new term weight under the same limits gets its own answer."""
+    from ocp.problem import limits_key
     from ocp.terms import RewardKL
     a, b = _copy(problem), _copy(problem)
-    assert problem_key(a) == problem_key(b) and a is not b
-    for changed in (a.with_(duration=3.1), a.with_(seat_off=0.3), a.with_(zmp_margin=0.01),
-                    a.with_(objective=(RewardKL(weight=2.0),)), a.with_(support=(a.support[0], a.support[1] + 1e-9))):
-        assert problem_key(changed) != problem_key(a)
+    assert limits_key(a) == limits_key(b) and a is not b
+    for changed in (a.with_(duration=3.1), a.with_(seat_off=0.3), a.with_(zmp_margin=0.01), a.with_(torque_margin=0.9),
+                    a.with_(support=(a.support[0], a.support[1] + 1e-9)), a.with_(params=a.params * 1.01)):
+        assert limits_key(changed) != limits_key(a)
+    assert limits_key(a.with_(target=a.target * 1.1)) == limits_key(a)
     b.theta_limits[0, 0] = np.nextafter(b.theta_limits[0, 0], -np.inf)      # one ulp, in place
-    assert problem_key(a) != problem_key(b)
+    assert limits_key(a) != limits_key(b)
+    ric.solve(a, verify=False)
+    heavier = a.with_(objective=(RewardKL(weight=2.0),))
+    res = ric.solve(heavier, verify=False)
+    _same(_fields(res), _fields(_fresh(heavier)))
+    assert res.objective != ric.solve(a, verify=False).objective
 
 
 def test_result_evaluator_is_the_separate_functions(ric, problem):
