@@ -2,7 +2,7 @@
 less the C core's own (its stats' ``t_total``), issue 15's "1000x faster than DE" (docs/solvers.md,
 "Python overhead of a solve").
 
-    .venv/bin/python bench/bench_overhead.py [--reps 60] [--ipopt] [--out bench/out/bench_overhead.json]
+    .venv/bin/python bench/bench_overhead.py [--reps 60] [--others] [--out bench/out/bench_overhead.json]
 
 Default problem (built-in cohort target), N = 100, trapezoidal, ``OCPConfig(solver="riccati")``
 (the NLP compiled: the default).  The cases take turns in ``--rounds`` rounds of ``reps / rounds``
@@ -14,7 +14,8 @@ solves does); per solve the difference wall - t_total, then medians over ``--rep
 * ``cold_new``: a new problem every solve (its target scaled by 1 + 1e-9 k: a miss in every
   cache, the first solve of a problem);
 * ``warm``: a re-solve from the last solution (``warm_start=True``) of a changed target;
-* ``--ipopt``: Ipopt's cold solve of the same problem (wall only), to show it is not slower.
+* ``--others``: Ipopt's and fatrop's cold solves of the same problem (wall only), to show they are
+  not slower.
 
 Runs on any checkout with ``ocp.fatrop.fatrop_for`` (before/after: run it in two clones).
 """
@@ -45,7 +46,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--reps", type=int, default=60)
     ap.add_argument("--rounds", type=int, default=4)
-    ap.add_argument("--ipopt", action="store_true", help="also time Ipopt's cold solve")
+    ap.add_argument("--others", action="store_true", help="also time Ipopt's and fatrop's cold solves")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_overhead.json")
     args = ap.parse_args(argv)
     if args.reps < 30:
@@ -58,11 +59,12 @@ def main(argv=None):
     ocp = StandupOCP.for_problem(prob, OCPConfig(solver="riccati"))
     first = ocp.solve(prob, verify=False)                      # builds (or loads) the libraries
     core = fatrop_for(ocp, prob, "riccati")
-    ipopt = StandupOCP.for_problem(prob, OCPConfig()) if args.ipopt else None
-    if ipopt is not None:
-        ipopt.solve(prob, verify=False)
+    others = {name: StandupOCP.for_problem(prob, OCPConfig(solver=name)) for name in ("ipopt", "fatrop")} \
+        if args.others else {}
+    for o in others.values():
+        o.solve(prob, verify=False)
     rows = {k: {"wall": [], "core": [], "diff": []} for k in ("cold", "cold_new", "warm")}
-    ip_wall = []
+    other_wall = {name: [] for name in others}
 
     def one(case, fn, solver):
         t0 = time.perf_counter()
@@ -88,10 +90,11 @@ def main(argv=None):
         for _ in range(m):
             ocp.solve(prob, verify=False)
             one("warm", lambda: ocp.solve(changed, warm_start=True, verify=False), core._warm_solver)
-        for _ in range(m if ipopt is not None else 0):
-            t0 = time.perf_counter()
-            ipopt.solve(prob, verify=False)
-            ip_wall.append(time.perf_counter() - t0)
+        for name, o in others.items():
+            for _ in range(m):
+                t0 = time.perf_counter()
+                o.solve(prob, verify=False)
+                other_wall[name].append(time.perf_counter() - t0)
     med = {case: {f"{key}_ms": 1e3 * statistics.median(v) for key, v in r.items()} for case, r in rows.items()}
     print(f"== riccati, default problem (N = 100, trapezoidal): medians of {args.reps} solves in {args.rounds} rounds")
     print(f"{'case':10s} {'wall ms':>9s} {'core ms':>9s} {'wall-core us':>13s}")
@@ -103,9 +106,9 @@ def main(argv=None):
           f"{med['cold']['diff_ms'] / med['cold']['wall_ms']:.1%}; KL {first.kl:.12g}, {first.nit} iterations")
     out = {"reps": args.reps, "medians": med, "kl": first.kl, "iterations": first.nit, "target_us": TARGET_US,
            "cold_target_met": ok}
-    if ip_wall:
-        out["ipopt_cold_wall_ms"] = 1e3 * statistics.median(ip_wall)
-        print(f"ipopt cold wall {out['ipopt_cold_wall_ms']:.2f} ms (median)")
+    for name, walls in other_wall.items():
+        out[f"{name}_cold_wall_ms"] = 1e3 * statistics.median(walls)
+        print(f"{name} cold wall {out[f'{name}_cold_wall_ms']:.2f} ms (median)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(args.out, json.dumps(out, indent=1))
     print(f"written {args.out}")
