@@ -12,7 +12,8 @@ import numpy as np
 from derive import Model
 from .reward import RewardWeights
 
-__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "limits_key", "cached"]
+__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "limits_key",
+           "cached"]
 
 
 class ProblemError(ValueError):
