@@ -12,7 +12,8 @@ import numpy as np
 from derive import Model
 from .reward import RewardWeights
 
-__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError"]
+__all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "limits_key",
+           "cached"]
 
 
 class ProblemError(ValueError):
@@ -158,6 +159,37 @@ class StandupProblem:
     @property
     def gravity(self) -> float:
         return float(self.model.gravity(self.params))
+
+
+#: the array fields the bounds, the prechecks and the starting point read (mutable in place although
+#: the dataclass is frozen)
+_LIMIT_ARRAYS = ("q_start", "q_end", "params", "u_max", "theta_limits")
+
+
+def limits_key(problem: StandupProblem):
+    """A key of what ``problem``'s bounds, prechecks and starting point depend on: every field but the
+    target profile, the reward weights, the objective terms and the name (those reach a solve only
+    through the NLP parameters, ``StandupOCP.parameters``, which callers key by their bytes).  The
+    arrays by their bytes as they are now (an array changed in place gives another key), the other
+    fields themselves (compared by equality, not by a hash of them); for :func:`cached`.  ~3 us."""
+    arrays = tuple((a.shape, a.tobytes()) for a in (getattr(problem, name) for name in _LIMIT_ARRAYS))
+    return (problem.model, arrays, problem.support, problem.seat_off, problem.duration, problem.zmp_margin,
+            problem.torque_margin, problem.constraints)
+
+
+def cached(kept: dict, key, make, size: int = 64):
+    """``kept[key]``, else ``make()`` kept under ``key`` (all dropped when ``size`` are kept); a key
+    that cannot be a dictionary key (a term holding something unhashable) is made afresh every time."""
+    try:
+        value = kept.get(key)
+    except TypeError:
+        return make()
+    if value is None:
+        value = make()
+        if len(kept) >= size:
+            kept.clear()
+        kept[key] = value
+    return value
 
 
 def hoap3_problem(target_s, target, robot=None, params=None, q_start=None, q_end=None, torque: str = "peak",
