@@ -351,8 +351,11 @@ class FatropOCP:
         w = o._pack(self._ocp_parts(z, data.duration), data.duration)
         ev = self._evaluate(w, data)
         kl = float(ev["diag"][0][0, 0])
+        # evaluations of the objective, as Ipopt's n_call_nlp_f counts them: riccati's own counts (the
+        # full evaluations and the line search's trials); fatrop through CasADi: its stats', else -1
+        nfev = int(st["n_eval"] + st["n_eval_fg"]) if "n_eval" in st else int(st.get("n_call_nlp_f", -1))
         return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
-                "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
+                "nfev": nfev, "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
                 "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]},
                 "evaluation": (data, ev)}
 
@@ -416,6 +419,19 @@ class FatropOCP:
             self._warm = out["stage_point"]
         return out
 
+    def _fits(self, sp) -> bool:
+        """``sp`` is a stage-wise point of this backend's layout ({"x", "lam_x", "lam_g", "backend"}, as a
+        stage-wise result's ``extra["w"]["stage_point"]``): finite numbers of this solver's sizes."""
+        if not isinstance(sp, dict) or sp.get("backend") != self.backend:
+            return False
+        nw = self._N * (3 * self._n + self._nu) + 3 * self._n
+        nr = self._N * (3 * self._n + self._ng) + self._ng
+        try:
+            parts = [np.asarray(sp[k], dtype=float).ravel() for k in ("x", "lam_x", "lam_g")]
+        except (KeyError, TypeError, ValueError):
+            return False
+        return ([a.size for a in parts] == [nw, nw, nr]) and all(bool(np.all(np.isfinite(a))) for a in parts)
+
     def _worker_solver(self, i: int):
         """Worker ``i``'s own solver instance (0: :attr:`solver`), built on first use in the caller's thread."""
         if i == 0:
@@ -459,8 +475,11 @@ class FatropOCP:
             if r["success"] and (not outs[best_k]["success"] or r["kl"] < outs[best_k]["kl"]):
                 best_k = k
         best = dict(outs[best_k])
-        best["multistart"] = [{"start": k, "success": r["success"], "kl": r["kl"], "iterations": r["iterations"],
-                               "wall_time_s": r["wall_time"]} for k, r in enumerate(outs)]
+        n = o.model.n                                   # the entries StandupOCP.solve_multistart gives
+        best["multistart"] = [{"start": k, "bump_deg": [0.0] * n if b is None else np.degrees(b).tolist(),
+                               "success": r["success"], "kl": r["kl"], "objective": r["objective"],
+                               "iterations": r["iterations"], "wall_time_s": r["wall_time"]}
+                              for k, (r, b) in enumerate(zip(outs, bumps))]
         best["multistart_best_start"], best["multistart_workers"] = best_k, workers
         best["wall_time"] = time.perf_counter() - t0
         if best["success"]:
@@ -517,10 +536,13 @@ class FatropOCP:
         o = self.ocp
         sol = self._ocp_point(data, out)
         stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
-                 "n_call_nlp_f": -1}
+                 "n_call_nlp_f": out.get("nfev", -1)}
         res = o._result(problem, sol, stats, out["wall_time"], data.ocp_bounds, data.pv,
                         evaluation=self._evaluation(data, out))
         res.extra.update({"solver": self.backend, "build_time_s": self.build_time, "library": self.library_note})
+        # the stage-wise primal-dual point beside the OCP's (a warm start from this result's extra["w"] then
+        # starts riccati from its own multipliers; Ipopt reads x, lam_x and lam_g only)
+        res.extra["w"]["stage_point"] = {**out["stage_point"], "backend": self.backend}
         for key in ("multistart", "multistart_best_start", "multistart_workers"):
             if key in out:
                 res.extra[key] = out[key]
@@ -592,8 +614,12 @@ def _solve_stagewise(ocp: StandupOCP, problem: StandupProblem, backend: str, war
     if multistart:
         out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)
     elif isinstance(warm_start, dict):
-        parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
-        out = fo.solve_warm(problem, {"x": fo._stage_point(parts)})
+        sp = warm_start.get("stage_point")
+        if fo._fits(sp):          # a stage-wise result's own point (riccati: with its multipliers)
+            out = fo.solve_warm(problem, sp)
+        else:                     # another solver's (Ipopt's): its primal point
+            parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
+            out = fo.solve_warm(problem, {"x": fo._stage_point(parts)})
     elif warm_start:
         out = fo.solve_warm(problem)
     else:

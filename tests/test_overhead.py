@@ -75,10 +75,11 @@ def test_a_changed_problem_gets_its_own_answer(ric, problem):
     # the uncached evaluation: StandupOCP._result from its own bounds and parameters, _diag, the model's maps
     sol = fo.to_ocp_point(changed, dict(out, evaluation=None))
     stats = {"success": out["success"], "return_status": str(out["status"]), "iter_count": out["iterations"],
-             "n_call_nlp_f": -1}
+             "n_call_nlp_f": out["nfev"]}
     plain = ric._result(changed, sol, stats, out["wall_time"], ric._bounds(changed), ric.parameters(changed))
     cached = fo.to_result(changed, out, verify=False)
     plain.extra.update({"solver": "riccati", "build_time_s": fo.build_time, "library": fo.library_note})
+    plain.extra["w"]["stage_point"] = {**out["stage_point"], "backend": "riccati"}
     _same(_fields(cached), _fields(plain))
     # the solution of `changed` evaluated against `problem`: not `changed`'s evaluation of it
     other = fo.to_result(problem, out, verify=False)

@@ -327,6 +327,38 @@ def test_warm_re_solve_takes_the_multipliers(ocps, default_problem):
     assert warm_it <= cold["iterations"] // 2, (warm_it, cold["iterations"])
 
 
+def test_a_results_dict_warm_starts_from_its_multipliers(ocps, default_problem):
+    """``warm_start=result.extra["w"]``: a riccati result's dict carries its stage-wise primal-dual point,
+    so riccati re-solves from it as from its own last solution (the warm options, the multipliers);
+    Ipopt reads the OCP's point in it; an Ipopt result's dict gives riccati its primal point only."""
+    ipopt, ric = ocps
+    first = ric.solve(default_problem, verify=False)
+    assert first.extra["w"]["stage_point"]["backend"] == "riccati"
+    new = default_problem.with_(target=np.clip(default_problem.target * 1.05, 1e-3, 1))
+    cold = ric.solve(new, verify=False)
+    warm = ric.solve(new, warm_start=first.extra["w"], verify=False)
+    assert warm.success and abs(warm.kl - cold.kl) < 1e-6
+    assert warm.nit <= cold.nit // 2, (warm.nit, cold.nit)
+    by_ipopt = ipopt.solve(new, warm_start=first.extra["w"], verify=False)
+    assert by_ipopt.success and abs(by_ipopt.kl - cold.kl) < 1e-6
+    from_ipopt = ric.solve(new, warm_start=ipopt.solve(default_problem, verify=False).extra["w"], verify=False)
+    assert from_ipopt.success and abs(from_ipopt.kl - cold.kl) < 1e-6
+    # a stage point of another layout (a tampered or foreign dict) is not taken: the primal point is
+    bad = dict(first.extra["w"], stage_point=dict(first.extra["w"]["stage_point"], lam_g=np.zeros(3)))
+    assert ric.solve(new, warm_start=bad, verify=False).success
+
+
+def test_results_count_evaluations_and_multistart_entries_match_ipopts(ocps, default_problem):
+    ipopt, ric = ocps
+    r = ric.solve(default_problem, verify=False)
+    assert r.nfev > r.nit > 0                      # full evaluations and line-search trials
+    a = ipopt.solve_multistart(default_problem, 3, verify=False).extra["multistart"]
+    b = ric.solve_multistart(default_problem, 3, verify=False).extra["multistart"]
+    assert [sorted(e) for e in a] == [sorted(e) for e in b]
+    assert [e["bump_deg"] for e in a] == [e["bump_deg"] for e in b]
+    assert b[0]["bump_deg"] == [0.0] * default_problem.model.n
+
+
 def test_multistart_threads_equal_serial(ocps, default_problem):
     _, ric = ocps
     one = ric.solve_multistart(default_problem, 4, workers=1, verify=False)
