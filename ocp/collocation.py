@@ -18,9 +18,7 @@ model parameters are NLP parameters, postures and limits are bounds: all change 
 from __future__ import annotations
 
 import os
-import queue
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -31,8 +29,10 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
 from . import SOLVERS
-from .problem import ProblemError, StandupProblem, cached, limits_key, relative_angles
+from .precheck import precheck
+from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
+from .threads import _call, on_threads
 from .terms import Points, RewardKL, check_terms
 
 __all__ = ["OCPConfig", "StandupOCP", "precheck", "interpolate_solution"]
@@ -103,84 +103,6 @@ class OCPConfig:
 
     def point_s(self) -> np.ndarray:
         return np.linspace(0.0, 1.0, self.n_points)
-
-
-#: the keys (ocp.problem.limits_key: what the checks read) of problems that passed :func:`precheck`; 64 kept
-_PRECHECKED: dict = {}
-
-
-def precheck(problem: StandupProblem) -> None:
-    """Refuse problems that provably have no solution, naming the constraint, where and by how much:
-    postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
-    the standing ZMP (= centre of mass) outside the sole.  A problem whose postures, limits and
-    parameters (the arrays' bytes: :func:`ocp.problem.limits_key`) passed before is not checked again."""
-    cached(_PRECHECKED, limits_key(problem), lambda: _precheck(problem) or True)
-
-
-def _precheck(problem: StandupProblem) -> None:
-    model = problem.model
-    f = model.functions
-    names = model.joint_names
-    lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
-    z3 = np.zeros(model.n)
-    for label, q in (("seated (start)", problem.q_start), ("standing (end)", problem.q_end)):
-        th = relative_angles(q)
-        for j in range(model.n):
-            if not lo[j] <= th[j] <= hi[j]:
-                side = lo[j] - th[j] if th[j] < lo[j] else th[j] - hi[j]
-                raise ProblemError(f"infeasible: {label} posture violates the {names[j]} joint limit by "
-                                   f"{np.degrees(side):.2f} deg ({np.degrees(th[j]):+.2f} deg, range "
-                                   f"[{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg)")
-        u = np.asarray(f["id"](q, z3, z3, problem.params)[1]).ravel()
-        umax = problem.u_max_planned
-        for j in range(model.n):
-            if abs(u[j]) > umax[j]:
-                raise ProblemError(f"infeasible: holding the {label} posture at rest needs {names[j]} torque "
-                                   f"|u| = {abs(u[j]):.3f} N m, above its limit {umax[j]:.3f} N m by "
-                                   f"{abs(u[j]) - umax[j]:.3f} N m")
-        xz = float(f["zmp"](q, z3, z3, problem.params)[0])
-        need = label.startswith("standing") or problem.seat_off == 0.0
-        zlo, zhi = problem.support_planned
-        if need and not zlo <= xz <= zhi:
-            side = zlo - xz if xz < zlo else xz - zhi
-            raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
-                               f"{xz * 1e3:+.1f} mm, outside the sole [{zlo * 1e3:+.1f}, "
-                               f"{zhi * 1e3:+.1f}] mm (less the margin) by {side * 1e3:.1f} mm")
-
-
-def _call(solver, kw: dict):
-    """One solver call: (its outputs as flat arrays, a copy of its stats, wall time [s])."""
-    t0 = time.perf_counter()
-    sol = solver(**kw)
-    wall = time.perf_counter() - t0
-    return {k: np.asarray(v).ravel() for k, v in sol.items()}, dict(solver.stats()), wall
-
-
-def on_threads(call, items: list, solvers: list) -> list:
-    """``call(solver, item)`` for every item, on one thread per solver (each thread calls only its own
-    solver instance: CasADi releases the GIL inside a solver call); results in the items' order.  One
-    solver: in this thread."""
-    out = [None] * len(items)
-    if len(solvers) <= 1:
-        for k, item in enumerate(items):
-            out[k] = call(solvers[0], item)
-        return out
-    jobs = queue.SimpleQueue()
-    for k in range(len(items)):
-        jobs.put(k)
-
-    def work(solver):
-        while True:
-            try:
-                k = jobs.get_nowait()
-            except queue.Empty:
-                return
-            out[k] = call(solver, items[k])
-
-    with ThreadPoolExecutor(max_workers=len(solvers)) as ex:
-        for f in [ex.submit(work, sv) for sv in solvers]:
-            f.result()
-    return out
 
 
 class StandupOCP:
@@ -528,6 +450,31 @@ class StandupOCP:
             off += n
         return parts, float(w[off])
 
+    def _point(self, x, what: str) -> np.ndarray:
+        """``x`` as this OCP's packed decision vector (ValueError naming ``what`` when it is not one)."""
+        if x is None:
+            raise ValueError(f"{what} is missing (a result's extra['w'] has x, lam_x and lam_g)")
+        try:
+            a = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what} is not a vector of numbers ({type(x).__name__})") from None
+        if a.shape != (self._nw,):
+            raise ValueError(f"{what} has {a.size} entries; this OCP has {self._nw} decision variables")
+        return a
+
+    def _warm_point(self, warm: dict) -> dict:
+        """A warm start dict (a result's ``extra["w"]``) checked: x, lam_x and lam_g of this OCP's sizes,
+        finite (ValueError naming the key)."""
+        out = dict(warm, x=self._point(warm.get("x"), 'warm_start["x"]'))
+        for key, n in (("lam_x", self._nw), ("lam_g", self._nlp["g"].numel())):
+            if warm.get(key) is None:
+                raise ValueError(f'warm_start["{key}"] is missing (a result\'s extra["w"] has x, lam_x and lam_g)')
+            v = np.asarray(warm[key], dtype=float).ravel()
+            if v.size != n or not np.all(np.isfinite(v)):
+                raise ValueError(f'warm_start["{key}"]: need {n} finite numbers (a result\'s extra["w"]), got '
+                                 f'{v.size}{"" if np.all(np.isfinite(v)) else " with NaN or inf"}')
+        return out
+
     def initial_guess(self, problem: StandupProblem, bump=None) -> np.ndarray:
         """Minimum-jerk motion between the postures over the problem's duration; ``bump`` (N,) [rad]
         adds b_j sin^2(pi s) to each relative joint angle (zero value and slope at both ends, with
@@ -725,7 +672,7 @@ class StandupOCP:
         pv = self.parameters(problem)
         warm = None
         if isinstance(warm_start, dict):
-            warm = warm_start
+            warm = self._warm_point(warm_start)
         elif warm_start is True and self._warm is not None:
             warm = self._warm
         if warm is not None:
@@ -741,9 +688,7 @@ class StandupOCP:
             sol, stats, _ = _call(self._warm_solver, dict(x0=warm["x"], lam_x0=warm["lam_x"], lam_g0=warm["lam_g"],
                                                           lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         else:
-            x0 = self.initial_guess(problem) if initial_guess is None else np.asarray(initial_guess, dtype=float)
-            if x0.shape != (self._nw,):
-                raise ValueError(f"initial_guess has {x0.size} entries; this OCP has {self._nw} decision variables")
+            x0 = self.initial_guess(problem) if initial_guess is None else self._point(initial_guess, "initial_guess")
             sol, stats, _ = _call(self.solver, dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         res = self._result(problem, sol, stats, time.perf_counter() - t0, bounds, pv)
         if res.success:

@@ -35,7 +35,8 @@ import casadi as ca
 import numpy as np
 
 from .cache import compiler
-from .collocation import StandupOCP, _call, on_threads
+from .collocation import StandupOCP
+from .threads import _call, on_threads
 from .kl import trapezoid_weights
 from .prepared import Limits, ProblemCache, ProblemData, ResultEvaluator
 from .problem import ProblemError, StandupProblem
@@ -386,7 +387,7 @@ class FatropOCP:
         if initial_guess is None:
             x0 = data.start()
         else:
-            x0 = self._stage_point(self.ocp._unpack(np.asarray(initial_guess, dtype=float))[0])
+            x0 = self._stage_point(self.ocp._unpack(self.ocp._point(initial_guess, "initial_guess"))[0])
         sol, st, _ = self._call(self.solver, x0, data)
         out = self._out(data, sol, st, time.perf_counter() - t0)
         if out["success"]:
@@ -614,11 +615,12 @@ def _solve_stagewise(ocp: StandupOCP, problem: StandupProblem, backend: str, war
     if multistart:
         out = fo.solve_multistart(problem, starts=multistart, amplitude_deg=amplitude_deg, workers=workers, seed=seed)
     elif isinstance(warm_start, dict):
+        warm_start = ocp._warm_point(warm_start)
         sp = warm_start.get("stage_point")
         if fo._fits(sp):          # a stage-wise result's own point (riccati: with its multipliers)
             out = fo.solve_warm(problem, sp)
         else:                     # another solver's (Ipopt's): its primal point
-            parts, _ = ocp._unpack(np.asarray(warm_start["x"], dtype=float))
+            parts, _ = ocp._unpack(warm_start["x"])
             out = fo.solve_warm(problem, {"x": fo._stage_point(parts)})
     elif warm_start:
         out = fo.solve_warm(problem)

@@ -26,7 +26,7 @@ rule on the nodes; Hermite-Simpson: Simpson's rule on node, midpoint, node).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import casadi as ca

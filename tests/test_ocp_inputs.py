@@ -36,3 +36,42 @@ def test_ocp_settings_out_of_range_are_named(kw, message):
     with pytest.raises(ValueError, match=message):
         OCPConfig(**kw)
     OCPConfig()                                  # the defaults pass
+
+
+@pytest.fixture(scope="module")
+def solved():
+    """A small problem solved once by each solver (N = 10): the OCP and a result."""
+    from humans import build_cohort
+    from ocp.collocation import StandupOCP
+    tg = build_cohort().target
+    prob = hoap3_problem(tg.s, tg.mean)
+    out = {}
+    for solver in ("ipopt", "riccati"):
+        o = StandupOCP.for_problem(prob, OCPConfig(n_intervals=10, solver=solver))
+        out[solver] = (o, prob, o.solve(prob, verify=False))
+    return out
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "riccati"])
+@pytest.mark.parametrize("change,message", [
+    (lambda w: {"y": 1}, r'warm_start\["x"\] is missing'),
+    (lambda w: dict(w, x=w["x"][:-1]), r'warm_start\["x"\] has \d+ entries; this OCP has \d+ decision variables'),
+    (lambda w: dict(w, x="abc"), r'warm_start\["x"\] is not a vector of numbers'),
+    (lambda w: dict(w, lam_g=None), r'warm_start\["lam_g"\] is missing'),
+    (lambda w: dict(w, lam_x=np.full(np.size(w["lam_x"]), np.nan)), r'warm_start\["lam_x"\]: need \d+ finite numbers'),
+    (lambda w: dict(w, lam_g=np.asarray(w["lam_g"])[:-1]), r'warm_start\["lam_g"\]: need \d+ finite numbers'),
+])
+def test_a_malformed_warm_start_is_named(solved, solver, change, message):
+    """A warm start dict that is not a result's extra["w"] of this OCP is refused naming its key, by
+    either solver (riccati reads the OCP's point when the dict has no stage-wise point of its own)."""
+    o, prob, res = solved[solver]
+    w = {k: v for k, v in res.extra["w"].items() if k != "stage_point"}
+    with pytest.raises(ValueError, match=message):
+        o.solve(prob, warm_start=change(w), verify=False)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "riccati"])
+def test_a_malformed_initial_guess_is_named(solved, solver):
+    o, prob, _ = solved[solver]
+    with pytest.raises(ValueError, match=r"initial_guess has 3 entries; this OCP has \d+ decision variables"):
+        o.solve(prob, initial_guess=np.zeros(3), verify=False)

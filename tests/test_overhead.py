@@ -199,11 +199,17 @@ def test_prepared_problem_solves_as_the_arrays(ric, problem):
 
 def test_bad_bounds_are_refused_at_every_call(ric, problem):
     """A problem whose bounds the solver refuses (a torque limit made NaN in place, past the problem's
-    own checks) is refused again at the next call: a failed preparation is not kept."""
+    own checks) is refused again at the next call: a failed preparation (or precheck) is not kept."""
+    from ocp.problem import ProblemError
     prob = _copy(problem)
     prob.u_max[1] = np.nan
     for _ in range(2):
-        with pytest.raises(ValueError, match="riccati: path row 1 of point 0: bounds \\[nan, nan\\]"):
+        with pytest.raises(ProblemError, match="the knee torque limit is nan N m: need a finite number > 0"):
+            ric.solve(prob, verify=False)
+    prob.u_max[1] = problem.u_max[1]
+    prob.theta_limits[1, 0] = np.nan
+    for _ in range(2):
+        with pytest.raises(ProblemError, match=r"the knee joint range is \[nan, "):
             ric.solve(prob, verify=False)
 
 

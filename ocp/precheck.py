@@ -1,0 +1,57 @@
+"""The stand-up problem's necessary conditions checked before any solve: a problem that provably has no
+solution is refused naming the constraint, where and by how much (:func:`precheck`; every solver
+of ``ocp.collocation.StandupOCP`` calls it first)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import ProblemError, StandupProblem, cached, limits_key, relative_angles
+
+__all__ = ["precheck"]
+
+#: the keys (ocp.problem.limits_key: what the checks read) of problems that passed :func:`precheck`; 64 kept
+_PRECHECKED: dict = {}
+
+
+def precheck(problem: StandupProblem) -> None:
+    """Refuse problems that provably have no solution, naming the constraint, where and by how much:
+    postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
+    the standing ZMP (= centre of mass) outside the sole.  A problem whose postures, limits and
+    parameters (the arrays' bytes: :func:`ocp.problem.limits_key`) passed before is not checked again."""
+    cached(_PRECHECKED, limits_key(problem), lambda: _precheck(problem) or True)
+
+
+def _precheck(problem: StandupProblem) -> None:
+    model = problem.model
+    f = model.functions
+    names = model.joint_names
+    lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
+    z3 = np.zeros(model.n)
+    for j in range(model.n):                              # (limits changed in place, past the problem's checks)
+        if not (np.isfinite(lo[j]) and np.isfinite(hi[j]) and lo[j] < hi[j]):
+            raise ProblemError(f"the {names[j]} joint range is [{lo[j]}, {hi[j]}] rad: need finite numbers, lower < upper")
+    for label, q in (("seated (start)", problem.q_start), ("standing (end)", problem.q_end)):
+        th = relative_angles(q)
+        for j in range(model.n):
+            if not lo[j] <= th[j] <= hi[j]:
+                side = lo[j] - th[j] if th[j] < lo[j] else th[j] - hi[j]
+                raise ProblemError(f"infeasible: {label} posture violates the {names[j]} joint limit by "
+                                   f"{np.degrees(side):.2f} deg ({np.degrees(th[j]):+.2f} deg, range "
+                                   f"[{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg)")
+        u = np.asarray(f["id"](q, z3, z3, problem.params)[1]).ravel()
+        umax = problem.u_max_planned
+        for j in range(model.n):
+            if not (np.isfinite(umax[j]) and umax[j] > 0):  # (a limit changed in place, past the problem's checks)
+                raise ProblemError(f"the {names[j]} torque limit is {umax[j]} N m: need a finite number > 0")
+            if not abs(u[j]) <= umax[j]:
+                raise ProblemError(f"infeasible: holding the {label} posture at rest needs {names[j]} torque "
+                                   f"|u| = {abs(u[j]):.3f} N m, above its limit {umax[j]:.3f} N m by "
+                                   f"{abs(u[j]) - umax[j]:.3f} N m")
+        xz = float(f["zmp"](q, z3, z3, problem.params)[0])
+        need = label.startswith("standing") or problem.seat_off == 0.0
+        zlo, zhi = problem.support_planned
+        if need and not zlo <= xz <= zhi:
+            side = zlo - xz if xz < zlo else xz - zhi
+            raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
+                               f"{xz * 1e3:+.1f} mm, outside the sole [{zlo * 1e3:+.1f}, "
+                               f"{zhi * 1e3:+.1f}] mm (less the margin) by {side * 1e3:.1f} mm")
