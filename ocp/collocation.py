@@ -460,6 +460,10 @@ class StandupOCP:
             raise ValueError(f"{what} is not a vector of numbers ({type(x).__name__})") from None
         if a.shape != (self._nw,):
             raise ValueError(f"{what} has {a.size} entries; this OCP has {self._nw} decision variables")
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ValueError(f"{what} has {bad.size} non-finite numbers (the first, {a[bad[0]]}, at index {bad[0]}): "
+                             f"need finite numbers")
         return a
 
     def _warm_point(self, warm: dict) -> dict:
@@ -469,7 +473,10 @@ class StandupOCP:
         for key, n in (("lam_x", self._nw), ("lam_g", self._nlp["g"].numel())):
             if warm.get(key) is None:
                 raise ValueError(f'warm_start["{key}"] is missing (a result\'s extra["w"] has x, lam_x and lam_g)')
-            v = np.asarray(warm[key], dtype=float).ravel()
+            try:
+                v = np.asarray(warm[key], dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise ValueError(f'warm_start["{key}"] is not a vector of numbers ({type(warm[key]).__name__})') from None
             if v.size != n or not np.all(np.isfinite(v)):
                 raise ValueError(f'warm_start["{key}"]: need {n} finite numbers (a result\'s extra["w"]), got '
                                  f'{v.size}{"" if np.all(np.isfinite(v)) else " with NaN or inf"}')
@@ -659,6 +666,10 @@ class StandupOCP:
         solution; or a result's ``extra["w"]``: its primal point and multipliers).  With
         ``config.solver`` "fatrop" (or "auto" on the default structure) fatrop solves it
         (:func:`ocp.fatrop.solve_fatrop`; ``extra["solver"]`` says which solver did)."""
+        if not isinstance(warm_start, (bool, np.bool_, dict)):
+            raise TypeError(f"warm_start = {type(warm_start).__name__}: use True / False or a result's extra['w'] "
+                            f"(a dict with x, lam_x and lam_g)")
+        warm_start = warm_start if isinstance(warm_start, dict) else bool(warm_start)
         precheck(problem)
         self._select(problem)
         backend = self._stage_backend()

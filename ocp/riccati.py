@@ -26,6 +26,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import threading
 from pathlib import Path
 
 import casadi as ca
@@ -169,7 +170,7 @@ class RiccatiSolver:
         rows = np.arange(self.nr)
         self._gap_rows = np.concatenate([k * (nx + ng) + np.arange(nx) for k in range(N)])
         self._path_rows = np.setdiff1d(rows, self._gap_rows)
-        self._stats: dict = {}
+        self._local = threading.local()          # stats(): the calling thread's last call's (threads share a solver)
         # the gap Jacobian's structural pattern (nx x nz, column-major), the same at every stage; dense if not given
         jm = np.ones((nx, nx + nu)) if gap_pattern is None else np.asarray(gap_pattern, dtype=float)
         if jm.shape != (nx, nx + nu) or not np.all(np.isfinite(jm)):
@@ -291,7 +292,7 @@ class RiccatiSolver:
         gout, stats = np.zeros(self.nr), np.zeros(len(_STATS))
         self._fn(self._dims, _ptr(self._jmask), *prob.pointers, _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
                  _ptr(gout), _ptr(self._opts()), _ptr(stats))
-        sol, self._stats = self._finish(z, lam, y, lz, gout, stats)
+        sol, self._local.stats = self._finish(z, lam, y, lz, gout, stats)
         return sol
 
     def solve_batch(self, x0s, lbx=None, ubx=None, lbg=None, ubg=None, p=None, threads: int = 0,
@@ -317,7 +318,7 @@ class RiccatiSolver:
         nw, nl, ny, nr, ns = self.nw, L.size // n, Y.size // n, self.nr, len(_STATS)
         out = [self._finish(Z[i * nw:(i + 1) * nw], L[i * nl:(i + 1) * nl], Y[i * ny:(i + 1) * ny],
                             LZ[i * nw:(i + 1) * nw], G[i * nr:(i + 1) * nr], ST[i * ns:(i + 1) * ns]) for i in range(n)]
-        self._stats = out[-1][1]
+        self._local.stats = out[-1][1]
         return out
 
     def where(self, i: int) -> str:
@@ -343,7 +344,9 @@ class RiccatiSolver:
                              f"{f'; {bad.size - 1} more' if bad.size > 1 else ''}")
 
     def stats(self) -> dict:
-        return dict(self._stats)
+        """The stats of this thread's last call (``{}`` before one): a thread's call is not reported to
+        another that shares the solver."""
+        return dict(getattr(self._local, "stats", {}))
 
 
 class Prepared:
