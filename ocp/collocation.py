@@ -105,6 +105,12 @@ class OCPConfig:
         return np.linspace(0.0, 1.0, self.n_points)
 
 
+def _own_copy(w: dict) -> dict:
+    """A warm start point of the OCP's own (a result's ``extra["w"]`` changed by the caller later does not
+    change the next ``warm_start=True``)."""
+    return {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in w.items()}
+
+
 class StandupOCP:
     """The OCP, built for a mesh and transcription (``config``), a model and a structure of objective
     terms and path constraints; :meth:`solve` any problem.  A problem of another model or term
@@ -459,7 +465,8 @@ class StandupOCP:
         except (TypeError, ValueError):
             raise ValueError(f"{what} is not a vector of numbers ({type(x).__name__})") from None
         if a.shape != (self._nw,):
-            raise ValueError(f"{what} has {a.size} entries; this OCP has {self._nw} decision variables")
+            got = f"{a.size} entries" if a.ndim == 1 else f"shape {a.shape}"
+            raise ValueError(f"{what} has {got}; this OCP takes a vector of {self._nw} decision variables")
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
             raise ValueError(f"{what} has {bad.size} non-finite numbers (the first, {a[bad[0]]}, at index {bad[0]}): "
@@ -633,7 +640,7 @@ class StandupOCP:
         best.extra["multistart_best_start"] = best_k
         best.extra["multistart_workers"] = workers
         if best.success:                      # the next warm start continues from the best one
-            self._warm = best.extra["w"]
+            self._warm = _own_copy(best.extra["w"])
         return best
 
     def _worker_solver(self, i: int):
@@ -703,7 +710,7 @@ class StandupOCP:
             sol, stats, _ = _call(self.solver, dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         res = self._result(problem, sol, stats, time.perf_counter() - t0, bounds, pv)
         if res.success:
-            self._warm = res.extra["w"]
+            self._warm = _own_copy(res.extra["w"])
         if verify:
             res.extra.update(self.verify(problem, res))
         return res

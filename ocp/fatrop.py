@@ -543,7 +543,8 @@ class FatropOCP:
         res.extra.update({"solver": self.backend, "build_time_s": self.build_time, "library": self.library_note})
         # the stage-wise primal-dual point beside the OCP's (a warm start from this result's extra["w"] then
         # starts riccati from its own multipliers; Ipopt reads x, lam_x and lam_g only)
-        res.extra["w"]["stage_point"] = {**out["stage_point"], "backend": self.backend}
+        res.extra["w"]["stage_point"] = {**{k: np.array(v) for k, v in out["stage_point"].items()},
+                                         "backend": self.backend}   # copies: not this solver's warm state
         for key in ("multistart", "multistart_best_start", "multistart_workers"):
             if key in out:
                 res.extra[key] = out[key]

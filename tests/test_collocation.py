@@ -532,7 +532,7 @@ def test_warm_start_and_rebuild_free_resolve(problem, solved, ocp_for):
     assert warm.nit < cold.nit and last.nit < cold.nit
     assert warm.kl == pytest.approx(cold.kl, rel=1e-4) and last.kl == pytest.approx(cold.kl, rel=1e-4)
     assert "verify" not in cold.extra and "fine_grid_kl" not in cold.extra
-    with pytest.raises(ValueError, match=rf"^initial_guess has 3 entries; this OCP has {ocp._nw} decision variables$"):
+    with pytest.raises(ValueError, match=rf"^initial_guess has 3 entries; this OCP takes a vector of {ocp._nw} decision variables$"):
         ocp.solve(problem, initial_guess=np.zeros(3))
     same = ocp.solve(problem, verify=False, initial_guess=ocp.initial_guess(problem))
     assert same.kl == pytest.approx(solved.kl, rel=1e-9) and same.nit == solved.nit
@@ -558,7 +558,8 @@ def test_multistart_reports_each_start_and_keeps_the_best(problem):
     expect_bumps = [[0.0, 0.0, 0.0]] + [np.degrees(np.radians(rng.uniform(-15.0, 15.0, 3))).tolist() for _ in range(2)]
     assert [r["start"] for r in runs] == [0, 1, 2]
     assert np.array([r["bump_deg"] for r in runs]) == pytest.approx(np.array(expect_bumps), abs=1e-12)
-    assert ocp._warm is res.extra["w"]                          # the next warm start continues from the best
+    for key in ("x", "lam_x", "lam_g"):                        # the next warm start continues from the best
+        np.testing.assert_array_equal(ocp._warm[key], res.extra["w"][key])   # (a copy of its own)
     for k, r in enumerate(runs):       # each start is the single solve from its guess
         one = ocp.solve(problem, verify=False,
                         initial_guess=ocp.initial_guess(problem, None if k == 0 else np.radians(r["bump_deg"])))

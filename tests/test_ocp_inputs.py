@@ -55,7 +55,7 @@ def solved():
 @pytest.mark.parametrize("solver", ["ipopt", "riccati"])
 @pytest.mark.parametrize("change,message", [
     (lambda w: {"y": 1}, r'warm_start\["x"\] is missing'),
-    (lambda w: dict(w, x=w["x"][:-1]), r'warm_start\["x"\] has \d+ entries; this OCP has \d+ decision variables'),
+    (lambda w: dict(w, x=w["x"][:-1]), r'warm_start\["x"\] has \d+ entries; this OCP takes a vector of \d+ decision variables'),
     (lambda w: dict(w, x="abc"), r'warm_start\["x"\] is not a vector of numbers'),
     (lambda w: dict(w, lam_g=None), r'warm_start\["lam_g"\] is missing'),
     (lambda w: dict(w, lam_x=np.full(np.size(w["lam_x"]), np.nan)), r'warm_start\["lam_x"\]: need \d+ finite numbers'),
@@ -73,5 +73,5 @@ def test_a_malformed_warm_start_is_named(solved, solver, change, message):
 @pytest.mark.parametrize("solver", ["ipopt", "riccati"])
 def test_a_malformed_initial_guess_is_named(solved, solver):
     o, prob, _ = solved[solver]
-    with pytest.raises(ValueError, match=r"initial_guess has 3 entries; this OCP has \d+ decision variables"):
+    with pytest.raises(ValueError, match=r"initial_guess has 3 entries; this OCP takes a vector of \d+ decision variables"):
         o.solve(prob, initial_guess=np.zeros(3), verify=False)

@@ -1,9 +1,11 @@
 """probe8: a hostile probe of the OCP solve path's changes (ocp/prepared.py caches, warm starts from a
 stage-wise result, malformed starts, the precheck on problems changed in place, threads).
 
-A case marked xfail(strict=True) shows a finding: it asserts the good behaviour, so it flips to a
-failure (XPASS) once the finding is fixed.  The others guard behaviour found right but likely to
-regress.  Small problems (10 intervals)."""
+Its findings 1-6 (a NaN initial guess or warm x not refused by name, non-numeric multipliers, a
+warm_start of another type, a mass made negative in place, two threads reading each other's stats)
+were strict xfails and are fixed (2026-12-15); finding 7 (fatrop hanging on a NaN initial guess) is
+bench/probe8_reproducers.py.  The other cases guard behaviour found right.  Small problems (10
+intervals)."""
 from __future__ import annotations
 
 import json
@@ -55,9 +57,6 @@ def _solver(request_param, ocps):
 
 
 # ---- 3. malformed initial guesses and warm starts ------------------------------------------------
-@pytest.mark.xfail(strict=True, reason="finding 1: a NaN in initial_guess is not refused by StandupOCP._point "
-                                       "(Ipopt solves silently from it; riccati refuses as 'riccati: x0 ... x_0[5]', "
-                                       "a stage-wise name, not the key)")
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_nan_initial_guess_refused_naming_the_key(ocps, problem, solver):
     o = _solver(solver, ocps)
@@ -67,9 +66,6 @@ def test_nan_initial_guess_refused_naming_the_key(ocps, problem, solver):
         o.solve(problem, verify=False, initial_guess=x0)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: a NaN in warm_start['x'] is not refused by _warm_point (its "
-                                       "lam_x/lam_g are): Ipopt runs from it and returns success False, KL inf; "
-                                       "riccati silently ignores x when the dict has a stage_point")
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_nan_warm_x_refused_naming_the_key(ocps, solved, problem, solver):
     o = _solver(solver, ocps)
@@ -79,8 +75,6 @@ def test_nan_warm_x_refused_naming_the_key(ocps, solved, problem, solver):
         o.solve(problem, verify=False, warm_start=bad)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: non-numeric lam_x in a warm start gives numpy's 'could not "
-                                       "convert string to float', not naming the key (x's check does)")
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_non_numeric_multipliers_refused_naming_the_key(ocps, solved, problem, solver):
     o = _solver(solver, ocps)
@@ -90,10 +84,6 @@ def test_non_numeric_multipliers_refused_naming_the_key(ocps, solved, problem, s
         o.solve(problem, verify=False, warm_start=bad)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: warm_start neither a bool nor a dict (a vector, a list, a "
-                                       "string, 1) is not refused: Ipopt silently solves cold ('is True'), riccati "
-                                       "silently warm from its last solution (truthiness), an array gives numpy's "
-                                       "'truth value ... ambiguous'")
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("kind", ["array", "list", "string"])
 def test_warm_start_of_another_type_refused(ocps, solved, problem, solver, kind):
@@ -184,9 +174,6 @@ def test_limits_broken_in_place_are_refused(ocps, problem, solver, change):
         o.solve(p, verify=False)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: a mass made negative in place after the problem was built "
-                                       "(StandupProblem refuses it at construction) is solved, success True, by "
-                                       "both solvers: the precheck does not re-apply the model's parameter rules")
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_negative_mass_in_place_refused(ocps, problem, solver):
     o = _solver(solver, ocps)
@@ -198,9 +185,6 @@ def test_negative_mass_in_place_refused(ocps, problem, solver):
 
 # ---- 1. threads: two solves of different problems on the same OCP at once ----------------------------
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="finding 6: ocp.threads._call reads solver.stats() after the call; two "
-                                       "threads solving on the same OCP's RiccatiSolver get each other's "
-                                       "iterations/status/success (the point x is their own)")
 def test_two_threads_same_ocp_get_their_own_stats(problem, monkeypatch):
     from ocp import riccati
     from ocp.collocation import OCPConfig, StandupOCP
@@ -233,3 +217,29 @@ def test_two_threads_same_ocp_get_their_own_stats(problem, monkeypatch):
     tb.join(60)
     assert abs(out["a"].kl - ra.kl) < 1e-9 and abs(out["b"].kl - rb.kl) < 1e-9
     assert (out["a"].nit, out["b"].nit) == (ra.nit, rb.nit)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_a_result_changed_in_place_does_not_change_the_next_warm_start(ocps, problem, solver):
+    """The OCP keeps a warm start point of its own: a caller who edits a result's extra["w"] (its x,
+    or riccati's stage point) after the solve does not move the next ``warm_start=True``."""
+    o = _solver(solver, ocps)
+    res = o.solve(problem, verify=False)
+    new = problem.with_(target=np.clip(problem.target * 1.03, 1e-3, 1))
+    ref = o.solve(new, warm_start=True, verify=False)
+    res = o.solve(problem, verify=False)
+    w = res.extra["w"]
+    w["x"][:] = 0.0
+    for v in w.get("stage_point", {}).values():
+        if isinstance(v, np.ndarray):
+            v[:] = 0.0
+    again = o.solve(new, warm_start=True, verify=False)
+    assert again.success and (again.nit, again.kl) == (ref.nit, ref.kl)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_a_guess_of_another_shape_is_named_by_its_shape(ocps, problem, solver):
+    o = _solver(solver, ocps)
+    x0 = o.initial_guess(problem)
+    with pytest.raises(ValueError, match=r"initial_guess has shape \(1, \d+\); this OCP takes a vector of \d+"):
+        o.solve(problem, verify=False, initial_guess=x0[None, :])
