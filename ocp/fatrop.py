@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from .cache import compiler
-from .collocation import StandupOCP
+from .collocation import StandupOCP, _own_copy
 from .threads import _call, on_threads
 from .kl import trapezoid_weights
 from .prepared import Limits, ProblemCache, ProblemData, ResultEvaluator
@@ -543,8 +543,7 @@ class FatropOCP:
         res.extra.update({"solver": self.backend, "build_time_s": self.build_time, "library": self.library_note})
         # the stage-wise primal-dual point beside the OCP's (a warm start from this result's extra["w"] then
         # starts riccati from its own multipliers; Ipopt reads x, lam_x and lam_g only)
-        res.extra["w"]["stage_point"] = {**{k: np.array(v) for k, v in out["stage_point"].items()},
-                                         "backend": self.backend}   # copies: not this solver's warm state
+        res.extra["w"]["stage_point"] = {**_own_copy(out["stage_point"]), "backend": self.backend}   # not the warm state
         for key in ("multistart", "multistart_best_start", "multistart_workers"):
             if key in out:
                 res.extra[key] = out[key]

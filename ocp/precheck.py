@@ -22,11 +22,8 @@ def precheck(problem: StandupProblem) -> None:
 
 
 def _precheck(problem: StandupProblem) -> None:
+    problem.check_params()        # again: the array may have been changed in place since the problem was made
     model = problem.model
-    try:                          # the model's parameter rules again (an array changed in place since the
-        model.pack(model.unpack(problem.params), where=f"{problem.name}: params (model {model.name})")   # problem was made)
-    except ValueError as exc:
-        raise ProblemError(str(exc)) from None
     f = model.functions
     names = model.joint_names
     lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]

@@ -106,10 +106,7 @@ class StandupProblem:
         if not lo < hi:
             raise ProblemError(f"{self.name}: support interval ({lo}, {hi}) is empty")
         object.__setattr__(self, "support", (lo, hi))
-        try:                                    # the model's parameter rules (derive.spec.PARAM_RULES)
-            self.model.pack(self.model.unpack(self.params), where=f"{self.name}: params (model {self.model.name})")
-        except ValueError as exc:               # e.g. a negative mass or length
-            raise ProblemError(str(exc)) from None
+        self.check_params()
         if not np.all(self.theta_limits[:, 0] < self.theta_limits[:, 1]):
             raise ProblemError(f"{self.name}: theta_limits rows must be (lower, upper) with lower < upper")
         if (self.target_s is None) != (self.target is None):
@@ -132,6 +129,15 @@ class StandupProblem:
             raise ProblemError(f"{self.name}: zmp_margin = {self.zmp_margin} m must be >= 0 and leave part of the sole")
         if not 0.0 < self.torque_margin <= 1.0:
             raise ProblemError(f"{self.name}: torque_margin = {self.torque_margin} must be in (0, 1]")
+
+    def check_params(self) -> None:
+        """The model's parameter rules (derive.spec.PARAM_RULES: e.g. no negative mass or length) on
+        ``params``; a ProblemError naming the parameter.  Made at construction, and again by
+        :func:`ocp.precheck.precheck` (the array may have been changed in place since)."""
+        try:
+            self.model.pack(self.model.unpack(self.params), where=f"{self.name}: params (model {self.model.name})")
+        except ValueError as exc:
+            raise ProblemError(str(exc)) from None
 
     @property
     def support_planned(self) -> tuple:
