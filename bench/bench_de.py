@@ -24,7 +24,8 @@ build once, cold solves (median of ``--reps``), and the ratio of the fastest DE'
 ``--original DIR``: also the DE of another checkout (the code before the speed-ups), in a child process,
 taking its turn like the variants; the speed-up is quoted against it (else against ``python/immediate``,
 the same algorithm and evaluations with the original evaluation path).  ``--quick``: only the python
-and the batch variants.  Writes the numbers to ``--out`` (JSON).
+and the batch variants.  ``--coarse K`` (riccati): also the OCP by mesh sequencing from K intervals
+(docs/solvers.md, "Mesh sequencing"), its solves beside the plain one's, its own ratio.  Writes the numbers to ``--out`` (JSON).
 """
 from __future__ import annotations
 
@@ -170,8 +171,12 @@ def main(argv=None):
                                                   "worktree add /tmp/old ed1fb64`): its DE joins the turns")
     ap.add_argument("--solver", choices=("ipopt", "fatrop", "riccati"), default="ipopt",
                     help="the OCP's solver (OCPConfig.solver; fatrop, riccati: the default structure, docs/solvers.md)")
+    ap.add_argument("--coarse", type=int, default=0, help="also the OCP by mesh sequencing from this many intervals "
+                                                          "(OCPConfig.coarse_intervals; riccati), its turns beside the plain one")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
+    if args.coarse and args.solver != "riccati":
+        ap.error("--coarse: mesh sequencing is riccati's (--solver riccati)")
     if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1 or args.eval_reps < 1:
         ap.error("need at least one seed, --reps, --eval-reps and --maxiter >= 1")
     tg = build_cohort().target
@@ -189,6 +194,9 @@ def main(argv=None):
     ocp = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver))
     report["ocp_solver"] = args.solver
     build = time.perf_counter() - t0
+    seq = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.coarse)) if args.coarse else None
+    if seq is not None:
+        seq.solve(prob, verify=False)                   # its coarse grid's solver built
     names = [n for n in VARIANTS if (n in args.variants if args.variants else not args.quick or n in QUICK)]
     if "python/immediate" not in names and not args.original:
         ap.error("the speed-up is quoted against --original DIR or the python/immediate variant: give one")
@@ -198,7 +206,7 @@ def main(argv=None):
           f"{args.maxiter} generations), seeds {args.seeds}; the variants take turns, one OCP cold solve after "
           "each DE run", flush=True)
     rows = {n: [] for n in names}
-    ocp_runs = []
+    ocp_runs, seq_runs = [], []
     for seed in args.seeds:
         for name in names:
             rows[name].append(original_run(args.original, seed, args.maxiter) if name == "original"
@@ -208,8 +216,12 @@ def main(argv=None):
                   f"{r['generations']} generations, "
                   f"{r['evaluations']} evaluations, KL {r['kl']:.5f}, converged {r['converged']}", flush=True)
             ocp_runs.append(ocp_cold(ocp, prob))
+            if seq is not None:
+                seq_runs.append(ocp_cold(seq, prob))
     while len(ocp_runs) < args.reps:
         ocp_runs.append(ocp_cold(ocp, prob))
+        if seq is not None:
+            seq_runs.append(ocp_cold(seq, prob))
     report["de"] = {n: summary(rows[n]) for n in names}
     for name, v in report["de"].items():
         print(f"  {name:17s} median {v['median_wall_s']:6.2f} s (cpu {v['median_cpu_s']:6.2f} s), "
@@ -239,12 +251,27 @@ def main(argv=None):
     report["ratio_de_over_ocp_cpu"] = de[fastest]["median_cpu_s"] / ocp_cpu
     report["ocp_kl_no_worse"] = bool(report["ocp"]["kl"] <= de[fastest]["best_kl"])
     report["ocp_kl_no_worse_than_any_de_run"] = bool(report["ocp"]["kl"] <= min(v["best_kl"] for v in de.values()))
+    if seq is not None:
+        walls, cpus, sols = ([o[i] for o in seq_runs] for i in range(3))
+        report["ocp_sequenced"] = {"coarse_intervals": args.coarse, "cold_solve_median_s": med(walls),
+                                   "cold_solve_cpu_median_s": med(cpus), "iterations": sols[0].nit,
+                                   "sequence": {k: v for k, v in sols[0].extra["sequence"].items() if k != "core_time"},
+                                   "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
+                                   "success": all(s.success for s in sols), "solves": len(sols)}
+        report["ratio_de_over_ocp_sequenced"] = de[fastest]["median_wall_s"] / med(walls)
+        report["ocp_sequenced_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
     print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median (cpu "
           f"{report['de_speedup_vs_original_cpu']:.1f}x) | OCP vs fastest DE: {report['ratio_de_over_ocp']:.0f}x (cpu "
           f"{report['ratio_de_over_ocp_cpu']:.0f}x; vs the original DE: "
           f"{report['ratio_original_de_over_ocp']:.0f}x); KL OCP {report['ocp']['kl']:.5f} vs DE best "
           f"{de[fastest]['best_kl']:.5f} / median {de[fastest]['median_kl']:.5f}: OCP no worse "
           f"{report['ocp_kl_no_worse']} (than every DE run: {report['ocp_kl_no_worse_than_any_de_run']})")
+    if seq is not None:
+        q = report["ocp_sequenced"]
+        print(f"== OCP by mesh sequencing (coarse_intervals {args.coarse}): cold solve median "
+              f"{q['cold_solve_median_s'] * 1e3:.2f} ms, {q['iterations']} iterations ({q['sequence']['iterations']} "
+              f"on the coarse grid), KL {q['kl']:.7f} ({q['kl_minus_plain']:+.1e} vs the plain solve) | fastest DE / "
+              f"it: {report['ratio_de_over_ocp_sequenced']:.0f}x, KL no worse {report['ocp_sequenced_kl_no_worse']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(args.out, json.dumps(report, indent=1))
     print(f"wrote {args.out}")

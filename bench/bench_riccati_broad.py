@@ -3,7 +3,7 @@ starting points, both solvers from the same start (issue 15; docs/solvers.md "Ho
 goes").
 
     .venv/bin/python bench/bench_riccati_broad.py [--problems 30] [--starts 3] [--seed 7]
-                                                  [--transcription trapezoidal|hermite_simpson]
+                                                  [--transcription trapezoidal|hermite_simpson] [--coarse K]
                                                   [--out bench/out/bench_riccati_broad.json]
 
 A problem: the built-in cohort's subjects mixed with random (Dirichlet) weights as the target, the
@@ -12,7 +12,8 @@ torque limits scaled by U(0.85, 1.6), seat-off at U(0.15, 0.35) of the motion, a
 and ``--starts - 1`` random bumps (StandupOCP.initial_guess, up to 20 deg per joint).  For each
 (problem, start): success, iterations, time, and the KL of riccati against Ipopt's from the same
 start: the same optimum (within 1e-6), a worse one or a better one (a nonconvex problem: another
-local optimum is not a failure of either, but the counts say how often they part).
+local optimum is not a failure of either, but the counts say how often they part).  ``--coarse K``:
+riccati by mesh sequencing from K intervals (docs/solvers.md, "Mesh sequencing").
 """
 from __future__ import annotations
 
@@ -65,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=3, help="starting points per problem (the first: minimum jerk)")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--transcription", choices=("trapezoidal", "hermite_simpson"), default="trapezoidal")
+    ap.add_argument("--coarse", type=int, default=0, help="riccati by mesh sequencing from this many intervals "
+                                                          "(OCPConfig.coarse_intervals; 0: plain)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_riccati_broad.json")
     args = ap.parse_args(argv)
     if args.problems < 1 or args.starts < 1:
@@ -72,7 +75,9 @@ def main(argv=None):
     rng = np.random.default_rng(args.seed)
     cohort = build_cohort()
     prob = hoap3_problem(cohort.target.s, cohort.target.mean)
-    ocps = {s: StandupOCP.for_problem(prob, OCPConfig(solver=s, transcription=args.transcription)) for s in SOLVERS}
+    ocps = {s: StandupOCP.for_problem(prob, OCPConfig(solver=s, transcription=args.transcription,
+                                                      coarse_intervals=args.coarse if s == "riccati" else 0))
+            for s in SOLVERS}
     for o in ocps.values():
         o.solve(prob, verify=False)                              # build / load first
     rows = {s: [] for s in SOLVERS}
@@ -89,6 +94,7 @@ def main(argv=None):
     both = [(x["kl"], y["kl"]) for x, y in zip(a, b) if x["success"] and y["success"]]
     d = np.array([y - x for x, y in both])
     report = {"problems": args.problems, "starts": args.starts, "seed": args.seed, "transcription": args.transcription,
+              "coarse_intervals": args.coarse,
               "solvers": {s: summary(rows[s]) for s in SOLVERS},
               "riccati_vs_ipopt_kl": {"both_succeeded": len(both), "same_within_1e-6": int(np.sum(np.abs(d) <= 1e-6)),
                                       "riccati_worse": int(np.sum(d > 1e-6)), "riccati_better": int(np.sum(d < -1e-6)),

@@ -66,6 +66,10 @@ class OCPConfig:
     #                                     "no": CasADi's virtual machine.  Default "yes" ($STANDUP_OCP_COMPILED
     #                                     overrides the default); the VM whenever there is no library
     cache_dir: str | None = None        # the compiled NLPs' folder (ocp.cache.cache_dir; $STANDUP_CACHE_DIR wins)
+    coarse_intervals: int = 0           # riccati, trapezoidal: > 0, a cold solve first solves on this many intervals,
+    #                                     its solution refined to the full grid starts a warm solve there (mesh
+    #                                     sequencing, docs/solvers.md: ~1.9x faster, but another local optimum on
+    #                                     some problems); 0: off
     solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop) or "riccati" (ocp.riccati, the project's
     #                                     own Riccati interior-point method): the default structure only, else a
     #                                     ProblemError naming what it lacks; "auto": riccati where it applies
@@ -87,6 +91,10 @@ class OCPConfig:
             raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
+        c = self.coarse_intervals
+        if not (isinstance(c, int) and not isinstance(c, bool) and (c == 0 or 2 <= c < self.n_intervals)):
+            raise ValueError(f"coarse_intervals = {c!r}: need 0 (off) or an integer in [2, n_intervals = "
+                             f"{self.n_intervals}) (a coarser grid)")
         if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
             raise ValueError(f"tol = {self.tol!r}: need Ipopt's tolerance, a number in (0, 1)")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):     # 0: only evaluate the start

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -56,6 +57,11 @@ WARM_OPTIONS: dict = {"mu_init": 1e-7}
 BACKENDS = ("fatrop", "riccati")
 #: the riccati backend's options over ocp.riccati.DEFAULT_OPTIONS (docs/solvers.md, "riccati")
 RICCATI_OPTIONS: dict = {}
+#: a sequenced cold solve (docs/solvers.md, "Mesh sequencing"): the coarse grid's tolerance (its solution
+#: only starts the fine grid's solve), and the fine grid's warm start: its barrier parameter at the core's
+#: floor mu_min (min(tol, 1e-4) / 10: the refined point is a converged point's), the start pushed into
+#: the bounds as a warm start's (ocp.riccati.WARM_OPTIONS)
+SEQUENCE_COARSE_TOL = 1e-4
 
 
 def supported(ocp: StandupOCP, backend: str = "fatrop") -> str | None:
@@ -93,18 +99,19 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
     stage(x (3n), u (n), pk (4), pg) -> (objective_k, gap_k (3n), path_k (n + 2)),
     terminal(x (3n), pk (4), pg) -> (objective_N, path_N (n + 2)),
     pk = (target_k, w_zmp_k, trapezoid weight_k, regularisation / ds_k) the point's numbers,
-    pg = (model parameters, support (2), u_max (n), factor, KL weight, duration) the problem's.
+    pg = (model parameters, support (2), u_max (n), factor, KL weight, step h = duration / N) the problem's
+    (the step, not the duration: the functions do not depend on N, so one compiled library serves every
+    grid, the coarse one of a sequenced solve too).
     path_k = (joint torques u (n), x_zmp / 0.1 m, vertical ground force / weight), the rows of
     StandupOCP's torque, zmp and contact groups at point k."""
     if ocp.config.transcription == "hermite_simpson":
         return hs_stage_functions(ocp)
     model = ocp.model
-    n, N = model.n, ocp.config.n_intervals
-    x, u, pk, (pg, pm, sup, umax, half, wkl, T) = stage_symbols(ocp, n, 4)
+    n = model.n
+    x, u, pk, (pg, pm, sup, umax, half, wkl, h) = stage_symbols(ocp, n, 4)     # pg's last: the step h
     Lc = ca.DM(np.tril(np.ones((n, n))))
     th, thd, a = x[0:n], x[n:2 * n], x[2 * n:3 * n]
     point_kl, path = point_terms(model, th, thd, a, pk[0], pk[1], pk[2], pm, sup, umax, half)
-    h = T / N
     thd1 = thd + h / 2 * (a + u)
     gap = ca.vertcat(th + h / 2 * (thd + thd1), thd1, u)       # x_k+1 = gap(x_k, u_k)
     reg = pk[3] * ca.sumsqr(ca.mtimes(Lc, u - a))
@@ -193,6 +200,9 @@ class FatropOCP:
         self.solver = self._make_solver(name)
         self._pool: list = []
         self._warm, self._warm_solver, self._evaluator = None, None, None
+        self._coarse, self._coarse_note = None, None      # a sequenced cold solve's coarse-grid FatropOCP ...
+        self._refined_solver = None                         # ... and the fine grid's solver from its solution
+        self._refine_maps = None                            # (nc, the nodes' and the intervals' interpolation)
         # per problem content: parameters, bounds, riccati's prepared problem, the start (ocp/prepared.py)
         self._problems = ProblemCache(self._limits, self._problem_data, self.ocp.parameters)
         self.build_time = time.perf_counter() - t0
@@ -233,7 +243,7 @@ class FatropOCP:
         rs = np.r_[cfg.regularisation / ds, 0.0]
         ps = o._p_slices          # StandupOCP's parameter layout (RewardKL alone: one term weight)
         pg = ca.vertcat(p[ps["params"]], p[ps["support"]], p[ps["u_max"]], p[ps["factor"]], p[ps["term_weights"]],
-                        p[o._np])
+                        p[o._np] / N)                 # the step h (stage_functions)
         PK = ca.vertcat(p[ps["target"]].T, p[ps["w_zmp"]].T, ca.DM(wq).T, ca.DM(rs).T)
         Z = ca.reshape(w[:N * 4 * n], 4 * n, N)
         return Z[:3 * n, :], Z[3 * n:, :], PK, pg, w[N * 4 * n:]
@@ -356,7 +366,7 @@ class FatropOCP:
         # full evaluations and the line search's trials); fatrop through CasADi: its stats', else -1
         nfev = int(st["n_eval"] + st["n_eval_fg"]) if "n_eval" in st else int(st.get("n_call_nlp_f", -1))
         return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
-                "nfev": nfev, "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
+                "nfev": nfev, "core_time": float(st.get("t_total", st.get("t_wall_total", float("nan")))), "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
                 "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]},
                 "evaluation": (data, ev)}
 
@@ -378,21 +388,123 @@ class FatropOCP:
     def solve(self, problem: StandupProblem, initial_guess=None) -> dict:
         """Solve from the OCP's minimum-jerk guess (or ``initial_guess``, StandupOCP's packed layout):
         {"w" (StandupOCP's layout), "kl", "objective", "iterations", "success", "status",
-        "wall_time", "stage_point", "evaluation" (the problem's :class:`ocp.prepared.ProblemData` and
-        :class:`ocp.prepared.ResultEvaluator`'s outputs at w, what :meth:`to_result` takes for a
-        problem of that content)}; the KL evaluated by the OCP's own diagnostic function."""
+        "wall_time", "core_time" (the C core's, riccati), "stage_point", "evaluation" (the problem's
+        :class:`ocp.prepared.ProblemData` and :class:`ocp.prepared.ResultEvaluator`'s outputs at w, what
+        :meth:`to_result` takes for a problem of that content)}; the KL evaluated by the OCP's own
+        diagnostic function.  riccati, trapezoidal: by mesh sequencing when the OCP's
+        ``coarse_intervals`` is not 0 (the guess solved on the coarse grid first, its primal-dual solution
+        refined to this grid starts a warm solve; a failure on either grid falls back to the plain cold
+        solve; "sequence" says what ran, "iterations" counts both grids')."""
         self._check(problem)
         t0 = time.perf_counter()
         data = self._problems.get(problem)
+        parts = None
         if initial_guess is None:
             x0 = data.start()
         else:
-            x0 = self._stage_point(self.ocp._unpack(self.ocp._point(initial_guess, "initial_guess"))[0])
-        sol, st, _ = self._call(self.solver, x0, data)
+            parts = self.ocp._unpack(self.ocp._point(initial_guess, "initial_guess"))[0]
+            x0 = self._stage_point(parts)
+        seq = self._sequenced(problem, data, parts)
+        if seq is not None and seq[0] is not None:
+            sol, st = seq[0]
+        else:
+            sol, st, _ = self._call(self.solver, x0, data)
         out = self._out(data, sol, st, time.perf_counter() - t0)
+        if seq is not None:
+            info = seq[1]
+            out["sequence"] = info
+            out["iterations"] += info["iterations"] + info.get("fine_iterations_failed", 0)
+            out["nfev"] += info["nfev"]
+            out["core_time"] += info["core_time"]
         if out["success"]:
             self._warm = out["stage_point"]
         return out
+
+    # mesh sequencing (riccati, trapezoidal) ----------------------------------------------------------
+    def _coarse_solver(self, problem: StandupProblem):
+        """The riccati FatropOCP of this structure on the coarse grid of a sequenced cold solve
+        (``OCPConfig.coarse_intervals``; the same compiled library: the stage functions do not
+        depend on N), built on first use; None when cold solves are not sequenced (another backend,
+        Hermite-Simpson, ``coarse_intervals`` 0, or no coarse solver: ``_coarse_note`` says why)."""
+        cfg = self.ocp.config
+        nc = cfg.coarse_intervals
+        if self.backend != "riccati" or self._hs or not nc or self._coarse_note is not None:
+            return None
+        if self._coarse is None:
+            ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=max(cfg.tol, SEQUENCE_COARSE_TOL))
+            try:
+                oc = StandupOCP(ccfg, problem.model, problem.objective, problem.constraints)
+                self._coarse = FatropOCP(oc, compiled=ccfg.compiled, cache_dir=ccfg.cache_dir, backend="riccati")
+            except (RuntimeError, ProblemError) as exc:
+                self._coarse_note = f"no coarse grid: {exc}"
+                return None
+        return self._coarse
+
+    def _sequenced(self, problem: StandupProblem, data: ProblemData, parts):
+        """A cold solve by mesh sequencing: ``parts`` (StandupOCP's unpacked guess; None: the minimum-jerk
+        guess) solved on the coarse grid, its primal-dual solution refined to this grid (:meth:`_refine`)
+        and solved from there with the warm options.  (fine (sol, stats) or None when either grid
+        failed, what ran) or None when not sequenced."""
+        fc = self._coarse_solver(problem)
+        if fc is None:
+            return None
+        dc = fc._problems.get(problem)
+        if parts is None:
+            x0 = dc.start()
+        else:
+            s_f, s_c = self.ocp.config.point_s(), fc.ocp.config.point_s()
+            x0 = fc._stage_vector(*(np.array([np.interp(s_c, s_f, r) for r in parts[k]]) for k in ("Xn", "An")))
+        sol_c, st_c, _ = fc._call(fc.solver, x0, dc)
+        info = {"intervals": fc._N, "iterations": int(st_c["iter_count"]), "success": bool(st_c["success"]),
+                "nfev": int(st_c["n_eval"] + st_c["n_eval_fg"]), "core_time": float(st_c["t_total"])}
+        if not info["success"]:
+            info["fallback"] = f"the coarse grid's solve: {st_c['return_status']}"
+            return None, info
+        z, lam_x, lam_g = self._refine(sol_c, fc._N)
+        if self._refined_solver is None:
+            from . import riccati
+            self._refined_solver = riccati.RiccatiSolver(
+                self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
+                {**self.options, **riccati.WARM_OPTIONS, "mu_init": min(self.options["tol"], 1e-4) / 10}, warm=True,
+                gap_pattern=self._pattern)
+        sol, st, _ = self._call(self._refined_solver, z, data, (lam_x, lam_g))
+        if not st["success"]:
+            info["fallback"] = f"the refined warm solve: {st['return_status']}"
+            info["fine_iterations_failed"] = int(st["iter_count"])
+            info["nfev"] += int(st["n_eval"] + st["n_eval_fg"])
+            info["core_time"] += float(st["t_total"])
+            return None, info
+        return (sol, st), info
+
+    def _refine(self, sol: dict, nc: int):
+        """A coarse grid's (nc intervals) stage-wise primal-dual solution on this grid: the node states
+        and the multipliers interpolated linearly in s (the gap rows' at the intervals' midpoints); the
+        multipliers of rows and bounds that a point's weight scales (the path rows, the bounds, the
+        acceleration rows u_k = theta''_k+1) scaled by the ratio of the steps."""
+        n, N, ng = self._n, self._N, self._ng
+        nx, nz, nr = 3 * n, 4 * n, 3 * n + ng
+        r = N / nc
+        if self._refine_maps is None or self._refine_maps[0] != nc:
+            s_c, s_f = np.linspace(0.0, 1.0, nc + 1), np.linspace(0.0, 1.0, N + 1)
+            m_c, m_f = (s_c[:-1] + s_c[1:]) / 2, (s_f[:-1] + s_f[1:]) / 2
+            # linear interpolation as matrices (coarse values (.., nc + 1) @ map -> fine (.., N + 1))
+            nodes_map = np.array([np.interp(s_f, s_c, e) for e in np.eye(nc + 1)])
+            mid_map = np.array([np.interp(m_f, m_c, e) for e in np.eye(nc)])
+            self._refine_maps = (nc, nodes_map, mid_map)
+        _, nodes_map, mid_map = self._refine_maps
+        zc, lxc, lgc = (np.asarray(sol[k], dtype=float) for k in ("x", "lam_x", "lam_g"))
+        Z, LZ = zc[:nc * nz].reshape(nz, nc, order="F"), lxc[:nc * nz].reshape(nz, nc, order="F")
+        L = lgc[:nc * nr].reshape(nr, nc, order="F")
+        Xf = np.column_stack([Z[:nx], zc[nc * nz:]]) @ nodes_map          # the node states (nx, N + 1)
+        LXf = np.column_stack([LZ[:nx], lxc[nc * nz:]]) @ nodes_map / r   # their bounds' multipliers
+        LUf = LZ[nx:] @ mid_map / r                                          # the controls' (the intervals')
+        Lf = L[:nx] @ mid_map                                                # the gap rows' (the intervals')
+        Lf[2 * n:] /= r
+        Yf = np.column_stack([L[nx:], lgc[nc * nr:]]) @ nodes_map / r     # the path rows'
+        z = np.r_[np.vstack([Xf[:, :N], Xf[2 * n:, 1:]]).reshape(-1, order="F"), Xf[:, N]]
+        lam_x = np.r_[np.vstack([LXf[:, :N], LUf]).reshape(-1, order="F"), LXf[:, N]]
+        lam_g = np.r_[np.vstack([Lf, Yf[:, :N]]).reshape(-1, order="F"), Yf[:, N]]
+        return z, lam_x, lam_g
 
     def solve_warm(self, problem: StandupProblem, start: dict | None = None) -> dict:
         """Re-solve from a previous solution (``start``: a result's ``stage_point``; default this
@@ -544,9 +656,10 @@ class FatropOCP:
         # the stage-wise primal-dual point beside the OCP's (a warm start from this result's extra["w"] then
         # starts riccati from its own multipliers; Ipopt reads x, lam_x and lam_g only)
         res.extra["w"]["stage_point"] = {**_own_copy(out["stage_point"]), "backend": self.backend}   # not the warm state
-        for key in ("multistart", "multistart_best_start", "multistart_workers"):
+        for key in ("multistart", "multistart_best_start", "multistart_workers", "sequence"):
             if key in out:
                 res.extra[key] = out[key]
+        res.extra["core_time_s"] = out.get("core_time", float("nan"))
         if verify:
             res.extra.update(o.verify(problem, res))
         return res

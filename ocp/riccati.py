@@ -45,7 +45,8 @@ FLAGS = ("-O2", "-fPIC", "-shared", "-pthread")
 
 #: options (names as Ipopt's where they mean the same): tol, max_iter, mu_init, bound_push (the
 #: start pushed into the bounds), mult_bound_push (a warm start's bound multipliers at least this),
-#: acceptable_tol / acceptable_iter (0: off), mu_min (0: tol / 10)
+#: acceptable_tol / acceptable_iter (0: off), mu_min (0: min(tol, 1e-4) / 10, 1e-4 the convergence test's
+#: absolute bound on the complementarity, Ipopt's compl_inf_tol)
 DEFAULT_OPTIONS: dict = {"tol": 1e-8, "max_iter": 3000, "mu_init": 0.1, "bound_push": 1e-2, "mult_bound_push": 1e-8,
                          "acceptable_tol": 0.0, "acceptable_iter": 0, "mu_min": 0.0, "fixed_penalty": 1e4,
                          "mu_linear_decrease_factor": 0.2, "mu_superlinear_decrease_power": 1.5,
@@ -377,7 +378,7 @@ _OPTION_CHECKS = {
     "mult_bound_push": (lambda v: 0 < v < 1e10, "a number > 0"),
     "acceptable_tol": (lambda v: 0 <= v < 1e10, "a number >= 0 (0: off)"),
     "acceptable_iter": (lambda v: float(v).is_integer() and 0 <= v <= 1e9, "an integer in [0, 1e9] (0: off)"),
-    "mu_min": (lambda v: 0 <= v < 1, "a number in [0, 1) (0: tol / 10)"),
+    "mu_min": (lambda v: 0 <= v < 1, "a number in [0, 1) (0: min(tol, 1e-4) / 10)"),
     "fixed_penalty": (lambda v: 0 < v < 1e15, "a number > 0"),
     "mu_linear_decrease_factor": (lambda v: 0 < v < 1, "a number in (0, 1)"),
     "mu_superlinear_decrease_power": (lambda v: 1 < v < 2, "a number in (1, 2)"),

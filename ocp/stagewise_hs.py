@@ -36,7 +36,8 @@ NPK = 8
 
 def stage_symbols(ocp: StandupOCP, nu: int, npk: int):
     """The stage functions' symbols: x (3n), u (nu), pk (npk), and pg = (model parameters, support (2),
-    u_max (n), factor, KL weight, duration) as (pg, pm, sup, umax, half, wkl, T)."""
+    u_max (n), factor, KL weight, duration) as (pg, pm, sup, umax, half, wkl, T) (the trapezoidal stage
+    functions take the step h = duration / N in T's place)."""
     model = ocp.model
     n = model.n
     x, u, pk = ca.SX.sym("x", 3 * n), ca.SX.sym("u", nu), ca.SX.sym("pk", npk)

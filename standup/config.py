@@ -109,6 +109,8 @@ SCHEMA: dict[tuple[str, str], Field] = {
                           "method; both the default structure only: trapezoidal, fixed time, no chair, the reward KL "
                           "alone); auto (riccati where it applies, else ipopt)",
                           choices=SOLVERS),
+    ("ocp", "coarse_intervals"): _F("int", "riccati: a cold solve first on this coarser grid (mesh sequencing; 0: off; "
+                                    "else 2 .. n_intervals - 1)", lo=0),
     ("ocp", "cache_dir"): _F("str", "folder of the compiled NLPs (empty: $STANDUP_CACHE_DIR or ~/.cache/standup/ocp)"),
     ("ocp", "similarity_weight"): _F("float", "weight of the kinematic-similarity term (0: off; the objective "
                                      "is the reward KL alone)", lo=0),
@@ -260,7 +262,13 @@ def check_solver(cfg: dict, source="configuration") -> None:
     """[ocp] solver "fatrop" / "riccati" take the default structure only: refuse, naming both keys, a
     configuration whose main job would pose them another (the chair model, free time; fatrop: also
     Hermite-Simpson), instead of failing mid-run."""
-    solver = cfg["ocp"]["solver"]
+    solver, coarse, n = cfg["ocp"]["solver"], cfg["ocp"]["coarse_intervals"], cfg["ocp"]["n_intervals"]
+    if coarse and solver not in ("riccati", "auto"):
+        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: mesh sequencing is riccati's, "
+                          f"but [ocp] solver = {solver!r} (set it to \"riccati\" or \"auto\", or coarse_intervals = 0)")
+    if coarse and not 2 <= coarse < n:
+        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: need 0 (off) or 2 .. "
+                          f"[ocp] n_intervals - 1 = {n - 1} (a coarser grid)")
     if solver not in ("fatrop", "riccati"):
         return
     clash = []

@@ -420,7 +420,8 @@ def ocp_config(cfg: dict, verbose: bool = False, **overrides):
               regularisation=o["regularisation"], tol=o["tol"], max_iter=o["max_iter"],
               print_level=5 if verbose else 0, workers=o.get("workers", 0),
               compiled=os.environ.get(ENV_COMPILED) or o.get("compiled", "yes"),     # the environment wins, as for cache_dir
-              cache_dir=o.get("cache_dir") or None, solver=o.get("solver", "ipopt"))
+              cache_dir=o.get("cache_dir") or None, solver=o.get("solver", "ipopt"),
+              coarse_intervals=o.get("coarse_intervals", 0))
     return OCPConfig(**{**kw, **overrides})
 
 

@@ -237,12 +237,15 @@ def _value(f, default, n_joints=3):
 
 
 def _solver_fits(cfg: dict) -> dict:
-    """A stage-wise solver only where its structure holds (config.check_solver's cross-key rule): else
-    "auto", which takes every structure."""
+    """A stage-wise solver only where its structure holds (config.check_solver's cross-key rules): else
+    "auto", which takes every structure; a coarse grid only for riccati or auto, coarser than the grid."""
     if cfg["ocp"]["solver"] in ("fatrop", "riccati") and (
             cfg["deploy"]["chair_model"] or cfg["ocp"]["free_time"]
             or (cfg["ocp"]["solver"] == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal")):
         cfg["ocp"]["solver"] = "auto"
+    c = cfg["ocp"]["coarse_intervals"]          # mesh sequencing: riccati's (or auto's), on a coarser grid
+    if c and (cfg["ocp"]["solver"] not in ("riccati", "auto") or not 2 <= c < cfg["ocp"]["n_intervals"]):
+        cfg["ocp"]["coarse_intervals"] = 0
     return cfg
 
 

@@ -23,7 +23,9 @@ def ric():
 def _fields(res) -> dict:
     """Every StandupResult field but the times."""
     out = {f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.name != "wall_time"}
-    out["extra"] = {k: v for k, v in res.extra.items() if k not in ("build_time_s", "library")}
+    out["extra"] = {k: v for k, v in res.extra.items() if k not in ("build_time_s", "library", "core_time_s")}
+    if "sequence" in out["extra"]:                       # a sequenced solve's record, but its C core's time
+        out["extra"]["sequence"] = {k: v for k, v in out["extra"]["sequence"].items() if k != "core_time"}
     return out
 
 

@@ -391,3 +391,119 @@ def test_trapezoidal_multipliers_make_standupocps_lagrangian_stationary(ocps, de
     r = np.asarray(grad(sol["x"], ric.parameters(default_problem), sol["lam_g"])).ravel() + sol["lam_x"]
     assert np.max(np.abs(sol["lam_x"])) > 1e-4 and np.max(np.abs(sol["lam_g"])) > 1e-3
     assert np.max(np.abs(r[:-1])) < 1e-7
+
+
+# ---- mesh sequencing (OCPConfig.coarse_intervals; docs/solvers.md, "Mesh sequencing") --------------
+@pytest.fixture(scope="module")
+def sequenced():
+    from ocp.collocation import OCPConfig, StandupOCP
+    return StandupOCP(OCPConfig(solver="riccati", coarse_intervals=25))
+
+
+def test_sequenced_cold_solve_reaches_the_plain_optimum(ocps, sequenced, default_problem):
+    """The default problem by mesh sequencing (25 -> 100 intervals): Ipopt's optimum (KL within 1e-6),
+    no violation; the record says what ran; both grids' iterations are counted, the fine grid's
+    (from the refined point) fewer than half the plain cold solve's."""
+    ipopt, ric = ocps
+    a = ipopt.solve(default_problem, verify=False)
+    plain = ric.solve(default_problem, verify=False)
+    b = sequenced.solve(default_problem)
+    seq = b.extra["sequence"]
+    assert b.success and seq["success"] and seq["intervals"] == 25 and "fallback" not in seq
+    assert abs(b.kl - a.kl) < 1e-6 and abs(b.kl - plain.kl) < 1e-6
+    assert not b.extra.get("violations")
+    fine = b.nit - seq["iterations"]
+    assert seq["iterations"] >= 5 and 1 <= fine <= plain.nit // 2, (seq, b.nit, plain.nit)
+    assert b.nfev > seq["nfev"] > 0
+    assert "sequence" not in plain.extra
+
+
+def test_sequencing_follows_the_initial_guess(ocps, sequenced, default_problem):
+    """A given guess starts the coarse grid (restricted to it): from a bumped guess the sequenced solve
+    ends where the plain solve from that guess ends, and the guess reaches the coarse grid (another
+    guess, another coarse solve)."""
+    _, ric = ocps
+    g = sequenced.initial_guess(default_problem, np.radians([10.0, -5.0, 8.0]))
+    plain = ric.solve(default_problem, verify=False, initial_guess=g)
+    b = sequenced.solve(default_problem, verify=False, initial_guess=g)
+    c = sequenced.solve(default_problem, verify=False)
+    assert b.success and plain.success and abs(b.kl - plain.kl) < 1e-6
+    assert b.extra["sequence"]["iterations"] != c.extra["sequence"]["iterations"] or b.nfev != c.nfev
+
+
+@pytest.mark.parametrize("nc", [2, 3])
+def test_a_coarse_grid_that_fails_falls_back_to_the_plain_cold_solve(ocps, default_problem, nc):
+    """2 or 3 intervals cannot take the fixed end states (x_N's accelerations tie the last control, the
+    rest is too short): the coarse solve fails, the plain cold solve runs and its answer is returned,
+    the record names why; the iterations count both."""
+    from ocp.collocation import OCPConfig, StandupOCP
+    _, ric = ocps
+    plain = ric.solve(default_problem, verify=False)
+    r = StandupOCP(OCPConfig(solver="riccati", coarse_intervals=nc)).solve(default_problem, verify=False)
+    seq = r.extra["sequence"]
+    assert r.success and not seq["success"] and seq["fallback"].startswith("the coarse grid's solve: ")
+    assert r.kl == plain.kl and r.nit == plain.nit + seq["iterations"]
+
+
+def test_refine_interpolates_states_and_scales_multipliers(sequenced, default_problem):
+    """_refine of a coarse point whose every entry is a line in s (its own slope and offset): the fine
+    point is each line at its fine place (node rows at the nodes, the gap rows and the controls'
+    bound multipliers at the intervals' midpoints, held at the first and last coarse midpoint beyond
+    them), the multipliers of the rows a point's weight scales (the bounds, the path rows, the
+    acceleration rows u_k = theta''_k+1) times nc / N, the theta and theta' gap rows' not."""
+    from ocp.fatrop import fatrop_for
+    fo = fatrop_for(sequenced, default_problem, "riccati")
+    n, N, nc = 3, 100, 25
+    nx, nu, ng = 3 * n, n, n + 2
+    rng = np.random.default_rng(1)
+    sc, sf = np.linspace(0, 1, nc + 1), np.linspace(0, 1, N + 1)
+    mc, mf = (sc[:-1] + sc[1:]) / 2, (sf[:-1] + sf[1:]) / 2
+    mf = np.clip(mf, mc[0], mc[-1])
+
+    def lines(rows):
+        a, b = rng.normal(size=rows), rng.normal(size=rows)
+        return lambda s: a[:, None] + b[:, None] * s[None, :]
+
+    X, LX, LU, G, Y = lines(nx), lines(nx), lines(nu), lines(nx), lines(ng)
+
+    def pack(nodes, mids, k):                 # the stage-wise layouts at k intervals
+        xs, lx, lu, gap, y = X(nodes), LX(nodes), LU(mids), G(mids), Y(nodes)
+        z = np.r_[np.vstack([xs[:, :k], xs[2 * n:, 1:]]).reshape(-1, order="F"), xs[:, k]]
+        lam_x = np.r_[np.vstack([lx[:, :k], lu]).reshape(-1, order="F"), lx[:, k]]
+        lam_g = np.r_[np.vstack([gap, y[:, :k]]).reshape(-1, order="F"), y[:, k]]
+        return z, lam_x, lam_g
+
+    zc, lxc, lgc = pack(sc, mc, nc)
+    ze, lxe, lge = pack(sf, mf, N)
+    r = nc / N
+    z, lam_x, lam_g = fo._refine({"x": zc, "lam_x": lxc, "lam_g": lgc}, nc)
+    np.testing.assert_allclose(z, ze, atol=1e-12)
+    np.testing.assert_allclose(lam_x, lxe * r, atol=1e-12)
+    blocks = lge[:N * (nx + ng)].reshape(nx + ng, N, order="F").copy()
+    blocks[2 * n:] *= r                              # the acceleration rows and the path rows
+    np.testing.assert_allclose(lam_g, np.r_[blocks.reshape(-1, order="F"), lge[N * (nx + ng):] * r], atol=1e-12)
+
+
+def test_coarse_intervals_is_checked():
+    from ocp.collocation import OCPConfig
+    for bad in (1, 100, 150, -1, True, 2.5, None):
+        with pytest.raises(ValueError, match="coarse_intervals"):
+            OCPConfig(coarse_intervals=bad)
+    assert OCPConfig(coarse_intervals=99).coarse_intervals == 99
+
+
+@pytest.mark.parametrize("tol", [1e-2, 1e-3])
+def test_a_loose_tolerance_converges(default_problem, tol):
+    """The barrier parameter's floor is min(tol, 1e-4) / 10: with tol / 10 it stayed above the
+    convergence test's absolute bound on the complementarity (1e-4) for tol >= 1e-3, and every such
+    solve iterated at the floor until the line search failed.  Ipopt converges there too."""
+    from ocp.collocation import OCPConfig, StandupOCP
+    from ocp.fatrop import fatrop_for
+    o = StandupOCP(OCPConfig(solver="riccati", tol=tol))
+    r = o.solve(default_problem, verify=False)
+    st = fatrop_for(o, default_problem, "riccati").solver.stats()
+    assert r.success and st["return_status"] == "Solve_Succeeded", st["return_status"]
+    assert st["complementarity"] <= 1e-4 and st["inf_pr"] <= 1e-4 and st["mu"] <= 1e-5
+    assert r.nit <= 30
+    ipopt = StandupOCP(OCPConfig(tol=tol)).solve(default_problem, verify=False)
+    assert ipopt.success and abs(r.kl - ipopt.kl) < 5e-3

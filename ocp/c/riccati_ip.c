@@ -11,6 +11,9 @@
  * many starts on pthreads.
  */
 /* ---- the interior-point method ---------------------------------------------------------------- */
+/* the convergence test's absolute bound on the complementarity (Ipopt's compl_inf_tol) */
+#define SIP_COMPL_TOL 1e-4
+
 static double frac_to_boundary(int n, const double *x, const double *dx, const double *lo, const double *hi,
                                const unsigned char *hl, const unsigned char *hu, double tau) {
   double a = 1.0;
@@ -146,8 +149,11 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   int maxit = (int)opts[O_MAXIT], warm = opts[O_WARM] != 0.0;
   double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0, relax = opts[O_RELAX];
   int acc_iter = (int)opts[O_ACC_ITER];
-  /* Ipopt's mu_min 1e-11 when not given (below it the fraction to the boundary is 1 in double) */
-  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : fmax(tol / 10.0, 1e-11);
+  /* the barrier parameter's floor when not given: a tenth of the tolerances the convergence test asks
+   * of the complementarity (tol, and SIP_COMPL_TOL absolute, Ipopt's compl_inf_tol: a floor above it
+   * would hold the complementarity where the test can never pass, as tol / 10 did for tol >= 1e-3),
+   * at least Ipopt's mu_min 1e-11 (below it the fraction to the boundary is 1 in double) */
+  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : fmax(fmin(tol, SIP_COMPL_TOL) / 10.0, 1e-11);
   double kappa_mu = opts[O_KAPPA_MU] > 0 && opts[O_KAPPA_MU] < 1 ? opts[O_KAPPA_MU] : 0.2;
   double theta_mu = opts[O_THETA_MU] > 1 && opts[O_THETA_MU] < 2 ? opts[O_THETA_MU] : 1.5;
 
@@ -360,7 +366,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         status = SIP_EVAL_ERROR;                         /* a NaN must not pass for convergence */
         break;
       }
-      if (E0 <= tol && inf_du <= 1.0 && inf_pr <= 1e-4 && compl0 <= 1e-4) { status = SIP_SOLVED; break; }
+      if (E0 <= tol && inf_du <= 1.0 && inf_pr <= 1e-4 && compl0 <= SIP_COMPL_TOL) { status = SIP_SOLVED; break; }
       if (acc_tol > 0 && E0 <= acc_tol && inf_pr <= 1e-2 && compl0 <= 1e-2) {
         if (++acc_count >= acc_iter && acc_iter > 0) { status = SIP_ACCEPTABLE; break; }
       } else acc_count = 0;
