@@ -66,7 +66,8 @@ STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Searc
           "from the others: infeasible)", 4: "Invalid_Number_Detected (an evaluation gave NaN or inf)",
           5: "Invalid_Input (a bound is NaN, or a lower bound above its upper one, or inconsistent dimensions)",
           6: "Out_Of_Memory", 7: "Regularisation_Failed (the Hessian could not be made positive definite)",
-          8: "Solved_To_Acceptable_Level"}
+          8: "Solved_To_Acceptable_Level (the acceptable tolerances met acceptable_iter times in a row, or no step "
+          "was acceptable from a point that meets them: counted as success, as CasADi counts Ipopt's)"}
 
 
 def stage_ip_functions(stage: ca.Function, terminal: ca.Function) -> list[ca.Function]:
@@ -273,7 +274,7 @@ class RiccatiSolver:
         st = dict(zip(_STATS, np.asarray(stats).tolist()))
         code = int(st["status"])
         st.update(iter_count=int(st["iter_count"]), status_code=code, return_status=STATUS.get(code, f"status {code}"),
-                  success=code == 0, t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
+                  success=code in (0, 8), t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
         # CasADi's row order: per stage the gap rows (the core's lam, negated), then the path rows; the last
         # point's path rows (the same as lam_g[gap_rows] = -lam, lam_g[path_rows] = y, without index arrays)
         N, nx, ng = self.N, self.nx, self.ng

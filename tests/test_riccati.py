@@ -142,6 +142,47 @@ def test_inequalities_equal_ipopt_on_the_same_nlp(di_lib):
     assert np.all(np.abs(sol["g"][np.concatenate([k * 3 + np.arange(2) for k in range(N)])]) < 1e-8)   # gaps closed
 
 
+def test_the_returned_f_and_g_are_the_returned_points(di_lib):
+    """A position limit the target presses against: the last iterate lies past it by up to the bound
+    relaxation (1e-8) and is clipped into the caller's bounds; the f and g returned are re-evaluated
+    there (before: the unclipped point's, 1e-8 off), to rounding of CasADi's own evaluation."""
+    stage, terminal, lib = di_lib
+    N = 20
+    lbx, ubx, lbg, ubg = _bounds_di(N, u_max=5.0)
+    ubx[0:N * 3:3] = 0.5                                    # the target s^2 -> 1 presses against 0.5
+    lbx[N * 3] = ubx[N * 3] = 0.5                           # x_N at rest at 0.5
+    pv = _params(N, T=4.0)
+    solver = riccati.RiccatiSolver(lib, N, 2, 1, 1, _split(N), {"tol": 1e-10}, gap_pattern=riccati.gap_pattern(stage))
+    sol = solver(x0=np.zeros(N * 3 + 2), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+    assert solver.stats()["success"]
+    free_at_bound = (sol["x"] == ubx) & (lbx < ubx)
+    assert free_at_bound.any()                              # the clipping ran
+    nlp = _flat_nlp(stage, terminal, N, 2, 1, 1, pv.size)
+    f_at, g_at = (np.asarray(v).ravel() for v in ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])(sol["x"], pv))
+    assert np.all(sol["x"] >= lbx) and np.all(sol["x"] <= ubx)
+    assert abs(float(sol["f"][0]) - f_at[0]) <= 1e-13 * max(1.0, abs(f_at[0]))
+    np.testing.assert_allclose(sol["g"], g_at, rtol=0, atol=1e-13)
+
+
+def test_a_point_rounding_holds_short_of_a_tight_tol_is_acceptable(di_lib):
+    """Degenerate: the position pressed against its limit up to the fixed end (which sits on it, at
+    rest).  At tol 1e-10 the dual infeasibility stalls at ~3e-8 (rounding) and no step is acceptable:
+    the answer is Solved_To_Acceptable_Level (success, Ipopt's optimum), not Line_Search_Failed."""
+    stage, terminal, lib = di_lib
+    N = 20
+    lbx, ubx, lbg, ubg = _bounds_di(N, u_max=5.0)
+    ubx[0:N * 3:3] = 0.3
+    lbx[N * 3] = ubx[N * 3] = 0.3
+    pv = _params(N, T=2.5)
+    solver = riccati.RiccatiSolver(lib, N, 2, 1, 1, _split(N), {"tol": 1e-10}, gap_pattern=riccati.gap_pattern(stage))
+    sol = solver(x0=np.zeros(N * 3 + 2), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv)
+    st = solver.stats()
+    assert st["return_status"].startswith("Solved_To_Acceptable_Level") and st["success"], st["return_status"]
+    assert st["inf_du"] <= 1e-6 and st["inf_pr"] <= 1e-8
+    _, ref_f = _ipopt(_flat_nlp(stage, terminal, N, 2, 1, 1, pv.size), np.zeros(N * 3 + 2), lbx, ubx, lbg, ubg, pv)
+    assert float(sol["f"][0]) == pytest.approx(ref_f, rel=1e-7)
+
+
 def test_nonlinear_dynamics_equal_ipopt(tmp_path):
     """A pendulum-like F (sin in the dynamics: the Hessian has the gap multipliers' term)."""
     stage, terminal = _double_integrator(nonlinear=True)

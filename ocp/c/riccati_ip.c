@@ -558,7 +558,14 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         alpha *= 0.5;
       }
       t_ls += sip_now() - tl0;
-      if (!accepted) { status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break; }
+      if (!accepted) {
+        /* no acceptable step, but the point itself passes Ipopt's acceptable test (acceptable_tol, 1e-6
+         * when not given, and 1e-2 on the infeasibility and complementarity): a point where rounding
+         * stops progress toward a tight tol is solved to that level, not a failure (Ipopt's
+         * ACCEPTABLE_POINT_REACHED) */
+        if (E0 <= (acc_tol > 0 ? acc_tol : 1e-6) && inf_pr <= 1e-2 && compl0 <= 1e-2) { status = SIP_ACCEPTABLE; break; }
+        status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break;
+      }
       if (!ftype) {                                        /* augment the filter */
         double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
         int j2 = 0;
@@ -585,17 +592,27 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     }
     /* outputs: objective, g rows (fatrop's layout: x_k+1 - F_k, then path), lam_z */
     written = 1;
+    int clipped = 0;
     for (int i = 0; i < nw; i++)                          /* the final point inside the caller's bounds */
-      if (!fixed[i]) z[i] = fmin(fmax(z[i], lbz0[i]), ubz0[i]);
+      if (!fixed[i]) {
+        double c = fmin(fmax(z[i], lbz0[i]), ubz0[i]);
+        if (c != z[i]) { z[i] = c; clipped = 1; }
+      }
     double fobj = 0.0;
-    for (int k = 0; k <= N; k++) fobj += W->f[k];
+    const double *Fo = W->F, *go_ = W->g;
+    if (clipped && sip_eval_fg(W, z, &fobj, Ft, gt) == 0) {   /* the objective and rows of the point returned */
+      Fo = Ft; go_ = gt;
+    } else {
+      fobj = 0.0;
+      for (int k = 0; k <= N; k++) fobj += W->f[k];
+    }
     stats[S_OBJ] = fobj;
     for (int k = 0; k < N; k++) {
       double *go = g_out + (size_t)k * (nx + ng);
-      for (int i = 0; i < nx; i++) go[i] = z[(k + 1) * nz + i] - W->F[k * nx + i];
-      for (int i = 0; i < ng; i++) go[nx + i] = W->g[k * ng + i];
+      for (int i = 0; i < nx; i++) go[i] = z[(k + 1) * nz + i] - Fo[k * nx + i];
+      for (int i = 0; i < ng; i++) go[nx + i] = go_[k * ng + i];
     }
-    for (int i = 0; i < ngN; i++) g_out[(size_t)N * (nx + ng) + i] = W->g[N * ng + i];
+    for (int i = 0; i < ngN; i++) g_out[(size_t)N * (nx + ng) + i] = go_[N * ng + i];
     for (int i = 0; i < nw; i++) lam_z[i] = fixed[i] ? -gz[i] : vuz[i] - vlz[i];
     stats[S_ITER] = iter;
     stats[S_INF_PR] = inf_pr; stats[S_INF_DU] = inf_du; stats[S_COMPL] = compl_inf; stats[S_MU] = mu;
