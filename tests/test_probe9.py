@@ -85,6 +85,36 @@ def test_two_threads_on_one_sequenced_ocp_get_their_own_answers(problem):
         assert len(got[i]) == 3 and max(abs(k - ref[i]) for k in got[i]) < 1e-12, (got[i], ref[i])
 
 
+def test_switching_models_on_one_sequenced_ocp(problem):
+    """One sequenced OCP (lifted=False, so hoap3seg's structure is riccati's too) switching between two
+    models' problems (StandupOCP._select): each model's answer is a fresh OCP's, its own coarse grid."""
+    from derive import Model
+    from ocp.problem import hoap3_problem
+    seg = hoap3_problem(problem.target_s, problem.target, model=Model.load("hoap3seg"))
+    kept = _ocp(solver="riccati", coarse_intervals=NC, lifted=False)
+    ref = {q.model.name: _ocp(solver="riccati", coarse_intervals=NC, lifted=False).solve(q, verify=False)
+           for q in (problem, seg)}
+    for q in (problem, seg, problem, seg):
+        r = kept.solve(q, verify=False)
+        want = ref[q.model.name]
+        assert r.success and r.extra["solver"] == "riccati" and "fallback" not in r.extra["sequence"]
+        assert abs(r.kl - want.kl) < 1e-12 and r.nit == want.nit, (q.model.name, r.kl, want.kl)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: solve_multistart ignores coarse_intervals (no sequencing, no "
+                                       "record), and the pipeline's default [ocp] starts = 8 takes that path: "
+                                       "`standup solve` with coarse_intervals = 25 never sequences")
+def test_multistart_sequences_or_refuses(problem):
+    """The good behaviour: each start sequenced (recorded), or coarse_intervals refused with starts > 1."""
+    o = _ocp(solver="riccati", coarse_intervals=NC)
+    try:
+        r = o.solve_multistart(problem, starts=2, verify=False)
+    except ValueError as exc:
+        assert "coarse_intervals" in str(exc)
+        return
+    assert r.success and ("sequence" in r.extra or all("sequence" in m for m in r.extra["multistart"]))
+
+
 def test_warm_starts_after_a_sequenced_solve(problem):
     """warm_start=True and warm_start=result.extra["w"] after a sequenced cold solve: the fine grid's
     own primal-dual point (not a coarse one): the same optimum in a few iterations, no sequencing."""
