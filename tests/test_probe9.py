@@ -115,6 +115,16 @@ def test_multistart_sequences_or_refuses(problem):
     assert r.success and ("sequence" in r.extra or all("sequence" in m for m in r.extra["multistart"]))
 
 
+@pytest.mark.xfail(strict=True, reason="finding 8: a run's record drops what the sequencing did: "
+                                       "StandupResult.summary() keeps scalar extras only, so results.json (and the "
+                                       "CLI's step line) cannot tell a sequenced solve from its fallback")
+def test_the_run_record_says_what_the_sequencing_did(problem):
+    r = _ocp(solver="riccati", coarse_intervals=2).solve(problem, verify=False)      # 2: always falls back
+    assert r.extra["sequence"]["fallback"].startswith("the coarse grid's solve")
+    summary = r.summary()
+    assert any(k.startswith("sequence") for k in summary), sorted(summary)
+
+
 def test_warm_starts_after_a_sequenced_solve(problem):
     """warm_start=True and warm_start=result.extra["w"] after a sequenced cold solve: the fine grid's
     own primal-dual point (not a coarse one): the same optimum in a few iterations, no sequencing."""
