@@ -69,7 +69,7 @@ class OCPConfig:
     coarse_intervals: int = 0           # riccati, trapezoidal: > 0, a cold solve first solves on this many intervals,
     #                                     its solution refined to the full grid starts a warm solve there (mesh
     #                                     sequencing, docs/solvers.md: ~1.9x faster, but another local optimum on
-    #                                     some problems); 0: off
+    #                                     some problems; solver "riccati" or "auto", trapezoidal only); 0: off
     solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop) or "riccati" (ocp.riccati, the project's
     #                                     own Riccati interior-point method): the default structure only, else a
     #                                     ProblemError naming what it lacks; "auto": riccati where it applies
@@ -95,6 +95,9 @@ class OCPConfig:
         if not (isinstance(c, int) and not isinstance(c, bool) and (c == 0 or 2 <= c < self.n_intervals)):
             raise ValueError(f"coarse_intervals = {c!r}: need 0 (off) or an integer in [2, n_intervals = "
                              f"{self.n_intervals}) (a coarser grid)")
+        if c and (self.solver not in ("riccati", "auto") or self.transcription != "trapezoidal"):
+            raise ValueError(f"coarse_intervals = {c}: mesh sequencing is riccati's, on the trapezoidal rule (got "
+                             f"solver {self.solver!r}, transcription {self.transcription!r}; use coarse_intervals = 0)")
         if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
             raise ValueError(f"tol = {self.tol!r}: need Ipopt's tolerance, a number in (0, 1)")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):     # 0: only evaluate the start

@@ -404,18 +404,14 @@ class FatropOCP:
         else:
             parts = self.ocp._unpack(self.ocp._point(initial_guess, "initial_guess"))[0]
             x0 = self._stage_point(parts)
-        seq = self._sequenced(problem, data, parts)
-        if seq is not None and seq[0] is not None:
-            sol, st = seq[0]
+        seq = self._sequenced(problem, data, [parts])
+        if seq is not None and seq[0][0] is not None:
+            sol, st = seq[0][0]
         else:
             sol, st, _ = self._call(self.solver, x0, data)
         out = self._out(data, sol, st, time.perf_counter() - t0)
         if seq is not None:
-            info = seq[1]
-            out["sequence"] = info
-            out["iterations"] += info["iterations"] + info.get("fine_iterations_failed", 0)
-            out["nfev"] += info["nfev"]
-            out["core_time"] += info["core_time"]
+            self._with_sequence(out, seq[0][1])
         if out["success"]:
             self._warm = out["stage_point"]
         return out
@@ -423,58 +419,95 @@ class FatropOCP:
     # mesh sequencing (riccati, trapezoidal) ----------------------------------------------------------
     def _coarse_solver(self, problem: StandupProblem):
         """The riccati FatropOCP of this structure on the coarse grid of a sequenced cold solve
-        (``OCPConfig.coarse_intervals``; the same compiled library: the stage functions do not
-        depend on N), built on first use; None when cold solves are not sequenced (another backend,
-        Hermite-Simpson, ``coarse_intervals`` 0, or no coarse solver: ``_coarse_note`` says why)."""
+        (``OCPConfig.coarse_intervals``; the same compiled library: the stage functions do not depend
+        on N; this solver's riccati options, the tolerance at least SEQUENCE_COARSE_TOL), built on
+        first use; None when cold solves are not sequenced (another backend, Hermite-Simpson,
+        ``coarse_intervals`` 0, or no coarse solver: ``_coarse_note`` says why)."""
         cfg = self.ocp.config
         nc = cfg.coarse_intervals
         if self.backend != "riccati" or self._hs or not nc or self._coarse_note is not None:
             return None
         if self._coarse is None:
-            ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=max(cfg.tol, SEQUENCE_COARSE_TOL))
+            tol = max(self.options["tol"], SEQUENCE_COARSE_TOL)
+            ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=tol)
             try:
                 oc = StandupOCP(ccfg, problem.model, problem.objective, problem.constraints)
-                self._coarse = FatropOCP(oc, compiled=ccfg.compiled, cache_dir=ccfg.cache_dir, backend="riccati")
+                self._coarse = FatropOCP(oc, options={**self.options, "tol": tol}, compiled=ccfg.compiled,
+                                         cache_dir=ccfg.cache_dir, backend="riccati")
             except (RuntimeError, ProblemError) as exc:
                 self._coarse_note = f"no coarse grid: {exc}"
                 return None
         return self._coarse
 
-    def _sequenced(self, problem: StandupProblem, data: ProblemData, parts):
-        """A cold solve by mesh sequencing: ``parts`` (StandupOCP's unpacked guess; None: the minimum-jerk
-        guess) solved on the coarse grid, its primal-dual solution refined to this grid (:meth:`_refine`)
-        and solved from there with the warm options.  (fine (sol, stats) or None when either grid
-        failed, what ran) or None when not sequenced."""
+    def _sequenced(self, problem: StandupProblem, data: ProblemData, guesses: list, threads: int = 1):
+        """Cold solves by mesh sequencing, one per guess (StandupOCP's unpacked guess, or None: the
+        minimum-jerk guess; many: ``solve_batch`` on ``threads``): each solved on the coarse grid, its
+        primal-dual solution refined to this grid (:meth:`_refine`) and solved from there with the warm
+        options, the barrier parameter at its floor.  Per guess ((sol, stats) of this grid, or None when
+        either grid failed, what ran); None when not sequenced (a record of why, when it was asked for
+        and cannot be, in ``_coarse_note``)."""
         fc = self._coarse_solver(problem)
         if fc is None:
-            return None
+            if self._coarse_note is None:
+                return None
+            return [(None, {"intervals": self.ocp.config.coarse_intervals, "iterations": 0, "success": False, "nfev": 0,
+                            "core_time": 0.0, "fallback": self._coarse_note}) for _ in guesses]
         dc = fc._problems.get(problem)
-        if parts is None:
-            x0 = dc.start()
+        s_f, s_c = self.ocp.config.point_s(), fc.ocp.config.point_s()
+        x0s = [dc.start() if parts is None else
+               fc._stage_vector(*(np.array([np.interp(s_c, s_f, r) for r in parts[k]]) for k in ("Xn", "An")))
+               for parts in guesses]
+        if len(x0s) == 1:
+            coarse = [fc._call(fc.solver, x0s[0], dc)[:2]]
         else:
-            s_f, s_c = self.ocp.config.point_s(), fc.ocp.config.point_s()
-            x0 = fc._stage_vector(*(np.array([np.interp(s_c, s_f, r) for r in parts[k]]) for k in ("Xn", "An")))
-        sol_c, st_c, _ = fc._call(fc.solver, x0, dc)
-        info = {"intervals": fc._N, "iterations": int(st_c["iter_count"]), "success": bool(st_c["success"]),
-                "nfev": int(st_c["n_eval"] + st_c["n_eval_fg"]), "core_time": float(st_c["t_total"])}
-        if not info["success"]:
-            info["fallback"] = f"the coarse grid's solve: {st_c['return_status']}"
-            return None, info
-        z, lam_x, lam_g = self._refine(sol_c, fc._N)
-        if self._refined_solver is None:
-            from . import riccati
-            self._refined_solver = riccati.RiccatiSolver(
-                self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
-                {**self.options, **riccati.WARM_OPTIONS, "mu_init": min(self.options["tol"], 1e-4) / 10}, warm=True,
-                gap_pattern=self._pattern)
-        sol, st, _ = self._call(self._refined_solver, z, data, (lam_x, lam_g))
-        if not st["success"]:
+            coarse = fc.solver.solve_batch(x0s, problem=dc.core, threads=threads)
+        infos = [{"intervals": fc._N, "iterations": int(st["iter_count"]), "success": bool(st["success"]),
+                  "nfev": int(st["n_eval"] + st["n_eval_fg"]), "core_time": float(st["t_total"])} for _, st in coarse]
+        for (_, st), info in zip(coarse, infos):
+            if not info["success"]:
+                info["fallback"] = f"the coarse grid's solve: {st['return_status']}"
+        ok = [k for k, info in enumerate(infos) if info["success"]]
+        refined = [self._refine(coarse[k][0], fc._N) for k in ok]
+        solver = self._refined()
+        if len(refined) == 1:
+            z, lam_x, lam_g = refined[0]
+            fine = [self._call(solver, z, data, (lam_x, lam_g))[:2]]
+        elif refined:
+            fine = solver.solve_batch([r[0] for r in refined], problem=data.core, threads=threads,
+                                      lam_x0s=[r[1] for r in refined], lam_g0s=[r[2] for r in refined])
+        else:
+            fine = []
+        out = [(None, info) for info in infos]
+        for k, (sol, st) in zip(ok, fine):
+            info = infos[k]
+            if st["success"]:
+                out[k] = ((sol, st), info)
+                continue
             info["fallback"] = f"the refined warm solve: {st['return_status']}"
             info["fine_iterations_failed"] = int(st["iter_count"])
             info["nfev"] += int(st["n_eval"] + st["n_eval_fg"])
             info["core_time"] += float(st["t_total"])
-            return None, info
-        return (sol, st), info
+        return out
+
+    def _refined(self):
+        """The solver of the fine grid's solve from a refined point: the warm options, the barrier
+        parameter starting at the core's floor (mu_min when given, else min(tol, 1e-4) / 10)."""
+        if self._refined_solver is None:
+            from . import riccati
+            o = self.options
+            floor = o.get("mu_min") or min(o["tol"], 1e-4) / 10
+            self._refined_solver = riccati.RiccatiSolver(
+                self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
+                {**o, **riccati.WARM_OPTIONS, "mu_init": floor}, warm=True, gap_pattern=self._pattern)
+        return self._refined_solver
+
+    def _with_sequence(self, out: dict, info: dict) -> None:
+        """A solve's output with what its sequencing ran: "sequence", and the iterations, evaluations and
+        core time of both grids (a failed refined solve's too)."""
+        out["sequence"] = info
+        out["iterations"] += info["iterations"] + info.get("fine_iterations_failed", 0)
+        out["nfev"] += info["nfev"]
+        out["core_time"] += info["core_time"]
 
     def _refine(self, sol: dict, nc: int):
         """A coarse grid's (nc intervals) stage-wise primal-dual solution on this grid: the node states
@@ -574,15 +607,25 @@ class FatropOCP:
             parts, _ = o._unpack(o.initial_guess(problem, b))
             x0s.append(self._stage_point(parts))
         workers = min(starts, workers or os.cpu_count() or 1)
+        seq = None
         if self.backend == "riccati":
-            # all starts in one C call on pthreads (ocp.riccati.RiccatiSolver.solve_batch): no Python, no GIL
-            # between them; each start's result is the one a single solve gives
-            raw = [(sol, st, st["t_total"])
-                   for sol, st in self.solver.solve_batch(x0s, problem=data.core, threads=workers)]
+            # by mesh sequencing when asked (each start's coarse and refined solves, batched), else all starts in
+            # one C call on pthreads (ocp.riccati.RiccatiSolver.solve_batch): no Python, no GIL between them;
+            # each start's result is the one a single solve from it gives
+            seq = self._sequenced(problem, data, [None if b is None else self.ocp._unpack(
+                self.ocp.initial_guess(problem, b))[0] for b in bumps], threads=workers)
+            todo = [k for k in range(len(x0s)) if seq is None or seq[k][0] is None]
+            plain = dict(zip(todo, self.solver.solve_batch([x0s[k] for k in todo], problem=data.core, threads=workers)
+                             if todo else []))
+            raw = [(*(plain[k] if k in plain else seq[k][0]),) for k in range(len(x0s))]
+            raw = [(sol, st, st["t_total"]) for sol, st in raw]
         else:
             solvers = [self._worker_solver(i) for i in range(workers)]
             raw = on_threads(lambda solver, x0: self._call(solver, x0, data), x0s, solvers)
         outs = [self._out(data, *r) for r in raw]
+        if seq is not None:
+            for r, (_, info) in zip(outs, seq):
+                self._with_sequence(r, info)
         best_k = 0
         for k, r in enumerate(outs):
             if r["success"] and (not outs[best_k]["success"] or r["kl"] < outs[best_k]["kl"]):
@@ -591,7 +634,8 @@ class FatropOCP:
         n = o.model.n                                   # the entries StandupOCP.solve_multistart gives
         best["multistart"] = [{"start": k, "bump_deg": [0.0] * n if b is None else np.degrees(b).tolist(),
                                "success": r["success"], "kl": r["kl"], "objective": r["objective"],
-                               "iterations": r["iterations"], "wall_time_s": r["wall_time"]}
+                               "iterations": r["iterations"], "wall_time_s": r["wall_time"],
+                               **({"sequence": r["sequence"]} if "sequence" in r else {})}
                               for k, (r, b) in enumerate(zip(outs, bumps))]
         best["multistart_best_start"], best["multistart_workers"] = best_k, workers
         best["wall_time"] = time.perf_counter() - t0

@@ -47,4 +47,14 @@ class StandupResult:
                 "message": self.message, "iterations": self.nit, "evaluations": self.nfev,
                 "wall_time_s": self.wall_time, "duration_s": self.duration,
                 "violations": {k: str(v) for k, v in self.violations.items()},
-                **{k: v for k, v in self.extra.items() if isinstance(v, (int, float, str, bool))}}
+                **{k: v for k, v in self.extra.items() if isinstance(v, (int, float, str, bool))},
+                **_sequence_summary(self.extra.get("sequence"))}
+
+
+def _sequence_summary(seq) -> dict:
+    """A mesh-sequenced solve's record (ocp.fatrop, ``extra["sequence"]``) as flat summary keys: the
+    coarse grid's intervals and iterations, and why it fell back to the plain cold solve ("" when not)."""
+    if not isinstance(seq, dict):
+        return {}
+    return {"sequence_intervals": int(seq.get("intervals", 0)), "sequence_coarse_iterations": int(seq.get("iterations", 0)),
+            "sequence_fallback": str(seq.get("fallback", ""))}

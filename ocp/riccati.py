@@ -66,8 +66,7 @@ STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Searc
           "from the others: infeasible)", 4: "Invalid_Number_Detected (an evaluation gave NaN or inf)",
           5: "Invalid_Input (a bound is NaN, or a lower bound above its upper one, or inconsistent dimensions)",
           6: "Out_Of_Memory", 7: "Regularisation_Failed (the Hessian could not be made positive definite)",
-          8: "Solved_To_Acceptable_Level (the acceptable tolerances met acceptable_iter times in a row, or no step "
-          "was acceptable from a point that meets them: counted as success, as CasADi counts Ipopt's)"}
+          8: "Solved_To_Acceptable_Level"}   # success, as CasADi counts Ipopt's (docs/solvers.md, "Endings")
 
 
 def stage_ip_functions(stage: ca.Function, terminal: ca.Function) -> list[ca.Function]:
@@ -399,6 +398,12 @@ def check_options(options: dict) -> dict:
         if not (ok and np.isfinite(value) and test(value)):
             raise ValueError(f"riccati: option {key} = {value!r}: need {what}")
         out[key] = float(value)
+    tol, mu_min = out.get("tol", DEFAULT_OPTIONS["tol"]), out.get("mu_min", 0.0)
+    if mu_min > 0 and not mu_min < min(tol, 1e-4):
+        # the complementarity settles near the barrier's floor, and the convergence test asks it below tol
+        # and below 1e-4 (Ipopt's compl_inf_tol): a floor at or above either can never converge
+        raise ValueError(f"riccati: option mu_min = {mu_min!r}: need 0 (the floor min(tol, 1e-4) / 10) or a number "
+                         f"below min(tol = {tol:g}, 1e-4), which the convergence test asks of the complementarity")
     return out
 
 

@@ -436,8 +436,18 @@ def stage_solve(ctx: RunContext, problem):
              + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
     res = _solve(ocp, problem, o)
     ctx.step(f"OCP: {res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s; worst violation "
-             f"between nodes {res.extra['fine_grid_max_violation']:.3g}" + _starts_text(res))
+             f"between nodes {res.extra['fine_grid_max_violation']:.3g}" + _starts_text(res) + _sequence_text(res))
     return res
+
+
+def _sequence_text(res) -> str:
+    """What mesh sequencing ([ocp] coarse_intervals) did for the answer, for the solve's step line."""
+    seq = res.extra.get("sequence")
+    if not seq:
+        return ""
+    if seq.get("fallback"):
+        return f"; mesh sequencing fell back to the plain solve ({seq['fallback']})"
+    return f"; by mesh sequencing from {seq['intervals']} intervals ({seq['iterations']} of the iterations there)"
 
 
 def _solve(ocp, problem, o):

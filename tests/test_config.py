@@ -244,7 +244,8 @@ def _solver_fits(cfg: dict) -> dict:
             or (cfg["ocp"]["solver"] == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal")):
         cfg["ocp"]["solver"] = "auto"
     c = cfg["ocp"]["coarse_intervals"]          # mesh sequencing: riccati's (or auto's), on a coarser grid
-    if c and (cfg["ocp"]["solver"] not in ("riccati", "auto") or not 2 <= c < cfg["ocp"]["n_intervals"]):
+    if c and (cfg["ocp"]["solver"] not in ("riccati", "auto") or not 2 <= c < cfg["ocp"]["n_intervals"]
+              or cfg["ocp"]["transcription"] != "trapezoidal"):
         cfg["ocp"]["coarse_intervals"] = 0
     return cfg
 

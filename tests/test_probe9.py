@@ -2,8 +2,8 @@
 ``OCPConfig.coarse_intervals``; the trapezoidal stage functions' step h = T / N; the core's barrier
 floor min(tol, 1e-4) / 10).
 
-Cases marked ``xfail(strict=True, reason="finding N: ...")`` assert the good behaviour and fail
-today; the others guard what a change of that code could plausibly break.  References: Ipopt on
+Its eight findings (strict xfails when written) were fixed the same day; the cases now guard the
+fixes and what a change of that code could plausibly break.  References: Ipopt on
 StandupOCP (an independent solver), a fresh OCP object (no state carried over), hand-computed
 numbers.  Small grids (20 intervals, coarse 5) keep the file fast."""
 from __future__ import annotations
@@ -101,9 +101,6 @@ def test_switching_models_on_one_sequenced_ocp(problem):
         assert abs(r.kl - want.kl) < 1e-12 and r.nit == want.nit, (q.model.name, r.kl, want.kl)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: solve_multistart ignores coarse_intervals (no sequencing, no "
-                                       "record), and the pipeline's default [ocp] starts = 8 takes that path: "
-                                       "`standup solve` with coarse_intervals = 25 never sequences")
 def test_multistart_sequences_or_refuses(problem):
     """The good behaviour: each start sequenced (recorded), or coarse_intervals refused with starts > 1."""
     o = _ocp(solver="riccati", coarse_intervals=NC)
@@ -115,9 +112,6 @@ def test_multistart_sequences_or_refuses(problem):
     assert r.success and ("sequence" in r.extra or all("sequence" in m for m in r.extra["multistart"]))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 8: a run's record drops what the sequencing did: "
-                                       "StandupResult.summary() keeps scalar extras only, so results.json (and the "
-                                       "CLI's step line) cannot tell a sequenced solve from its fallback")
 def test_the_run_record_says_what_the_sequencing_did(problem):
     r = _ocp(solver="riccati", coarse_intervals=2).solve(problem, verify=False)      # 2: always falls back
     assert r.extra["sequence"]["fallback"].startswith("the coarse grid's solve")
@@ -157,8 +151,6 @@ def test_odd_ratios_reach_ipopts_optimum(problem, ipopt_kl, nc):
     assert abs(r.kl - ipopt_kl) < 1e-6 and not r.extra.get("violations")
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1: coarse_intervals with Hermite-Simpson (riccati takes it) is "
-                                       "accepted and silently ignored: no sequencing, no record, no refusal")
 def test_hermite_simpson_with_coarse_intervals_is_refused_or_recorded(problem):
     """Docs and OCPConfig say mesh sequencing is riccati + trapezoidal.  The good behaviour: either
     OCPConfig refuses (naming coarse_intervals) or the result says why it did not sequence."""
@@ -171,8 +163,6 @@ def test_hermite_simpson_with_coarse_intervals_is_refused_or_recorded(problem):
     assert "sequence" in r.extra, "coarse_intervals = 3 was ignored without a word"
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1b: [ocp] coarse_intervals with solver = 'riccati' and "
-                                       "transcription = 'hermite_simpson' passes check_solver (then ignored)")
 def test_toml_refuses_coarse_intervals_with_hermite_simpson():
     from standup.config import ConfigError, load_config
     import tempfile
@@ -185,8 +175,6 @@ def test_toml_refuses_coarse_intervals_with_hermite_simpson():
             load_config(f)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: OCPConfig(solver='ipopt' or 'fatrop', coarse_intervals=5) is "
-                                       "accepted and ignored, while the TOML check refuses the same settings")
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
 def test_ocpconfig_refuses_coarse_intervals_for_a_solver_that_does_not_sequence(solver):
     from ocp.collocation import OCPConfig
@@ -194,8 +182,6 @@ def test_ocpconfig_refuses_coarse_intervals_for_a_solver_that_does_not_sequence(
         OCPConfig(n_intervals=N, solver=solver, coarse_intervals=NC)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: the coarse grid ignores FatropOCP's riccati options (built "
-                                       "without them): max_iter 0 still runs 10 coarse iterations")
 def test_the_coarse_grid_takes_the_fine_solvers_options(problem):
     """FatropOCP(..., options={"max_iter": 0}) on a sequenced OCP: no iteration anywhere (the plain
     cold solve with max_iter 0 runs none)."""
@@ -221,14 +207,23 @@ def test_options_at_their_edges_still_reach_ipopts_optimum(problem, ipopt_kl, op
 
 
 @pytest.mark.parametrize("options, status", [({"max_iter": 0}, "Maximum_Iterations_Exceeded"),
-                                             ({"max_iter": 1}, "Maximum_Iterations_Exceeded"),
-                                             ({"acceptable_tol": 1e6, "acceptable_iter": 1},
-                                              "Solved_To_Acceptable_Level")])
+                                             ({"max_iter": 1}, "Maximum_Iterations_Exceeded")])
 def test_options_that_stop_early_say_so(problem, options, status):
     """A stop short of convergence is a clear status and never a successful result."""
     fo = _fo(**options)
     r = fo.to_result(problem, fo.solve(problem), verify=True)
     assert r.status == status and not r.success
+
+
+def test_an_acceptable_stop_is_a_success_only_where_it_verifies(problem):
+    """Solved_To_Acceptable_Level counts as the solver's success (as CasADi counts Ipopt's), and the
+    result's success still needs the verification: no violation past 1e-6 between the nodes."""
+    fo = _fo(acceptable_tol=1e6, acceptable_iter=1)
+    out = fo.solve(problem)
+    r = fo.to_result(problem, out, verify=True)
+    assert r.status == "Solved_To_Acceptable_Level" and out["success"]
+    assert r.success == (r.max_violation <= 1e-6)
+    assert r.nit < _fo().solve(problem)["iterations"]           # it stopped early
 
 
 @pytest.mark.parametrize("tol", [0.5, 1e-3])
@@ -246,10 +241,6 @@ def test_max_iter_0_when_sequenced_is_a_clear_failure(problem):
     assert r.extra["sequence"]["fallback"] == "the coarse grid's solve: Maximum_Iterations_Exceeded"
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: a given mu_min above what the convergence test can reach "
-                                       "(> tol or > 1e-4) is accepted and every solve ends in Line_Search_Failed "
-                                       "('the problem may be locally infeasible'): the bug fixed for tol, still "
-                                       "there for mu_min")
 @pytest.mark.parametrize("tol, mu_min", [(1e-8, 1e-3), (1e-10, 1e-9)])
 def test_an_unreachable_mu_min_is_refused_or_converges(problem, tol, mu_min):
     try:
@@ -261,9 +252,6 @@ def test_an_unreachable_mu_min_is_refused_or_converges(problem, tol, mu_min):
     assert out["success"], out["status"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: mu_init below mu_min is not raised to it: the core starts "
-                                       "(and stays) under the barrier floor and its 'Solve_Succeeded' point "
-                                       "violates the ZMP bound (2.6e-6 mm) -> a failed result")
 def test_mu_init_below_the_floor(problem):
     try:
         fo = _fo(mu_init=1e-12, mu_min=1e-9)
@@ -276,10 +264,6 @@ def test_mu_init_below_the_floor(problem):
     assert r.success, r.message
 
 
-@pytest.mark.xfail(strict=True, reason="finding 6: riccati at tol 1e-10 (Ipopt succeeds) reports "
-                                       "Solve_Succeeded on a point outside the ZMP bound by the bound "
-                                       "relaxation (1e-8 of a row scaled by 0.1 m = 1e-6 mm, the result's "
-                                       "tolerance): the result fails; tol 1e-12 ends in Line_Search_Failed")
 @pytest.mark.parametrize("tol", [1e-10, 1e-12])
 def test_a_tight_tolerance_succeeds_as_ipopt_does(problem, tol):
     ip = _ocp(tol=tol).solve(problem)

@@ -529,8 +529,13 @@ def test_coarse_intervals_is_checked():
     from ocp.collocation import OCPConfig
     for bad in (1, 100, 150, -1, True, 2.5, None):
         with pytest.raises(ValueError, match="coarse_intervals"):
-            OCPConfig(coarse_intervals=bad)
-    assert OCPConfig(coarse_intervals=99).coarse_intervals == 99
+            OCPConfig(solver="riccati", coarse_intervals=bad)
+    for solver, transcription in (("ipopt", "trapezoidal"), ("fatrop", "trapezoidal"), ("riccati", "hermite_simpson"),
+                                  ("auto", "hermite_simpson")):
+        with pytest.raises(ValueError, match="coarse_intervals = 25: mesh sequencing is riccati's, on the trapezoidal"):
+            OCPConfig(solver=solver, transcription=transcription, coarse_intervals=25)
+    assert OCPConfig(solver="riccati", coarse_intervals=99).coarse_intervals == 99
+    assert OCPConfig(solver="auto", coarse_intervals=2).coarse_intervals == 2
 
 
 @pytest.mark.parametrize("tol", [1e-2, 1e-3])
@@ -548,3 +553,17 @@ def test_a_loose_tolerance_converges(default_problem, tol):
     assert r.nit <= 30
     ipopt = StandupOCP(OCPConfig(tol=tol)).solve(default_problem, verify=False)
     assert ipopt.success and abs(r.kl - ipopt.kl) < 5e-3
+
+
+def test_sequenced_multistart_equals_its_single_solves(default_problem):
+    """solve_multistart with coarse_intervals: every start sequenced (coarse and refined solves batched on
+    threads), each start's KL and iterations those of a single sequenced solve from its guess; the
+    record per start and on the best."""
+    from ocp.collocation import OCPConfig, StandupOCP
+    o = StandupOCP(OCPConfig(solver="riccati", coarse_intervals=25))
+    ms = o.solve_multistart(default_problem, starts=3, workers=2, verify=False)
+    assert ms.success and ms.extra["sequence"]["intervals"] == 25
+    bumps = o.start_bumps(3, 20.0, 0)
+    for entry, b in zip(ms.extra["multistart"], bumps):
+        single = o.solve(default_problem, verify=False, initial_guess=None if b is None else o.initial_guess(default_problem, b))
+        assert "sequence" in entry and entry["iterations"] == single.nit and abs(entry["kl"] - single.kl) < 1e-12

@@ -147,13 +147,18 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     return SIP_BAD_INPUT;
   }
   int maxit = (int)opts[O_MAXIT], warm = opts[O_WARM] != 0.0;
-  double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0, relax = opts[O_RELAX];
+  double acc_tol = opts[O_ACC_TOL], rho = opts[O_RHO] > 0 ? opts[O_RHO] : 1.0;
+  /* Ipopt's bound_relax_factor, at most tol: a converged point may sit past a bound by the relaxation,
+   * which must not exceed what the caller asked the solve to meet (at tol 1e-10 a ZMP row ended 1e-8
+   * of its scale outside) */
+  double relax = fmin(opts[O_RELAX], tol);
   int acc_iter = (int)opts[O_ACC_ITER];
   /* the barrier parameter's floor when not given: a tenth of the tolerances the convergence test asks
    * of the complementarity (tol, and SIP_COMPL_TOL absolute, Ipopt's compl_inf_tol: a floor above it
    * would hold the complementarity where the test can never pass, as tol / 10 did for tol >= 1e-3),
    * at least Ipopt's mu_min 1e-11 (below it the fraction to the boundary is 1 in double) */
   double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : fmax(fmin(tol, SIP_COMPL_TOL) / 10.0, 1e-11);
+  mu = fmax(mu, mu_min);                                /* never below its floor (a mu_init under it) */
   double kappa_mu = opts[O_KAPPA_MU] > 0 && opts[O_KAPPA_MU] < 1 ? opts[O_KAPPA_MU] : 0.2;
   double theta_mu = opts[O_THETA_MU] > 1 && opts[O_THETA_MU] < 2 ? opts[O_THETA_MU] : 1.5;
 
