@@ -32,7 +32,7 @@ from . import SOLVERS
 from .precheck import precheck
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
-from .threads import _call, on_threads
+from .threads import BUILD_LOCK, _call, on_threads
 from .terms import Points, RewardKL, check_terms
 
 __all__ = ["OCPConfig", "StandupOCP", "precheck", "interpolate_solution"]
@@ -169,6 +169,12 @@ class StandupOCP:
             self._build(problem.model, problem.objective, problem.constraints)
 
     def _build(self, model: Model, objective: tuple, constraints: tuple, symbolic=None) -> None:
+        """Build the NLP of this structure (under ocp.threads.BUILD_LOCK: CasADi's constructions are not
+        thread-safe, and OCPs are built inside solves on threads too)."""
+        with BUILD_LOCK:
+            self._build_unlocked(model, objective, constraints, symbolic)
+
+    def _build_unlocked(self, model: Model, objective: tuple, constraints: tuple, symbolic=None) -> None:
         t0 = time.perf_counter()
         cfg = self.config
         self.model = model

@@ -37,7 +37,7 @@ import numpy as np
 
 from .cache import compiler
 from .collocation import StandupOCP, _own_copy
-from .threads import _call, on_threads
+from .threads import BUILD_LOCK as _BUILD_LOCK, _call, on_threads
 from .kl import trapezoid_weights
 from .prepared import Limits, ProblemCache, ProblemData, ResultEvaluator
 from .problem import ProblemError, StandupProblem
@@ -350,10 +350,12 @@ class FatropOCP:
     def _evaluate(self, w, data: ProblemData) -> dict:
         """:class:`ocp.prepared.ResultEvaluator`'s outputs at StandupOCP's ``w`` for ``data``'s problem."""
         if self._evaluator is None:
-            cfg = self.ocp.config
-            # compiled when the OCP's NLP is (its matrix graph: 40 KB of C); the scalar graph in the machine
-            self._evaluator = ResultEvaluator(self.ocp, compiled=isinstance(self.ocp._nlp["x"], ca.MX),
-                                              build=cfg.compiled == "yes", cache_dir=cfg.cache_dir)
+            with _BUILD_LOCK:
+                if self._evaluator is None:
+                    cfg = self.ocp.config
+                    # compiled when the OCP's NLP is (its matrix graph: 40 KB of C); the scalar graph in the machine
+                    self._evaluator = ResultEvaluator(self.ocp, compiled=isinstance(self.ocp._nlp["x"], ca.MX),
+                                                      build=cfg.compiled == "yes", cache_dir=cfg.cache_dir)
         return self._evaluator(w, data.pv)
 
     def _out(self, data: ProblemData, sol, st, wall) -> dict:
@@ -427,17 +429,17 @@ class FatropOCP:
         nc = cfg.coarse_intervals
         if self.backend != "riccati" or self._hs or not nc or self._coarse_note is not None:
             return None
-        if self._coarse is None:
-            tol = max(self.options["tol"], SEQUENCE_COARSE_TOL)
-            ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=tol)
-            try:
-                oc = StandupOCP(ccfg, problem.model, problem.objective, problem.constraints)
-                self._coarse = FatropOCP(oc, options={**self.options, "tol": tol}, compiled=ccfg.compiled,
-                                         cache_dir=ccfg.cache_dir, backend="riccati")
-            except (RuntimeError, ProblemError) as exc:
-                self._coarse_note = f"no coarse grid: {exc}"
-                return None
-        return self._coarse
+        with _BUILD_LOCK:
+            if self._coarse is None and self._coarse_note is None:
+                tol = max(self.options["tol"], SEQUENCE_COARSE_TOL)
+                ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=tol)
+                try:
+                    oc = StandupOCP(ccfg, problem.model, problem.objective, problem.constraints)
+                    self._coarse = FatropOCP(oc, options={**self.options, "tol": tol}, compiled=ccfg.compiled,
+                                             cache_dir=ccfg.cache_dir, backend="riccati")
+                except (RuntimeError, ProblemError) as exc:
+                    self._coarse_note = f"no coarse grid: {exc}"
+            return self._coarse
 
     def _sequenced(self, problem: StandupProblem, data: ProblemData, guesses: list, threads: int = 1):
         """Cold solves by mesh sequencing, one per guess (StandupOCP's unpacked guess, or None: the
@@ -492,14 +494,15 @@ class FatropOCP:
     def _refined(self):
         """The solver of the fine grid's solve from a refined point: the warm options, the barrier
         parameter starting at the core's floor (mu_min when given, else min(tol, 1e-4) / 10)."""
-        if self._refined_solver is None:
-            from . import riccati
-            o = self.options
-            floor = o.get("mu_min") or min(o["tol"], 1e-4) / 10
-            self._refined_solver = riccati.RiccatiSolver(
-                self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
-                {**o, **riccati.WARM_OPTIONS, "mu_init": floor}, warm=True, gap_pattern=self._pattern)
-        return self._refined_solver
+        with _BUILD_LOCK:
+            if self._refined_solver is None:
+                from . import riccati
+                o = self.options
+                floor = o.get("mu_min") or min(o["tol"], 1e-4) / 10
+                self._refined_solver = riccati.RiccatiSolver(
+                    self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
+                    {**o, **riccati.WARM_OPTIONS, "mu_init": floor}, warm=True, gap_pattern=self._pattern)
+            return self._refined_solver
 
     def _with_sequence(self, out: dict, info: dict) -> None:
         """A solve's output with what its sequencing ran: "sequence", and the iterations, evaluations and
@@ -549,8 +552,9 @@ class FatropOCP:
         if start is None:
             return self.solve(problem)
         t0 = time.perf_counter()
-        if self._warm_solver is None:
-            self._warm_solver = self._make_solver("standup_fatrop_warm", WARM_OPTIONS)
+        with _BUILD_LOCK:
+            if self._warm_solver is None:
+                self._warm_solver = self._make_solver("standup_fatrop_warm", WARM_OPTIONS)
         solver, lam = self._warm_solver, None
         if self.backend == "riccati":
             # the primal-dual point when there is one; a primal point alone: the cold options from it
@@ -724,7 +728,12 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop"
     kept = ocp.__dict__.setdefault("_fatrop_solvers", {})
     key = (backend, ocp._key)
     fo = kept.get(key)
-    if fo is None:
+    if fo is not None:
+        return fo
+    with _BUILD_LOCK:                       # one build, never two at once (CasADi's builds are not thread-safe)
+        fo = kept.get(key)
+        if fo is not None:
+            return fo
         cfg = ocp.config
         fo, why = None, None
         if backend == "riccati":

@@ -3,12 +3,19 @@ solver instance (CasADi and the riccati core release the GIL inside a call)."""
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-__all__ = ["on_threads"]
+__all__ = ["on_threads", "BUILD_LOCK"]
+
+#: held while an OCP or a solver is built (StandupOCP's NLP, a FatropOCP, a coarse grid's OCP, a solver
+#: instance made on first use inside a solve): CasADi's Function and nlpsol construction is not
+#: thread-safe (two threads building at once crashed in nlpsol), and two threads must not build one thing
+#: twice.  Re-entrant: a build may build another.  Solving holds it not (the calls release the GIL).
+BUILD_LOCK = threading.RLock()
 
 
 def _call(solver, kw: dict):

@@ -34,6 +34,14 @@ os.environ.setdefault("STANDUP_OCP_COMPILED", "no")
 os.environ.setdefault("STANDUP_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"standup-test-cache-{os.getuid()}"))
 
 
+@pytest.fixture(scope="session")
+def default_cohort():
+    """The built-in synthetic cohort with its default arguments (``humans.build_cohort()``: 6.5 s),
+    built once per session for the tests that only read it (its target, its subjects)."""
+    from humans import build_cohort
+    return build_cohort()
+
+
 @functools.lru_cache(maxsize=None)
 def derived(**kw):
     from derive import ModelSpec, casadi_functions, derive

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from hoap3.signals import smooth_derivatives
-from humans import COHORT, build_cohort
+from humans import COHORT
 from humans.anthropometry import pendulum_from_subject
 from humans.bodymodel import marker_trajectories
 from humans.c3d import C3DError, read_markers, write_markers
@@ -15,8 +15,8 @@ from humans.synthetic import synthetic_pendulum_trials, write_synthetic_cohort
 
 
 @pytest.fixture(scope="module")
-def cohort():
-    return build_cohort()
+def cohort(default_cohort):
+    return default_cohort
 
 
 @pytest.fixture

@@ -39,11 +39,10 @@ def test_ocp_settings_out_of_range_are_named(kw, message):
 
 
 @pytest.fixture(scope="module")
-def solved():
+def solved(default_cohort):
     """A small problem solved once by each solver (N = 10): the OCP and a result."""
-    from humans import build_cohort
     from ocp.collocation import StandupOCP
-    tg = build_cohort().target
+    tg = default_cohort.target
     prob = hoap3_problem(tg.s, tg.mean)
     out = {}
     for solver in ("ipopt", "riccati"):

@@ -22,10 +22,9 @@ needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler: the ric
 
 
 @pytest.fixture(scope="module")
-def problem():
-    from humans import build_cohort
+def problem(default_cohort):
     from ocp.problem import hoap3_problem
-    tg = build_cohort().target
+    tg = default_cohort.target
     return hoap3_problem(tg.s, tg.mean)
 
 

@@ -22,10 +22,9 @@ N, NC = 20, 5
 
 
 @pytest.fixture(scope="module")
-def problem():
-    import humans
+def problem(default_cohort):
     from ocp.problem import hoap3_problem
-    tg = humans.build_cohort().target
+    tg = default_cohort.target
     return hoap3_problem(tg.s, tg.mean)
 
 

@@ -331,10 +331,9 @@ def test_the_cache_key_follows_the_core_source(di_lib, tmp_path, monkeypatch):
 
 # ---- the default OCP ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def default_problem():
-    from humans import build_cohort
+def default_problem(default_cohort):
     from ocp.problem import hoap3_problem
-    tg = build_cohort().target
+    tg = default_cohort.target
     return hoap3_problem(tg.s, tg.mean)
 
 
