@@ -13,7 +13,9 @@ and ``--starts - 1`` random bumps (StandupOCP.initial_guess, up to 20 deg per jo
 (problem, start): success, iterations, time, and the KL of riccati against Ipopt's from the same
 start: the same optimum (within 1e-6), a worse one or a better one (a nonconvex problem: another
 local optimum is not a failure of either, but the counts say how often they part).  ``--coarse K``:
-riccati by mesh sequencing from K intervals (docs/solvers.md, "Mesh sequencing").
+riccati by mesh sequencing from K intervals (docs/solvers.md, "Mesh sequencing").  ``--multistart M``:
+per problem each solver's ``solve_multistart(problem, M)`` (iterations: summed over the starts),
+the best against the best.
 """
 from __future__ import annotations
 
@@ -68,10 +70,12 @@ def main(argv=None):
     ap.add_argument("--transcription", choices=("trapezoidal", "hermite_simpson"), default="trapezoidal")
     ap.add_argument("--coarse", type=int, default=0, help="riccati by mesh sequencing from this many intervals "
                                                           "(OCPConfig.coarse_intervals; 0: plain)")
+    ap.add_argument("--multistart", type=int, default=0, help="instead of single starts: each solver's "
+                                                              "solve_multistart with this many starts, best against best")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_riccati_broad.json")
     args = ap.parse_args(argv)
-    if args.problems < 1 or args.starts < 1:
-        ap.error("--problems and --starts must be >= 1")
+    if args.problems < 1 or args.starts < 1 or args.multistart < 0:
+        ap.error("--problems and --starts must be >= 1, --multistart >= 0")
     rng = np.random.default_rng(args.seed)
     cohort = build_cohort()
     prob = hoap3_problem(cohort.target.s, cohort.target.mean)
@@ -84,6 +88,14 @@ def main(argv=None):
     for i, p in enumerate(problems(prob, cohort, args.problems, rng)):
         starts = [None] + [ocps["ipopt"].initial_guess(p, rng.uniform(-1, 1, prob.model.n) * np.radians(20))
                            for _ in range(args.starts - 1)]
+        if args.multistart:
+            for s, o in ocps.items():
+                t0 = time.perf_counter()
+                r = o.solve_multistart(p, args.multistart, verify=False)
+                rows[s].append({"problem": i, "start": f"best of {args.multistart}", "success": bool(r.success),
+                                "kl": float(r.kl), "iterations": int(sum(m["iterations"] for m in r.extra["multistart"])),
+                                "wall_s": time.perf_counter() - t0})
+            continue
         for j, x0 in enumerate(starts):
             for s, o in ocps.items():
                 t0 = time.perf_counter()
@@ -94,7 +106,7 @@ def main(argv=None):
     both = [(x["kl"], y["kl"]) for x, y in zip(a, b) if x["success"] and y["success"]]
     d = np.array([y - x for x, y in both])
     report = {"problems": args.problems, "starts": args.starts, "seed": args.seed, "transcription": args.transcription,
-              "coarse_intervals": args.coarse,
+              "coarse_intervals": args.coarse, "multistart": args.multistart,
               "solvers": {s: summary(rows[s]) for s in SOLVERS},
               "riccati_vs_ipopt_kl": {"both_succeeded": len(both), "same_within_1e-6": int(np.sum(np.abs(d) <= 1e-6)),
                                       "riccati_worse": int(np.sum(d > 1e-6)), "riccati_better": int(np.sum(d < -1e-6)),
