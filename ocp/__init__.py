@@ -8,3 +8,14 @@
 #: project's own Riccati interior-point method (``ocp.riccati``), both for the default structure;
 #: "auto": riccati where the structure allows, else Ipopt
 SOLVERS = ("ipopt", "fatrop", "riccati", "auto")
+
+
+def coarse_intervals_problem(coarse, n_intervals: int, solver: str, transcription: str) -> str | None:
+    """What is wrong with ``coarse`` as the mesh sequencing's coarse grid (``OCPConfig.coarse_intervals``,
+    ``[ocp] coarse_intervals``) for that grid, solver and transcription; None when it is right."""
+    if not (isinstance(coarse, int) and not isinstance(coarse, bool) and (coarse == 0 or 2 <= coarse < n_intervals)):
+        return f"need 0 (off) or an integer in [2, n_intervals = {n_intervals}) (a coarser grid)"
+    if coarse and (solver not in ("riccati", "auto") or transcription != "trapezoidal"):
+        return (f"mesh sequencing is riccati's, on the trapezoidal rule (got solver {solver!r}, transcription "
+                f"{transcription!r}; use coarse_intervals = 0)")
+    return None

@@ -28,7 +28,7 @@ from derive import Model
 from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
-from . import SOLVERS
+from . import SOLVERS, coarse_intervals_problem
 from .precheck import precheck
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
@@ -91,13 +91,9 @@ class OCPConfig:
             raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
-        c = self.coarse_intervals
-        if not (isinstance(c, int) and not isinstance(c, bool) and (c == 0 or 2 <= c < self.n_intervals)):
-            raise ValueError(f"coarse_intervals = {c!r}: need 0 (off) or an integer in [2, n_intervals = "
-                             f"{self.n_intervals}) (a coarser grid)")
-        if c and (self.solver not in ("riccati", "auto") or self.transcription != "trapezoidal"):
-            raise ValueError(f"coarse_intervals = {c}: mesh sequencing is riccati's, on the trapezoidal rule (got "
-                             f"solver {self.solver!r}, transcription {self.transcription!r}; use coarse_intervals = 0)")
+        why = coarse_intervals_problem(self.coarse_intervals, self.n_intervals, self.solver, self.transcription)
+        if why:
+            raise ValueError(f"coarse_intervals = {self.coarse_intervals!r}: {why}")
         if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
             raise ValueError(f"tol = {self.tol!r}: need Ipopt's tolerance, a number in (0, 1)")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):     # 0: only evaluate the start

@@ -249,9 +249,9 @@ class FatropOCP:
         return Z[:3 * n, :], Z[3 * n:, :], PK, pg, w[N * 4 * n:]
 
     def _make_solver(self, name: str, extra: dict | None = None):
-        if self.backend == "riccati":
+        if self.backend == "riccati":       # extra: a warm start's options, over riccati's WARM_OPTIONS
             from . import riccati
-            opts = dict(self.options, **(riccati.WARM_OPTIONS if extra is not None else {}))
+            opts = dict(self.options) if extra is None else {**self.options, **riccati.WARM_OPTIONS, **extra}
             return riccati.RiccatiSolver(self._library, self._N, 3 * self._n, self._nu, self._ng, self._split, opts,
                                          warm=extra is not None, gap_pattern=self._pattern)
         opts = dict(self._opts)
@@ -368,7 +368,8 @@ class FatropOCP:
         # full evaluations and the line search's trials); fatrop through CasADi: its stats', else -1
         nfev = int(st["n_eval"] + st["n_eval_fg"]) if "n_eval" in st else int(st.get("n_call_nlp_f", -1))
         return {"w": w, "kl": kl, "objective": float(sol["f"][0]), "iterations": int(st.get("iter_count", -1)),
-                "nfev": nfev, "core_time": float(st.get("t_total", st.get("t_wall_total", float("nan")))), "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
+                "nfev": nfev, "core_time": float(st.get("t_total", st.get("t_wall_total", float("nan")))),
+                "success": bool(st.get("success")), "status": st.get("return_status"), "wall_time": wall,
                 "stage_point": {"x": z, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]},
                 "evaluation": (data, ev)}
 
@@ -459,10 +460,7 @@ class FatropOCP:
         x0s = [dc.start() if parts is None else
                fc._stage_vector(*(np.array([np.interp(s_c, s_f, r) for r in parts[k]]) for k in ("Xn", "An")))
                for parts in guesses]
-        if len(x0s) == 1:
-            coarse = [fc._call(fc.solver, x0s[0], dc)[:2]]
-        else:
-            coarse = fc.solver.solve_batch(x0s, problem=dc.core, threads=threads)
+        coarse = fc.solver.solve_batch(x0s, problem=dc.core, threads=threads)
         infos = [{"intervals": fc._N, "iterations": int(st["iter_count"]), "success": bool(st["success"]),
                   "nfev": int(st["n_eval"] + st["n_eval_fg"]), "core_time": float(st["t_total"])} for _, st in coarse]
         for (_, st), info in zip(coarse, infos):
@@ -470,15 +468,9 @@ class FatropOCP:
                 info["fallback"] = f"the coarse grid's solve: {st['return_status']}"
         ok = [k for k, info in enumerate(infos) if info["success"]]
         refined = [self._refine(coarse[k][0], fc._N) for k in ok]
-        solver = self._refined()
-        if len(refined) == 1:
-            z, lam_x, lam_g = refined[0]
-            fine = [self._call(solver, z, data, (lam_x, lam_g))[:2]]
-        elif refined:
-            fine = solver.solve_batch([r[0] for r in refined], problem=data.core, threads=threads,
-                                      lam_x0s=[r[1] for r in refined], lam_g0s=[r[2] for r in refined])
-        else:
-            fine = []
+        fine = self._refined().solve_batch([r[0] for r in refined], problem=data.core, threads=threads,
+                                           lam_x0s=[r[1] for r in refined], lam_g0s=[r[2] for r in refined]) \
+            if refined else []
         out = [(None, info) for info in infos]
         for k, (sol, st) in zip(ok, fine):
             info = infos[k]
@@ -493,15 +485,11 @@ class FatropOCP:
 
     def _refined(self):
         """The solver of the fine grid's solve from a refined point: the warm options, the barrier
-        parameter starting at the core's floor (mu_min when given, else min(tol, 1e-4) / 10)."""
+        parameter starting at the core's floor (:func:`ocp.riccati.mu_floor`)."""
         with _BUILD_LOCK:
             if self._refined_solver is None:
-                from . import riccati
-                o = self.options
-                floor = o.get("mu_min") or min(o["tol"], 1e-4) / 10
-                self._refined_solver = riccati.RiccatiSolver(
-                    self._library, self._N, 3 * self._n, self._nu, self._ng, self._split,
-                    {**o, **riccati.WARM_OPTIONS, "mu_init": floor}, warm=True, gap_pattern=self._pattern)
+                from .riccati import mu_floor
+                self._refined_solver = self._make_solver("standup_riccati_refined", {"mu_init": mu_floor(self.options)})
             return self._refined_solver
 
     def _with_sequence(self, out: dict, info: dict) -> None:
@@ -606,23 +594,20 @@ class FatropOCP:
         o = self.ocp
         data = self._problems.get(problem)
         bumps = o.start_bumps(starts, amplitude_deg, seed)          # StandupOCP.solve_multistart's starts
-        x0s = []
-        for b in bumps:
-            parts, _ = o._unpack(o.initial_guess(problem, b))
-            x0s.append(self._stage_point(parts))
+        guesses = [o._unpack(o.initial_guess(problem, b))[0] for b in bumps]
+        x0s = [self._stage_point(parts) for parts in guesses]
         workers = min(starts, workers or os.cpu_count() or 1)
         seq = None
         if self.backend == "riccati":
             # by mesh sequencing when asked (each start's coarse and refined solves, batched), else all starts in
             # one C call on pthreads (ocp.riccati.RiccatiSolver.solve_batch): no Python, no GIL between them;
             # each start's result is the one a single solve from it gives
-            seq = self._sequenced(problem, data, [None if b is None else self.ocp._unpack(
-                self.ocp.initial_guess(problem, b))[0] for b in bumps], threads=workers)
+            seq = self._sequenced(problem, data, [None if b is None else g for b, g in zip(bumps, guesses)],
+                                  threads=workers)
             todo = [k for k in range(len(x0s)) if seq is None or seq[k][0] is None]
-            plain = dict(zip(todo, self.solver.solve_batch([x0s[k] for k in todo], problem=data.core, threads=workers)
-                             if todo else []))
-            raw = [(*(plain[k] if k in plain else seq[k][0]),) for k in range(len(x0s))]
-            raw = [(sol, st, st["t_total"]) for sol, st in raw]
+            plain = dict(zip(todo, self.solver.solve_batch([x0s[k] for k in todo], problem=data.core, threads=workers)))
+            pairs = [plain[k] if k in plain else seq[k][0] for k in range(len(x0s))]
+            raw = [(sol, st, st["t_total"]) for sol, st in pairs]
         else:
             solvers = [self._worker_solver(i) for i in range(workers)]
             raw = on_threads(lambda solver, x0: self._call(solver, x0, data), x0s, solvers)

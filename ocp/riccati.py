@@ -53,6 +53,15 @@ DEFAULT_OPTIONS: dict = {"tol": 1e-8, "max_iter": 3000, "mu_init": 0.1, "bound_p
                          "bound_relax_factor": 1e-8}
 #: over those, for a re-solve from a previous primal-dual solution
 WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
+#: the convergence test's absolute bound on the complementarity (Ipopt's compl_inf_tol; SIP_COMPL_TOL in
+#: ocp/c/riccati_ip.c)
+COMPL_TOL = 1e-4
+
+
+def mu_floor(options: dict) -> float:
+    """The barrier parameter's floor of the C core for ``options`` (riccati_ip.c's mu_min): the given
+    mu_min, else min(tol, COMPL_TOL) / 10, at least 1e-11."""
+    return options.get("mu_min") or max(min(options["tol"], COMPL_TOL) / 10, 1e-11)
 
 _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
               "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power",
@@ -399,7 +408,7 @@ def check_options(options: dict) -> dict:
             raise ValueError(f"riccati: option {key} = {value!r}: need {what}")
         out[key] = float(value)
     tol, mu_min = out.get("tol", DEFAULT_OPTIONS["tol"]), out.get("mu_min", 0.0)
-    if mu_min > 0 and not mu_min < min(tol, 1e-4):
+    if mu_min > 0 and not mu_min < min(tol, COMPL_TOL):
         # the complementarity settles near the barrier's floor, and the convergence test asks it below tol
         # and below 1e-4 (Ipopt's compl_inf_tol): a floor at or above either can never converge
         raise ValueError(f"riccati: option mu_min = {mu_min!r}: need 0 (the floor min(tol, 1e-4) / 10) or a number "

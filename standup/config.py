@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hoap3.userfiles import read_user_text
-from ocp import SOLVERS
+from ocp import SOLVERS, coarse_intervals_problem
 
 try:
     import tomllib
@@ -263,17 +263,10 @@ def check_solver(cfg: dict, source="configuration") -> None:
     configuration whose main job would pose them another (the chair model, free time; fatrop: also
     Hermite-Simpson), instead of failing mid-run; [ocp] coarse_intervals (mesh sequencing) only with
     solver riccati or auto, the trapezoidal rule, and fewer intervals than n_intervals."""
-    solver, coarse, n = cfg["ocp"]["solver"], cfg["ocp"]["coarse_intervals"], cfg["ocp"]["n_intervals"]
-    if coarse and solver not in ("riccati", "auto"):
-        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: mesh sequencing is riccati's, "
-                          f"but [ocp] solver = {solver!r} (set it to \"riccati\" or \"auto\", or coarse_intervals = 0)")
-    if coarse and cfg["ocp"]["transcription"] != "trapezoidal":
-        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: mesh sequencing takes the "
-                          f"trapezoidal rule only, but [ocp] transcription = {cfg['ocp']['transcription']!r} (or set "
-                          f"coarse_intervals = 0)")
-    if coarse and not 2 <= coarse < n:
-        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: need 0 (off) or 2 .. "
-                          f"[ocp] n_intervals - 1 = {n - 1} (a coarser grid)")
+    solver, coarse = cfg["ocp"]["solver"], cfg["ocp"]["coarse_intervals"]
+    why = coarse_intervals_problem(coarse, cfg["ocp"]["n_intervals"], solver, cfg["ocp"]["transcription"])
+    if why:
+        raise ConfigError(f"{_where(source, 'ocp', 'coarse_intervals')} = {coarse}: {why}")
     if solver not in ("fatrop", "riccati"):
         return
     clash = []
