@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from hoap3.atomic import write_atomic  # noqa: E402
 from humans import build_cohort  # noqa: E402
+from ocp import coarse_intervals_problem  # noqa: E402
 from ocp.baseline import Baseline, BaselineConfig, solve_baseline  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
 from ocp.problem import hoap3_problem  # noqa: E402
@@ -177,6 +178,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.coarse and args.solver != "riccati":
         ap.error("--coarse: mesh sequencing is riccati's (--solver riccati)")
+    why = coarse_intervals_problem(args.coarse, OCPConfig().n_intervals, args.solver, "trapezoidal")
+    if why:
+        ap.error(f"--coarse {args.coarse}: {why}")
     if len(args.seeds) < 1 or args.reps < 1 or args.maxiter < 1 or args.eval_reps < 1:
         ap.error("need at least one seed, --reps, --eval-reps and --maxiter >= 1")
     tg = build_cohort().target

@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 
 from hoap3.atomic import write_atomic  # noqa: E402
 from humans import build_cohort  # noqa: E402
+from ocp import coarse_intervals_problem  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
 from ocp.problem import hoap3_problem  # noqa: E402
 
@@ -59,6 +60,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.reps < 1:
         ap.error("--reps must be >= 1")
+    why = coarse_intervals_problem(args.coarse, OCPConfig().n_intervals, "riccati", "trapezoidal")
+    if why:
+        ap.error(f"--coarse {args.coarse}: {why}")
     configs = {name: OCPConfig(solver=name) for name in SOLVERS}
     if args.coarse:
         configs["riccati+seq"] = OCPConfig(solver="riccati", coarse_intervals=args.coarse)

@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from hoap3.atomic import write_atomic  # noqa: E402
 from humans import build_cohort  # noqa: E402
+from ocp import coarse_intervals_problem  # noqa: E402
 from ocp.collocation import OCPConfig, StandupOCP  # noqa: E402
 from ocp.problem import absolute_angles, hoap3_problem, relative_angles  # noqa: E402
 
@@ -76,6 +77,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.problems < 1 or args.starts < 1 or args.multistart < 0:
         ap.error("--problems and --starts must be >= 1, --multistart >= 0")
+    why = coarse_intervals_problem(args.coarse, OCPConfig().n_intervals, "riccati", args.transcription)
+    if why:
+        ap.error(f"--coarse {args.coarse}: {why}")
     rng = np.random.default_rng(args.seed)
     cohort = build_cohort()
     prob = hoap3_problem(cohort.target.s, cohort.target.mean)

@@ -319,3 +319,21 @@ def test_a_model_the_robot_has_no_joint_data_for_is_refused_before_any_stage(tmp
     with pytest.raises(ConfigError, match=r"\[model\] name = 'chain4': HOAP-3 lacks data for this model's joints: .*"
                                           r"waist_pitch_deg .*'lumbar'"):
         load_config(path)
+
+
+@pytest.mark.parametrize("body, text", [
+    ("[ocp]\ncoarse_intervals = 25\n", "mesh sequencing is riccati's, on the trapezoidal rule (got solver 'ipopt'"),
+    ("[ocp]\nsolver = 'auto'\ncoarse_intervals = 100\n", "need 0 (off) or an integer in [2, n_intervals = 100)"),
+    ("[ocp]\nsolver = 'auto'\nn_intervals = 20\ncoarse_intervals = 1\n", "in [2, n_intervals = 20)"),
+    ("[ocp]\nsolver = 'auto'\ntranscription = 'hermite_simpson'\ncoarse_intervals = 25\n",
+     "transcription 'hermite_simpson'")])
+def test_coarse_intervals_is_refused_with_its_key_where_it_cannot_sequence(tmp_path, body, text):
+    """[ocp] coarse_intervals (mesh sequencing): refused at load, the file and key named, where the solver,
+    the transcription or the grid cannot take it; accepted with auto (riccati where it applies)."""
+    f = tmp_path / "c.toml"
+    f.write_text(body)
+    with pytest.raises(ConfigError, match=re.escape(f"{f}: [ocp] coarse_intervals = ")) as exc:
+        load_config(f)
+    assert text in str(exc.value), str(exc.value)
+    f.write_text("[ocp]\nsolver = 'auto'\ncoarse_intervals = 25\n")
+    assert load_config(f)["ocp"]["coarse_intervals"] == 25
