@@ -116,6 +116,30 @@ def _remove_stale(folder: Path, hours: float = 6.0) -> None:
             pass
 
 
+def generate_into(folder: Path, solver, extra: tuple = ()) -> None:
+    """Write ``solver``'s C into ``folder``/nlp.c and each of the derivative Functions ``extra`` into
+    ``folder``/extra{i}.c (under its own name, e.g. nlp_hess_l), without touching the working directory
+    (CasADi's ``generate_dependencies`` and ``Function.generate`` write into it, and ``os.chdir`` would
+    move every thread of the process).  ``solver``: an nlpsol (its oracle and the functions it made, less
+    those handed to it in ``extra``: exactly what its ``generate_dependencies("nlp.c")`` writes, checked
+    in tests/test_cache.py), or an object with ``generate_dependencies(path)`` (this project's generators)."""
+    prefix = str(folder) + os.sep
+    if isinstance(solver, ca.Function):
+        given = {e.name() for e in extra}
+        cg = ca.CodeGenerator("nlp.c")
+        cg.add(solver.oracle())
+        for name in solver.get_function():
+            if name not in given:
+                cg.add(solver.get_function(name))
+        cg.generate(prefix)
+    else:
+        solver.generate_dependencies(str(folder / "nlp.c"))
+    for i, e in enumerate(extra):
+        cg = ca.CodeGenerator(f"extra{i}.c")
+        cg.add(e)
+        cg.generate(prefix)
+
+
 def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_solver=None, extra: tuple = (),
                      key_parts: list | None = None, flags: tuple | None = None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
@@ -147,19 +171,10 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
             _remove_stale(folder)
             with tempfile.TemporaryDirectory(prefix=".build.", dir=folder) as tmp:
                 src = Path(tmp) / "nlp.c"
-                cwd = os.getcwd()
-                try:                                 # generate_dependencies writes into the working folder
-                    os.chdir(tmp)
-                    solver = make_solver() if make_solver else ca.nlpsol("nlp", "ipopt", nlp)
-                    if isinstance(solver, tuple):
-                        solver, extra = solver
-                    solver.generate_dependencies("nlp.c")
-                    # the derivative Functions the solver was handed are not among its generated
-                    # dependencies: each its own file, under its own name (e.g. nlp_hess_l)
-                    for i, e in enumerate(extra):
-                        e.generate(f"extra{i}.c")
-                finally:
-                    os.chdir(cwd)
+                solver = make_solver() if make_solver else ca.nlpsol("nlp", "ipopt", nlp)
+                if isinstance(solver, tuple):
+                    solver, extra = solver
+                generate_into(Path(tmp), solver, extra)
                 sources = [str(src)] + [str(Path(tmp) / f"extra{i}.c") for i in range(len(extra))]
 
                 def compile_to(out: Path):

@@ -15,6 +15,7 @@ into one small C file; ``nlpsol(name, "fatrop", library)`` then calls them.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import casadi as ca
@@ -34,10 +35,12 @@ class _Generator:
         self.functions = functions
 
     def generate_dependencies(self, filename: str) -> None:
-        cg = ca.CodeGenerator(filename)
+        """Write the functions' C to ``filename`` (a path: its folder, not the working directory)."""
+        path = Path(filename)
+        cg = ca.CodeGenerator(path.name)
         for fn in self.functions:
             cg.add(fn)
-        cg.generate()
+        cg.generate(str(path.parent) + os.sep)
 
 
 def compiled_library(nlp: dict, stage, terminal, N: int, n: int, np_: int, stage_inputs, folder=None,

@@ -303,3 +303,70 @@ def test_the_main_jobs_structures_compiled_equal_the_virtual_machine(tmp_path, m
     new = prob.with_(target=np.clip(tg.mean * 1.03, 1e-3, 1))
     wa, wb = vm.solve(new, warm_start=True, verify=False), cc.solve(new, warm_start=True, verify=False)
     assert wa.success and wb.success and wa.nit == wb.nit and wb.kl == pytest.approx(wa.kl, abs=1e-10)
+
+
+def _generated_in_cwd(folder: Path, solver, extra=()) -> dict:
+    """What CasADi's own generators write into the working directory (``folder``): its files' bytes."""
+    import os
+    old = os.getcwd()
+    os.chdir(folder)
+    try:
+        solver.generate_dependencies("nlp.c")
+        for i, e in enumerate(extra):
+            e.generate(f"extra{i}.c")
+    finally:
+        os.chdir(old)
+    return {p.name: p.read_bytes() for p in folder.iterdir()}
+
+
+def _nlpsol_with_derivatives():
+    """An nlpsol handed its own gradient, Jacobian and Hessian (as StandupOCP's compiled NLP is) and those
+    Functions, under the names CasADi's Ipopt interface gives them."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    f, g = (x[0] - p[0]) ** 2 + ca.sin(x[1]) * p[1], ca.vertcat(x[0] * x[1], x[0] + x[1])
+    sig, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", 2)
+    grad_f = ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])
+    jac_g = ca.Function("nlp_jac_g", [x, p], [g, ca.jacobian(g, x)], ["x", "p"], ["g", "jac_g_x"])
+    H = ca.triu(ca.hessian(sig * f + ca.dot(lam, g), x)[0])
+    hess = ca.Function("nlp_hess_l", [x, p, sig, lam], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+    solver = ca.nlpsol("standup", "ipopt", {"x": x, "p": p, "f": f, "g": g},
+                       {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess, "print_time": False})
+    return solver, (grad_f, jac_g, hess)
+
+
+@pytest.mark.parametrize("handed", [False, True], ids=["plain nlpsol", "derivatives handed in"])
+def test_generated_into_a_folder_is_what_casadi_writes_into_the_working_directory(tmp_path, handed):
+    """ocp.cache.generate_into writes the files CasADi's generate_dependencies / generate would write
+    into the working directory, byte for byte, without changing it (os.chdir is process-wide)."""
+    from ocp.cache import generate_into
+    solver, extra = _nlpsol_with_derivatives() if handed else (ca.nlpsol("nlp", "ipopt", _qp()), ())
+    (tmp_path / "cwd").mkdir()
+    (tmp_path / "into").mkdir()
+    want = _generated_in_cwd(tmp_path / "cwd", solver, extra)
+    assert set(want) == {"nlp.c"} | {f"extra{i}.c" for i in range(len(extra))}
+    generate_into(tmp_path / "into", solver, extra)
+    got = {p.name: p.read_bytes() for p in (tmp_path / "into").iterdir()}
+    assert got.keys() == want.keys()
+    for name in want:
+        assert got[name] == want[name], name
+
+
+def test_a_build_never_changes_the_working_directory(tmp_path, monkeypatch):
+    """A library is generated and compiled inside the cache's folder: the process's working directory
+    is not changed (another thread's relative paths stay the user's) and nothing is written into it."""
+    import os
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+
+    def refuse(path):
+        raise AssertionError(f"os.chdir({path!r}) during a build")
+
+    monkeypatch.setattr(os, "chdir", refuse)
+    lib, how = compiled_library(_qp(7.0), tmp_path / "cache")
+    assert how == "built" and lib.parent == tmp_path / "cache"
+    assert _solve_lib(lib, [0.2, 0.3]) == pytest.approx(_qp_optimum([0.2, 0.3], 7.0), abs=1e-7)
+    solver, extra = _nlpsol_with_derivatives()
+    lib2, how2 = compiled_library(None, tmp_path / "cache", make_solver=lambda: (solver, extra), key_parts=["handed"])
+    assert how2 == "built" and lib2.exists()
+    assert os.getcwd() == str(work) and list(work.iterdir()) == []
