@@ -7,10 +7,11 @@
    prior Table I +- 10 %).
 2. Three simulated stand-ups (the SIL on three posture plans, a known pendulum unlike Table I, written
    as HOAP-3 logs and read back as run folders by hoap3.runs.load_runs): joint least squares cold
-   (first fit of these samples: build + JIT compile) and warm (the solver built; median of
+   (first fit of these samples: build + compile, or a load from the disk cache) and warm (the solver built; median of
    ``--repeats``), DE over the three runs (seeds 1..N, median), leave-one-run-out cross-validation
    cold (a new problem) and after the joint fit (the CLI's order), the truth against the intervals.
 Times are wall-clock medians of runs in this process (the machine is shared: compare the ratios).
+The compiled functions go to an empty compile cache unless ``--cached`` (then a cold fit may be a load).
 """
 from __future__ import annotations
 
@@ -148,7 +149,14 @@ def main() -> None:
     ap.add_argument("--de-runs", type=int, default=3, help="seeded DE runs (seeds 1..N)")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--skip-sim", action="store_true")
+    ap.add_argument("--cached", action="store_true", help="use the user's compile cache (default: an empty one, "
+                                                          "so 'cold' includes the compile)")
     args = ap.parse_args()
+    if not args.cached:                # the cold figures are a compile, not a load from an earlier run's cache
+        import atexit
+        import shutil
+        os.environ["STANDUP_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench_identify_cache_")
+        atexit.register(shutil.rmtree, os.environ["STANDUP_CACHE_DIR"], True)
     model = Model.load(args.model)
     prior = Prior(spread=0.10)
     if not args.skip_real:

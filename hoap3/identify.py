@@ -257,77 +257,40 @@ def run_label(data: IdentificationData, i: int = 0) -> str:
     return str(data.description.get("run") or f"run {i + 1}")
 
 
-#: CasADi's JIT options once probed (the system C compiler): {} when it is not there (interpreted, ~5x slower)
-_JIT: dict = {}
+#: identification's functions and solvers compiled to C through the project's disk cache (ocp/cache.py);
+#: False: CasADi's virtual machine (the same numbers, ~5x slower; no compiler needed)
+COMPILED = True
 
 
-def _jit_dir() -> str:
-    """One folder per user under the system's temporary folder for the JIT's C and shared objects
-    (CasADi removes its files when the functions are freed)."""
-    import os
-    import tempfile
-    d = os.path.join(tempfile.gettempdir(), f"standup_jit_{os.getuid()}")
-    os.makedirs(d, exist_ok=True)
-    return d
+def _compiled_function(fn: ca.Function) -> ca.Function:
+    """``fn`` as C from the project's compile cache (``ocp.cache``: keyed by the function, built once
+    under a lock, written atomically inside the cache folder, never into the working directory), else
+    (``COMPILED`` off, no compiler, a failed compile) ``fn`` itself, interpreted by CasADi."""
+    if not COMPILED:
+        return fn
+    from ocp.cache import cache_dir, compiled_library
+    from ocp.fatrop_lib import _Generator
+    lib, _ = compiled_library(None, cache_dir(), make_solver=lambda: _Generator([fn]),
+                              key_parts=[fn.serialize(), "hoap3.identify"])
+    return fn if lib is None else ca.external(fn.name(), str(lib))
 
 
-class _jit_build:
-    """Build CasADi functions inside the JIT folder: some of CasADi's JIT writes its C source into the
-    working directory, which is the user's."""
-
-    def __enter__(self):
-        import os
-        self.old = None
-        if _jit_options():
-            self.old = os.getcwd()
-            os.chdir(_jit_dir())
-        return self
-
-    def __exit__(self, *exc):
-        import os
-        if self.old is not None:
-            os.chdir(self.old)
-        return False
-
-
-def _built(make, opts: dict):
-    """``make(opts)`` JIT-compiled when the compiler works, else (or when this compile fails)
-    interpreted by CasADi: the same function, slower."""
-    jit = _jit_options()
-    if jit:
-        try:
-            with _jit_build():
-                return make({**opts, **jit})
-        except RuntimeError:
-            pass
-    return make(dict(opts))
-
-
-def _jit_options() -> dict:
-    if "opts" not in _JIT:
-        _JIT["opts"] = {}
-        opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
-        try:
-            import os
-            opts["jit_options"]["directory"] = _jit_dir()
-            old = os.getcwd()
-            os.chdir(_jit_dir())
-            try:
-                x = ca.MX.sym("x")
-                ca.Function("jit_probe", [x], [2 * x], opts)(1.0)
-            finally:
-                os.chdir(old)
-            _JIT["opts"] = opts
-        except Exception:       # no compiler: CasADi's virtual machine (same numbers, slower)
-            pass
-    return dict(_JIT["opts"])
+def _compiled_nlpsol(name: str, nlp: dict, opts: dict) -> ca.Function:
+    """An Ipopt solver of ``nlp`` whose functions come from the project's compile cache (keyed by the
+    NLP's structure; its numbers are parameters), else (``COMPILED`` off, no compiler, a failed compile)
+    of the expressions in CasADi's virtual machine."""
+    lib = None
+    if COMPILED:
+        from ocp.cache import cache_dir, compiled_library
+        lib, _ = compiled_library(nlp, cache_dir())
+    return ca.nlpsol(name, "ipopt", str(lib) if lib is not None else nlp, opts)
 
 
 class _Problem:
     """The windowed samples of one or several runs, stacked, bound into CasADi functions of theta (the
     parameters of :func:`fit_names`; the model's others from ``p_ref``).  The least-squares objective
     takes per-sample weights ``w`` (a run's share, a cross-validation fold, a bootstrap resample) and a
-    Gaussian prior as parameters, so one solver, built once and JIT-compiled, serves every fit on these
+    Gaussian prior as parameters, so one solver, built once and compiled (the disk cache), serves every fit on these
     samples."""
 
     def __init__(self, data, zmp_mode: str, model, p_ref):
@@ -351,7 +314,7 @@ class _Problem:
         g, h = float(model.param(p_ref, "g")), float(model.param(p_ref, "h"))
         zf = zmp_function(zmp_mode, h, g, model, p_ref).map(self.k, "serial")
         uf = _torque_function(model, p_ref).map(self.k, "serial")
-        # the samples are a parameter of the functions, not constants in them: the JIT-compiled code is one
+        # the samples are a parameter of the functions, not constants in them: the compiled code is one
         # loop over the samples whatever their number (small, quick to compile)
         n = model.n
         self.data = ca.DM(np.vstack([q.T, qd.T, qdd.T, z[None, :]]))
@@ -370,7 +333,7 @@ class _Problem:
         self.objective = 1e6 * ca.dot(w, r2) / ca.sum1(w) + ca.sumsqr(self.prior_a * (th - self.prior_theta))
         active = ca.repmat(ca.gt(w, 0).T, model.n, 1)
         outs = [ca.sqrt(ca.dot(w, r2) / ca.sum1(w)), ca.mmax(ca.fabs(u) * active)]
-        self._rmse_and_u = _built(lambda opts: ca.Function("rmse_u", [th, w, D], outs, opts), {})
+        self._rmse_and_u = _compiled_function(ca.Function("rmse_u", [th, w, D], outs))
         self._ones = ca.DM.ones(self.k)
         self._solvers: dict = {}
 
@@ -418,7 +381,7 @@ class _Problem:
                     "ipopt.constr_viol_tol": 1e-10}
             nlp = {"x": th, "f": self.objective, "g": g,
                    "p": ca.vertcat(self.w, self.prior_a, self.prior_theta, ca.vec(self._data_sym))}
-            self._solvers[key] = _built(lambda o: ca.nlpsol("ident", "ipopt", nlp, o), opts)
+            self._solvers[key] = _compiled_nlpsol("ident", nlp, opts)
         return self._solvers[key]
 
     def p_of(self, theta) -> np.ndarray:

@@ -173,3 +173,43 @@ def test_bootstrap_jobs_are_plain_data(windows):
     bootstrap(windows, theta0, n=2, seed=4, map=grab)
     again = pickle.loads(pickle.dumps(jobs[0]))
     assert _bootstrap_fit(again) == pytest.approx(_bootstrap_fit(jobs[0]), abs=1e-12)
+
+
+def test_compiled_fit_equals_the_virtual_machines_and_never_changes_the_working_directory(shared, tmp_path,
+                                                                                           monkeypatch):
+    """Identification's solver and evaluation are compiled through the project's compile cache (built
+    into an empty cache here, then loaded from it): the fit equals CasADi's virtual machine's, and no
+    build changes the process's working directory or writes into it."""
+    import os
+
+    from hoap3 import identify
+    from ocp.cache import compiler
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    d = load_identification_data(shared, window=(0.5, 1.1))
+    monkeypatch.setattr(identify, "COMPILED", False)
+    identify._PROBLEMS.clear()
+    vm = identify_lsq(d)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "cache"))
+
+    def refuse(path):
+        raise AssertionError(f"os.chdir({path!r}) during identification")
+
+    monkeypatch.setattr(os, "chdir", refuse)
+    monkeypatch.setattr(identify, "COMPILED", True)
+    fits = []
+    for _ in range(2):                      # built, then (a new problem object) loaded from the cache
+        identify._PROBLEMS.clear()
+        fits.append(identify_lsq(d))
+    built = sorted(p.name for p in (tmp_path / "cache").glob("*.so"))
+    assert len(built) == 2                  # the solver's library and the evaluation's
+    assert sorted(p.name for p in (tmp_path / "cache").glob("*.so")) == built
+    for fit in fits:
+        assert fit.success and vm.success
+        assert fit.theta == pytest.approx(vm.theta, abs=1e-9)
+        assert fit.rmse == pytest.approx(vm.rmse, rel=1e-9)
+    assert os.getcwd() == str(work) and list(work.iterdir()) == []
+    identify._PROBLEMS.clear()

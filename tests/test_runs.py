@@ -439,8 +439,8 @@ def test_known_truth_recovered_from_two_simulated_runs_within_the_predicted_erro
     truth's."""
     from hoap3 import identify
     from hoap3.identify import fit_names, identify_lsq, rmse
-    # CasADi's virtual machine, not a JIT build of the problem: the same numbers, 0.9 s instead of 14 s cold
-    monkeypatch.setitem(identify._JIT, "opts", {})
+    # CasADi's virtual machine, not a compiled build of the problem: the same numbers, 0.9 s instead of 14 s cold
+    monkeypatch.setattr(identify, "COMPILED", False)
     model, robot, p, runs = sil_runs
     # a 0.05 s differentiation window: the SIL's servos move the links with content the default 0.1 s
     # smooths away (with it the fit is biased: m1 3.7 predicted errors off; 0.05 s: within 2)
