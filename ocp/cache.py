@@ -28,17 +28,19 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
 from hoap3.atomic import write_atomic
 
-__all__ = ["cache_dir", "structure_key", "compiled_library", "compiler", "CFLAGS"]
+__all__ = ["cache_dir", "structure_key", "compiled_library", "compiler", "CFLAGS", "Entry", "entries", "clear"]
 
 #: the NLP's C is one point's and one interval's code in loops (under 1 MB): -O1 compiles it in 1.3 s,
 #: -O2 / -O3 in 2-3 s, all three evaluate it as fast (docs/method.md, "Speed")
@@ -159,6 +161,7 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
         key = _key_of(cc, [key, " ".join(flags)])
     so, meta = folder / f"{key}.so", folder / f"{key}.json"
     if _valid(so, meta):
+        _used(meta)
         return so, "hit"
     if not build:
         return None, "not cached"
@@ -167,6 +170,7 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
         with open(folder / f"{key}.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)         # a second process building this key waits here ...
             if _valid(so, meta):                     # ... and finds the first one's library
+                _used(meta)
                 return so, "hit"
             _remove_stale(folder)
             with tempfile.TemporaryDirectory(prefix=".build.", dir=folder) as tmp:
@@ -188,3 +192,82 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
     except (OSError, RuntimeError) as exc:
         return None, f"compiling failed ({exc}): the NLP runs in CasADi's virtual machine"
     return so, "built"
+
+
+def _used(meta: Path) -> None:
+    """Record a use of an entry (its record's modification time: :func:`entries`' ``last_used``); a
+    cache folder that cannot be written (read-only, shared) is still used."""
+    try:
+        os.utime(meta)
+    except OSError:
+        pass
+
+
+#: the files of an entry: <sha256 key>.so, .json (its record), .lock
+_ENTRY_FILE = re.compile(r"^([0-9a-f]{64})\.(so|json|lock)$")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One compiled library of the cache: its ``key``, ``files`` (the .so, its .json record and its
+    .lock, those that exist), their ``size`` [bytes] and ``last_used`` (the latest modification time of
+    its files, epoch seconds: a build, or a use since this was recorded)."""
+    key: str
+    files: tuple
+    size: int
+    last_used: float
+
+
+def entries(folder: Path) -> list[Entry]:
+    """The cache's entries in ``folder`` (files named as this module names them; anything else there is
+    not the cache's and is not listed), least recently used first.  A folder that does not exist: []."""
+    folder = Path(folder)
+    groups: dict = {}
+    try:
+        names = list(folder.iterdir())
+    except FileNotFoundError:
+        return []
+    for path in names:
+        m = _ENTRY_FILE.match(path.name)
+        if m and path.is_file() and not path.is_symlink():
+            groups.setdefault(m.group(1), []).append(path)
+    out = []
+    for key, files in groups.items():
+        st = [f.stat() for f in files]
+        out.append(Entry(key, tuple(sorted(files)), sum(x.st_size for x in st), max(x.st_mtime for x in st)))
+    return sorted(out, key=lambda e: e.last_used)
+
+
+def clear(folder: Path, older_than_s: float | None = None, now: float | None = None) -> tuple[list, list]:
+    """Remove the cache's entries in ``folder`` (all, or those not used for ``older_than_s`` seconds):
+    (removed, kept_busy) lists of :class:`Entry`.  Only this module's files go (see :func:`entries`;
+    and its build leftovers older than 6 h); an entry whose lock another process holds (a build of it
+    running) is kept.  A process that has loaded a library keeps it (the system keeps an unlinked
+    file's mapping); one that is about to load an entry being removed fails to load it: clear while no
+    solve is starting."""
+    if older_than_s is not None and not (older_than_s >= 0):          # NaN too
+        raise ValueError(f"older_than_s = {older_than_s!r}: need a number of seconds >= 0")
+    folder = Path(folder)
+    now = time.time() if now is None else now
+    removed, busy = [], []
+    for e in entries(folder):
+        if older_than_s is not None and now - e.last_used < older_than_s:
+            continue
+        lock_path = folder / f"{e.key}.lock"
+        try:
+            with open(lock_path, "a") as lock:
+                try:
+                    fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    busy.append(e)
+                    continue
+                for f in e.files:
+                    if f != lock_path:
+                        f.unlink(missing_ok=True)
+                lock_path.unlink(missing_ok=True)      # still holding it: a builder that opens it now makes a new one
+        except FileNotFoundError:
+            pass
+        removed.append(e)
+    if folder.is_dir():
+        _remove_stale(folder)
+    return removed, busy

@@ -3,7 +3,7 @@
 Stages: ``derive`` (regenerate / check the C code), ``demonstrations`` (the built-in human cohort and
 its target profile), ``identify`` (the pendulum from the HOAP-3 recording), ``solve`` (the OCP),
 ``baseline`` (the paper's DE method), ``compare`` (both, side by side), ``export`` (deployment files
-from a run), ``simulate`` (a run's plan on the MuJoCo robot), ``robustness`` (its Monte Carlo), ``report``, ``run`` (the main job: all of them, the export and the report).  Every stage takes ``--config FILE`` (TOML, see
+from a run), ``simulate`` (a run's plan on the MuJoCo robot), ``robustness`` (its Monte Carlo), ``report``, ``run`` (the main job: all of them, the export and the report), ``cache`` (the compiled libraries).  Every stage takes ``--config FILE`` (TOML, see
 ``standup/default.toml``) and writes into a run folder under ``--runs`` (default ``runs/``).
 
 Exit codes: 0 success; 1 a check failed or a problem is infeasible; 2 bad input or configuration;
@@ -458,6 +458,47 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_cache(args) -> int:
+    """The compile cache (ocp/cache.py): where it is, its libraries and their size; ``--clear`` removes
+    them (only the cache's own files), ``--older-than DAYS`` those not used for that long."""
+    import datetime
+    import os
+    from ocp.cache import ENV_DIR, cache_dir, clear, entries
+    from .config import load_config
+    from .pipeline import InputError
+    configured = load_config(args.config)["ocp"].get("cache_dir") or None
+    folder = cache_dir(configured)
+    source = f"${ENV_DIR}" if os.environ.get(ENV_DIR) else ("[ocp] cache_dir" if configured else "the default")
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"compile cache {folder} ({source}): not a folder")
+
+    def mb(n):
+        return f"{n / 1e6:.1f} MB"
+
+    def day(t):
+        return datetime.datetime.fromtimestamp(t).strftime("%Y-%m-%d %H:%M")
+
+    if args.clear:
+        older = None if args.older_than is None else args.older_than * 86400.0
+        removed, busy = clear(folder, older)
+        kept = entries(folder)
+        print(f"compile cache {folder} ({source}): removed {len(removed)} libraries ({mb(sum(e.size for e in removed))})"
+              + (f"; {len(busy)} being built, kept" if busy else "")
+              + f"; {len(kept)} left ({mb(sum(e.size for e in kept))})")
+        return 0
+    es = entries(folder)
+    if not es:
+        print(f"compile cache {folder} ({source}): empty" + ("" if folder.is_dir() else " (no such folder yet)"))
+        return 0
+    print(f"compile cache {folder} ({source}): {len(es)} libraries, {mb(sum(e.size for e in es))}; last used "
+          f"{day(es[0].last_used)} (least recently) to {day(es[-1].last_used)}")
+    if args.older_than is not None:
+        old = [e for e in es if datetime.datetime.now().timestamp() - e.last_used >= args.older_than * 86400.0]
+        print(f"  not used for {args.older_than:g} days: {len(old)} ({mb(sum(e.size for e in old))}); "
+              f"remove them with --clear --older-than {args.older_than:g}")
+    return 0
+
+
 def _number(lo=None, hi=None, kind=float, what=""):
     """An argparse type: a finite ``kind`` in [lo, hi] (NaN and inf refused)."""
     def conv(text):
@@ -571,6 +612,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="re-write the HTML report of a run folder")
     s.add_argument("run_dir")
     s.set_defaults(func=_cmd_report)
+    s = sub.add_parser("cache", help="the compiled-library cache: where, how many, how big; --clear removes them")
+    s.add_argument("--config", type=Path, help="TOML overriding standup/default.toml (its [ocp] cache_dir)")
+    s.add_argument("--clear", action="store_true", help="remove the cache's libraries (only its own files; "
+                                                        "they are rebuilt when next needed)")
+    s.add_argument("--older-than", type=_number(0, None, float), metavar="DAYS",
+                   help="with --clear: only those not used for DAYS days (without: list how many)")
+    s.set_defaults(func=_cmd_cache)
     return ap
 
 

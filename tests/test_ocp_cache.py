@@ -370,3 +370,101 @@ def test_a_build_never_changes_the_working_directory(tmp_path, monkeypatch):
     lib2, how2 = compiled_library(None, tmp_path / "cache", make_solver=lambda: (solver, extra), key_parts=["handed"])
     assert how2 == "built" and lib2.exists()
     assert os.getcwd() == str(work) and list(work.iterdir()) == []
+
+
+def _fake_entry(folder: Path, key: str, mtime: float, size: int = 100) -> None:
+    """An entry's three files (a library's bytes, its record, its lock) last touched at ``mtime``."""
+    import os
+    for ext, data in (("so", b"\x7fELF" + bytes(size)), ("json", b"{}"), ("lock", b"")):
+        p = folder / f"{key}.{ext}"
+        p.write_bytes(data)
+        os.utime(p, (mtime, mtime))
+
+
+def test_entries_and_clear_touch_only_the_caches_own_files(tmp_path):
+    """The cache lists and removes only its own files (<sha256>.so / .json / .lock), least recently used
+    first; a user's files in the folder, other names, a symbolic link named like an entry are kept."""
+    import os
+    from ocp.cache import clear, entries
+    now = 1_800_000_000.0
+    a, b, c = "a" * 64, "b" * 64, "c" * 64
+    _fake_entry(tmp_path, a, now - 10 * 86400)
+    _fake_entry(tmp_path, b, now - 2 * 86400, size=300)
+    _fake_entry(tmp_path, c, now - 60)
+    mine = {"notes.txt": b"keep", f"{'d' * 63}.so": b"x", f"{'E' * 64}.so": b"x", f"{a}.so.bak": b"x", f"{a}.c": b"x"}
+    for name, data in mine.items():
+        (tmp_path / name).write_bytes(data)
+    (tmp_path / "elsewhere.so").write_bytes(b"target")
+    os.symlink(tmp_path / "elsewhere.so", tmp_path / f"{'f' * 64}.so")
+    es = entries(tmp_path)
+    assert [e.key for e in es] == [a, b, c]
+    assert es[1].size == 4 + 300 + 2 and [f.name for f in es[1].files] == [f"{b}.json", f"{b}.lock", f"{b}.so"]
+    assert es[0].last_used == pytest.approx(now - 10 * 86400)
+    # only those not used for 3 days
+    removed, busy = clear(tmp_path, older_than_s=3 * 86400, now=now)
+    assert [e.key for e in removed] == [a] and busy == []
+    assert not any((tmp_path / f"{a}.{x}").exists() for x in ("so", "json", "lock"))
+    assert [e.key for e in entries(tmp_path)] == [b, c]
+    # all of them; everything not the cache's is still there
+    removed, _ = clear(tmp_path, now=now)
+    assert sorted(e.key for e in removed) == [b, c] and entries(tmp_path) == []
+    for name, data in mine.items():
+        assert (tmp_path / name).read_bytes() == data
+    assert (tmp_path / f"{'f' * 64}.so").is_symlink() and (tmp_path / "elsewhere.so").read_bytes() == b"target"
+    assert clear(tmp_path / "missing") == ([], []) and entries(tmp_path / "missing") == []
+    with pytest.raises(ValueError, match="older_than_s"):
+        clear(tmp_path, older_than_s=float("nan"))
+
+
+def test_clear_keeps_an_entry_being_built_and_a_hit_records_its_use(tmp_path):
+    """An entry whose lock is held (a build running in another process) is kept; a cache hit moves the
+    entry's last use to now, so --older-than counts uses, not builds."""
+    import fcntl
+    import os
+    import time as _time
+    from ocp.cache import clear, entries
+    lib, how = compiled_library(_qp(11.0), tmp_path)
+    assert how == "built"
+    key = lib.stem
+    old = _time.time() - 30 * 86400
+    for p in tmp_path.glob(f"{key}.*"):
+        os.utime(p, (old, old))
+    assert entries(tmp_path)[0].last_used == pytest.approx(old)
+    assert compiled_library(_qp(11.0), tmp_path) == (lib, "hit")
+    assert _time.time() - entries(tmp_path)[0].last_used < 60
+    with open(tmp_path / f"{key}.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        removed, busy = clear(tmp_path)
+    assert removed == [] and [e.key for e in busy] == [key] and lib.exists()
+    removed, busy = clear(tmp_path)
+    assert [e.key for e in removed] == [key] and busy == [] and not lib.exists()
+    # rebuilt when next needed
+    assert compiled_library(_qp(11.0), tmp_path) == (lib, "built")
+
+
+def test_standup_cache_command(tmp_path, monkeypatch, capsys):
+    """`standup cache` lists the folder's libraries, `--clear` removes them and nothing else; bad
+    arguments and a cache path that is a file are exit 2 with the reason."""
+    from standup.cli import main
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "c"))
+    assert main(["cache"]) == 0
+    assert "empty (no such folder yet)" in capsys.readouterr().out
+    (tmp_path / "c").mkdir()
+    now = __import__("time").time()
+    _fake_entry(tmp_path / "c", "1" * 64, now - 5 * 86400, size=2_000_000)
+    _fake_entry(tmp_path / "c", "2" * 64, now)
+    (tmp_path / "c" / "mine.txt").write_text("keep")
+    assert main(["cache", "--older-than", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "2 libraries, 2.0 MB" in out and "not used for 1 days: 1 (2.0 MB)" in out
+    assert main(["cache", "--clear", "--older-than", "1"]) == 0
+    assert "removed 1 libraries (2.0 MB); 1 left" in capsys.readouterr().out
+    assert main(["cache", "--clear"]) == 0
+    assert "removed 1 libraries" in capsys.readouterr().out
+    assert [p.name for p in (tmp_path / "c").iterdir()] == ["mine.txt"]
+    assert main(["cache", "--older-than", "nan"]) == 2
+    assert "--older-than" in capsys.readouterr().err
+    (tmp_path / "f").write_text("x")
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "f"))
+    assert main(["cache", "--clear"]) == 2
+    assert "not a folder" in capsys.readouterr().err and (tmp_path / "f").read_text() == "x"
