@@ -17,7 +17,10 @@ model parameters are NLP parameters, postures and limits are bounds: all change 
 """
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -118,12 +121,25 @@ def _own_copy(w: dict) -> dict:
     return {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in w.items()}
 
 
+def _leased(method):
+    """A StandupOCP method whose first argument is a problem, run holding that problem's structure
+    (:meth:`StandupOCP._lease`)."""
+    @functools.wraps(method)
+    def run(self, problem, *args, **kwargs):
+        with self._lease(problem):
+            return method(self, problem, *args, **kwargs)
+    return run
+
+
 class StandupOCP:
     """The OCP, built for a mesh and transcription (``config``), a model and a structure of objective
     terms and path constraints; :meth:`solve` any problem.  A problem of another model or term
     structure is built for on first use (and kept: switching back costs nothing); everything else
     (postures, limits, parameters, targets, term weights, references and bounds) changes without a
-    rebuild."""
+    rebuild.  Threads may share one: calls for problems of one structure run concurrently (the solvers
+    release the GIL); a call for another structure waits until those have ended (the OCP holds one
+    structure's NLP at a time: :meth:`_lease`), so use one StandupOCP per structure to solve several
+    structures in parallel."""
 
     _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np", "_p_slices",
               "_s", "_warm", "_terms", "_constraints", "_key", "build_time",
@@ -133,6 +149,10 @@ class StandupOCP:
                  constraints=()):
         self.config = config
         self._built: dict = {}
+        # the structure's lease (_lease): calls of the selected structure, on any threads, and this thread's
+        self._lease_cond = threading.Condition()
+        self._lease_users = 0
+        self._lease_local = threading.local()
         model = Model.load(model)
         objective = (RewardKL(),) if objective is None else tuple(objective)
         constraints = tuple(constraints)
@@ -151,6 +171,37 @@ class StandupOCP:
     def structure(model: Model, objective, constraints) -> tuple:
         """What an NLP is built for: the model and the terms' structures (not their numbers)."""
         return (model, tuple(t.structure() for t in objective), tuple(c.structure() for c in constraints))
+
+    @contextlib.contextmanager
+    def _lease(self, problem: StandupProblem):
+        """Hold ``problem``'s structure (selected, built if needed) while the calls inside run: the OCP
+        holds one structure's NLP at a time, so calls of the selected structure run together on any
+        threads and a call of another structure waits until they have ended (switching under them would
+        hand one problem's arrays to another structure's solver).  In one thread, a call of another
+        structure inside a call is a RuntimeError (it would wait for itself)."""
+        try:
+            key = self.structure(problem.model, problem.objective, problem.constraints)
+        except (AttributeError, TypeError):
+            precheck(problem)                   # not a problem: its own error, naming what is wrong
+            raise
+        held = self._lease_local.__dict__.setdefault("depth", 0)
+        with self._lease_cond:
+            if held and key != self._key:
+                raise RuntimeError("StandupOCP: a call for another model or term structure inside a call on the same "
+                                   "thread (the OCP holds one structure at a time): use another StandupOCP")
+            while not held and self._lease_users and key != self._key:
+                self._lease_cond.wait()
+            self._select(problem)
+            self._lease_users += 1
+        self._lease_local.depth = held + 1
+        try:
+            yield
+        finally:
+            self._lease_local.depth = held
+            with self._lease_cond:
+                self._lease_users -= 1
+                if not self._lease_users:
+                    self._lease_cond.notify_all()
 
     def _select(self, problem: StandupProblem) -> None:
         """Switch to (building if needed) the NLP of the problem's model and term structure."""
@@ -502,6 +553,7 @@ class StandupOCP:
                                  f'{v.size}{"" if np.all(np.isfinite(v)) else " with NaN or inf"}')
         return out
 
+    @_leased
     def initial_guess(self, problem: StandupProblem, bump=None) -> np.ndarray:
         """Minimum-jerk motion between the postures over the problem's duration; ``bump`` (N,) [rad]
         adds b_j sin^2(pi s) to each relative joint angle (zero value and slope at both ends, with
@@ -591,6 +643,7 @@ class StandupOCP:
             lbg[sl_c], ubg[sl_c] = lo_c.reshape(-1, order="F"), hi_c.reshape(-1, order="F")
         return lbx, ubx, lbg, ubg
 
+    @_leased
     def parameters(self, problem: StandupProblem) -> np.ndarray:
         w = problem.weights
         cfg = self.config
@@ -603,6 +656,7 @@ class StandupOCP:
                                w.w_zmp(self._s), [0.5 if w.halve else 1.0], [t.weight for t in problem.objective],
                                *values])
 
+    @_leased
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0,
                          seed: int = 0, verify: bool = True, workers: int | None = None) -> StandupResult:
         """The problem is not convex: solve it from the minimum-jerk guess and ``starts - 1`` others
@@ -679,6 +733,7 @@ class StandupOCP:
         rng = np.random.default_rng(seed)
         return [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n)) for _ in range(starts - 1)]
 
+    @_leased
     def solve(self, problem: StandupProblem, warm_start: bool | dict = False, verify: bool = True,
               initial_guess=None) -> StandupResult:
         """Solve ``problem``: cold from a minimum-jerk guess (or ``initial_guess``, a packed decision
@@ -787,6 +842,7 @@ class StandupOCP:
                              f"interval {k}")
         return None
 
+    @_leased
     def verify(self, problem: StandupProblem, res: StandupResult, refine: int = 10, dt: float = 0.001) -> dict:
         """Re-check the constraints on a grid ``refine`` x finer than the mesh (the transcription's own
         interpolants), and re-simulate: the pendulum's forward dynamics at 1 kHz driven by the baseline's

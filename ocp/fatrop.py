@@ -28,6 +28,7 @@ serves every problem of the structure.
 """
 from __future__ import annotations
 
+import functools
 import os
 import time
 from dataclasses import replace
@@ -119,6 +120,17 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
                         ["x", "u", "pk", "pg"], ["obj", "gap", "path"])
     terminal = ca.Function("fatrop_terminal", [x, pk, pg], [wkl * point_kl, path], ["x", "pk", "pg"], ["obj", "path"])
     return stage, terminal
+
+
+def _leased(method):
+    """A FatropOCP method whose first argument is a problem, run holding that problem's structure on
+    the StandupOCP (:meth:`ocp.collocation.StandupOCP._lease`: another thread's call of another structure
+    waits)."""
+    @functools.wraps(method)
+    def run(self, problem, *args, **kwargs):
+        with self.ocp._lease(problem):
+            return method(self, problem, *args, **kwargs)
+    return run
 
 
 class FatropOCP:
@@ -388,6 +400,7 @@ class FatropOCP:
                 return kept[1]
         return self._evaluate(np.asarray(out["w"], dtype=float), data)
 
+    @_leased
     def solve(self, problem: StandupProblem, initial_guess=None) -> dict:
         """Solve from the OCP's minimum-jerk guess (or ``initial_guess``, StandupOCP's packed layout):
         {"w" (StandupOCP's layout), "kl", "objective", "iterations", "success", "status",
@@ -530,6 +543,7 @@ class FatropOCP:
         lam_g = np.r_[np.vstack([Lf, Yf[:, :N]]).reshape(-1, order="F"), Yf[:, N]]
         return z, lam_x, lam_g
 
+    @_leased
     def solve_warm(self, problem: StandupProblem, start: dict | None = None) -> dict:
         """Re-solve from a previous solution (``start``: a result's ``stage_point``; default this
         FatropOCP's last successful one), with fatrop's warm options (:data:`WARM_OPTIONS`; fatrop
@@ -578,6 +592,7 @@ class FatropOCP:
             self._pool.append(self._make_solver(f"standup_fatrop_w{len(self._pool) + 1}"))
         return self._pool[i - 1]
 
+    @_leased
     def solve_multistart(self, problem: StandupProblem, starts: int = 8, amplitude_deg: float = 20.0, seed: int = 0,
                          workers: int = 0) -> dict:
         """StandupOCP.solve_multistart's starting points (the minimum-jerk guess and ``starts - 1``
@@ -671,6 +686,7 @@ class FatropOCP:
         lam_g[sl["contact"]] = path[n + 1]
         return {"x": out["w"], "f": f, "g": g, "lam_x": lam_x, "lam_g": lam_g}
 
+    @_leased
     def to_result(self, problem: StandupProblem, out: dict, verify: bool = True):
         """A :class:`ocp.result.StandupResult` of a FatropOCP result, made by StandupOCP's own
         evaluation (constraints on the samples, KL, success = fatrop's and no violation > 1e-6);
@@ -709,7 +725,12 @@ def fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str = "fatrop"
     Kept on the OCP object (``ocp._fatrop_solvers``), so they live as long as it does."""
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: use one of {', '.join(map(repr, BACKENDS))}")
-    ocp._select(problem)
+    with ocp._lease(problem):
+        return _fatrop_for(ocp, problem, backend)
+
+
+def _fatrop_for(ocp: StandupOCP, problem: StandupProblem, backend: str) -> FatropOCP:
+    """:func:`fatrop_for` with ``problem``'s structure held."""
     kept = ocp.__dict__.setdefault("_fatrop_solvers", {})
     key = (backend, ocp._key)
     fo = kept.get(key)
@@ -754,8 +775,10 @@ def solve_fatrop(ocp: StandupOCP, problem: StandupProblem, warm_start: bool | di
     ``StandupOCP.initial_guess`` returns, for a cold solve."""
     from .collocation import precheck
     precheck(problem)
-    return _solve_stagewise(ocp, problem, backend, warm_start=warm_start, verify=verify, initial_guess=initial_guess,
-                            multistart=multistart, workers=workers, seed=seed, amplitude_deg=amplitude_deg)
+    with ocp._lease(problem):
+        return _solve_stagewise(ocp, problem, backend, warm_start=warm_start, verify=verify,
+                                initial_guess=initial_guess, multistart=multistart, workers=workers, seed=seed,
+                                amplitude_deg=amplitude_deg)
 
 
 def _solve_stagewise(ocp: StandupOCP, problem: StandupProblem, backend: str, warm_start: bool | dict = False,

@@ -915,3 +915,69 @@ def test_lifted_formulation_has_the_same_optimum(problem, ocp_for):
     assert np.max(np.abs(g[lifted._slices["lifted"]])) < 1e-12
     parts, _ = lifted._unpack(b.extra["w"]["x"])
     assert np.max(np.abs(parts["Uv"].T - b.u)) < 1e-6 and np.max(np.abs(parts["Zv"].ravel() - b.zmp)) < 1e-7
+
+
+def test_two_threads_solving_two_structures_on_one_ocp_get_each_its_own_answer(problem):
+    """One StandupOCP used from two threads for problems of different structures at once (the KL and a
+    control-effort objective): each call runs on its own structure's NLP, a call of the other structure
+    waiting until it has ended, so every result equals the serial solve of its problem.  The threads
+    are made to meet where it matters: thread "kl" pauses before evaluating its answer until thread
+    "effort" has selected its structure (or, as it must, cannot: then "kl" goes on after 1 s); switching
+    under a running call evaluated one structure's answer with the other's functions."""
+    import threading
+    from ocp.terms import ControlEffort
+    pe = problem.with_(objective=(ControlEffort(),))
+    serial = StandupOCP(OCPConfig(n_intervals=N))
+    want = {"kl": serial.solve(problem, verify=False), "effort": serial.solve(pe, verify=False)}
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    got, errors = {}, []
+    effort_in = threading.Event()
+    result = ocp._result
+
+    def meeting(pr, *args, **kwargs):   # the solve's evaluation of its answer, after its solver call
+        if threading.current_thread().name == "kl":
+            effort_in.wait(timeout=1.0)
+        else:
+            effort_in.set()
+        return result(pr, *args, **kwargs)
+
+    ocp._result = meeting
+
+    def run(name, pr):
+        try:
+            got[name] = ocp.solve(pr, verify=False)
+        except Exception as exc:                   # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    kl = threading.Thread(target=run, args=("kl", problem), name="kl")
+    kl.start()
+    while ocp._lease_users == 0 and kl.is_alive():  # "kl" holds its structure ...
+        threading.Event().wait(0.001)
+    effort = threading.Thread(target=run, args=("effort", pe), name="effort")
+    effort.start()                                  # ... when "effort" asks for the other one
+    for t in (kl, effort):
+        t.join(timeout=120)
+    assert not errors, errors
+    for name in want:
+        r = got[name]
+        assert r.success and r.extra["terms"].keys() == want[name].extra["terms"].keys()
+        for term, value in want[name].extra["terms"].items():
+            assert r.extra["terms"][term] == pytest.approx(value, rel=1e-8), (name, term)
+        assert r.objective == pytest.approx(want[name].objective, rel=1e-8)
+        assert r.kl == pytest.approx(want[name].kl, rel=1e-8)
+        assert np.allclose(r.q, want[name].q, atol=1e-7)
+    assert ocp._lease_users == 0
+
+
+def test_a_call_of_another_structure_inside_a_call_is_refused_not_a_deadlock(problem):
+    """In one thread, a call for another structure while a call holds the OCP's structure would wait for
+    itself: it is a RuntimeError naming the cause; the OCP works afterwards."""
+    from ocp.terms import ControlEffort
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    pe = problem.with_(objective=(ControlEffort(),))
+    with ocp._lease(problem):
+        assert ocp.initial_guess(problem).shape == (ocp._nw,)        # the same structure: nested is fine
+        with pytest.raises(RuntimeError, match="another model or term structure"):
+            ocp.solve(pe, verify=False)
+    assert ocp._lease_users == 0
+    assert ocp.solve(pe, verify=False).success and ocp.solve(problem, verify=False).success
