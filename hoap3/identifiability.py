@@ -8,6 +8,7 @@ import numpy as np
 
 from .identify import (Bounds, Prior, _held, _kind, _resolve, _scales, _setup, as_runs, fit_names,
                        identify_lsq, labels, on_bounds)
+from . import identify as _identify
 from .robot import Robot, load_robot
 
 __all__ = ["identifiability", "bootstrap"]
@@ -190,9 +191,16 @@ def _effective_samples(prob, theta, w) -> tuple[float, float]:
 def _bootstrap_fit(job: dict):
     """One bootstrap refit (a module-level function so that a process pool can run it)."""
     from derive import Model
+    identify = _identify
     kw = dict(job["kw"])
     kw["model"] = Model.load(kw.pop("model_name"), root=kw.pop("model_root"))
-    res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **kw)
+    # the caller's compile settings, in a worker process too (module settings do not travel with the job)
+    keep = identify.COMPILED, identify.CACHE_DIR
+    identify.COMPILED, identify.CACHE_DIR = job.get("compiled", keep[0]), job.get("cache_dir", keep[1])
+    try:
+        res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **kw)
+    finally:
+        identify.COMPILED, identify.CACHE_DIR = keep
     return res.theta if res.success else None
 
 
@@ -225,7 +233,8 @@ def bootstrap(data, theta0, n: int = 20, block_s: float = 0.2, seed: int = 0,
             pick = rng.choice(np.arange(0, k - b + 1), size=int(np.ceil(k / b)))
             sel = np.concatenate([np.arange(s, s + b) for s in pick])[:k]
             np.add.at(counts, off + sel, 1.0)
-        jobs.append({"data": runs if len(runs) > 1 else runs[0], "theta0": theta0, "weights": counts, "kw": kw})
+        jobs.append({"data": runs if len(runs) > 1 else runs[0], "theta0": theta0, "weights": counts, "kw": kw,
+                     "compiled": _identify.COMPILED, "cache_dir": _identify.CACHE_DIR})
     fits = np.array([t for t in map(_bootstrap_fit, jobs) if t is not None])
     if fits.size == 0:
         return {"n": 0}

@@ -260,6 +260,9 @@ def run_label(data: IdentificationData, i: int = 0) -> str:
 #: identification's functions and solvers compiled to C through the project's disk cache (ocp/cache.py);
 #: False: CasADi's virtual machine (the same numbers, ~5x slower; no compiler needed)
 COMPILED = True
+#: the compile cache's folder for them (None: ``ocp.cache.cache_dir()``'s default; $STANDUP_CACHE_DIR wins);
+#: the pipeline sets it from the configuration's ``[ocp] cache_dir`` while it identifies
+CACHE_DIR: str | None = None
 
 
 def _compiled_function(fn: ca.Function) -> ca.Function:
@@ -270,7 +273,7 @@ def _compiled_function(fn: ca.Function) -> ca.Function:
         return fn
     from ocp.cache import cache_dir, compiled_library
     from ocp.fatrop_lib import _Generator
-    lib, _ = compiled_library(None, cache_dir(), make_solver=lambda: _Generator([fn]),
+    lib, _ = compiled_library(None, cache_dir(CACHE_DIR), make_solver=lambda: _Generator([fn]),
                               key_parts=[fn.serialize(), "hoap3.identify"])
     return fn if lib is None else ca.external(fn.name(), str(lib))
 
@@ -282,7 +285,7 @@ def _compiled_nlpsol(name: str, nlp: dict, opts: dict) -> ca.Function:
     lib = None
     if COMPILED:
         from ocp.cache import cache_dir, compiled_library
-        lib, _ = compiled_library(nlp, cache_dir())
+        lib, _ = compiled_library(nlp, cache_dir(CACHE_DIR))
     return ca.nlpsol(name, "ipopt", str(lib) if lib is not None else nlp, opts)
 
 

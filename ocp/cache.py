@@ -24,12 +24,14 @@ None with the reason and the OCP keeps the virtual machine.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
 import os
 import re
 import shutil
+import stat
 import subprocess
 import tempfile
 import time
@@ -106,13 +108,22 @@ def _valid(so: Path, meta: Path) -> bool:
         return False
 
 
+#: this module's temporary folders: a build's (tempfile's ".build." + 8 of [a-z0-9_]) and write_atomic's
+#: (".<key>.so." / ".<key>.json." + 8 of [a-z0-9_] + ".tmp")
+_LEFTOVER = re.compile(r"\.build\.[a-z0-9_]{8}|\.[0-9a-f]{64}\.(so|json)\.[a-z0-9_]{8}\.tmp")
+
+
 def _remove_stale(folder: Path, hours: float = 6.0) -> None:
-    """Remove this module's own temporary folders (``.build.*``, ``.<key>.so.*.tmp``) older than
-    ``hours``: what a build killed mid-way (SIGKILL, power loss) left behind.  Nothing else."""
+    """Remove this module's own temporary folders (a build's ``.build.*``, ``write_atomic``'s
+    ``.<key>.so.*.tmp``: their exact name patterns, :data:`_LEFTOVER`) older than ``hours``: what a build
+    killed mid-way (SIGKILL, power loss) left behind.  Nothing else (a user's folder of a similar name in a
+    cache folder set to a shared place stays)."""
     now = time.time()
-    for d in list(folder.glob(".build.*")) + list(folder.glob(".*.so.*.tmp")) + list(folder.glob(".*.json.*.tmp")):
+    for d in folder.iterdir():
+        if not _LEFTOVER.fullmatch(d.name):
+            continue
         try:
-            if d.is_dir() and now - d.stat().st_mtime > hours * 3600:
+            if d.is_dir() and not d.is_symlink() and now - d.stat().st_mtime > hours * 3600:
                 shutil.rmtree(d, ignore_errors=True)
         except OSError:
             pass
@@ -142,6 +153,27 @@ def generate_into(folder: Path, solver, extra: tuple = ()) -> None:
         cg.generate(prefix)
 
 
+@contextlib.contextmanager
+def _locked(path: Path):
+    """Hold the exclusive lock of ``path`` (created if missing).  A lock file that :func:`clear` removed
+    while this process waited for it is not the key's lock any more: after each ``flock`` the open file
+    must still be the one the path names, else it is opened again (two builders of one key never
+    hold different locks)."""
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(path, follow_symlinks=False))
+            except FileNotFoundError:
+                same = False
+            if same:
+                yield
+                return
+        finally:
+            os.close(fd)
+
+
 def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_solver=None, extra: tuple = (),
                      key_parts: list | None = None, flags: tuple | None = None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
@@ -167,8 +199,7 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
         return None, "not cached"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with open(folder / f"{key}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)         # a second process building this key waits here ...
+        with _locked(folder / f"{key}.lock"):       # a second process building this key waits here ...
             if _valid(so, meta):                     # ... and finds the first one's library
                 _used(meta)
                 return so, "hit"
@@ -203,8 +234,8 @@ def _used(meta: Path) -> None:
         pass
 
 
-#: the files of an entry: <sha256 key>.so, .json (its record), .lock
-_ENTRY_FILE = re.compile(r"^([0-9a-f]{64})\.(so|json|lock)$")
+#: the files of an entry: <sha256 key>.so, .json (its record), .lock (the whole name: re.fullmatch)
+_ENTRY_FILE = re.compile(r"([0-9a-f]{64})\.(so|json|lock)")
 
 
 @dataclass(frozen=True)
@@ -228,21 +259,27 @@ def entries(folder: Path) -> list[Entry]:
     except FileNotFoundError:
         return []
     for path in names:
-        m = _ENTRY_FILE.match(path.name)
-        if m and path.is_file() and not path.is_symlink():
-            groups.setdefault(m.group(1), []).append(path)
+        m = _ENTRY_FILE.fullmatch(path.name)
+        if not m:
+            continue
+        try:
+            st = path.stat(follow_symlinks=False)
+        except FileNotFoundError:               # removed meanwhile (another process's clear or build)
+            continue
+        if stat.S_ISREG(st.st_mode):            # not a folder, a symbolic link or anything else of that name
+            groups.setdefault(m.group(1), []).append((path, st))
     out = []
     for key, files in groups.items():
-        st = [f.stat() for f in files]
-        out.append(Entry(key, tuple(sorted(files)), sum(x.st_size for x in st), max(x.st_mtime for x in st)))
+        out.append(Entry(key, tuple(sorted(p for p, _ in files)), sum(x.st_size for _, x in files),
+                         max(x.st_mtime for _, x in files)))
     return sorted(out, key=lambda e: e.last_used)
 
 
 def clear(folder: Path, older_than_s: float | None = None, now: float | None = None) -> tuple[list, list]:
     """Remove the cache's entries in ``folder`` (all, or those not used for ``older_than_s`` seconds):
-    (removed, kept_busy) lists of :class:`Entry`.  Only this module's files go (see :func:`entries`;
-    and its build leftovers older than 6 h); an entry whose lock another process holds (a build of it
-    running) is kept.  A process that has loaded a library keeps it (the system keeps an unlinked
+    (removed, kept) lists of :class:`Entry`.  Only this module's files go (see :func:`entries`; and its
+    build leftovers older than 6 h); an entry whose lock another process holds (a build of it running),
+    or whose lock's name is taken by something not a regular file (a symbolic link, a folder), is kept.  A process that has loaded a library keeps it (the system keeps an unlinked
     file's mapping); one that is about to load an entry being removed fails to load it: clear while no
     solve is starting."""
     if older_than_s is not None and not (older_than_s >= 0):          # NaN too
@@ -254,19 +291,28 @@ def clear(folder: Path, older_than_s: float | None = None, now: float | None = N
         if older_than_s is not None and now - e.last_used < older_than_s:
             continue
         lock_path = folder / f"{e.key}.lock"
+        try:                                   # the entry's lock, never through a symbolic link
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        except OSError:                        # a symlink, a folder, ... of that name: not the cache's; keep it all
+            busy.append(e)
+            continue
         try:
-            with open(lock_path, "a") as lock:
-                try:
-                    fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except BlockingIOError:
-                    busy.append(e)
-                    continue
-                for f in e.files:
-                    if f != lock_path:
-                        f.unlink(missing_ok=True)
-                lock_path.unlink(missing_ok=True)      # still holding it: a builder that opens it now makes a new one
-        except FileNotFoundError:
-            pass
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                busy.append(e)
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:            # being built by another process
+                busy.append(e)
+                continue
+            for f in e.files:
+                if f != lock_path:
+                    f.unlink(missing_ok=True)
+            # the lock last, still held: a builder that waited for it finds it gone and opens the new one
+            # (_locked), so two builders of this key never hold different locks
+            lock_path.unlink(missing_ok=True)
+        finally:
+            os.close(fd)
         removed.append(e)
     if folder.is_dir():
         _remove_stale(folder)

@@ -136,10 +136,9 @@ class StandupOCP:
     terms and path constraints; :meth:`solve` any problem.  A problem of another model or term
     structure is built for on first use (and kept: switching back costs nothing); everything else
     (postures, limits, parameters, targets, term weights, references and bounds) changes without a
-    rebuild.  Threads may share one: calls for problems of one structure run concurrently (the solvers
-    release the GIL); a call for another structure waits until those have ended (the OCP holds one
-    structure's NLP at a time: :meth:`_lease`), so use one StandupOCP per structure to solve several
-    structures in parallel."""
+    rebuild.  Threads may share one: its calls run one at a time (another thread's call waits,
+    :meth:`_lease`); to solve in parallel use one StandupOCP per thread, or :meth:`solve_multistart`'s
+    workers (its own solver instances)."""
 
     _STATE = ("model", "solver", "_warm_solver", "_nlp", "_opts", "_diag", "_slices", "_layout", "_nw", "_np", "_p_slices",
               "_s", "_warm", "_terms", "_constraints", "_key", "build_time",
@@ -149,8 +148,8 @@ class StandupOCP:
                  constraints=()):
         self.config = config
         self._built: dict = {}
-        # the structure's lease (_lease): calls of the selected structure, on any threads, and this thread's
-        self._lease_cond = threading.Condition()
+        # the structure's lease (_lease): one call at a time (re-entrant in its thread), this thread's depth
+        self._lease_lock = threading.RLock()
         self._lease_users = 0
         self._lease_local = threading.local()
         model = Model.load(model)
@@ -174,34 +173,29 @@ class StandupOCP:
 
     @contextlib.contextmanager
     def _lease(self, problem: StandupProblem):
-        """Hold ``problem``'s structure (selected, built if needed) while the calls inside run: the OCP
-        holds one structure's NLP at a time, so calls of the selected structure run together on any
-        threads and a call of another structure waits until they have ended (switching under them would
-        hand one problem's arrays to another structure's solver).  In one thread, a call of another
-        structure inside a call is a RuntimeError (it would wait for itself)."""
-        try:
-            key = self.structure(problem.model, problem.objective, problem.constraints)
-        except (AttributeError, TypeError):
-            precheck(problem)                   # not a problem: its own error, naming what is wrong
-            raise
+        """Hold the OCP, on ``problem``'s structure (selected, built if needed), while the calls inside
+        run: one call at a time (another thread's call waits; re-entrant in this thread).  The OCP holds
+        one structure's NLP and one solver instance per structure, which two threads must not call at
+        once (Ipopt's instance crashed; a structure switched under a running call evaluated its answer
+        with the other structure's functions).  In one thread, a call of another structure inside a
+        call is a RuntimeError.  Parallel solves: one StandupOCP per thread, or solve_multistart."""
+        if not isinstance(problem, StandupProblem):
+            raise TypeError(f"problem: {type(problem).__name__}: need an ocp.problem.StandupProblem "
+                            f"(ocp.problem.hoap3_problem, or a problem's with_())")
+        key = self.structure(problem.model, problem.objective, problem.constraints)
         held = self._lease_local.__dict__.setdefault("depth", 0)
-        with self._lease_cond:
-            if held and key != self._key:
-                raise RuntimeError("StandupOCP: a call for another model or term structure inside a call on the same "
-                                   "thread (the OCP holds one structure at a time): use another StandupOCP")
-            while not held and self._lease_users and key != self._key:
-                self._lease_cond.wait()
+        if held and key != self._key:          # this thread holds the OCP: _key cannot change under it
+            raise RuntimeError("StandupOCP: a call for another model or term structure inside a call on the same "
+                               "thread (the OCP holds one structure at a time): use another StandupOCP")
+        with self._lease_lock:
             self._select(problem)
             self._lease_users += 1
-        self._lease_local.depth = held + 1
-        try:
-            yield
-        finally:
-            self._lease_local.depth = held
-            with self._lease_cond:
+            self._lease_local.depth = held + 1
+            try:
+                yield
+            finally:
+                self._lease_local.depth = held
                 self._lease_users -= 1
-                if not self._lease_users:
-                    self._lease_cond.notify_all()
 
     def _select(self, problem: StandupProblem) -> None:
         """Switch to (building if needed) the NLP of the problem's model and term structure."""

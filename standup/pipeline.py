@@ -249,6 +249,18 @@ def _save_recording_figures(ctx: RunContext, cohort) -> None:
 
 
 def stage_identify(ctx: RunContext, files: dict | None = None, method: str = "lsq"):
+    """:func:`_stage_identify`, identification's compiled functions in the configuration's compile cache
+    (``[ocp] cache_dir``; $STANDUP_CACHE_DIR wins), as the OCP's."""
+    from hoap3 import identify
+    keep = identify.CACHE_DIR
+    identify.CACHE_DIR = ctx.cfg["ocp"].get("cache_dir") or None
+    try:
+        return _stage_identify(ctx, files, method)
+    finally:
+        identify.CACHE_DIR = keep
+
+
+def _stage_identify(ctx: RunContext, files: dict | None = None, method: str = "lsq"):
     """The model's parameters: identified from the HOAP-3 runs (``[identification] runs``, default the
     shared recording; ``files``: :func:`hoap3.runs.find_run`'s options naming a single run's files),
     jointly over the runs, starting from and holding what is not fitted at the robot's first parameter

@@ -154,17 +154,21 @@ def test_threaded_multistart_equals_serial():
 def test_a_killed_builds_leftovers_are_removed_when_old(tmp_path):
     import os
     import time
-    old, new = tmp_path / ".build.abc", tmp_path / ".0123.so.xyz.tmp"
-    keep = tmp_path / "mine.txt"                                  # not the cache's: never touched
-    for d in (old, new):
+    # the names the module's own temporaries get (tempfile's 8 characters of [a-z0-9_])
+    old, old_tmp = tmp_path / ".build.k2_9xq0a", tmp_path / f".{'0' * 64}.so.ab12_cd3.tmp"
+    new = tmp_path / f".{'1' * 64}.json.zz00yy11.tmp"                      # recent: a build running
+    keep = tmp_path / "mine.txt"                                          # not the cache's: never touched
+    users = [tmp_path / ".build.my-notes", tmp_path / ".config.so.old.tmp", tmp_path / ".build.abc"]
+    for d in (old, old_tmp, new, *users):
         d.mkdir()
         (d / "nlp.c").write_text("/* partial */")
     keep.write_text("x")
     past = time.time() - 7 * 3600
-    os.utime(old, (past, past))
-    os.utime(keep, (past, past))
+    for p in (old, old_tmp, keep, *users):
+        os.utime(p, (past, past))
     compiled_library(_qp(11.0), tmp_path)
-    assert not old.exists() and new.exists() and keep.read_text() == "x"
+    assert not old.exists() and not old_tmp.exists() and new.exists() and keep.read_text() == "x"
+    assert all((d / "nlp.c").read_text() == "/* partial */" for d in users)
 
 
 def test_compiled_is_the_default_and_the_environment_overrides_it(monkeypatch):
