@@ -212,6 +212,49 @@ def test_a_build_that_waited_for_a_clear_keeps_its_entry(tmp_path, monkeypatch):
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
+@pytest.mark.xfail(strict=True, reason="finding 2b: a build opens <key>.lock with open(path, 'w'), which follows a "
+                                       "symlink and truncates its target: a user's file emptied by a build (open "
+                                       "with O_NOFOLLOW | O_CREAT, no O_TRUNC)")
+def test_a_build_does_not_truncate_a_file_through_a_symlinked_lock(tmp_path):
+    fn, kw = _tiny()
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    mine = tmp_path / "thesis.tex"
+    mine.write_text("two years of work")
+    (folder / f"{cache._key_of(compiler(), kw['key_parts'])}.lock").symlink_to(mine)
+    compiled_library(None, folder, **kw)
+    assert mine.read_text() == "two years of work"
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
+@pytest.mark.xfail(strict=True, reason="finding 9: a library removed between compiled_library's check and the "
+                                       "caller's load (a clear in another process) is a CasADi RuntimeError "
+                                       "('Cannot load shared library ...') out of hoap3.identify._compiled_function "
+                                       "(and out of StandupOCP's construction, reproduced with a prebuilt OCP "
+                                       "library): no rebuild, no fallback to the virtual machine; load inside a "
+                                       "try and rebuild once / fall back")
+def test_a_library_cleared_between_lookup_and_load_is_rebuilt_or_interpreted(tmp_path, monkeypatch):
+    from hoap3 import identify
+    x = ca.SX.sym("x")
+    fn = ca.Function("probe10_vanishing", [x], [3 * x])
+    folder = tmp_path / "cache"
+    from ocp.fatrop_lib import _Generator
+    lib, why = compiled_library(None, folder, make_solver=lambda: _Generator([fn]),
+                                key_parts=[fn.serialize(), "hoap3.identify"])        # built, not loaded here
+    assert why == "built"
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(folder))
+    real_used = cache._used
+
+    def used_then_cleared(meta):            # another process's `standup cache --clear` right after the check
+        real_used(meta)
+        clear(meta.parent)
+
+    monkeypatch.setattr(cache, "_used", used_then_cleared)
+    f = identify._compiled_function(fn)
+    assert float(f(2.0)) == 6.0
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
 def test_cache_folder_odd_places_fall_back_or_hit_never_crash(tmp_path, monkeypatch):
     """A cache folder that is a file, an entry's .so that is a folder: no library, a reason, no crash;
     a corrupt record: rebuilt; a cache folder that cannot be written (simulated: we are root): a hit
