@@ -460,6 +460,42 @@ def test_a_call_of_another_structure_is_not_starved_by_a_busy_structure(problem)
     assert waited < 0.5, f"waited {waited:.2f} s"
 
 
+def test_ipopt_multistart_with_two_workers_beside_a_waiting_structure(problem):
+    """solve_multistart (Ipopt, 2 worker threads of its own) holding the KL structure while another
+    thread's ControlEffort solve waits for it: both equal their serial answers, the lease back at 0."""
+    pe = problem.with_(objective=(ControlEffort(),))
+    serial = StandupOCP(OCPConfig(n_intervals=N))
+    want_multi = serial.solve_multistart(problem, starts=3, verify=False, workers=2)
+    want_effort = serial.solve(pe, verify=False)
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    ocp.solve(pe, verify=False)
+    got = {}
+    with ocp._lease(problem):                 # the waiter starts while the KL structure is held
+        waiter = threading.Thread(target=lambda: got.update(effort=ocp.solve(pe, verify=False)))
+        waiter.start()
+        got["multi"] = ocp.solve_multistart(problem, starts=3, verify=False, workers=2)
+        assert "effort" not in got
+    waiter.join(timeout=60)
+    assert not waiter.is_alive()
+    _same(got["multi"], want_multi)
+    assert [r["kl"] for r in got["multi"].extra["multistart"]] == pytest.approx(
+        [r["kl"] for r in want_multi.extra["multistart"]], rel=1e-8)
+    _same(got["effort"], want_effort)
+    assert ocp._lease_users == 0
+
+
+@pytest.mark.xfail(strict=True, reason="finding 10 (minor): a leased call given something that is not a problem "
+                                       "(None, a dict) raises AttributeError \"'NoneType' object has no attribute "
+                                       "'q_start'\" from precheck, though _lease says 'its own error, naming what is "
+                                       "wrong': a TypeError naming StandupProblem")
+def test_a_leased_call_of_a_non_problem_says_what_it_needs():
+    ocp = StandupOCP(OCPConfig(n_intervals=N))
+    for bad in (None, {"model": "fatip3"}):
+        with pytest.raises(TypeError, match="StandupProblem"):
+            ocp.solve(bad)
+    assert ocp._lease_users == 0
+
+
 def test_lease_overhead_does_not_grow_with_calls(problem):
     ocp = StandupOCP(OCPConfig(n_intervals=N))
     ocp.parameters(problem)
