@@ -254,6 +254,21 @@ def test_a_library_cleared_between_lookup_and_load_is_rebuilt_or_interpreted(tmp
     assert float(f(2.0)) == 6.0
 
 
+@pytest.mark.xfail(strict=True, reason="finding 11 (minor): a failed build (no working compiler) leaves its "
+                                       "<key>.lock, which entries() lists as an Entry and `standup cache` reports as "
+                                       "'1 libraries, 0.0 MB': count entries with a .so only (list the rest apart)")
+def test_standup_cache_does_not_count_a_failed_builds_lock_as_a_library(tmp_path, monkeypatch, capsys):
+    from standup.cli import main
+    fn, kw = _tiny()
+    monkeypatch.setenv("STANDUP_CC", "/bin/false")
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    lib, why = compiled_library(None, tmp_path, **kw)
+    assert lib is None and "compiling failed" in why
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out
+    assert "1 libraries" not in out and "empty" in out, out
+
+
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
 def test_cache_folder_odd_places_fall_back_or_hit_never_crash(tmp_path, monkeypatch):
     """A cache folder that is a file, an entry's .so that is a folder: no library, a reason, no crash;
