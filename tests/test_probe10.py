@@ -270,6 +270,19 @@ def test_standup_cache_does_not_count_a_failed_builds_lock_as_a_library(tmp_path
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
+@pytest.mark.xfail(strict=True, reason="finding 12: a relative cache folder whose name starts with '-' (e.g. "
+                                       "STANDUP_CACHE_DIR=-cache) puts '-cache/.build.x/nlp.c' on the compiler's "
+                                       "command line, where cc reads it as -d debug flags: an EMPTY library "
+                                       "compiles, is recorded as valid and cached, and every load fails ('Could not "
+                                       "find any function/symbol'); pass absolute paths (folder.resolve())")
+def test_a_cache_folder_named_like_an_option_still_gives_a_working_library(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fn, kw = _tiny()
+    lib, why = compiled_library(None, Path("-dash"), **kw)
+    assert lib is None or _evaluates(fn, lib), why
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
 def test_cache_folder_odd_places_fall_back_or_hit_never_crash(tmp_path, monkeypatch):
     """A cache folder that is a file, an entry's .so that is a folder: no library, a reason, no crash;
     a corrupt record: rebuilt; a cache folder that cannot be written (simulated: we are root): a hit
