@@ -3,6 +3,8 @@
     python bench/probe10_reproducers.py race [SECONDS]   # one process building and loading a small library
                                                          # in a loop, another clearing the cache: builds
                                                          # that lost their library (finding 6)
+    python bench/probe10_reproducers.py same [RUNS]       # 3 threads solving one structure on one StandupOCP
+                                                         # (ipopt, fatrop, riccati): crashes / hangs (finding 0)
     python bench/probe10_reproducers.py identify         # `standup identify` on the shared data twice with
                                                          # an empty cache each time, then two at once on one
                                                          # empty cache: results.json's numbers compared
@@ -121,11 +123,53 @@ def identify() -> dict:
     return diffs
 
 
+SAME = """
+import sys, threading, numpy as np
+from ocp.collocation import OCPConfig, StandupOCP
+from ocp.problem import hoap3_problem
+s = np.linspace(0, 1, 41)
+p = hoap3_problem(s, 0.45 + 0.15 * np.sin(np.pi * s) ** 2)
+ocp = StandupOCP(OCPConfig(n_intervals=6, solver=sys.argv[1]))
+want = ocp.solve(p, verify=False)
+bar, bad = threading.Barrier(3), []
+def run():
+    bar.wait()
+    for _ in range(3):
+        r = ocp.solve(p, verify=False)
+        if abs(r.kl - want.kl) > 1e-9 * abs(want.kl) or r.nit != want.nit:
+            bad.append((r.kl, r.nit))
+ts = [threading.Thread(target=run) for _ in range(3)]
+[t.start() for t in ts]
+[t.join() for t in ts]
+print("bad", len(bad))
+"""
+
+
+def same(runs: int = 3) -> dict:
+    """Each solver: how the runs of SAME ended (ok, wrong answers, a signal, a hang)."""
+    got = {}
+    for solver in ("ipopt", "fatrop", "riccati"):
+        outcomes = []
+        for _ in range(runs):
+            try:
+                r = subprocess.run([sys.executable, "-c", SAME, solver], capture_output=True, text=True, cwd=ROOT,
+                                   timeout=120)
+                outcomes.append("ok" if r.returncode == 0 and "bad 0" in r.stdout else
+                                f"rc {r.returncode} {r.stdout.strip()[-40:]}")
+            except subprocess.TimeoutExpired:
+                outcomes.append("hang (120 s)")
+        got[solver] = outcomes
+        print(f"{solver}: {outcomes}")
+    return got
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "_worker":
         _race_worker(sys.argv[2], Path(sys.argv[3]), float(sys.argv[4]))
     elif sys.argv[1] == "race":
         race(float(sys.argv[2]) if len(sys.argv) > 2 else 8.0)
+    elif sys.argv[1] == "same":
+        same(int(sys.argv[2]) if len(sys.argv) > 2 else 3)
     elif sys.argv[1] == "identify":
         identify()
     else:

@@ -450,7 +450,8 @@ print("bad", len(bad), bad[:3])
 @pytest.mark.xfail(strict=True, reason="finding 0 (critical): the lease lets calls of one structure run together "
                                        "(as its docstring promises) but StandupOCP.solve then calls the ONE Ipopt "
                                        "instance (self.solver / _warm_solver) from several threads at once: "
-                                       "segfault or glibc abort (3 of 3 runs), else another call's stats; "
+                                       "segfault or glibc abort (3 of 3 runs; fatrop's backend too, once a hang: "
+                                       "bench/probe10_reproducers.py same), else another call's stats; "
                                        "ocp/threads.py itself says each thread must call its own instance.  Check "
                                        "a solver instance out per call (a pool like _worker_solver) or make the "
                                        "Ipopt path's calls exclusive")
