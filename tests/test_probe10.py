@@ -638,3 +638,23 @@ def test_identification_compiles_into_the_configured_cache_folder(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert len(list((tmp_path / "configured").glob("*.so"))) == 2
     assert not list((tmp_path / "xdg").rglob("*.so"))
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
+@pytest.mark.xfail(strict=True, reason="finding 13 (minor): hoap3.identify.COMPILED is not part of _problem_for's "
+                                       "key: after a compiled fit, COMPILED = False keeps the same data's compiled "
+                                       "functions (and a solver made later is interpreted: a mix); put COMPILED "
+                                       "(and the cache folder) in the key")
+def test_identification_compiled_off_after_a_compiled_fit_uses_the_virtual_machine(window, tmp_path, monkeypatch):
+    from hoap3 import identify
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(identify, "COMPILED", True)
+    identify._PROBLEMS.clear()
+    identify.identify_lsq(window)
+    monkeypatch.setattr(identify, "COMPILED", False)
+    identify.identify_lsq(window)
+    try:
+        kinds = {pr._rmse_and_u.class_name() for pr in identify._PROBLEMS.values()}
+    finally:
+        identify._PROBLEMS.clear()
+    assert "External" not in kinds, kinds
