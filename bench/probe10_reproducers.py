@@ -1,8 +1,9 @@
 """Probe 10's longer reproducers (real processes; tests/test_probe10.py has the quick, deterministic cases).
 
     python bench/probe10_reproducers.py race [SECONDS]   # one process building and loading a small library
-                                                         # in a loop, another clearing the cache: builds
-                                                         # that lost their library (finding 6)
+                                                         # in a loop, two others clearing the cache: builds
+                                                         # that lost their library (finding 6), clears
+                                                         # that crashed (finding 5)
     python bench/probe10_reproducers.py same [RUNS]       # 3 threads solving one structure on one StandupOCP
                                                          # (ipopt, fatrop, riccati): crashes / hangs (finding 0)
     python bench/probe10_reproducers.py identify         # `standup identify` on the shared data twice with
@@ -30,11 +31,14 @@ def _race_worker(role: str, folder: Path, seconds: float) -> None:
     from ocp.fatrop_lib import _Generator
     stop = time.time() + seconds
     if role == "clear":
-        n = 0
+        n, errors = 0, {}
         while time.time() < stop:
-            clear(folder)
-            n += 1
-        print(json.dumps({"clears": n}))
+            try:
+                clear(folder)
+                n += 1
+            except Exception as exc:        # noqa: BLE001 - counted (finding 5: a file another clear removed)
+                errors[type(exc).__name__] = errors.get(type(exc).__name__, 0) + 1
+        print(json.dumps({"clears": n, "errors": errors}))
         return
     x = ca.SX.sym("x", 2)
     fn = ca.Function("probe10_race", [x], [ca.sin(x[0]) * x[1]])
@@ -62,11 +66,12 @@ def race(seconds: float = 8.0) -> dict:
         folder = Path(tmp) / "cache"
         folder.mkdir()
         args = [sys.executable, __file__, "_worker"]
-        clearer = subprocess.Popen([*args, "clear", str(folder), str(seconds)], stdout=subprocess.PIPE, text=True)
+        clearers = [subprocess.Popen([*args, "clear", str(folder), str(seconds)], stdout=subprocess.PIPE, text=True)
+                    for _ in range(2)]
         builder = subprocess.run([*args, "build", str(folder), str(seconds)], capture_output=True, text=True,
                                  timeout=seconds + 120)
-        out, _ = clearer.communicate(timeout=seconds + 120)
-        got = {"builder": json.loads(builder.stdout), "clearer": json.loads(out)}
+        got = {"builder": json.loads(builder.stdout),
+               "clearers": [json.loads(c.communicate(timeout=seconds + 120)[0]) for c in clearers]}
     print(json.dumps(got, indent=1))
     return got
 

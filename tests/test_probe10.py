@@ -154,7 +154,8 @@ def test_clear_keeps_user_folders_named_like_build_leftovers(tmp_path):
 
 @pytest.mark.xfail(strict=True, reason="finding 5: entries() stats each file after listing it; a file removed in "
                                        "between (another process's clear or rebuild) raises FileNotFoundError out of "
-                                       "entries/clear/standup cache; skip files that vanish")
+                                       "entries/clear/standup cache (two real clearing processes: 6 in 100 000 "
+                                       "clears, bench/probe10_reproducers.py race); skip files that vanish")
 def test_entries_tolerate_a_file_another_process_removes_while_listing(tmp_path, monkeypatch):
     _entry(tmp_path, KEY)
     _entry(tmp_path, "00" * 32)
