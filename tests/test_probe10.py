@@ -283,6 +283,25 @@ def test_a_cache_folder_named_like_an_option_still_gives_a_working_library(tmp_p
     assert lib is None or _evaluates(fn, lib), why
 
 
+@pytest.mark.xfail(strict=True, reason="finding 12b: a compiler that exits 0 but writes no loadable library (a "
+                                       "broken wrapper, a full disk's short write) gives an entry recorded as valid; "
+                                       "identification's ca.external then raises CasADi's 'Cannot load shared "
+                                       "library' on this and every later run (the entry stays valid): load-check a "
+                                       "new library before recording it, fall back to the virtual machine on a load "
+                                       "failure")
+def test_a_compiler_that_writes_garbage_falls_back_to_the_virtual_machine(tmp_path, monkeypatch):
+    from hoap3 import identify
+    fake = tmp_path / "fakecc"
+    fake.write_text('#!/bin/sh\nwhile [ "$1" != "-o" ]; do shift; done\necho garbage > "$2"\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("STANDUP_CC", str(fake))
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "cache"))
+    x = ca.SX.sym("x")
+    fn = ca.Function("probe10_garbage", [x], [5 * x])
+    f = identify._compiled_function(fn)
+    assert float(f(2.0)) == 10.0
+
+
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
 def test_cache_folder_odd_places_fall_back_or_hit_never_crash(tmp_path, monkeypatch):
     """A cache folder that is a file, an entry's .so that is a folder: no library, a reason, no crash;
