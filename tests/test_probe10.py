@@ -75,9 +75,7 @@ def _evaluates(fn, lib) -> bool:
 # 1. the compile cache: only its own files, never through a symlink, busy entries kept
 # ---------------------------------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="finding 1: _ENTRY_FILE's '$' also matches before a trailing newline, so a "
-                                       "user's file '<64 hex>.so\\n' is listed and removed by clear (use fullmatch "
-                                       "or \\Z)")
+# fixed (a63a170), was finding 1: the test guards it
 def test_clear_keeps_a_users_file_whose_name_ends_in_a_newline(tmp_path):
     user = tmp_path / f"{KEY}.so\n"
     user.write_text("the user's notes")
@@ -109,10 +107,7 @@ def test_clear_keeps_users_files_of_other_names_extensions_case_and_folders(tmp_
     assert not (tmp_path / f"{KEY}.so").exists() and not (tmp_path / f"{KEY}.json").exists()
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: clear opens <key>.lock with open(path, 'a'), which follows a "
-                                       "symlink (creating its target outside the cache when it dangles), then "
-                                       "unlinks the user's symlink (open with O_NOFOLLOW; skip a lock that is not "
-                                       "a regular file)")
+# fixed (a63a170), was finding 2: the test guards it
 def test_clear_neither_writes_through_nor_removes_a_symlink_named_like_a_lock(tmp_path):
     folder = tmp_path / "cache"
     _entry(folder)
@@ -124,9 +119,7 @@ def test_clear_neither_writes_through_nor_removes_a_symlink_named_like_a_lock(tm
     assert (folder / f"{KEY}.lock").is_symlink()              # and the symlink is not the cache's to remove
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: a folder named <key>.lock makes clear raise IsADirectoryError "
-                                       "(only FileNotFoundError is caught): clear stops, the other entries are not "
-                                       "removed, the CLI exits 2; skip (keep) that entry and clear the rest")
+# fixed (a63a170), was finding 3: the test guards it
 def test_clear_skips_a_folder_named_like_a_lock_and_clears_the_other_entries(tmp_path):
     _entry(tmp_path, KEY)
     (tmp_path / f"{KEY}.lock").mkdir()
@@ -137,10 +130,7 @@ def test_clear_skips_a_folder_named_like_a_lock_and_clears_the_other_entries(tmp
     assert (tmp_path / f"{KEY}.lock").is_dir()
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: _remove_stale (run by every build and every clear) removes any "
-                                       "folder named .build.* or .*.so.*.tmp older than 6 h with its contents: a "
-                                       "user's folders in a cache folder set to a shared place (~, a project "
-                                       "folder); match the cache's own names (.build.<mkdtemp>, .<64 hex>.so.*.tmp)")
+# fixed (a63a170), was finding 4: the test guards it
 def test_clear_keeps_user_folders_named_like_build_leftovers(tmp_path):
     old = time.time() - 7 * 3600
     mine = [tmp_path / ".build.my-notes", tmp_path / ".config.so.old.tmp"]
@@ -152,10 +142,7 @@ def test_clear_keeps_user_folders_named_like_build_leftovers(tmp_path):
     assert all((d / "mine.txt").read_text() == "user data" for d in mine)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: entries() stats each file after listing it; a file removed in "
-                                       "between (another process's clear or rebuild) raises FileNotFoundError out of "
-                                       "entries/clear/standup cache (two real clearing processes: 6 in 100 000 "
-                                       "clears, bench/probe10_reproducers.py race); skip files that vanish")
+# fixed (a63a170), was finding 5: the test guards it
 def test_entries_tolerate_a_file_another_process_removes_while_listing(tmp_path, monkeypatch):
     _entry(tmp_path, KEY)
     _entry(tmp_path, "00" * 32)
@@ -173,13 +160,7 @@ def test_entries_tolerate_a_file_another_process_removes_while_listing(tmp_path,
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 6: clear unlinks <key>.lock while holding it; a builder that had "
-                                       "opened the old lock file gets it after clear and builds under an orphaned "
-                                       "lock no one else sees, so the next clear takes a new lock file and removes "
-                                       "the library being built: the build ends 'compiling failed (No such file)' "
-                                       "and runs in the virtual machine (bench/probe10_reproducers.py race: ~4 % of "
-                                       "builds with two real processes).  Keep the lock file, or re-check after "
-                                       "flock that the path still names the locked inode")
+# fixed (a63a170), was finding 6: the test guards it
 def test_a_build_that_waited_for_a_clear_keeps_its_entry(tmp_path, monkeypatch):
     folder = tmp_path / "cache"
     folder.mkdir()
@@ -213,9 +194,7 @@ def test_a_build_that_waited_for_a_clear_keeps_its_entry(tmp_path, monkeypatch):
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 2b: a build opens <key>.lock with open(path, 'w'), which follows a "
-                                       "symlink and truncates its target: a user's file emptied by a build (open "
-                                       "with O_NOFOLLOW | O_CREAT, no O_TRUNC)")
+# fixed (a63a170), was finding 2b: the test guards it
 def test_a_build_does_not_truncate_a_file_through_a_symlinked_lock(tmp_path):
     fn, kw = _tiny()
     folder = tmp_path / "cache"
@@ -467,23 +446,13 @@ print("bad", len(bad), bad[:3])
 """
 
 
-@pytest.mark.xfail(strict=True, reason="finding 0 (critical): the lease lets calls of one structure run together "
-                                       "(as its docstring promises) but StandupOCP.solve then calls the ONE Ipopt "
-                                       "instance (self.solver / _warm_solver) from several threads at once: "
-                                       "segfault or glibc abort (3 of 3 runs; fatrop's backend too, once a hang: "
-                                       "bench/probe10_reproducers.py same), else another call's stats; "
-                                       "ocp/threads.py itself says each thread must call its own instance.  Check "
-                                       "a solver instance out per call (a pool like _worker_solver) or make the "
-                                       "Ipopt path's calls exclusive")
+# fixed (a63a170), was finding 0 (critical): the test guards it
 def test_threads_of_one_structure_on_ipopt_do_not_crash_and_get_the_serial_answer():
     r = subprocess.run([sys.executable, "-c", SAME_STRUCTURE], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0 and "bad 0 " in r.stdout, (r.returncode, r.stdout, r.stderr[-600:])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: the lease has no fairness: while threads of the selected "
-                                       "structure keep overlapping calls, a call of another structure waits until "
-                                       "they all stop (here 2 s, the whole run); once one waits, new calls of the "
-                                       "held structure should queue behind it (a turnstile / writer preference)")
+# fixed (a63a170), was finding 7: the test guards it
 def test_a_call_of_another_structure_is_not_starved_by_a_busy_structure(problem):
     pe = problem.with_(objective=(ControlEffort(),))
     ocp = StandupOCP(OCPConfig(n_intervals=N))
@@ -533,10 +502,7 @@ def test_ipopt_multistart_with_two_workers_beside_a_waiting_structure(problem):
     assert ocp._lease_users == 0
 
 
-@pytest.mark.xfail(strict=True, reason="finding 10 (minor): a leased call given something that is not a problem "
-                                       "(None, a dict) raises AttributeError \"'NoneType' object has no attribute "
-                                       "'q_start'\" from precheck, though _lease says 'its own error, naming what is "
-                                       "wrong': a TypeError naming StandupProblem")
+# fixed (a63a170), was finding 10 (minor): the test guards it
 def test_a_leased_call_of_a_non_problem_says_what_it_needs():
     ocp = StandupOCP(OCPConfig(n_intervals=N))
     for bad in (None, {"model": "fatip3"}):
@@ -642,10 +608,7 @@ def test_identification_without_a_working_compiler_runs_in_the_virtual_machine(w
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 8: identification's libraries ignore the config's [ocp] cache_dir "
-                                       "(hoap3.identify calls cache_dir() with nothing configured; stage_identify "
-                                       "passes nothing): they land in ~/.cache/standup/ocp, which `standup cache "
-                                       "--config F` neither lists nor clears")
+# fixed (a63a170), was finding 8: the test guards it
 def test_identification_compiles_into_the_configured_cache_folder(tmp_path):
     need_shared()
     (tmp_path / "xdg").mkdir()
