@@ -271,22 +271,25 @@ def _compiled_function(fn: ca.Function) -> ca.Function:
     (``COMPILED`` off, no compiler, a failed compile) ``fn`` itself, interpreted by CasADi."""
     if not COMPILED:
         return fn
-    from ocp.cache import cache_dir, compiled_library
+    from ocp.cache import cache_dir, compiled_library, loaded
     from ocp.fatrop_lib import _Generator
-    lib, _ = compiled_library(None, cache_dir(CACHE_DIR), make_solver=lambda: _Generator([fn]),
-                              key_parts=[fn.serialize(), "hoap3.identify"])
-    return fn if lib is None else ca.external(fn.name(), str(lib))
+    ext, _ = loaded(lambda: compiled_library(None, cache_dir(CACHE_DIR), make_solver=lambda: _Generator([fn]),
+                                             key_parts=[fn.serialize(), "hoap3.identify"]),
+                    lambda lib: ca.external(fn.name(), str(lib)))
+    return fn if ext is None else ext
 
 
 def _compiled_nlpsol(name: str, nlp: dict, opts: dict) -> ca.Function:
     """An Ipopt solver of ``nlp`` whose functions come from the project's compile cache (keyed by the
     NLP's structure; its numbers are parameters), else (``COMPILED`` off, no compiler, a failed compile)
     of the expressions in CasADi's virtual machine."""
-    lib = None
     if COMPILED:
-        from ocp.cache import cache_dir, compiled_library
-        lib, _ = compiled_library(nlp, cache_dir(CACHE_DIR))
-    return ca.nlpsol(name, "ipopt", str(lib) if lib is not None else nlp, opts)
+        from ocp.cache import cache_dir, compiled_library, loaded
+        solver, _ = loaded(lambda: compiled_library(nlp, cache_dir(CACHE_DIR)),
+                           lambda lib: ca.nlpsol(name, "ipopt", str(lib), opts))
+        if solver is not None:
+            return solver
+    return ca.nlpsol(name, "ipopt", nlp, opts)
 
 
 class _Problem:
@@ -404,7 +407,8 @@ def _problem_for(data, zmp_mode, model, p) -> _Problem:
         for a in (r.q, r.qd, r.qdd, r.zmp, r.window):
             h.update(np.ascontiguousarray(a).tobytes())
         h.update(run_label(r, i).encode("utf-8", "surrogateescape"))     # a run folder's name may not be UTF-8
-    key = (model.name, model.hash, str(model.root), zmp_mode, np.asarray(p, float).tobytes(), h.hexdigest())
+    key = (model.name, model.hash, str(model.root), zmp_mode, np.asarray(p, float).tobytes(), h.hexdigest(),
+           COMPILED, CACHE_DIR)                 # compiled or interpreted, and from which cache: another problem
     if key not in _PROBLEMS:
         while len(_PROBLEMS) >= 4:
             _PROBLEMS.pop(next(iter(_PROBLEMS)))

@@ -42,7 +42,7 @@ import casadi as ca
 
 from hoap3.atomic import write_atomic
 
-__all__ = ["cache_dir", "structure_key", "compiled_library", "compiler", "CFLAGS", "Entry", "entries", "clear"]
+__all__ = ["cache_dir", "structure_key", "compiled_library", "loaded", "compiler", "CFLAGS", "Entry", "entries", "clear"]
 
 #: the NLP's C is one point's and one interval's code in loops (under 1 MB): -O1 compiles it in 1.3 s,
 #: -O2 / -O3 in 2-3 s, all three evaluate it as fast (docs/method.md, "Speed")
@@ -174,6 +174,30 @@ def _locked(path: Path):
             os.close(fd)
 
 
+def _check_loads(path: Path, solver, extra: tuple) -> None:
+    """RuntimeError unless the library at ``path`` loads and exports a function the generators wrote (a
+    compiler that exits 0 with no usable output, a short write: never recorded as valid)."""
+    import ctypes
+    names = [e.name() for e in extra]
+    if isinstance(solver, ca.Function):
+        names.append(solver.oracle().name())
+    else:
+        names += [f.name() for f in getattr(solver, "functions", [])]
+    import _ctypes
+    try:
+        lib = ctypes.CDLL(str(path), mode=os.RTLD_LOCAL | os.RTLD_NOW)
+    except OSError as exc:
+        raise RuntimeError(f"the compiled library does not load ({exc})") from None
+    try:
+        missing = [n for n in names if not hasattr(lib, n)]
+    finally:
+        # unloaded again: a later load maps the file the caller finds (the system would hand this process
+        # this mapping for the same file otherwise, whatever happens to the file meanwhile)
+        _ctypes.dlclose(lib._handle)
+    if missing:
+        raise RuntimeError(f"the compiled library lacks {', '.join(missing)}")
+
+
 def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_solver=None, extra: tuple = (),
                      key_parts: list | None = None, flags: tuple | None = None) -> tuple[Path | None, str]:
     """(path of the compiled library of the NLP ``nlp``'s functions, what happened): "hit", "built",
@@ -186,7 +210,11 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
     the compiler's flags instead of :data:`CFLAGS` (part of the key)."""
     cc = compiler()
     if cc is None:
-        return None, "no C compiler (cc, gcc or clang; or $STANDUP_CC): the NLP runs in CasADi's virtual machine"
+        why = (f"$STANDUP_CC = {os.environ[ENV_CC]!r} is not a program on the PATH" if os.environ.get(ENV_CC)
+               else "no C compiler (cc, gcc or clang; or $STANDUP_CC)")
+        return None, f"{why}: the NLP runs in CasADi's virtual machine"
+    # absolute paths on the compiler's command line (a relative folder named "-x..." would read as options)
+    folder = Path(folder).absolute()
     flags = tuple(flags or CFLAGS)
     key = structure_key(nlp, cc, extra) if key_parts is None else _key_of(cc, key_parts)
     if flags != CFLAGS:
@@ -216,6 +244,7 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
                     run = subprocess.run([cc, *flags, *sources, "-o", str(out), "-lm"], capture_output=True, text=True)
                     if run.returncode != 0:
                         raise RuntimeError(f"{Path(cc).name} exited with {run.returncode}: {run.stderr.strip()[-400:]}")
+                    _check_loads(out, solver, extra)
 
                 write_atomic(so, compile_to)
             write_atomic(meta, json.dumps({"size": so.stat().st_size, "sha256": _sha256(so), "casadi": ca.__version__,
@@ -223,6 +252,23 @@ def compiled_library(nlp: dict | None, folder: Path, build: bool = True, make_so
     except (OSError, RuntimeError) as exc:
         return None, f"compiling failed ({exc}): the NLP runs in CasADi's virtual machine"
     return so, "built"
+
+
+def loaded(build, load):
+    """``(load(path), why)`` of the library ``build()`` gives (``compiled_library``'s answer, called with
+    the caller's arguments); a library that does not load (removed or replaced since it was checked:
+    another process's ``standup cache --clear``) is looked up, so rebuilt, once more; ``(None, why)``
+    when there is none or it still does not load (the caller's virtual machine then)."""
+    why = ""
+    for _ in range(2):
+        lib, why = build()
+        if lib is None:
+            return None, why
+        try:
+            return load(lib), why
+        except (RuntimeError, OSError) as exc:          # CasADi's "Cannot load shared library", ctypes'
+            why = f"the library {lib} does not load ({str(exc).strip()[-200:]})"
+    return None, why
 
 
 def _used(meta: Path) -> None:
@@ -250,8 +296,14 @@ class Entry:
 
 
 def entries(folder: Path) -> list[Entry]:
-    """The cache's entries in ``folder`` (files named as this module names them; anything else there is
-    not the cache's and is not listed), least recently used first.  A folder that does not exist: []."""
+    """The cache's entries in ``folder`` (files named as this module names them, with a library or its
+    record: a lock alone, what a failed build leaves, is not a library; anything else there is not the
+    cache's and is not listed), least recently used first.  A folder that does not exist: []."""
+    return [e for e in _groups(folder) if any(f.suffix in (".so", ".json") for f in e.files)]
+
+
+def _groups(folder: Path) -> list[Entry]:
+    """Every key's files in ``folder`` (:func:`entries` and the lone locks), least recently used first."""
     folder = Path(folder)
     groups: dict = {}
     try:
@@ -287,23 +339,24 @@ def clear(folder: Path, older_than_s: float | None = None, now: float | None = N
     folder = Path(folder)
     now = time.time() if now is None else now
     removed, busy = [], []
-    for e in entries(folder):
+    for e in _groups(folder):
         if older_than_s is not None and now - e.last_used < older_than_s:
             continue
+        library = any(f.suffix in (".so", ".json") for f in e.files)
         lock_path = folder / f"{e.key}.lock"
         try:                                   # the entry's lock, never through a symbolic link
             fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
         except OSError:                        # a symlink, a folder, ... of that name: not the cache's; keep it all
-            busy.append(e)
+            busy += [e] if library else []
             continue
         try:
             if not stat.S_ISREG(os.fstat(fd).st_mode):
-                busy.append(e)
+                busy += [e] if library else []
                 continue
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:            # being built by another process
-                busy.append(e)
+                busy += [e] if library else []
                 continue
             for f in e.files:
                 if f != lock_path:
@@ -313,7 +366,8 @@ def clear(folder: Path, older_than_s: float | None = None, now: float | None = N
             lock_path.unlink(missing_ok=True)
         finally:
             os.close(fd)
-        removed.append(e)
+        if library:                            # a lone lock (a failed build's) goes too, uncounted
+            removed.append(e)
     if folder.is_dir():
         _remove_stale(folder)
     return removed, busy

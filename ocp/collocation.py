@@ -359,17 +359,22 @@ class StandupOCP:
                 nlp = fns.pop("nlp")
                 return ca.nlpsol("standup", "ipopt", nlp, {**opts, **fns}), tuple(fns.values())
 
-            self._library, self.library_note = compiled_library(
-                None, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes", make_solver=generate,
-                key_parts=blocks.key_parts())
-            if self._library is None:           # no library: the scalar graph in the virtual machine
+            from .cache import loaded
+            made, self.library_note = loaded(      # the library and its solver (rebuilt once if it does not load)
+                lambda: compiled_library(None, cache_dir(cfg.cache_dir), build=cfg.compiled == "yes",
+                                         make_solver=generate, key_parts=blocks.key_parts()),
+                lambda lib: (lib, ca.nlpsol("standup", "ipopt", str(lib), opts)))
+            if made is None:                    # no library: the scalar graph in the virtual machine
                 note = self.library_note
+                self._library = None
                 self._build(model, objective, constraints, symbolic=ca.SX)
                 self.library_note = note
                 self.build_time = time.perf_counter() - t0
                 return
+            self._library, self.solver = made
             self.derivatives = "assembled point by point (ocp/separable.py)"
-        self.solver = self._make_solver("standup", opts)
+        else:
+            self.solver = self._make_solver("standup", opts)
         self._warm_solver = None
         self._pool = []
         self._diag = ca.Function("diag", [w, pvec], [kl, reg, zmp, U, reward, Q, QD, Ap, ca.vertcat(*term_exprs)])

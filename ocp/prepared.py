@@ -130,15 +130,17 @@ class ResultEvaluator:
         """The function as C from the disk cache (``ocp.cache``; 40 KB, 0.3 s to compile on a miss): the
         same numbers as the virtual machine's (the same operations in the same order), 5x faster.
         None there (no compiler, a failed compile, not cached with ``build`` False): the machine's."""
-        from .cache import cache_dir, compiled_library
+        from .cache import cache_dir, compiled_library, loaded
         from .fatrop_lib import _Generator
         fn = self._fn
-        lib, why = compiled_library(None, cache_dir(folder), build=build, make_solver=lambda: _Generator([fn]),
-                                    key_parts=[fn.serialize(), "ocp.prepared.ResultEvaluator"])
-        if lib is None:
+        ext, why = loaded(lambda: compiled_library(None, cache_dir(folder), build=build,
+                                                   make_solver=lambda: _Generator([fn]),
+                                                   key_parts=[fn.serialize(), "ocp.prepared.ResultEvaluator"]),
+                          lambda lib: ca.external(fn.name(), str(lib)))
+        if ext is None:
             self.note = f"CasADi's virtual machine ({why})"
             return
-        self._fn = ca.external(fn.name(), str(lib))
+        self._fn = ext
         self.note = f"compiled ({why})"
 
     def __call__(self, w, p) -> dict:

@@ -472,3 +472,28 @@ def test_standup_cache_command(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "f"))
     assert main(["cache", "--clear"]) == 2
     assert "not a folder" in capsys.readouterr().err and (tmp_path / "f").read_text() == "x"
+
+
+def test_a_library_removed_between_lookup_and_load_is_rebuilt(tmp_path, monkeypatch):
+    """Another process's `standup cache --clear` between the cache's check and the load: the OCP's
+    library is looked up again (rebuilt) instead of failing; the solve is the virtual machine's."""
+    import ocp.cache as cache
+    real = cache.compiled_library
+    calls = []
+
+    def cleared_after_lookup(*args, **kwargs):
+        lib, why = real(*args, **kwargs)
+        calls.append(why)
+        if len(calls) == 1 and lib is not None:
+            lib.unlink()                       # the clear, right after the lookup
+        return lib, why
+
+    monkeypatch.setattr(cache, "compiled_library", cleared_after_lookup)
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))      # (the environment's folder wins over cache_dir)
+    pr = hoap3_problem(np.linspace(0, 1, 41), np.linspace(0.2, 0.8, 41))
+    o = StandupOCP(OCPConfig(n_intervals=6, compiled="yes", cache_dir=str(tmp_path)))
+    assert calls == ["built", "built"] and o._library is not None and o._library.exists()
+    monkeypatch.setattr(cache, "compiled_library", real)
+    vm = StandupOCP(OCPConfig(n_intervals=6, compiled="no"))
+    r, rv = o.solve(pr, verify=False), vm.solve(pr, verify=False)
+    assert r.success and r.kl == pytest.approx(rv.kl, rel=1e-7)

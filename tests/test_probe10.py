@@ -207,12 +207,7 @@ def test_a_build_does_not_truncate_a_file_through_a_symlinked_lock(tmp_path):
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 9: a library removed between compiled_library's check and the "
-                                       "caller's load (a clear in another process) is a CasADi RuntimeError "
-                                       "('Cannot load shared library ...') out of hoap3.identify._compiled_function "
-                                       "(and out of StandupOCP's construction, reproduced with a prebuilt OCP "
-                                       "library): no rebuild, no fallback to the virtual machine; load inside a "
-                                       "try and rebuild once / fall back")
+# fixed (this commit), was finding 9: the test guards it
 def test_a_library_cleared_between_lookup_and_load_is_rebuilt_or_interpreted(tmp_path, monkeypatch):
     from hoap3 import identify
     x = ca.SX.sym("x")
@@ -234,9 +229,7 @@ def test_a_library_cleared_between_lookup_and_load_is_rebuilt_or_interpreted(tmp
     assert float(f(2.0)) == 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="finding 11 (minor): a failed build (no working compiler) leaves its "
-                                       "<key>.lock, which entries() lists as an Entry and `standup cache` reports as "
-                                       "'1 libraries, 0.0 MB': count entries with a .so only (list the rest apart)")
+# fixed (this commit), was finding 11: the test guards it
 def test_standup_cache_does_not_count_a_failed_builds_lock_as_a_library(tmp_path, monkeypatch, capsys):
     from standup.cli import main
     fn, kw = _tiny()
@@ -250,11 +243,7 @@ def test_standup_cache_does_not_count_a_failed_builds_lock_as_a_library(tmp_path
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 12: a relative cache folder whose name starts with '-' (e.g. "
-                                       "STANDUP_CACHE_DIR=-cache) puts '-cache/.build.x/nlp.c' on the compiler's "
-                                       "command line, where cc reads it as -d debug flags: an EMPTY library "
-                                       "compiles, is recorded as valid and cached, and every load fails ('Could not "
-                                       "find any function/symbol'); pass absolute paths (folder.resolve())")
+# fixed (this commit), was finding 12: the test guards it
 def test_a_cache_folder_named_like_an_option_still_gives_a_working_library(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     fn, kw = _tiny()
@@ -262,12 +251,7 @@ def test_a_cache_folder_named_like_an_option_still_gives_a_working_library(tmp_p
     assert lib is None or _evaluates(fn, lib), why
 
 
-@pytest.mark.xfail(strict=True, reason="finding 12b: a compiler that exits 0 but writes no loadable library (a "
-                                       "broken wrapper, a full disk's short write) gives an entry recorded as valid; "
-                                       "identification's ca.external then raises CasADi's 'Cannot load shared "
-                                       "library' on this and every later run (the entry stays valid): load-check a "
-                                       "new library before recording it, fall back to the virtual machine on a load "
-                                       "failure")
+# fixed (this commit), was finding 12b: the test guards it
 def test_a_compiler_that_writes_garbage_falls_back_to_the_virtual_machine(tmp_path, monkeypatch):
     from hoap3 import identify
     fake = tmp_path / "fakecc"
@@ -624,10 +608,7 @@ def test_identification_compiles_into_the_configured_cache_folder(tmp_path):
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
-@pytest.mark.xfail(strict=True, reason="finding 13 (minor): hoap3.identify.COMPILED is not part of _problem_for's "
-                                       "key: after a compiled fit, COMPILED = False keeps the same data's compiled "
-                                       "functions (and a solver made later is interpreted: a mix); put COMPILED "
-                                       "(and the cache folder) in the key")
+# fixed (this commit), was finding 13: the test guards it
 def test_identification_compiled_off_after_a_compiled_fit_uses_the_virtual_machine(window, tmp_path, monkeypatch):
     from hoap3 import identify
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path / "cache"))
@@ -636,8 +617,8 @@ def test_identification_compiled_off_after_a_compiled_fit_uses_the_virtual_machi
     identify.identify_lsq(window)
     monkeypatch.setattr(identify, "COMPILED", False)
     identify.identify_lsq(window)
-    try:
-        kinds = {pr._rmse_and_u.class_name() for pr in identify._PROBLEMS.values()}
+    try:       # the fit with COMPILED off ran on a problem of its own (the last made), interpreted
+        kinds = [pr._rmse_and_u.class_name() for pr in identify._PROBLEMS.values()]
     finally:
         identify._PROBLEMS.clear()
-    assert "External" not in kinds, kinds
+    assert kinds == ["External", "MXFunction"], kinds
