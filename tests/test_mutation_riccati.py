@@ -72,6 +72,8 @@ def test_check_options_refusals_name_the_option():
     assert _message(lambda: riccati.check_options({"tol": 1e-8, "bogus": 1})) == \
         f"riccati: unknown options ['bogus'] (known: {known})"
     assert _message(lambda: riccati.check_options({"tol": True})) == "riccati: option tol = True: need a number in (0, 1)"
+    assert _message(lambda: riccati.check_options({"max_iter": True})) == \
+        "riccati: option max_iter = True: need an integer in [0, 1e9]"          # a bool is no count either
     assert _message(lambda: riccati.check_options({"tol": "1e-8"})) == \
         "riccati: option tol = '1e-8': need a number in (0, 1)"
     assert "option mu_init = nan: need a number > 0" in _message(lambda: riccati.check_options({"mu_init": np.nan}))
@@ -98,10 +100,10 @@ def test_mu_min_must_lie_below_min_tol_and_1e_4():
 
 # ---- the six stage functions and the gap pattern (hand-derived) -----------------------------------
 def _hand_stage():
-    """f = pk x0^2 + x1 u, F = (x0 x1, sin u + pg0 x0), g = u^2 + x0 u; terminal f = pg1 x0 x1, g = x1^2."""
-    x, u, pk, pg = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("pk", 1), ca.SX.sym("pg", 2)
-    stage = ca.Function("stage", [x, u, pk, pg], [pk * x[0] ** 2 + x[1] * u, ca.vertcat(x[0] * x[1], ca.sin(u) + pg[0] * x[0]),
-                                                   u ** 2 + x[0] * u])
+    """f = pk0 x0^2 + pk1 x1 u, F = (x0 x1, sin u + pg0 x0), g = u^2 + x0 u; terminal f = pg1 x0 x1, g = x1^2."""
+    x, u, pk, pg = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("pk", 2), ca.SX.sym("pg", 2)
+    stage = ca.Function("stage", [x, u, pk, pg], [pk[0] * x[0] ** 2 + pk[1] * x[1] * u,
+                                                   ca.vertcat(x[0] * x[1], ca.sin(u) + pg[0] * x[0]), u ** 2 + x[0] * u])
     terminal = ca.Function("terminal", [x, pk, pg], [pg[1] * x[0] * x[1], x[1] ** 2])
     return stage, terminal
 
@@ -113,11 +115,11 @@ def test_stage_ip_functions_by_hand():
                                        "sip_term_hess"]
     for f in fns:                                  # the C core reads dense column-major outputs
         assert all(f.sparsity_out(i).is_dense() for i in range(f.n_out())), f.name()
-    x0, x1, u, pk, pg0, pg1 = 0.3, -0.7, 0.4, 1.5, 2.0, 3.0
-    x, pg = [x0, x1], [pg0, pg1]
+    x0, x1, u, pk0, pk1, pg0, pg1 = 0.3, -0.7, 0.4, 1.5, 0.8, 2.0, 3.0
+    x, pk, pg = [x0, x1], [pk0, pk1], [pg0, pg1]
     f, grad, F, dF, g, dg = (np.array(v) for v in fns[0](x, u, pk, pg))
-    assert f.item() == pytest.approx(pk * x0 ** 2 + x1 * u, abs=1e-15)
-    np.testing.assert_allclose(grad.ravel(), [2 * pk * x0, u, x1], atol=1e-15)
+    assert f.item() == pytest.approx(pk0 * x0 ** 2 + pk1 * x1 * u, abs=1e-15)
+    np.testing.assert_allclose(grad.ravel(), [2 * pk0 * x0, pk1 * u, pk1 * x1], atol=1e-15)
     np.testing.assert_allclose(F.ravel(), [x0 * x1, np.sin(u) + pg0 * x0], atol=1e-15)
     np.testing.assert_allclose(dF, [[x1, x0, 0], [pg0, 0, np.cos(u)]], atol=1e-15)
     assert g.item() == pytest.approx(u ** 2 + x0 * u, abs=1e-15)
@@ -126,7 +128,8 @@ def test_stage_ip_functions_by_hand():
     assert f2.item() == f.item() and np.array_equal(F2, F) and g2.item() == g.item()
     sig, l1, l2, y = 2.0, 0.5, -1.5, 0.75
     H = np.array(fns[2](x, u, pk, pg, sig, [l1, l2], y))
-    np.testing.assert_allclose(H, [[2 * pk * sig, l1, y], [l1, 0, sig], [y, sig, 2 * y - l2 * np.sin(u)]], atol=1e-15)
+    np.testing.assert_allclose(H, [[2 * pk0 * sig, l1, y], [l1, 0, sig * pk1], [y, sig * pk1, 2 * y - l2 * np.sin(u)]],
+                               atol=1e-15)
     fN, gradN, gN, dgN = (np.array(v) for v in fns[3](x, pk, pg))
     assert fN.item() == pytest.approx(pg1 * x0 * x1, abs=1e-15) and gN.item() == pytest.approx(x1 ** 2, abs=1e-15)
     np.testing.assert_allclose(gradN.ravel(), [pg1 * x1, pg1 * x0], atol=1e-15)
@@ -139,7 +142,7 @@ def test_stage_ip_functions_by_hand():
 
 def test_a_terminal_with_other_path_rows_is_refused():
     stage, _ = _hand_stage()
-    x, pk, pg = ca.SX.sym("x", 2), ca.SX.sym("pk", 1), ca.SX.sym("pg", 2)
+    x, pk, pg = ca.SX.sym("x", 2), ca.SX.sym("pk", 2), ca.SX.sym("pg", 2)
     two = ca.Function("terminal", [x, pk, pg], [x[0], ca.vertcat(x[0], x[1])])
     assert _message(lambda: riccati.stage_ip_functions(stage, two)) == \
         "riccati: the terminal point has 2 path rows, a stage 1: they must match"
@@ -151,6 +154,10 @@ def test_gap_pattern_by_hand():
     assert pat.shape == (2, 3) and np.array_equal(pat, [[1, 1, 0], [1, 0, 1]])
     di_stage, _ = _double_integrator()                   # F = (p + h v + h^2/2 u, v + h u)
     assert np.array_equal(riccati.gap_pattern(di_stage), [[1, 1, 1], [0, 1, 1]])
+    # the parameters' own entries (two each): (pk0 - pk1) u and x1 (pg0 - pg1) are structurally nonzero
+    x, u, pk, pg = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("pk", 2), ca.SX.sym("pg", 2)
+    st = ca.Function("stage", [x, u, pk, pg], [x[0], ca.vertcat(x[0] + (pk[0] - pk[1]) * u, x[1] * pg[0] - x[1] * pg[1]), u])
+    assert np.array_equal(riccati.gap_pattern(st), [[1, 0, 1], [0, 1, 0]])
 
 
 # ---- the solver's construction -------------------------------------------------------------------
@@ -246,6 +253,9 @@ def test_omitted_arrays_take_their_documented_defaults(di):
     c = s.prepare(lbg=pr["lbg"], p=pr["p"]).arrays
     assert np.array_equal(c[5], np.zeros(N + 1))                                                 # ubg omitted: 0
     assert _message(lambda: s.prepare(lbx=np.zeros(3))) == "riccati: lbx has 3 numbers, the NLP needs 20"
+    assert _message(lambda: s.prepare(ubx=np.zeros(4))) == "riccati: ubx has 4 numbers, the NLP needs 20"
+    assert _message(lambda: s.prepare(lbg=np.zeros(5))) == "riccati: lbg has 5 numbers, the NLP needs 19"
+    assert _message(lambda: s.prepare(ubg=np.zeros(6))) == "riccati: ubg has 6 numbers, the NLP needs 19"
     assert _message(lambda: s.prepare(lbg=pr["lbg"], ubg=pr["ubg"], p=np.zeros(4))) == \
         "riccati: p has 4 numbers, the NLP needs 9"
     # x0 omitted: zeros
@@ -307,6 +317,12 @@ def test_a_non_finite_start_is_named(di):
     lg[3] = np.nan
     assert _message(lambda: w(x0=np.zeros(NW), lam_x0=lx, lam_g0=lg, **pr)) == \
         "riccati: lam_g0 has 1 non-finite numbers (a warm start's multipliers must be finite)"
+    assert _message(lambda: w(x0=np.zeros(NW), lam_x0=lx, lam_g0=np.zeros(3), **pr)) == \
+        "riccati: lam_g0 has 3 numbers, the NLP needs 19"
+    assert _message(lambda: w(x0=np.zeros(NW), lam_x0=np.zeros(4), lam_g0=np.zeros(NR), **pr)) == \
+        "riccati: lam_x0 has 4 numbers, the NLP needs 20"
+    assert _message(lambda: w(x0=np.zeros(NW), lam_x0=[None] + [0.0] * (NW - 1), lam_g0=np.zeros(NR), **pr)) == \
+        "riccati: lam_x0 has 1 non-finite numbers (a warm start's multipliers must be finite)"
     lx[[0, 7]] = np.inf
     assert _message(lambda: w(x0=np.zeros(NW), lam_x0=lx, lam_g0=np.zeros(NR), **pr)) == \
         "riccati: lam_x0 has 2 non-finite numbers (a warm start's multipliers must be finite)"
@@ -368,7 +384,7 @@ def test_multipliers_are_taken_only_by_a_warm_solver_given_both(di, optimum):
     c1 = cold(lam_x0=sol["lam_x"], lam_g0=sol["lam_g"], **start)
     c2 = cold(**start)
     assert np.array_equal(c1["x"], c2["x"]) and np.array_equal(c1["lam_g"], c2["lam_g"])
-    assert _solver(di, warm=1).warm is True and _solver(di).warm is False
+    assert _solver(di, warm=1).warm is True and riccati.RiccatiSolver(di[2], N, 2, 1, 1, _split(N)).warm is False
 
 
 # ---- stats ---------------------------------------------------------------------------------------
@@ -443,6 +459,8 @@ def test_the_cores_failures_come_back_as_statuses(di):
     lbz = np.array(good.arrays[2])
     lbz[4] = np.nan
     bad = riccati.Prepared(good.arrays[:2] + (lbz,) + good.arrays[3:], good.shape)
+    ints = riccati.Prepared([[1] * (N + 1), [2, 3]] + [list(a) for a in good.arrays[2:]], list(good.shape))
+    assert all(a.dtype == np.float64 for a in ints.arrays) and ints.shape == good.shape      # doubles for the core
     s(x0=np.zeros(NW), problem=bad)
     st = s.stats()
     assert st["status_code"] == 5 and not st["success"] and st["return_status"].startswith("Invalid_Input")
@@ -475,3 +493,17 @@ def test_a_warm_batch_equals_its_single_warm_solves(di, optimum):
             f"threads = {bad!r}: need an integer >= 0 (0: one per CPU core)"
     zero = w.solve_batch(x0s[:2], threads=0, lam_x0s=lxs[:2], lam_g0s=lgs[:2], **pr)
     assert all(np.array_equal(a["x"], b["x"]) for (a, _), (b, _) in zip(single, zero))
+
+
+def test_the_gap_pattern_given_is_the_one_the_recursion_uses(di):
+    """Dense (no pattern) and the true pattern: the same point bit for bit; a pattern that drops
+    dF_0/dv (the step h) hides the path from x_0 to the fixed x_N: Fixed_Variable_Unreachable at once."""
+    stage, _, lib = di
+    pr = _problem()
+    out = []
+    for pat in (None, riccati.gap_pattern(stage), np.array([[1.0, 0, 1], [0, 1, 1]])):
+        s = riccati.RiccatiSolver(lib, N, 2, 1, 1, _split(N), {"tol": 1e-10}, gap_pattern=pat)
+        out.append((s(x0=np.zeros(NW), **pr)["x"], s.stats()))
+    assert np.array_equal(out[0][0], out[1][0]) and out[0][1]["success"] and out[1][1]["success"]
+    assert out[2][1]["return_status"].startswith("Fixed_Variable_Unreachable")
+    assert out[0][1]["iter_count"] == out[1][1]["iter_count"] > out[2][1]["iter_count"] == 0
