@@ -196,3 +196,20 @@ def test_multistart_returns_the_successful_start_of_lowest_kl(problem):
     assert r.extra["multistart_workers"] == 3 and [m["start"] for m in ms] == [0, 1, 2]
     assert all(m["sequence"]["intervals"] == NC and m["sequence"]["success"] for m in ms)
     assert r.extra["sequence"] == ms[best["start"]]["sequence"]
+
+
+def test_coarse_intervals_problem_by_hand():
+    """ocp.coarse_intervals_problem, the one rule OCPConfig and the TOML check call: its exact answers."""
+    from ocp import coarse_intervals_problem as why
+    assert why(0, 100, "ipopt", "hermite_simpson") is None                 # off: any solver, any transcription
+    assert why(2, 100, "riccati", "trapezoidal") is None and why(99, 100, "auto", "trapezoidal") is None
+    for bad, n in ((1, 100), (100, 100), (-1, 100), (True, 100), (False, 100), (2.5, 100), (None, 100), (20, 20),
+                   ("25", 100), (1, 20)):
+        assert why(bad, n, "riccati", "trapezoidal") == \
+            f"need 0 (off) or an integer in [2, n_intervals = {n}) (a coarser grid)", bad
+    for solver, transcription in (("ipopt", "trapezoidal"), ("fatrop", "trapezoidal"), ("riccati", "hermite_simpson"),
+                                  ("auto", "hermite_simpson")):
+        assert why(25, 100, solver, transcription) == (
+            f"mesh sequencing is riccati's, on the trapezoidal rule (got solver {solver!r}, transcription "
+            f"{transcription!r}; use coarse_intervals = 0)")
+    assert why(1, 100, "ipopt", "hermite_simpson").startswith("need 0 (off)")   # the range is checked first
