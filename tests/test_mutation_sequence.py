@@ -213,3 +213,23 @@ def test_coarse_intervals_problem_by_hand():
             f"mesh sequencing is riccati's, on the trapezoidal rule (got solver {solver!r}, transcription "
             f"{transcription!r}; use coarse_intervals = 0)")
     assert why(1, 100, "ipopt", "hermite_simpson").startswith("need 0 (off)")   # the range is checked first
+
+
+def test_multistart_refuses_bad_counts_and_runs_on_fatrop_too(problem, plain):
+    """FatropOCP.solve_multistart's own checks (StandupOCP hands the stage-wise solvers its workers
+    unchecked); fatrop's branch (its worker solvers on threads): each start as riccati's, the same optimum."""
+    from ocp.fatrop import FatropOCP, fatrop_for
+    fine, _ = plain
+    fo = fatrop_for(_ocp(coarse_intervals=NC), problem, "riccati")
+    for workers in (-1, 1.5, None):
+        with pytest.raises(ValueError) as exc:
+            fo.solve_multistart(problem, starts=2, workers=workers)
+        assert str(exc.value) == f"workers = {workers!r}: need an integer >= 0 (0: one per CPU core)"
+    for starts in (0, 2.0):
+        with pytest.raises(ValueError) as exc:
+            fo.solve_multistart(problem, starts=starts)
+        assert str(exc.value) == f"starts = {starts!r}: need an integer >= 1"
+    ft = FatropOCP(_ocp())
+    ms = ft.solve_multistart(problem, starts=2, workers=2)
+    assert ms["success"] and ms["multistart_workers"] == 2 and len(ms["multistart"]) == 2
+    assert abs(ms["multistart"][0]["kl"] - fine.kl) < 1e-6 and "sequence" not in ms
