@@ -233,3 +233,13 @@ def test_multistart_refuses_bad_counts_and_runs_on_fatrop_too(problem, plain):
     ms = ft.solve_multistart(problem, starts=2, workers=2)
     assert ms["success"] and ms["multistart_workers"] == 2 and len(ms["multistart"]) == 2
     assert abs(ms["multistart"][0]["kl"] - fine.kl) < 1e-6 and "sequence" not in ms
+
+
+def test_multistart_with_no_success_returns_the_first_start(problem):
+    """"else the first start's": max_iter 0 (no start succeeds), and a single start."""
+    from ocp.fatrop import fatrop_for
+    none = fatrop_for(_ocp(max_iter=0), problem, "riccati").solve_multistart(problem, starts=3, workers=1)
+    assert not none["success"] and none["multistart_best_start"] == 0
+    assert [m["success"] for m in none["multistart"]] == [False] * 3
+    one = fatrop_for(_ocp(), problem, "riccati").solve_multistart(problem, starts=1, workers=0)
+    assert one["success"] and one["multistart_best_start"] == 0 and one["multistart_workers"] == 1
