@@ -229,8 +229,11 @@ def test_multistart_refuses_bad_counts_and_runs_on_fatrop_too(problem, plain):
         with pytest.raises(ValueError) as exc:
             fo.solve_multistart(problem, starts=starts)
         assert str(exc.value) == f"starts = {starts!r}: need an integer >= 1"
+    import time
     ft = FatropOCP(_ocp())
+    t0 = time.perf_counter()
     ms = ft.solve_multistart(problem, starts=2, workers=2)
+    assert 0 < ms["wall_time"] <= time.perf_counter() - t0                  # the whole call's, measured around it
     assert ms["success"] and ms["multistart_workers"] == 2 and len(ms["multistart"]) == 2
     assert abs(ms["multistart"][0]["kl"] - fine.kl) < 1e-6 and "sequence" not in ms
 
