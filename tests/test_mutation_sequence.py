@@ -246,3 +246,30 @@ def test_multistart_with_no_success_returns_the_first_start(problem):
     assert [m["success"] for m in none["multistart"]] == [False] * 3
     one = fatrop_for(_ocp(), problem, "riccati").solve_multistart(problem, starts=1, workers=0)
     assert one["success"] and one["multistart_best_start"] == 0 and one["multistart_workers"] == 1
+
+
+def test_the_fine_solve_starts_from_the_coarse_primal_dual_point(problem, plain):
+    """The refined solver is handed the coarse solution's multipliers (both kinds, this grid's sizes,
+    not zeros) and, from them, needs well under the plain cold solve's iterations (here 7 of 16;
+    without the multipliers it needed 15)."""
+    from ocp.fatrop import fatrop_for
+    fine, _ = plain
+    fo = fatrop_for(_ocp(coarse_intervals=NC), problem, "riccati")
+    s = fo._refined()
+    seen = []
+
+    def spy(x0s, **kw):
+        seen.append(kw)
+        return type(s).solve_batch(s, x0s, **kw)
+
+    s.solve_batch = spy
+    try:
+        out = fo.solve(problem)
+    finally:
+        del s.solve_batch
+    (kw,) = seen
+    for key, size in (("lam_x0s", s.nw), ("lam_g0s", s.nr)):
+        (lam,) = kw[key]
+        assert lam.shape == (size,) and np.all(np.isfinite(lam)) and np.max(np.abs(lam)) > 1e-3, key
+    assert out["success"] and "fallback" not in out["sequence"]
+    assert out["iterations"] - out["sequence"]["iterations"] <= fine.nit - 5
