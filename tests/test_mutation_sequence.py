@@ -239,11 +239,14 @@ def test_multistart_refuses_bad_counts_and_runs_on_fatrop_too(problem, plain):
 
 
 def test_multistart_with_no_success_returns_the_first_start(problem):
-    """"else the first start's": max_iter 0 (no start succeeds), and a single start."""
+    """"else the first start's": max_iter 0 (no start succeeds), and a single start; the default workers."""
     from ocp.fatrop import fatrop_for
     none = fatrop_for(_ocp(max_iter=0), problem, "riccati").solve_multistart(problem, starts=3, workers=1)
     assert not none["success"] and none["multistart_best_start"] == 0
     assert [m["success"] for m in none["multistart"]] == [False] * 3
+    import os
+    by_default = fatrop_for(_ocp(max_iter=0), problem, "riccati").solve_multistart(problem, starts=3)
+    assert by_default["multistart_workers"] == min(3, os.cpu_count())        # workers 0: one per CPU core
     one = fatrop_for(_ocp(), problem, "riccati").solve_multistart(problem, starts=1, workers=0)
     assert one["success"] and one["multistart_best_start"] == 0 and one["multistart_workers"] == 1
 
