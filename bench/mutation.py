@@ -188,7 +188,8 @@ def _run_bounded(cmd, cwd: Path, max_seconds: float | None, log, whole: bool) ->
 def collect(proj: Path, exe: str, module: str) -> dict[str, str]:
     """mutant name -> status, for the mutants of ``module``."""
     out = subprocess.run([exe, "results", "--all", "true"], cwd=proj, capture_output=True, text=True)
-    stem = module[:-3].replace("/", ".") + "."
+    # mutmut names a package's __init__.py mutants after the package ("ocp.x_f__mutmut_1", not "ocp.__init__.")
+    stem = (module[:-len("/__init__.py")] if module.endswith("/__init__.py") else module[:-3]).replace("/", ".") + "."
     res = {}
     for line in out.stdout.splitlines():
         m = re.match(r"\s*(\S+): (.+?)\s*$", line)

@@ -348,7 +348,8 @@ class RiccatiSolver:
         if bad.size:
             j = int(bad[0])
             k, r = divmod(j, self.ng)
-            kind = "an equality path row (not supported: no interior for its slack)" if lbp[j] == ubp[j] else \
+            kind = "an equality path row (not supported: no interior for its slack)" \
+                if lbp[j] == ubp[j] and np.isfinite(lbp[j]) else \
                 "need lower < upper, no NaN"
             raise ValueError(f"riccati: path row {r} of point {k}: bounds [{lbp[j]}, {ubp[j]}]: {kind}"
                              f"{f'; {bad.size - 1} more' if bad.size > 1 else ''}")

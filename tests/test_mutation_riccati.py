@@ -232,6 +232,11 @@ def test_bounds_refusals_name_the_first_and_count_the_rest(di):
     lg2[PATH[N]] = pr["ubg"][PATH[N]]                     # the last point's row: an equality
     assert msg(lbg=lg2) == ("riccati: path row 0 of point 6: bounds [0.9, 0.9]: an equality path row (not supported: "
                             "no interior for its slack)")
+    for inf in (np.inf, -np.inf):                          # an infinite "equality" is no row at all
+        a, b = pr["lbg"].copy(), pr["ubg"].copy()
+        a[PATH[3]] = b[PATH[3]] = inf
+        assert msg(lbg=a, ubg=b) == (f"riccati: path row 0 of point 3: bounds [{inf}, {inf}]: need lower < upper, "
+                                     "no NaN")
     for lo_g, up_g in ((-1.0, 0.0), (0.0, 1.0)):          # a gap row's either bound
         a, b = pr["lbg"].copy(), pr["ubg"].copy()
         a[1], b[1] = lo_g, up_g
