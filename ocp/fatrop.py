@@ -193,9 +193,21 @@ class FatropOCP:
         if compiled != "no":
             if form != "mapped":
                 raise ValueError("compiled: only the 'mapped' form is compiled (the flat one is megabytes of C)")
+            from .cache import loaded
             from .fatrop_lib import compiled_library
-            self._library, self.library_note = compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
-                                                                self._stage_inputs, cache_dir, build=compiled == "yes")
+
+            def load(lib):
+                self._library = lib
+                self._ready("standup_fatrop", t0)
+                return lib
+
+            # a library removed since the cache's check: looked up (rebuilt) once more, else the virtual machine
+            lib, note = loaded(lambda: compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
+                                                        self._stage_inputs, cache_dir, build=compiled == "yes"), load)
+            if lib is not None:
+                self.library_note = note
+                return
+            self._library, self.library_note = None, note
         self._ready("standup_fatrop", t0)
 
     def _bind(self, ocp: StandupOCP):
@@ -229,10 +241,6 @@ class FatropOCP:
         self._hs = cfg.transcription == "hermite_simpson"
         self._nu, self._ng = (2 * n, 3 * n + 4) if self._hs else (n, n + 2)
         stage, terminal = stage_functions(ocp)
-        lib, self.library_note = riccati.compiled_library(stage, terminal, cache_dir, build=build)
-        if lib is None:
-            raise RuntimeError(f"riccati: no library ({self.library_note})")
-        self._library = lib
         p, w = ca.SX.sym("p", self._np_all), ca.SX.sym("w", N * (3 * n + self._nu) + 3 * n)
         _, _, PK, pg, _ = self._stage_inputs(w, p)
         self._split = ca.Function("riccati_split", [p], [PK, pg])
@@ -240,7 +248,16 @@ class FatropOCP:
         self._pattern = riccati.gap_pattern(stage)
         self.options = {**riccati.DEFAULT_OPTIONS, "tol": cfg.tol, "max_iter": cfg.max_iter, **RICCATI_OPTIONS,
                         **(options or {})}
-        self._ready("standup_riccati", t0)
+
+        def load(lib):
+            self._library = lib
+            self._ready("standup_riccati", t0)
+            return lib
+
+        from .cache import loaded          # a library removed since the cache's check: looked up (rebuilt) once more
+        lib, self.library_note = loaded(lambda: riccati.compiled_library(stage, terminal, cache_dir, build=build), load)
+        if lib is None:
+            raise RuntimeError(f"riccati: no library ({self.library_note})")
 
     def _stage_inputs(self, w, p):
         """(Xs (3n, N), Us (n, N), PK (4, N + 1), pg, XN (3n)): the stage functions' inputs from the

@@ -497,3 +497,33 @@ def test_a_library_removed_between_lookup_and_load_is_rebuilt(tmp_path, monkeypa
     vm = StandupOCP(OCPConfig(n_intervals=6, compiled="no"))
     r, rv = o.solve(pr, verify=False), vm.solve(pr, verify=False)
     assert r.success and r.kl == pytest.approx(rv.kl, rel=1e-7)
+
+
+@pytest.mark.parametrize("solver", ["riccati", "fatrop"])
+def test_a_stagewise_library_removed_between_lookup_and_load_is_rebuilt(tmp_path, monkeypatch, solver):
+    """The same for riccati's and fatrop's libraries: rebuilt once, the solve is the solver's own from an
+    untouched build (fatrop ends in another local optimum than Ipopt's on this target, either way)."""
+    import ocp.cache as cache
+    real = cache.compiled_library
+    calls = []
+
+    def cleared_after_lookup(*args, **kwargs):
+        lib, why = real(*args, **kwargs)
+        calls.append(why)
+        if len(calls) == 1 and lib is not None:
+            lib.unlink()
+        return lib, why
+
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    pr = hoap3_problem(np.linspace(0, 1, 41), np.linspace(0.2, 0.8, 41))
+    o = StandupOCP(OCPConfig(n_intervals=12, solver=solver, compiled="yes"))
+    o._select(pr)
+    monkeypatch.setattr(cache, "compiled_library", cleared_after_lookup)
+    from ocp.fatrop import fatrop_for
+    fo = fatrop_for(o, pr, solver)
+    monkeypatch.setattr(cache, "compiled_library", real)
+    assert calls == ["built", "built"] and fo.backend == solver and fo._library is not None and fo._library.exists()
+    ref = StandupOCP(OCPConfig(n_intervals=12, solver=solver, compiled="yes")).solve(pr, verify=False)
+    r = o.solve(pr, verify=False)
+    assert ref.extra["library"] == "hit" and ref.extra["solver"] == solver
+    assert r.success and r.extra["solver"] == solver and r.kl == pytest.approx(ref.kl, rel=1e-9)
