@@ -474,19 +474,26 @@ def test_standup_cache_command(tmp_path, monkeypatch, capsys):
     assert "not a folder" in capsys.readouterr().err and (tmp_path / "f").read_text() == "x"
 
 
+def _cleared_after_first_lookup(real):
+    """(the answers seen, a compiled_library that removes the first library it finds right after finding
+    it: another process's clear between the cache's check and the caller's load)."""
+    calls = []
+
+    def lookup(*args, **kwargs):
+        lib, why = real(*args, **kwargs)
+        calls.append(why)
+        if len(calls) == 1 and lib is not None:
+            lib.unlink()
+        return lib, why
+    return calls, lookup
+
+
 def test_a_library_removed_between_lookup_and_load_is_rebuilt(tmp_path, monkeypatch):
     """Another process's `standup cache --clear` between the cache's check and the load: the OCP's
     library is looked up again (rebuilt) instead of failing; the solve is the virtual machine's."""
     import ocp.cache as cache
     real = cache.compiled_library
-    calls = []
-
-    def cleared_after_lookup(*args, **kwargs):
-        lib, why = real(*args, **kwargs)
-        calls.append(why)
-        if len(calls) == 1 and lib is not None:
-            lib.unlink()                       # the clear, right after the lookup
-        return lib, why
+    calls, cleared_after_lookup = _cleared_after_first_lookup(real)
 
     monkeypatch.setattr(cache, "compiled_library", cleared_after_lookup)
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))      # (the environment's folder wins over cache_dir)
@@ -505,14 +512,7 @@ def test_a_stagewise_library_removed_between_lookup_and_load_is_rebuilt(tmp_path
     untouched build (fatrop ends in another local optimum than Ipopt's on this target, either way)."""
     import ocp.cache as cache
     real = cache.compiled_library
-    calls = []
-
-    def cleared_after_lookup(*args, **kwargs):
-        lib, why = real(*args, **kwargs)
-        calls.append(why)
-        if len(calls) == 1 and lib is not None:
-            lib.unlink()
-        return lib, why
+    calls, cleared_after_lookup = _cleared_after_first_lookup(real)
 
     monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
     pr = hoap3_problem(np.linspace(0, 1, 41), np.linspace(0.2, 0.8, 41))
