@@ -331,9 +331,9 @@ def clear(folder: Path, older_than_s: float | None = None, now: float | None = N
     """Remove the cache's entries in ``folder`` (all, or those not used for ``older_than_s`` seconds):
     (removed, kept) lists of :class:`Entry`.  Only this module's files go (see :func:`entries`; and its
     build leftovers older than 6 h); an entry whose lock another process holds (a build of it running),
-    or whose lock's name is taken by something not a regular file (a symbolic link, a folder), is kept.  A process that has loaded a library keeps it (the system keeps an unlinked
-    file's mapping); one that is about to load an entry being removed fails to load it: clear while no
-    solve is starting."""
+    or whose lock's name is taken by something not a regular file (a symbolic link, a folder), is kept.
+    A process that has loaded a library keeps it (the system keeps an unlinked file's mapping); one that
+    was about to load an entry being removed looks it up again (:func:`loaded`: rebuilt once)."""
     if older_than_s is not None and not (older_than_s >= 0):          # NaN too
         raise ValueError(f"older_than_s = {older_than_s!r}: need a number of seconds >= 0")
     folder = Path(folder)
