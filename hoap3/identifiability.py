@@ -191,16 +191,15 @@ def _effective_samples(prob, theta, w) -> tuple[float, float]:
 def _bootstrap_fit(job: dict):
     """One bootstrap refit (a module-level function so that a process pool can run it)."""
     from derive import Model
-    identify = _identify
     kw = dict(job["kw"])
     kw["model"] = Model.load(kw.pop("model_name"), root=kw.pop("model_root"))
     # the caller's compile settings, in a worker process too (module settings do not travel with the job)
-    keep = identify.COMPILED, identify.CACHE_DIR
-    identify.COMPILED, identify.CACHE_DIR = job.get("compiled", keep[0]), job.get("cache_dir", keep[1])
+    keep = _identify.COMPILED, _identify.CACHE_DIR
+    _identify.COMPILED, _identify.CACHE_DIR = job.get("compiled", keep[0]), job.get("cache_dir", keep[1])
     try:
         res = identify_lsq(job["data"], theta0=job["theta0"], weights=job["weights"], **kw)
     finally:
-        identify.COMPILED, identify.CACHE_DIR = keep
+        _identify.COMPILED, _identify.CACHE_DIR = keep
     return res.theta if res.success else None
 
 

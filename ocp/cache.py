@@ -177,13 +177,13 @@ def _locked(path: Path):
 def _check_loads(path: Path, solver, extra: tuple) -> None:
     """RuntimeError unless the library at ``path`` loads and exports a function the generators wrote (a
     compiler that exits 0 with no usable output, a short write: never recorded as valid)."""
+    import _ctypes
     import ctypes
     names = [e.name() for e in extra]
     if isinstance(solver, ca.Function):
         names.append(solver.oracle().name())
     else:
         names += [f.name() for f in getattr(solver, "functions", [])]
-    import _ctypes
     try:
         lib = ctypes.CDLL(str(path), mode=os.RTLD_LOCAL | os.RTLD_NOW)
     except OSError as exc:
@@ -327,6 +327,32 @@ def _groups(folder: Path) -> list[Entry]:
     return sorted(out, key=lambda e: e.last_used)
 
 
+def _remove_entry(e: Entry, lock_path: Path) -> bool:
+    """Remove entry ``e``'s files holding its lock (never through a symbolic link): False, and nothing
+    removed, when the lock's name is not a regular file (not the cache's) or another process holds it (a
+    build running)."""
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError:                            # a symlink, a folder, ... of that name
+        return False
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        for f in e.files:
+            if f != lock_path:
+                f.unlink(missing_ok=True)
+        # the lock last, still held: a builder that waited for it finds it gone and opens the new one
+        # (_locked), so two builders of this key never hold different locks
+        lock_path.unlink(missing_ok=True)
+        return True
+    finally:
+        os.close(fd)
+
+
 def clear(folder: Path, older_than_s: float | None = None, now: float | None = None) -> tuple[list, list]:
     """Remove the cache's entries in ``folder`` (all, or those not used for ``older_than_s`` seconds):
     (removed, kept) lists of :class:`Entry`.  Only this module's files go (see :func:`entries`; and its
@@ -342,32 +368,9 @@ def clear(folder: Path, older_than_s: float | None = None, now: float | None = N
     for e in _groups(folder):
         if older_than_s is not None and now - e.last_used < older_than_s:
             continue
-        library = any(f.suffix in (".so", ".json") for f in e.files)
-        lock_path = folder / f"{e.key}.lock"
-        try:                                   # the entry's lock, never through a symbolic link
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
-        except OSError:                        # a symlink, a folder, ... of that name: not the cache's; keep it all
-            busy += [e] if library else []
-            continue
-        try:
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                busy += [e] if library else []
-                continue
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:            # being built by another process
-                busy += [e] if library else []
-                continue
-            for f in e.files:
-                if f != lock_path:
-                    f.unlink(missing_ok=True)
-            # the lock last, still held: a builder that waited for it finds it gone and opens the new one
-            # (_locked), so two builders of this key never hold different locks
-            lock_path.unlink(missing_ok=True)
-        finally:
-            os.close(fd)
-        if library:                            # a lone lock (a failed build's) goes too, uncounted
-            removed.append(e)
+        gone = _remove_entry(e, folder / f"{e.key}.lock")
+        if any(f.suffix in (".so", ".json") for f in e.files):     # a lone lock (a failed build's) is not counted
+            (removed if gone else busy).append(e)
     if folder.is_dir():
         _remove_stale(folder)
     return removed, busy

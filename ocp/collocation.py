@@ -122,8 +122,8 @@ def _own_copy(w: dict) -> dict:
 
 
 def _leased(method):
-    """A StandupOCP method whose first argument is a problem, run holding that problem's structure
-    (:meth:`StandupOCP._lease`)."""
+    """A method (of StandupOCP, or of an object whose ``_lease`` is its StandupOCP's) whose first argument
+    is a problem, run holding that problem's structure (:meth:`StandupOCP._lease`)."""
     @functools.wraps(method)
     def run(self, problem, *args, **kwargs):
         with self._lease(problem):
@@ -188,7 +188,7 @@ class StandupOCP:
             raise RuntimeError("StandupOCP: a call for another model or term structure inside a call on the same "
                                "thread (the OCP holds one structure at a time): use another StandupOCP")
         with self._lease_lock:
-            self._select(problem)
+            self._select(problem, key)
             self._lease_users += 1
             self._lease_local.depth = held + 1
             try:
@@ -197,9 +197,11 @@ class StandupOCP:
                 self._lease_local.depth = held
                 self._lease_users -= 1
 
-    def _select(self, problem: StandupProblem) -> None:
-        """Switch to (building if needed) the NLP of the problem's model and term structure."""
-        key = self.structure(problem.model, problem.objective, problem.constraints)
+    def _select(self, problem: StandupProblem, key: tuple | None = None) -> None:
+        """Switch to (building if needed) the NLP of the problem's model and term structure (``key``: its
+        :meth:`structure`, when the caller has it)."""
+        if key is None:
+            key = self.structure(problem.model, problem.objective, problem.constraints)
         if key == self._key:
             return
         self._built[self._key] = {k: getattr(self, k) for k in self._STATE}

@@ -28,7 +28,6 @@ serves every problem of the structure.
 """
 from __future__ import annotations
 
-import functools
 import os
 import time
 from dataclasses import replace
@@ -37,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .cache import compiler
-from .collocation import StandupOCP, _own_copy
+from .collocation import StandupOCP, _leased, _own_copy
 from .threads import BUILD_LOCK as _BUILD_LOCK, _call, on_threads
 from .kl import trapezoid_weights
 from .prepared import Limits, ProblemCache, ProblemData, ResultEvaluator
@@ -122,17 +121,6 @@ def stage_functions(ocp: StandupOCP) -> tuple[ca.Function, ca.Function]:
     return stage, terminal
 
 
-def _leased(method):
-    """A FatropOCP method whose first argument is a problem, run holding that problem's structure on
-    the StandupOCP (:meth:`ocp.collocation.StandupOCP._lease`: another thread's call of another structure
-    waits)."""
-    @functools.wraps(method)
-    def run(self, problem, *args, **kwargs):
-        with self.ocp._lease(problem):
-            return method(self, problem, *args, **kwargs)
-    return run
-
-
 class FatropOCP:
     """fatrop on ``ocp``'s default-structure problem (see the module's docstring).
 
@@ -193,17 +181,11 @@ class FatropOCP:
         if compiled != "no":
             if form != "mapped":
                 raise ValueError("compiled: only the 'mapped' form is compiled (the flat one is megabytes of C)")
-            from .cache import loaded
             from .fatrop_lib import compiled_library
-
-            def load(lib):
-                self._library = lib
-                self._ready("standup_fatrop", t0)
-                return lib
-
             # a library removed since the cache's check: looked up (rebuilt) once more, else the virtual machine
-            lib, note = loaded(lambda: compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
-                                                        self._stage_inputs, cache_dir, build=compiled == "yes"), load)
+            lib, note = self._load(lambda: compiled_library(self._nlp, stage, terminal, N, n, self._np_all,
+                                                            self._stage_inputs, cache_dir, build=compiled == "yes"),
+                                   "standup_fatrop", t0)
             if lib is not None:
                 self.library_note = note
                 return
@@ -218,6 +200,22 @@ class FatropOCP:
         self._n, self._N, self._key = n, N, ocp._key
         self._np_all = ocp._np + 1
         return cfg, n, N
+
+    def _load(self, build, name: str, t0: float):
+        """(library, why) of ``build()`` (a compiled_library lookup) with this FatropOCP made ready on it
+        (:meth:`_ready`; ``ocp.cache.loaded``: a library that does not load is looked up once more)."""
+        from .cache import loaded
+
+        def ready(lib):
+            self._library = lib
+            self._ready(name, t0)
+            return lib
+        return loaded(build, ready)
+
+    def _lease(self, problem: StandupProblem):
+        """The StandupOCP's lease on ``problem``'s structure (:meth:`StandupOCP._lease`; the methods marked
+        ``_leased`` hold it)."""
+        return self.ocp._lease(problem)
 
     def _ready(self, name: str, t0: float) -> None:
         """The solver instance, empty worker pool and warm state; the build time since ``t0``."""
@@ -248,14 +246,9 @@ class FatropOCP:
         self._pattern = riccati.gap_pattern(stage)
         self.options = {**riccati.DEFAULT_OPTIONS, "tol": cfg.tol, "max_iter": cfg.max_iter, **RICCATI_OPTIONS,
                         **(options or {})}
-
-        def load(lib):
-            self._library = lib
-            self._ready("standup_riccati", t0)
-            return lib
-
-        from .cache import loaded          # a library removed since the cache's check: looked up (rebuilt) once more
-        lib, self.library_note = loaded(lambda: riccati.compiled_library(stage, terminal, cache_dir, build=build), load)
+        # a library removed since the cache's check: looked up (rebuilt) once more
+        lib, self.library_note = self._load(lambda: riccati.compiled_library(stage, terminal, cache_dir, build=build),
+                                            "standup_riccati", t0)
         if lib is None:
             raise RuntimeError(f"riccati: no library ({self.library_note})")
 

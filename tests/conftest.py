@@ -42,6 +42,28 @@ def default_cohort():
     return build_cohort()
 
 
+@pytest.fixture(scope="session")
+def default_problem(default_cohort):
+    """The default stand-up problem: the built-in cohort's target, HOAP-3 Table I, real postures."""
+    from ocp.problem import hoap3_problem
+    tg = default_cohort.target
+    return hoap3_problem(tg.s, tg.mean)
+
+
+def synthetic_target(s):
+    """A smooth target reward profile at ``s`` (not the cohort's: quick to make, known by formula)."""
+    import numpy as np
+    return 0.45 + 0.15 * np.sin(np.pi * s) ** 2
+
+
+def synthetic_problem():
+    """The default robot's problem for :func:`synthetic_target` on 41 points."""
+    import numpy as np
+    from ocp.problem import hoap3_problem
+    s = np.linspace(0, 1, 41)
+    return hoap3_problem(s, synthetic_target(s))
+
+
 @functools.lru_cache(maxsize=None)
 def derived(**kw):
     from derive import ModelSpec, casadi_functions, derive

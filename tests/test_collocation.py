@@ -16,20 +16,18 @@ import pytest
 from ocp.collocation import OCPConfig, StandupOCP, interpolate_solution, precheck
 from ocp.evaluate import CONTACT_MARGIN, model_functions
 from ocp.kl import kl_divergence
-from ocp.problem import ProblemError, hoap3_problem, relative_angles
+from ocp.problem import ProblemError, relative_angles
 from ocp.reward import RewardWeights, total_reward
 
+from conftest import synthetic_problem, synthetic_target
+
 N = 6          # intervals: enough for a feasible stand-up, small enough to build in ~0.1 s
-
-
-def _target(s):
-    return 0.45 + 0.15 * np.sin(np.pi * s) ** 2
+_target = synthetic_target
 
 
 @pytest.fixture(scope="module")
 def problem():
-    s = np.linspace(0, 1, 41)
-    return hoap3_problem(s, _target(s))
+    return synthetic_problem()
 
 
 @pytest.fixture(scope="module")

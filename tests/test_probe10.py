@@ -26,10 +26,10 @@ import pytest
 import ocp.cache as cache
 from ocp.cache import clear, compiled_library, compiler, entries
 from ocp.collocation import OCPConfig, StandupOCP
-from ocp.problem import ProblemError, hoap3_problem
+from ocp.problem import ProblemError
 from ocp.terms import ControlEffort, PathConstraint
 
-from conftest import need_shared
+from conftest import need_shared, synthetic_problem, synthetic_target
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 6
@@ -37,14 +37,22 @@ CLI = "import sys; from standup.cli import main; sys.exit(main(sys.argv[1:]))"
 KEY = "ab" * 32                       # a name like a cache entry's (64 hex digits)
 
 
-def _target(s):
-    return 0.45 + 0.15 * np.sin(np.pi * s) ** 2
+_target = synthetic_target
 
 
 @pytest.fixture(scope="module")
 def problem():
-    s = np.linspace(0, 1, 41)
-    return hoap3_problem(s, _target(s))
+    return synthetic_problem()
+
+
+def _run_threads(run, names, timeout=120.0):
+    """``run(name)`` on one thread per name, all started then joined; none may still be running."""
+    threads = [threading.Thread(target=run, args=(name,)) for name in names]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=timeout)
+    assert not any(t.is_alive() for t in threads), "a thread still runs: a deadlock?"
 
 
 def _hip_rate():
@@ -395,12 +403,8 @@ def test_threads_of_three_structures_get_their_serial_answers(problem):
         except Exception as exc:                          # noqa: BLE001 - reported below
             errors.append(exc)
 
-    threads = [threading.Thread(target=run, args=(name,)) for name in probs]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=120)
-    assert not any(t.is_alive() for t in threads) and not errors, errors
+    _run_threads(run, probs)
+    assert not errors, errors
     assert len(got) == 9
     for name, r in got:
         _same(r, want[name])
@@ -537,12 +541,8 @@ def test_riccati_from_two_threads_beside_ipopt_of_another_structure(problem):
         except Exception as exc:                          # noqa: BLE001 - reported below
             errors.append(exc)
 
-    threads = [threading.Thread(target=run, args=(name,)) for name in probs]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=120)
-    assert not any(t.is_alive() for t in threads) and not errors, errors
+    _run_threads(run, probs)
+    assert not errors, errors
     want["multi"] = multi
     assert len(got) == 7
     for name, r in got:

@@ -22,10 +22,8 @@ N, NC = 20, 5
 
 
 @pytest.fixture(scope="module")
-def problem(default_cohort):
-    from ocp.problem import hoap3_problem
-    tg = default_cohort.target
-    return hoap3_problem(tg.s, tg.mean)
+def problem(default_problem):
+    return default_problem
 
 
 def _ocp(**kw):
