@@ -527,3 +527,28 @@ def test_a_stagewise_library_removed_between_lookup_and_load_is_rebuilt(tmp_path
     r = o.solve(pr, verify=False)
     assert ref.extra["library"] == "hit" and ref.extra["solver"] == solver
     assert r.success and r.extra["solver"] == solver and r.kl == pytest.approx(ref.kl, rel=1e-9)
+
+
+def test_a_cleared_cache_under_a_running_process(tmp_path, monkeypatch):
+    """`standup cache --clear` while a process runs: the riccati OCP that has loaded its library keeps
+    solving (warm, cold, its threaded multi-start: the system keeps an unlinked library mapped), and a
+    new OCP in the same process rebuilds the entry and gets the same numbers."""
+    from ocp.cache import clear, entries
+    monkeypatch.setenv("STANDUP_CACHE_DIR", str(tmp_path))
+    pr = hoap3_problem(np.linspace(0, 1, 41), np.linspace(0.2, 0.8, 41))
+    cfg = OCPConfig(n_intervals=12, solver="riccati", compiled="yes")
+    o = StandupOCP(cfg)
+    first = o.solve(pr, verify=False)
+    assert first.success and first.extra["solver"] == "riccati"
+    removed, kept = clear(tmp_path)
+    assert removed and not kept and entries(tmp_path) == [] and not any(tmp_path.glob("*.so"))
+    again = o.solve(pr, verify=False)
+    warm = o.solve(pr, verify=False, warm_start=True)
+    multi = o.solve_multistart(pr, starts=3, workers=2, verify=False)
+    assert again.kl == first.kl and np.array_equal(again.q, first.q)
+    assert warm.success and warm.kl == pytest.approx(first.kl, rel=1e-9)
+    assert multi.success and multi.kl <= first.kl + 1e-12
+    fresh = StandupOCP(cfg).solve(pr, verify=False)
+    assert fresh.extra["solver"] == "riccati" and fresh.extra["library"] != "hit"
+    assert fresh.kl == first.kl and np.array_equal(fresh.q, first.q)
+    assert entries(tmp_path)
