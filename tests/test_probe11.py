@@ -1,0 +1,437 @@
+"""Probe 11: the human-recording import against files written the way lab software writes them.
+
+C3D files here are written by an independent minimal writer (``_write_c3d`` below: the C3D user guide's
+header, parameter and data layout, Intel byte order; float or int16 storage, residual -1 for invalid
+samples, any first frame, analog channels with SCALE / OFFSET / GEN_SCALE, FORCE_PLATFORM groups), not by
+``humans.c3d.write_markers``; TRC files are written line by line here.  Ground truth: the SYNTHETIC body
+model (``humans.bodymodel``) driven by known pendulum angles, its ground reaction (``synthetic_forces``)
+turned into plate channels by hand (force on the plate, moments about the transducer), and onsets by the
+paper's rule applied to the TRUE angles.
+
+Cases marked ``xfail(strict=True)`` are findings: each asserts the right behaviour and flips when fixed.
+"""
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from humans.anthropometry import COHORT, pendulum_from_subject
+from humans.bodymodel import marker_trajectories
+from humans.c3d import C3DError, read_markers
+from humans.cohort import process_folder, read_trial_file
+from humans.markers import load_marker_table
+from humans.reader import fit_subject_pendulum, read_subject_rows, sagittal_trial
+from humans.synthetic import _rise, _style, lab_markers, synthetic_forces, synthetic_pendulum_trials
+
+ROOT = Path(__file__).resolve().parents[1]
+SUBJ = COHORT[0]
+PIG = load_marker_table("plugin_gait")
+
+
+# --- an independent C3D writer ---------------------------------------------------------------------------
+def _param(gid: int, name: str, value) -> tuple[bytes, bytes]:
+    """One parameter record: (name part, body after the offset pointer)."""
+    if isinstance(value, str):
+        dtype, dims, data = -1, [len(value)], value.encode()
+    elif isinstance(value, list):                                   # a list of strings: char (width, n)
+        w = max([1] + [len(s) for s in value])
+        dtype, dims, data = -1, [w, len(value)], b"".join(s.ljust(w).encode() for s in value)
+    else:
+        arr = np.asarray(value)
+        dtype = 2 if arr.dtype.kind in "iu" else 4
+        data = arr.astype("<i2" if dtype == 2 else "<f4").tobytes(order="F")
+        dims = list(arr.shape)
+    body = struct.pack("<bb", dtype, len(dims)) + bytes(dims) + data + b"\0"      # + empty description
+    return struct.pack("<bb", len(name), gid) + name.encode(), body
+
+
+def _write_c3d(path, labels, xyz, rate, *, units="mm", scale=-0.1, first_frame=1, resid=None, analog=None,
+               ratio=1, analog_scale=None, analog_offset=None, gen_scale=1.0, plates=None):
+    """``xyz`` (N, K, 3) in ``units``; ``resid`` (N, K), -1 = invalid; ``scale`` < 0: float storage, > 0:
+    int16 storage (stored integer * scale = value); ``analog`` (C, K * ratio) as stored (physical = (stored -
+    OFFSET) * SCALE * GEN_SCALE); ``plates``: the FORCE_PLATFORM group {name: value}."""
+    xyz = np.asarray(xyz, float)
+    n, k, _ = xyz.shape
+    resid = np.zeros((n, k)) if resid is None else np.asarray(resid, float)
+    nch = 0 if analog is None else analog.shape[0]
+    par = {"POINT": {"USED": np.int16(n), "SCALE": np.float32(scale), "RATE": np.float32(rate),
+                     "DATA_START": np.int16(0), "FRAMES": np.uint16(k), "LABELS": list(labels),
+                     "DESCRIPTIONS": [" "] * n, "UNITS": units},
+           "ANALOG": {"USED": np.int16(nch), "RATE": np.float32(rate * ratio), "GEN_SCALE": np.float32(gen_scale)}}
+    if nch:
+        par["ANALOG"].update({
+            "LABELS": [f"Ch{i + 1}" for i in range(nch)], "DESCRIPTIONS": [" "] * nch, "UNITS": ["V"] * nch,
+            "SCALE": np.asarray(np.ones(nch) if analog_scale is None else analog_scale, np.float32),
+            "OFFSET": np.asarray(np.zeros(nch) if analog_offset is None else analog_offset, np.int16)})
+    if plates:
+        par["FORCE_PLATFORM"] = plates
+
+    def blob(data_start):
+        par["POINT"]["DATA_START"] = np.int16(data_start)
+        recs = []
+        for gi, (g, d) in enumerate(par.items(), start=1):
+            recs.append((struct.pack("<bb", len(g), -gi) + g.encode(), b"\0"))
+            recs += [_param(gi, name, v) for name, v in d.items()]
+        return b"".join(h + struct.pack("<h", 0 if i == len(recs) - 1 else 2 + len(b)) + b
+                        for i, (h, b) in enumerate(recs))
+
+    nblocks = (4 + len(blob(0))) // 512 + 1
+    params = (struct.pack("<BBBB", 1, 80, nblocks, 84) + blob(2 + nblocks)).ljust(nblocks * 512, b"\0")
+    hdr = bytearray(512)
+    struct.pack_into("<BBhhHHh", hdr, 0, 2, 0x50, n, nch * ratio, first_frame, (first_frame + k - 1) & 0xFFFF, 10)
+    struct.pack_into("<fHhf", hdr, 12, scale, 2 + nblocks, ratio, rate)
+    frames = []
+    for f in range(k):
+        a = None if not nch else analog[:, f * ratio:(f + 1) * ratio].T
+        if scale < 0:
+            frames.append(np.column_stack([xyz[:, f], resid[:, f]]).astype("<f4").tobytes()
+                          + (b"" if a is None else a.astype("<f4").tobytes()))
+        else:
+            frames.append(np.column_stack([np.round(xyz[:, f] / scale), resid[:, f]]).astype("<i2").tobytes()
+                          + (b"" if a is None else np.round(a).astype("<i2").tobytes()))
+    data = b"".join(frames)
+    Path(path).write_bytes(bytes(hdr) + params + data + b"\0" * ((-len(data)) % 512))
+    return Path(path)
+
+
+# --- ground truth ------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def single():
+    return synthetic_pendulum_trials(SUBJ.id, 1, np.random.default_rng(7))[0]          # 240 Hz, ~2.8 s
+
+
+def _at(tr, rate):
+    t = np.arange(0, tr.t[-1], 1 / rate)
+    return t, np.column_stack([np.interp(t, tr.t, tr.q[:, j]) for j in range(3)])
+
+
+def _lab(q, up="z", table=PIG):
+    lab = lab_markers(marker_trajectories(SUBJ, q, extra=True), up=up, table=table)
+    return list(lab), np.stack(list(lab.values()))                                     # labels, (N, K, 3) [m]
+
+
+def _angle_err_deg(s, t, q, rate):
+    qs = np.column_stack([np.interp(t, s.t, s.angles()[:, j]) for j in range(3)])
+    sel = slice(int(0.2 * rate), -int(0.2 * rate))
+    return float(np.degrees(np.abs(qs[sel] - q[sel]).max()))
+
+
+def _read(path, table=PIG):
+    return sagittal_trial(read_trial_file(path, table), table)
+
+
+# --- C3D: storage, units, axes, rates, gaps (regression: these real-lab variants read right today) ---------
+@pytest.mark.parametrize("units, scale, up, rate, first, gap", [
+    ("mm", -0.1, "z", 100.0, 1, None),          # Vicon Nexus: float, mm, z up
+    ("m", -1.0, "z", 200.0, 1, None),           # metres
+    ("mm", 0.1, "z", 120.0, 1, None),           # int16 storage, positive POINT:SCALE
+    ("m", 0.0001, "y", 240.0, 1, None),         # int16 in metres, y up (a Qualisys lab set up for OpenSim)
+    ("mm", -0.1, "z", 100.0, 300, "resid"),     # first frame 300; a gap as Vicon writes it: 0,0,0 residual -1
+    ("mm", 0.1, "z", 100.0, 1, "resid"),        # the same gap in int16 storage
+    ("mm", -0.1, "z", 100.0, 1, "nan"),         # a gap written as NaN
+])
+def test_c3d_storage_units_axes_rates_and_gaps_give_the_true_angles(tmp_path, single, units, scale, up, rate, first,
+                                                                    gap):
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q, up)
+    xyz = xyz * {"mm": 1e3, "m": 1.0}[units]
+    resid = np.zeros(xyz.shape[:2])
+    j = labels.index("LKNE")
+    if gap == "resid":
+        xyz[j, 50:55], resid[j, 50:55] = 0.0, -1.0
+    elif gap == "nan":
+        xyz[j, 50:55] = np.nan
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, rate, units=units, scale=scale, first_frame=first, resid=resid)
+    s = _read(f)
+    assert s.meta["vertical"] == up and s.meta["rate_in"] == rate
+    tol = 0.05 if scale < 0 else 0.1                          # int16 storage: 0.1 mm / 0.1 mm quantisation
+    assert _angle_err_deg(s, t, q, rate) < tol
+
+
+# --- C3D force plates: centre of pressure against the truth -------------------------------------------------
+def _plate(F, P, t, rate, centre, rot, origin, ratio):
+    """Six channels (Fx Fy Fz Mx My Mz, force ON the plate [N], moments about the transducer [N mm], plate
+    axes) from the reaction on the person ``F`` [N] at ``P`` [m] (lab); the surface centre ``centre`` [mm],
+    plate -> lab ``rot``, ``origin`` = FORCE_PLATFORM:ORIGIN (transducer -> surface centre, plate axes, mm)."""
+    ta = np.arange(len(t) * ratio) / (rate * ratio)
+    Fi = np.column_stack([np.interp(ta, t, F[:, j]) for j in range(3)])
+    Pi = np.column_stack([np.interp(ta, t, P[:, j]) for j in range(3)]) * 1e3
+    f = (-Fi) @ rot
+    p = (Pi - centre) @ rot
+    return np.vstack([f.T, np.cross(p + np.asarray(origin), f).T])
+
+
+def _corners(centre, rot, a=300.0, b=200.0):
+    x, y = rot[:, 0], rot[:, 1]              # the C3D convention: x along corner 1 - 2, y along corner 1 - 4
+    return np.column_stack([centre + a * x + b * y, centre - a * x + b * y, centre - a * x - b * y,
+                            centre + a * x - b * y])
+
+
+Z_UP = np.eye(3)
+Z_DOWN = np.column_stack([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])   # AMTI: the plate's z into the floor
+
+
+def _plate_file(path, single, rate=100.0, rot=Z_DOWN, origin=(0.5, -0.3, -40.0), ratio=1, two=False, typ=2,
+                ascale=None, aoffset=None, gen=1.0, scale=-0.1):
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    feet = [(F / 2, P + [0, 0.1, 0], np.array([100.0, 100.0, 0])), (F / 2, P - [0, 0.1, 0], np.array([100.0, -100.0, 0]))] \
+        if two else [(F, P, np.array([100.0, 0.0, 0.0]))]
+    phys = np.vstack([_plate(f, p, t, rate, c, rot, origin, ratio) for f, p, c in feet])
+    nch = phys.shape[0]
+    sc = np.ones(nch) if ascale is None else np.tile(ascale, len(feet))
+    off = np.zeros(nch) if aoffset is None else np.tile(aoffset, len(feet))
+    stored = phys / (sc[:, None] * gen) + off[:, None]
+    fp = {"USED": np.int16(len(feet)), "TYPE": np.full(len(feet), typ, np.int16), "ZERO": np.array([1, 0], np.int16),
+          "CHANNEL": (np.arange(nch).reshape(len(feet), 6).T + 1).astype(np.int16),
+          "CORNERS": np.stack([_corners(c, rot) for _, _, c in feet], axis=2).astype(np.float32),
+          "ORIGIN": np.array([origin] * len(feet), np.float32).T}
+    if typ == 4:
+        fp["CAL_MATRIX"] = np.stack([np.eye(6)] * len(feet), axis=2).astype(np.float32)
+    _write_c3d(path, labels, xyz * 1e3, rate, scale=scale, analog=stored, ratio=ratio, analog_scale=sc,
+               analog_offset=off, gen_scale=gen, plates=fp)
+    return t, F, P
+
+
+def _cop_err_mm(md, t, P):
+    fp = md.forces
+    truth = np.column_stack([np.interp(fp.t, t, P[:, j]) for j in range(3)])
+    return float(np.nanmax(np.abs(fp.cop - truth)) * 1e3), float(np.mean(np.isfinite(fp.cop[:, 0])))
+
+
+@pytest.mark.parametrize("kw", [
+    dict(rot=Z_UP, origin=(0, 0, 0)),                  # the plain case (this project's own vectorised path)
+    dict(),                                            # AMTI: z down, the transducer 40 mm below the surface
+    dict(ratio=10),                                    # analog at 10x the point rate
+    dict(two=True, ratio=5),                           # one foot on each of two plates
+    dict(typ=4),                                       # type 4: a calibration matrix
+    dict(ascale=[0.05] * 3 + [20.0] * 3, aoffset=[100, 12, 7, 0, 3, 1], scale=0.1),   # int16, scaled, offsets
+    dict(ascale=[0.5] * 6, aoffset=[3] * 6, gen=2.0),  # float storage, SCALE, OFFSET, GEN_SCALE
+])
+def test_force_plates_as_labs_write_them_give_the_true_centre_of_pressure(tmp_path, single, kw):
+    t, F, P = _plate_file(tmp_path / "P1_01.c3d", single, **kw)
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
+    assert covered == 1.0 and err < 1.0, err
+
+
+# --- TRC ---------------------------------------------------------------------------------------------------
+def _trc(path, single, rate, tfmt="%.6f", sep="\t", units="mm", nl="\n", trailing=True, first=1):
+    """A TRC as OpenSim / Cortex write it (names every third column, X1 Y1 Z1 line, a blank line)."""
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q, "y")
+    u = {"mm": 1e3, "cm": 100.0, "m": 1.0}[units]
+    k = len(t)
+    lines = [sep.join(["PathFileType", "4", "(X/Y/Z)", Path(path).name]),
+             sep.join("DataRate CameraRate NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame "
+                      "OrigNumFrames".split()),
+             sep.join([f"{rate:.2f}", f"{rate:.2f}", str(k), str(len(labels)), units, f"{rate:.2f}", str(first), str(k)]),
+             sep.join(["Frame#", "Time"]) + sep + (sep * 3).join(labels) + (sep * 2 if trailing else ""),
+             sep * 2 + sep.join(f"X{i + 1}{sep}Y{i + 1}{sep}Z{i + 1}" for i in range(len(labels))), ""]
+    for i in range(k):
+        lines.append(sep.join([str(first + i), tfmt % (i / rate)] + [f"{v * u:.4f}" for v in xyz[:, i].ravel()]))
+    Path(path).write_bytes((nl.join(lines) + nl).encode())
+    return t, q
+
+
+@pytest.mark.parametrize("rate, kw", [
+    (240.0, dict(tfmt="%.5f")),                       # 5 decimals at 240 Hz
+    (120.0, dict(tfmt="%g")),                         # OpenSim's default stream precision
+    (100.0, dict(tfmt="%.3f", units="cm", nl="\r\n", trailing=False, first=250)),
+])
+def test_trc_variants_give_the_true_angles(tmp_path, single, rate, kw):
+    t, q = _trc(tmp_path / "P1_01.trc", single, rate, **kw)
+    assert _angle_err_deg(_read(tmp_path / "P1_01.trc"), t, q, rate) < 0.05
+
+
+# --- stand-ups: slow, fast, several, none ------------------------------------------------------------------
+def _recording(durations, seed, rate=100.0, pre=0.8, rest=0.8):
+    """Rises of the given durations [s] (one subject's rise, time-scaled), each but the last followed by the
+    same rise played backwards (a sit-down); ``rest`` [s] still between them."""
+    rng = np.random.default_rng(seed)
+    Td, _, sp = _rise(_style(rng), rng)
+    segs = [(kind, T) for i, T in enumerate(durations) for kind in (("up", "down") if i < len(durations) - 1 else ("up",))]
+    t = np.arange(0, pre + sum(T + rest for _, T in segs) + rest, 1 / rate)
+    q = np.tile(sp(0.0), (t.size, 1))
+    cur, spans = pre, []
+    for kind, T in segs:
+        sel = t >= cur
+        s = np.clip((t[sel] - cur) / T, 0, 1)
+        q[sel] = sp(s * Td) if kind == "up" else sp((1 - s) * Td)
+        if kind == "up":
+            spans.append((cur, cur + T))
+        cur += T + rest
+    return t, q, spans
+
+
+def _paper_rule(t, q, spans, thr=np.radians(5.0)):
+    """Onset / end of each rise by the paper's rule (fastest link above 5 deg/s) on the TRUE angles."""
+    fast = np.max(np.abs(np.gradient(q, t, axis=0)), axis=1) > thr
+    out = []
+    for a, b in spans:
+        idx = np.flatnonzero(fast & (t >= a - 0.05) & (t <= b + 0.05))
+        out.append((t[idx[0]], t[idx[-1]]))
+    return out
+
+
+def _session(folder, t, q, name="P1_sts.c3d", rate=100.0):
+    folder.mkdir(exist_ok=True)
+    labels, xyz = _lab(q)
+    _write_c3d(folder / name, labels, xyz * 1e3, rate)
+    (folder / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+    return folder
+
+
+@pytest.mark.parametrize("durations", [[4.5], [5.0], [0.8], [1.0, 3.0, 2.0], [2.0] * 10])
+def test_slow_fast_and_repeated_rises_have_the_paper_rules_onsets(tmp_path, durations):
+    """A slow (4.5-5 s) and a fast (0.8 s) rise, three of mixed speed, and ten in a 59 s recording: each
+    rise found, onset and end within 40 ms of the rule applied to the true angles."""
+    t, q, spans = _recording(durations, seed=1)
+    res = process_folder(_session(tmp_path / "lab", t, q), table="plugin_gait")
+    got = [(r.onset, r.end) for r in res.rises.values()]
+    want = _paper_rule(t, q, spans)
+    assert len(got) == len(want)
+    np.testing.assert_allclose(np.array(got), np.array(want), atol=0.04)
+
+
+def test_a_trial_without_a_stand_up_exits_2_naming_the_file(tmp_path):
+    t, q, _ = _recording([2.0], seed=5)
+    lab = _session(tmp_path / "lab", t, np.tile(q[0], (t.size, 1)), name="P1_seated.c3d")      # sits still
+    before = {p.name: p.read_bytes() for p in lab.iterdir()}
+    p = subprocess.run([sys.executable, "-m", "standup.cli", "demonstrations", "--trials", str(lab), "--markers",
+                        "plugin_gait", "--runs", str(tmp_path / "runs")], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "P1_seated.c3d" in p.stderr and "stand-up raises it by at least" in p.stderr
+    assert {q.name: q.read_bytes() for q in lab.iterdir()} == before                # nothing of the user's touched
+
+
+def test_subject_tables_with_extra_columns_another_order_quotes_and_a_trailing_comma(tmp_path):
+    for i, text in enumerate(["id,sex,age,mass_kg,height_m,notes\nP1,F,34,68.3,1.79,ok\n",
+                              "height_m,id,mass_kg\n1.79,P1,68.3\n",
+                              '"id","mass_kg","height_m"\r\n"P1","68.3","1.79"\r\n',
+                              "\ufeffid, mass_kg, height_m,\nP1, 68.3, 1.79,\n,,,\n"]):
+        p = tmp_path / f"s{i}.csv"
+        p.write_bytes(text.encode())
+        (ln, s), = read_subject_rows(p)
+        assert (s.id, s.mass, s.height) == ("P1", 68.3, 1.79), text
+
+
+# --- findings ----------------------------------------------------------------------------------------------
+@pytest.mark.xfail(strict=True, reason="finding 1: Vicon Nexus labels markers '<subject>:<label>' (Subject1:LASI); "
+                                       "no table label matches, every such file is refused")
+def test_finding_1_vicon_subject_prefixed_labels_are_matched(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    f = _write_c3d(tmp_path / "P1_01.c3d", [f"Subject1:{lab}" for lab in labels], xyz * 1e3, 100.0)
+    assert _angle_err_deg(_read(f), t, q, 100.0) < 0.05
+
+
+@pytest.mark.xfail(strict=True, reason="finding 2: a gap written as 0,0,0 with residual 0 (older exporters) is "
+                                       "read as a marker at the lab origin and refused as a 'spike'")
+def test_finding_2_zero_coordinates_are_a_gap(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    xyz = xyz * 1e3
+    xyz[labels.index("LKNE"), 50:55] = 0.0                                        # residual left at 0
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, 100.0)
+    assert np.isnan(read_markers(f).points["LKNE"][50:55]).all()
+    assert _angle_err_deg(_read(f), t, q, 100.0) < 0.05
+
+
+@pytest.mark.xfail(strict=True, reason="finding 3: a negative ANALOG:OFFSET is applied with the wrong sign "
+                                       "(ezc3d); Fz 40 N and the CoP 36 mm off, silently")
+def test_finding_3_a_negative_analog_offset(tmp_path, single):
+    t, F, P = _plate_file(tmp_path / "P1_01.c3d", single, aoffset=[0, 0, -20, 0, 0, 0])
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
+    assert covered == 1.0 and err < 1.0, err
+
+
+@pytest.mark.xfail(strict=True, reason="finding 4: ForcePlateData.force is documented as the ground reaction; a "
+                                       "C3D-conformant plate (force on the plate) reads with the opposite sign to "
+                                       "the project's own files (write_markers writes the reaction as channels)")
+def test_finding_4_the_force_sign_of_a_conformant_plate(tmp_path, single):
+    t, F, P = _plate_file(tmp_path / "P1_01.c3d", single)
+    fp = read_markers(tmp_path / "P1_01.c3d").forces
+    truth = np.column_stack([np.interp(fp.t, t, F[:, j]) for j in range(3)])
+    np.testing.assert_allclose(fp.force, truth, atol=1.0)                          # the reaction: +weight up
+
+
+@pytest.mark.xfail(strict=True, reason="finding 5: a TRC Time column rounded to milliseconds (or 4 decimals) at "
+                                       "120/240 Hz is refused: the step check allows 1 % of a frame, no rounding")
+@pytest.mark.parametrize("rate, tfmt", [(120.0, "%.3f"), (240.0, "%.3f"), (240.0, "%.4f")])
+def test_finding_5_trc_time_rounded_to_its_decimals(tmp_path, single, rate, tfmt):
+    t, q = _trc(tmp_path / "P1_01.trc", single, rate, tfmt=tfmt)
+    assert _angle_err_deg(_read(tmp_path / "P1_01.trc"), t, q, rate) < 0.05
+
+
+@pytest.mark.xfail(strict=True, reason="finding 6: a space-separated TRC is refused with 'header key DataRate is "
+                                       "missing (keys: DataRate CameraRate ...)': the message contradicts itself")
+def test_finding_6_a_space_separated_trc_says_tabs(tmp_path, single):
+    t, q = _trc(tmp_path / "P1_01.trc", single, 100.0, sep=" ")
+    try:                                                  # read right, or refused saying what is wrong
+        assert _angle_err_deg(_read(tmp_path / "P1_01.trc"), t, q, 100.0) < 0.05
+    except C3DError as exc:
+        assert "tab" in str(exc).lower() and "P1_01.trc" in str(exc), str(exc)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: a C3D without 3D points (an analog-only trial) raises "
+                                       "StopIteration from MarkerData.n_frames: a traceback, exit 1 at the CLI")
+def test_finding_7_an_analog_only_c3d_is_a_named_error(tmp_path):
+    f = _write_c3d(tmp_path / "P1_fp.c3d", [], np.zeros((0, 200, 3)), 100.0,
+                   analog=np.random.default_rng(0).normal(size=(2, 200)))
+    with pytest.raises(C3DError, match="P1_fp.c3d"):
+        sagittal_trial(read_markers(f), PIG)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 8: over 32767 frames (40 s at 1000 Hz) the header's frame words are "
+                                       "read as signed int16: the truncation check is skipped, half a file reads")
+def test_finding_8_a_truncated_long_c3d_is_refused(tmp_path):
+    k = 40000
+    rng = np.random.default_rng(0)
+    f = _write_c3d(tmp_path / "long.c3d", ["A", "B"], rng.normal(size=(2, k, 3)), 1000.0)
+    assert read_markers(f).n_frames == k
+    raw = f.read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(raw[:len(raw) // 2])
+    with pytest.raises(C3DError, match="truncated"):
+        read_markers(cut)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 9: trial files named <id>_*.C3D (upper-case suffix, older Vicon "
+                                       "and Motion Analysis systems) are skipped with a false 'no subject' note")
+def test_finding_9_upper_case_suffixes_are_trials(tmp_path):
+    t, q, _ = _recording([2.0], seed=1)
+    lab = _session(tmp_path / "lab", t, q, name="P1_01.c3d")
+    t2, q2, _ = _recording([1.5], seed=2)
+    labels, xyz = _lab(q2)
+    _write_c3d(lab / "P1_02.C3D", labels, xyz * 1e3, 100.0)
+    res = process_folder(lab, table="plugin_gait")
+    assert sorted(res.trials) == ["P1_01.c3d", "P1_02.C3D"], res.notes
+
+
+@pytest.mark.xfail(strict=True, reason="finding 10: a ';'-separated subject table with decimal commas (Excel in "
+                                       "most of Europe) is refused: '68,3' is not a number")
+def test_finding_10_decimal_commas_in_a_semicolon_table(tmp_path):
+    p = tmp_path / "subjects.csv"
+    p.write_text("id;mass_kg;height_m\nP1;68,3;1,79\n")
+    (_, s), = read_subject_rows(p)
+    assert (s.mass, s.height) == (68.3, 1.79)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 11: a participant facing 30 deg off the lab's x axis is projected "
+                                       "onto the lab's x-z plane: angles 4 deg and the thigh 6 % short, silently")
+def test_finding_11_a_participant_not_facing_a_lab_axis(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    a = np.radians(30.0)
+    yaw = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz @ yaw.T * 1e3, 100.0)
+    s = _read(f)
+    if any("30 deg" in n for n in s.notes):              # said (the angle named) is acceptable too
+        return
+    assert _angle_err_deg(s, t, q, 100.0) < 0.5
+    np.testing.assert_allclose(fit_subject_pendulum(SUBJ, [s]).l, pendulum_from_subject(SUBJ)["l"], rtol=0.01)
