@@ -179,7 +179,8 @@ def _plate_file(path, single, rate=100.0, rot=Z_DOWN, origin=(0.5, -0.3, -40.0),
     t, q = _at(single, rate)
     labels, xyz = _lab(q)
     F, P = synthetic_forces(SUBJ, t, q)
-    feet = [(F / 2, P + [0, 0.1, 0], np.array([100.0, 100.0, 0])), (F / 2, P - [0, 0.1, 0], np.array([100.0, -100.0, 0]))] \
+    side = np.array([0, 0.1, 0])
+    feet = [(F / 2, P + side, np.array([100.0, 100.0, 0])), (F / 2, P - side, np.array([100.0, -100.0, 0]))] \
         if two else [(F, P, np.array([100.0, 0.0, 0.0]))]
     phys = np.vstack([_plate(f, p, t, rate, c, rot, origin, ratio) for f, p, c in feet])
     nch = phys.shape[0]
@@ -228,7 +229,8 @@ def _trc(path, single, rate, tfmt="%.6f", sep="\t", units="mm", nl="\n", trailin
     lines = [sep.join(["PathFileType", "4", "(X/Y/Z)", Path(path).name]),
              sep.join("DataRate CameraRate NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame "
                       "OrigNumFrames".split()),
-             sep.join([f"{rate:.2f}", f"{rate:.2f}", str(k), str(len(labels)), units, f"{rate:.2f}", str(first), str(k)]),
+             sep.join([f"{rate:.2f}", f"{rate:.2f}", str(k), str(len(labels)), units, f"{rate:.2f}", str(first),
+                       str(k)]),
              sep.join(["Frame#", "Time"]) + sep + (sep * 3).join(labels) + (sep * 2 if trailing else ""),
              sep * 2 + sep.join(f"X{i + 1}{sep}Y{i + 1}{sep}Z{i + 1}" for i in range(len(labels))), ""]
     for i in range(k):
@@ -253,7 +255,8 @@ def _recording(durations, seed, rate=100.0, pre=0.8, rest=0.8):
     same rise played backwards (a sit-down); ``rest`` [s] still between them."""
     rng = np.random.default_rng(seed)
     Td, _, sp = _rise(_style(rng), rng)
-    segs = [(kind, T) for i, T in enumerate(durations) for kind in (("up", "down") if i < len(durations) - 1 else ("up",))]
+    last = len(durations) - 1
+    segs = [(kind, T) for i, T in enumerate(durations) for kind in (("up", "down") if i < last else ("up",))]
     t = np.arange(0, pre + sum(T + rest for _, T in segs) + rest, 1 / rate)
     q = np.tile(sp(0.0), (t.size, 1))
     cur, spans = pre, []
@@ -435,3 +438,94 @@ def test_finding_11_a_participant_not_facing_a_lab_axis(tmp_path, single):
         return
     assert _angle_err_deg(s, t, q, 100.0) < 0.5
     np.testing.assert_allclose(fit_subject_pendulum(SUBJ, [s]).l, pendulum_from_subject(SUBJ)["l"], rtol=0.01)
+
+
+def test_the_target_profile_does_not_depend_on_the_frame_rate(tmp_path):
+    """The same three stand-ups recorded at 100, 240 and 1000 Hz: the same onsets, pendulum and target."""
+    trs = synthetic_pendulum_trials(SUBJ.id, 3, np.random.default_rng(7))
+    res = {}
+    for rate in (100.0, 240.0, 1000.0):
+        lab = tmp_path / f"r{int(rate)}"
+        lab.mkdir()
+        for i, tr in enumerate(trs):
+            t, q = _at(tr, rate)
+            labels, xyz = _lab(q)
+            _write_c3d(lab / f"P1_{i}.c3d", labels, xyz * 1e3, rate)
+        (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+        res[rate] = process_folder(lab, table="plugin_gait")
+    for rate in (100.0, 1000.0):
+        np.testing.assert_allclose(res[rate].target.mean, res[240.0].target.mean, atol=2e-3)
+        np.testing.assert_allclose(res[rate].pendulums["P1"].l, res[240.0].pendulums["P1"].l, atol=2e-4)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 12: a C3D in metres with a plain type-2 plate (ORIGIN 0, unscaled): "
+                                       "_plain_type2 takes the CoP in mm; it comes out ~370 mm off, silently")
+def test_finding_12_a_plate_in_a_c3d_in_metres(tmp_path, single):
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    centre = np.array([0.1, 0.0, 0.0])                          # everything in metres, moments in N m
+    f, p = -F, P - centre
+    fp = {"USED": np.int16(1), "TYPE": np.array([2], np.int16), "ZERO": np.array([1, 0], np.int16),
+          "CHANNEL": (np.arange(6).reshape(6, 1) + 1).astype(np.int16),
+          "CORNERS": _corners(centre, Z_UP, 0.3, 0.2)[:, :, None].astype(np.float32),
+          "ORIGIN": np.zeros((3, 1), np.float32)}
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, rate, units="m", scale=-0.001,
+               analog=np.vstack([f.T, np.cross(p, f).T]), plates=fp)
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
+    assert covered == 1.0 and err < 1.0, err
+
+
+def _grf_mot(path, t, force, cop, names):
+    """An OpenSim GRF .mot, one foot on each of two plates named by the ``names`` prefixes (OpenSim's
+    examples use '', '1_' or 'r_', 'l_'), with the ground torques."""
+    cols = ["time"] + [f"{p}ground_force_{a}{b}" for p in names for a in "vp" for b in "xyz"] + \
+           [f"{p}ground_torque_{b}" for p in names for b in "xyz"]
+    rows = ["\t".join(cols)]
+    for i in range(len(t)):
+        v = [t[i], *(force[i] / 2), *(cop[i] + [0, 0, 0.1]), *(force[i] / 2), *(cop[i] - [0, 0, 0.1])] + [0.0] * 6
+        rows.append("\t".join(f"{x:.6f}" for x in v))
+    Path(path).write_text(f"{Path(path).name}\nversion=1\nnRows={len(t)}\nnColumns={len(cols)}\ninDegrees=yes\n"
+                          "endheader\n" + "\n".join(rows) + "\n")
+
+
+def _y_up(v):
+    return np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])       # the body model's frame -> OpenSim's (y up)
+
+
+@pytest.mark.parametrize("names", [
+    ("", "1_"),
+    pytest.param(("r_", "l_"), marks=pytest.mark.xfail(strict=True, reason=(
+        "finding 13: GRF columns r_/l_ground_force_* (OpenSim's examples) are 'no complete plate': the trial is "
+        "refused"))),
+    pytest.param(("R_", "L_"), marks=pytest.mark.xfail(strict=True, reason="finding 13")),
+])
+def test_grf_mot_plate_names(tmp_path, single, names):
+    t, q = _trc(tmp_path / "P1_01.trc", single, 100.0)
+    F, P = synthetic_forces(SUBJ, t, q)
+    _grf_mot(tmp_path / "P1_01.mot", t, _y_up(F), _y_up(P), names)
+    md = read_trial_file(tmp_path / "P1_01.trc", PIG)
+    assert np.nanmax(np.abs(md.forces.cop[:, 0] - P[:, 0])) < 1e-4
+
+
+@pytest.mark.xfail(strict=True, reason="finding 14: a TRC whose Time starts at 0.2 s (a trimmed trial) and its .mot "
+                                       "on the same clock: the trial is put at t = 0, the plate not; the CoP-vs-ZMP "
+                                       "RMSE 134 mm instead of 3 mm, silently (at 2.5 s: the check is dropped)")
+def test_finding_14_a_trc_and_its_mot_that_do_not_start_at_zero(tmp_path, single):
+    rate, first = 100.0, 21
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    t, q = _trc(lab / "P1_01.trc", single, rate, first=first)
+    t0 = (first - 1) / rate
+    text = (lab / "P1_01.trc").read_text().splitlines()
+    for i in range(6, len(text)):                               # Time on the capture's clock, as exported
+        cells = text[i].split("\t")
+        cells[1] = f"{t0 + (int(cells[0]) - first) / rate:.6f}"
+        text[i] = "\t".join(cells)
+    (lab / "P1_01.trc").write_text("\n".join(text) + "\n")
+    F, P = synthetic_forces(SUBJ, t, q)
+    _grf_mot(lab / "P1_01.mot", t0 + t, _y_up(F), _y_up(P), ("", "1_"))
+    (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+    res = process_folder(lab, table="plugin_gait")
+    assert res.force_plates["P1_01.trc"].rmse < 0.01, res.notes
