@@ -206,6 +206,7 @@ def _cop_err_mm(md, t, P):
 
 @pytest.mark.parametrize("kw", [
     dict(rot=Z_UP, origin=(0, 0, 0)),                  # the plain case (this project's own vectorised path)
+    dict(rot=Z_DOWN, origin=(0, 0, 0), two=True, ratio=4),     # the plain path: two plates, z down, 4x analog
     dict(),                                            # AMTI: z down, the transducer 40 mm below the surface
     dict(ratio=10),                                    # analog at 10x the point rate
     dict(two=True, ratio=5),                           # one foot on each of two plates
@@ -529,3 +530,41 @@ def test_finding_14_a_trc_and_its_mot_that_do_not_start_at_zero(tmp_path, single
     (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
     res = process_folder(lab, table="plugin_gait")
     assert res.force_plates["P1_01.trc"].rmse < 0.01, res.notes
+
+
+@pytest.mark.xfail(strict=True, reason="finding 15: FORCE_PLATFORM:USED 1 in a markers-only export (no analog "
+                                       "channels): IndexError in _plain_type2, a traceback and exit 1 at the CLI")
+def test_finding_15_a_plate_without_its_analog_channels(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    fp = {"USED": np.int16(1), "TYPE": np.array([2], np.int16), "ZERO": np.array([1, 0], np.int16),
+          "CHANNEL": (np.arange(6).reshape(6, 1) + 1).astype(np.int16),
+          "CORNERS": _corners(np.array([100.0, 0, 0]), Z_UP)[:, :, None].astype(np.float32),
+          "ORIGIN": np.zeros((3, 1), np.float32)}
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, 100.0, plates=fp)
+    try:                                    # the markers read (the plate said in the notes), or a named error
+        md = read_markers(f)
+    except C3DError as exc:
+        assert "P1_01.c3d" in str(exc) and "channel" in str(exc).lower()
+    else:
+        assert md.forces is None and _angle_err_deg(sagittal_trial(md, PIG), t, q, 100.0) < 0.05
+
+
+@pytest.mark.xfail(strict=True, reason="finding 16: a trial's C3D and its TRC export side by side (P1_01.c3d, "
+                                       "P1_01.trc: the OpenSim workflow) are both used: that trial counts twice")
+def test_finding_16_a_c3d_and_its_trc_export_are_one_trial(tmp_path):
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    trs = synthetic_pendulum_trials(SUBJ.id, 2, np.random.default_rng(7))
+    for i, tr in enumerate(trs):
+        t, q = _at(tr, 100.0)
+        labels, xyz = _lab(q)
+        _write_c3d(lab / f"P1_0{i}.c3d", labels, xyz * 1e3, 100.0)
+    _trc(lab / "P1_00.trc", trs[0], 100.0)                    # the same recording, exported for OpenSim
+    (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+    try:                                    # one of the two used (and said), or refused naming both
+        res = process_folder(lab, table="plugin_gait")
+    except C3DError as exc:
+        assert "P1_00.c3d" in str(exc) and "P1_00.trc" in str(exc)
+    else:
+        assert len(res.trials) == 2 and any("P1_00" in n for n in res.notes), (list(res.trials), res.notes)
