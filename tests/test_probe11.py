@@ -568,3 +568,24 @@ def test_finding_16_a_c3d_and_its_trc_export_are_one_trial(tmp_path):
         assert "P1_00.c3d" in str(exc) and "P1_00.trc" in str(exc)
     else:
         assert len(res.trials) == 2 and any("P1_00" in n for n in res.notes), (list(res.trials), res.notes)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 17: a rise cut by the recording's start or end (capture started late "
+                                       "or stopped early) is used as a whole trial: onset at the first frame or end at "
+                                       "the last, its profile normalised over the part recorded, silently")
+@pytest.mark.parametrize("cut", ["late_start", "early_stop"])
+def test_finding_17_a_rise_cut_by_the_recording_is_not_a_trial(tmp_path, cut):
+    rate = 100.0
+    t, q, spans = _recording([2.0, 2.0, 2.0], seed=1, rate=rate)
+    k0 = int(round((spans[0][0] + 0.7) * rate))             # 0.7 s into the first rise
+    k1 = int(round((spans[2][0] + 1.5) * rate))             # 1.5 s into the last rise (hip above standing)
+    q = q[k0:] if cut == "late_start" else q[:k1]
+    t = t[:q.shape[0]]
+    lab = _session(tmp_path / "lab", t, q)
+    try:                                    # the cut rise left out (and said), or the file refused naming it
+        res = process_folder(lab, table="plugin_gait")
+    except C3DError as exc:
+        assert "P1_sts.c3d" in str(exc)
+    else:
+        assert len(res.rises) == 2, [(r.onset, r.end) for r in res.rises.values()]
+        assert any("P1_sts.c3d" in n and ("start" in n or "end" in n) for n in res.notes), res.notes
