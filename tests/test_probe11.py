@@ -49,10 +49,10 @@ def _param(gid: int, name: str, value) -> tuple[bytes, bytes]:
 
 
 def _write_c3d(path, labels, xyz, rate, *, units="mm", scale=-0.1, first_frame=1, resid=None, analog=None,
-               ratio=1, analog_scale=None, analog_offset=None, gen_scale=1.0, plates=None):
+               ratio=1, analog_scale=None, analog_offset=None, gen_scale=1.0, plates=None, groups=None):
     """``xyz`` (N, K, 3) in ``units``; ``resid`` (N, K), -1 = invalid; ``scale`` < 0: float storage, > 0:
     int16 storage (stored integer * scale = value); ``analog`` (C, K * ratio) as stored (physical = (stored -
-    OFFSET) * SCALE * GEN_SCALE); ``plates``: the FORCE_PLATFORM group {name: value}."""
+    OFFSET) * SCALE * GEN_SCALE); ``plates``: the FORCE_PLATFORM group {name: value}; ``groups``: more groups."""
     xyz = np.asarray(xyz, float)
     n, k, _ = xyz.shape
     resid = np.zeros((n, k)) if resid is None else np.asarray(resid, float)
@@ -68,6 +68,7 @@ def _write_c3d(path, labels, xyz, rate, *, units="mm", scale=-0.1, first_frame=1
             "OFFSET": np.asarray(np.zeros(nch) if analog_offset is None else analog_offset, np.int16)})
     if plates:
         par["FORCE_PLATFORM"] = plates
+    par.update(groups or {})
 
     def blob(data_start):
         par["POINT"]["DATA_START"] = np.int16(data_start)
@@ -124,6 +125,24 @@ def _read(path, table=PIG):
 
 
 # --- C3D: storage, units, axes, rates, gaps (regression: these real-lab variants read right today) ---------
+def test_c3d_with_events_subject_metadata_and_unlabelled_trajectories(tmp_path, single):
+    """What Vicon Nexus adds: EVENT (contexts, labels, times [minutes, seconds]), SUBJECTS, PROCESSING
+    Bodymass / Height [mm], unlabelled trajectories '*0', '*1' (NaN where lost)."""
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    extra = np.full((2, xyz.shape[1], 3), np.nan)
+    extra[0, :40] = 0.5
+    groups = {"EVENT": {"USED": np.int16(2), "CONTEXTS": ["General", "General"], "LABELS": ["Seat off", "Standing"],
+                        "TIMES": np.array([[0.0, 1.1], [0.0, 2.4]], np.float32).T},
+              "SUBJECTS": {"USED": np.int16(1), "NAMES": ["Subject1"]},
+              "PROCESSING": {"Bodymass": np.float32(SUBJ.mass), "Height": np.float32(SUBJ.height * 1000)}}
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels + ["*0", "*1"], np.concatenate([xyz * 1e3, extra * 1e3]), 100.0,
+                   groups=groups)
+    md = read_markers(f)
+    assert md.meta["mass"] == pytest.approx(SUBJ.mass) and md.meta["height"] == pytest.approx(SUBJ.height * 1000)
+    assert _angle_err_deg(sagittal_trial(md, PIG), t, q, 100.0) < 0.05
+
+
 @pytest.mark.parametrize("units, scale, up, rate, first, gap", [
     ("mm", -0.1, "z", 100.0, 1, None),          # Vicon Nexus: float, mm, z up
     ("m", -1.0, "z", 200.0, 1, None),           # metres
@@ -175,7 +194,8 @@ Z_DOWN = np.column_stack([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])   # AMTI: th
 
 
 def _plate_file(path, single, rate=100.0, rot=Z_DOWN, origin=(0.5, -0.3, -40.0), ratio=1, two=False, typ=2,
-                ascale=None, aoffset=None, gen=1.0, scale=-0.1):
+                ascale=None, aoffset=None, gen=1.0, scale=-0.1, emg=0):
+    """``emg``: that many other channels (EMG) first, the plates' channels after them in a shuffled order."""
     t, q = _at(single, rate)
     labels, xyz = _lab(q)
     F, P = synthetic_forces(SUBJ, t, q)
@@ -187,8 +207,15 @@ def _plate_file(path, single, rate=100.0, rot=Z_DOWN, origin=(0.5, -0.3, -40.0),
     sc = np.ones(nch) if ascale is None else np.tile(ascale, len(feet))
     off = np.zeros(nch) if aoffset is None else np.tile(aoffset, len(feet))
     stored = phys / (sc[:, None] * gen) + off[:, None]
+    chan = np.arange(nch).reshape(len(feet), 6).T + 1
+    if emg:
+        order = np.random.default_rng(3).permutation(nch)             # stored row r holds plate channel order[r]
+        stored, sc, off = stored[order], sc[order], off[order]
+        chan = np.argsort(order)[chan - 1] + 1 + emg
+        stored = np.vstack([np.random.default_rng(4).normal(0, 1e-3, (emg, stored.shape[1])), stored])
+        sc, off = np.concatenate([np.ones(emg), sc]), np.concatenate([np.zeros(emg), off])
     fp = {"USED": np.int16(len(feet)), "TYPE": np.full(len(feet), typ, np.int16), "ZERO": np.array([1, 0], np.int16),
-          "CHANNEL": (np.arange(nch).reshape(len(feet), 6).T + 1).astype(np.int16),
+          "CHANNEL": chan.astype(np.int16),
           "CORNERS": np.stack([_corners(c, rot) for _, _, c in feet], axis=2).astype(np.float32),
           "ORIGIN": np.array([origin] * len(feet), np.float32).T}
     if typ == 4:
@@ -207,6 +234,8 @@ def _cop_err_mm(md, t, P):
 @pytest.mark.parametrize("kw", [
     dict(rot=Z_UP, origin=(0, 0, 0)),                  # the plain case (this project's own vectorised path)
     dict(rot=Z_DOWN, origin=(0, 0, 0), two=True, ratio=4),     # the plain path: two plates, z down, 4x analog
+    dict(rot=Z_DOWN, origin=(0, 0, 0), two=True, emg=8),      # 8 EMG channels first, the plates' shuffled after
+    dict(two=True, emg=8),                                    # the same through ezc3d (ORIGIN not 0)
     dict(),                                            # AMTI: z down, the transducer 40 mm below the surface
     dict(ratio=10),                                    # analog at 10x the point rate
     dict(two=True, ratio=5),                           # one foot on each of two plates
