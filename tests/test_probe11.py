@@ -618,3 +618,18 @@ def test_finding_17_a_rise_cut_by_the_recording_is_not_a_trial(tmp_path, cut):
     else:
         assert len(res.rises) == 2, [(r.onset, r.end) for r in res.rises.values()]
         assert any("P1_sts.c3d" in n and ("start" in n or "end" in n) for n in res.notes), res.notes
+
+
+@pytest.mark.xfail(strict=True, reason="finding 18: a label swap across a 3-frame gap (LKNE relabelled onto the "
+                                       "ankle after an occlusion) passes the speed check, which skips NaN; the gap is "
+                                       "splined over and the angles come out 15 deg off, silently")
+def test_finding_18_a_label_swap_across_a_gap_is_refused(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    xyz = xyz * 1e3
+    knee, ankle = labels.index("LKNE"), labels.index("LANK")
+    xyz[knee, 150:] = xyz[ankle, 150:]
+    xyz[knee, 147:150] = np.nan
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, 100.0)
+    with pytest.raises(C3DError, match=r"P1_01\.c3d: marker L_KNE jumps"):
+        _read(f)
