@@ -488,6 +488,34 @@ def test_the_target_profile_does_not_depend_on_the_frame_rate(tmp_path):
         np.testing.assert_allclose(res[rate].pendulums["P1"].l, res[240.0].pendulums["P1"].l, atol=2e-4)
 
 
+def test_the_zmp_profile_of_a_lab_file_against_an_independent_computation(tmp_path, single):
+    """A y-up int16 C3D at 100 Hz through process_folder: the pendulum is the subject's (Dempster masses, the body
+    model's lengths), and the ZMP profile matches one computed here from the TRUE angles (point masses at the
+    link tips, the ground h below the ankle: x_zmp = sum m (x (z'' + g) - (z + h) x'') / sum m (z'' + g))."""
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q, "y")
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    _write_c3d(lab / "P1_01.c3d", labels, xyz * 1e3, rate, scale=0.1)
+    (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+    res = process_folder(lab, table="plugin_gait")
+    pend, truth = res.pendulums["P1"], pendulum_from_subject(SUBJ)
+    np.testing.assert_allclose(pend.m, truth["m"], rtol=1e-9)
+    np.testing.assert_allclose(pend.l, truth["l"], atol=2e-4)
+    assert pend.ankle_height == pytest.approx(truth["ankle_height"], abs=2e-4)
+    rise, = res.rises.values()
+    m, l_, h, g = truth["m"], truth["l"], truth["ankle_height"], 9.80665
+    x, z = np.cumsum(l_ * np.sin(single.q), axis=1), np.cumsum(l_ * np.cos(single.q), axis=1)
+    xdd, zdd = (np.gradient(np.gradient(v, single.t, axis=0), single.t, axis=0) for v in (x, z))
+    zmp = (m * (x * (zdd + g) - (z + h) * xdd)).sum(1) / (m * (zdd + g)).sum(1)
+    tp = res.subjects[0].trials[0]
+    want = np.interp(tp.s, (single.t - rise.onset) / (rise.end - rise.onset), zmp)
+    inner = (tp.s >= 0.05) & (tp.s <= 0.95)           # the ends: the synthetic rise's acceleration steps at rest
+    err = np.abs(tp.zmp - want)[inner]
+    assert np.ptp(want) > 0.5 and np.median(err) < 1.5e-3 and err.max() < 0.02, (np.median(err), err.max())
+
+
 @pytest.mark.xfail(strict=True, reason="finding 12: a C3D in metres with a plain type-2 plate (ORIGIN 0, unscaled): "
                                        "_plain_type2 takes the CoP in mm; it comes out ~370 mm off, silently")
 def test_finding_12_a_plate_in_a_c3d_in_metres(tmp_path, single):
