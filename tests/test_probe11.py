@@ -661,3 +661,17 @@ def test_finding_18_a_label_swap_across_a_gap_is_refused(tmp_path, single):
     f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, 100.0)
     with pytest.raises(C3DError, match=r"P1_01\.c3d: marker L_KNE jumps"):
         _read(f)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 19: PROCESSING:Bodymass / Height = 0 (subject parameters left unset "
+                                       "in Nexus) refuse the trial although subjects.csv gives both (and is used)")
+def test_finding_19_unset_file_metadata_does_not_refuse_a_listed_subject(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    _write_c3d(lab / "P1_01.c3d", labels, xyz * 1e3, 100.0,
+               groups={"PROCESSING": {"Bodymass": np.float32(0.0), "Height": np.float32(0.0)}})
+    (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+    res = process_folder(lab, table="plugin_gait")
+    assert list(res.trials) == ["P1_01.c3d"]
