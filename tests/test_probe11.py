@@ -559,7 +559,7 @@ def _y_up(v):
         "refused"))),
     pytest.param(("R_", "L_"), marks=pytest.mark.xfail(strict=True, reason="finding 13")),
 ])
-def test_grf_mot_plate_names(tmp_path, single, names):
+def test_finding_13_grf_mot_plate_prefixes(tmp_path, single, names):
     t, q = _trc(tmp_path / "P1_01.trc", single, 100.0)
     F, P = synthetic_forces(SUBJ, t, q)
     _grf_mot(tmp_path / "P1_01.mot", t, _y_up(F), _y_up(P), names)
