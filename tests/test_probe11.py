@@ -380,10 +380,20 @@ def test_subject_tables_with_extra_columns_another_order_quotes_and_a_trailing_c
 # --- findings ----------------------------------------------------------------------------------------------
 @pytest.mark.xfail(strict=True, reason="finding 1: Vicon Nexus labels markers '<subject>:<label>' (Subject1:LASI); "
                                        "no table label matches, every such file is refused")
-def test_finding_1_vicon_subject_prefixed_labels_are_matched(tmp_path, single):
+@pytest.mark.parametrize("suffix", [".c3d", ".trc"])
+def test_finding_1_vicon_subject_prefixed_labels_are_matched(tmp_path, single, suffix):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
-    f = _write_c3d(tmp_path / "P1_01.c3d", [f"Subject1:{lab}" for lab in labels], xyz * 1e3, 100.0)
+    f = tmp_path / f"P1_01{suffix}"
+    if suffix == ".c3d":
+        groups = {"SUBJECTS": {"USED": np.int16(1), "NAMES": ["Subject1"], "USES_PREFIXES": np.int16(1),
+                               "LABEL_PREFIXES": ["Subject1:"]}}
+        _write_c3d(f, [f"Subject1:{lab}" for lab in labels], xyz * 1e3, 100.0, groups=groups)
+    else:                                   # the same labels in a TRC converted from the Nexus C3D
+        _trc(f, single, 100.0)
+        lines = f.read_text().split("\n")
+        lines[3] = "\t".join(c if c in ("", "Frame#", "Time") else f"Subject1:{c}" for c in lines[3].split("\t"))
+        f.write_text("\n".join(lines))
     assert _angle_err_deg(_read(f), t, q, 100.0) < 0.05
 
 
