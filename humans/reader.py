@@ -49,6 +49,7 @@ from .pelvis import harrington_hjc
 __all__ = ["SagittalTrial", "prepare_markers", "sagittal_trial", "fit_subject_pendulum", "read_markers_csv",
            "read_subject_table", "read_subject_rows", "trial_files", "SubjectPendulum", "SubjectTableError",
            "MAX_MARKER_SPEED", "MIN_HIP_RISE", "ANALYSIS_RATE_HZ", "RATE_RANGE_HZ", "select_points", "lab_axes",
+           "sagittal_heading", "HEADING_NOTE_DEG",
            "TRIAL_SUFFIXES", "subject_from_meta", "check_subject_meta"]
 
 log = logging.getLogger(__name__)
@@ -185,13 +186,22 @@ def prepare_markers(md: MarkerData, table: MarkerTable) -> dict:
 
 
 def _check_speed(path, name, xyz, rate) -> None:
-    """Refuse a marker that jumps faster than MAX_MARKER_SPEED between two consecutive valid frames."""
+    """Refuse a marker that moves faster than MAX_MARKER_SPEED between two consecutive valid frames,
+    across a gap too (the distance over the frames between them: a label swapped during an occlusion,
+    the marker back on another landmark after the gap, is a jump the gap must not hide)."""
+    valid = np.flatnonzero(~np.any(np.isnan(xyz), axis=1))     # NaN: missing; inf: a jump
+    if valid.size < 2:
+        return
+    frames = np.diff(valid)
     with np.errstate(invalid="ignore", over="ignore"):
-        speed = np.linalg.norm(np.diff(xyz, axis=0), axis=1) * rate
-    fast = np.flatnonzero(speed > MAX_MARKER_SPEED)                  # NaN (a missing sample) is no jump
+        dist = np.linalg.norm(np.diff(xyz[valid], axis=0), axis=1)
+    speed = dist * rate / frames
+    fast = np.flatnonzero(speed > MAX_MARKER_SPEED)
     if fast.size:
         k = int(fast[0])
-        raise C3DError(f"{path}: marker {name} jumps by {speed[k] / rate:.3g} m from frame {k + 1} to frame {k + 2} "
+        a, b = int(valid[k]) + 1, int(valid[k + 1]) + 1
+        across = "" if b == a + 1 else f" across a gap of {b - a - 1} missing frames"
+        raise C3DError(f"{path}: marker {name} jumps by {dist[k]:.3g} m from frame {a} to frame {b}{across} "
                        f"({speed[k]:.3g} m/s; no marker on a person moves faster than {MAX_MARKER_SPEED:g} m/s): "
                        "a spike or a swapped label")
 
@@ -279,6 +289,33 @@ def lab_axes(path, p3: dict, table: MarkerTable, markers: dict) -> tuple:
     return vcol, vsign, gcol, gsign, notes
 
 
+#: a participant facing further than this off the lab's forward axis gets a note (the sagittal plane is
+#: taken along the feet whatever the angle)
+HEADING_NOTE_DEG = 10.0
+
+
+def sagittal_heading(p3: dict, vcol: int, fcol: int, fsign: float) -> tuple[np.ndarray, float]:
+    """(forward unit vector (3,), its angle [deg] from the lab axis ``fsign`` * ``fcol``) of a trial: the
+    horizontal direction of the heel-to-toe vector (median over frames, the two feet averaged, so their
+    toe-out cancels), signed along the forward axis.  The sagittal plane is this and the vertical: a
+    participant not facing a lab axis is not projected onto one (at 30 deg off that shortened the
+    thigh by 6 % and bent the angles by 4 deg)."""
+    foot = np.median(_foot_vector(p3), axis=0)
+    h = foot.copy()
+    h[vcol] = 0.0
+    norm = float(np.linalg.norm(h))
+    axis = np.zeros(3)
+    axis[fcol] = fsign
+    if not norm > 0:                       # no horizontal foot (cannot happen past lab_axes): the lab axis
+        return axis, 0.0
+    h /= norm
+    if h @ axis < 0:
+        h = -h
+    lat = h.copy()
+    lat[fcol] = 0.0
+    return h, float(np.degrees(np.arctan2(np.linalg.norm(lat), abs(h[fcol]))))
+
+
 @dataclass
 class SagittalTrial:
     """Sagittal joint centres (K, 2) [m] (forward, up), the analysis rate and where they came from."""
@@ -333,15 +370,20 @@ def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> Sagittal
         which = "C7" if "C7" in m else "the shoulder"
         raise C3DError(f"{md.path}: {which} rises to {top_h:.3g} m, not a human height (0.9..2.3 m): wrong units?")
 
+    fwd, heading = sagittal_heading(p3, vcol, fcol, fsign)
+    if heading > HEADING_NOTE_DEG:
+        notes.append(f"{md.path}: the participant faces {heading:.0f} deg off the lab's {_axis_name(fcol, fsign)} "
+                     "axis (heel to toe): the sagittal plane is taken along the feet")
+
     def sag(p):
-        return np.column_stack([fsign * p[:, fcol], vsign * p[:, vcol]])
+        return np.column_stack([p @ fwd, vsign * p[:, vcol]])
 
     foot = _foot_vector(p3)
     pts = {"ankle": sag(p3["ankle"]), "knee": sag(p3["knee"]), "hip": sag(p3["hip"]),
            "shoulder": sag(p3["shoulder"])}
     pts["midchest"] = (pts["hip"] + pts["shoulder"]) / 2
     foot_h = np.mean([vsign * p3[k][:, vcol] for k in p3 if k.startswith("foot_")], axis=0)
-    pts["metatarsals"] = np.column_stack([pts["ankle"][:, 0] + fsign * foot[:, fcol] * FOOT["metatarsals"], foot_h])
+    pts["metatarsals"] = np.column_stack([pts["ankle"][:, 0] + (foot @ fwd) * FOOT["metatarsals"], foot_h])
     notes = list(md.notes) + notes
     hip_from = chosen["hip"][0]
     rise, i0, i1 = _max_rise(pts["hip"][:, 1])
@@ -360,8 +402,8 @@ def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> Sagittal
     cop = None
     if md.forces is not None:
         f = md.forces
-        cop = (f.t, fsign * f.cop[:, fcol], vsign * f.force[:, vcol])
-    meta = dict(md.meta, vertical=_axis_name(vcol, vsign), forward=_axis_name(fcol, fsign),
+        cop = (f.t, f.cop @ fwd, vsign * f.force[:, vcol])
+    meta = dict(md.meta, vertical=_axis_name(vcol, vsign), forward=_axis_name(fcol, fsign), heading_deg=heading,
                 points={k: v[0] for k, v in chosen.items()}, rate_in=md.rate)
     return SagittalTrial(pts, rate, md.path, md.description, notes, meta, cop)
 
@@ -465,7 +507,8 @@ _RANGES = {"mass_kg": (20.0, 250.0, "kg", [(20e3, 250e3, "grams")]),
 
 def read_subject_rows(path) -> list[tuple[int, Subject]]:
     """The subjects of a table with their line numbers: CSV with header ``id,mass_kg,height_m`` (other
-    columns ignored; ``,`` or ``;`` separated; a UTF-8 byte-order mark allowed)."""
+    columns ignored; ``,`` or ``;`` separated, a ``;`` table's numbers with a decimal point or a decimal
+    comma; a UTF-8 byte-order mark allowed)."""
     path = Path(path)
     text = read_user_text(path, "subject table (CSV id,mass_kg,height_m)", SubjectTableError)
     lines = [ln for ln in text.splitlines() if ln.strip()]
@@ -508,7 +551,8 @@ def read_subject_rows(path) -> list[tuple[int, Subject]]:
             v = r[col[name]].strip()
             where = f"{path}:{ln}: column {col[name] + 1} ({name})"
             try:
-                x = float(v)
+                # a ';'-separated table may write decimal commas (68,3: Excel in much of Europe)
+                x = float(v.replace(",", ".", 1) if sep == ";" and v.count(",") == 1 and "." not in v else v)
             except ValueError:
                 raise SubjectTableError(f"{where} = {v!r} is not a number") from None
             if not (lo <= x <= hi):
@@ -532,12 +576,14 @@ TRIAL_SUFFIXES = (".c3d", ".trc", ".csv")
 
 
 def trial_files(folder, subject: Subject, where: str = "") -> list[Path]:
-    """The trial files ``<id>_*.c3d`` / ``<id>_*.trc`` / ``<id>_*.csv`` of a subject in ``folder``; ``where``
-    (e.g. the subject table's file:line) is put in front of the message when there are none."""
+    """The trial files ``<id>_*.c3d`` / ``<id>_*.trc`` / ``<id>_*.csv`` of a subject in ``folder`` (the
+    suffix in any case: ``.C3D`` is what older Vicon and Motion Analysis systems write); ``where`` (e.g.
+    the subject table's file:line) is put in front of the message when there are none."""
     folder = Path(folder)
     if not folder.is_dir():
         raise C3DError(f"{folder}: no such folder of trials")
-    files = [f for suf in TRIAL_SUFFIXES for f in sorted(folder.glob(f"{subject.id}_*{suf}"))]
+    mine = sorted(f for f in folder.iterdir() if f.name.startswith(f"{subject.id}_"))
+    files = [f for suf in TRIAL_SUFFIXES for f in mine if f.suffix.lower() == suf]
     if not files:
         raise SubjectTableError(f"{where + ': ' if where else ''}no trial files {subject.id}_*.c3d, {subject.id}_*.trc "
                                 f"or {subject.id}_*.csv for subject {subject.id} in {folder}")

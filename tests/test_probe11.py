@@ -468,8 +468,6 @@ def test_finding_8_a_truncated_long_c3d_is_refused(tmp_path):
         read_markers(cut)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 9: trial files named <id>_*.C3D (upper-case suffix, older Vicon "
-                                       "and Motion Analysis systems) are skipped with a false 'no subject' note")
 def test_finding_9_upper_case_suffixes_are_trials(tmp_path):
     t, q, _ = _recording([2.0], seed=1)
     lab = _session(tmp_path / "lab", t, q, name="P1_01.c3d")
@@ -480,8 +478,6 @@ def test_finding_9_upper_case_suffixes_are_trials(tmp_path):
     assert sorted(res.trials) == ["P1_01.c3d", "P1_02.C3D"], res.notes
 
 
-@pytest.mark.xfail(strict=True, reason="finding 10: a ';'-separated subject table with decimal commas (Excel in "
-                                       "most of Europe) is refused: '68,3' is not a number")
 def test_finding_10_decimal_commas_in_a_semicolon_table(tmp_path):
     p = tmp_path / "subjects.csv"
     p.write_text("id;mass_kg;height_m\nP1;68,3;1,79\n")
@@ -489,8 +485,6 @@ def test_finding_10_decimal_commas_in_a_semicolon_table(tmp_path):
     assert (s.mass, s.height) == (68.3, 1.79)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 11: a participant facing 30 deg off the lab's x axis is projected "
-                                       "onto the lab's x-z plane: angles 4 deg and the thigh 6 % short, silently")
 def test_finding_11_a_participant_not_facing_a_lab_axis(tmp_path, single):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
@@ -682,9 +676,6 @@ def test_finding_17_a_rise_cut_by_the_recording_is_not_a_trial(tmp_path, cut):
         assert any("P1_sts.c3d" in n and ("start" in n or "end" in n) for n in res.notes), res.notes
 
 
-@pytest.mark.xfail(strict=True, reason="finding 18: a label swap across a 3-frame gap (LKNE relabelled onto the "
-                                       "ankle after an occlusion) passes the speed check, which skips NaN; the gap is "
-                                       "splined over and the angles come out 15 deg off, silently")
 def test_finding_18_a_label_swap_across_a_gap_is_refused(tmp_path, single):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
