@@ -196,6 +196,14 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             q, qd, qdd = smooth_derivatives(tr.t, tr.angles(), 0.05, 3)
             seg = find_rises(tr.t, tr.points["hip"][:, 1], qd, ONSET_SPEED, trunk=q[:, 2])
             name = Path(tr.path).name
+            for when, side in seg.cut:
+                notes.append(f"{tr.path}: the rise at {when:.2f} s is cut by the recording's {side} (moving at its "
+                             f"{'first' if side == 'start' else 'last'} sample): left out, not a trial")
+                log.warning(notes[-1])
+            if not seg.rises and seg.cut:
+                raise C3DError(f"{tr.path}: no whole rise: {len(seg.cut)} rise(s) cut by the recording's start or end "
+                               "(the capture started after the participant began to rise, or stopped before they "
+                               "stood still)")
             if not seg.rises:
                 raise C3DError(f"{tr.path}: no rise found: the hip never goes from seated (below "
                                f"{seg.levels[0]:.2f} m) to standing (above {seg.levels[1]:.2f} m) with a link moving "

@@ -11,10 +11,14 @@ sit-to-stand test): each rise is one trial, sit-downs are skipped (and counted).
   bridged, fast spells under 0.05 s ignored) that holds the rise; seat-off is the trunk's largest
   forward lean between onset and the rise (peak trunk flexion comes at seat-off: Schenkman et al. 1990,
   Phys Ther 70:638-648), or without a trunk angle the lowest hip.
+* A rise whose movement touches the recording's first or last sample (the capture started after the
+  participant began to rise, or stopped before they stood still) is cut: it is not a trial (its onset or
+  end, and so its normalised time, would be the recording's, not the person's); ``Segmentation.cut``
+  lists it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +43,7 @@ class Segmentation:
     t: np.ndarray
     hip: np.ndarray                   # hip height [m]
     levels: tuple                     # (seated, standing) thresholds [m]
+    cut: list = field(default_factory=list)   # rises cut by the recording: (time [s], "start" or "end")
 
 
 def _runs(mask):
@@ -95,7 +100,7 @@ def find_rises(t, hip, qd, threshold: float, trunk=None, merge_s: float = 0.1, m
     for (k0, d0), (k1, _) in zip(events, events[1:]):
         bounds.append(_boundary(k0, k1, quiet, hip, np.argmax if d0 > 0 else np.argmin))
     bounds.append(n)
-    rises = []
+    rises, cut = [], []
     for j, (k, d) in enumerate(events):
         if d < 0:
             continue
@@ -107,10 +112,13 @@ def find_rises(t, hip, qd, threshold: float, trunk=None, merge_s: float = 0.1, m
         # the movement: the fast run that holds the rise (else the one nearest before it)
         a, b = min(runs, key=lambda r: (0 if r[0] <= k < r[1] else 1, abs(r[0] - k)))
         i0, i1 = int(a), int(b - 1)
+        if a == 0 or b == n:                  # moving at the recording's first or last sample: cut
+            cut.append((float(t[i0] if a == 0 else t[i1]), "start" if a == 0 else "end"))
+            continue
         i_up = min(max(k, i0 + 1), i1)
         if trunk is not None:
             i_off = i0 + int(np.argmax(np.asarray(trunk)[i0:i_up + 1]))
         else:
             i_off = i0 + int(np.argmin(hip[i0:i_up + 1]))
         rises.append(Rise(float(t[i0]), float(t[i_off]), float(t[i1]), (float(t[w0]), float(t[min(w1, n) - 1]))))
-    return Segmentation(rises, sum(1 for _, d in events if d < 0), t, hip, (seated_h, standing_h))
+    return Segmentation(rises, sum(1 for _, d in events if d < 0), t, hip, (seated_h, standing_h), cut)

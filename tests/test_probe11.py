@@ -655,9 +655,6 @@ def test_finding_16_a_c3d_and_its_trc_export_are_one_trial(tmp_path):
         assert len(res.trials) == 2 and any("P1_00" in n for n in res.notes), (list(res.trials), res.notes)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 17: a rise cut by the recording's start or end (capture started late "
-                                       "or stopped early) is used as a whole trial: onset at the first frame or end at "
-                                       "the last, its profile normalised over the part recorded, silently")
 @pytest.mark.parametrize("cut", ["late_start", "early_stop"])
 def test_finding_17_a_rise_cut_by_the_recording_is_not_a_trial(tmp_path, cut):
     rate = 100.0
