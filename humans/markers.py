@@ -24,8 +24,10 @@ set) and ``[lab]`` (axes, the CSV frame rate, gap and filter settings).  Points 
 * ``foot`` (the base of support and the facing direction): the foot landmarks to use; any two of
   ``HEEL``, ``MT1``, ``MT2``, ``MT5``, ``TOE`` that are in the file.
 
-Presets: ``paper`` (``humans/markers.toml``, the 21 markers of the paper), ``plugin_gait`` and
-``opensim`` (``humans/markers/*.toml``).  :func:`load_marker_table` takes a preset name or a path.
+Presets: ``paper`` (``humans/markers.toml``, the 21 markers of the paper), ``plugin_gait``, ``opensim``
+and ``auto`` (``humans/markers/*.toml``).  :func:`load_marker_table` takes a preset name or a path.
+A table with ``auto_labels = true`` (the ``auto`` preset) has no ``[labels]``: each file's labels are
+matched to the landmarks by name (:mod:`humans.autolabels`, :meth:`MarkerTable.for_labels`).
 """
 from __future__ import annotations
 
@@ -44,7 +46,8 @@ __all__ = ["MARKERS", "MarkerTable", "load_marker_table", "MARKERS_TOML", "PRESE
 
 MARKERS_TOML = Path(__file__).resolve().parent / "markers.toml"
 PRESETS = {"paper": MARKERS_TOML, "plugin_gait": MARKERS_TOML.parent / "markers" / "plugin_gait.toml",
-           "opensim": MARKERS_TOML.parent / "markers" / "opensim.toml"}
+           "opensim": MARKERS_TOML.parent / "markers" / "opensim.toml",
+           "auto": MARKERS_TOML.parent / "markers" / "auto.toml"}
 _BILATERAL = ("MT1", "MT5", "LMAL", "LEPI", "GTRO", "ASIS", "PSIS", "ACRO", "ELB", "WRI")
 #: the paper's 21 markers, in this tool's names
 MARKERS = tuple(f"{s}_{m}" for m in _BILATERAL for s in ("L", "R")) + ("C7",)
@@ -79,6 +82,7 @@ class MarkerTable:
     require_all: bool = False
     path: str = ""
     max_gap_s: float | None = None   # if given, the longest gap filled in seconds (any frame rate); else frames
+    auto_labels: bool = False        # labels matched by name per file (for_labels; empty until matched)
 
     def gap_limit(self, rate: float) -> int:
         """The longest gap [frames] filled at ``rate`` Hz."""
@@ -86,6 +90,29 @@ class MarkerTable:
 
     def label(self, landmark: str) -> str | None:
         return self.labels.get(landmark)
+
+    def for_labels(self, file_labels, path: str = "") -> tuple["MarkerTable", list[str]]:
+        """This table for a file with ``file_labels``: itself, or for an ``auto_labels`` table the labels
+        matched by name (:func:`humans.autolabels.match_labels`) and notes saying what was taken (and
+        what was ambiguous, left out)."""
+        if not self.auto_labels or self.labels:          # a table of labels, or one matched already
+            return self, []
+        from dataclasses import replace
+        from .autolabels import match_labels
+        labels, problems = match_labels(file_labels)
+        where = f"{path}: " if path else ""
+        notes = [where + "labels matched by name: " + (", ".join(f"{k} = {v!r}" for k, v in sorted(labels.items()))
+                                                       or "none")]
+        notes += [f"{where}ambiguous, not used: {p}" for p in problems]
+        return replace(self, labels=labels), notes
+
+    def missing_hint(self) -> str:
+        """What to say after "labels in the file: ..." when this table's markers are not in a file."""
+        if self.auto_labels:
+            return (" (the auto table matches common names by name and found no complete set: write a marker "
+                    "table for this lab's names, docs/method.md \"Demonstrations\")")
+        return (" (another lab's names: the marker table \"auto\" matches common ones by name, or write a table "
+                "for them, docs/method.md \"Demonstrations\")")
 
 
 def _check_points(path, pts) -> dict:
@@ -122,9 +149,19 @@ def load_marker_table(path=MARKERS_TOML) -> MarkerTable:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MarkerTableError(f"{path}: not a TOML marker table ({exc})") from None
+    auto = data.get("auto_labels", False)
+    if not isinstance(auto, bool):
+        raise MarkerTableError(f"{path}: auto_labels = {auto!r} must be true or false")
     labels = data.get("labels", {})
-    if not isinstance(labels, dict) or not labels:
+    if auto and labels:
+        raise MarkerTableError(f"{path}: auto_labels = true matches each file's labels by name: leave out [labels]")
+    if auto and "points" not in data:
+        raise MarkerTableError(f"{path}: auto_labels = true needs [points] (the alternatives per point)")
+    if not auto and (not isinstance(labels, dict) or not labels):
         raise MarkerTableError(f"{path}: [labels] is missing or empty")
+    if auto and data.get("require_all_labels", False) is True:
+        raise MarkerTableError(f"{path}: auto_labels = true and require_all_labels = true: a table matched by name "
+                               "cannot require labels")
     unknown = sorted(set(labels) - set(LANDMARKS))
     if unknown:
         raise MarkerTableError(f"{path}: [labels] has unknown marker(s) {', '.join(unknown)}; known: "
@@ -164,4 +201,4 @@ def load_marker_table(path=MARKERS_TOML) -> MarkerTable:
         raise MarkerTableError(f"{path}: [lab] max_gap_s = {gap_s!r} must be a number of seconds in 0..1")
     return MarkerTable(dict(labels), lab["forward_axis"], lab["frame_rate_hz"], lab["max_gap_frames"], lab["cutoff_hz"],
                        data.get("source", ""), lab["vertical_axis"], points, require_all, str(path),
-                       None if gap_s is None else float(gap_s))
+                       None if gap_s is None else float(gap_s), auto)

@@ -89,11 +89,12 @@ def _sides(md: MarkerData, table: MarkerTable, landmark: str) -> list[str]:
 def select_points(md: MarkerData, table: MarkerTable) -> dict:
     """For each point the pendulum needs, the alternative used and its markers (tool names):
     {point: (alternative, [markers])}; refuses a recording in which no alternative is complete."""
+    table = table.for_labels(md.points, md.path)[0]
     if table.require_all:
         for name, label in table.labels.items():
             if label not in md.points:
                 raise C3DError(f"{md.path}: marker {name} (label {label!r}) is missing; labels in the file: "
-                               f"{', '.join(sorted(md.points)[:30])}")
+                               f"{', '.join(sorted(md.points)[:30])}{table.missing_hint()}")
     out = {}
     for point, alts in table.points.items():
         if point == "foot":
@@ -132,7 +133,7 @@ def select_points(md: MarkerData, table: MarkerTable) -> dict:
                               for a in alts)
             need = "any two of " if point == "foot" else ""
             raise C3DError(f"{md.path}: no markers for the {point}: tried {need}{tried}; labels in the file: "
-                           f"{', '.join(sorted(md.points)[:30])}")
+                           f"{', '.join(sorted(md.points)[:30])}{table.missing_hint()}")
     return out
 
 
@@ -149,6 +150,7 @@ def prepare_markers(md: MarkerData, table: MarkerTable) -> dict:
     k = md.n_frames
     if k < 0.75 * md.rate:
         raise C3DError(f"{md.path}: {k} frames is too short for a stand-up (needs >= 0.75 s)")
+    table = table.for_labels(md.points, md.path)[0]
     chosen = select_points(md, table)
     names = list(dict.fromkeys([n for _, ns in chosen.values() for n in ns] + _sides(md, table, "C7")))
     if table.require_all:
@@ -350,7 +352,7 @@ def _max_rise(z) -> tuple[float, int, int]:
 def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> SagittalTrial:
     """Checked, filled and filtered markers -> sagittal joint centres (L/R averaged) of one recording, on
     the analysis grid (``ANALYSIS_RATE_HZ``)."""
-    table = table or load_marker_table()
+    table, matched = (table or load_marker_table()).for_labels(md.points, md.path)
     m = prepare_markers(md, table)
     chosen = select_points(md, table)
     used = {n: m[n] for _, ns in chosen.values() for n in ns}
@@ -384,7 +386,7 @@ def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> Sagittal
     pts["midchest"] = (pts["hip"] + pts["shoulder"]) / 2
     foot_h = np.mean([vsign * p3[k][:, vcol] for k in p3 if k.startswith("foot_")], axis=0)
     pts["metatarsals"] = np.column_stack([pts["ankle"][:, 0] + (foot @ fwd) * FOOT["metatarsals"], foot_h])
-    notes = list(md.notes) + notes
+    notes = list(md.notes) + matched + notes
     hip_from = chosen["hip"][0]
     rise, i0, i1 = _max_rise(pts["hip"][:, 1])
     if not (rise >= MIN_HIP_RISE):

@@ -544,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--trials", type=Path, help="folder of C3D, TRC or marker CSV recordings <id>_*.c3d/.trc/.csv "
                                               "(one or several stand-ups each; GRF <stem>.mot beside a TRC) plus "
                                               "subjects.csv (id,mass_kg,height_m)")
-    s.add_argument("--markers", help="marker table: a preset (paper, plugin_gait, opensim) or a TOML file "
+    s.add_argument("--markers", help="marker table: a preset (paper, plugin_gait, opensim, auto: labels matched by name) or a TOML file "
                                      "(default: markers.toml in --trials, else the paper's set)")
     s.set_defaults(func=_cmd_demonstrations)
     s = common(sub.add_parser("identify", help="identify the pendulum from HOAP-3 runs (Table I), cross-validated"))

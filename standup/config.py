@@ -77,7 +77,7 @@ SCHEMA: dict[tuple[str, str], Field] = {
     ("robot", "parameters"): _F("str", "the model's parameters: \"identified\" (from the recording) or a set of "
                                 "hoap3/robot.toml [models.<name>.<set>] (fatip3: table1)"),
     ("cohort", "folder"): _F("folder", "a folder of C3D/TRC/CSV trials + subjects.csv; empty: the SYNTHETIC cohort"),
-    ("cohort", "markers"): _F("str", "marker table: a preset (paper, plugin_gait, opensim) or a TOML file; empty: "
+    ("cohort", "markers"): _F("str", "marker table: a preset (paper, plugin_gait, opensim, auto: labels matched by name) or a TOML file; empty: "
                                      "markers.toml in the folder, else the paper's set"),
     ("cohort", "seed"): _F("int", "seed of the SYNTHETIC cohort", lo=0),
     ("cohort", "trials"): _F("int", "SYNTHETIC trials per participant", lo=1, hi=1000),

@@ -481,7 +481,9 @@ def test_reader_messages_in_full(tmp_path, one_trial, monkeypatch):
     many.update({f"X{i:02d}": pts["C7"] for i in range(12)})
     with pytest.raises(C3DError) as info:
         sagittal_trial(MarkerData(many, 240.0, "m"))
-    assert str(info.value) == "m: marker C7 (label 'C7') is missing; labels in the file: " + ", ".join(sorted(many)[:30])
+    assert str(info.value) == ("m: marker C7 (label 'C7') is missing; labels in the file: " + ", ".join(sorted(many)[:30])
+                               + " (another lab's names: the marker table \"auto\" matches common ones by name, or "
+                                 "write a table for them, docs/method.md \"Demonstrations\")")
     with pytest.raises(C3DError) as info:
         sagittal_trial(MarkerData(pts, 49.0, "r"))
     assert str(info.value) == "r: frame rate 49 Hz is outside 50..1000 Hz"

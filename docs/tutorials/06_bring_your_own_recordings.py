@@ -17,7 +17,10 @@ What a lab hands over, and what this tool reads without editing code:
 * **Marker set**: a table saying which of your labels give the ankle, knee, hip, shoulder and foot.
   Presets: ``paper`` (the paper's 21 markers), ``plugin_gait`` (LASI/RASI/LPSI/RPSI -> hip by Harrington
   et al. 2007, LKNE, LANK, LHEE, LTOE, LSHO, C7), ``opensim`` (hip-joint centres, lateral knee/ankle,
-  calcaneus, toe, acromion).  Your own: copy a preset (``humans/markers/*.toml``), change the labels,
+  calcaneus, toe, acromion), ``auto`` (the labels matched by name: Plug-in Gait's, OpenSim's example
+  names such as ``R.ASIS`` / ``R.Knee.Lat`` / ``V.Sacral``, Qualisys' ``L_IAS`` / ``L_FLE`` / ``L_FAL``, this
+  tool's own, with any separators and the side before or after; each trial's notes list what was taken,
+  and two labels naming one landmark are refused, not guessed).  Your own: copy a preset (``humans/markers/*.toml``), change the labels,
   keep the ``[points]`` you have.  Put it in the trials folder as ``markers.toml`` or pass
   ``--markers FILE``.
 * **Lab axes**: ``vertical_axis`` / ``forward_axis`` in the table, or ``"auto"``: vertical is the axis
