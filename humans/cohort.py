@@ -77,6 +77,32 @@ def _refuse_duplicate_trials(files: dict) -> None:
             seen[digest] = path
 
 
+_MATCHED = ": labels matched by name: "
+
+
+def _matched_once(notes: list) -> list:
+    """The notes with the auto table's "labels matched by name" said once per distinct match (with the
+    number of files and the first of them), where the first of them stood."""
+    groups: dict = {}
+    for n in notes:
+        if _MATCHED in n:
+            path, what = n.split(_MATCHED, 1)
+            groups.setdefault(what, []).append(path)
+    out, said = [], set()
+    for n in notes:
+        if _MATCHED not in n:
+            out.append(n)
+            continue
+        what = n.split(_MATCHED, 1)[1]
+        if what in said:
+            continue
+        said.add(what)
+        paths = groups[what]
+        where = paths[0] if len(paths) == 1 else f"{paths[0]} and {len(paths) - 1} more file(s)"
+        out.append(f"{where}{_MATCHED}{what}")
+    return out
+
+
 def read_trial_file(path, table) -> MarkerData:
     """One recording by its suffix: C3D, TRC (with a GRF ``.mot``/``.sto`` beside it: ``<stem>.mot``,
     ``<stem>_grf.mot``, ...) or the documented CSV (at the table's ``frame_rate_hz``)."""
@@ -153,7 +179,8 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
                    weights: RewardWeights = RewardWeights(), progress=None, label: str = "") -> CohortResult:
     """Target reward profile of the trials in ``folder`` (``subjects.csv`` there unless given; without one,
     subjects from the C3D files' metadata).  ``table``: a :class:`MarkerTable`, a preset name or a TOML
-    path; default ``markers.toml`` in the folder if there is one, else the paper's set.  Each rise of a
+    path; default ``markers.toml`` in the folder if there is one, else the ``auto`` table (the labels matched
+    by name: the paper's, Plug-in Gait's, OpenSim's and Qualisys' names among them).  Each rise of a
     recording is one trial; sit-downs are skipped (the notes say how many)."""
     t0 = time.perf_counter()
     folder = Path(folder)
@@ -163,7 +190,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
         table = folder / "markers.toml" if os.path.lexists(folder / "markers.toml") else None   # not skipped when bad
     if not isinstance(table, MarkerTable):
         try:
-            table = load_marker_table() if table is None else load_marker_table(table)
+            table = load_marker_table("auto") if table is None else load_marker_table(table)
         except MarkerTableError as exc:
             raise C3DError(str(exc)) from None
     if subjects:
@@ -239,6 +266,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             progress(subj.id, len(tps))
     if not label:
         label = SYNTHETIC_LABEL if any("SYNTHETIC" in d for d in descs) else f"recorded trials in {folder}"
+    notes = _matched_once(notes)
     return CohortResult(target_profile(profiles, label=label), profiles, pendulums, time.perf_counter() - t0, label,
                         trials_out, notes, segs, plates, rises_out)
 

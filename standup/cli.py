@@ -545,7 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
                                               "(one or several stand-ups each; GRF <stem>.mot beside a TRC) plus "
                                               "subjects.csv (id,mass_kg,height_m)")
     s.add_argument("--markers", help="marker table: a preset (paper, plugin_gait, opensim, auto: labels matched by name) or a TOML file "
-                                     "(default: markers.toml in --trials, else the paper's set)")
+                                     "(default: markers.toml in --trials, else auto)")
     s.set_defaults(func=_cmd_demonstrations)
     s = common(sub.add_parser("identify", help="identify the pendulum from HOAP-3 runs (Table I), cross-validated"))
     s.add_argument("run_dirs", nargs="*", metavar="RUN_DIR", help="run folders as the robot's tools write them "

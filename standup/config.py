@@ -78,7 +78,7 @@ SCHEMA: dict[tuple[str, str], Field] = {
                                 "hoap3/robot.toml [models.<name>.<set>] (fatip3: table1)"),
     ("cohort", "folder"): _F("folder", "a folder of C3D/TRC/CSV trials + subjects.csv; empty: the SYNTHETIC cohort"),
     ("cohort", "markers"): _F("str", "marker table: a preset (paper, plugin_gait, opensim, auto: labels matched by name) or a TOML file; empty: "
-                                     "markers.toml in the folder, else the paper's set"),
+                                     "markers.toml in the folder, else auto"),
     ("cohort", "seed"): _F("int", "seed of the SYNTHETIC cohort", lo=0),
     ("cohort", "trials"): _F("int", "SYNTHETIC trials per participant", lo=1, hi=1000),
     ("cohort", "w_zmp"): _F("choice", "ZMP weight over time", choices=("cubic", "one")),

@@ -22,7 +22,7 @@ What a lab hands over, and what this tool reads without editing code:
   tool's own, with any separators and the side before or after; each trial's notes list what was taken,
   and two labels naming one landmark are refused, not guessed).  Your own: copy a preset (``humans/markers/*.toml``), change the labels,
   keep the ``[points]`` you have.  Put it in the trials folder as ``markers.toml`` or pass
-  ``--markers FILE``.
+  ``--markers FILE``; without either, ``auto`` is used.
 * **Lab axes**: ``vertical_axis`` / ``forward_axis`` in the table, or ``"auto"``: vertical is the axis
   along which the markers spread most, forward is heel to toe.  A given axis the data contradict is
   refused, with the spreads or the foot vector as evidence.  y-up (OpenSim) and z-up (Vicon, Qualisys)
