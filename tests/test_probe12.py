@@ -332,3 +332,116 @@ def test_each_user_header_is_self_contained(user_root, tmp_path):
 def test_fast_math_build_is_refused_or_correct(user_root, tmp_path):
     rc, out = _compile_and_run("gcc", ["-O3", "-ffast-math"], user_root, tmp_path, "fastmath")
     assert rc == 0 or "fast-math" in out.lower() or "fast_math" in out.lower(), out[-2000:]
+
+
+# --------------------------------------------------------------------------------------------------
+# OCPs on the user's models, from a script
+# --------------------------------------------------------------------------------------------------
+def _target(k=21):
+    s = np.linspace(0.0, 1.0, k)
+    return s, 0.2 + 0.6 * (3 * s**2 - 2 * s**3)
+
+
+@pytest.fixture(scope="module")
+def dp2_problem(user_root):
+    from ocp.problem import StandupProblem, absolute_angles
+    model = Model.load("dp2", root=user_root)
+    s, target = _target()
+    return StandupProblem(q_start=absolute_angles(np.radians([20.0, -60.0])), q_end=np.zeros(2),
+                          params=model.pack({"g": 9.81, "h": 0.04, "m": [1.0, 3.0], "l": [0.3, 0.4]}),
+                          u_max=np.array([30.0, 20.0]), support=(-0.05, 0.12),
+                          theta_limits=np.radians([[-60.0, 60.0], [-150.0, 10.0]]), target_s=s, target=target,
+                          duration=2.0, seat_off=0.3, model=model, name="my leg")
+
+
+def _solve(problem, **cfg):
+    from ocp.collocation import OCPConfig, StandupOCP
+    config = OCPConfig(**{"n_intervals": 10, "compiled": "no", **cfg})
+    return StandupOCP.for_problem(problem, config).solve(problem)
+
+
+def test_user_two_link_ocp_riccati_equals_ipopt(dp2_problem):
+    """A 2-link model of the user's own (not in derive/models.toml): the default objective with both
+    solvers, the same optimum (KL within 1e-6); a custom objective with Ipopt, and riccati refusing
+    it by name (it takes the reward KL alone)."""
+    from ocp.problem import ProblemError
+    from ocp.terms import ControlEffort, RewardKL
+    a, b = _solve(dp2_problem, solver="ipopt"), _solve(dp2_problem, solver="riccati")
+    assert a.success and b.success, (a.message, b.message)
+    assert abs(a.kl - b.kl) < 1e-6 and a.kl > 0
+    custom = dp2_problem.with_(objective=(RewardKL(), ControlEffort(weight=0.01)))
+    c = _solve(custom, solver="ipopt")
+    assert c.success and c.kl >= a.kl - 1e-9                  # the KL alone was optimal for the KL
+    assert c.extra["terms"]["ControlEffort"] > 0
+    with pytest.raises(ProblemError, match="ControlEffort"):
+        _solve(custom, solver="riccati")
+
+
+@pytest.mark.xfail(strict=True, reason="finding 6 (low, maybe a local optimum): chain4 (4 links, offsets and "
+                   "inertias), trapezoidal, 10 intervals, lifted=False: Ipopt ends at KL 0.0081916 after 38 "
+                   "iterations, riccati at 0.0080116 (= Ipopt's own lifted formulation, 1.9e-10 apart): not the "
+                   "same optimum from the same start")
+def test_four_link_riccati_and_ipopt_agree():
+    from ocp.problem import hoap3_problem
+    s, target = _target()
+    prob = hoap3_problem(s, target, model="chain4", duration=2.5, seat_off=0.3, u_max=np.array([8.0, 8.0, 6.0, 4.0]),
+                         theta_limits=np.radians([[-60, 60], [-150, 0], [-60, 120], [-45, 45]]))
+    a, b = _solve(prob, solver="ipopt", lifted=False), _solve(prob, solver="riccati", lifted=False)
+    assert a.success and b.success
+    assert abs(a.kl - b.kl) < 1e-6, (a.kl, b.kl)
+
+
+def test_user_problem_edges_are_reported_by_name(dp2_problem):
+    """Torque limits too small to hold the seat: a ProblemError naming the joint and the torque;
+    seat-off at 1: refused naming seat_off; a target on 7 (or 2) samples on a 10-interval grid: solved."""
+    from ocp.problem import ProblemError
+    with pytest.raises(ProblemError, match=r"joint2 torque .*above its limit"):
+        _solve(dp2_problem.with_(u_max=np.array([30.0, 0.5])))
+    with pytest.raises(ProblemError, match="seat_off"):
+        dp2_problem.with_(seat_off=1.0)
+    for k in (7, 2):
+        s, target = _target(k)
+        r = _solve(dp2_problem.with_(target_s=s, target=target))
+        assert r.success and np.isfinite(r.kl), r.message
+
+
+@pytest.mark.xfail(strict=True, reason="finding 5: duration = inf passes StandupProblem's `not duration > 0` check; "
+                   "Ipopt then raises CasADi's RuntimeError ('Ill-posed problem detected: LBX[..]=inf') and riccati "
+                   "ValueError 'Maximum allowed size exceeded' instead of a ProblemError naming duration")
+def test_infinite_duration_is_refused_by_name(dp2_problem):
+    from ocp.problem import ProblemError
+    with pytest.raises(ProblemError, match="duration"):
+        dp2_problem.with_(duration=float("inf"))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: a PathConstraint with lower = +inf (or upper = -inf) passes "
+                   "PathConstraint.check (only NaN and lower > upper are refused) and reaches Ipopt: CasADi's "
+                   "RuntimeError 'Ill-posed problem detected' instead of a ProblemError naming the constraint")
+@pytest.mark.parametrize("bounds", [{"lower": np.inf}, {"upper": -np.inf}], ids=["lower+inf", "upper-inf"])
+def test_path_constraint_with_an_impossible_infinite_bound_is_refused(dp2_problem, bounds):
+    from ocp.problem import ProblemError
+    from ocp.terms import PathConstraint
+    knee = PathConstraint(lambda t, q, qd, qdd, u, zmp: qd[1], name="knee rate", **bounds)
+    with pytest.raises(ProblemError, match="knee rate"):
+        _solve(dp2_problem.with_(constraints=(knee,)))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 8 (low): Tracking(joint_weights=[inf, 1]) passes Tracking.check "
+                   "(`w >= 0` only); the objective is NaN and the solve ends 'Invalid_Number_Detected: cannot meet "
+                   "ZMP inside the sole' (a wrong cause) instead of a ProblemError naming joint_weights")
+def test_tracking_with_an_infinite_joint_weight_is_refused(dp2_problem):
+    from ocp.problem import ProblemError
+    from ocp.terms import Tracking
+    track = Tracking(theta_ref=np.zeros((3, 2)), s_ref=(0.0, 0.5, 1.0), joint_weights=(np.inf, 1.0))
+    with pytest.raises(ProblemError, match="joint_weights"):
+        dp2_problem.with_(objective=(track,))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 9 (low): target_s and target of different lengths are refused "
+                   "with 'must be sampled on increasing s covering [0, 1]' (true of target_s here): the message "
+                   "does not say the two lengths differ")
+def test_target_length_mismatch_message_names_the_lengths(dp2_problem):
+    from ocp.problem import ProblemError
+    s7 = np.linspace(0, 1, 7)
+    with pytest.raises(ProblemError, match=r"7.*21|21.*7"):
+        dp2_problem.with_(target_s=s7)
