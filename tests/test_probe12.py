@@ -445,3 +445,74 @@ def test_target_length_mismatch_message_names_the_lengths(dp2_problem):
     s7 = np.linspace(0, 1, 7)
     with pytest.raises(ProblemError, match=r"7.*21|21.*7"):
         dp2_problem.with_(target_s=s7)
+
+
+# --------------------------------------------------------------------------------------------------
+# regenerating: python -m derive with the user's model file; the generated CMake
+# --------------------------------------------------------------------------------------------------
+@pytest.mark.xfail(strict=True, reason="finding 10: `python -m derive --models my_models.toml` without --out writes "
+                   "into the generated/ package and removes every derive file the user's file does not produce: "
+                   "the shipped fatip3 (derive.DEFAULT_MODEL), hoap3seg and chain4 are deleted silently (exit 0), "
+                   "and every stage that loads the default model then fails")
+def test_derive_with_a_user_model_file_keeps_the_shipped_models(tmp_path, monkeypatch):
+    import derive.__main__ as cli
+    pkg = tmp_path / "generated"
+    shutil.copytree(generated.ROOT, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(cli, "default_out", lambda: pkg)        # the package folder, in a copy
+    user = _toml(tmp_path, '[[model]]\nname = "myleg"\nn_links = 2\n')
+    rc = cli.main(["--models", str(user), "-q"])
+    shipped = [n for n in ("fatip3", "hoap3seg", "chain4") if (pkg / n / f"{n}.json").is_file()]
+    assert rc == 2 or shipped == ["fatip3", "hoap3seg", "chain4"], (rc, shipped, sorted(p.name for p in pkg.iterdir()))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 11: a model named like a CMake reserved target ('all', 'test', "
+                   "'clean', 'install', 'help') or like the math library 'm' is accepted; the generated "
+                   "CMakeLists.txt names its library target after the model: 'all' is a CMake configure error, "
+                   "'m' gives 'Target \"m\" links to itself' and a firmware linking m loses libm")
+@pytest.mark.parametrize("name", ["all", "m"])
+def test_generated_cmake_builds_for_any_accepted_model_name(tmp_path, name):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    try:
+        spec = ModelSpec(name=name, n_links=2)
+    except SpecError as exc:
+        assert name in str(exc)
+        return
+    gen = tmp_path / "gen"
+    write_generated([spec], gen)
+    proj = tmp_path / "fw"
+    proj.mkdir()
+    (proj / "CMakeLists.txt").write_text(f"cmake_minimum_required(VERSION 3.13)\nproject(fw C)\n"
+                                         f"add_subdirectory({gen} generated)\nadd_executable(fw main.c)\n"
+                                         f"target_link_libraries(fw PRIVATE {name})\n")
+    (proj / "main.c").write_text(f'#include "{name}.h"\nint main(void) {{ double p[6] = {{0}}; '
+                                 f'return {name}_check_params(p) != 0 ? 0 : 1; }}\n')
+    r = subprocess.run(["cmake", "-S", str(proj), "-B", str(proj / "build")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-1500:]
+    r = subprocess.run(["cmake", "--build", str(proj / "build")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
+
+
+# --------------------------------------------------------------------------------------------------
+# the CLI on a user's configuration naming their own model
+# --------------------------------------------------------------------------------------------------
+def _standup(args, cwd, timeout=120):
+    return subprocess.run([sys.executable, "-m", "standup.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout)
+
+
+def test_cli_user_model_config_errors_exit_2_naming_the_field(user_root, tmp_path):
+    """[model] name/root at a user's generated folder: a posture of the wrong length, then gains of
+    the wrong length, then a model whose joints HOAP-3 lacks: exit 2, the file and [table] key named."""
+    cases = [("", "[problem] q_start_deg"),
+             ('[problem]\nq_start_deg = [20.0, -40.0]\nq_end_deg = [0.0, 0.0]\n', "[baseline] kp_Nm_per_rad"),
+             ('[problem]\nq_start_deg = [20.0, -40.0]\nq_end_deg = [0.0, 0.0]\n'
+              '[baseline]\nkp_Nm_per_rad = [60.0, 60.0]\nkd_Nms_per_rad = [2.0, 2.0]\n'
+              '[sil]\nservo_kp_Nm_per_rad = [2000.0, 2000.0]\nservo_kd_Nms_per_rad = [25.0, 25.0]\n', "joint1")]
+    for extra, named in cases:
+        cfg = tmp_path / "mine.toml"
+        cfg.write_text(f'[model]\nname = "dp2"\nroot = "{user_root}"\n{extra}[ocp]\nn_intervals = 10\nstarts = 1\n')
+        r = _standup(["solve", "--config", str(cfg), "--runs", str(tmp_path / "runs")], cwd=tmp_path)
+        assert r.returncode == 2, r.stderr[-1500:]
+        assert "Traceback" not in r.stderr and str(cfg.name) in r.stderr and named in r.stderr, r.stderr
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
