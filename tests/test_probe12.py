@@ -516,3 +516,27 @@ def test_cli_user_model_config_errors_exit_2_naming_the_field(user_root, tmp_pat
         assert r.returncode == 2, r.stderr[-1500:]
         assert "Traceback" not in r.stderr and str(cfg.name) in r.stderr and named in r.stderr, r.stderr
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+@pytest.mark.xfail(strict=True, reason="finding 12: hoap3_problem for a model none of whose joints HOAP-3's recording "
+                   "has (ankle, knee, hip; here joint1, joint2) silently gives q_start = q_end = 0 (every joint "
+                   "'held straight'): a stand-up from upright to upright, no error, no warning")
+def test_hoap3_problem_refuses_postures_it_cannot_map(user_root):
+    from ocp.problem import ProblemError, hoap3_problem
+    model = Model.load("dp2", root=user_root)
+    s, target = _target()
+    with pytest.raises(ProblemError, match="joint1"):
+        hoap3_problem(s, target, model=model, params=model.pack({"g": 9.81, "h": 0.04, "m": [1.0, 3.0], "l": [0.3, 0.4]}),
+                      u_max=np.array([30.0, 20.0]), theta_limits=np.radians([[-60.0, 60.0], [-150.0, 10.0]]))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 13: with the chair model (OCPConfig(chair=True), the deployed plan's "
+                   "OCP) the precheck still demands the torque to hold the seated posture unaided (knee 6.99 N m) and "
+                   "refuses 60 % of HOAP-3's peak limits as infeasible; without the precheck the same OCP solves "
+                   "(Solve_Succeeded, knee 0.46 N m at t = 0: the seat carries the hip)")
+def test_chair_problem_is_not_refused_for_the_unsupported_seated_torque():
+    from ocp.problem import hoap3_problem
+    s, target = _target()
+    base = hoap3_problem(s, target)
+    r = _solve(base.with_(u_max=base.u_max * 0.6), chair=True)
+    assert r.success, r.message
