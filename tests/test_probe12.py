@@ -305,7 +305,7 @@ def _compile_and_run(cc, flags, root, tmp_path, tag):
 
 
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
-@pytest.mark.parametrize("opt", ["-O0", "-O2"])
+@pytest.mark.parametrize("opt", ["-O0", "-O2", "-O3"])
 def test_two_user_models_in_one_firmware_binary(user_root, tmp_path, cc, opt):
     """Two user models (2 and 5 links) compiled strictly into one binary; NaN / Inf / overflow / bad
     parameter inputs give the documented status codes and NaN outputs (never a crash or a number)."""
@@ -393,12 +393,14 @@ def test_four_link_riccati_and_ipopt_agree():
 
 def test_user_problem_edges_are_reported_by_name(dp2_problem):
     """Torque limits too small to hold the seat: a ProblemError naming the joint and the torque;
-    seat-off at 1: refused naming seat_off; a target on 7 (or 2) samples on a 10-interval grid: solved."""
+    seat-off at 1: refused naming seat_off; at 0: the seated ZMP outside the sole named; a target on 7 (or 2) samples on a 10-interval grid: solved."""
     from ocp.problem import ProblemError
     with pytest.raises(ProblemError, match=r"joint2 torque .*above its limit"):
         _solve(dp2_problem.with_(u_max=np.array([30.0, 0.5])))
     with pytest.raises(ProblemError, match="seat_off"):
         dp2_problem.with_(seat_off=1.0)
+    with pytest.raises(ProblemError, match=r"seated \(start\) posture the ZMP .* outside the sole"):
+        _solve(dp2_problem.with_(seat_off=0.0))       # its seated COM is 90 mm behind the ankle
     for k in (7, 2):
         s, target = _target(k)
         r = _solve(dp2_problem.with_(target_s=s, target=target))
