@@ -542,3 +542,26 @@ def test_chair_problem_is_not_refused_for_the_unsupported_seated_torque():
     base = hoap3_problem(s, target)
     r = _solve(base.with_(u_max=base.u_max * 0.6), chair=True)
     assert r.success, r.message
+
+
+@pytest.mark.xfail(strict=True, reason="finding 14: [ocp] solver = \"riccati\" with a model that has COM offsets or "
+                   "inertias ([model] name = \"hoap3seg\"), or with [ocp] similarity_weight > 0, passes the up-front "
+                   "configuration check (standup/config.py check_solver) and fails mid-run after the cohort "
+                   "and identification stages: exit 1 (the 'infeasible' code) and a message naming lifted=False, "
+                   "which no configuration key sets, instead of exit 2 naming the clashing keys")
+@pytest.mark.parametrize("extra,named", [('[model]\nname = "hoap3seg"\n', "[model] name"),
+                                         ("", "similarity_weight")], ids=["hoap3seg", "similarity"])
+def test_cli_riccati_clash_is_a_config_error(tmp_path, extra, named):
+    cfg = tmp_path / "mine.toml"
+    sim = "similarity_weight = 0.1\n" if named == "similarity_weight" else ""
+    cfg.write_text(f'{extra}[cohort]\ntrials = 1\n[identification]\nenabled = false\n[baseline]\nenabled = false\n'
+                   f'[deploy]\nchair_model = false\n[ocp]\nn_intervals = 10\nstarts = 1\nsolver = "riccati"\n{sim}')
+    r = _standup(["solve", "--config", str(cfg), "--runs", str(tmp_path / "runs")], cwd=tmp_path)
+    assert r.returncode == 2 and named in r.stderr and "Traceback" not in r.stderr, (r.returncode, r.stderr[-800:])
+
+
+@pytest.mark.xfail(strict=True, reason="finding 15 (low): ModelSpec is a frozen dataclass but unhashable (its "
+                   "`fixed` field is a dict): set(specs) or {spec: ...} raise TypeError")
+def test_model_spec_is_hashable():
+    a, b = ModelSpec(name="x", n_links=2), ModelSpec(name="x", n_links=2)
+    assert len({a, b}) == 1
