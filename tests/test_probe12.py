@@ -565,3 +565,19 @@ def test_cli_riccati_clash_is_a_config_error(tmp_path, extra, named):
 def test_model_spec_is_hashable():
     a, b = ModelSpec(name="x", n_links=2), ModelSpec(name="x", n_links=2)
     assert len({a, b}) == 1
+
+
+@pytest.mark.xfail(strict=True, reason="finding 16: the controller's CMake project adds its unit-test executable to the "
+                   "default target unconditionally, and test_common.h #errors for models outside 3..5 joints: "
+                   "`cmake --build` of docs/tutorials/firmware (or of hoap3/controller, as its header says) for a "
+                   "2-link (or 6-link) user model fails, although the controller library and the firmware build")
+def test_firmware_project_builds_for_a_two_link_user_model(user_root, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    build = tmp_path / "build"
+    r = subprocess.run(["cmake", "-S", str(ROOT / "docs" / "tutorials" / "firmware"), "-B", str(build),
+                        "-DSTANDUP_MODEL=dp2", f"-DSTANDUP_GENERATED_DIR={user_root}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-1500:]
+    r = subprocess.run(["cmake", "--build", str(build)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
