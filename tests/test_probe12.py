@@ -581,3 +581,15 @@ def test_firmware_project_builds_for_a_two_link_user_model(user_root, tmp_path):
     assert r.returncode == 0, r.stderr[-1500:]
     r = subprocess.run(["cmake", "--build", str(build)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
+
+
+@pytest.mark.xfail(strict=True, reason="finding 17: BaselineConfig (the DE baseline, ocp/baseline.py) checks only "
+                   "threads / evaluation / updating: dt = 0 is a ZeroDivisionError at solve, dt = NaN 'cannot convert "
+                   "float NaN to integer', dt = 5 'trapezoid_weights needs increasing samples'; popsize = 0, "
+                   "maxiter = -1, tol = NaN and via_time_bounds = (0.9, 0.1) run silently")
+@pytest.mark.parametrize("field,value", [("dt", 0.0), ("dt", float("nan")), ("dt", 5.0), ("popsize", 0),
+                                         ("maxiter", -1), ("tol", float("nan")), ("via_time_bounds", (0.9, 0.1))])
+def test_baseline_config_refuses_bad_values_by_name(field, value):
+    from ocp.baseline import BaselineConfig
+    with pytest.raises(ValueError, match=field):
+        BaselineConfig(**{field: value})
