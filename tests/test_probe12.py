@@ -593,3 +593,23 @@ def test_baseline_config_refuses_bad_values_by_name(field, value):
     from ocp.baseline import BaselineConfig
     with pytest.raises(ValueError, match=field):
         BaselineConfig(**{field: value})
+
+
+@pytest.mark.xfail(strict=True, reason="finding 18: OCPConfig does not check its flags' types nor every number: "
+                   "chair = \"no\", free_time = \"no\", lifted = \"no\" are truthy strings and silently switch the "
+                   "chair model / free time (T = 6.0 s) / the lifted formulation ON; regularisation = inf is "
+                   "accepted (a NaN objective, reported as 'cannot meet ZMP inside the sole')")
+@pytest.mark.parametrize("field,value", [("chair", "no"), ("free_time", "no"), ("lifted", "no"),
+                                         ("regularisation", float("inf"))])
+def test_ocp_config_refuses_wrong_types_by_name(field, value):
+    from ocp.collocation import OCPConfig
+    with pytest.raises(ValueError, match=field):
+        OCPConfig(**{field: value})
+
+
+@pytest.mark.xfail(strict=True, reason="finding 19 (low): OCPConfig(ipopt={\"max_iter\": 5}) (Ipopt's own option "
+                   "name; CasADi wants \"ipopt.max_iter\") or a value of the wrong type is accepted and fails at "
+                   "the solver's build with CasADi's RuntimeError 'Unknown option: max_iter' / 'type mismatch'")
+def test_ocp_ipopt_option_errors_name_the_option(dp2_problem):
+    with pytest.raises(ValueError, match="max_iter"):
+        _solve(dp2_problem, ipopt={"max_iter": 5})
