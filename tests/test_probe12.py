@@ -360,15 +360,19 @@ def _solve(problem, **cfg):
     return StandupOCP.for_problem(problem, config).solve(problem)
 
 
-def test_user_two_link_ocp_riccati_equals_ipopt(dp2_problem):
+@pytest.mark.parametrize("transcription", ["trapezoidal", "hermite_simpson"])
+def test_user_two_link_ocp_riccati_equals_ipopt(dp2_problem, transcription):
     """A 2-link model of the user's own (not in derive/models.toml): the default objective with both
     solvers, the same optimum (KL within 1e-6); a custom objective with Ipopt, and riccati refusing
     it by name (it takes the reward KL alone)."""
     from ocp.problem import ProblemError
     from ocp.terms import ControlEffort, RewardKL
-    a, b = _solve(dp2_problem, solver="ipopt"), _solve(dp2_problem, solver="riccati")
+    a = _solve(dp2_problem, solver="ipopt", transcription=transcription)
+    b = _solve(dp2_problem, solver="riccati", transcription=transcription)
     assert a.success and b.success, (a.message, b.message)
     assert abs(a.kl - b.kl) < 1e-6 and a.kl > 0
+    if transcription != "trapezoidal":
+        return
     custom = dp2_problem.with_(objective=(RewardKL(), ControlEffort(weight=0.01)))
     c = _solve(custom, solver="ipopt")
     assert c.success and c.kl >= a.kl - 1e-9                  # the KL alone was optimal for the KL
