@@ -132,8 +132,8 @@ def test_double_pendulum_matches_the_textbook(user_root):
                          ids=["human", "tiny", "huge"])
 def test_generated_dynamics_match_an_independent_lagrangian(user_root, name, mass, length):
     """The C (terms, id, zmp, fd) and the CasADi functions of every user model, at nominal, very
-    small (0.1 g, 1 mm) and very large (10 t, 10 m) but physical values, against the Lagrangian
-    above: 1e-9 relative (the forward dynamics relative to cond(M))."""
+    small (tenths of a gram, 0.1 mm) and very large (tonnes, metres) but physical values, against the
+    Lagrangian above: 1e-9 relative (the forward dynamics relative to cond(M)); today ~1e-15."""
     model = Model.load(name, None if name in ("chain4", "hoap3seg") else user_root)
     spec, lib = model.spec, model.load_c()
     rng = np.random.default_rng(7)
@@ -617,3 +617,16 @@ def test_ocp_config_refuses_wrong_types_by_name(field, value):
 def test_ocp_ipopt_option_errors_name_the_option(dp2_problem):
     with pytest.raises(ValueError, match="max_iter"):
         _solve(dp2_problem, ipopt={"max_iter": 5})
+
+
+@pytest.mark.xfail(strict=True, reason="finding 20 (low): hoap3_problem for a user model whose joints HOAP-3 lacks, "
+                   "without u_max, raises a plain ValueError from hoap3/robot.py ('[sagittal]: HOAP-3 has no joint "
+                   "for the model's joint ...'), not ocp.problem.ProblemError: a script catching ProblemError (as "
+                   "tutorial 2 does) gets a traceback")
+def test_hoap3_problem_without_robot_data_raises_problem_error(user_root):
+    from ocp.problem import ProblemError, hoap3_problem
+    model = Model.load("dp2", root=user_root)
+    s, target = _target()
+    with pytest.raises(ProblemError, match="joint1"):
+        hoap3_problem(s, target, model=model, params=model.pack({"g": 9.81, "h": 0.04, "m": [1.0, 3.0], "l": [0.3, 0.4]}),
+                      q_start=np.zeros(2), q_end=np.zeros(2))
