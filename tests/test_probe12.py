@@ -630,3 +630,13 @@ def test_hoap3_problem_without_robot_data_raises_problem_error(user_root):
     with pytest.raises(ProblemError, match="joint1"):
         hoap3_problem(s, target, model=model, params=model.pack({"g": 9.81, "h": 0.04, "m": [1.0, 3.0], "l": [0.3, 0.4]}),
                       q_start=np.zeros(2), q_end=np.zeros(2))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 21 (low): StandupOCP.solve_multistart(amplitude_deg=nan) fails with "
+                   "numpy's 'OverflowError: high - low range exceeds valid bounds' (starts and workers are checked "
+                   "by name, the amplitude is not)")
+def test_multistart_nan_amplitude_is_refused_by_name(dp2_problem):
+    from ocp.collocation import OCPConfig, StandupOCP
+    ocp = StandupOCP.for_problem(dp2_problem, OCPConfig(n_intervals=10, compiled="no"))
+    with pytest.raises(ValueError, match="amplitude_deg"):
+        ocp.solve_multistart(dp2_problem, starts=2, amplitude_deg=float("nan"), verify=False)
