@@ -381,23 +381,57 @@ def test_user_two_link_ocp_riccati_equals_ipopt(dp2_problem, transcription):
         _solve(custom, solver="riccati")
 
 
-@pytest.mark.xfail(strict=True, reason="finding 6 (low, maybe a local optimum): chain4 (4 links, offsets and "
-                   "inertias), trapezoidal, 10 intervals, lifted=False: Ipopt ends at KL 0.0081916 after 38 "
-                   "iterations, riccati at 0.0080116 (= Ipopt's own lifted formulation, 1.9e-10 apart): not the "
-                   "same optimum from the same start")
-def test_four_link_riccati_and_ipopt_agree():
+def _static_need(problem):
+    """max over the two resting postures of |u_j| [N m], from the model's own inverse dynamics."""
+    z = np.zeros(problem.model.n)
+    return np.maximum(*(np.abs(np.asarray(problem.model.functions["id"](q, z, z, problem.params)[1]).ravel())
+                        for q in (problem.q_start, problem.q_end)))
+
+
+@pytest.mark.xfail(strict=True, reason="finding 6 (low, maybe local optima): riccati and Ipopt do not always end at "
+                   "the same point from the same start: chain4 (4 links, offsets and inertias), trapezoidal, 10 "
+                   "intervals, lifted=False: Ipopt KL 0.0081916 after 38 iterations, riccati 0.0080116 (= Ipopt's "
+                   "own lifted formulation, 1.9e-10 apart); fatip3 with u_max = 1.02 x the static need, 10 intervals: "
+                   "Ipopt Solve_Succeeded (KL 0.507, 208 iterations), riccati Line_Search_Failed (150)")
+@pytest.mark.parametrize("case", ["chain4-unlifted", "fatip3-tight-torque"])
+def test_riccati_and_ipopt_agree(case):
     from ocp.problem import hoap3_problem
     s, target = _target()
-    prob = hoap3_problem(s, target, model="chain4", duration=2.5, seat_off=0.3, u_max=np.array([8.0, 8.0, 6.0, 4.0]),
-                         theta_limits=np.radians([[-60, 60], [-150, 0], [-60, 120], [-45, 45]]))
+    if case == "chain4-unlifted":
+        prob = hoap3_problem(s, target, model="chain4", duration=2.5, seat_off=0.3,
+                             u_max=np.array([8.0, 8.0, 6.0, 4.0]),
+                             theta_limits=np.radians([[-60, 60], [-150, 0], [-60, 120], [-45, 45]]))
+    else:
+        base = hoap3_problem(s, target, duration=2.5)
+        prob = base.with_(u_max=_static_need(base) * 1.02 + 1e-3)
     a, b = _solve(prob, solver="ipopt", lifted=False), _solve(prob, solver="riccati", lifted=False)
-    assert a.success and b.success
-    assert abs(a.kl - b.kl) < 1e-6, (a.kl, b.kl)
+    assert a.success == b.success and (not a.success or abs(a.kl - b.kl) < 1e-6), \
+        (a.success, a.kl, a.message[:80], b.success, b.kl, b.message[:80])
+
+
+@pytest.mark.xfail(strict=True, reason="finding 22: a stand-up the torque limits make impossible (u_max = 1.02 x what "
+                   "holding the two resting postures needs, 20 intervals) is reported as infeasible, but blaming "
+                   "another constraint, and a different one per solver: Ipopt 'Infeasible_Problem_Detected: cannot "
+                   "meet dynamics (collocation defect)' (its torques sit at their limits), riccati 'cannot meet ZMP "
+                   "inside the sole'; neither names the torque limits")
+@pytest.mark.parametrize("solver", ["ipopt", "riccati"])
+def test_torque_infeasible_stand_up_names_the_torque_limit(solver):
+    from ocp.problem import ProblemError, hoap3_problem
+    s, target = _target()
+    base = hoap3_problem(s, target, duration=2.5)
+    prob = base.with_(u_max=_static_need(base) * 1.02 + 1e-3)
+    try:
+        r = _solve(prob, solver=solver, n_intervals=20)
+    except ProblemError as exc:
+        assert "torque" in str(exc)
+        return
+    assert not r.success and "torque" in r.message, r.message
 
 
 def test_user_problem_edges_are_reported_by_name(dp2_problem):
     """Torque limits too small to hold the seat: a ProblemError naming the joint and the torque;
-    seat-off at 1: refused naming seat_off; at 0: the seated ZMP outside the sole named; a target on 7 (or 2) samples on a 10-interval grid: solved."""
+    seat-off at 1: refused naming seat_off; at 0: the seated ZMP outside the sole named; a target on
+    7 (or 2) samples on a 10-interval grid: solved."""
     from ocp.problem import ProblemError
     with pytest.raises(ProblemError, match=r"joint2 torque .*above its limit"):
         _solve(dp2_problem.with_(u_max=np.array([30.0, 0.5])))
