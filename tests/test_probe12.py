@@ -206,9 +206,10 @@ def test_link_names_equal_up_to_case_are_refused_or_compile(tmp_path):
 @pytest.mark.xfail(strict=True, reason="finding 3: model names that collide in the generated C are accepted: "
                    "'Two' and 'two' share the include guard TWO_H and every macro (the second header is skipped); "
                    "'a' and 'a_id' (or 'a_cs') both define a_id_zmp (a_cs_com ...): one binary does not link; "
-                   "'standup_model' is overwritten by the generic header standup_model.h (its API is lost)")
-@pytest.mark.parametrize("names", [("Two", "two"), ("a", "a_id"), ("a", "a_cs"), ("standup_model",)],
-                         ids=["case", "a_id", "a_cs", "generic-header"])
+                   "'standup_model' is overwritten by the generic header standup_model.h (its API is lost); 'sm' "
+                   "redefines the generic header's SM_* macros (SM_HASH redefined: the controller cannot compile)")
+@pytest.mark.parametrize("names", [("Two", "two"), ("a", "a_id"), ("a", "a_cs"), ("standup_model",), ("sm",)],
+                         ids=["case", "a_id", "a_cs", "generic-header", "sm"])
 def test_colliding_model_names_are_refused(tmp_path, names):
     """Either load_specs refuses the file naming the models, or the generated code of all of them
     compiles and links into one binary with every model's API declared."""
@@ -221,8 +222,10 @@ def test_colliding_model_names_are_refused(tmp_path, names):
         return
     out = tmp_path / "gen"
     write_generated(specs, out)
-    main = "".join(f'#include "{n}.h"\n' for n in names) + "int main(void) { double p[6] = {0};\n return " + \
-        " + ".join(f"{n}_check_params(p)" for n in names) + "; }\n"
+    generic = len(names) == 1                    # one model: its generic header too, as the controller uses it
+    main = "".join(f'#include "{n}.h"\n' for n in names) + ('#include "standup_model.h"\n' if generic else "") + \
+        "int main(void) { double p[6] = {0};\n return " + " + ".join(f"{n}_check_params(p)" for n in names) + \
+        (" + SM_NQ + sm_check_params(p)" if generic else "") + "; }\n"
     (tmp_path / "main.c").write_text(main)
     srcs = [str(s) for n in names for s in generated.sources(n, out)]
     inc = [f"-I{out / n}" for n in names]
