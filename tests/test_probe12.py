@@ -308,7 +308,7 @@ def _compile_and_run(cc, flags, root, tmp_path, tag):
 
 
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
-@pytest.mark.parametrize("opt", ["-O0", "-O2", "-O3"])
+@pytest.mark.parametrize("opt", ["-O0", "-O3"])   # -O2: generated.load's own build
 def test_two_user_models_in_one_firmware_binary(user_root, tmp_path, cc, opt):
     """Two user models (2 and 5 links) compiled strictly into one binary; NaN / Inf / overflow / bad
     parameter inputs give the documented status codes and NaN outputs (never a crash or a number)."""
@@ -392,22 +392,15 @@ def _static_need(problem):
 
 
 @pytest.mark.xfail(strict=True, reason="finding 6 (low, maybe local optima): riccati and Ipopt do not always end at "
-                   "the same point from the same start: chain4 (4 links, offsets and inertias), trapezoidal, 10 "
-                   "intervals, lifted=False: Ipopt KL 0.0081916 after 38 iterations, riccati 0.0080116 (= Ipopt's "
-                   "own lifted formulation, 1.9e-10 apart); fatip3 with u_max = 1.02 x the static need, 10 intervals: "
-                   "Ipopt Solve_Succeeded (KL 0.507, 208 iterations), riccati Line_Search_Failed (150)")
-@pytest.mark.parametrize("case", ["chain4-unlifted", "fatip3-tight-torque"])
-def test_riccati_and_ipopt_agree(case):
+                   "the same point from the same start: fatip3 with u_max = 1.02 x the static need, 10 intervals: "
+                   "Ipopt Solve_Succeeded (KL 0.507, 208 iterations), riccati Line_Search_Failed (150); also chain4 "
+                   "unlifted (Ipopt KL 0.0081916, riccati 0.0080116: bench/probe12_reproducers.py, 12 s cold)")
+def test_riccati_and_ipopt_agree_near_the_torque_margin():
     from ocp.problem import hoap3_problem
     s, target = _target()
-    if case == "chain4-unlifted":
-        prob = hoap3_problem(s, target, model="chain4", duration=2.5, seat_off=0.3,
-                             u_max=np.array([8.0, 8.0, 6.0, 4.0]),
-                             theta_limits=np.radians([[-60, 60], [-150, 0], [-60, 120], [-45, 45]]))
-    else:
-        base = hoap3_problem(s, target, duration=2.5)
-        prob = base.with_(u_max=_static_need(base) * 1.02 + 1e-3)
-    a, b = _solve(prob, solver="ipopt", lifted=False), _solve(prob, solver="riccati", lifted=False)
+    base = hoap3_problem(s, target, duration=2.5)
+    prob = base.with_(u_max=_static_need(base) * 1.02 + 1e-3)
+    a, b = _solve(prob, solver="ipopt"), _solve(prob, solver="riccati")
     assert a.success == b.success and (not a.success or abs(a.kl - b.kl) < 1e-6), \
         (a.success, a.kl, a.message[:80], b.success, b.kl, b.message[:80])
 
