@@ -77,6 +77,55 @@ def _refuse_duplicate_trials(files: dict) -> None:
             seen[digest] = path
 
 
+# one recording exported several ways (P1_01.c3d + P1_01.trc, the OpenSim workflow): the first suffix here is
+# used; the C3D is the recording itself (with its plates and subject metadata), the others are exports
+_EXPORT_ORDER = (".c3d", ".trc", ".csv")
+
+
+def _one_file_per_trial(files: dict) -> list:
+    """Files of a subject that share a stem but differ in suffix are one trial: the first by _EXPORT_ORDER
+    is kept in ``files`` (in place), the others are dropped and said.  Returns the notes."""
+    notes = []
+    for subject, paths in files.items():
+        by_stem = {}
+        for f in paths:
+            by_stem.setdefault(Path(f).stem, []).append(Path(f))
+        drop = set()
+        for stem, same in by_stem.items():
+            if len(same) < 2:
+                continue
+            same = sorted(same, key=lambda f: (_EXPORT_ORDER.index(f.suffix.lower())
+                                               if f.suffix.lower() in _EXPORT_ORDER else len(_EXPORT_ORDER), f.name))
+            keep, rest = same[0], same[1:]
+            drop.update(rest)
+            others = ", ".join(f.name for f in rest)
+            notes.append(f"{keep}: one trial with {others} (the same name in another format or case: an export or "
+                         f"a copy of it): {keep.name} used, {others} not (nor a .mot beside it); move a file out of "
+                         "the folder to use another")
+            log.info(notes[-1])
+        files[subject] = [f for f in paths if Path(f) not in drop]
+    return notes
+
+
+def _forces_on_the_trc_clock(md: MarkerData, path: Path) -> None:
+    """A TRC's Time starts at ``first_time`` (a trimmed trial: 0.2 s) and a .mot beside it is on the same
+    clock (OpenSim reads them together): the plate's time is shifted with the markers', which the analysis
+    counts from the first frame.  A .mot that does not cover the recording's time span is said."""
+    t0 = float(md.meta.get("first_time", 0.0))           # a CSV has no time column: its first frame is 0 s
+    f = md.forces
+    span = (t0, t0 + (md.n_frames - 1) / md.rate)
+    tf = (float(f.t[0]), float(f.t[-1]))
+    tol = 1.0 / md.rate
+    where = f"{path.name}'s frames ({span[0]:g}..{span[1]:g} s{', its Time column' if 'first_time' in md.meta else ''})"
+    if tf[0] > span[1] or tf[1] < span[0]:
+        md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) does not overlap {where}: not on the same "
+                        "clock? the plate cannot be matched in time")
+    elif tf[0] > span[0] + tol or tf[1] < span[1] - tol:
+        md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) covers only part of {where}; read on the "
+                        "same clock (OpenSim's)")
+    f.t = f.t - t0
+
+
 def read_trial_file(path, table) -> MarkerData:
     """One recording by its suffix: C3D, TRC (with a GRF ``.mot``/``.sto`` beside it: ``<stem>.mot``,
     ``<stem>_grf.mot``, ...) or the documented CSV (at the table's ``frame_rate_hz``)."""
@@ -95,6 +144,7 @@ def read_trial_file(path, table) -> MarkerData:
             if os.path.lexists(path.parent / name):     # a folder, FIFO or broken link there is refused, not skipped
                 md.forces = read_grf(path.parent / name)
                 md.notes.extend(md.forces.notes)
+                _forces_on_the_trc_clock(md, path)
                 break
     return md
 
@@ -175,9 +225,10 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
         rows = _subjects_from_files(folder, table)
     files = {s.id: trial_files(folder, s, where) for where, s in rows}   # every subject has trials, before any work
     _refuse_duplicate_trials(files)
+    used = {f for fs in files.values() for f in fs}        # (before the exports of one trial are dropped)
     profiles, pendulums, trials_out, notes, segs, plates, rises_out = [], {}, {}, [], {}, {}, {}
+    notes.extend(_one_file_per_trial(files))
     descs = set()
-    used = {f for fs in files.values() for f in fs}
     for f in sorted(folder.iterdir()):        # a recording of a subject the table does not list is said, not lost
         if f.suffix.lower() in TRIAL_SUFFIXES and "_" in f.name and f not in used and f.name != "subjects.csv":
             notes.append(f"{f}: not used: no subject {f.name.split('_')[0]!r} in the subject table")

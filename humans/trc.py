@@ -14,17 +14,22 @@ TRC layout (tab separated)::
 The header keys may come in any order and real exporters add or drop some; ``DataRate`` and ``Units``
 (mm, cm or m) are required.  ``NumFrames``/``NumMarkers`` that disagree with the table are ignored (the
 rows and the labels count) and said in the notes.  Empty cells are missing samples; trailing empty
-columns, CRLF line ends and blank trailing lines are accepted.  ``Frame#`` must count up by one and
-``Time`` must step by 1/DataRate.
+columns, CRLF line ends and blank trailing lines are accepted; a space-separated file is refused naming
+the line (it cannot hold an empty cell).  ``Frame#`` must count up by one and each ``Time`` must be
+T0 + k / DataRate within the rounding of the digits it is written with (``_check_time``); the first
+Time T0 is kept (``meta["first_time"]``: a ``.mot`` on the same clock is shifted with it).
 
 GRF ``.mot``/``.sto``: a header ending in ``endheader``, then a tab- or space-separated table with a
-``time`` column and, per plate, ``[<k>_]ground_force_v{x,y,z}`` [N] and ``[<k>_]ground_force_p{x,y,z}``
-[m] (OpenSim's names); the plates' vertical forces and centres of pressure are combined into one.
+``time`` column and, per plate, ``ground_force_v{x,y,z}`` [N] and ``ground_force_p{x,y,z}`` [m] (OpenSim's
+names) with any plate tag before or inside them (``1_``, ``r_``, ``L_``, ``ground_force_r_vx``); the plates'
+forces are summed and their centres of pressure combined by vertical force.  A plate with only some of
+its six columns is refused.
 """
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 import numpy as np
@@ -55,12 +60,73 @@ def _number(path, ln, col, name, v, what):
     return x
 
 
-def _is_number(v: str) -> bool:
+def _need_tabs(path, i: int, line: str, what: str) -> None:
+    """A line of several fields without a tab: the file is space-separated (which cannot hold the empty
+    cell of a missing sample); said with the line, not as a missing key."""
+    if "\t" not in line and len(line.split()) > 1:
+        raise C3DError(f"{path}:{i + 1}: no tab in this line ({what}): a TRC file is tab-separated (a "
+                       f"space-separated one cannot hold the empty cell of a missing sample); found {line[:50]!r}")
+
+
+def _frame_number(v: str) -> float:
+    """A Frame# cell as a whole number (NaN when it is not one: '1.5', 'abc', '')."""
     try:
-        float(v)
-        return True
+        x = float(v)
     except ValueError:
-        return False
+        return np.nan
+    return x if np.isfinite(x) and x == round(x) else np.nan
+
+
+def _half_unit(v: str) -> float:
+    """Half the last decimal place a number is written to: '0.004' -> 0.0005, '8.3e-03' -> 5e-05, '2' -> 0.5."""
+    try:
+        e = Decimal(v.strip()).as_tuple().exponent
+    except InvalidOperation:
+        return 0.0
+    return 0.5 * 10.0 ** e if isinstance(e, int) else 0.0
+
+
+def _check_time(path, cells, t, frames, lnos, rate: float, rate_text: str, notes: list) -> None:
+    """The Time column against Frame# and DataRate: every time must be within the rounding of the digits it
+    is written with (plus float noise) of T0 + k / DataRate for one start T0, k counting from the first
+    row.  A DataRate written with non-zero decimals ('29.97') is taken as rounded too (its error grows
+    with k); '100.00' or '120' is exact.  A skipped or repeated frame, or a DataRate that is not the
+    Time column's rate, is refused naming the line; a Time column too coarse to show a skipped frame is
+    said in the notes (Frame# is then the only check)."""
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        k = int(bad[0])
+        raise C3DError(f"{path}:{lnos[k]}: column 2 (Time) = {cells[k]!r}: every frame needs its time in s")
+    if t.size < 2:
+        return
+    h = np.array([_half_unit(v) for v in cells])
+    try:
+        rd = Decimal(rate_text.strip())
+        rate_rounded = isinstance(rd.as_tuple().exponent, int) and rd != rd.to_integral_value()
+    except InvalidOperation:
+        rate_rounded = False
+    hr = _half_unit(rate_text) if rate_rounded else 0.0
+    dstep = hr / (rate * max(rate - hr, rate / 2))         # bound on |1/rate_true - 1/DataRate|
+    k = np.arange(t.size)
+    tol = h + k * dstep + 1e-6 + 1.2e-7 * np.abs(t)       # float noise: ~ float32 printing
+    r = t - k / rate
+    lo, hi = np.maximum.accumulate(r - tol), np.minimum.accumulate(r + tol)
+    fail = np.flatnonzero(lo > hi)
+    if fail.size:
+        j = int(fail[0])
+        step = t[j] - t[j - 1]
+        if abs(step - 1.0 / rate) > h[j] + h[j - 1] + dstep + 2e-6 + 2.4e-7 * abs(t[j]):
+            raise C3DError(f"{path}:{lnos[j]}: Time steps from {t[j - 1]:g} s to {t[j]:g} s between frames "
+                           f"{frames[j - 1]} and {frames[j]}; DataRate = {rate:g} Hz says {1 / rate:g} s (a skipped "
+                           "or repeated frame?)")
+        implied = (t.size - 1) / (t[-1] - t[0]) if t[-1] != t[0] else float("nan")
+        raise C3DError(f"{path}:{lnos[j]}: Time = {t[j]:g} s at frame {frames[j]}, {j} frames after Time "
+                       f"{t[0]:g} s: DataRate = {rate:g} Hz says {t[0] + j / rate:g} s (beyond the rounding of the "
+                       f"written digits); the Time column runs at {implied:.6g} Hz: fix DataRate or Time")
+    typ = float(np.median(h))
+    if 2 * typ >= 0.5 / rate:
+        notes.append(f"{path}: Time is written rounded to {2 * typ:g} s, too coarse at {rate:g} Hz to show a skipped "
+                     "or repeated frame: Frame# is the only check")
 
 
 def read_trc(path) -> MarkerData:
@@ -72,6 +138,8 @@ def read_trc(path) -> MarkerData:
         raise C3DError(f"{path}:1: a TRC file starts with 'PathFileType'; this one starts with {lines[0][:30]!r}")
     if len(lines) < 5:
         raise C3DError(f"{path}: {len(lines)} lines: a TRC file has 5 header lines, then one row per frame")
+    for i, what in ((1, "header keys"), (2, "header values"), (3, "column names")):
+        _need_tabs(path, i, lines[i], what)
     keys = [k.strip() for k in lines[1].split("\t")]
     vals = [v.strip() for v in lines[2].split("\t")]
     head = {k: (vals[i] if i < len(vals) else "") for i, k in enumerate(keys) if k}
@@ -114,6 +182,7 @@ def read_trc(path) -> MarkerData:
         while len(r) > ncol and not r[-1].strip():
             r.pop()                                              # trailing empty columns
         if len(r) != ncol:
+            _need_tabs(path, ln - 1, line, "frame's fields")
             raise C3DError(f"{path}:{ln}: {len(r)} fields, the header has {ncol} (Frame#, Time and 3 per marker; "
                            "a truncated row?)")
         rows.append(r)
@@ -122,11 +191,11 @@ def read_trc(path) -> MarkerData:
         raise C3DError(f"{path}: no frames")
     cells = np.array(rows, dtype=str)
     cells = np.char.strip(cells)
-    try:
-        frames = cells[:, 0].astype(float).astype(int)
-    except ValueError:
-        k = next(i for i, v in enumerate(cells[:, 0]) if not _is_number(v))
-        raise C3DError(f"{path}:{lnos[k]}: column 1 (Frame#) = {cells[k, 0]!r} is not a frame number") from None
+    frames = np.array([_frame_number(v) for v in cells[:, 0]], dtype=float)
+    if not np.isfinite(frames).all():
+        k = int(np.flatnonzero(~np.isfinite(frames))[0])
+        raise C3DError(f"{path}:{lnos[k]}: column 1 (Frame#) = {cells[k, 0]!r} is not a frame number")
+    frames = frames.astype(np.int64)
     jump = np.flatnonzero(np.diff(frames) != 1)
     if jump.size:
         k = int(jump[0]) + 1
@@ -144,19 +213,13 @@ def read_trc(path) -> MarkerData:
         raise C3DError(f"{path}: a cell is not a number")              # (not reached: a cell above fails)
     times, data = vals[:, 0], vals[:, 1:]
     frames = frames.tolist()
-    t = np.asarray(times)
-    if np.isfinite(t).all() and t.size > 1:
-        dt = np.diff(t)
-        bad = np.flatnonzero(np.abs(dt - 1.0 / rate) > 0.01 / rate + 5e-6)
-        if bad.size:
-            k = int(bad[0])
-            raise C3DError(f"{path}: Time steps from {t[k]:g} s to {t[k + 1]:g} s between frames {frames[k]} and "
-                           f"{frames[k + 1]}; DataRate = {rate:g} Hz says {1 / rate:g} s")
+    _check_time(path, cells[:, 1], np.asarray(times), frames, lnos, rate, head["DataRate"], notes)
     if "NumFrames" in head and head["NumFrames"] != str(len(data)):
         notes.append(f"{path}: NumFrames = {head['NumFrames']} in the header, {len(data)} rows: used the rows")
     arr = np.asarray(data) * TRC_UNITS[unit]
     pts = {lab: arr[:, 3 * j:3 * j + 3] for j, lab in enumerate(labels)}
-    return MarkerData(pts, rate, str(path), notes=notes, meta={"units": unit, "first_frame": frames[0]})
+    return MarkerData(pts, rate, str(path), notes=notes,
+                      meta={"units": unit, "first_frame": frames[0], "first_time": float(times[0])})
 
 
 def write_trc(path, points: dict, rate: float, units: str = "mm", first_frame: int = 1) -> Path:
@@ -193,7 +256,10 @@ class ForcePlateData:
     notes: list = field(default_factory=list)   # what the reader noticed and how it was read
 
 
-_GRF = re.compile(r"^(?:(\d+)_)?ground_force_([vp])([xyz])$")
+# OpenSim's ExternalForce reads a force as <identifier>x/y/z: "ground_force_v" and "ground_force_p" with any
+# plate or foot tag before or inside them, as exporters write them: 1_ground_force_vx (OpenSim's example
+# data), r_/l_/R_/L_ground_force_vx, ground_force_r_vx / ground_force_1_vx (OpenSim 4's C3D export)
+_GRF = re.compile(r"^(?:(\w+?)_)?ground_force_(?:(\w+?)_)?([vp])([xyz])$", re.IGNORECASE)
 
 
 def combine_plates(t, plates: list, path: str, vertical: int, min_force: float = 20.0) -> ForcePlateData:
@@ -202,12 +268,16 @@ def combine_plates(t, plates: list, path: str, vertical: int, min_force: float =
     force = sum(f for f, _ in plates)
     num = np.zeros_like(force)
     den = np.zeros(force.shape[0])
+    unknown = np.zeros(force.shape[0], bool)
     for f, p in plates:
         w = np.where(np.abs(f[:, vertical]) >= min_force, f[:, vertical], 0.0)
+        # a loaded plate without its CoP, or a plate without its force, leaves the combined CoP unknown
+        # (not pulled to the origin by nan_to_num, nor placed on the other plates alone)
+        unknown |= ((w != 0) & ~np.isfinite(p).all(axis=1)) | ~np.isfinite(f[:, vertical])
         num += np.nan_to_num(p) * w[:, None]
         den += w
     with np.errstate(invalid="ignore", divide="ignore"):
-        cop = np.where(np.abs(den)[:, None] >= min_force, num / den[:, None], np.nan)
+        cop = np.where((np.abs(den)[:, None] >= min_force) & ~unknown[:, None], num / den[:, None], np.nan)
     return ForcePlateData(np.asarray(t, float), force, cop, str(path), vertical)
 
 
@@ -220,24 +290,35 @@ def read_grf(path, vertical: int | None = None) -> ForcePlateData:
         end = next(i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader")
     except StopIteration:
         raise C3DError(f"{path}: no 'endheader' line: not an OpenSim .mot/.sto file") from None
-    if end + 1 >= len(lines):
+    hi = next((i for i in range(end + 1, len(lines)) if lines[i].strip()), None)   # the column line
+    if hi is None:
         raise C3DError(f"{path}: nothing after 'endheader'")
-    cols = lines[end + 1].split()
-    hl = end + 2
-    if "time" not in cols:
+    cols = lines[hi].split()
+    hl = hi + 1
+    low = [c.lower() for c in cols]
+    dup = next((j for j, c in enumerate(low) if c in low[:j]), None)
+    if dup is not None:                   # two plates under one name would be one plate, the other lost
+        raise C3DError(f"{path}:{hl}: column {cols[dup]} appears twice (columns {low.index(low[dup]) + 1} and "
+                       f"{dup + 1}): each plate's columns need their own names (1_ground_force_vx, ...)")
+    if "time" not in low:
         raise C3DError(f"{path}:{hl}: no 'time' column (columns: {', '.join(cols[:8])} ...)")
     plates = {}
     for j, c in enumerate(cols):
         m = _GRF.match(c)
         if m:
-            plates.setdefault(m.group(1) or "", {})[m.group(2) + m.group(3)] = j
+            name = f"{m.group(1) + '_' if m.group(1) else ''}ground_force_{m.group(2) + '_' if m.group(2) else ''}"
+            plates.setdefault(name, {})[(m.group(3) + m.group(4)).lower()] = j
     need = [a + b for a in "vp" for b in "xyz"]
-    plates = {k: v for k, v in plates.items() if all(n in v for n in need)}
+    for name, v in plates.items():        # a plate left out would move the combined CoP: refused, not dropped
+        if not all(n in v for n in need):
+            raise C3DError(f"{path}:{hl}: plate {name}*: has {', '.join(name + n for n in need if n in v)} but not "
+                           f"{', '.join(name + n for n in need if n not in v)}: each plate needs its force (v) and "
+                           "centre of pressure (p); fix or remove this .mot to use the markers alone")
     if not plates:
-        raise C3DError(f"{path}:{hl}: no complete plate: need [<k>_]ground_force_vx/vy/vz and "
-                       "[<k>_]ground_force_px/py/pz columns")
+        raise C3DError(f"{path}:{hl}: no complete plate: need ground_force_vx/vy/vz and ground_force_px/py/pz "
+                       "columns (any plate tag before or inside the name: 1_, r_, ground_force_l_ ...)")
     rows, lnos = [], []
-    for ln, line in enumerate(lines[end + 2:], start=end + 3):
+    for ln, line in enumerate(lines[hi + 1:], start=hi + 2):
         if not line.strip():
             continue
         r = line.split()
@@ -256,9 +337,12 @@ def read_grf(path, vertical: int | None = None) -> ForcePlateData:
             for j, v in enumerate(r):
                 _number(path, ln, j + 1, cols[j], v, "a number")
         raise C3DError(f"{path}: a cell is not a number")  # (not reached)
-    t = a[:, cols.index("time")]
-    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
-        raise C3DError(f"{path}: the time column must increase")
+    t = a[:, low.index("time")]
+    bad = np.flatnonzero(~(np.isfinite(t[1:]) & (np.diff(t) > 0)))
+    if not np.isfinite(t[0]) or bad.size:
+        k = 0 if not np.isfinite(t[0]) else int(bad[0]) + 1
+        raise C3DError(f"{path}:{lnos[k]}: time = {rows[k][low.index('time')]}"
+                       + (f" after {rows[k - 1][low.index('time')]}" if k else "") + ": the time column must increase")
     fp = [(a[:, [v["vx"], v["vy"], v["vz"]]], a[:, [v["px"], v["py"], v["pz"]]]) for v in plates.values()]
     if vertical is None:
         vertical = int(np.argmax(np.abs(sum(f for f, _ in fp)).mean(axis=0)))

@@ -427,16 +427,12 @@ def test_finding_4_the_force_sign_of_a_conformant_plate(tmp_path, single):
     np.testing.assert_allclose(fp.force, truth, atol=1.0)                          # the reaction: +weight up
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: a TRC Time column rounded to milliseconds (or 4 decimals) at "
-                                       "120/240 Hz is refused: the step check allows 1 % of a frame, no rounding")
 @pytest.mark.parametrize("rate, tfmt", [(120.0, "%.3f"), (240.0, "%.3f"), (240.0, "%.4f")])
 def test_finding_5_trc_time_rounded_to_its_decimals(tmp_path, single, rate, tfmt):
     t, q = _trc(tmp_path / "P1_01.trc", single, rate, tfmt=tfmt)
     assert _angle_err_deg(_read(tmp_path / "P1_01.trc"), t, q, rate) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="finding 6: a space-separated TRC is refused with 'header key DataRate is "
-                                       "missing (keys: DataRate CameraRate ...)': the message contradicts itself")
 def test_finding_6_a_space_separated_trc_says_tabs(tmp_path, single):
     t, q = _trc(tmp_path / "P1_01.trc", single, 100.0, sep=" ")
     try:                                                  # read right, or refused saying what is wrong
@@ -588,10 +584,8 @@ def _y_up(v):
 
 @pytest.mark.parametrize("names", [
     ("", "1_"),
-    pytest.param(("r_", "l_"), marks=pytest.mark.xfail(strict=True, reason=(
-        "finding 13: GRF columns r_/l_ground_force_* (OpenSim's examples) are 'no complete plate': the trial is "
-        "refused"))),
-    pytest.param(("R_", "L_"), marks=pytest.mark.xfail(strict=True, reason="finding 13")),
+    ("r_", "l_"),                    # finding 13: OpenSim's examples
+    ("R_", "L_"),
 ])
 def test_finding_13_grf_mot_plate_prefixes(tmp_path, single, names):
     t, q = _trc(tmp_path / "P1_01.trc", single, 100.0)
@@ -601,9 +595,6 @@ def test_finding_13_grf_mot_plate_prefixes(tmp_path, single, names):
     assert np.nanmax(np.abs(md.forces.cop[:, 0] - P[:, 0])) < 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="finding 14: a TRC whose Time starts at 0.2 s (a trimmed trial) and its .mot "
-                                       "on the same clock: the trial is put at t = 0, the plate not; the CoP-vs-ZMP "
-                                       "RMSE 134 mm instead of 3 mm, silently (at 2.5 s: the check is dropped)")
 def test_finding_14_a_trc_and_its_mot_that_do_not_start_at_zero(tmp_path, single):
     rate, first = 100.0, 21
     lab = tmp_path / "lab"
@@ -641,8 +632,6 @@ def test_finding_15_a_plate_without_its_analog_channels(tmp_path, single):
         assert md.forces is None and _angle_err_deg(sagittal_trial(md, PIG), t, q, 100.0) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="finding 16: a trial's C3D and its TRC export side by side (P1_01.c3d, "
-                                       "P1_01.trc: the OpenSim workflow) are both used: that trial counts twice")
 def test_finding_16_a_c3d_and_its_trc_export_are_one_trial(tmp_path):
     lab = tmp_path / "lab"
     lab.mkdir()
