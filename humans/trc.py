@@ -96,7 +96,7 @@ def _check_time(path, cells, t, frames, lnos, rate: float, rate_text: str, notes
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         k = int(bad[0])
-        raise C3DError(f"{path}:{lnos[k]}: column 2 (Time) = {cells[k]!r}: every frame needs its time in s")
+        raise C3DError(f"{path}:{lnos[k]}: column 2 (Time) = {str(cells[k])!r}: every frame needs its time in s")
     if t.size < 2:
         return
     h = np.array([_half_unit(v) for v in cells])
@@ -115,14 +115,15 @@ def _check_time(path, cells, t, frames, lnos, rate: float, rate_text: str, notes
     if fail.size:
         j = int(fail[0])
         step = t[j] - t[j - 1]
-        if abs(step - 1.0 / rate) > h[j] + h[j - 1] + dstep + 2e-6 + 2.4e-7 * abs(t[j]):
+        if abs(step - 1.0 / rate) > max(0.5 / rate, h[j] + h[j - 1] + dstep + 2e-6 + 2.4e-7 * abs(t[j])):
             raise C3DError(f"{path}:{lnos[j]}: Time steps from {t[j - 1]:g} s to {t[j]:g} s between frames "
                            f"{frames[j - 1]} and {frames[j]}; DataRate = {rate:g} Hz says {1 / rate:g} s (a skipped "
                            "or repeated frame?)")
         implied = (t.size - 1) / (t[-1] - t[0]) if t[-1] != t[0] else float("nan")
-        raise C3DError(f"{path}:{lnos[j]}: Time = {t[j]:g} s at frame {frames[j]}, {j} frames after Time "
+        raise C3DError(f"{path}:{lnos[j]}: Time = {t[j]:g} s at frame {frames[j]}, {j} frame(s) after Time "
                        f"{t[0]:g} s: DataRate = {rate:g} Hz says {t[0] + j / rate:g} s (beyond the rounding of the "
-                       f"written digits); the Time column runs at {implied:.6g} Hz: fix DataRate or Time")
+                       f"written digits); over the file the Time column runs at {implied:.6g} Hz: fix DataRate or "
+                       "Time")
     typ = float(np.median(h))
     if 2 * typ >= 0.5 / rate:
         notes.append(f"{path}: Time is written rounded to {2 * typ:g} s, too coarse at {rate:g} Hz to show a skipped "
@@ -194,7 +195,7 @@ def read_trc(path) -> MarkerData:
     frames = np.array([_frame_number(v) for v in cells[:, 0]], dtype=float)
     if not np.isfinite(frames).all():
         k = int(np.flatnonzero(~np.isfinite(frames))[0])
-        raise C3DError(f"{path}:{lnos[k]}: column 1 (Frame#) = {cells[k, 0]!r} is not a frame number")
+        raise C3DError(f"{path}:{lnos[k]}: column 1 (Frame#) = {str(cells[k, 0])!r} is not a frame number")
     frames = frames.astype(np.int64)
     jump = np.flatnonzero(np.diff(frames) != 1)
     if jump.size:
