@@ -348,6 +348,14 @@ def read_grf(path, vertical: int | None = None) -> ForcePlateData:
     if vertical is None:
         vertical = int(np.argmax(np.abs(sum(f for f, _ in fp)).mean(axis=0)))
     out = combine_plates(t, fp, str(path), vertical)
+    cop = out.cop[np.isfinite(out.cop).all(axis=1)][:, [c for c in range(3) if c != vertical]]
+    if len(cop):                # OpenSim's ground_force_p* are in metres; a CoP in mm would be 1000x off
+        lo, hi = np.percentile(cop, [1, 99], axis=0)
+        far = float(np.max(np.abs(np.median(cop, axis=0))))
+        if np.max(hi - lo) > 5.0 or far > 50.0:          # said, not refused: the plates are only a check
+            out.notes.append(f"{path}: the centre of pressure spans {np.max(hi - lo):.4g} m and lies {far:.4g} m "
+                             "from the lab origin: ground_force_p* are read in metres (OpenSim's unit); millimetres? "
+                             "the force-plate check is then meaningless")
     # the header's counts, as TRC's NumFrames: a disagreement is noted (the rows and columns are used)
     head = dict(ln.split("=", 1) for ln in (x.strip() for x in lines[:end]) if "=" in ln)
     for key, have, what in (("nRows", len(rows), "rows"), ("nColumns", len(cols), "columns")):

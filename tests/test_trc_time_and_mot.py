@@ -21,7 +21,7 @@ PIG = load_marker_table("plugin_gait")
 
 
 def _trc(path, times, rate_text="100.00", n_markers=2, sep="\t", frames=None, row_sep=None):
-    """A small TRC: ``times`` as written (strings), markers at (k, 2k, 3k) mm."""
+    """A small TRC: ``times`` as written (strings), markers at (k + 1, 2k, 3k) mm in row k."""
     k = len(times)
     frames = frames or [str(i + 1) for i in range(k)]
     labels = [f"M{j}" for j in range(n_markers)]
@@ -32,7 +32,7 @@ def _trc(path, times, rate_text="100.00", n_markers=2, sep="\t", frames=None, ro
              sep.join(["Frame#", "Time"] + [x for lab in labels for x in (lab, "", "")]),
              sep.join(["", ""] + [f"{a}{j + 1}" for j in range(n_markers) for a in "XYZ"]), ""]
     for i in range(k):
-        lines.append(rs.join([frames[i], times[i]] + [f"{v:.3f}" for _ in labels for v in (i, 2 * i, 3 * i)]))
+        lines.append(rs.join([frames[i], times[i]] + [f"{v:.3f}" for _ in labels for v in (i + 1, 2 * i, 3 * i)]))
     Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)
 
@@ -147,6 +147,17 @@ def test_a_loaded_plate_without_its_cop_leaves_the_cop_unknown(tmp_path):
             [0.01, 0, 300, 0, float("nan"), 0, 0, 0, 100, 0, 0.3, 0, 0]]
     g = read_grf(_mot(tmp_path / "g.mot", _two_plates("ground_force_", "1_ground_force_"), rows))
     assert g.cop[0, 0] == pytest.approx(0.15) and np.isnan(g.cop[1]).all()
+
+
+def test_a_mot_with_its_cop_in_millimetres_is_said(tmp_path):
+    # the CoP walks 100..300 mm during the rise, written in mm: read as metres its 1..99 % spread is
+    # (298 - 102) = 196 m (np.percentile interpolates: 100 + 2 * 1 = 102, 100 + 2 * 99 = 298)
+    rows = [[i / 100, 0, 700, 0, 100 + 2 * i, 0, 50] for i in range(101)]
+    g = read_grf(_mot(tmp_path / "g.mot", _two_plates("ground_force_", "X")[:7], rows))
+    assert any("spans 196 m" in n and "millimetres?" in n for n in g.notes), g.notes
+    rows = [[i / 100, 0, 700, 0, (100 + 2 * i) / 1000, 0, 0.05] for i in range(101)]
+    g = read_grf(_mot(tmp_path / "m.mot", _two_plates("ground_force_", "X")[:7], rows))
+    assert g.notes == [] and g.cop[-1, 0] == 0.3
 
 
 # --- finding 14: the .mot on the TRC's clock --------------------------------------------------------------
