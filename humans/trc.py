@@ -74,7 +74,7 @@ def _frame_number(v: str) -> float:
         x = float(v)
     except ValueError:
         return np.nan
-    return x if np.isfinite(x) and x == round(x) else np.nan
+    return x if np.isfinite(x) and x == round(x) and abs(x) < 2.0 ** 53 else np.nan
 
 
 def _half_unit(v: str) -> float:
@@ -350,10 +350,10 @@ def read_grf(path, vertical: int | None = None) -> ForcePlateData:
     out = combine_plates(t, fp, str(path), vertical)
     cop = out.cop[np.isfinite(out.cop).all(axis=1)][:, [c for c in range(3) if c != vertical]]
     if len(cop):                # OpenSim's ground_force_p* are in metres; a CoP in mm would be 1000x off
-        lo, hi = np.percentile(cop, [1, 99], axis=0)
+        spread = float(np.max(np.subtract(*np.percentile(cop, [99, 1], axis=0))))
         far = float(np.max(np.abs(np.median(cop, axis=0))))
-        if np.max(hi - lo) > 5.0 or far > 50.0:          # said, not refused: the plates are only a check
-            out.notes.append(f"{path}: the centre of pressure spans {np.max(hi - lo):.4g} m and lies {far:.4g} m "
+        if spread > 5.0 or far > 50.0:                    # said, not refused: the plates are only a check
+            out.notes.append(f"{path}: the centre of pressure spans {spread:.4g} m and lies {far:.4g} m "
                              "from the lab origin: ground_force_p* are read in metres (OpenSim's unit); millimetres? "
                              "the force-plate check is then meaningless")
     # the header's counts, as TRC's NumFrames: a disagreement is noted (the rows and columns are used)
