@@ -29,7 +29,7 @@ class MarkerData:
 
     @property
     def n_frames(self) -> int:
-        return next(iter(self.points.values())).shape[0]
+        return next(iter(self.points.values()), np.zeros((0, 3))).shape[0]
 
 
 def _add_fp_parameter(c, name, value, integer=False) -> None:
@@ -44,8 +44,9 @@ def _add_fp_parameter(c, name, value, integer=False) -> None:
 def _write_force_plate(c, force, cop, k: int, rate: float, size=(0.6, 0.4)) -> None:
     """One type-2 plate (C3D: Fx, Fy, Fz, Mx, My, Mz in the plate's axes, z up) lying flat in the lab, its
     surface at the lowest CoP, centred under the median CoP; channels at the point rate.  ``force`` (K, 3)
-    [N] is the reaction on the person, ``cop`` (K, 3) [m] in the lab: the moments about the plate centre
-    are those of that force at the CoP (the plate's corners tell a reader its axes: ezc3d's convention)."""
+    [N] is the reaction on the person, ``cop`` (K, 3) [m] in the lab; the channels are, as the C3D spec has
+    them, the force ON the plate (minus the reaction) and its moments about the plate centre (the
+    plate's corners tell a reader its axes: ezc3d's convention)."""
     force = np.asarray(force, float)
     cop = np.nan_to_num(np.asarray(cop, float)) * 1000.0
     v = int(np.argmax(np.abs(force).mean(axis=0)))                  # the lab's vertical
@@ -57,9 +58,10 @@ def _write_force_plate(c, force, cop, k: int, rate: float, size=(0.6, 0.4)) -> N
     rot = np.column_stack([x_l, y_l, z_l])                         # plate -> lab
     centre = np.median(cop, axis=0)
     centre[v] = cop[:, v].min() if z_l[v] > 0 else cop[:, v].max()
-    moment = np.cross(cop - centre, force)                          # N mm about the plate centre (free moment 0)
+    on_plate = -force
+    moment = np.cross(cop - centre, on_plate)                       # N mm about the plate centre (free moment 0)
     a = np.zeros((1, 6, k))
-    a[0, :3, :] = (force @ rot).T                                   # lab -> plate axes
+    a[0, :3, :] = (on_plate @ rot).T                                # lab -> plate axes
     a[0, 3:, :] = (moment @ rot).T
     c["parameters"]["ANALOG"]["RATE"]["value"] = [float(rate)]
     c["parameters"]["ANALOG"]["LABELS"]["value"] = ("Fx1", "Fy1", "Fz1", "Mx1", "My1", "Mz1")
@@ -121,7 +123,7 @@ def _check_complete(path: Path) -> None:
         raise C3DError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if len(raw) < 512 or raw[1] != 0x50:
         raise C3DError(f"{path}: not a readable C3D file (no C3D header)")
-    w = np.frombuffer(raw[:20], dtype="<i2")
+    w = np.frombuffer(raw[:20], dtype="<u2")          # counts and frame numbers: unsigned words (> 32767 frames)
     n_points, n_analog, first, last = int(w[1]), int(w[2]), int(w[3]), int(w[4])
     scale = float(np.frombuffer(raw[12:16], dtype="<f4")[0])
     data_start = int(np.frombuffer(raw[16:18], dtype="<u2")[0])
@@ -142,6 +144,7 @@ def _check_complete(path: Path) -> None:
 def read_markers(path) -> MarkerData:
     """Read every labelled marker of a C3D file into metres; refuse unknown units and truncated files."""
     import ezc3d
+    from .markers import strip_label_prefixes
     path = Path(path)
     if path.is_dir():
         raise C3DError(f"{path}: is a folder, not a C3D file")
@@ -156,17 +159,9 @@ def read_markers(path) -> MarkerData:
         c = ezc3d.c3d(str(path))
     except Exception as exc:                     # ezc3d raises plain RuntimeError/IOError on bad files
         raise C3DError(f"{path}: not a readable C3D file ({exc})") from None
-    forces = None
-    if _plates_used(c):
-        plates = _plain_type2(c)
-        if plates is None:                        # anything but the plain case: ezc3d's own conventions
-            try:
-                plates = _ezc3d_plates(ezc3d.c3d(str(path), extract_forceplat_data=True))
-            except Exception as exc:
-                raise C3DError(f"{path}: its FORCE_PLATFORM parameters cannot be used ({exc})") from None
-        forces = _forces(c, plates, str(path))
+    notes = []
     pts = c["data"]["points"]
-    labels = list(c["parameters"]["POINT"]["LABELS"]["value"])
+    labels = _strings(c, "POINT", "LABELS")
     units = c["parameters"]["POINT"].get("UNITS", {}).get("value", [""])
     unit = (units[0] if len(units) else "").strip().lower()
     if unit not in _UNITS:
@@ -174,13 +169,23 @@ def read_markers(path) -> MarkerData:
     rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
     if not (np.isfinite(rate) and rate > 0):
         raise C3DError(f"{path}: POINT:RATE = {rate:g} Hz: not a positive number")
+    if pts.shape[1] == 0 or not labels:
+        raise C3DError(f"{path}: no 3D points (POINT:USED = {pts.shape[1]}): an analog-only file? This tool reads "
+                       "marker trajectories")
+    if len(labels) < pts.shape[1]:
+        raise C3DError(f"{path}: {pts.shape[1]} 3D points but {len(labels)} POINT:LABELS")
     if pts.shape[2] == 0:
         raise C3DError(f"{path}: no frames")
+    uses = _param(c, "SUBJECTS", "USES_PREFIXES")
+    prefixes = _strings(c, "SUBJECTS", "LABEL_PREFIXES") if uses is not None and uses.size and _true(uses) else None
+    labels = strip_label_prefixes(labels, path, C3DError, prefixes, notes)
+    forces = _read_plates(c, path, unit, notes)
     resid = c["data"]["meta_points"]["residuals"]
     out = {}
-    for j, lab in enumerate(labels):
+    for j, lab in enumerate(labels[:pts.shape[1]]):
         xyz = pts[:3, j, :].T * _UNITS[unit]
-        bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0)
+        # missing: NaN (ezc3d: residual < 0), a negative residual, or exactly 0, 0, 0 (older exporters' gap)
+        bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0) | np.all(xyz == 0.0, axis=1)
         xyz[bad] = np.nan
         out[lab] = xyz
     desc = ""
@@ -188,7 +193,26 @@ def read_markers(path) -> MarkerData:
         desc = " ".join(c["parameters"]["SUBJECTS"]["DESCRIPTION"]["value"])
     except (KeyError, TypeError):
         pass
-    return MarkerData(out, rate, str(path), desc, meta={"units": unit, **_subject_meta(c)}, forces=forces)
+    return MarkerData(out, rate, str(path), desc, notes=notes, meta={"units": unit, **_subject_meta(c, path, notes)},
+                      forces=forces)
+
+
+def _true(v) -> bool:
+    try:
+        return bool(float(np.asarray(v).ravel()[0]))
+    except (TypeError, ValueError):
+        return False
+
+
+def _strings(c, group, name) -> list:
+    """A parameter's strings, stripped, continued in NAME2, NAME3 ... as C3D does past 255 entries."""
+    out = []
+    for k in ("", "2", "3", "4", "5", "6", "7", "8", "9"):
+        v = _param(c, group, name + k)
+        if v is None:
+            break
+        out += [str(x).strip() for x in np.asarray(v).ravel()]
+    return out
 
 
 def _plates_used(c) -> int:
@@ -205,51 +229,196 @@ def _param(c, group, name, default=None):
         return default
 
 
-def _plain_type2(c):
-    """The plates of a file whose plates are all type 2 with the transducer at the surface centre (ORIGIN
-    0) and unscaled analog channels (what :func:`write_markers` writes): [(force (K,3) [N], cop (K,3) [m])]
-    in the lab frame, computed here in a vectorised way; None for anything else (ezc3d then reads it,
-    its computation is some 40 ms a file).  The plate's axes come from its corners as ezc3d takes them:
-    x along corner 1 - corner 2, y along corner 1 - corner 4, z = x * y."""
-    n = int(_plates_used(c))
-    types = _param(c, "FORCE_PLATFORM", "TYPE")
-    origin, corners, chan = (_param(c, "FORCE_PLATFORM", k) for k in ("ORIGIN", "CORNERS", "CHANNEL"))
-    scale, offset = _param(c, "ANALOG", "SCALE", np.ones(1)), _param(c, "ANALOG", "OFFSET", np.zeros(1))
-    gen = _param(c, "ANALOG", "GEN_SCALE", np.ones(1))
-    try:
-        ok = (types is not None and np.all(types.ravel()[:n] == 2) and origin is not None and
-              np.all(np.asarray(origin, float) == 0) and np.all(np.asarray(scale, float) == 1) and
-              np.all(np.asarray(offset, float) == 0) and np.all(np.asarray(gen, float) == 1))
-    except (TypeError, ValueError):
-        return None
-    if not ok or corners is None or chan is None:
-        return None
-    a = np.asarray(c["data"]["analogs"], float)[0]
-    corners = np.asarray(corners, float).reshape(3, 4, -1, order="F") if corners.ndim < 3 else np.asarray(corners, float)
-    chan = np.asarray(chan, int).reshape(6, -1, order="F") if chan.ndim < 2 else np.asarray(chan, int)
-    out = []
-    for i in range(n):
-        cr = corners[:, :, i]
-        x = cr[:, 0] - cr[:, 1]
-        y = cr[:, 0] - cr[:, 3]
-        x, y = x / np.linalg.norm(x), y / np.linalg.norm(y)
-        rot = np.column_stack([x, y, np.cross(x, y)])             # plate -> lab
-        ch = a[chan[:, i] - 1]                                      # (6, K): Fx Fy Fz Mx My Mz, plate axes
-        f, m = ch[:3].T, ch[3:].T
-        with np.errstate(invalid="ignore", divide="ignore"):
-            local = np.column_stack([-m[:, 1] / f[:, 2], m[:, 0] / f[:, 2], np.zeros(len(f))])
-        cop = (cr.mean(axis=1) + local @ rot.T) * 1e-3
-        out.append((f @ rot.T, cop))
+def _per_channel(c, name, n: int, default: float) -> np.ndarray:
+    """ANALOG:<name> (continued in <name>2 ...) for each of the ``n`` channels; ``default`` where it is short."""
+    vals = []
+    for k in ("", "2", "3", "4", "5", "6", "7", "8", "9"):
+        v = _param(c, "ANALOG", name + k)
+        if v is None:
+            break
+        try:
+            vals += [float(x) for x in np.asarray(v).ravel()]
+        except (TypeError, ValueError):
+            break
+    out = np.full(n, float(default))
+    m = min(n, len(vals))
+    out[:m] = vals[:m]
     return out
 
 
-def _ezc3d_plates(c) -> list:
-    scale = {"mm": 1e-3, "m": 1.0}
+def _analog_offsets(c, n: int):
+    """(the offsets ezc3d subtracts, the C3D spec's) per channel, and SCALE * GEN_SCALE.
+
+    The C3D spec (c3d.org, ANALOG:OFFSET and ANALOG:FORMAT): physical = (stored - OFFSET) * SCALE * GEN_SCALE,
+    OFFSET a signed integer, read as unsigned (0..65535) when ANALOG:FORMAT is UNSIGNED.  ezc3d 1.7.2
+    subtracts |OFFSET| (src/AnalogsInfo.cpp: ``offset = abs(offset)``): wrong for a negative offset."""
+    off = _per_channel(c, "OFFSET", n, 0.0)
+    fmt = _strings(c, "ANALOG", "FORMAT")
+    unsigned = bool(fmt) and fmt[0].upper() == "UNSIGNED"
+    gen = _param(c, "ANALOG", "GEN_SCALE")
+    try:
+        g = float(np.asarray(gen).ravel()[0]) if gen is not None else 1.0
+    except (TypeError, ValueError, IndexError):
+        g = 1.0
+    return np.abs(off), (np.mod(off, 65536.0) if unsigned else off), _per_channel(c, "SCALE", n, 1.0) * g, unsigned
+
+
+def _analog(c) -> np.ndarray:
+    """(C, S) physical analog samples by the C3D spec (see :func:`_analog_offsets`), from ezc3d's, which
+    subtract |OFFSET|: the difference (|OFFSET| - OFFSET) * SCALE * GEN_SCALE added back; with ANALOG:FORMAT
+    UNSIGNED in an integer file, a stored word ezc3d read as negative is 65536 higher."""
+    v = np.asarray(c["data"]["analogs"], float)[0]
+    n = v.shape[0]
+    if n == 0:
+        return v
+    ez, spec, sg, unsigned = _analog_offsets(c, n)
+    out = v + ((ez - spec) * sg)[:, None]
+    if unsigned and float(_param(c, "POINT", "SCALE", np.ones(1)).ravel()[0]) > 0:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            raw = np.round(v / sg[:, None]) + ez[:, None]              # ezc3d: v = (raw - |OFFSET|) * SCALE
+        out = np.where((raw < 0) & (sg != 0)[:, None], out + 65536.0 * sg[:, None], out)
+    return out
+
+
+_CHANNELS = {1: 6, 2: 6, 3: 8, 4: 6}                 # analog channels of each plate type (C3D spec)
+_OWN_TYPES = (2, 3, 4)                               # computed here; other types through ezc3d
+_MOMENT_UNITS = {"nmm": 1e-3, "ncm": 1e-2, "nm": 1.0}
+
+
+def _read_plates(c, path: Path, unit: str, notes: list):
+    """The file's force plates combined (``trc.combine_plates``): the ground reaction on the person [N] and
+    the centre of pressure [m] in the lab; None without plates.  A plate whose channels the file does not
+    hold (a markers-only export that kept FORCE_PLATFORM) leaves the plates out, said in ``notes``."""
+    n = _plates_used(c)
+    if n <= 0:
+        return None
+    a = _analog(c)
+    types, chan = _plate_channels(c, n, path)
+    for i in range(n):
+        need = _CHANNELS.get(int(types[i]))
+        if need is not None and chan.shape[0] < need:
+            raise C3DError(f"{path}: force plate {i + 1} (type {types[i]}) needs {need} FORCE_PLATFORM:CHANNEL "
+                           f"entries, the file gives {chan.shape[0]}")
+        used = chan[:need, i] if need else chan[:, i]
+        if np.any(used < 1) or np.any(used > a.shape[0]):
+            notes.append(f"{path}: force plate {i + 1}'s analog channels {used.tolist()} are not among the file's "
+                         f"{a.shape[0]} analog channels (a markers-only export?): the force plates are left out")
+            return None
+    poly = _param(c, "FORCE_PLATFORM", "FPCOPPOLY")
+    if all(int(t) in _OWN_TYPES for t in types[:n]) and not (poly is not None and np.any(np.asarray(poly, float) != 0)):
+        plates = _own_plates(c, unit, a, path)
+    else:                                 # type 1, a Kistler CoP polynomial, ...: ezc3d's conventions
+        _check_ezc3d_offsets(c, path, types[:n], chan, a.shape[0])
+        try:
+            import ezc3d
+            plates = _ezc3d_plates(ezc3d.c3d(str(path), extract_forceplat_data=True), unit)
+        except Exception as exc:
+            raise C3DError(f"{path}: its FORCE_PLATFORM parameters cannot be used ({exc})") from None
+    return _forces(c, plates, str(path))
+
+
+def _plate_channels(c, n: int, path):
+    """FORCE_PLATFORM:TYPE (n,) and CHANNEL (rows, n), 1-based analog channel numbers."""
+    try:
+        types = np.asarray(_param(c, "FORCE_PLATFORM", "TYPE"), int).ravel()
+        chan = np.asarray(_param(c, "FORCE_PLATFORM", "CHANNEL"), int)
+        chan = chan.reshape(chan.shape[0], -1, order="F") if chan.ndim == 2 else chan.reshape(-1, n, order="F")
+    except (TypeError, ValueError):
+        raise C3DError(f"{path}: FORCE_PLATFORM:USED = {n} but its TYPE / CHANNEL parameters are missing or not "
+                       "numbers") from None
+    if types.size < n or chan.shape[1] < n:
+        raise C3DError(f"{path}: FORCE_PLATFORM:USED = {n} but TYPE gives {types.size} and CHANNEL {chan.shape[1]} "
+                       "plate(s)")
+    return types, chan
+
+
+def _check_ezc3d_offsets(c, path, types, chan, n_analog) -> None:
+    ez, spec, _, _ = _analog_offsets(c, n_analog)
+    for i, t in enumerate(types):
+        for ch in chan[:_CHANNELS.get(int(t), chan.shape[0]), i]:
+            if 1 <= ch <= n_analog and ez[ch - 1] != spec[ch - 1]:
+                raise C3DError(f"{path}: force plate {i + 1} (type {t}) uses analog channel {ch} with ANALOG:OFFSET "
+                               f"{spec[ch - 1]:g}; ezc3d, which computes this plate type, would subtract "
+                               f"{ez[ch - 1]:g} (|OFFSET|, against the C3D spec): not read")
+
+
+def _geometry(c, n: int, path):
+    corners, origin = _param(c, "FORCE_PLATFORM", "CORNERS"), _param(c, "FORCE_PLATFORM", "ORIGIN")
+    try:
+        corners = np.asarray(corners, float).reshape(3, 4, -1, order="F")
+        origin = np.asarray(origin, float).reshape(3, -1, order="F")
+    except (TypeError, ValueError):
+        corners = origin = None
+    if corners is None or origin is None or corners.shape[2] < n or origin.shape[1] < n:
+        raise C3DError(f"{path}: FORCE_PLATFORM:CORNERS (3 x 4 per plate) and ORIGIN (3 per plate) must be given "
+                       f"for each of the {n} plates")
+    return corners, origin
+
+
+def _own_plates(c, unit: str, a: np.ndarray | None = None, path="") -> list:
+    """Plates of types 2 (Fx Fy Fz Mx My Mz), 4 (the same through FORCE_PLATFORM:CAL_MATRIX) and 3 (Kistler:
+    fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)) from the spec-scaled analog channels ``a``:
+    [(ground reaction (S, 3) [N], centre of pressure (S, 3) [m])] in the lab.  The C3D conventions, as ezc3d
+    takes them: the channels are the force ON the plate and the moments about the transducer, in the
+    plate's axes (x along corner 1 - corner 2, y along corner 1 - corner 4, z = x * y); ORIGIN is the vector
+    from the transducer to the surface centre in those axes (a positive z, which some software writes, is
+    negated); CORNERS, ORIGIN and the CoP in POINT:UNITS, the moments in N x POINT:UNITS unless the moment
+    channels' ANALOG:UNITS say Nmm or Nm."""
+    n = _plates_used(c)
+    types, chan = _plate_channels(c, n, path)
+    corners, origin = _geometry(c, n, path)
+    units = _strings(c, "ANALOG", "UNITS")
+    cal = _param(c, "FORCE_PLATFORM", "CAL_MATRIX")
+    to_m = _UNITS[unit]
+    a = _analog(c) if a is None else a
+    out = []
+    for i in range(n):
+        t = int(types[i])
+        ch = a[chan[:_CHANNELS[t], i] - 1]
+        o = origin[:, i].copy()
+        if o[2] > 0:
+            o = -o
+        if t == 3:
+            fz = ch[4:8]
+            f = np.vstack([ch[0] + ch[1], ch[2] + ch[3], fz.sum(axis=0)])
+            m = np.vstack([o[1] * (fz[0] + fz[1] - fz[2] - fz[3]), o[0] * (fz[1] + fz[2] - fz[0] - fz[3]),
+                           o[1] * (ch[1] - ch[0]) + o[0] * (ch[2] - ch[3])])
+            m = m + np.cross(f.T, [0.0, 0.0, o[2]]).T
+        else:
+            d = ch
+            if t == 4:
+                try:
+                    d = np.asarray(cal, float).reshape(6, 6, -1, order="F")[:, :, i] @ ch
+                except (TypeError, ValueError, IndexError):
+                    raise C3DError(f"{path}: force plate {i + 1} is type 4 but FORCE_PLATFORM:CAL_MATRIX is not a "
+                                   "6 x 6 matrix per plate") from None
+            else:
+                mu = [units[k - 1].lower().replace(".", "").replace("*", "").replace(" ", "")
+                      if k - 1 < len(units) else "" for k in chan[3:6, i]]
+                if mu[0] in _MOMENT_UNITS and len(set(mu)) == 1:
+                    d = np.vstack([d[:3], d[3:] * (_MOMENT_UNITS[mu[0]] / to_m)])
+            f = d[:3]
+            m = d[3:] + np.cross(f.T, o).T
+        cr = corners[:, :, i]
+        x, y = cr[:, 0] - cr[:, 1], cr[:, 0] - cr[:, 3]
+        z = np.cross(x, y)
+        y = np.cross(z, x)
+        rot = np.column_stack([v / np.linalg.norm(v) for v in (x, y, z)])         # plate -> lab
+        with np.errstate(invalid="ignore", divide="ignore"):
+            local = np.column_stack([-m[1] / f[2], m[0] / f[2], np.zeros(f.shape[1])])
+        cop = (cr.mean(axis=1) + local @ rot.T) * to_m
+        out.append((-(f.T @ rot.T), cop))               # the reaction on the person: minus the force on the plate
+    return out
+
+
+def _ezc3d_plates(c, unit: str = "mm") -> list:
+    """ezc3d's plates as [(ground reaction (S, 3) [N], centre of pressure (S, 3) [m])]: ezc3d gives the
+    force on the plate (the C3D convention), negated here; its CoP is in POINT:UNITS."""
     out = []
     for p in c["data"]["platform"]:
-        unit = str(p.get("unit_position", "mm")).strip().lower()
-        out.append((np.asarray(p["force"], float).T, np.asarray(p["center_of_pressure"], float).T
-                    * scale.get(unit, 1e-3)))
+        u = str(p.get("unit_position", unit)).strip().lower()
+        out.append((-np.asarray(p["force"], float).T, np.asarray(p["center_of_pressure"], float).T
+                    * _UNITS.get(u, _UNITS[unit])))
     return out
 
 
@@ -264,15 +433,20 @@ def _forces(c, plates: list, path: str):
     return combine_plates(t, plates, path, vertical)
 
 
-def _subject_meta(c) -> dict:
+def _subject_meta(c, path="", notes=None) -> dict:
     """Body mass [kg] and height [m] where the file has them (SUBJECTS:MASS/HEIGHT, Vicon PROCESSING:
-    Bodymass/Height in mm); raw values, checked by the reader against the subject table."""
+    Bodymass/Height in mm); raw values, checked by the reader against the subject table.  0 or less is
+    what Nexus writes for a value left unset: not a value (the next source is used), said in ``notes``."""
     out = {}
     for group, name, key in (("SUBJECTS", "MASS", "mass"), ("SUBJECTS", "HEIGHT", "height"),
                              ("PROCESSING", "Bodymass", "mass"), ("PROCESSING", "Height", "height")):
         try:
             v = float(np.asarray(c["parameters"][group][name]["value"]).ravel()[0])
         except (KeyError, IndexError, TypeError, ValueError):
+            continue
+        if not (v > 0):                                  # NaN, 0 or negative: unset
+            if notes is not None:
+                notes.append(f"{path}: {group}:{name} = {v:g}: unset, ignored")
             continue
         if np.isfinite(v) and key not in out:
             out[key] = v

@@ -40,7 +40,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["MARKERS", "MarkerTable", "load_marker_table", "MARKERS_TOML", "PRESETS", "LANDMARKS", "POINTS",
-           "FOOT_LANDMARKS", "MarkerTableError", "AXES"]
+           "FOOT_LANDMARKS", "MarkerTableError", "AXES", "strip_label_prefixes"]
 
 MARKERS_TOML = Path(__file__).resolve().parent / "markers.toml"
 PRESETS = {"paper": MARKERS_TOML, "plugin_gait": MARKERS_TOML.parent / "markers" / "plugin_gait.toml",
@@ -165,3 +165,35 @@ def load_marker_table(path=MARKERS_TOML) -> MarkerTable:
     return MarkerTable(dict(labels), lab["forward_axis"], lab["frame_rate_hz"], lab["max_gap_frames"], lab["cutoff_hz"],
                        data.get("source", ""), lab["vertical_axis"], points, require_all, str(path),
                        None if gap_s is None else float(gap_s))
+
+
+def strip_label_prefixes(labels, path, error, prefixes=None, notes=None) -> list:
+    """The file's marker labels without the subject prefix Vicon Nexus puts before them ("Subject1:LASI" ->
+    "LASI").  ``prefixes``: the file's own list (C3D ``SUBJECTS:LABEL_PREFIXES`` when ``USES_PREFIXES``);
+    without one, a single "<name>:" shared by every prefixed label (unlabelled trajectories such as "*0"
+    have none) is taken as the prefix.  Labels that two prefixes turn into one (two subjects in a file)
+    raise ``error`` naming the file; what was stripped is added to ``notes``."""
+    labels = list(labels)
+    given = sorted({p.strip() for p in (prefixes or []) if isinstance(p, str) and p.strip()}, key=len, reverse=True)
+    if not given:
+        heads = {lab.split(":", 1)[0] for lab in labels if ":" in lab}
+        if len(heads) != 1 or not next(iter(heads)):
+            return labels
+        given = [next(iter(heads)) + ":"]
+    out, used = [], set()
+    for lab in labels:
+        p = next((p for p in given if lab.startswith(p) and len(lab) > len(p)), "")
+        out.append(lab[len(p):])
+        if p:
+            used.add(p)
+    if not used:
+        return labels
+    seen = {}
+    for lab, new in zip(labels, out):
+        if new in seen and seen[new] != lab:          # the very same label twice: the reader's own check
+            raise error(f"{path}: the labels {seen[new]!r} and {lab!r} are both {new!r} without their subject prefixes "
+                        f"({', '.join(sorted(used))}): this tool reads one subject per file")
+        seen[new] = lab
+    if notes is not None:
+        notes.append(f"{path}: marker labels read without their subject prefix {', '.join(repr(p) for p in sorted(used))}")
+    return out

@@ -32,6 +32,7 @@ import numpy as np
 from hoap3.atomic import write_atomic
 from hoap3.userfiles import read_user_text
 from .c3d import C3DError, MarkerData
+from .markers import strip_label_prefixes
 
 __all__ = ["read_trc", "write_trc", "ForcePlateData", "read_grf", "write_grf", "TRC_UNITS"]
 
@@ -100,6 +101,7 @@ def read_trc(path) -> MarkerData:
                            "(names stand every third column)")
     if not labels:
         raise C3DError(f"{path}:4: no marker names")
+    labels = strip_label_prefixes(labels, f"{path}:4", C3DError, notes=notes)
     dup = next((lab for j, lab in enumerate(labels) if lab in labels[:j]), None)
     if dup is not None:
         raise C3DError(f"{path}:4: marker {dup} appears twice")

@@ -257,11 +257,11 @@ def test_force_plates_cop_against_the_pendulum_zmp(sts5, tmp_path):
 
 def test_c3d_force_plate_read_back_by_ezc3d_and_mot_plates_combined(tmp_path, single):
     """ezc3d (an independent implementation of the C3D type-2 plate) returns the CoP that was written, and
-    so does the reader's own vectorised path for such plain plates; a plate ezc3d must interpret (ORIGIN
-    not 0) is read through ezc3d; a .mot with two plates sharing the load gives the same CoP and the
-    summed force."""
+    so does the reader's own computation (humans.c3d._own_plates), also for a plate with ORIGIN not 0; the
+    force read is the reaction written (the file holds the force on the plate); a .mot with two plates
+    sharing the load gives the same CoP and the summed force."""
     import ezc3d
-    from humans.c3d import _ezc3d_plates, _plain_type2
+    from humans.c3d import _ezc3d_plates, _own_plates
     tr, pts = single
     force, cop = synthetic_forces(SUBJ, tr.t, tr.q)
     for up in ("z", "y"):
@@ -270,16 +270,18 @@ def test_c3d_force_plate_read_back_by_ezc3d_and_mot_plates_combined(tmp_path, si
         write_recording(tmp_path / f"fp_{up}.c3d", lab, 240.0, forces=(f, c))
         md = read_markers(tmp_path / f"fp_{up}.c3d")
         np.testing.assert_allclose(md.forces.cop, c, atol=1e-6)
-        np.testing.assert_allclose(np.abs(md.forces.force), np.abs(f), rtol=1e-5, atol=1e-3)
+        np.testing.assert_allclose(md.forces.force, f, rtol=1e-5, atol=1e-3)
         (ez_f, ez_c), = _ezc3d_plates(ezc3d.c3d(str(tmp_path / f"fp_{up}.c3d"), extract_forceplat_data=True))
         np.testing.assert_allclose(ez_c, c, atol=1e-6)
-        (my_f, my_c), = _plain_type2(ezc3d.c3d(str(tmp_path / f"fp_{up}.c3d")))
+        (my_f, my_c), = _own_plates(ezc3d.c3d(str(tmp_path / f"fp_{up}.c3d")), "mm")
         np.testing.assert_allclose(my_c, ez_c, atol=1e-9)
         np.testing.assert_allclose(my_f, ez_f, atol=1e-6)
     c3 = ezc3d.c3d(str(tmp_path / "fp_z.c3d"))
     c3["parameters"]["FORCE_PLATFORM"]["ORIGIN"]["value"] = np.array([[0.0], [0.0], [-40.0]])
     c3.write(str(tmp_path / "origin.c3d"))
-    assert _plain_type2(ezc3d.c3d(str(tmp_path / "origin.c3d"))) is None
+    (my_f, my_c), = _own_plates(ezc3d.c3d(str(tmp_path / "origin.c3d")), "mm")
+    (ez_f, ez_c), = _ezc3d_plates(ezc3d.c3d(str(tmp_path / "origin.c3d"), extract_forceplat_data=True))
+    np.testing.assert_allclose(my_c, ez_c, atol=1e-9)
     shifted = read_markers(tmp_path / "origin.c3d").forces.cop           # ezc3d: the 40 mm lever of F_x
     ok = np.abs(force[:, 2]) > 100
     np.testing.assert_allclose(shifted[ok, 0], cop[ok, 0] - 0.040 * force[ok, 0] / force[ok, 2], atol=1e-6)

@@ -378,8 +378,6 @@ def test_subject_tables_with_extra_columns_another_order_quotes_and_a_trailing_c
 
 
 # --- findings ----------------------------------------------------------------------------------------------
-@pytest.mark.xfail(strict=True, reason="finding 1: Vicon Nexus labels markers '<subject>:<label>' (Subject1:LASI); "
-                                       "no table label matches, every such file is refused")
 @pytest.mark.parametrize("suffix", [".c3d", ".trc"])
 def test_finding_1_vicon_subject_prefixed_labels_are_matched(tmp_path, single, suffix):
     t, q = _at(single, 100.0)
@@ -397,8 +395,6 @@ def test_finding_1_vicon_subject_prefixed_labels_are_matched(tmp_path, single, s
     assert _angle_err_deg(_read(f), t, q, 100.0) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: a gap written as 0,0,0 with residual 0 (older exporters) is "
-                                       "read as a marker at the lab origin and refused as a 'spike'")
 def test_finding_2_zero_coordinates_are_a_gap(tmp_path, single):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
@@ -409,17 +405,12 @@ def test_finding_2_zero_coordinates_are_a_gap(tmp_path, single):
     assert _angle_err_deg(_read(f), t, q, 100.0) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: a negative ANALOG:OFFSET is applied with the wrong sign "
-                                       "(ezc3d); Fz 40 N and the CoP 36 mm off, silently")
 def test_finding_3_a_negative_analog_offset(tmp_path, single):
     t, F, P = _plate_file(tmp_path / "P1_01.c3d", single, aoffset=[0, 0, -20, 0, 0, 0])
     err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
     assert covered == 1.0 and err < 1.0, err
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: ForcePlateData.force is documented as the ground reaction; a "
-                                       "C3D-conformant plate (force on the plate) reads with the opposite sign to "
-                                       "the project's own files (write_markers writes the reaction as channels)")
 def test_finding_4_the_force_sign_of_a_conformant_plate(tmp_path, single):
     t, F, P = _plate_file(tmp_path / "P1_01.c3d", single)
     fp = read_markers(tmp_path / "P1_01.c3d").forces
@@ -445,8 +436,6 @@ def test_finding_6_a_space_separated_trc_says_tabs(tmp_path, single):
         assert "tab" in str(exc).lower() and "P1_01.trc" in str(exc), str(exc)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: a C3D without 3D points (an analog-only trial) raises "
-                                       "StopIteration from MarkerData.n_frames: a traceback, exit 1 at the CLI")
 def test_finding_7_an_analog_only_c3d_is_a_named_error(tmp_path):
     f = _write_c3d(tmp_path / "P1_fp.c3d", [], np.zeros((0, 200, 3)), 100.0,
                    analog=np.random.default_rng(0).normal(size=(2, 200)))
@@ -454,8 +443,6 @@ def test_finding_7_an_analog_only_c3d_is_a_named_error(tmp_path):
         sagittal_trial(read_markers(f), PIG)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 8: over 32767 frames (40 s at 1000 Hz) the header's frame words are "
-                                       "read as signed int16: the truncation check is skipped, half a file reads")
 def test_finding_8_a_truncated_long_c3d_is_refused(tmp_path):
     k = 40000
     rng = np.random.default_rng(0)
@@ -550,8 +537,6 @@ def test_the_zmp_profile_of_a_lab_file_against_an_independent_computation(tmp_pa
     assert np.ptp(want) > 0.5 and np.median(err) < 1.5e-3 and err.max() < 0.02, (np.median(err), err.max())
 
 
-@pytest.mark.xfail(strict=True, reason="finding 12: a C3D in metres with a plain type-2 plate (ORIGIN 0, unscaled): "
-                                       "_plain_type2 takes the CoP in mm; it comes out ~370 mm off, silently")
 def test_finding_12_a_plate_in_a_c3d_in_metres(tmp_path, single):
     rate = 100.0
     t, q = _at(single, rate)
@@ -623,8 +608,6 @@ def test_finding_14_a_trc_and_its_mot_that_do_not_start_at_zero(tmp_path, single
     assert res.force_plates["P1_01.trc"].rmse < 0.01, res.notes
 
 
-@pytest.mark.xfail(strict=True, reason="finding 15: FORCE_PLATFORM:USED 1 in a markers-only export (no analog "
-                                       "channels): IndexError in _plain_type2, a traceback and exit 1 at the CLI")
 def test_finding_15_a_plate_without_its_analog_channels(tmp_path, single):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
@@ -697,8 +680,6 @@ def test_finding_18_a_label_swap_across_a_gap_is_refused(tmp_path, single):
         _read(f)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 19: PROCESSING:Bodymass / Height = 0 (subject parameters left unset "
-                                       "in Nexus) refuse the trial although subjects.csv gives both (and is used)")
 def test_finding_19_unset_file_metadata_does_not_refuse_a_listed_subject(tmp_path, single):
     t, q = _at(single, 100.0)
     labels, xyz = _lab(q)
