@@ -178,11 +178,11 @@ def read_markers(path) -> MarkerData:
         raise C3DError(f"{path}: no frames")
     uses = _param(c, "SUBJECTS", "USES_PREFIXES")
     prefixes = _strings(c, "SUBJECTS", "LABEL_PREFIXES") if uses is not None and uses.size and _true(uses) else None
-    labels = strip_label_prefixes(labels, path, C3DError, prefixes, notes)
+    labels = strip_label_prefixes(labels[:pts.shape[1]], path, C3DError, prefixes, notes)
     forces = _read_plates(c, path, unit, notes)
     resid = c["data"]["meta_points"]["residuals"]
     out = {}
-    for j, lab in enumerate(labels[:pts.shape[1]]):
+    for j, lab in enumerate(labels):
         xyz = pts[:3, j, :].T * _UNITS[unit]
         # missing: NaN (ezc3d: residual < 0), a negative residual, or exactly 0, 0, 0 (older exporters' gap)
         bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0) | np.all(xyz == 0.0, axis=1)

@@ -195,5 +195,6 @@ def strip_label_prefixes(labels, path, error, prefixes=None, notes=None) -> list
                         f"({', '.join(sorted(used))}): this tool reads one subject per file")
         seen[new] = lab
     if notes is not None:
-        notes.append(f"{path}: marker labels read without their subject prefix {', '.join(repr(p) for p in sorted(used))}")
+        notes.append(f"{path}: marker labels read without their subject prefix "
+                     f"{', '.join(repr(p) for p in sorted(used))}")
     return out

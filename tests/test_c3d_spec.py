@@ -1,0 +1,137 @@
+"""C3D force plates and labels by the C3D spec, beyond probe 11's findings (fixc3d): ANALOG:FORMAT UNSIGNED,
+moment channels in N mm in a file in metres, a type-1 plate through ezc3d in centimetres, a negative offset
+on the ezc3d path, two subjects' prefixed labels, unset PROCESSING values said.
+
+Files are written by probe 11's independent C3D writer (tests/test_probe11.py ``_write_c3d``); plate channels
+are made here from the synthetic ground reaction by hand (force ON the plate, moments about the centre)."""
+import numpy as np
+import pytest
+
+from humans.c3d import C3DError, read_markers
+from test_probe11 import SUBJ, Z_DOWN, Z_UP, _at, _corners, _cop_err_mm, _lab, _plate, _write_c3d
+from humans.synthetic import synthetic_forces, synthetic_pendulum_trials
+
+
+@pytest.fixture(scope="module")
+def single():
+    return synthetic_pendulum_trials(SUBJ.id, 1, np.random.default_rng(7))[0]
+
+
+def _analog_group(nch, rate, scale, offset, units, fmt=None):
+    g = {"USED": np.int16(nch), "RATE": np.float32(rate), "GEN_SCALE": np.float32(1.0),
+         "LABELS": [f"Ch{i + 1}" for i in range(nch)], "DESCRIPTIONS": [" "] * nch, "UNITS": list(units),
+         "SCALE": np.asarray(scale, np.float32), "OFFSET": np.asarray(offset, np.int16)}
+    if fmt:
+        g["FORMAT"] = fmt
+    return g
+
+
+def _fp(n_ch, corners, origin, typ=2):
+    return {"USED": np.int16(1), "TYPE": np.array([typ], np.int16), "ZERO": np.array([1, 0], np.int16),
+            "CHANNEL": (np.arange(n_ch).reshape(n_ch, 1) + 1).astype(np.int16),
+            "CORNERS": corners[:, :, None].astype(np.float32), "ORIGIN": np.asarray(origin, np.float32).reshape(3, 1)}
+
+
+def test_unsigned_analog_format_in_an_integer_file(tmp_path, single):
+    """ANALOG:FORMAT UNSIGNED (offset binary): OFFSET 40000 is stored as the int16 -25536 and samples above
+    32767 as negative words; the spec reads both as unsigned (ezc3d's |OFFSET| would give 25536)."""
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    centre = np.array([100.0, 0.0, 0.0])
+    phys = _plate(F, P, t, rate, centre, Z_DOWN, (0.0, 0.0, 0.0), 1)            # N, N mm
+    scale = np.array([0.05] * 3 + [20.0] * 3)
+    raw_u = np.round(phys / scale[:, None]) + 40000                          # 0..65535, offset binary
+    assert raw_u.min() >= 0 and raw_u.max() <= 65535 and raw_u.max() > 32767
+    stored = ((raw_u + 32768) % 65536) - 32768                               # the same 16 bits, as int16
+    off = np.full(6, 40000 - 65536)
+    grp = {"ANALOG": _analog_group(6, rate, scale, off, ["N"] * 3 + ["Nmm"] * 3, fmt="UNSIGNED")}
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, rate, scale=0.1, analog=stored,
+               plates=_fp(6, _corners(centre, Z_DOWN), (0, 0, 0)), groups=grp)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    err, covered = _cop_err_mm(md, t, P)
+    assert covered == 1.0 and err < 1.0, err
+    fz = np.interp(md.forces.t, t, F[:, 2])
+    assert np.max(np.abs(md.forces.force[:, 2] - fz)) < 0.05 * 2          # int16 quantisation: 0.05 N per unit
+
+
+def test_moment_channels_in_newton_millimetres_in_a_file_in_metres(tmp_path, single):
+    """POINT:UNITS m, the moment channels' ANALOG:UNITS Nmm (what a lab's amplifier gives): read as N m."""
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    centre = np.array([0.1, 0.0, 0.0])
+    f, p = -F, P - centre
+    analog = np.vstack([f.T, np.cross(p, f).T * 1e3])                      # N, N mm
+    grp = {"ANALOG": _analog_group(6, rate, np.ones(6), np.zeros(6), ["N"] * 3 + ["N.mm"] * 3)}
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz, rate, units="m", scale=-0.001, analog=analog,
+               plates=_fp(6, _corners(centre, Z_UP, 0.3, 0.2), (0, 0, 0)), groups=grp)
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
+    assert covered == 1.0 and err < 1.0, err
+
+
+def _type1_file(path, single, offset=0):
+    """A type-1 plate (Fx Fy Fz on the plate, CoPx CoPy from the surface centre, Tz; plate axes) in cm."""
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    centre = np.array([10.0, 0.0, 0.0])                                     # cm
+    f = (-F) @ Z_DOWN
+    cp = (P * 100.0 - centre) @ Z_DOWN
+    analog = np.vstack([f.T, cp[:, :2].T, np.zeros((1, len(t)))])
+    off = np.zeros(6)
+    off[2] = offset
+    analog[2] += offset                                                     # stored = physical + OFFSET
+    grp = {"ANALOG": _analog_group(6, rate, np.ones(6), off, ["N"] * 3 + ["cm"] * 2 + ["Ncm"])}
+    _write_c3d(path, labels, xyz * 100.0, rate, units="cm", analog=analog,
+               plates=_fp(6, _corners(centre, Z_DOWN, 30.0, 20.0), (0, 0, 0), typ=1), groups=grp)
+    return t, F, P
+
+
+def test_a_type_1_plate_through_ezc3d_in_centimetres(tmp_path, single):
+    """ezc3d computes type 1; its CoP is in POINT:UNITS (cm here: it was taken as mm), its force is the force
+    on the plate (read as the reaction)."""
+    t, F, P = _type1_file(tmp_path / "P1_01.c3d", single)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    err, covered = _cop_err_mm(md, t, P)
+    assert covered == 1.0 and err < 1.0, err
+    np.testing.assert_allclose(md.forces.force, np.column_stack([np.interp(md.forces.t, t, F[:, j]) for j in range(3)]),
+                               atol=1e-3)
+
+
+def test_a_negative_offset_on_a_plate_ezc3d_computes_is_refused(tmp_path, single):
+    """ezc3d subtracts |OFFSET|: on its path (type 1 here) a negative offset of a plate channel is refused."""
+    _type1_file(tmp_path / "P1_01.c3d", single, offset=-20)
+    with pytest.raises(C3DError, match=r"P1_01\.c3d: force plate 1 \(type 1\) uses analog channel 3 with "
+                                       r"ANALOG:OFFSET -20"):
+        read_markers(tmp_path / "P1_01.c3d")
+
+
+def test_prefixed_labels_of_two_subjects_and_of_a_prop(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    both = [f"Subject1:{lab}" for lab in labels] + ["Subject2:LKNE"]
+    groups = {"SUBJECTS": {"USED": np.int16(2), "NAMES": ["Subject1", "Subject2"], "USES_PREFIXES": np.int16(1),
+                           "LABEL_PREFIXES": ["Subject1:", "Subject2:"]}}
+    f = _write_c3d(tmp_path / "P1_01.c3d", both, np.concatenate([xyz, xyz[:1]]) * 1e3, 100.0, groups=groups)
+    with pytest.raises(C3DError, match=r"P1_01\.c3d: the labels 'Subject1:LKNE' and 'Subject2:LKNE' are both 'LKNE'"):
+        read_markers(f)
+    groups["SUBJECTS"]["LABEL_PREFIXES"] = ["Subject1:", "Chair:"]
+    f = _write_c3d(tmp_path / "P1_02.c3d", [f"Subject1:{lab}" for lab in labels] + ["Chair:Seat"],
+                   np.concatenate([xyz, xyz[:1]]) * 1e3, 100.0, groups=groups)
+    md = read_markers(f)
+    assert set(md.points) == set(labels) | {"Seat"}
+    assert any("subject prefix" in n for n in md.notes)
+
+
+def test_unset_processing_values_are_said(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    f = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, 100.0,
+                   groups={"PROCESSING": {"Bodymass": np.float32(0.0), "Height": np.float32(1790.0)}})
+    md = read_markers(f)
+    assert "mass" not in md.meta and md.meta["height"] == pytest.approx(1790.0)
+    assert any("PROCESSING:Bodymass = 0: unset" in n for n in md.notes), md.notes
