@@ -179,10 +179,18 @@ def read_markers(path) -> MarkerData:
     uses = _param(c, "SUBJECTS", "USES_PREFIXES")
     prefixes = _strings(c, "SUBJECTS", "LABEL_PREFIXES") if uses is not None and uses.size and _true(uses) else None
     labels = strip_label_prefixes(labels[:pts.shape[1]], path, C3DError, prefixes, notes)
+    seen = {}
+    for j, lab in enumerate(labels):
+        if lab and lab in seen:
+            raise C3DError(f"{path}: POINT:LABELS has {lab!r} twice (points {seen[lab] + 1} and {j + 1}): which one "
+                           "is the marker is unknown")
+        seen.setdefault(lab, j)
     forces = _read_plates(c, path, unit, notes)
     resid = c["data"]["meta_points"]["residuals"]
     out = {}
     for j, lab in enumerate(labels):
+        if not lab:                                     # an unnamed point: no table can ask for it
+            continue
         xyz = pts[:3, j, :].T * _UNITS[unit]
         # missing: NaN (ezc3d: residual < 0), a negative residual, or exactly 0, 0, 0 (older exporters' gap)
         bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0) | np.all(xyz == 0.0, axis=1)
@@ -304,11 +312,19 @@ def _read_plates(c, path: Path, unit: str, notes: list):
             notes.append(f"{path}: force plate {i + 1}'s analog channels {used.tolist()} are not among the file's "
                          f"{a.shape[0]} analog channels (a markers-only export?): the force plates are left out")
             return None
+    unknown = sorted({int(t) for t in types[:n]} - set(_CHANNELS))
+    if unknown:
+        notes.append(f"{path}: force plate type {', '.join(map(str, unknown))} is not read by this tool (types 1-4 "
+                     "are): the force plates are left out")
+        return None
     poly = _param(c, "FORCE_PLATFORM", "FPCOPPOLY")
     if all(int(t) in _OWN_TYPES for t in types[:n]) and not (poly is not None and np.any(np.asarray(poly, float) != 0)):
         plates = _own_plates(c, unit, a, path)
-    else:                                 # type 1, a Kistler CoP polynomial, ...: ezc3d's conventions
-        _check_ezc3d_offsets(c, path, types[:n], chan, a.shape[0])
+    else:                                 # type 1, a Kistler CoP polynomial: ezc3d's conventions
+        bad = _ezc3d_offset_problem(c, types[:n], chan, a.shape[0])
+        if bad:
+            notes.append(f"{path}: {bad}: the force plates are left out")
+            return None
         try:
             import ezc3d
             plates = _ezc3d_plates(ezc3d.c3d(str(path), extract_forceplat_data=True), unit)
@@ -332,14 +348,17 @@ def _plate_channels(c, n: int, path):
     return types, chan
 
 
-def _check_ezc3d_offsets(c, path, types, chan, n_analog) -> None:
+def _ezc3d_offset_problem(c, types, chan, n_analog) -> str:
+    """Why ezc3d would compute these plates wrong ("" if it would not): a plate channel whose ANALOG:OFFSET
+    ezc3d misreads (it subtracts |OFFSET|)."""
     ez, spec, _, _ = _analog_offsets(c, n_analog)
     for i, t in enumerate(types):
-        for ch in chan[:_CHANNELS.get(int(t), chan.shape[0]), i]:
-            if 1 <= ch <= n_analog and ez[ch - 1] != spec[ch - 1]:
-                raise C3DError(f"{path}: force plate {i + 1} (type {t}) uses analog channel {ch} with ANALOG:OFFSET "
-                               f"{spec[ch - 1]:g}; ezc3d, which computes this plate type, would subtract "
-                               f"{ez[ch - 1]:g} (|OFFSET|, against the C3D spec): not read")
+        for ch in chan[:_CHANNELS[int(t)], i]:
+            if ez[ch - 1] != spec[ch - 1]:
+                return (f"force plate {i + 1} (type {t}) uses analog channel {ch} with ANALOG:OFFSET {spec[ch - 1]:g}; "
+                        f"ezc3d, which computes this plate type, would subtract {ez[ch - 1]:g} (|OFFSET|, against "
+                        "the C3D spec)")
+    return ""
 
 
 def _geometry(c, n: int, path):
@@ -402,6 +421,9 @@ def _own_plates(c, unit: str, a: np.ndarray | None = None, path="") -> list:
         cr = corners[:, :, i]
         x, y = cr[:, 0] - cr[:, 1], cr[:, 0] - cr[:, 3]
         z = np.cross(x, y)
+        if not (np.linalg.norm(z) > 1e-9 * max(1.0, np.linalg.norm(x) * np.linalg.norm(y))):
+            raise C3DError(f"{path}: force plate {i + 1}'s FORCE_PLATFORM:CORNERS do not span a plane: its axes are "
+                           "unknown")
         y = np.cross(z, x)
         rot = np.column_stack([v / np.linalg.norm(v) for v in (x, y, z)])         # plate -> lab
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -102,12 +102,38 @@ def test_a_type_1_plate_through_ezc3d_in_centimetres(tmp_path, single):
                                atol=1e-3)
 
 
-def test_a_negative_offset_on_a_plate_ezc3d_computes_is_refused(tmp_path, single):
-    """ezc3d subtracts |OFFSET|: on its path (type 1 here) a negative offset of a plate channel is refused."""
+def test_a_negative_offset_on_a_plate_ezc3d_computes_leaves_the_plates_out(tmp_path, single):
+    """ezc3d subtracts |OFFSET|: on its path (type 1 here) a negative offset of a plate channel leaves the
+    plates out, said; the markers are read."""
     _type1_file(tmp_path / "P1_01.c3d", single, offset=-20)
-    with pytest.raises(C3DError, match=r"P1_01\.c3d: force plate 1 \(type 1\) uses analog channel 3 with "
-                                       r"ANALOG:OFFSET -20"):
+    md = read_markers(tmp_path / "P1_01.c3d")
+    assert md.forces is None and md.n_frames > 0
+    assert any("P1_01.c3d: force plate 1 (type 1) uses analog channel 3 with ANALOG:OFFSET -20" in n
+               for n in md.notes), md.notes
+
+
+def test_an_unsupported_plate_type_leaves_the_plates_out(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    analog = np.zeros((8, len(t)))
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, 100.0, analog=analog,
+               plates=_fp(8, _corners(np.zeros(3), Z_UP), (0, 0, 0), typ=7))
+    md = read_markers(tmp_path / "P1_01.c3d")
+    assert md.forces is None and any("force plate type 7 is not read" in n for n in md.notes), md.notes
+
+
+def test_degenerate_plate_corners_and_duplicate_labels_are_named(tmp_path, single):
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, 100.0, analog=np.ones((6, len(t))),
+               plates=_fp(6, np.zeros((3, 4)), (0, 0, 0)))
+    with pytest.raises(C3DError, match=r"P1_01\.c3d: force plate 1's FORCE_PLATFORM:CORNERS do not span a plane"):
         read_markers(tmp_path / "P1_01.c3d")
+    dup = list(labels)
+    dup[3] = dup[5]
+    _write_c3d(tmp_path / "P1_02.c3d", dup, xyz * 1e3, 100.0)
+    with pytest.raises(C3DError, match=rf"P1_02\.c3d: POINT:LABELS has '{dup[5]}' twice \(points 4 and 6\)"):
+        read_markers(tmp_path / "P1_02.c3d")
 
 
 def test_prefixed_labels_of_two_subjects_and_of_a_prop(tmp_path, single):
