@@ -109,13 +109,14 @@ def write_markers(path, points: dict, rate: float, description: str = "", forces
     return path
 
 
-def _check_complete(path: Path) -> None:
+def _check_complete(path: Path) -> str:
     """Refuse a truncated file: ezc3d reads whatever frames are there without complaint.
 
     The C3D header (first 512 bytes, 16-bit words) gives the parameter block, the number of 3D points,
     analog samples per frame, first and last frame, the scale (negative: float storage) and the first
     data block; the file must hold all those frames.  Checked for Intel byte order (what Qualisys,
-    Vicon and ezc3d write); other processor types are left to ezc3d.
+    Vicon and ezc3d write); other processor types are left to ezc3d.  Returns a note when the header
+    cannot tell (its 16-bit last frame at 65535: a longer file, whose end is not checked), else "".
     """
     try:
         raw = path.read_bytes()
@@ -129,7 +130,7 @@ def _check_complete(path: Path) -> None:
     data_start = int(np.frombuffer(raw[16:18], dtype="<u2")[0])
     param_start = (raw[0] - 1) * 512
     if len(raw) < param_start + 4 or raw[param_start + 3] != 84:       # 84: Intel
-        return
+        return ""
     rate = float(np.frombuffer(raw[20:24], dtype="<f4")[0])
     if not (np.isfinite(rate) and rate > 0):     # ezc3d fails on it with "vector::_M_default_append"
         raise C3DError(f"{path}: the header's frame rate is {rate:g} Hz: not a positive number")
@@ -139,6 +140,33 @@ def _check_complete(path: Path) -> None:
     if frames > 0 and len(raw) < need:
         have = max(0, (len(raw) - (data_start - 1) * 512) // max(1, (4 * n_points + n_analog) * width))
         raise C3DError(f"{path}: truncated: the header announces {frames} frames, the file holds {have}")
+    return "full" if last == 0xFFFF else ""
+
+
+def _long_file_frames(c, n_read: int, path) -> tuple[int, str]:
+    """The frames of a file whose header's 16-bit last frame is full (65535): ezc3d then reads every frame
+    the bytes hold, the last data block's zero padding too.  TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD
+    (two 16-bit words each, low first: the C3D spec's count past 65535) give the number, a file holding
+    fewer is truncated; without them trailing frames of nothing but zeros (the padding) are dropped and the
+    rest is used, said in the note."""
+    start, end = _param(c, "TRIAL", "ACTUAL_START_FIELD"), _param(c, "TRIAL", "ACTUAL_END_FIELD")
+    try:
+        s0, e0 = (np.asarray(v, int).ravel() & 0xFFFF for v in (start, end))
+        want = int(e0[0] + 65536 * e0[1]) - int(s0[0] + 65536 * s0[1]) + 1
+    except (TypeError, ValueError, IndexError):
+        want = None
+    if want is not None and want > 0:
+        if n_read < want:
+            raise C3DError(f"{path}: truncated: TRIAL:ACTUAL_START_FIELD/END_FIELD announce {want} frames, the file "
+                           f"holds {n_read}")
+        return want, ""
+    pts = c["data"]["points"]
+    zero = np.all(pts[:3] == 0.0, axis=(0, 1))
+    k = n_read
+    while k > 0 and zero[k - 1]:
+        k -= 1
+    return k, (f"{path}: the header counts up to 65535 frames and there is no TRIAL:ACTUAL_END_FIELD: the {k} "
+               "frames the file holds are used, its completeness is not checked")
 
 
 def read_markers(path) -> MarkerData:
@@ -154,12 +182,19 @@ def read_markers(path) -> MarkerData:
         if path.is_symlink():
             raise C3DError(f"{path}: a broken or looping symbolic link; expected a C3D file")
         raise C3DError(f"{path}: no such C3D file")
-    _check_complete(path)
+    header_note = _check_complete(path)
     try:
         c = ezc3d.c3d(str(path))
     except Exception as exc:                     # ezc3d raises plain RuntimeError/IOError on bad files
         raise C3DError(f"{path}: not a readable C3D file ({exc})") from None
     notes = []
+    if header_note:                                      # over 65534 frames: the header cannot count them
+        keep, note = _long_file_frames(c, c["data"]["points"].shape[2], path)
+        notes += [note] if note else []
+        ratio = c["data"]["analogs"].shape[2] // max(1, c["data"]["points"].shape[2])
+        c["data"]["points"] = c["data"]["points"][:, :, :keep]
+        c["data"]["meta_points"]["residuals"] = c["data"]["meta_points"]["residuals"][:, :, :keep]
+        c["data"]["analogs"] = c["data"]["analogs"][:, :, :keep * ratio]
     pts = c["data"]["points"]
     labels = _strings(c, "POINT", "LABELS")
     units = c["parameters"]["POINT"].get("UNITS", {}).get("value", [""])
@@ -330,6 +365,7 @@ def _read_plates(c, path: Path, unit: str, notes: list):
             plates = _ezc3d_plates(ezc3d.c3d(str(path), extract_forceplat_data=True), unit)
         except Exception as exc:
             raise C3DError(f"{path}: its FORCE_PLATFORM parameters cannot be used ({exc})") from None
+        plates = [(f[:a.shape[1]], p[:a.shape[1]]) for f, p in plates]        # a long file's padding left out
     return _forces(c, plates, str(path))
 
 

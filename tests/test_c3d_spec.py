@@ -161,3 +161,25 @@ def test_unset_processing_values_are_said(tmp_path, single):
     md = read_markers(f)
     assert "mass" not in md.meta and md.meta["height"] == pytest.approx(1790.0)
     assert any("PROCESSING:Bodymass = 0: unset" in n for n in md.notes), md.notes
+
+
+def test_a_header_at_its_last_frame_limit(tmp_path):
+    """65535 frames (65.5 s at 1000 Hz): the header's 16-bit last frame is full and ezc3d reads every frame
+    the bytes hold, the last block's zero padding too (one frame of zeros here).  Without TRIAL fields the
+    padding is dropped, said; with TRIAL:ACTUAL_START_FIELD / END_FIELD the count is theirs, a file holding
+    fewer frames refused."""
+    k = 65535
+    xyz = np.random.default_rng(0).normal(size=(1, k, 3)) + 5.0
+    md = read_markers(_write_c3d(tmp_path / "long.c3d", ["A"], xyz, 1000.0))
+    assert md.n_frames == k and any("completeness is not checked" in n for n in md.notes), md.notes
+    np.testing.assert_allclose(md.points["A"][-1], xyz[0, -1] * 1e-3, rtol=1e-6)
+    trial = {"TRIAL": {"ACTUAL_START_FIELD": np.array([1, 0], np.int16),
+                       "ACTUAL_END_FIELD": np.array([k - 65536, 0], np.int16)}}      # 65535 as an int16 word
+    f = _write_c3d(tmp_path / "trial.c3d", ["A"], xyz, 1000.0, groups=trial)
+    md = read_markers(f)
+    assert md.n_frames == k and not md.notes, md.notes
+    trial["TRIAL"]["ACTUAL_END_FIELD"] = np.array([70000 - 65536, 1], np.int16)     # 70000 frames announced
+    f = _write_c3d(tmp_path / "short.c3d", ["A"], xyz, 1000.0, groups=trial)
+    with pytest.raises(C3DError, match=r"short\.c3d: truncated: TRIAL:ACTUAL_START_FIELD/END_FIELD announce 70000 "
+                                       r"frames, the file holds 65536"):
+        read_markers(f)
