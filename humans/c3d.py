@@ -109,14 +109,14 @@ def write_markers(path, points: dict, rate: float, description: str = "", forces
     return path
 
 
-def _check_complete(path: Path) -> str:
+def _check_complete(path: Path) -> bool:
     """Refuse a truncated file: ezc3d reads whatever frames are there without complaint.
 
     The C3D header (first 512 bytes, 16-bit words) gives the parameter block, the number of 3D points,
     analog samples per frame, first and last frame, the scale (negative: float storage) and the first
     data block; the file must hold all those frames.  Checked for Intel byte order (what Qualisys,
-    Vicon and ezc3d write); other processor types are left to ezc3d.  Returns a note when the header
-    cannot tell (its 16-bit last frame at 65535: a longer file, whose end is not checked), else "".
+    Vicon and ezc3d write); other processor types are left to ezc3d.  True when the header is full (its
+    16-bit last frame at 65535: the file may be longer, see :func:`_long_file_frames`).
     """
     try:
         raw = path.read_bytes()
@@ -130,7 +130,7 @@ def _check_complete(path: Path) -> str:
     data_start = int(np.frombuffer(raw[16:18], dtype="<u2")[0])
     param_start = (raw[0] - 1) * 512
     if len(raw) < param_start + 4 or raw[param_start + 3] != 84:       # 84: Intel
-        return ""
+        return False
     rate = float(np.frombuffer(raw[20:24], dtype="<f4")[0])
     if not (np.isfinite(rate) and rate > 0):     # ezc3d fails on it with "vector::_M_default_append"
         raise C3DError(f"{path}: the header's frame rate is {rate:g} Hz: not a positive number")
@@ -140,7 +140,7 @@ def _check_complete(path: Path) -> str:
     if frames > 0 and len(raw) < need:
         have = max(0, (len(raw) - (data_start - 1) * 512) // max(1, (4 * n_points + n_analog) * width))
         raise C3DError(f"{path}: truncated: the header announces {frames} frames, the file holds {have}")
-    return "full" if last == 0xFFFF else ""
+    return last == 0xFFFF
 
 
 def _long_file_frames(c, n_read: int, path) -> tuple[int, str]:
@@ -182,13 +182,13 @@ def read_markers(path) -> MarkerData:
         if path.is_symlink():
             raise C3DError(f"{path}: a broken or looping symbolic link; expected a C3D file")
         raise C3DError(f"{path}: no such C3D file")
-    header_note = _check_complete(path)
+    header_full = _check_complete(path)
     try:
         c = ezc3d.c3d(str(path))
     except Exception as exc:                     # ezc3d raises plain RuntimeError/IOError on bad files
         raise C3DError(f"{path}: not a readable C3D file ({exc})") from None
     notes = []
-    if header_note:                                      # over 65534 frames: the header cannot count them
+    if header_full:                                      # over 65534 frames: the header cannot count them
         keep, note = _long_file_frames(c, c["data"]["points"].shape[2], path)
         notes += [note] if note else []
         ratio = c["data"]["analogs"].shape[2] // max(1, c["data"]["points"].shape[2])
@@ -306,17 +306,48 @@ def _analog_offsets(c, n: int):
     return np.abs(off), (np.mod(off, 65536.0) if unsigned else off), _per_channel(c, "SCALE", n, 1.0) * g, unsigned
 
 
-def _analog(c) -> np.ndarray:
-    """(C, S) physical analog samples by the C3D spec (see :func:`_analog_offsets`), from ezc3d's, which
-    subtract |OFFSET|: the difference (|OFFSET| - OFFSET) * SCALE * GEN_SCALE added back; with ANALOG:FORMAT
-    UNSIGNED in an integer file, a stored word ezc3d read as negative is 65536 higher."""
+def _stored_analog(path, n_frames: int, n_ch: int):
+    """(C, S) analog samples as stored in an Intel file's data blocks (each frame: 4 words per 3D point,
+    then the analog samples channel by channel, sample by sample; float32 or int16 by the header's scale
+    sign), or None when that cannot be read."""
+    try:
+        raw = Path(path).read_bytes()
+    except (OSError, TypeError):
+        return None
+    if len(raw) < 512 or n_ch <= 0 or raw[0] < 1:
+        return None
+    param_start = (raw[0] - 1) * 512
+    if len(raw) < param_start + 4 or raw[param_start + 3] != 84:           # 84: Intel
+        return None
+    w = np.frombuffer(raw[:6], dtype="<u2")
+    n_points, n_analog = int(w[1]), int(w[2])
+    scale = float(np.frombuffer(raw[12:16], dtype="<f4")[0])
+    start = (int(np.frombuffer(raw[16:18], dtype="<u2")[0]) - 1) * 512
+    per, width = 4 * n_points + n_analog, (4 if scale < 0 else 2)
+    if n_analog % n_ch or start < 0 or len(raw) < start + n_frames * per * width:
+        return None
+    a = np.frombuffer(raw, dtype="<f4" if scale < 0 else "<i2", count=n_frames * per, offset=start)
+    return a.reshape(n_frames, per)[:, 4 * n_points:].reshape(n_frames * (n_analog // n_ch), n_ch).T.astype(float)
+
+
+def _analog(c, path=None) -> np.ndarray:
+    """(C, S) physical analog samples by the C3D spec (see :func:`_analog_offsets`), computed here from the
+    stored samples (:func:`_stored_analog`).  Where those cannot be read (not an Intel file), from ezc3d's
+    values, which subtract |OFFSET|: the difference (|OFFSET| - OFFSET) * SCALE * GEN_SCALE added back, and
+    with ANALOG:FORMAT UNSIGNED in an integer file a stored word ezc3d read as negative is 65536 higher."""
     v = np.asarray(c["data"]["analogs"], float)[0]
     n = v.shape[0]
     if n == 0:
         return v
     ez, spec, sg, unsigned = _analog_offsets(c, n)
+    integer = float(_param(c, "POINT", "SCALE", np.ones(1)).ravel()[0]) > 0
+    stored = None if path is None else _stored_analog(path, c["data"]["points"].shape[2], n)
+    if stored is not None and stored.shape == v.shape:
+        if unsigned and integer:
+            stored = np.mod(stored, 65536.0)
+        return (stored - spec[:, None]) * sg[:, None]
     out = v + ((ez - spec) * sg)[:, None]
-    if unsigned and float(_param(c, "POINT", "SCALE", np.ones(1)).ravel()[0]) > 0:
+    if unsigned and integer:
         with np.errstate(invalid="ignore", divide="ignore"):
             raw = np.round(v / sg[:, None]) + ez[:, None]              # ezc3d: v = (raw - |OFFSET|) * SCALE
         out = np.where((raw < 0) & (sg != 0)[:, None], out + 65536.0 * sg[:, None], out)
@@ -335,7 +366,7 @@ def _read_plates(c, path: Path, unit: str, notes: list):
     n = _plates_used(c)
     if n <= 0:
         return None
-    a = _analog(c)
+    a = _analog(c, path)
     types, chan = _plate_channels(c, n, path)
     for i in range(n):
         need = _CHANNELS.get(int(types[i]))

@@ -183,3 +183,20 @@ def test_a_header_at_its_last_frame_limit(tmp_path):
     with pytest.raises(C3DError, match=r"short\.c3d: truncated: TRIAL:ACTUAL_START_FIELD/END_FIELD announce 70000 "
                                        r"frames, the file holds 65536"):
         read_markers(f)
+
+
+@pytest.mark.parametrize("kw", [dict(aoffset=[0, 0, -20, 0, 0, 0]),
+                                dict(ascale=[0.05] * 3 + [-20.0] * 3, aoffset=[100, -12, 7, 0, -3, 1], scale=0.1),
+                                dict(ascale=[0.5] * 6, aoffset=[-3] * 6, gen=2.0)])
+def test_the_stored_samples_and_ezc3d_s_corrected_values_agree(tmp_path, single, kw):
+    """The plates' analog channels are computed from the file's stored samples; the fallback (non-Intel files)
+    from ezc3d's values with its |OFFSET| undone: both give the same physical channels, and the truth."""
+    import ezc3d
+    from humans.c3d import _analog
+    from test_probe11 import _plate_file
+    t, F, P = _plate_file(tmp_path / "P1_01.c3d", single, **kw)
+    c = ezc3d.c3d(str(tmp_path / "P1_01.c3d"))
+    mine, fallback = _analog(c, tmp_path / "P1_01.c3d"), _analog(c)
+    np.testing.assert_allclose(mine, fallback, atol=1e-6 * max(1.0, np.abs(mine).max()))
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
+    assert covered == 1.0 and err < 1.0, err
