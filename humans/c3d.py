@@ -417,8 +417,11 @@ def _plate_channels(c, n: int, path):
 
 def _ezc3d_offset_problem(c, types, chan, n_analog) -> str:
     """Why ezc3d would compute these plates wrong ("" if it would not): a plate channel whose ANALOG:OFFSET
-    ezc3d misreads (it subtracts |OFFSET|)."""
-    ez, spec, _, _ = _analog_offsets(c, n_analog)
+    ezc3d misreads (it subtracts |OFFSET|), unsigned integer samples (ezc3d 1.7.2 reads them signed)."""
+    ez, spec, _, unsigned = _analog_offsets(c, n_analog)
+    if unsigned and float(_param(c, "POINT", "SCALE", np.ones(1)).ravel()[0]) > 0:
+        return ("ANALOG:FORMAT is UNSIGNED in an integer file: ezc3d, which computes this plate type, reads the "
+                "samples as signed")
     for i, t in enumerate(types):
         for ch in chan[:_CHANNELS[int(t)], i]:
             if ez[ch - 1] != spec[ch - 1]:

@@ -72,7 +72,7 @@ def test_moment_channels_in_newton_millimetres_in_a_file_in_metres(tmp_path, sin
     assert covered == 1.0 and err < 1.0, err
 
 
-def _type1_file(path, single, offset=0):
+def _type1_file(path, single, offset=0, fmt=None, scale=-0.1):
     """A type-1 plate (Fx Fy Fz on the plate, CoPx CoPy from the surface centre, Tz; plate axes) in cm."""
     rate = 100.0
     t, q = _at(single, rate)
@@ -85,8 +85,8 @@ def _type1_file(path, single, offset=0):
     off = np.zeros(6)
     off[2] = offset
     analog[2] += offset                                                     # stored = physical + OFFSET
-    grp = {"ANALOG": _analog_group(6, rate, np.ones(6), off, ["N"] * 3 + ["cm"] * 2 + ["Ncm"])}
-    _write_c3d(path, labels, xyz * 100.0, rate, units="cm", analog=analog,
+    grp = {"ANALOG": _analog_group(6, rate, np.ones(6), off, ["N"] * 3 + ["cm"] * 2 + ["Ncm"], fmt=fmt)}
+    _write_c3d(path, labels, xyz * 100.0, rate, units="cm", analog=analog, scale=scale,
                plates=_fp(6, _corners(centre, Z_DOWN, 30.0, 20.0), (0, 0, 0), typ=1), groups=grp)
     return t, F, P
 
@@ -110,6 +110,13 @@ def test_a_negative_offset_on_a_plate_ezc3d_computes_leaves_the_plates_out(tmp_p
     assert md.forces is None and md.n_frames > 0
     assert any("P1_01.c3d: force plate 1 (type 1) uses analog channel 3 with ANALOG:OFFSET -20" in n
                for n in md.notes), md.notes
+
+
+def test_unsigned_samples_on_a_plate_ezc3d_computes_leave_the_plates_out(tmp_path, single):
+    """ezc3d 1.7.2 reads an UNSIGNED integer file's analog words as signed: on its path, plates left out."""
+    _type1_file(tmp_path / "P1_01.c3d", single, fmt="UNSIGNED", scale=0.1)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    assert md.forces is None and any("ANALOG:FORMAT is UNSIGNED in an integer file" in n for n in md.notes), md.notes
 
 
 def test_an_unsupported_plate_type_leaves_the_plates_out(tmp_path, single):
