@@ -24,6 +24,7 @@ arrays) as the reference the fast paths are tested against.
 from __future__ import annotations
 
 import inspect
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .evaluate import CONTACT_MARGIN, evaluate_trajectory
-from .kl import DEFAULT_VARIANT, kl_divergence, trapezoid_weights
+from .kl import DEFAULT_VARIANT, VARIANTS, kl_divergence, trapezoid_weights
 from .problem import StandupProblem, relative_angles
 from .result import StandupResult
 from .reward import total_reward
@@ -43,6 +44,10 @@ __all__ = ["BaselineConfig", "Baseline", "solve_baseline"]
 #: PD gains (kp [N m / rad], kd [N m s / rad]) by joint name, tuned for HOAP-3's size; a joint of
 #: another name (above the hip, e.g. a lumbar joint) gets the hip's
 DEFAULT_GAINS = {"ankle": (60.0, 2.0), "knee": (60.0, 2.0), "hip": (40.0, 1.5)}
+#: [s] the longest rollout time step :class:`BaselineConfig` takes (the PD loop of a stiff servo needs
+#: milliseconds; a movement needs :data:`MIN_STEPS` steps at least)
+MAX_DT = 0.1
+MIN_STEPS = 10
 #: how a fitness is computed (:attr:`BaselineConfig.evaluation`)
 EVALUATIONS = ("batch", "c", "python")
 
@@ -76,6 +81,36 @@ class BaselineConfig:
     threads: int = 1
 
     def __post_init__(self):
+        real = lambda v: isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))      # noqa: E731
+        integer = lambda v: isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))  # noqa: E731
+        if not (real(self.dt) and 0 < self.dt <= MAX_DT):        # NaN fails
+            raise ValueError(f"baseline dt = {self.dt!r} s: need the rollout's time step, a number in (0, {MAX_DT:g}] s "
+                             f"(the paper's controller runs at 1 kHz: 0.001)")
+        if not (integer(self.popsize) and self.popsize >= 1):
+            raise ValueError(f"baseline popsize = {self.popsize!r}: need an integer >= 1 (scipy's population is popsize "
+                             f"x the number of parameters, at least 5)")
+        if not (integer(self.maxiter) and self.maxiter >= 1):
+            raise ValueError(f"baseline maxiter = {self.maxiter!r}: need an integer >= 1 (DE generations)")
+        if not (real(self.tol) and 0 <= self.tol < np.inf):
+            raise ValueError(f"baseline tol = {self.tol!r}: need a finite number >= 0 (scipy's convergence criterion)")
+        try:
+            lo, hi = (float(v) if real(v) else np.nan for v in self.via_time_bounds)
+        except (TypeError, ValueError):
+            lo = hi = np.nan
+        if not 0 < lo < hi < 1:
+            raise ValueError(f"baseline via_time_bounds = {self.via_time_bounds!r}: need (lower, upper) fractions of the "
+                             f"movement with 0 < lower < upper < 1")
+        if not (real(self.final_tolerance_deg) and 0 <= self.final_tolerance_deg < np.inf):
+            raise ValueError(f"baseline final_tolerance_deg = {self.final_tolerance_deg!r}: need a finite number >= 0 [deg]")
+        if self.kl_variant not in VARIANTS:
+            raise ValueError(f"baseline kl_variant = {self.kl_variant!r}: choose one of {', '.join(VARIANTS)}")
+        if not isinstance(self.feedforward, (bool, np.bool_)):
+            raise ValueError(f"baseline feedforward = {self.feedforward!r}: need True or False")
+        if not (integer(self.seed) and self.seed >= 0):
+            raise ValueError(f"baseline seed = {self.seed!r}: need an integer >= 0")
+        if not (integer(self.workers) and (self.workers >= 1 or self.workers == -1)):
+            raise ValueError(f"baseline workers = {self.workers!r}: need an integer >= 1 (processes), or -1 (one per "
+                             f"CPU core, scipy's convention)")
         if not (isinstance(self.threads, int) and self.threads >= 1):
             raise ValueError(f"baseline threads = {self.threads!r}: need an integer >= 1")
         if self.evaluation not in EVALUATIONS:
@@ -121,6 +156,9 @@ class Baseline:
         self.problem, self.config = problem, config
         T = problem.duration
         self.n = int(round(T / config.dt)) + 1
+        if self.n < MIN_STEPS + 1:
+            raise ValueError(f"baseline dt = {config.dt} s: the movement ({problem.name}, duration {T} s) would have "
+                             f"{self.n - 1} time steps; need at least {MIN_STEPS} (a smaller dt)")
         self.t = np.linspace(0.0, T, self.n)
         self.s = self.t / T
         self.p = problem.target_at(self.s)

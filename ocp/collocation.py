@@ -31,7 +31,7 @@ from derive import Model
 from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
-from . import SOLVERS, coarse_intervals_problem
+from .config_checks import check_ipopt_options, check_ocp_config, lifts_by_default
 from .precheck import precheck
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
@@ -78,34 +78,11 @@ class OCPConfig:
     #                                     ProblemError naming what it lacks; "auto": riccati where it applies
 
     def __post_init__(self):
-        if self.transcription not in ("trapezoidal", "hermite_simpson"):
-            raise ValueError(f"transcription = {self.transcription!r}: use 'trapezoidal' or 'hermite_simpson'")
-        if not (isinstance(self.n_intervals, int) and self.n_intervals >= 2):
-            raise ValueError(f"n_intervals = {self.n_intervals!r}: need an integer >= 2")
-        if not self.regularisation >= 0:         # written so that NaN fails
-            raise ValueError("regularisation must be >= 0")
-        if not (self.seat_clearance_m >= 0 and 0 <= self.seat_clearance_after <= 1):
-            raise ValueError("seat_clearance_m must be >= 0 and seat_clearance_after in [0, 1]")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"solver = {self.solver!r}: use 'ipopt', 'fatrop', 'riccati' or 'auto' (riccati where the "
-                             f"structure allows, else Ipopt)")
-        if self.compiled not in ("no", "yes", "cached"):
-            src = f" (from ${ENV_COMPILED})" if self.compiled == os.environ.get(ENV_COMPILED) else ""
-            raise ValueError(f"compiled = {self.compiled!r}{src}: use 'no', 'yes' or 'cached'")
-        if not (isinstance(self.workers, int) and self.workers >= 0):
-            raise ValueError(f"workers = {self.workers!r}: need an integer >= 0 (0: one per CPU core)")
-        why = coarse_intervals_problem(self.coarse_intervals, self.n_intervals, self.solver, self.transcription)
-        if why:
-            raise ValueError(f"coarse_intervals = {self.coarse_intervals!r}: {why}")
-        if not (isinstance(self.tol, (int, float)) and 0 < self.tol < 1):       # NaN fails
-            raise ValueError(f"tol = {self.tol!r}: need Ipopt's tolerance, a number in (0, 1)")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 0):     # 0: only evaluate the start
-            raise ValueError(f"max_iter = {self.max_iter!r}: need an integer >= 0")
-        lo, hi = self.duration_bounds
-        if not (0 < lo < hi < float("inf")):
-            raise ValueError(f"duration_bounds = {self.duration_bounds!r}: need 0 < lower < upper, finite [s]")
-        if not (self.friction > 0):
-            raise ValueError(f"friction = {self.friction!r}: need a coefficient > 0")
+        check_ocp_config(self, ENV_COMPILED)        # a ValueError naming the field (ocp/config_checks.py)
+
+    def lifted_for(self, model: Model) -> bool:
+        """Whether the OCP of ``model`` is lifted: ``lifted``, or when None, for COM offsets or inertias."""
+        return bool(self.lifted) if self.lifted is not None else lifts_by_default(model)
 
     @property
     def n_points(self) -> int:
@@ -159,6 +136,8 @@ class StandupOCP:
             check_terms(objective, constraints, model)
         except ValueError as exc:
             raise ProblemError(str(exc)) from None
+        if config.ipopt:                        # a ValueError naming an option Ipopt refuses, before the build
+            check_ipopt_options(self.solver_options(config))
         self._build(model, objective, constraints)
 
     @classmethod
@@ -262,8 +241,7 @@ class StandupOCP:
         self._s = s_pts
         p_wz = S.sym("w_zmp", K)       # eq. 17's ZMP weight at each point, and its overall factor
         p_half = S.sym("factor")
-        self._lifted = lifted = bool(cfg.lifted if cfg.lifted is not None else
-                                     (model.spec.com_offset or model.spec.inertia))
+        self._lifted = lifted = cfg.lifted_for(model)
         Uv, Zv = (S.sym("Uv", n, K), S.sym("Zv", 1, K)) if lifted else (S.zeros(n, K), S.zeros(1, K))
         Fs = S.sym("Fs", 2, K) if cfg.chair else S.zeros(2, K)
         args = (Q, QD, Ap, ca.repmat(p_model, 1, K), ca.repmat(p_umax, 1, K), ca.repmat(p_support, 1, K), p_wz.T,
@@ -674,7 +652,7 @@ class StandupOCP:
         the thread count."""
         if not (isinstance(starts, int) and starts >= 1):
             raise ValueError(f"starts = {starts!r}: need an integer >= 1")
-        precheck(problem)
+        precheck(problem, self.config.chair)
         self._select(problem)
         backend = self._stage_backend()
         if backend:
@@ -731,6 +709,8 @@ class StandupOCP:
     def start_bumps(self, starts: int, amplitude_deg: float, seed: int) -> list:
         """The multi-start's bumps (:meth:`initial_guess`'s ``bump``): None (the minimum-jerk guess)
         and ``starts - 1`` seeded uniform draws of up to ``amplitude_deg`` on each joint [rad]."""
+        if not (isinstance(amplitude_deg, (int, float)) and 0 <= amplitude_deg <= 180):    # NaN fails
+            raise ValueError(f"amplitude_deg = {amplitude_deg!r}: need a number of degrees in [0, 180]")
         rng = np.random.default_rng(seed)
         return [None] + [np.radians(rng.uniform(-amplitude_deg, amplitude_deg, self.model.n)) for _ in range(starts - 1)]
 
@@ -746,7 +726,7 @@ class StandupOCP:
             raise TypeError(f"warm_start = {type(warm_start).__name__}: use True / False or a result's extra['w'] "
                             f"(a dict with x, lam_x and lam_g)")
         warm_start = warm_start if isinstance(warm_start, dict) else bool(warm_start)
-        precheck(problem)
+        precheck(problem, self.config.chair)
         self._select(problem)
         backend = self._stage_backend()
         if backend:

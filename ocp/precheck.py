@@ -13,15 +13,22 @@ __all__ = ["precheck"]
 _PRECHECKED: dict = {}
 
 
-def precheck(problem: StandupProblem) -> None:
+def precheck(problem: StandupProblem, chair: bool = False) -> None:
     """Refuse problems that provably have no solution, naming the constraint, where and by how much:
     postures outside the joint ranges, static torques beyond the limits at the (resting) postures,
     the standing ZMP (= centre of mass) outside the sole.  A problem whose postures, limits and
-    parameters (the arrays' bytes: :func:`ocp.problem.limits_key`) passed before is not checked again."""
-    cached(_PRECHECKED, limits_key(problem), lambda: _precheck(problem) or True)
+    parameters (the arrays' bytes: :func:`ocp.problem.limits_key`) passed before is not checked again.
+
+    ``chair`` (the OCP's chair model, ``OCPConfig.chair``) with ``seat_off`` > 0: the seat's force on
+    the hip point carries the seated posture, so holding it unaided is not required: of the seated
+    posture only the torques of the joints at and above the one the seat carries
+    (``Model.hip_joint``: the seat's force does not reach them) and the joint ranges are checked; the
+    seated ZMP not at all (the seat changes the feet's centre of pressure)."""
+    chair = bool(chair) and problem.seat_off > 0
+    cached(_PRECHECKED, (limits_key(problem), chair), lambda: _precheck(problem, chair) or True)
 
 
-def _precheck(problem: StandupProblem) -> None:
+def _precheck(problem: StandupProblem, chair: bool = False) -> None:
     problem.check_params()        # again: the array may have been changed in place since the problem was made
     model = problem.model
     f = model.functions
@@ -41,9 +48,12 @@ def _precheck(problem: StandupProblem) -> None:
                                    f"[{np.degrees(lo[j]):+.1f}, {np.degrees(hi[j]):+.1f}] deg)")
         u = np.asarray(f["id"](q, z3, z3, problem.params)[1]).ravel()
         umax = problem.u_max_planned
+        seat = chair and label.startswith("seated")     # the seat's force carries the joints below the hip
         for j in range(model.n):
             if not (np.isfinite(umax[j]) and umax[j] > 0):  # (a limit changed in place, past the problem's checks)
                 raise ProblemError(f"the {names[j]} torque limit is {umax[j]} N m: need a finite number > 0")
+            if seat and j < model.hip_joint:
+                continue
             if not abs(u[j]) <= umax[j]:
                 raise ProblemError(f"infeasible: holding the {label} posture at rest needs {names[j]} torque "
                                    f"|u| = {abs(u[j]):.3f} N m, above its limit {umax[j]:.3f} N m by "

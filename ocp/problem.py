@@ -13,11 +13,27 @@ from derive import Model
 from .reward import RewardWeights
 
 __all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angles", "ProblemError", "limits_key",
-           "cached"]
+           "cached", "MAX_DURATION_S"]
+
+
+#: [s] the longest movement a problem (and a free-time OCP's duration bounds) may have: a stand-up takes
+#: seconds; the solution's check (``StandupOCP.verify``) re-simulates it at 1 kHz, ~1 ms of CPU and
+#: ~1 kB of memory per simulated second (10 min: under a second, tens of MB)
+MAX_DURATION_S = 600.0
 
 
 class ProblemError(ValueError):
     """A problem that cannot be posed or cannot be feasible; the message names the constraint."""
+
+
+def _real(value) -> float:
+    """``value`` as a float if it is a real number (not a bool, not a string), else NaN."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
 
 
 def relative_angles(q):
@@ -113,7 +129,10 @@ class StandupProblem:
             raise ProblemError(f"{self.name}: give both target_s and target, or neither")
         if self.target is not None:
             s, p = np.asarray(self.target_s, dtype=float), np.asarray(self.target, dtype=float)
-            if s.ndim != 1 or s.shape != p.shape or not (s[0] <= 0 and s[-1] >= 1 and np.all(np.diff(s) > 0)):
+            if s.shape != p.shape:
+                raise ProblemError(f"{self.name}: target_s and target must be of the same length, one reward per "
+                                   f"sample: got target_s of shape {s.shape} and target of shape {p.shape}")
+            if s.ndim != 1 or not (s[0] <= 0 and s[-1] >= 1 and np.all(np.diff(s) > 0)):
                 raise ProblemError(f"{self.name}: the target profile must be sampled on increasing s covering [0, 1]")
             if not (np.all(p > 0) and np.all(np.isfinite(p))):
                 raise ProblemError(f"{self.name}: the target reward profile must be finite and > 0")
@@ -123,8 +142,11 @@ class StandupProblem:
             raise ProblemError(f"{self.name}: the objective's reward KL needs a target profile (target_s, target)")
         if not 0.0 <= self.seat_off < 1.0:
             raise ProblemError(f"{self.name}: seat_off = {self.seat_off} must be in [0, 1)")
-        if not self.duration > 0:
-            raise ProblemError(f"{self.name}: duration = {self.duration} s must be > 0")
+        dur = _real(self.duration)
+        if not 0 < dur <= MAX_DURATION_S:           # NaN and inf fail
+            raise ProblemError(f"{self.name}: duration = {self.duration!r} s: need a number > 0 and at most "
+                               f"{MAX_DURATION_S:g} s (ocp.problem.MAX_DURATION_S)")
+        object.__setattr__(self, "duration", dur)
         if not 0.0 <= self.zmp_margin < (hi - lo) / 2:
             raise ProblemError(f"{self.name}: zmp_margin = {self.zmp_margin} m must be >= 0 and leave part of the sole")
         if not 0.0 < self.torque_margin <= 1.0:
@@ -212,11 +234,18 @@ def hoap3_problem(target_s, target, robot=None, params=None, q_start=None, q_end
         seated, standing = robot_postures(robot, model)
         q_start = seated if q_start is None else q_start
         q_end = standing if q_end is None else q_end
-    p = robot.model_params(model) if params is None else np.asarray(params, dtype=float)
-    if "u_max" not in kw:
-        kw["u_max"] = robot.torque_limits(model, torque)
-    if "theta_limits" not in kw:
-        kw["theta_limits"] = robot.joint_limits(model)
+    try:        # what HOAP-3's robot.toml lacks for the model (its parameters, a joint's range or limit)
+        p = robot.model_params(model) if params is None else np.asarray(params, dtype=float)
+        if "u_max" not in kw:
+            kw["u_max"] = robot.torque_limits(model, torque)
+        if "theta_limits" not in kw:
+            kw["theta_limits"] = robot.joint_limits(model)
+    except ProblemError:
+        raise
+    except ValueError as exc:
+        given = {"params": params is not None, "u_max": "u_max" in kw, "theta_limits": "theta_limits" in kw}
+        raise ProblemError(f"hoap3_problem for model {model.name} ({', '.join(model.joint_names)}): {exc}; or give "
+                           + ", ".join(k for k, v in given.items() if not v) + " yourself") from None
     return StandupProblem(q_start=q_start, q_end=q_end, params=p, support=robot.support, target_s=target_s,
                           target=target, model=model, **kw)
 
@@ -232,6 +261,11 @@ def robot_postures(robot, model=None) -> tuple[np.ndarray, np.ndarray]:
     """
     from hoap3.files import counts_to_q
     model = Model.load(model)
+    recorded = ("ankle", "knee", "hip")
+    if not set(model.joint_names) & set(recorded):
+        raise ProblemError(f"HOAP-3's recorded postures (levantate.csv) have the joints {', '.join(recorded)}; "
+                           f"model {model.name} has none of them ({', '.join(model.joint_names)}): give q_start and "
+                           f"q_end (absolute link angles [rad]) yourself")
     post = robot.raw["postures"]
     out = []
     for key in ("seated_counts_hip_knee_ankle", "standing_counts_hip_knee_ankle"):
@@ -239,6 +273,6 @@ def robot_postures(robot, model=None) -> tuple[np.ndarray, np.ndarray]:
         if tuple(model.joint_names) == ("ankle", "knee", "hip"):
             out.append(q)
             continue
-        rec = dict(zip(("ankle", "knee", "hip"), relative_angles(q)))
+        rec = dict(zip(recorded, relative_angles(q)))
         out.append(absolute_angles(np.array([rec.get(j, 0.0) for j in model.joint_names])))
     return out[0], out[1]

@@ -207,8 +207,9 @@ class Tracking(Term):
             raise ValueError(f"{self.name}: theta_ref must be finite, its sample times finite and increasing")
         if self.joint_weights is not None:
             w = np.asarray(self.joint_weights, dtype=float)
-            if w.shape != (model.n,) or not np.all(w >= 0):
-                raise ValueError(f"{self.name}: joint_weights must be ({model.n},) numbers >= 0")
+            if w.shape != (model.n,) or not np.all(np.isfinite(w) & (w >= 0)):
+                raise ValueError(f"{self.name}: joint_weights must be ({model.n},) finite numbers >= 0 (one per joint "
+                                 f"of model {model.name}: {', '.join(model.joint_names)}), got {list(self.joint_weights)}")
 
     def n_values(self, n, k):
         return n * k + n
@@ -301,6 +302,9 @@ class PathConstraint:
         hi = np.broadcast_to(np.asarray(self.upper, dtype=float).reshape(-1), (m,))
         if not np.all(lo <= hi):
             raise ValueError(f"constraint {self.name!r}: lower {self.lower} > upper {self.upper}")
+        if np.any(lo == np.inf) or np.any(hi == -np.inf):
+            raise ValueError(f"constraint {self.name!r}: lower = +inf or upper = -inf (lower {self.lower}, upper "
+                             f"{self.upper}) cannot be met; -inf / +inf mean no lower / upper bound")
         if not 0.0 <= self.s_from <= self.s_to <= 1.0:
             raise ValueError(f"constraint {self.name!r}: need 0 <= s_from <= s_to <= 1")
 

@@ -260,7 +260,8 @@ def validate(cfg: dict, source="configuration") -> dict:
 
 def check_solver(cfg: dict, source="configuration") -> None:
     """[ocp] solver "fatrop" / "riccati" take the default structure only: refuse, naming both keys, a
-    configuration whose main job would pose them another (the chair model, free time; fatrop: also
+    configuration whose main job would pose them another (the chair model, free time, a KL variant but
+    'generalised', a similarity term, a model with COM offsets or inertias; fatrop: also
     Hermite-Simpson), instead of failing mid-run; [ocp] coarse_intervals (mesh sequencing) only with
     solver riccati or auto, the trapezoidal rule, and fewer intervals than n_intervals."""
     solver, coarse = cfg["ocp"]["solver"], cfg["ocp"]["coarse_intervals"]
@@ -277,6 +278,17 @@ def check_solver(cfg: dict, source="configuration") -> None:
     if solver == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal":
         clash.append(f"{_where(source, 'ocp', 'transcription')} = {cfg['ocp']['transcription']!r} (fatrop: trapezoidal "
                      f"only)")
+    if cfg["ocp"]["kl_variant"] != "generalised":
+        clash.append(f"{_where(source, 'ocp', 'kl_variant')} = {cfg['ocp']['kl_variant']!r} (only 'generalised': a sum "
+                     f"over the points)")
+    if cfg["ocp"]["similarity_weight"] > 0:
+        clash.append(f"{_where(source, 'ocp', 'similarity_weight')} = {cfg['ocp']['similarity_weight']} (a tracking term "
+                     f"in the objective; only the reward KL alone)")
+    from ocp.config_checks import lifts_by_default
+    model = config_model(cfg, source)
+    if lifts_by_default(model):
+        clash.append(f"{_where(source, 'model', 'name')} = {model.name!r} (a model with COM offsets or inertias: its OCP "
+                     f"is lifted, joint torques and ZMP as variables; only point-mass models)")
     if clash:
         raise ConfigError(f"{_where(source, 'ocp', 'solver')} = {solver!r} takes the default structure only, but "
                           + "; ".join(clash) + ": use solver = \"auto\" (riccati where it applies, Ipopt elsewhere)")

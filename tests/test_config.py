@@ -209,6 +209,8 @@ def test_run_folder_config_round_trips_awkward_strings(tmp_path):
 # Hypothesis --------------------------------------------------------------------------------------------
 #: keys whose valid values depend on what is generated and on the robot's data, not on the schema alone
 _THREE_LINKS = [m for m in generated.models() if generated.manifest(m)["spec"]["n_links"] == 3]   # the defaults' lists
+_LIFTED = [m for m in generated.models() if generated.manifest(m)["spec"].get("com_offset")
+           or generated.manifest(m)["spec"].get("inertia")]      # their OCPs are lifted: not fatrop's nor riccati's
 _MODEL_VALUES = {("model", "name"): st.sampled_from(_THREE_LINKS), ("model", "root"): st.just(""),
                  ("robot", "parameters"): st.just("identified")}   # every model has it
 
@@ -241,7 +243,9 @@ def _solver_fits(cfg: dict) -> dict:
     "auto", which takes every structure; a coarse grid only for riccati or auto, coarser than the grid."""
     if cfg["ocp"]["solver"] in ("fatrop", "riccati") and (
             cfg["deploy"]["chair_model"] or cfg["ocp"]["free_time"]
-            or (cfg["ocp"]["solver"] == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal")):
+            or (cfg["ocp"]["solver"] == "fatrop" and cfg["ocp"]["transcription"] != "trapezoidal")
+            or cfg["ocp"]["kl_variant"] != "generalised" or cfg["ocp"]["similarity_weight"] > 0
+            or cfg["model"]["name"] in _LIFTED):        # a model with COM offsets or inertias: a lifted OCP
         cfg["ocp"]["solver"] = "auto"
     c = cfg["ocp"]["coarse_intervals"]          # mesh sequencing: riccati's (or auto's), on a coarser grid
     if c and (cfg["ocp"]["solver"] not in ("riccati", "auto") or not 2 <= c < cfg["ocp"]["n_intervals"]

@@ -441,18 +441,12 @@ def test_user_problem_edges_are_reported_by_name(dp2_problem):
         assert r.success and np.isfinite(r.kl), r.message
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: duration = inf passes StandupProblem's `not duration > 0` check; "
-                   "Ipopt then raises CasADi's RuntimeError ('Ill-posed problem detected: LBX[..]=inf') and riccati "
-                   "ValueError 'Maximum allowed size exceeded' instead of a ProblemError naming duration")
 def test_infinite_duration_is_refused_by_name(dp2_problem):
     from ocp.problem import ProblemError
     with pytest.raises(ProblemError, match="duration"):
         dp2_problem.with_(duration=float("inf"))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: a PathConstraint with lower = +inf (or upper = -inf) passes "
-                   "PathConstraint.check (only NaN and lower > upper are refused) and reaches Ipopt: CasADi's "
-                   "RuntimeError 'Ill-posed problem detected' instead of a ProblemError naming the constraint")
 @pytest.mark.parametrize("bounds", [{"lower": np.inf}, {"upper": -np.inf}], ids=["lower+inf", "upper-inf"])
 def test_path_constraint_with_an_impossible_infinite_bound_is_refused(dp2_problem, bounds):
     from ocp.problem import ProblemError
@@ -462,9 +456,6 @@ def test_path_constraint_with_an_impossible_infinite_bound_is_refused(dp2_proble
         _solve(dp2_problem.with_(constraints=(knee,)))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 8 (low): Tracking(joint_weights=[inf, 1]) passes Tracking.check "
-                   "(`w >= 0` only); the objective is NaN and the solve ends 'Invalid_Number_Detected: cannot meet "
-                   "ZMP inside the sole' (a wrong cause) instead of a ProblemError naming joint_weights")
 def test_tracking_with_an_infinite_joint_weight_is_refused(dp2_problem):
     from ocp.problem import ProblemError
     from ocp.terms import Tracking
@@ -473,9 +464,6 @@ def test_tracking_with_an_infinite_joint_weight_is_refused(dp2_problem):
         dp2_problem.with_(objective=(track,))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 9 (low): target_s and target of different lengths are refused "
-                   "with 'must be sampled on increasing s covering [0, 1]' (true of target_s here): the message "
-                   "does not say the two lengths differ")
 def test_target_length_mismatch_message_names_the_lengths(dp2_problem):
     from ocp.problem import ProblemError
     s7 = np.linspace(0, 1, 7)
@@ -554,9 +542,6 @@ def test_cli_user_model_config_errors_exit_2_naming_the_field(user_root, tmp_pat
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
 
 
-@pytest.mark.xfail(strict=True, reason="finding 12: hoap3_problem for a model none of whose joints HOAP-3's recording "
-                   "has (ankle, knee, hip; here joint1, joint2) silently gives q_start = q_end = 0 (every joint "
-                   "'held straight'): a stand-up from upright to upright, no error, no warning")
 def test_hoap3_problem_refuses_postures_it_cannot_map(user_root):
     from ocp.problem import ProblemError, hoap3_problem
     model = Model.load("dp2", root=user_root)
@@ -566,10 +551,6 @@ def test_hoap3_problem_refuses_postures_it_cannot_map(user_root):
                       u_max=np.array([30.0, 20.0]), theta_limits=np.radians([[-60.0, 60.0], [-150.0, 10.0]]))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 13: with the chair model (OCPConfig(chair=True), the deployed plan's "
-                   "OCP) the precheck still demands the torque to hold the seated posture unaided (knee 6.99 N m) and "
-                   "refuses 60 % of HOAP-3's peak limits as infeasible; without the precheck the same OCP solves "
-                   "(Solve_Succeeded, knee 0.46 N m at t = 0: the seat carries the hip)")
 def test_chair_problem_is_not_refused_for_the_unsupported_seated_torque():
     from ocp.problem import hoap3_problem
     s, target = _target()
@@ -578,11 +559,6 @@ def test_chair_problem_is_not_refused_for_the_unsupported_seated_torque():
     assert r.success, r.message
 
 
-@pytest.mark.xfail(strict=True, reason="finding 14: [ocp] solver = \"riccati\" with a model that has COM offsets or "
-                   "inertias ([model] name = \"hoap3seg\"), or with [ocp] similarity_weight > 0, passes the up-front "
-                   "configuration check (standup/config.py check_solver) and fails mid-run after the cohort "
-                   "and identification stages: exit 1 (the 'infeasible' code) and a message naming lifted=False, "
-                   "which no configuration key sets, instead of exit 2 naming the clashing keys")
 @pytest.mark.parametrize("extra,named", [('[model]\nname = "hoap3seg"\n', "[model] name"),
                                          ("", "similarity_weight")], ids=["hoap3seg", "similarity"])
 def test_cli_riccati_clash_is_a_config_error(tmp_path, extra, named):
@@ -617,10 +593,6 @@ def test_firmware_project_builds_for_a_two_link_user_model(user_root, tmp_path):
     assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 17: BaselineConfig (the DE baseline, ocp/baseline.py) checks only "
-                   "threads / evaluation / updating: dt = 0 is a ZeroDivisionError at solve, dt = NaN 'cannot convert "
-                   "float NaN to integer', dt = 5 'trapezoid_weights needs increasing samples'; popsize = 0, "
-                   "maxiter = -1, tol = NaN and via_time_bounds = (0.9, 0.1) run silently")
 @pytest.mark.parametrize("field,value", [("dt", 0.0), ("dt", float("nan")), ("dt", 5.0), ("popsize", 0),
                                          ("maxiter", -1), ("tol", float("nan")), ("via_time_bounds", (0.9, 0.1))])
 def test_baseline_config_refuses_bad_values_by_name(field, value):
@@ -629,10 +601,6 @@ def test_baseline_config_refuses_bad_values_by_name(field, value):
         BaselineConfig(**{field: value})
 
 
-@pytest.mark.xfail(strict=True, reason="finding 18: OCPConfig does not check its flags' types nor every number: "
-                   "chair = \"no\", free_time = \"no\", lifted = \"no\" are truthy strings and silently switch the "
-                   "chair model / free time (T = 6.0 s) / the lifted formulation ON; regularisation = inf is "
-                   "accepted (a NaN objective, reported as 'cannot meet ZMP inside the sole')")
 @pytest.mark.parametrize("field,value", [("chair", "no"), ("free_time", "no"), ("lifted", "no"),
                                          ("regularisation", float("inf"))])
 def test_ocp_config_refuses_wrong_types_by_name(field, value):
@@ -641,18 +609,11 @@ def test_ocp_config_refuses_wrong_types_by_name(field, value):
         OCPConfig(**{field: value})
 
 
-@pytest.mark.xfail(strict=True, reason="finding 19 (low): OCPConfig(ipopt={\"max_iter\": 5}) (Ipopt's own option "
-                   "name; CasADi wants \"ipopt.max_iter\") or a value of the wrong type is accepted and fails at "
-                   "the solver's build with CasADi's RuntimeError 'Unknown option: max_iter' / 'type mismatch'")
 def test_ocp_ipopt_option_errors_name_the_option(dp2_problem):
     with pytest.raises(ValueError, match="max_iter"):
         _solve(dp2_problem, ipopt={"max_iter": 5})
 
 
-@pytest.mark.xfail(strict=True, reason="finding 20 (low): hoap3_problem for a user model whose joints HOAP-3 lacks, "
-                   "without u_max, raises a plain ValueError from hoap3/robot.py ('[sagittal]: HOAP-3 has no joint "
-                   "for the model's joint ...'), not ocp.problem.ProblemError: a script catching ProblemError (as "
-                   "tutorial 2 does) gets a traceback")
 def test_hoap3_problem_without_robot_data_raises_problem_error(user_root):
     from ocp.problem import ProblemError, hoap3_problem
     model = Model.load("dp2", root=user_root)
@@ -662,9 +623,6 @@ def test_hoap3_problem_without_robot_data_raises_problem_error(user_root):
                       q_start=np.zeros(2), q_end=np.zeros(2))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 21 (low): StandupOCP.solve_multistart(amplitude_deg=nan) fails with "
-                   "numpy's 'OverflowError: high - low range exceeds valid bounds' (starts and workers are checked "
-                   "by name, the amplitude is not)")
 def test_multistart_nan_amplitude_is_refused_by_name(dp2_problem):
     from ocp.collocation import OCPConfig, StandupOCP
     ocp = StandupOCP.for_problem(dp2_problem, OCPConfig(n_intervals=10, compiled="no"))
