@@ -32,7 +32,7 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
 from .config_checks import check_ipopt_options, check_ocp_config, lifts_by_default
-from .precheck import precheck
+from .precheck import active_limits, precheck
 from .problem import ProblemError, StandupProblem, relative_angles
 from .result import StandupResult
 from .threads import BUILD_LOCK, _call, on_threads
@@ -793,6 +793,8 @@ class StandupOCP:
             worst = ev.worst()
             message = (f"{stats['return_status']}: " + (f"cannot meet {worst}" if worst else
                                                         "the solver stopped without converging"))
+            active = active_limits(problem, self._s, relative_angles(q), ev.u, ev.zmp, self.config.chair)
+            message += f"; {active}" if active else ""
         return StandupResult("ocp_" + self.config.transcription, t_pts, q, qd, a, ev.u, ev.zmp, self._s.copy(),
                              ev.reward, float(ev.kl), float(sol["f"][0]), ev.max_violation, success,
                              stats["return_status"], message, int(stats["iter_count"]),

@@ -7,7 +7,7 @@ import numpy as np
 
 from .problem import ProblemError, StandupProblem, cached, limits_key, relative_angles
 
-__all__ = ["precheck"]
+__all__ = ["precheck", "active_limits"]
 
 #: the keys (ocp.problem.limits_key: what the checks read) of problems that passed :func:`precheck`; 64 kept
 _PRECHECKED: dict = {}
@@ -66,3 +66,38 @@ def _precheck(problem: StandupProblem, chair: bool = False) -> None:
             raise ProblemError(f"infeasible: at the {label} posture the ZMP (= centre of mass at rest) is "
                                f"{xz * 1e3:+.1f} mm, outside the sole [{zlo * 1e3:+.1f}, "
                                f"{zhi * 1e3:+.1f}] mm (less the margin) by {side * 1e3:.1f} mm")
+
+
+def active_limits(problem: StandupProblem, s, theta, u, zmp, zmp_everywhere: bool = False, rel: float = 1e-3) -> str:
+    """After a failed solve: the limits its last point sits at or beyond (within ``rel`` of the limit's
+    span), with how many of its points each, e.g. "knee torque limit at 16 of 21 points" (a stand-up the
+    torque limits make impossible ends with its torques there, whatever constraint the solver names
+    as the worst violated); "" when none is.  ``s``: the points' normalised times (K,); ``theta``
+    (K, N) relative joint angles [rad]; ``u`` (K, N) joint torques [N m]; ``zmp`` (K,) [m], held to
+    the sole from seat-off on (everywhere: ``zmp_everywhere``, the chair model)."""
+    names = problem.model.joint_names
+    s, theta, u, zmp = (np.asarray(a, dtype=float) for a in (s, theta, u, zmp))
+    k = s.size
+    out = []
+    umax = problem.u_max_planned
+    for j, name in enumerate(names):
+        at = int(np.sum(np.abs(u[:, j]) >= (1 - rel) * umax[j]))
+        if at:
+            out.append(f"{name} torque limit ({umax[j]:.3g} N m) at {at} of {k} points")
+    lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
+    for j, name in enumerate(names):
+        span = rel * (hi[j] - lo[j])
+        for side, at in (("lower", theta[:, j] <= lo[j] + span), ("upper", theta[:, j] >= hi[j] - span)):
+            if np.any(at):
+                out.append(f"{name} joint range's {side} end at {_points(int(np.sum(at)))}")
+    zlo, zhi = problem.support_planned
+    held = np.ones(k, dtype=bool) if zmp_everywhere else s >= problem.seat_off
+    span = rel * (zhi - zlo)
+    for side, at in (("heel", zmp <= zlo + span), ("toe", zmp >= zhi - span)):
+        if np.any(at & held):
+            out.append(f"ZMP at the sole's {side} at {_points(int(np.sum(at & held)))}")
+    return ("limits the last point sits at: " + ", ".join(out)) if out else ""
+
+
+def _points(n: int) -> str:
+    return f"{n} point" + ("" if n == 1 else "s")

@@ -542,7 +542,7 @@ def test_solver_failure_names_what_cannot_be_met(problem, ocp_for):
     assert not res.success and res.status != "Solve_Succeeded"
     assert res.message.startswith(res.status + ": ")
     worst = max(res.violations.values(), key=lambda v: v.amount)
-    assert res.message == f"{res.status}: cannot meet {worst}"
+    assert res.message.startswith(f"{res.status}: cannot meet {worst}")     # then the limits it sits at, if any
     assert res.max_violation == pytest.approx(worst.amount) and worst.amount > 1e-6
 
 

@@ -405,11 +405,6 @@ def test_riccati_and_ipopt_agree_near_the_torque_margin():
         (a.success, a.kl, a.message[:80], b.success, b.kl, b.message[:80])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 22: a stand-up the torque limits make impossible (u_max = 1.02 x what "
-                   "holding the two resting postures needs, 20 intervals) is reported as infeasible, but blaming "
-                   "another constraint, and a different one per solver: Ipopt 'Infeasible_Problem_Detected: cannot "
-                   "meet dynamics (collocation defect)' (its torques sit at their limits), riccati 'cannot meet ZMP "
-                   "inside the sole'; neither names the torque limits")
 @pytest.mark.parametrize("solver", ["ipopt", "riccati"])
 def test_torque_infeasible_stand_up_names_the_torque_limit(solver):
     from ocp.problem import ProblemError, hoap3_problem
