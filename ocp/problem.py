@@ -17,8 +17,8 @@ __all__ = ["StandupProblem", "hoap3_problem", "relative_angles", "absolute_angle
 
 
 #: [s] the longest movement a problem (and a free-time OCP's duration bounds) may have: a stand-up takes
-#: seconds; the solution's check (``StandupOCP.verify``) re-simulates it at 1 kHz, ~1 ms of CPU and
-#: ~1 kB of memory per simulated second (10 min: under a second, tens of MB)
+#: seconds; the solution's check (``StandupOCP.verify``) re-simulates it at 1 kHz, measured at 600 s
+#: (fatip3): 0.9 s and 190 MB more peak memory, growing in proportion
 MAX_DURATION_S = 600.0
 
 
@@ -59,7 +59,8 @@ class StandupProblem:
         when no term of ``objective`` uses it (then the result's ``kl`` is NaN)
     seat_off : fraction of the movement from which the ZMP must lie inside the sole (the chair
         carries weight before; the pendulum does not model it)
-    duration : movement time T [s] (for a fixed-time problem; the initial guess for a free one)
+    duration : movement time T [s] (for a fixed-time problem; the initial guess for a free one), in
+        (0, :data:`MAX_DURATION_S`]
     zmp_margin : [m] the plan keeps its ZMP this far inside the sole (constraints only; the reward
         uses the whole sole)
     torque_margin : the plan's torques stay within this fraction of u_max (constraints only), leaving
