@@ -108,8 +108,10 @@ def _weight(problem: StandupProblem) -> float:
 def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str = DEFAULT_VARIANT,
                         tol: float = 0.0, boundary_tol_deg: float = 0.0, seat=None, dynamics=None) -> TrajectoryEval:
     """ZMP, torques, reward (on s = t / T) and KL of a sampled trajectory, plus the worst violation of
-    each constraint of eq. 19 (violations <= tol are not reported; the start/end postures and rest
-    are checked to ``boundary_tol_deg``, for trajectories that only track them).
+    each constraint of eq. 19 (violations <= tol are not reported, tol in SI units: N m, rad, N, m, so
+    that one tol means one precision whatever unit a violation is reported in (the ZMP's in mm: 1e-6 is
+    1 um, not 1 nm below the solvers' own bound relaxation); the start/end postures and rest are checked
+    to tol degrees plus ``boundary_tol_deg``, for trajectories that only track them).
 
     ``seat`` (K, 2): the chair's force on the hip [N] (chair model): the joint torques then carry it,
     ``zmp`` is the feet's centre of pressure and it must lie in the sole for the whole motion.  The
@@ -159,7 +161,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     th = relative_angles(q)
     lo, hi = problem.theta_limits[:, 0], problem.theta_limits[:, 1]
     exc_th = np.maximum(lo - th, th - hi)
-    v["joint"] = _worst("joint limit", np.degrees(exc_th.max(axis=1)) - tol, t, "deg",
+    v["joint"] = _worst("joint limit", np.degrees(exc_th.max(axis=1) - tol), t, "deg",
                         lambda i: f"{names[_at(exc_th, i)]} angle {np.degrees(th[i, _at(exc_th, i)]):+.2f} deg, range "
                                   f"[{np.degrees(lo[_at(exc_th, i)]):+.1f}, {np.degrees(hi[_at(exc_th, i)]):+.1f}]")
     v["contact"] = _worst("vertical ground force F_z >= 5 % of weight", CONTACT_MARGIN * weight - fz - tol, t, "N",
@@ -169,7 +171,7 @@ def evaluate_trajectory(problem: StandupProblem, t, q, qd, qdd, kl_variant: str 
     with np.errstate(invalid="ignore"):
         exc = np.where(after, np.maximum(lo - xz, xz - hi), -np.inf)
     exc = np.where(np.isnan(exc), np.inf, exc)
-    v["zmp"] = _worst("ZMP inside the sole after seat-off", exc * 1e3 - tol, t, "mm",
+    v["zmp"] = _worst("ZMP inside the sole after seat-off", (exc - tol) * 1e3, t, "mm",
                       lambda i: f"ZMP {xz[i] * 1e3:+.1f} mm, sole [{lo * 1e3:+.0f}, {hi * 1e3:+.0f}] mm"
                                 + (" (less the margin)" if problem.zmp_margin else ""))
     bnd = np.degrees(np.abs(np.concatenate([q[0] - problem.q_start, q[-1] - problem.q_end, qd[0], qd[-1]])))
