@@ -2,7 +2,9 @@
 
 Exit codes: 0 done (or up to date), 1 ``--check`` found stale files, 2 bad model file or an output
 folder that cannot be written safely (the message names the file, the model and the key, or the
-files in the way)."""
+files in the way), or a model file other than derive/models.toml without ``--out`` (the generated/
+package holds the shipped models only).  Writing removes derive's own files of models no longer in
+the model file, and says so on stderr (even with ``-q``)."""
 from __future__ import annotations
 
 import argparse
@@ -48,16 +50,31 @@ def run(models: Path, out: Path, check: bool = False, quiet: bool = False, force
     except SpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    package = Path(out).resolve() == default_out().resolve()
+    if package and Path(models).resolve() != DEFAULT_MODELS:
+        # generated/ is the shipped models' (derive --check, Model.load() and every stage use them):
+        # writing another file's models there would remove fatip3, hoap3seg, chain4 (probe12 finding 10)
+        print(f"error: --models {models}: the generated/ package holds the models of {DEFAULT_MODELS} (the "
+              "shipped models every stage loads; `python -m derive --check` compares them), and writing another "
+              f"model file there would remove them. Write your models into a folder of your own: "
+              f"`python -m derive --models {models} --out DIR` (then Model.load(name, root=DIR), "
+              "-DSTANDUP_GENERATED_DIR=DIR), or add your [[model]] tables to derive/models.toml; nothing was "
+              "written", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     if check:
         report = check_generated(specs, out)
+        if not package:
+            report.folder, report.command = str(out), f"python -m derive --models {models} --out {out}"
         print(str(report), file=sys.stdout if report.ok else sys.stderr)
         return 0 if report.ok else 1
-    allowed = PACKAGE_FILES if Path(out).resolve() == default_out().resolve() else frozenset()
+    allowed = PACKAGE_FILES if package else frozenset()
     try:
         check_tree(out, planned_paths(specs), force=force, allowed=allowed)    # before the slow part
         files = render_all(specs, progress=say)
-        written = write_tree(out, files, force=force, allowed=allowed)
+        # said even with -q: files are removed (models written there before, not in this model file)
+        written = write_tree(out, files, force=force, allowed=allowed,
+                             on_remove=lambda note: print(f"note: {note}", file=sys.stderr, flush=True))
     except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -117,9 +117,25 @@ def _wrappers(spec: ModelSpec, forms: dict, sizes: dict, function_io: dict, publ
     return out
 
 
+def fast_math_guard(name: str) -> list[str]:
+    """Refuse, at compile time, the flags under which the generated C silently returns wrong numbers:
+    -ffast-math (GCC and Clang define __FAST_MATH__), -ffinite-math-only (__FINITE_MATH_ONLY__ = 1) and
+    MSVC's /fp:fast (_M_FP_FAST).  They let the compiler assume no NaN or Inf (the finite checks below
+    always pass) and reassociate sums (the sin/cos range reduction cancels to ~0: dp2's static ankle
+    torque 1e-16 instead of -1.95 N m, probe12 finding 4).  -fassociative-math alone has no macro and
+    is not caught (docs/codegen.md)."""
+    return ["#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || "
+            "defined(_M_FP_FAST)",
+            f'#error "{name}: the generated C needs IEEE arithmetic: compile it without -ffast-math, '
+            '-ffinite-math-only or /fp:fast (its NaN/Inf checks and sin/cos range reduction break; '
+            'docs/codegen.md)"',
+            "#endif", ""]
+
+
 def c_helpers(name: str) -> list[str]:
-    """The wrappers' static helpers (both generators): ``<name>_finite_`` and ``<name>_nan_``."""
-    return ["/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
+    """The wrappers' static helpers (both generators): ``<name>_finite_`` and ``<name>_nan_``, after
+    :func:`fast_math_guard`."""
+    return fast_math_guard(name) + ["/* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and",
             " * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */",
             f"static int {name}_finite_(const double *v, int n) {{",
             "  double z = 0.0;", "  int i;", "  for (i = 0; i < n; ++i) z += 0.0 * v[i];", "  return z == 0.0;", "}", "",
@@ -153,7 +169,8 @@ def render_c(spec: ModelSpec, stamp: str, sizes: dict, function_io: dict, public
                           f"/* {name}: the kernels of the generated C (private; the API is {name}.h). Built from",
                           " * the Newton-Euler form of derive/newton_euler.py with CasADi's expression graphs. */",
                           f"#ifndef {guard}", f"#define {guard}", "", decls, "", f"#endif /* {guard} */", ""])
-    kernel_c = "\n".join([stamp.rstrip("\n"), "#include <math.h>", f'#include "{name}_casadi.h"', "", defs])
+    kernel_c = "\n".join([stamp.rstrip("\n"), "#include <math.h>", f'#include "{name}_casadi.h"', "",
+                          *fast_math_guard(name), defs])
     src = [stamp.rstrip("\n"), f'#include "{name}.h"', f'#include "{name}_casadi.h"', "",
            "#include <math.h>", "#include <stddef.h>", ""] + c_helpers(name)
     src += _ldl_c(name, up)

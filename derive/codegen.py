@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +27,8 @@ from .outdir import check_tree, write_tree
 from .spec import ModelSpec
 
 __all__ = ["GENERATOR_VERSION", "model_hash", "render_model", "write_generated", "check_generated",
-           "StaleReport", "PUBLIC_API", "C_FUNCTION_IO", "STATUS_CODES", "planned_paths"]
+           "StaleReport", "PUBLIC_API", "C_FUNCTION_IO", "STATUS_CODES", "planned_paths", "c_names",
+           "check_distinct"]
 
 #: Bump when the generator's output format changes (the hash then changes everywhere).
 #: 5: <name>_id_zmp; 4: Newton-Euler kernels, own C emitter; 3: 2-D COM offsets (c_i, d_i), signed
@@ -106,6 +108,60 @@ _DOC = {
 _ROW_MAJOR = {"A": (2, 2), "B": (2, 1)}  # outputs stored transposed by CasADi: (rows, cols) in units of N
 
 
+def _param_macros(spec: ModelSpec) -> list[tuple[str, int, str]]:
+    """(macro, index, parameter name) of every entry of p: ``<NAME>_P_<KIND>[_<LINK>]``."""
+    up, out = spec.name.upper(), []
+    for k, pname in enumerate(spec.param_names()):
+        kind, _, idx = pname.partition("_")
+        out.append((f"{up}_P_{kind.upper()}" + (f"_{spec.link_names[int(idx) - 1].upper()}" if idx else ""), k, pname))
+    return out
+
+
+#: The kernels of ``<name>_casadi.c`` (external symbols ``<name>_cs_<kernel>``; derive.ne_casadi.c_kernels,
+#: both fd forms).  tests/test_codegen.py holds :func:`c_names` to the symbols the rendered C defines.
+_KERNELS = ("id", "zmp", "id_zmp", "com", "terms", "hb", "fd", "dtau_dx")
+
+
+def c_names(spec: ModelSpec) -> dict[str, str]:
+    """Every name the generated code of ``spec`` puts where another model's could collide, keyed by its
+    upper-cased form (macros are upper-cased and a file system may ignore case): the external functions,
+    the macros of its headers (include guards too), the file names a ``-I`` search finds, the folder
+    and the CMake target (key ``<NAME>/``); the value says what it is."""
+    name, up = spec.name, spec.name.upper()
+    out = {f"{up}/": f"folder and CMake target {name}"}      # '/' and '.' keep folders and files apart
+    for fn in [*PUBLIC_API.values(), "check_params"]:
+        out[f"{name}_{fn}".upper()] = f"function {name}_{fn}"
+    for k in _KERNELS:
+        out[f"{name}_cs_{k}".upper()] = f"function {name}_cs_{k}"
+    macros = [f"{up}_H", f"{up}_CASADI_H", f"{up}_HASH", f"{up}_NQ", f"{up}_NX", f"{up}_NP"]
+    macros += [m for m, _, _ in _param_macros(spec)] + [f"{up}_{code}" for code in STATUS_CODES]
+    for m in macros:
+        out[m] = f"macro {m}"
+    for f in (f"{name}.h", f"{name}_casadi.h", f"{name}.c", f"{name}_casadi.c", f"{name}.json"):
+        out[f.upper()] = f"file {f}"
+    return out
+
+
+def check_distinct(specs: list[ModelSpec], where: str = "models") -> None:
+    """Refuse (:class:`~derive.spec.SpecError`, naming both models and the names) models whose generated
+    code would collide in one binary, one include path, one CMake project or one folder: equal names up
+    to case (``Two``, ``two``), or a name that extends another's (``a`` and ``a_id``: both define
+    ``a_id_zmp``).  Compared ignoring case."""
+    from .spec import SpecError
+    seen: list[tuple[ModelSpec, dict[str, str]]] = []
+    for spec in specs:
+        names = c_names(spec)
+        for other, other_names in seen:
+            clash = sorted(set(names) & set(other_names))
+            if clash:
+                shown = "; ".join(f"{other_names[k]} / {names[k]}" for k in clash[:3])
+                more = f" and {len(clash) - 3} more" if len(clash) > 3 else ""
+                raise SpecError(f"{where}: models {other.name!r} and {spec.name!r} collide in the generated C "
+                                f"({shown}{more}; names compared ignoring case: macros are upper-cased and a "
+                                "file system may ignore case); rename one of them")
+        seen.append((spec, names))
+
+
 def _header(spec: ModelSpec, digest: str) -> str:
     up, n, sizes = spec.name.upper(), spec.n_links, _sizes(spec)
     lines = [_stamp(spec, digest),
@@ -123,9 +179,7 @@ def _header(spec: ModelSpec, digest: str) -> str:
              f"#define {up}_NQ {n}", f"#define {up}_NX {2 * n}", f"#define {up}_NP {spec.n_params}", ""]
     lines.append("/* parameter vector p: index of each entry */")
     units = spec.param_units()
-    for k, pname in enumerate(spec.param_names()):
-        kind, _, idx = pname.partition("_")
-        macro = f"{up}_P_{kind.upper()}" + (f"_{spec.link_names[int(idx) - 1].upper()}" if idx else "")
+    for macro, k, pname in _param_macros(spec):
         lines.append(f"#define {macro} {k} /* {pname} [{units[pname]}] */")
     if spec.fixed:
         lines.append("/* baked in as constants: " + ", ".join(f"{k} = {v!r}" for k, v in spec.fixed.items()) + " */")
@@ -173,13 +227,14 @@ def _generic_header(spec: ModelSpec, digest: str) -> str:
 def _cmake(specs: list[ModelSpec], digest: str) -> str:
     lines = [f"# generated by derive (hash {digest[:16]}); do not edit: run `python -m derive`",
              "# One static library per model: add_subdirectory(generated) then link e.g. `fatip3`.",
+             "# libm as -lm, never as `m`: that would name a model called m, not the math library.",
              "cmake_minimum_required(VERSION 3.13)", "project(standup_generated C)", ""]
     for s in specs:
         lines += [f"add_library({s.name} STATIC {s.name}/{s.name}.c {s.name}/{s.name}_casadi.c)",
                   f"target_include_directories({s.name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}}/{s.name})",
                   f"set_target_properties({s.name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON "
                   "POSITION_INDEPENDENT_CODE ON)",
-                  f"target_link_libraries({s.name} PUBLIC m)", ""]
+                  f"target_link_libraries({s.name} PUBLIC -lm)", ""]
     return "\n".join(lines)
 
 
@@ -224,6 +279,9 @@ def planned_paths(specs: list[ModelSpec]) -> list[str]:
 
 
 def render_all(specs: list[ModelSpec], progress=None) -> dict[str, str]:
+    """Every file of ``specs`` (refused, :class:`~derive.spec.SpecError`, when their names collide:
+    :func:`check_distinct`) and the CMakeLists.txt building them."""
+    check_distinct(specs)
     files: dict[str, str] = {}
     for s in specs:
         files.update(render_model(s, progress))
@@ -238,6 +296,9 @@ class StaleReport:
     changed: list[str]
     missing: list[str]
     extra: list[str]
+    #: the folder checked, and the command that regenerates it (as the report names them)
+    folder: str = "generated/"
+    command: str = "python -m derive"
 
     @property
     def ok(self) -> bool:
@@ -245,10 +306,10 @@ class StaleReport:
 
     def __str__(self) -> str:
         if self.ok:
-            return "generated/ is up to date"
+            return f"{self.folder} is up to date"
         parts = [f"{what}: {', '.join(v)}" for what, v in
                  (("stale", self.changed), ("missing", self.missing), ("not produced by derive", self.extra)) if v]
-        return "generated/ is out of date (" + "; ".join(parts) + "); run `python -m derive` to regenerate"
+        return f"{self.folder} is out of date (" + "; ".join(parts) + f"); run `{self.command}` to regenerate"
 
 
 _OWNED = (".c", ".h", ".json", "CMakeLists.txt")
@@ -272,12 +333,15 @@ def check_generated(specs: list[ModelSpec], root: str | Path) -> StaleReport:
 def write_generated(specs: list[ModelSpec], root: str | Path, force: bool = False,
                     allowed: frozenset[str] = frozenset()) -> list[str]:
     """Write every model's files under ``root`` (atomically per file) and remove only derive's own
-    files (recognised by their stamp) that the derivation no longer produces.  A folder holding other
+    files (recognised by their stamp) that the derivation no longer produces (a UserWarning names
+    them: models written there before and not among ``specs``).  A folder holding other
     files is refused unless ``force``; those files are never removed or overwritten (see
     :mod:`derive.outdir`).  ``allowed``: top-level names that are neither (the package's
     ``__init__.py``).  Returns the paths written."""
+    check_distinct(specs)
     check_tree(root, planned_paths(specs), force=force, allowed=allowed)   # refuse before deriving
-    return write_tree(root, render_all(specs), force=force, allowed=allowed)
+    return write_tree(root, render_all(specs), force=force, allowed=allowed,
+                      on_remove=lambda note: warnings.warn(note, stacklevel=3))
 
 
 def render_model_lagrange(spec: ModelSpec) -> dict[str, str]:

@@ -27,6 +27,31 @@ C_KEYWORDS = frozenset(
     "void volatile while _Bool _Complex _Imaginary".split()
 )
 _SPEC_KEYS = {"name", "n_links", "link_names", "joint_names", "com_offset", "inertia", "fixed", "description"}
+#: Keys a ``[[model]]`` table must give (ModelSpec's defaults are the shipped fatip3's: a table without a
+#: name would silently become, and overwrite, fatip3).
+_REQUIRED_KEYS = ("name", "n_links")
+
+#: Model names the generated code cannot take, compared ignoring case (macros are upper-cased and a
+#: file system may ignore case).  Prefixes (the name itself or ``<prefix>_...``): ``sm`` and
+#: ``standup`` are the generic header's (``standup_model.h``: SM_*, sm_*, STANDUP_MODEL_H), ``sc`` and
+#: ``standup`` the controller's (sc_*, SC_*, standup_controller.h).
+_RESERVED_PREFIXES = {"sm": "the generic header standup_model.h's SM_* / sm_* names",
+                      "sc": "the controller's sc_* / SC_* names",
+                      "standup": "the generic header standup_model.h and the controller's standup_controller.h"}
+#: Whole names: CMake's reserved target names (refused by add_library, checked with CMake 3.25: all, clean,
+#: help, install, preinstall, test, edit_cache, rebuild_cache, ZERO_CHECK, ALL_BUILD, RUN_TESTS, INSTALL;
+#: package and package_source once CPack is included), the controller's and the firmware tutorial's own
+#: targets and files, and the C standard headers (``-I generated/<name>`` would put ``<name>.h`` before the system's ``<math.h>``).
+_RESERVED_NAMES = {
+    **dict.fromkeys("all clean help install preinstall test package package_source edit_cache rebuild_cache "
+                    "zero_check all_build run_tests".split(), "a target name CMake reserves"),
+    **dict.fromkeys(["firmware", "test_controller", "test_common"],
+                    "a target or file of the controller's and the firmware tutorial's CMake projects"),
+    **dict.fromkeys("assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
+                    "stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath "
+                    "threads time uchar wchar wctype".split(),
+                    "a C standard header: -I <generated>/<name> would hide the system's <name>.h"),
+}
 #: Largest chain generated.  The generated C (Newton-Euler) grows about linearly with N (N = 8 with 2-D
 #: offsets and inertias: about 0.2 s and 85 KiB, docs/codegen.md); the SymPy reference derivation
 #: steeply (4 s at N = 8), and no humanoid sagittal chain needs more.
@@ -61,6 +86,35 @@ def _check_identifier(value: object, what: str) -> str:
     if value in C_KEYWORDS or keyword.iskeyword(value):
         raise SpecError(f"{what} = {value!r} is a reserved word in C or Python")
     return value
+
+
+def _check_model_name(value: str) -> None:
+    """The model name's own rules beyond a C identifier (see :data:`_RESERVED_NAMES`)."""
+    low = value.lower()
+    if value.startswith("_") or value.endswith("_") or "__" in value:
+        raise SpecError(f"name = {value!r}: a model name must not start or end with '_' nor contain '__' (its "
+                        "C names <name>_... and <NAME>_... would be identifiers C or C++ reserves)")
+    if low in _RESERVED_NAMES:
+        raise SpecError(f"name = {value!r} is reserved: {_RESERVED_NAMES[low]}; choose another model name")
+    for prefix, why in _RESERVED_PREFIXES.items():
+        if low == prefix or low.startswith(prefix + "_"):
+            raise SpecError(f"name = {value!r}: model names {prefix!r} and {prefix}_... are reserved (names "
+                            f"compared ignoring case) for {why}; choose another model name")
+
+
+class _FrozenDict(dict):
+    """A dict that cannot change (ModelSpec.fixed: a frozen spec is hashable, and its hash stays)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("ModelSpec.fixed cannot be changed; make a new spec (dataclasses.replace)")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse
+
+    def __reduce__(self):
+        return (_FrozenDict, (dict(self),))
+
+    def __hash__(self):
+        return hash(tuple(sorted(self.items())))
 
 
 @dataclass(frozen=True)
@@ -113,6 +167,7 @@ class ModelSpec:
 
     def __post_init__(self) -> None:
         _check_identifier(self.name, "name")
+        _check_model_name(self.name)
         if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 1:
             raise SpecError(f"n_links = {self.n_links!r}: a chain needs an integer number of links >= 1")
         if self.n_links > MAX_LINKS:
@@ -128,8 +183,11 @@ class ModelSpec:
             raise SpecError(f"link_names has {len(names)} entries but n_links = {self.n_links}")
         for i, n in enumerate(names):
             _check_identifier(n, f"link_names[{i}]")
-        if len(set(names)) != len(names):
-            raise SpecError(f"link_names {names} are not unique")
+        folded = [n.upper() for n in names]        # the parameter macros <NAME>_P_M_<LINK> upper-case them
+        same = sorted({n for n, f in zip(names, folded) if folded.count(f) > 1})
+        if same:
+            raise SpecError(f"link_names {names} are not unique ignoring case ({', '.join(same)}): the "
+                            "parameter macros <NAME>_P_<KIND>_<LINK> upper-case them")
         object.__setattr__(self, "link_names", names)
         if isinstance(self.joint_names, (str, bytes)) or not isinstance(self.joint_names, (list, tuple)):
             raise SpecError(f"joint_names = {self.joint_names!r} must be a list of names, one per joint "
@@ -163,7 +221,11 @@ class ModelSpec:
             if lower in ("I", "h") and not value >= 0:
                 raise SpecError(f"fixed.{key} = {value!r}: inertias and h must be >= 0")
             # c_i, d_i: signed COM offsets, any finite value (see PARAM_RULES)
-        object.__setattr__(self, "fixed", dict(sorted(self.fixed.items())))
+        object.__setattr__(self, "fixed", _FrozenDict(sorted(self.fixed.items())))
+
+    def __hash__(self) -> int:                   # frozen: every field is immutable (fixed a _FrozenDict)
+        return hash((self.name, self.n_links, self.link_names, self.joint_names, self.com_offset,
+                     self.inertia, self.fixed, self.description))
 
     # parameter layout --------------------------------------------------------------------------
     def _all_param_names(self) -> list[str]:
@@ -201,6 +263,10 @@ class ModelSpec:
         if unknown:
             raise SpecError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
                             f"allowed: {', '.join(sorted(_SPEC_KEYS))}")
+        missing = [k for k in _REQUIRED_KEYS if k not in data]
+        if missing:
+            raise SpecError(f"{where}: missing key(s) {', '.join(missing)}; every [[model]] table needs "
+                            'name = "..." (the C prefix) and n_links = N')
         try:
             return cls(**{k: (tuple(v) if k in ("link_names", "joint_names") and isinstance(v, list) else v)
                           for k, v in data.items()})
@@ -237,4 +303,6 @@ def load_specs(path: str | Path) -> list[ModelSpec]:
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SpecError(f"{path}: model names {names} are not unique")
+    from .codegen import check_distinct         # the generated names live with the generator
+    check_distinct(specs, where=str(path))
     return specs

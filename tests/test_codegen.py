@@ -475,7 +475,8 @@ def test_check_names_stale_missing_and_extra_files(tmp_path):
     assert "fatip3/old_model.h" in proc.stderr
     report = check_generated(specs, root)
     assert report.changed == ["fatip3/fatip3_casadi.c"] and report.missing == ["fatip3/fatip3.json"]
-    write_generated(specs, root)                          # regeneration repairs all three
+    with pytest.warns(UserWarning, match=r"removed file\(s\) an earlier derive wrote .*fatip3/old_model.h"):
+        write_generated(specs, root)                      # regeneration repairs all three, saying so
     assert check_generated(specs, root).ok
 
 

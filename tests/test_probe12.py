@@ -180,9 +180,6 @@ def test_models_toml_typo_and_wrong_type_name_the_file_and_key(tmp_path):
         assert str(path) in str(err.value) and key in str(err.value), str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1: a [[model]] table without `name` silently becomes the default "
-                   "model 'fatip3' (ModelSpec's default), so `python -m derive --models my.toml` overwrites the "
-                   "shipped generated/fatip3 with the user's chain; a missing n_links silently means 3")
 @pytest.mark.parametrize("body,key", [('[[model]]\nn_links = 2\ndescription = "my leg"\n', "name"),
                                       ('[[model]]\nname = "myleg"\ncom_offset = true\n', "n_links")],
                          ids=["no-name", "no-n_links"])
@@ -193,21 +190,17 @@ def test_models_toml_missing_key_is_an_error_naming_it(tmp_path, body, key):
     assert str(path) in str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: link names that differ only in case (\"leg\", \"LEG\") are "
-                   "accepted but upper-cased into the same macros (<NAME>_P_M_LEG twice): the header does not "
-                   "compile under -Werror")
 def test_link_names_equal_up_to_case_are_refused_or_compile(tmp_path):
-    spec = ModelSpec(name="cased", n_links=2, link_names=("leg", "LEG"))
+    try:
+        spec = ModelSpec(name="cased", n_links=2, link_names=("leg", "LEG"))
+    except SpecError as exc:                     # refused, naming the names
+        assert "leg" in str(exc) and "LEG" in str(exc), str(exc)
+        return
     header = render_model(spec)["cased/cased.h"]
     macros = [ln.split()[1] for ln in header.splitlines() if ln.startswith("#define ")]
     assert len(macros) == len(set(macros)), "duplicate macros in the header"
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: model names that collide in the generated C are accepted: "
-                   "'Two' and 'two' share the include guard TWO_H and every macro (the second header is skipped); "
-                   "'a' and 'a_id' (or 'a_cs') both define a_id_zmp (a_cs_com ...): one binary does not link; "
-                   "'standup_model' is overwritten by the generic header standup_model.h (its API is lost); 'sm' "
-                   "redefines the generic header's SM_* macros (SM_HASH redefined: the controller cannot compile)")
 @pytest.mark.parametrize("names", [("Two", "two"), ("a", "a_id"), ("a", "a_cs"), ("standup_model",), ("sm",)],
                          ids=["case", "a_id", "a_cs", "generic-header", "sm"])
 def test_colliding_model_names_are_refused(tmp_path, names):
@@ -328,10 +321,6 @@ def test_each_user_header_is_self_contained(user_root, tmp_path):
             assert r.returncode == 0, (cc, spec.name, r.stderr)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: built with -O3 -ffast-math (common in firmware) the generated "
-                   "C silently returns wrong numbers (static u1 of dp2 ~1e-16 instead of -1.95 N m: the inline "
-                   "sincos' range reduction is reassociated away) and OK for NaN inputs; docs/codegen.md says "
-                   "IEEE doubles are needed, but nothing refuses the build (no #error on __FAST_MATH__)")
 def test_fast_math_build_is_refused_or_correct(user_root, tmp_path):
     rc, out = _compile_and_run("gcc", ["-O3", "-ffast-math"], user_root, tmp_path, "fastmath")
     assert rc == 0 or "fast-math" in out.lower() or "fast_math" in out.lower(), out[-2000:]
@@ -486,10 +475,6 @@ def test_target_length_mismatch_message_names_the_lengths(dp2_problem):
 # --------------------------------------------------------------------------------------------------
 # regenerating: python -m derive with the user's model file; the generated CMake
 # --------------------------------------------------------------------------------------------------
-@pytest.mark.xfail(strict=True, reason="finding 10: `python -m derive --models my_models.toml` without --out writes "
-                   "into the generated/ package and removes every derive file the user's file does not produce: "
-                   "the shipped fatip3 (derive.DEFAULT_MODEL), hoap3seg and chain4 are deleted silently (exit 0), "
-                   "and every stage that loads the default model then fails")
 def test_derive_with_a_user_model_file_keeps_the_shipped_models(tmp_path, monkeypatch):
     import derive.__main__ as cli
     pkg = tmp_path / "generated"
@@ -501,10 +486,6 @@ def test_derive_with_a_user_model_file_keeps_the_shipped_models(tmp_path, monkey
     assert rc == 2 or shipped == ["fatip3", "hoap3seg", "chain4"], (rc, shipped, sorted(p.name for p in pkg.iterdir()))
 
 
-@pytest.mark.xfail(strict=True, reason="finding 11: a model named like a CMake reserved target ('all', 'test', "
-                   "'clean', 'install', 'help') or like the math library 'm' is accepted; the generated "
-                   "CMakeLists.txt names its library target after the model: 'all' is a CMake configure error, "
-                   "'m' gives 'Target \"m\" links to itself' and a firmware linking m loses libm")
 @pytest.mark.parametrize("name", ["all", "m"])
 def test_generated_cmake_builds_for_any_accepted_model_name(tmp_path, name):
     if shutil.which("cmake") is None:
@@ -594,17 +575,11 @@ def test_cli_riccati_clash_is_a_config_error(tmp_path, extra, named):
     assert r.returncode == 2 and named in r.stderr and "Traceback" not in r.stderr, (r.returncode, r.stderr[-800:])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 15 (low): ModelSpec is a frozen dataclass but unhashable (its "
-                   "`fixed` field is a dict): set(specs) or {spec: ...} raise TypeError")
 def test_model_spec_is_hashable():
     a, b = ModelSpec(name="x", n_links=2), ModelSpec(name="x", n_links=2)
     assert len({a, b}) == 1
 
 
-@pytest.mark.xfail(strict=True, reason="finding 16: the controller's CMake project adds its unit-test executable to the "
-                   "default target unconditionally, and test_common.h #errors for models outside 3..5 joints: "
-                   "`cmake --build` of docs/tutorials/firmware (or of hoap3/controller, as its header says) for a "
-                   "2-link (or 6-link) user model fails, although the controller library and the firmware build")
 def test_firmware_project_builds_for_a_two_link_user_model(user_root, tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("cmake not installed")

@@ -2,6 +2,10 @@
 #include <math.h>
 #include "chain4_casadi.h"
 
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || defined(_M_FP_FAST)
+#error "chain4: the generated C needs IEEE arithmetic: compile it without -ffast-math, -ffinite-math-only or /fp:fast (its NaN/Inf checks and sin/cos range reduction break; docs/codegen.md)"
+#endif
+
 /* always inlined where GCC or Clang compile it: the kernels then interleave the N reductions */
 #if defined(__GNUC__)
 #define CHAIN4_SINCOS_INLINE static inline __attribute__((always_inline))

@@ -5,6 +5,10 @@
 #include <math.h>
 #include <stddef.h>
 
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || defined(_M_FP_FAST)
+#error "hoap3seg: the generated C needs IEEE arithmetic: compile it without -ffast-math, -ffinite-math-only or /fp:fast (its NaN/Inf checks and sin/cos range reduction break; docs/codegen.md)"
+#endif
+
 /* 1 when all n entries of v are finite: 0 * v is NaN for v = NaN or +-Inf and 0 otherwise, and
  * NaN survives the sum (branch-free, no libm call; needs IEEE arithmetic, no -ffast-math). */
 static int hoap3seg_finite_(const double *v, int n) {
