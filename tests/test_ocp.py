@@ -351,3 +351,36 @@ def test_baseline_on_a_four_link_model(target):
     with pytest.raises(ValueError, match=r"baseline kp = \(1.0, 2.0, 3.0\): need 4 finite gains, one per joint of "
                                          r"model chain4 \(ankle, knee, hip, lumbar\)"):
         Baseline(prob, BaselineConfig(kp=(1.0, 2.0, 3.0)))
+
+
+def test_a_constraints_tolerance_is_in_si_units_whatever_unit_it_is_reported_in(problem):
+    """evaluate_trajectory's tol is one precision for every constraint: the ZMP's excess (reported in mm)
+    is compared in metres, so 2 nm past the toe (below the solvers' bound relaxation, ~1e-8 m) is no
+    violation at tol 1e-6 and 2 um past it is one of 1e-3 mm; a joint 2e-7 rad past its range is none,
+    2e-6 rad is one of 1e-6 rad in degrees."""
+    from ocp.evaluate import evaluate_trajectory
+    x = np.r_[relative_angles((problem.q_start + problem.q_end) / 2), 0.5]
+    ro = Baseline(problem).rollout(x)
+    t = np.linspace(0.0, problem.duration, ro.q.shape[0])
+    after = t / problem.duration >= problem.seat_off
+    th = relative_angles(ro.q)
+    for past, expect in ((2e-9, None), (2e-6, 1e-3)):
+        toe = ro.zmp[after].max() - past
+        pr = problem.with_(support=(min(problem.support[0], ro.zmp[after].min() - 0.01), toe), zmp_margin=0.0)
+        ev = evaluate_trajectory(pr, t, ro.q, ro.qd, ro.qdd, tol=1e-6)
+        got = ev.violations.get("zmp")
+        if expect is None:
+            assert got is None, got
+        else:
+            assert got.amount == pytest.approx(expect, rel=1e-6) and got.unit == "mm"
+    for past, expect in ((2e-7, None), (2e-6, np.degrees(1e-6))):
+        lim = problem.theta_limits.copy()
+        lim[:, 0] = np.minimum(lim[:, 0], th.min(axis=0) - 0.1)
+        lim[:, 1] = np.maximum(lim[:, 1], th.max(axis=0) + 0.1)
+        lim[2, 1] = th[:, 2].max() - past
+        ev = evaluate_trajectory(problem.with_(theta_limits=lim), t, ro.q, ro.qd, ro.qdd, tol=1e-6)
+        got = ev.violations.get("joint")
+        if expect is None:
+            assert got is None, got
+        else:
+            assert got.amount == pytest.approx(expect, rel=1e-6) and got.unit == "deg"
