@@ -557,6 +557,28 @@ def test_a_warm_start_from_ipopts_solution_converges_at_once_to_it(make):
     assert np.max(np.abs(r["lam_g"] - i["lam_g"])) <= 1e-4 * max(1.0, np.max(np.abs(i["lam_g"])))
 
 
+def _cartpole_with_via_points(ks):
+    """The cart-pole swing-up with the whole state x_k, k in ks, fixed at Ipopt's optimum of the free
+    problem: feasible, and its optimum is that same one (59.1319...)."""
+    o, x0, lbx, ubx, lbg, ubg, p = cartpole()
+    i = o.solve_ipopt(x0, lbx, ubx, lbg, ubg, p)
+    assert i["success"]
+    lbx, ubx = lbx.copy(), ubx.copy()
+    for k in ks:
+        lbx[o.xi(k)] = ubx[o.xi(k)] = i["x"][o.xi(k)]
+    return (o, x0, lbx, ubx, lbg, ubg, p), i
+
+
+def test_fixed_intermediate_states_at_the_optimum_keep_the_optimum():
+    """Three whole states fixed mid-horizon (the Schur rows with nonlinear dynamics, at 10, 25, 40) at
+    the free problem's optimum: riccati and Ipopt both return it, multipliers included."""
+    prob, free = _cartpole_with_via_points([10, 25, 40])
+    r, i = both(prob)
+    assert_same_optimum(r, i)
+    assert abs(r["f"] - free["f"]) <= 1e-8 * free["f"]
+    assert np.max(np.abs(r["lam_g"] - i["lam_g"])) <= 1e-5 * max(1.0, np.max(np.abs(i["lam_g"])))
+
+
 # ---------------------------------------------------------------------------------------------------
 # findings (xfail strict: each asserts the right behaviour)
 
@@ -593,3 +615,28 @@ def test_a_tight_tolerance_on_a_large_cost_converges_with_finite_multipliers():
     assert np.all(np.isfinite(r["lam_x"]))
     assert r["success"], r["status"]
     assert abs(r["f"] - i["f"]) <= 1e-6 * abs(i["f"])
+
+
+@pytest.mark.xfail(strict=True, reason="finding 1 (b): the same missing restoration phase with via-points: x_5, "
+                   "x_10, x_15 fixed at the free optimum (feasible, same optimum); Ipopt enters restoration at "
+                   "iteration 5 and solves it, riccati ends Line_Search_Failed at iteration 4 (inf_du 5e4)")
+def test_via_points_at_the_optimum_are_solved():
+    prob, free = _cartpole_with_via_points([5, 10, 15])
+    r, i = both(prob)
+    assert i["success"], i["status"]
+    assert r["success"], r["status"]
+    assert abs(r["f"] - free["f"]) <= 1e-6 * free["f"]
+
+
+@pytest.mark.xfail(strict=True, reason="finding 4: a whole state fixed 2 stages from another fixed one (x_2 after x_0, "
+                   "x_48 before x_50; nx 4, nu 1: the fixed rows' linearisation is rank deficient at the start) is "
+                   "declared Fixed_Variable_Unreachable ('infeasible') at iteration 0, though it is the free "
+                   "optimum's own value (feasible); Ipopt solves it in 12 / 17 iterations")
+@pytest.mark.parametrize("k", [2, 48])
+def test_a_fixed_state_close_to_another_is_not_declared_unreachable(k):
+    prob, free = _cartpole_with_via_points([k])
+    r, i = both(prob)
+    assert i["success"], i["status"]
+    assert not r["status"].startswith("Fixed_Variable_Unreachable"), r["status"]
+    assert r["success"], r["status"]
+    assert abs(r["f"] - free["f"]) <= 1e-6 * free["f"]
