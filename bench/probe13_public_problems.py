@@ -64,6 +64,24 @@ def table(reps: int) -> None:
               f"{tr * 1e3:.2f} | {ti * 1e3:.2f} | {ti / tr:.1f}x |", flush=True)
 
 
+def robustness(n: int) -> None:
+    """Each nonconvex problem from n starts perturbed around its guess (normal, sigma 0.3, on the free
+    variables, seeded): how often each solver converges, and to the same optimum."""
+    rng = np.random.default_rng(0)
+    print(f"\n| problem | starts | riccati successes | Ipopt successes | same optimum (both succeeded) |")
+    print("| --- | --- | --- | --- | --- |")
+    for name, make in [("cart-pole", P.cartpole), ("acrobot N 60 T 5", lambda: P.acrobot(N=60, T=5.0)), ("Van der Pol", P.vdp)]:
+        o, x0, lbx, ubx, lbg, ubg, p = make()
+        free = lbx != ubx
+        rs = ris = same = 0
+        for _ in range(n):
+            z0 = x0 + rng.normal(0, 0.3, o.nw) * free
+            r, i = o.solve(z0, lbx, ubx, lbg, ubg, p), o.solve_ipopt(z0, lbx, ubx, lbg, ubg, p)
+            rs, ris = rs + r["success"], ris + i["success"]
+            same += bool(r["success"] and i["success"] and abs(r["f"] - i["f"]) <= 1e-6 * max(1, abs(i["f"])))
+        print(f"| {name} | {n} | {rs} | {ris} | {same} |", flush=True)
+
+
 def horizon_child(kind: str, solver: str, N: int, reps: int) -> None:
     """One process: build, then the peak RSS before and after ``reps`` solves, and the median wall."""
     if kind == "mpc":
@@ -120,4 +138,5 @@ if __name__ == "__main__":
     a = ap.parse_args()
     if not a.no_table:
         table(a.reps)
+        robustness(20)
     horizons([int(n) for n in a.horizons.split(",") if n], max(3, a.reps // 3))

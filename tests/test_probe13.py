@@ -640,3 +640,16 @@ def test_a_fixed_state_close_to_another_is_not_declared_unreachable(k):
     assert not r["status"].startswith("Fixed_Variable_Unreachable"), r["status"]
     assert r["success"], r["status"]
     assert abs(r["f"] - free["f"]) <= 1e-6 * free["f"]
+
+
+@pytest.mark.xfail(strict=True, reason="finding 5: lbg / ubg left out default to 0 for every row, the path rows "
+                   "too (riccati.py _problem: _vector_or(lbg, nr, 0.0)), so a call without them is refused as "
+                   "'an equality path row (not supported)' on every row; CasADi's nlpsol defaults them to -inf / "
+                   "inf (the gap rows here must be 0 anyway)")
+def test_left_out_row_bounds_leave_the_path_rows_free_as_nlpsol_does():
+    o, x0, lbx, ubx, lbg, ubg, p = many_rows()
+    sol = o.solver(x0=x0, lbx=lbx, ubx=ubx, p=p)
+    _, _, free_lbg, free_ubg = o.bounds()
+    ref = o.solve(x0, lbx, ubx, free_lbg, free_ubg, p)
+    assert o.solver.stats()["success"]
+    assert np.array_equal(np.asarray(sol["x"]).ravel(), ref["x"])
