@@ -653,3 +653,24 @@ def test_left_out_row_bounds_leave_the_path_rows_free_as_nlpsol_does():
     ref = o.solve(x0, lbx, ubx, free_lbg, free_ubg, p)
     assert o.solver.stats()["success"]
     assert np.array_equal(np.asarray(sol["x"]).ravel(), ref["x"])
+
+
+@pytest.mark.xfail(strict=True, reason="finding 6: a stage with nx + nu > 256 (SIP_MAX_NZ, riccati_kkt.c:30) is "
+                   "taken by compiled_library and RiccatiSolver (a nz = 256 stage compiles for minutes) and then "
+                   "every solve ends 'Invalid_Input (a bound is NaN, or a lower bound above its upper one, or "
+                   "inconsistent dimensions)': the limit is named nowhere")
+def test_a_stage_over_the_cores_size_limit_is_refused_up_front(tmp_path):
+    x, u = ca.SX.sym("x", 257), ca.SX.sym("u", 0)
+    pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
+    st = ca.Function("big257_stage", [x, u, pk, pg], [ca.sumsqr(x), 0.9 * x, ca.SX(0, 1)])
+    te = ca.Function("big257_term", [x, pk, pg], [ca.sumsqr(x), ca.SX(0, 1)])
+    with pytest.raises(ValueError, match="256"):
+        riccati.compiled_library(st, te, tmp_path, build=False)      # build=False: no compile on a miss
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: N as a numpy integer (np.int64(50), what arithmetic on arrays "
+                   "gives) is refused 'need an integer in [1, 1e7]' (riccati.py _check_library: isinstance(N, int))")
+def test_a_numpy_integer_horizon_is_an_integer():
+    o = cartpole()[0]
+    s = riccati.RiccatiSolver(o.lib, np.int64(o.N), o.nx, o.nu, o.ng, o.split)
+    assert s.N == o.N
