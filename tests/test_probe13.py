@@ -579,6 +579,30 @@ def test_fixed_intermediate_states_at_the_optimum_keep_the_optimum():
     assert np.max(np.abs(r["lam_g"] - i["lam_g"])) <= 1e-5 * max(1.0, np.max(np.abs(i["lam_g"])))
 
 
+def test_per_stage_parameters_reach_their_own_stage_and_the_terminal_point():
+    """A tracking problem whose weights and reference differ per stage (PK's columns, the terminal point
+    its last) and whose path row carries the reference too, nonlinear dynamics: Ipopt's optimum on the
+    flat NLP built with the same split (a column mixed up in the core would move the optimum)."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    pk, pg = ca.SX.sym("pk", 3), ca.SX.sym("pg", 2)
+    h = pg[0]
+    st = ca.Function("trk_stage", [x, u, pk, pg], [pk[0] * (x[0] - pk[1]) ** 2 + pg[1] * u[0] ** 2 + pk[2] * x[1] ** 2,
+                                                   ca.vertcat(x[0] + h * x[1] + ca.sin(x[0]) * h ** 2 / 2, x[1] + h * u[0]),
+                                                   ca.vertcat(x[1] + pk[1])])
+    te = ca.Function("trk_term", [x, pk, pg], [pk[0] * (x[0] - pk[1]) ** 2 + pk[2] * x[1] ** 2, ca.vertcat(x[1] + pk[1])])
+    N = 40
+    o = StageOCP(st, te, N)
+    rng = np.random.default_rng(3)
+    PK = np.vstack([rng.uniform(0.5, 2, N + 1), np.sin(np.linspace(0, 3, N + 1)), rng.uniform(0, 0.2, N + 1)])
+    lbx, ubx, lbg, ubg = o.bounds()
+    lbx[o.xi(0)] = ubx[o.xi(0)] = (0.0, 0.0)
+    for k in range(N + 1):
+        lbg[o.gi(k)], ubg[o.gi(k)] = -1.5, 1.5
+    for k in range(N):
+        lbx[o.ui(k)], ubx[o.ui(k)] = -3.0, 3.0
+    assert_same_optimum(*both((o, np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.1, 0.01], pk=PK))))
+
+
 # ---------------------------------------------------------------------------------------------------
 # findings (xfail strict: each asserts the right behaviour)
 
@@ -604,10 +628,11 @@ def test_a_badly_scaled_qp_is_solved():
     assert abs(r["f"] / i["f"] - 1) <= 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: a bound multiplier overflows to inf when an iterate lands on "
-                   "its (relaxed) bound at mu ~1e-11 (sip_mult_update's clamp mu/(1e10 d) with d = 0), and the "
-                   "solve ends 'Invalid_Number_Detected (an evaluation gave NaN or inf)' though every evaluation "
-                   "of these polynomials was finite")
+@pytest.mark.xfail(strict=True, reason="finding 3: at iteration 63 (mu 1e-11, tau 1 - 1e-11) the tiny-step "
+                   "branch (riccati_ip.c:520) takes z + amax dz unchecked and several variables land exactly on "
+                   "their relaxed bound (d = 0: printed from an instrumented copy of the core); sip_mult_update's "
+                   "clamp mu / (1e10 d) makes their multipliers inf and the solve ends 'Invalid_Number_Detected "
+                   "(an evaluation gave NaN or inf)' though every evaluation was finite")
 def test_a_tight_tolerance_on_a_large_cost_converges_with_finite_multipliers():
     """The MPC QP with its cost x 1e6 at tol 1e-10 (at tol 1e-8 and 1e-9 it converges; Ipopt at 1e-10 too)."""
     r, i = both(mpc(c=1e6, options={"tol": 1e-10}))
@@ -674,3 +699,19 @@ def test_a_numpy_integer_horizon_is_an_integer():
     o = cartpole()[0]
     s = riccati.RiccatiSolver(o.lib, np.int64(o.N), o.nx, o.nu, o.ng, o.split)
     assert s.N == o.N
+
+
+@pytest.mark.xfail(strict=True, reason="finding 8: a tol below 1e-11 is accepted (check_options: tol in (0, 1)) but "
+                   "can never converge: the barrier floor is clamped at 1e-11 (riccati_ip.c:160, riccati.mu_floor), "
+                   "the complementarity settles there above tol, and the solve runs all 3000 iterations at the "
+                   "solution to end Maximum_Iterations_Exceeded; Ipopt (its mu_min lowered to 0.5 min(tol, "
+                   "compl_inf_tol) / 11) solves it in 13")
+def test_a_tolerance_below_the_barrier_floor_converges_or_is_refused():
+    try:
+        prob = mpc(options={"tol": 1e-12}, ipopt_opts={"ipopt.tol": 1e-12})
+    except ValueError as e:                                   # refusing it, naming tol, is right too
+        assert "tol" in str(e)
+        return
+    r, i = both(prob)
+    assert i["success"], i["status"]
+    assert r["success"], r["status"]
