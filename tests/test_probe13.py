@@ -715,3 +715,20 @@ def test_a_tolerance_below_the_barrier_floor_converges_or_is_refused():
     r, i = both(prob)
     assert i["success"], i["status"]
     assert r["success"], r["status"]
+
+
+@pytest.mark.xfail(strict=True, reason="finding 9: no divergence test: an NLP unbounded below (min sum u_k, u free) "
+                   "runs all 3000 iterations with a regularisation each, the objective at -8e21, to end "
+                   "Maximum_Iterations_Exceeded; Ipopt ends Diverging_Iterates after 34 (diverging_iterates_tol 1e20)")
+def test_an_unbounded_problem_ends_promptly_as_diverging():
+    x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
+    pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
+    st = ca.Function("unbounded_stage", [x, u, pk, pg], [u[0], x + u, ca.SX(0, 1)])
+    te = ca.Function("unbounded_term", [x, pk, pg], [0 * x[0], ca.SX(0, 1)])
+    o = StageOCP(st, te, 5)
+    lbx, ubx, lbg, ubg = o.bounds()
+    lbx[o.xi(0)] = ubx[o.xi(0)] = 1.0
+    r, i = both((o, np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.0])))
+    assert i["status"] == "Diverging_Iterates"
+    assert not r["success"]
+    assert r["iter"] <= 200 and not r["status"].startswith("Maximum_Iterations"), (r["status"], r["iter"])
