@@ -603,6 +603,30 @@ def test_per_stage_parameters_reach_their_own_stage_and_the_terminal_point():
     assert_same_optimum(*both((o, np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.1, 0.01], pk=PK))))
 
 
+def test_a_reachable_fixed_state_with_redundant_rows_in_a_linear_problem_is_solved():
+    """Linear dynamics, nx 4, nu 1: x_2 (or x_1) fixed at a state reached by given controls: its four
+    rows have rank 2 (1) given x_0; the pivoted Schur factor drops the redundant ones (consistent:
+    the linearisation is exact). The counterpart of finding 4, which is about nonlinear dynamics."""
+    rng = np.random.default_rng(5)
+    nx, nu, N = 4, 1, 10
+    A = rng.normal(size=(nx, nx))
+    A = A / max(abs(np.linalg.eigvals(A)))
+    B = rng.normal(size=(nx, nu))
+    st, te = linear(A, B, np.eye(nx), np.eye(nu), sl.solve_discrete_are(A, B, np.eye(nx), np.eye(nu)), name="lin41")
+    o = StageOCP(st, te, N)
+    lbx, ubx, lbg, ubg = o.bounds()
+    x0 = rng.normal(size=nx)
+    lbx[o.xi(0)] = ubx[o.xi(0)] = x0
+    x1 = A @ x0 + B @ [0.3]
+    x2 = A @ x1 + B @ [-0.2]
+    for k, val in ((2, x2), (1, x1)):
+        lb, ub = lbx.copy(), ubx.copy()
+        lb[o.xi(k)] = ub[o.xi(k)] = val
+        for j in range(N):
+            lb[o.ui(j)], ub[o.ui(j)] = -5.0, 5.0
+        assert_same_optimum(*both((o, np.zeros(o.nw), lb, ub, lbg, ubg, o.params([0.0]))))
+
+
 # ---------------------------------------------------------------------------------------------------
 # findings (xfail strict: each asserts the right behaviour)
 
@@ -612,7 +636,9 @@ def test_per_stage_parameters_reach_their_own_stage_and_the_terminal_point():
                    "horizons/limits tried)")
 def test_acrobot_swing_up_is_solved_as_ipopt_solves_it():
     """Spong's acrobot, elbow actuated only, from hanging to upright (N = 60, T = 5 s, |u| <= 10):
-    Ipopt: Optimal Solution Found (88.9105 in 61 iterations, restoration at 19-20)."""
+    Ipopt: Optimal Solution Found (88.9105 in 61 iterations, restoration at 19-20).  (A workaround:
+    mu_init 1 or 10 converges, to another local optimum, 67.97 / 68.84; 0.01, bound_push 0.1 and
+    fixed_penalty 1e2 / 1e6 fail the same way.)"""
     r, i = both(acrobot(N=60, T=5.0))
     assert i["success"], i["status"]
     assert r["success"], r["status"]
