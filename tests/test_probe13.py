@@ -758,3 +758,16 @@ def test_an_unbounded_problem_ends_promptly_as_diverging():
     assert i["status"] == "Diverging_Iterates"
     assert not r["success"]
     assert r["iter"] <= 200 and not r["status"].startswith("Maximum_Iterations"), (r["status"], r["iter"])
+
+
+@pytest.mark.xfail(strict=True, reason="finding 10: a warm solver given lam_g0 alone (or lam_x0 alone) silently "
+                   "drops both (riccati.py _start: 'if self.warm and lam_x0 is not None and lam_g0 is not None'): "
+                   "3 iterations instead of 1; nlpsol takes a left-out multiplier vector as zeros")
+def test_a_warm_start_given_lam_g0_alone_takes_it_with_lam_x0_zero():
+    o, x0, lbx, ubx, lbg, ubg, p = vdp()
+    i = o.solve_ipopt(x0, lbx, ubx, lbg, ubg, p)
+    w = StageOCP(o.stage, o.terminal, o.N, options=riccati.WARM_OPTIONS, warm=True)
+    alone = w.solve(i["x"], lbx, ubx, lbg, ubg, p, lam_g0=i["lam_g"])
+    zeros = w.solve(i["x"], lbx, ubx, lbg, ubg, p, lam_x0=np.zeros(o.nw), lam_g0=i["lam_g"])
+    assert alone["iter"] == zeros["iter"]
+    assert np.array_equal(alone["x"], zeros["x"])
