@@ -3,7 +3,10 @@ flat NLP (tests/test_probe13.py's problems): status, iterations, objective and p
 the median wall of ``--reps`` solves of each (one process, same run); then the long horizons (time and
 peak memory of the solve, each N in its own subprocess).
 
-    .venv/bin/python bench/probe13_public_problems.py [--reps 10] [--horizons 100,1000,5000]
+    .venv/bin/python bench/probe13_public_problems.py [--reps 10] [--horizons 100,1000,5000] [--jit]
+
+``--jit``: Ipopt's NLP functions compiled by CasADi's jit (-O2) as riccati's are (the builds take up to
+~75 s each for the RK4 swing-ups); without it they run in CasADi's virtual machine.
 """
 from __future__ import annotations
 
@@ -135,7 +138,10 @@ if __name__ == "__main__":
     ap.add_argument("--reps", type=int, default=10)
     ap.add_argument("--horizons", default="100,1000,5000")
     ap.add_argument("--no-table", action="store_true")
+    ap.add_argument("--jit", action="store_true", help="Ipopt's NLP compiled (CasADi jit, -O2)")
     a = ap.parse_args()
+    if a.jit:
+        P.IPOPT_EXTRA.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}})
     if not a.no_table:
         table(a.reps)
         robustness(20)

@@ -17,6 +17,11 @@ import numpy as np
 from ocp import riccati
 
 
+#: options over StageOCP's Ipopt defaults for every problem (bench/probe13_public_problems.py --jit sets
+#: CasADi's jit here: Ipopt with the NLP's functions compiled too, not in CasADi's virtual machine)
+IPOPT_EXTRA: dict = {}
+
+
 def rk4(rate, x, u, h):
     k1 = rate(x, u)
     k2 = rate(x + h / 2 * k1, u)
@@ -90,6 +95,7 @@ class StageOCP:
         if self._ipopt is None:
             opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.tol": 1e-10, "ipopt.max_iter": 3000,
                     "ipopt.sb": "yes"}
+            opts.update(IPOPT_EXTRA)
             opts.update(self._ipopt_opts)
             self._ipopt = ca.nlpsol("ipopt", "ipopt", self.nlp(), opts)
         return self._ipopt
