@@ -650,8 +650,9 @@ def test_acrobot_swing_up_is_solved_as_ipopt_solves_it():
     assert r["success"], r["status"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: no NLP scaling: states ~1e-4 with costs ~1e6 (gradients "
-                   "~1e14) end Line_Search_Failed at iteration 1; Ipopt (gradient-based scaling) converges")
+@pytest.mark.xfail(strict=True, reason="finding 2 (finding 1 again, from bad scaling): states ~1e-4 with costs "
+                   "~1e6 end Line_Search_Failed at iteration 1 (alpha 2e-7); Ipopt, with or without its NLP "
+                   "scaling, enters restoration at iteration 2 and converges in 58")
 def test_a_badly_scaled_qp_is_solved():
     """The MPC QP with states and bounds x 1e-4 and the cost x 1e6 (the same problem in other units)."""
     r, i = both(mpc(S=1e-4, c=1e6))
