@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import numbers
 import os
+import re
 import threading
 from pathlib import Path
 
@@ -35,7 +37,7 @@ import numpy as np
 from .fatrop_lib import _Generator as _FunctionsGenerator
 
 __all__ = ["RiccatiSolver", "Prepared", "stage_ip_functions", "gap_pattern", "check_options", "compiled_library",
-           "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS", "CORE"]
+           "DEFAULT_OPTIONS", "WARM_OPTIONS", "STATUS", "CORE", "MAX_NZ", "check_stage_size"]
 
 #: the solver's C core, appended in this order to the generated stage functions: the linear algebra
 #: (the recursion, its solves, the Schur rows), then the interior-point method
@@ -56,12 +58,23 @@ WARM_OPTIONS: dict = {"mu_init": 1e-7, "bound_push": 1e-8}
 #: the convergence test's absolute bound on the complementarity (Ipopt's compl_inf_tol; SIP_COMPL_TOL in
 #: ocp/c/riccati_ip.c)
 COMPL_TOL = 1e-4
+#: the largest stage (nx + nu) the C core takes: its SIP_MAX_NZ (ocp/c/riccati_kkt.c), read from there
+MAX_NZ = int(re.search(r"#define SIP_MAX_NZ (\d+)", CORE[0].read_text()).group(1))
+
+
+def check_stage_size(nx: int, nu: int) -> None:
+    """ValueError when a stage of nx states and nu controls is over the C core's limit (MAX_NZ), before
+    anything is compiled (the core would refuse every solve)."""
+    if nx + nu > MAX_NZ:
+        raise ValueError(f"riccati: a stage of nx + nu = {nx} + {nu} = {nx + nu} variables: the C core takes at "
+                         f"most {MAX_NZ} (SIP_MAX_NZ, ocp/c/riccati_kkt.c); use Ipopt for this problem")
 
 
 def mu_floor(options: dict) -> float:
     """The barrier parameter's floor of the C core for ``options`` (riccati_ip.c's mu_min): the given
-    mu_min, else min(tol, COMPL_TOL) / 10, at least 1e-11."""
-    return options.get("mu_min") or max(min(options["tol"], COMPL_TOL) / 10, 1e-11)
+    mu_min, else min(tol, COMPL_TOL) / 10, at least 1e-11; below tol 1e-10 Ipopt's tol / 22."""
+    tol = options["tol"]
+    return options.get("mu_min") or (max(min(tol, COMPL_TOL) / 10, 1e-11) if tol >= 1e-10 else 0.5 * tol / 11)
 
 _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_push", "fixed_penalty", "acceptable_tol",
               "acceptable_iter", "mu_min", "mu_linear_decrease_factor", "mu_superlinear_decrease_power",
@@ -70,12 +83,15 @@ _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementar
           "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure",
           "t_factor", "t_schur", "t_solve", "t_line_search", "n_eval", "n_eval_fg", "n_eval_hess")
 #: the C core's status codes
-STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step: "
-          "the problem may be locally infeasible)", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "
+STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step "
+          "was found from this point and this solver has no feasibility restoration phase: the problem may be "
+          "feasible (try another start or mu_init 1), or locally infeasible)", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "
           "from the others: infeasible)", 4: "Invalid_Number_Detected (an evaluation gave NaN or inf)",
           5: "Invalid_Input (a bound is NaN, or a lower bound above its upper one, or inconsistent dimensions)",
           6: "Out_Of_Memory", 7: "Regularisation_Failed (the Hessian could not be made positive definite)",
-          8: "Solved_To_Acceptable_Level"}   # success, as CasADi counts Ipopt's (docs/solvers.md, "Endings")
+          8: "Solved_To_Acceptable_Level",
+          9: "Diverging_Iterates (a variable passed 1e20 in magnitude: the problem may be unbounded)",
+          10: "Numerical_Error (a number the solver computed became NaN or inf; every evaluation was finite)"}   # success, as CasADi counts Ipopt's (docs/solvers.md, "Endings")
 
 
 def stage_ip_functions(stage: ca.Function, terminal: ca.Function) -> list[ca.Function]:
@@ -138,6 +154,7 @@ def compiled_library(stage: ca.Function, terminal: ca.Function, folder=None, bui
     ``ocp.cache`` (folder, locking, atomic writes; no compiler or a failed compile: None and why).
     Key: the six functions (serialised) and the core's source."""
     from .cache import cache_dir, compiled_library as cached
+    check_stage_size(stage.size1_in(0), stage.size1_in(1))
     fns = stage_ip_functions(stage, terminal)
     parts = [f.serialize() for f in fns] + [hashlib.sha256(p.read_bytes()).hexdigest() for p in CORE] + ["riccati_ip"]
     return cached(None, cache_dir(folder), build=build, make_solver=lambda: _Generator(fns), key_parts=parts,
@@ -155,6 +172,10 @@ class RiccatiSolver:
 
     def __init__(self, library, N: int, nx: int, nu: int, ng: int, split: ca.Function, options: dict | None = None,
                  warm: bool = False, gap_pattern=None):
+        if not (isinstance(N, numbers.Integral) and not isinstance(N, bool) and 1 <= N <= 10_000_000):
+            raise ValueError(f"riccati: N = {N!r}: need an integer in [1, 1e7]")
+        N = int(N)
+        check_stage_size(nx, nu)
         self.options = check_options({**DEFAULT_OPTIONS, **(options or {})})
         self.warm = bool(warm)
         self._lib = ctypes.CDLL(str(library))
@@ -204,8 +225,6 @@ class RiccatiSolver:
         bad = [f"{k} = {want[k]} (the library's: {have[k]})" for k in want if want[k] != have[k]]
         if bad:
             raise ValueError("riccati: dimensions not the library's stage functions': " + ", ".join(bad))
-        if not (isinstance(N, int) and 1 <= N <= 10_000_000):
-            raise ValueError(f"riccati: N = {N!r}: need an integer in [1, 1e7]")
 
     def _opts(self) -> np.ndarray:
         o = dict(self.options, warm=1.0 if self.warm else 0.0)
@@ -249,8 +268,10 @@ class RiccatiSolver:
         """The C core's problem arrays (PK, pg, lbz, ubz, lbp, ubp), checked."""
         nw, nr = self.nw, self.nr
         lbz, ubz = _vector_or(lbx, nw, -np.inf, "lbx"), _vector_or(ubx, nw, np.inf, "ubx")
-        lg, ug = _vector_or(lbg, nr, 0.0, "lbg"), _vector_or(ubg, nr, 0.0, "ubg")
+        # left out: the gap rows 0 (equalities), the path rows free (-inf, inf), as nlpsol leaves its rows
         gr = self._gap_rows
+        lg = _vector(lbg, nr, "lbg") if lbg is not None else _free_rows(nr, gr, -np.inf)
+        ug = _vector(ubg, nr, "ubg") if ubg is not None else _free_rows(nr, gr, np.inf)
         if np.any(lg[gr] != 0) or np.any(ug[gr] != 0):
             raise ValueError("riccati: the gap rows x_k+1 - F_k are equalities (bounds 0, 0)")
         pr = self._path_rows
@@ -267,9 +288,9 @@ class RiccatiSolver:
         if bad.size:
             raise ValueError(f"riccati: x0 has {z[bad[0]]} at {bad[0]} ({self.where(bad[0])}): need finite numbers")
         lam, y, lz = np.zeros(self.N * self.nx), np.zeros(self._path_rows.size), np.zeros(nw)
-        if self.warm and lam_x0 is not None and lam_g0 is not None:
+        if self.warm and (lam_x0 is not None or lam_g0 is not None):   # one left out: zeros (as nlpsol)
             lgv = _vector_or(lam_g0, nr, 0.0, "lam_g0")
-            for what, v in (("lam_g0", lgv), ("lam_x0", np.asarray(lam_x0, dtype=float).ravel())):
+            for what, v in (("lam_g0", lgv), ("lam_x0", np.asarray(0.0 if lam_x0 is None else lam_x0, dtype=float).ravel())):
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"riccati: {what} has {np.sum(~np.isfinite(v))} non-finite numbers (a warm "
                                      f"start's multipliers must be finite)")
@@ -424,6 +445,13 @@ def _ptr(a: np.ndarray):
 def _vector_or(v, n: int, fill: float, what: str) -> np.ndarray:
     """``v`` as n numbers (``fill`` when None)."""
     return np.full(n, fill) if v is None else _vector(v, n, what)
+
+
+def _free_rows(n: int, gap_rows: np.ndarray, fill: float) -> np.ndarray:
+    """n row bounds: ``fill`` (a free path row), 0 at ``gap_rows`` (the dynamics' equalities)."""
+    a = np.full(n, fill)
+    a[gap_rows] = 0.0
+    return a
 
 
 def _vector(v, n: int, what: str) -> np.ndarray:

@@ -700,10 +700,6 @@ def test_a_fixed_state_close_to_another_is_not_declared_unreachable(k):
     assert abs(r["f"] - free["f"]) <= 1e-6 * free["f"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: lbg / ubg left out default to 0 for every row, the path rows "
-                   "too (riccati.py _problem: _vector_or(lbg, nr, 0.0)), so a call without them is refused as "
-                   "'an equality path row (not supported)' on every row; CasADi's nlpsol defaults them to -inf / "
-                   "inf (the gap rows here must be 0 anyway)")
 def test_left_out_row_bounds_leave_the_path_rows_free_as_nlpsol_does():
     o, x0, lbx, ubx, lbg, ubg, p = many_rows()
     sol = o.solver(x0=x0, lbx=lbx, ubx=ubx, p=p)
@@ -713,10 +709,6 @@ def test_left_out_row_bounds_leave_the_path_rows_free_as_nlpsol_does():
     assert np.array_equal(np.asarray(sol["x"]).ravel(), ref["x"])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 6: a stage with nx + nu > 256 (SIP_MAX_NZ, riccati_kkt.c:30) is "
-                   "taken by compiled_library and RiccatiSolver (a nz = 256 stage compiles for minutes) and then "
-                   "every solve ends 'Invalid_Input (a bound is NaN, or a lower bound above its upper one, or "
-                   "inconsistent dimensions)': the limit is named nowhere")
 def test_a_stage_over_the_cores_size_limit_is_refused_up_front(tmp_path):
     x, u = ca.SX.sym("x", 257), ca.SX.sym("u", 0)
     pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
@@ -726,19 +718,12 @@ def test_a_stage_over_the_cores_size_limit_is_refused_up_front(tmp_path):
         riccati.compiled_library(st, te, tmp_path, build=False)      # build=False: no compile on a miss
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: N as a numpy integer (np.int64(50), what arithmetic on arrays "
-                   "gives) is refused 'need an integer in [1, 1e7]' (riccati.py _check_library: isinstance(N, int))")
 def test_a_numpy_integer_horizon_is_an_integer():
     o = cartpole()[0]
     s = riccati.RiccatiSolver(o.lib, np.int64(o.N), o.nx, o.nu, o.ng, o.split)
     assert s.N == o.N
 
 
-@pytest.mark.xfail(strict=True, reason="finding 8: a tol below 1e-11 is accepted (check_options: tol in (0, 1)) but "
-                   "can never converge: the barrier floor is clamped at 1e-11 (riccati_ip.c:160, riccati.mu_floor), "
-                   "the complementarity settles there above tol, and the solve runs all 3000 iterations at the "
-                   "solution to end Maximum_Iterations_Exceeded; Ipopt (its mu_min lowered to 0.5 min(tol, "
-                   "compl_inf_tol) / 11) solves it in 13")
 def test_a_tolerance_below_the_barrier_floor_converges_or_is_refused():
     try:
         prob = mpc(options={"tol": 1e-12}, ipopt_opts={"ipopt.tol": 1e-12})
@@ -750,9 +735,6 @@ def test_a_tolerance_below_the_barrier_floor_converges_or_is_refused():
     assert r["success"], r["status"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 9: no divergence test: an NLP unbounded below (min sum u_k, u free) "
-                   "runs all 3000 iterations with a regularisation each, the objective at -8e21, to end "
-                   "Maximum_Iterations_Exceeded; Ipopt ends Diverging_Iterates after 34 (diverging_iterates_tol 1e20)")
 def test_an_unbounded_problem_ends_promptly_as_diverging():
     x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
     pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
@@ -767,9 +749,6 @@ def test_an_unbounded_problem_ends_promptly_as_diverging():
     assert r["iter"] <= 200 and not r["status"].startswith("Maximum_Iterations"), (r["status"], r["iter"])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 10: a warm solver given lam_g0 alone (or lam_x0 alone) silently "
-                   "drops both (riccati.py _start: 'if self.warm and lam_x0 is not None and lam_g0 is not None'): "
-                   "3 iterations instead of 1; nlpsol takes a left-out multiplier vector as zeros")
 def test_a_warm_start_given_lam_g0_alone_takes_it_with_lam_x0_zero():
     o, x0, lbx, ubx, lbg, ubg, p = vdp()
     i = o.solve_ipopt(x0, lbx, ubx, lbg, ubg, p)

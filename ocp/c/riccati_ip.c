@@ -114,6 +114,20 @@ static void sip_mult_update(int n, const double *x, const double *lo, const doub
   }
 }
 
+/* Ipopt's safe slack: a distance to a bound below s_min = eps min(1, mu), or one that rounding makes
+ * unrepresentable at x's magnitude, moves the (relaxed, the solver's own) bound out so that the distance
+ * is at least that */
+static void sip_safe_slack(int n, const double *x, double *lo, double *hi, const unsigned char *hl,
+                           const unsigned char *hu, double mu) {
+  double base = DBL_EPSILON * fmin(1.0, mu);
+  for (int i = 0; i < n; i++) {
+    if (!hl[i] && !hu[i]) continue;
+    double smin = fmax(base, 4.0 * DBL_EPSILON * fabs(x[i]));
+    if (hl[i] && !(x[i] - lo[i] >= smin)) lo[i] = x[i] - smin;
+    if (hu[i] && !(hi[i] - x[i] >= smin)) hi[i] = x[i] + smin;
+  }
+}
+
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
               const double *lbg, const double *ubg, double *z, double *lam, double *y, double *lam_z,
               double *g_out, const double *opts, double *stats) {
@@ -156,8 +170,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
   /* the barrier parameter's floor when not given: a tenth of the tolerances the convergence test asks
    * of the complementarity (tol, and SIP_COMPL_TOL absolute, Ipopt's compl_inf_tol: a floor above it
    * would hold the complementarity where the test can never pass, as tol / 10 did for tol >= 1e-3),
-   * at least Ipopt's mu_min 1e-11 (below it the fraction to the boundary is 1 in double) */
-  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] : fmax(fmin(tol, SIP_COMPL_TOL) / 10.0, 1e-11);
+   * at least Ipopt's mu_min 1e-11; for a tol below 1e-10, which that floor would hold the
+   * complementarity above, Ipopt's rule: 0.5 tol / (barrier_tol_factor + 1) = tol / 22 */
+  double mu_min = opts[O_MU_MIN] > 0 ? opts[O_MU_MIN] :
+                  tol >= 1e-10 ? fmax(fmin(tol, SIP_COMPL_TOL) / 10.0, 1e-11) : 0.5 * tol / 11.0;
   mu = fmax(mu, mu_min);                                /* never below its floor (a mu_init under it) */
   double kappa_mu = opts[O_KAPPA_MU] > 0 && opts[O_KAPPA_MU] < 1 ? opts[O_KAPPA_MU] : 0.2;
   double theta_mu = opts[O_THETA_MU] > 1 && opts[O_THETA_MU] < 2 ? opts[O_THETA_MU] : 1.5;
@@ -368,8 +384,15 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double sc = fmax(smax, sum_v / fmax(1.0, nv)) / smax;
       double E0 = fmax(inf_du / sd, fmax(inf_pr, compl0 / sc));
       if (!isfinite(inf_du) || !isfinite(inf_pr) || !isfinite(compl0) || !isfinite(E0) || bad_num) {
-        status = SIP_EVAL_ERROR;                         /* a NaN must not pass for convergence */
+        /* a NaN must not pass for convergence; the evaluations were finite (sip_eval checks them), so the
+         * solver's own numbers (multipliers, steps) made it */
+        status = SIP_NUMERICAL;
         break;
+      }
+      {                                                  /* Ipopt's diverging_iterates_tol */
+        double zmax = 0.0;
+        for (int i = 0; i < nw; i++) zmax = fmax(zmax, fabs(z[i]));
+        if (zmax > SIP_DIVERGING_TOL) { status = SIP_DIVERGING; break; }
       }
       if (E0 <= tol && inf_du <= 1.0 && inf_pr <= 1e-4 && compl0 <= SIP_COMPL_TOL) { status = SIP_SOLVED; break; }
       if (acc_tol > 0 && E0 <= acc_tol && inf_pr <= 1e-2 && compl0 <= 1e-2) {
@@ -473,7 +496,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
         if (!(fixworst <= 1e-7 * fmax(1.0, fmax(inf_pr, scale)))) {   /* NaN fails too */
           stats[S_WORST] = fixworst;
-          status = isfinite(fixworst) ? SIP_FIXED_INFEASIBLE : SIP_EVAL_ERROR;
+          status = isfinite(fixworst) ? SIP_FIXED_INFEASIBLE : SIP_NUMERICAL;
           break;
         }
       }
@@ -589,6 +612,11 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double ap = alpha;
       memcpy(z, zt, sizeof(double) * nw);
       memcpy(s, st, sizeof(double) * ngt);
+      /* every bounded variable and slack strictly inside its relaxed bound (Ipopt's safe slack: a step
+       * at tau ~ 1 - mu, or the tiny-step rule, can land on it in double, where the barrier's terms and
+       * the multipliers' clamp divide by zero): a bound closer than s_min is moved out to s_min */
+      sip_safe_slack(nw, z, lz_r, uz_r, hlz, huz, mu);
+      sip_safe_slack(ngt, s, lg_r, ug_r, hls, hus, mu);
       for (int i = 0; i < nlam; i++) lam[i] += ap * W->dlam[i];
       for (int i = 0; i < ngt; i++) y[i] += ap * dy[i];
       sip_mult_update(nw, z, lbz, ubz, hlz, huz, vlz, vuz, dvlz, dvuz, adual, mu);

@@ -36,7 +36,10 @@ enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EV
        S_WORST, S_LS_FAIL, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS, S_N_EVAL, S_N_FG, S_N_HESS };
 /* status */
 enum { SIP_SOLVED = 0, SIP_MAXITER = 1, SIP_LS_FAIL = 2, SIP_FIXED_INFEASIBLE = 3, SIP_EVAL_ERROR = 4,
-       SIP_BAD_INPUT = 5, SIP_NO_MEMORY = 6, SIP_REG_FAIL = 7, SIP_ACCEPTABLE = 8 };
+       SIP_BAD_INPUT = 5, SIP_NO_MEMORY = 6, SIP_REG_FAIL = 7, SIP_ACCEPTABLE = 8, SIP_DIVERGING = 9,
+       SIP_NUMERICAL = 10 };
+/* a variable of magnitude above this: the iterates diverge (Ipopt's diverging_iterates_tol) */
+#define SIP_DIVERGING_TOL 1e20
 
 typedef struct {
   int N, nx, nu, nz, ng, ngN, npk, npg, nw, ngt, nlam;
