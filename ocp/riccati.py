@@ -81,7 +81,8 @@ _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_pu
               "bound_relax_factor")
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
           "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure",
-          "t_factor", "t_schur", "t_solve", "t_line_search", "n_eval", "n_eval_fg", "n_eval_hess")
+          "t_factor", "t_schur", "t_solve", "t_line_search", "n_eval", "n_eval_fg", "n_eval_hess",
+          "n_restarts")
 #: the C core's status codes
 STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step "
           "was found from this point and this solver has no feasibility restoration phase: the problem may be "

@@ -636,10 +636,6 @@ def test_a_reachable_fixed_state_with_redundant_rows_in_a_linear_problem_is_solv
 # ---------------------------------------------------------------------------------------------------
 # findings (xfail strict: each asserts the right behaviour)
 
-@pytest.mark.xfail(strict=True, reason="finding 1: no feasibility restoration phase: where Ipopt's filter line "
-                   "search enters restoration (here at iteration 19), riccati ends Line_Search_Failed ('the problem "
-                   "may be locally infeasible') on a feasible problem Ipopt solves (acrobot swing-up, 5 of 5 "
-                   "horizons/limits tried)")
 def test_acrobot_swing_up_is_solved_as_ipopt_solves_it():
     """Spong's acrobot, elbow actuated only, from hanging to upright (N = 60, T = 5 s, |u| <= 10):
     Ipopt: Optimal Solution Found (88.9105 in 61 iterations, restoration at 19-20).  (A workaround:
@@ -650,9 +646,6 @@ def test_acrobot_swing_up_is_solved_as_ipopt_solves_it():
     assert r["success"], r["status"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2 (finding 1 again, from bad scaling): states ~1e-4 with costs "
-                   "~1e6 end Line_Search_Failed at iteration 1 (alpha 2e-7); Ipopt, with or without its NLP "
-                   "scaling, enters restoration at iteration 2 and converges in 58")
 def test_a_badly_scaled_qp_is_solved():
     """The MPC QP with states and bounds x 1e-4 and the cost x 1e6 (the same problem in other units)."""
     r, i = both(mpc(S=1e-4, c=1e6))

@@ -13,6 +13,14 @@
 /* ---- the interior-point method ---------------------------------------------------------------- */
 /* the convergence test's absolute bound on the complementarity (Ipopt's compl_inf_tol) */
 #define SIP_COMPL_TOL 1e-4
+/* on a line-search failure the barrier is re-started from the point reached at most this many times,
+ * mu at least SIP_RESTART_MU times its start (docs/solvers.md "riccati", "Since probe13") */
+#ifndef SIP_RESTARTS
+#define SIP_RESTARTS 3
+#endif
+#ifndef SIP_RESTART_MU
+#define SIP_RESTART_MU 10.0
+#endif
 
 static double frac_to_boundary(int n, const double *x, const double *dx, const double *lo, const double *hi,
                                const unsigned char *hl, const unsigned char *hu, double tau) {
@@ -331,12 +339,13 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       if (hls[i] || hus[i]) y[i] = vus[i] - vls[i];
 
     double theta0 = theta_of(W, z, W->F, W->g, s);
+    double mu_start = mu;
     double theta_max = 1e4 * fmax(1.0, theta0), theta_min = 1e-4 * fmax(1.0, theta0);
     int nfilt = 0, cap_filt = SIP_FILTER;       /* the filter grows as it needs (its entries are pairs) */
     filt = malloc(sizeof(double) * 2 * (size_t)cap_filt);
     if (!filt) { status = SIP_NO_MEMORY; goto done; }
     double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl_inf = 0;
-    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0;
+    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0, n_restart = 0;
     double tau = fmax(0.99, 1.0 - mu);
     for (iter = 0; ; iter++) {
       /* residuals and the convergence test (Ipopt's scaled test, s_max = 100) */
@@ -592,6 +601,36 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
          * stops progress toward a tight tol is solved to that level, not a failure (Ipopt's
          * ACCEPTABLE_POINT_REACHED) */
         if (E0 <= (acc_tol > 0 ? acc_tol : 1e-6) && inf_pr <= 1e-2 && compl0 <= 1e-2) { status = SIP_ACCEPTABLE; break; }
+        if (n_restart < SIP_RESTARTS) {
+          /* the cheapest restoration: the barrier re-started from this point (mu raised, the filter
+           * emptied, the slacks re-pushed into their bounds, the bound multipliers put on the new central
+           * path mu / distance): a bounded number of times; never when a step is found */
+          n_restart++;
+          mu = fmax(SIP_RESTART_MU * mu_start, mu);
+          tau = fmax(0.99, 1.0 - mu);
+          nfilt = 0;
+          delta_last = 0.0;
+          for (int i = 0; i < ngt; i++) {
+            double v = W->g[i], lo = lbg[i], hi = ubg[i];
+            if (hls[i] && hus[i]) {
+              double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
+              if (v < lo + pl) v = lo + pl;
+              if (v > hi - pu) v = hi - pu;
+            } else if (hls[i]) { double pl = push * fmax(1.0, fabs(lo)); if (v < lo + pl) v = lo + pl; }
+            else if (hus[i]) { double pu = push * fmax(1.0, fabs(hi)); if (v > hi - pu) v = hi - pu; }
+            s[i] = v;
+            vls[i] = hls[i] ? mu / (s[i] - lbg[i]) : 0.0;
+            vus[i] = hus[i] ? mu / (ubg[i] - s[i]) : 0.0;
+            if (hls[i] || hus[i]) y[i] = vus[i] - vls[i];
+          }
+          for (int i = 0; i < nw; i++) {
+            vlz[i] = hlz[i] ? mu / (z[i] - lbz[i]) : 0.0;
+            vuz[i] = huz[i] ? mu / (ubz[i] - z[i]) : 0.0;
+          }
+          double th = theta_of(W, z, W->F, W->g, s);
+          theta_max = 1e4 * fmax(1.0, th); theta_min = 1e-4 * fmax(1.0, th);
+          continue;
+        }
         status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break;
       }
       if (!ftype) {                                        /* augment the filter */
@@ -649,7 +688,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     for (int i = 0; i < nw; i++) lam_z[i] = fixed[i] ? -gz[i] : vuz[i] - vlz[i];
     stats[S_ITER] = iter;
     stats[S_INF_PR] = inf_pr; stats[S_INF_DU] = inf_du; stats[S_COMPL] = compl_inf; stats[S_MU] = mu;
-    stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc;
+    stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc; stats[S_N_RESTART] = n_restart;
   }
 done:
   if (!written) {                                         /* nothing computed: no numbers that look like a result */
