@@ -679,10 +679,6 @@ def test_via_points_at_the_optimum_are_solved():
     assert abs(r["f"] - free["f"]) <= 1e-6 * free["f"]
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: a whole state fixed 2 stages from another fixed one (x_2 after x_0, "
-                   "x_48 before x_50; nx 4, nu 1: the fixed rows' linearisation is rank deficient at the start) is "
-                   "declared Fixed_Variable_Unreachable ('infeasible') at iteration 0, though it is the free "
-                   "optimum's own value (feasible); Ipopt solves it in 12 / 17 iterations")
 @pytest.mark.parametrize("k", [2, 48])
 def test_a_fixed_state_close_to_another_is_not_declared_unreachable(k):
     prob, free = _cartpole_with_via_points([k])

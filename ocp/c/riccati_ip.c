@@ -15,6 +15,9 @@
 #define SIP_COMPL_TOL 1e-4
 /* on a line-search failure the barrier is re-started from the point reached at most this many times,
  * mu at least SIP_RESTART_MU times its start (docs/solvers.md "riccati", "Since probe13") */
+/* iterations in a row whose fixed rows' linearisation cannot be met before a fixed state is declared
+ * unreachable */
+#define SIP_FIXED_PERSIST 5
 #ifndef SIP_RESTARTS
 #define SIP_RESTARTS 3
 #endif
@@ -345,7 +348,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     filt = malloc(sizeof(double) * 2 * (size_t)cap_filt);
     if (!filt) { status = SIP_NO_MEMORY; goto done; }
     double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl_inf = 0;
-    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0, n_restart = 0;
+    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0, n_restart = 0, n_fixbad = 0;
     double tau = fmax(0.99, 1.0 - mu);
     for (iter = 0; ; iter++) {
       /* residuals and the convergence test (Ipopt's scaled test, s_max = 100) */
@@ -504,10 +507,16 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         double scale = 0.0;
         for (int i = 0; i < nw; i++) scale = fmax(scale, fabs(W->dz[i]));
         if (!(fixworst <= 1e-7 * fmax(1.0, fmax(inf_pr, scale)))) {   /* NaN fails too */
+          /* the fixed rows' linearisation cannot be met (rank deficient there, e.g. a whole state fixed
+           * two stages after another with fewer controls between): the least-squares step (the Schur
+           * factor's independent rows met, the others' residual left to the line search) is taken,
+           * and the fixed state is declared unreachable only when that persists */
           stats[S_WORST] = fixworst;
-          status = isfinite(fixworst) ? SIP_FIXED_INFEASIBLE : SIP_NUMERICAL;
-          break;
-        }
+          if (!isfinite(fixworst) || ++n_fixbad > SIP_FIXED_PERSIST) {
+            status = isfinite(fixworst) ? SIP_FIXED_INFEASIBLE : SIP_NUMERICAL;
+            break;
+          }
+        } else n_fixbad = 0;
       }
       /* ds = Jg dz + (g - s); the new y; the bound multipliers' steps */
       sip_slack_step(W, W->dz, W->g, s, W->ds);
@@ -601,6 +610,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
          * stops progress toward a tight tol is solved to that level, not a failure (Ipopt's
          * ACCEPTABLE_POINT_REACHED) */
         if (E0 <= (acc_tol > 0 ? acc_tol : 1e-6) && inf_pr <= 1e-2 && compl0 <= 1e-2) { status = SIP_ACCEPTABLE; break; }
+        if (n_fixbad > 0) { status = SIP_FIXED_INFEASIBLE; break; }   /* no step toward the fixed rows either */
         if (n_restart < SIP_RESTARTS) {
           /* the cheapest restoration: the barrier re-started from this point (mu raised, the filter
            * emptied, the slacks re-pushed into their bounds, the bound multipliers put on the new central

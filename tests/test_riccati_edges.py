@@ -1,0 +1,55 @@
+"""The riccati core's endings and safeguards added after probe13 (docs/solvers.md, "riccati", "Since
+probe13"): the barrier re-starts on a line-search failure (never on a solve that finds its steps),
+the divergence test, the honest Line_Search_Failed text.  The problems are tests/test_probe13.py's."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+import ocp.riccati as riccati
+from test_probe13 import StageOCP, acrobot, mpc
+
+
+def test_a_solve_that_finds_every_step_never_restarts():
+    """The convex MPC QP (optimum 155.7755793..., test_probe13.mpc's docstring): solved with no
+    re-start, to the optimum."""
+    o, x0, lbx, ubx, lbg, ubg, p = mpc()
+    r = o.solve(x0, lbx, ubx, lbg, ubg, p)
+    assert r["success"], r["status"]
+    assert r["stats"]["n_restarts"] == 0
+    assert abs(r["f"] - 155.7755793) <= 1e-6
+
+
+def test_the_acrobot_needs_a_restart_and_then_meets_its_constraints():
+    """Spong's acrobot (N 60, T 5 s): the line search fails once from the cold start; after the
+    re-start the solve succeeds at a point meeting the dynamics and the bounds (checked here on the
+    returned g and x, not on the solver's own residuals)."""
+    o, x0, lbx, ubx, lbg, ubg, p = acrobot(N=60, T=5.0)
+    r = o.solve(x0, lbx, ubx, lbg, ubg, p)
+    assert r["success"], r["status"]
+    assert 1 <= r["stats"]["n_restarts"] <= 3
+    x = np.asarray(r["x"]).ravel()
+    assert np.all(x >= lbx - 1e-8) and np.all(x <= ubx + 1e-8)
+    gap = np.asarray(r["g"]).ravel()[o.solver._gap_rows]
+    assert np.max(np.abs(gap)) <= 1e-6
+
+
+def test_an_unbounded_problem_is_diverging_with_its_own_code():
+    """min sum u_k with u free and x_k+1 = x_k + u_k (x_0 = 1): unbounded below; ends with status 9."""
+    x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
+    pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
+    st = ca.Function("edges_unb_stage", [x, u, pk, pg], [u[0], x + u, ca.SX(0, 1)])
+    te = ca.Function("edges_unb_term", [x, pk, pg], [0 * x[0], ca.SX(0, 1)])
+    o = StageOCP(st, te, 5)
+    lbx, ubx, lbg, ubg = o.bounds()
+    lbx[o.xi(0)] = ubx[o.xi(0)] = 1.0
+    r = o.solve(np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.0]))
+    assert r["stats"]["status_code"] == 9 and r["status"].startswith("Diverging_Iterates")
+    assert np.max(np.abs(r["x"])) > 1e20
+
+
+def test_the_line_search_failure_text_does_not_call_the_problem_infeasible():
+    text = riccati.STATUS[2]
+    assert text.startswith("Line_Search_Failed") and "no feasibility restoration" in text
+    assert "may be feasible" in text
+    assert riccati.STATUS[10].startswith("Numerical_Error") and riccati.STATUS[4].startswith("Invalid_Number")
