@@ -52,10 +52,11 @@ def _message(call) -> str:
 
 # ---- options and the barrier floor ---------------------------------------------------------------
 def test_mu_floor_by_hand():
-    """min(tol, 1e-4) / 10, at least 1e-11; a given mu_min instead."""
+    """min(tol, 1e-4) / 10, at least 1e-11; below tol 1e-10 Ipopt's tol / 22; a given mu_min instead."""
     assert riccati.mu_floor({"tol": 1e-8}) == pytest.approx(1e-9, rel=1e-14)
     assert riccati.mu_floor({"tol": 1e-2}) == pytest.approx(1e-5, rel=1e-14)           # 1e-4 / 10, not tol / 10
-    assert riccati.mu_floor({"tol": 1e-12}) == pytest.approx(1e-11, rel=1e-14)         # the floor's floor
+    assert riccati.mu_floor({"tol": 1e-10}) == pytest.approx(1e-11, rel=1e-14)         # the floor's floor
+    assert riccati.mu_floor({"tol": 1e-12}) == pytest.approx(0.5e-12 / 11, rel=1e-14)  # below it: tol / 22
     assert riccati.mu_floor({"tol": 1e-8, "mu_min": 0.0}) == pytest.approx(1e-9, rel=1e-14)
     assert riccati.mu_floor({"tol": 1e-8, "mu_min": 3e-10}) == 3e-10
 
@@ -244,7 +245,8 @@ def test_bounds_refusals_name_the_first_and_count_the_rest(di):
 
 
 def test_omitted_arrays_take_their_documented_defaults(di):
-    """lbx -inf, ubx +inf, lbg and ubg 0 (the gap rows' values), p 0; a scalar broadcasts."""
+    """lbx -inf, ubx +inf, lbg and ubg: the gap rows 0, the path rows free (-inf, +inf: as nlpsol), p 0;
+    a scalar broadcasts."""
     s = _solver(di)
     pr = _problem()
     a = s.prepare(lbg=pr["lbg"], ubg=pr["ubg"]).arrays
@@ -253,10 +255,10 @@ def test_omitted_arrays_take_their_documented_defaults(di):
     assert np.array_equal(a[0], np.zeros(N + 1)) and np.array_equal(a[1], np.zeros(2))       # p omitted: zeros
     assert np.array_equal(a[4], pr["lbg"][PATH]) and np.array_equal(a[5], pr["ubg"][PATH])
     b = s.prepare(lbx=-5.0, ubx=pr["ubx"], ubg=pr["ubg"], p=pr["p"]).arrays
-    assert np.array_equal(b[2], np.full(NW, -5.0)) and np.array_equal(b[4], np.zeros(N + 1))     # lbg omitted: 0
+    assert np.array_equal(b[2], np.full(NW, -5.0)) and np.all(b[4] == -np.inf) and b[4].size == N + 1  # lbg omitted
     assert np.array_equal(b[0], pr["p"][:N + 1]) and np.array_equal(b[1], pr["p"][N + 1:])
     c = s.prepare(lbg=pr["lbg"], p=pr["p"]).arrays
-    assert np.array_equal(c[5], np.zeros(N + 1))                                                 # ubg omitted: 0
+    assert np.all(c[5] == np.inf) and c[5].size == N + 1                                         # ubg omitted
     assert _message(lambda: s.prepare(lbx=np.zeros(3))) == "riccati: lbx has 3 numbers, the NLP needs 20"
     assert _message(lambda: s.prepare(ubx=np.zeros(4))) == "riccati: ubx has 4 numbers, the NLP needs 20"
     assert _message(lambda: s.prepare(lbg=np.zeros(5))) == "riccati: lbg has 5 numbers, the NLP needs 19"
@@ -372,16 +374,19 @@ def test_a_warm_start_takes_its_multipliers_and_returns_them_unchanged_at_max_it
     assert np.array_equal(out["x"], sol["x"])
 
 
-def test_multipliers_are_taken_only_by_a_warm_solver_given_both(di, optimum):
+def test_multipliers_are_taken_by_a_warm_solver_the_missing_one_as_zeros(di, optimum):
     pr, sol = optimum
     opts = {"tol": 1e-10, **riccati.WARM_OPTIONS}
     w = _solver(di, opts, warm=True)
     start = dict(x0=sol["x"], **pr)
     neither = w(**start)
     it_neither = w.stats()["iter_count"]
-    for lx, lg in ((sol["lam_x"], None), (None, sol["lam_g"])):          # one of them: neither is taken
-        assert np.array_equal(w(lam_x0=lx, lam_g0=lg, **start)["x"], neither["x"])
-        assert w.stats()["iter_count"] == it_neither
+    for lx, lg in ((sol["lam_x"], None), (None, sol["lam_g"])):          # one of them: the other as zeros
+        one = w(lam_x0=lx, lam_g0=lg, **start)
+        it_one = w.stats()["iter_count"]
+        zeros = w(lam_x0=np.zeros_like(sol["lam_x"]) if lx is None else lx,
+                  lam_g0=np.zeros_like(sol["lam_g"]) if lg is None else lg, **start)
+        assert np.array_equal(one["x"], zeros["x"]) and w.stats()["iter_count"] == it_one
     both = w(lam_x0=sol["lam_x"], lam_g0=sol["lam_g"], **start)
     assert w.stats()["iter_count"] < it_neither                        # from its own optimum: fewer iterations
     assert np.max(np.abs(both["x"] - sol["x"])) < 1e-6
@@ -399,7 +404,7 @@ _STATS_C = {"iter_count": "S_ITER", "status": "S_STATUS", "objective": "S_OBJ", 
             "t_eval": "S_T_EVAL", "t_total": "S_T_TOTAL", "n_regularised": "S_N_REG", "n_soc": "S_N_SOC",
             "fixed_residual": "S_WORST", "alpha_at_failure": "S_LS_FAIL", "t_factor": "S_T_FACTOR",
             "t_schur": "S_T_SCHUR", "t_solve": "S_T_SOLVE", "t_line_search": "S_T_LS", "n_eval": "S_N_EVAL",
-            "n_eval_fg": "S_N_FG", "n_eval_hess": "S_N_HESS"}
+            "n_eval_fg": "S_N_FG", "n_eval_hess": "S_N_HESS", "n_restarts": "S_N_RESTART"}
 _OPTS_C = {"tol": "O_TOL", "max_iter": "O_MAXIT", "mu_init": "O_MU_INIT", "bound_push": "O_PUSH", "warm": "O_WARM",
            "mult_bound_push": "O_MULT_PUSH", "fixed_penalty": "O_RHO", "acceptable_tol": "O_ACC_TOL",
            "acceptable_iter": "O_ACC_ITER", "mu_min": "O_MU_MIN", "mu_linear_decrease_factor": "O_KAPPA_MU",
@@ -502,7 +507,7 @@ def test_a_warm_batch_equals_its_single_warm_solves(di, optimum):
 
 def test_the_gap_pattern_given_is_the_one_the_recursion_uses(di):
     """Dense (no pattern) and the true pattern: the same point bit for bit; a pattern that drops
-    dF_0/dv (the step h) hides the path from x_0 to the fixed x_N: Fixed_Variable_Unreachable at once."""
+    dF_0/dv (the step h) hides the path from x_0 to the fixed x_N: Fixed_Variable_Unreachable once its least-squares steps fail 5 times in a row."""
     stage, _, lib = di
     pr = _problem()
     out = []
@@ -511,4 +516,5 @@ def test_the_gap_pattern_given_is_the_one_the_recursion_uses(di):
         out.append((s(x0=np.zeros(NW), **pr)["x"], s.stats()))
     assert np.array_equal(out[0][0], out[1][0]) and out[0][1]["success"] and out[1][1]["success"]
     assert out[2][1]["return_status"].startswith("Fixed_Variable_Unreachable")
-    assert out[0][1]["iter_count"] == out[1][1]["iter_count"] > out[2][1]["iter_count"] == 0
+    assert out[0][1]["iter_count"] == out[1][1]["iter_count"]
+    assert out[2][1]["iter_count"] == 5          # unreachable after SIP_FIXED_PERSIST least-squares iterations
