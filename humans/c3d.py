@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["C3DError", "MarkerData", "read_markers", "write_markers"]
+__all__ = ["C3DError", "MarkerData", "read_markers", "write_markers", "zero_gaps"]
 
 _UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
@@ -169,6 +169,12 @@ def _long_file_frames(c, n_read: int, path) -> tuple[int, str]:
                "frames the file holds are used, its completeness is not checked")
 
 
+def zero_gaps(xyz) -> np.ndarray:
+    """The samples of a marker (K, 3) at exactly (0, 0, 0): gaps as older exporters write them (C3D with
+    residual 0, TRC from Cortex and others) - no marker on a person sits at the lab's origin to the bit."""
+    return np.all(np.asarray(xyz) == 0.0, axis=1)
+
+
 def read_markers(path) -> MarkerData:
     """Read every labelled marker of a C3D file into metres; refuse unknown units and truncated files."""
     import ezc3d
@@ -228,7 +234,7 @@ def read_markers(path) -> MarkerData:
             continue
         xyz = pts[:3, j, :].T * _UNITS[unit]
         # missing: NaN (ezc3d: residual < 0), a negative residual, or exactly 0, 0, 0 (older exporters' gap)
-        bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0) | np.all(xyz == 0.0, axis=1)
+        bad = np.any(~np.isfinite(xyz), axis=1) | (resid[0, j, :] < 0) | zero_gaps(xyz)
         xyz[bad] = np.nan
         out[lab] = xyz
     desc = ""

@@ -36,7 +36,7 @@ import numpy as np
 
 from hoap3.atomic import write_atomic
 from hoap3.userfiles import read_user_text
-from .c3d import C3DError, MarkerData
+from .c3d import C3DError, MarkerData, zero_gaps
 from .markers import strip_label_prefixes
 
 __all__ = ["read_trc", "write_trc", "ForcePlateData", "read_grf", "write_grf", "TRC_UNITS"]
@@ -221,6 +221,8 @@ def read_trc(path) -> MarkerData:
         notes.append(f"{path}: NumFrames = {head['NumFrames']} in the header, {len(data)} rows: used the rows")
     arr = np.asarray(data) * TRC_UNITS[unit]
     pts = {lab: arr[:, 3 * j:3 * j + 3] for j, lab in enumerate(labels)}
+    for xyz in pts.values():
+        xyz[zero_gaps(xyz)] = np.nan                    # 0, 0, 0: a gap (as in a C3D)
     return MarkerData(pts, rate, str(path), notes=notes,
                       meta={"units": unit, "first_frame": frames[0], "first_time": float(times[0])})
 

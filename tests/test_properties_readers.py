@@ -333,7 +333,9 @@ def test_trc_round_trip_and_mutations(tmp_path_factory, trc, data):
     md = read_trc(d / "ok.trc")
     assert list(md.points) == labels and md.rate == rate and md.meta["units"] == units
     for j, lab in enumerate(labels):
-        np.testing.assert_allclose(md.points[lab], vals[:, 3 * j:3 * j + 3] * TRC_UNITS[units], rtol=1e-15, atol=0)
+        want = vals[:, 3 * j:3 * j + 3] * TRC_UNITS[units]
+        want[np.all(want == 0.0, axis=1)] = np.nan                  # 0, 0, 0 is a gap (as in a C3D)
+        np.testing.assert_allclose(md.points[lab], want, rtol=1e-15, atol=0)
     content = _mutate(data.draw, text)
     _write(d / "bad.trc", content)
     try:

@@ -216,3 +216,15 @@ def test_a_c3d_and_its_trc_export_the_c3d_is_used_and_said(tmp_path):
     assert sorted(res.trials) == ["P1_00.c3d", "P1_01.c3d"]
     assert any("P1_00.c3d: one trial with P1_00.trc" in n and "P1_00.c3d used" in n for n in res.notes), res.notes
     assert not any("no subject" in n for n in res.notes), res.notes
+
+
+def test_a_trc_gap_written_as_zeros_is_a_gap(tmp_path):
+    """A TRC (Cortex and other exporters) may write a missing sample as 0, 0, 0 as a C3D may: read as a
+    gap (NaN), as the C3D reader does; a single zero coordinate is a position."""
+    from humans.trc import read_trc
+    lines = ["PathFileType\t4\t(X/Y/Z)\tz.trc", "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits",
+             "100\t100\t3\t1\tmm", "Frame#\tTime\tA\t\t", "\t\tX1\tY1\tZ1", "",
+             "1\t0.00\t10\t20\t30", "2\t0.01\t0\t0\t0", "3\t0.02\t0\t5\t0"]
+    (tmp_path / "z.trc").write_text("\n".join(lines) + "\n")
+    a = read_trc(tmp_path / "z.trc").points["A"]
+    np.testing.assert_array_equal(a, [[0.010, 0.020, 0.030], [np.nan] * 3, [0.0, 0.005, 0.0]])
