@@ -9,11 +9,11 @@ import sys
 from pathlib import Path
 
 MODULES = ["derive", "derive.spec", "derive.lagrange", "derive.casadi_model", "derive.codegen", "derive.params",
-           "derive.linearize", "derive.newton_euler", "derive.ne_casadi", "generated", "humans.anthropometry", "humans.markers", "humans.c3d", "humans.reader",
+           "derive.linearize", "derive.newton_euler", "derive.ne_casadi", "generated", "humans.anthropometry", "humans.markers", "humans.autolabels", "humans.c3d", "humans.reader",
            "humans.synthetic", "humans.cohort", "humans.profiles", "humans.trc", "humans.pelvis", "humans.segment",
            "humans.likeness", "hoap3.robot", "hoap3.atomic", "hoap3.userfiles", "hoap3.files", "hoap3.fsr",
            "hoap3.signals", "hoap3.runs", "hoap3.identify", "hoap3.identifiability", "hoap3.crossval", "hoap3.export", "hoap3.controller", "hoap3.sil", "ocp.reward",
-           "ocp.kl", "ocp.problem", "ocp.terms", "ocp.collocation", "ocp.interpolate", "ocp.separable", "ocp.cache", "ocp.fatrop", "ocp.riccati", "ocp.prepared", "ocp.precheck", "ocp.threads", "ocp.fatrop_lib", "ocp.baseline", "ocp.evaluate", "ocp.result", "ocp.plots",
+           "ocp.kl", "ocp.problem", "ocp.terms", "ocp.collocation", "ocp.interpolate", "ocp.separable", "ocp.cache", "ocp.fatrop", "ocp.riccati", "ocp.prepared", "ocp.precheck", "ocp.threads", "ocp.fatrop_lib", "ocp.baseline", "ocp.evaluate", "ocp.result", "ocp.outcome", "ocp.config_checks", "ocp.plots",
            "ocp.rollout", "sim.mjcf", "sim.closed_loop", "sim.plans", "sim.logs", "sim.robustness",
            "standup.executor", "standup.sweep"]
 OUT = Path(__file__).resolve().parent / "api.md"

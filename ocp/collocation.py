@@ -32,8 +32,9 @@ from .evaluate import CONTACT_MARGIN, evaluate_trajectory
 from .interpolate import _min_jerk, interpolate_solution
 from .kl import DEFAULT_VARIANT
 from .config_checks import check_ipopt_options, check_ocp_config, lifts_by_default
-from .precheck import active_limits, precheck
+from .precheck import precheck
 from .problem import ProblemError, StandupProblem, relative_angles
+from .outcome import nlp_violation, solver_result
 from .result import StandupResult
 from .threads import BUILD_LOCK, _call, on_threads
 from .terms import Points, RewardKL, check_terms
@@ -766,64 +767,12 @@ class StandupOCP:
 
     def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv,
                 evaluation: dict | None = None) -> StandupResult:
-        """The result of one solver call (``sol``: its outputs as arrays), evaluated against ``problem``
-        (``evaluation``: ``ocp.prepared.ResultEvaluator``'s at ``sol["x"]`` and ``pv``, when made already)."""
-        lbx, ubx, lbg, ubg = bounds
-        w = sol["x"]
-        if evaluation is None:
-            kl, reg, zmp, U, reward, Q, QD, A, terms = (np.asarray(v) for v in self._diag(w, pv))
-            dynamics = None
-        else:
-            kl, reg, zmp, U, reward, Q, QD, A, terms = evaluation["diag"]
-            dynamics = evaluation["dynamics"]
-        parts_sol, T = self._unpack(w)
-        t_pts = self._s * T
-        q, qd, a = Q.T, QD.T, A.T
-        seat = parts_sol["Fs"].T if self.config.chair else None
-        ev = evaluate_trajectory(problem, t_pts, q, qd, a, self.config.kl_variant, tol=1e-6, seat=seat,
-                                 dynamics=dynamics)
-        nlp_worst = self._nlp_violation(sol["g"], lbg, ubg, t_pts)
-        if nlp_worst is not None and nlp_worst.constraint == "dynamics (collocation defect)":
-            ev.violations["dynamics"] = nlp_worst
-        success = bool(stats["success"]) and ev.max_violation <= 1e-6
-        warm_point = {"x": w, "lam_x": sol["lam_x"], "lam_g": sol["lam_g"]}
-        if success:
-            message = f"{stats['return_status']}"
-        else:
-            worst = ev.worst()
-            message = (f"{stats['return_status']}: " + (f"cannot meet {worst}" if worst else
-                                                        "the solver stopped without converging"))
-            active = active_limits(problem, self._s, relative_angles(q), ev.u, ev.zmp, self.config.chair)
-            message += f"; {active}" if active else ""
-        return StandupResult("ocp_" + self.config.transcription, t_pts, q, qd, a, ev.u, ev.zmp, self._s.copy(),
-                             ev.reward, float(ev.kl), float(sol["f"][0]), ev.max_violation, success,
-                             stats["return_status"], message, int(stats["iter_count"]),
-                             int(stats["n_call_nlp_f"]), wall, T, ev.violations,
-                             {"kl_without_regularisation": float(kl.squeeze()), "regularisation_term": float(reg.squeeze()),
-                              "build_time_s": self.build_time, "w": warm_point, "solver": "ipopt",
-                              "terms": {t.label: float(v) for t, v in zip(problem.objective, terms.ravel())},
-                              **({"seat_force": seat} if seat is not None else {})})
+        """The result of one solver call (``ocp.outcome.solver_result``)."""
+        return solver_result(self, problem, sol, stats, wall, bounds, pv, evaluation)
 
     def _nlp_violation(self, g, lbg, ubg, t_pts):
-        """Worst violated NLP constraint row, named by its group and point (None if all hold to 1e-6)."""
-        exc = np.maximum(lbg - g, g - ubg)
-        exc = np.where(np.isfinite(exc), exc, 0.0)
-        worst = None
-        for name, sl in self._slices.items():
-            e = exc[sl]
-            if e.size and e.max() > 1e-6 and (worst is None or e.max() > worst[1]):
-                worst = (name, float(e.max()), int(np.argmax(e)))
-        if worst is None:
-            return None
-        name, amount, row = worst
-        if name == "dynamics":
-            # rows per interval: 2N (trapezoidal); 4N (Hermite-Simpson: midpoint and Simpson equations)
-            step = 2 if self.config.transcription == "hermite_simpson" else 1
-            k = row // (2 * self.model.n * step)
-            from .evaluate import Violation
-            return Violation("dynamics (collocation defect)", amount, "rad or rad/s", float(t_pts[min(k * step, t_pts.size - 1)]),
-                             f"interval {k}")
-        return None
+        """Worst violated NLP constraint row (``ocp.outcome.nlp_violation``)."""
+        return nlp_violation(self, g, lbg, ubg, t_pts)
 
     @_leased
     def verify(self, problem: StandupProblem, res: StandupResult, refine: int = 10, dt: float = 0.001) -> dict:
