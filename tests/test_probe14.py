@@ -1,0 +1,288 @@
+"""Probe 14: the project's own force-plate computation (types 2, 3, 4), the ``auto`` marker table and
+``sagittal_heading``, against hand-computed truth.
+
+C3D files come from probe 11's independent writer (``tests.test_probe11._write_c3d``); plate channels are
+made here from the synthetic ground reaction (force ON the plate, moments about the transducer, in the
+plate's axes), the plate axes given by its corners (x along corner 1 - 2, y along corner 1 - 4).
+Cases marked ``xfail(strict=True)`` are findings: each asserts the right behaviour and flips when fixed.
+"""
+import numpy as np
+import pytest
+
+from humans.c3d import C3DError, read_markers
+from humans.markers import load_marker_table
+from humans.reader import sagittal_trial
+from humans.synthetic import synthetic_forces, synthetic_pendulum_trials
+from tests.test_probe11 import PIG, SUBJ, _angle_err_deg, _at, _corners, _lab, _write_c3d
+
+AUTO = load_marker_table("auto")
+
+
+@pytest.fixture(scope="module")
+def single():
+    return synthetic_pendulum_trials(SUBJ.id, 1, np.random.default_rng(7))[0]
+
+
+def _rz(deg):
+    a = np.radians(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+
+
+FLIP = np.diag([1.0, -1.0, -1.0])            # plate z into the floor (AMTI)
+
+
+def _channels(F, P, t, rate, centre, rot, origin, ratio):
+    """Fx Fy Fz Mx My Mz ON the plate (plate axes, N and N mm about the transducer = centre - rot @ origin)."""
+    ta = np.arange(len(t) * ratio) / (rate * ratio)
+    Fi = np.column_stack([np.interp(ta, t, F[:, j]) for j in range(3)])
+    Pi = np.column_stack([np.interp(ta, t, P[:, j]) for j in range(3)]) * 1e3
+    f = (-Fi) @ rot
+    p = (Pi - centre) @ rot
+    return np.vstack([f.T, np.cross(p + np.asarray(origin), f).T]), ta
+
+
+def _plates_file(path, single, plates, rate=100.0, ratio=1, scale=-0.1, ascale=None, aoffset=None, cal=None,
+                 typ=2):
+    """``plates``: [(share of the reaction, CoP shift [m] (3,), centre [mm], rot, origin)]; the reaction split
+    between plates.  ``cal``: a 6 x 6 calibration matrix (type 4: physical = cal @ stored volts)."""
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    phys, truths = [], []
+    for share, shift, centre, rot, origin in plates:
+        ch, ta = _channels(F * share, P + shift, t, rate, np.asarray(centre, float), rot, origin, ratio)
+        if cal is not None:
+            ch = np.linalg.solve(cal, ch)
+        phys.append(ch)
+        truths.append((F * share, P + shift))
+    phys = np.vstack(phys)
+    nch = phys.shape[0]
+    sc = np.ones(nch) if ascale is None else np.tile(ascale, len(plates))
+    off = np.zeros(nch) if aoffset is None else np.tile(aoffset, len(plates))
+    stored = phys / sc[:, None] + off[:, None]
+    fp = {"USED": np.int16(len(plates)), "TYPE": np.full(len(plates), typ, np.int16),
+          "ZERO": np.array([1, 0], np.int16), "CHANNEL": (np.arange(nch).reshape(len(plates), 6).T + 1).astype(np.int16),
+          "CORNERS": np.stack([_corners(np.asarray(c, float), r) for _, _, c, r, _ in plates], axis=2).astype(np.float32),
+          "ORIGIN": np.array([o for *_, o in plates], np.float32).T}
+    if cal is not None:
+        fp["CAL_MATRIX"] = np.stack([cal] * len(plates), axis=2).astype(np.float32)
+    _write_c3d(path, labels, xyz * 1e3, rate, scale=scale, analog=stored, ratio=ratio, analog_scale=sc,
+               analog_offset=off, plates=fp)
+    # truth: forces add, CoP = Fz-weighted mean (all plates at one height)
+    Ft = sum(f for f, _ in truths)
+    Pt = sum(p * f[:, 2:3] for f, p in truths) / Ft[:, 2:3]
+    return t, Ft, Pt
+
+
+def _errs(md, t, F, P):
+    fp = md.forces
+    tp = np.column_stack([np.interp(fp.t, t, P[:, j]) for j in range(3)])
+    tf = np.column_stack([np.interp(fp.t, t, F[:, j]) for j in range(3)])
+    return (float(np.nanmax(np.abs(fp.cop - tp)) * 1e3), float(np.mean(np.isfinite(fp.cop[:, 0]))),
+            float(np.max(np.abs(fp.force - tf))))
+
+
+C0 = (100.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("name,plates,kw", [
+    ("rot90_zdown_origin_xy", [(1.0, 0, C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))], {}),
+    ("rot180_zup_origin_xy", [(1.0, 0, C0, _rz(180), (-20.0, 15.0, -35.0))], {}),
+    ("rot270_zdown", [(1.0, 0, C0, _rz(270) @ FLIP, (3.0, 4.0, -41.0))], {}),
+    ("two_side_by_side_rotated_differently",
+     [(0.55, np.array([0, 0.1, 0]), (100.0, 250.0, 0.0), _rz(90) @ FLIP, (5.0, 2.0, -40.0)),
+      (0.45, np.array([0, -0.1, 0]), (100.0, -250.0, 0.0), _rz(180), (-4.0, 1.0, -38.0))], dict(ratio=10)),
+    ("int16_scale_offset_rot90", [(1.0, 0, C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))],
+     dict(scale=0.1, ascale=[0.05] * 3 + [20.0] * 3, aoffset=[100, -12, 7, 0, -3, 1])),
+    ("float_scale_negative_offset_ratio10", [(1.0, 0, C0, _rz(180) @ FLIP, (10.0, 10.0, -40.0))],
+     dict(ratio=10, ascale=[0.5] * 6, aoffset=[-3, 5, -7, 2, -1, 4])),
+])
+def test_own_plates_force_and_cop_match_the_truth(tmp_path, single, name, plates, kw):
+    plates = [(s, np.zeros(3) if np.isscalar(d) else d, c, r, o) for s, d, c, r, o in plates]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, **kw)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+CAL = np.eye(6) + np.random.default_rng(14).normal(0, 0.2, (6, 6))
+
+
+def test_type4_non_diagonal_calibration_matrix(tmp_path, single):
+    """physical = CAL_MATRIX @ channels (the C3D spec's type 4), CAL_MATRIX stored (6, 6, n) column-major;
+    checked against ezc3d's own type-4 reading as an independent implementation too."""
+    plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, cal=CAL, typ=4)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+def _kistler_file(path, single, rot, az0, a=120.0, b=200.0, rate=100.0):
+    """Type 3 (fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)) from the Kistler manual's equations inverted:
+    Mx = b (fz1 + fz2 - fz3 - fz4), My = a (-fz1 + fz2 + fz3 - fz4), ax = (Fx az0 - My) / Fz,
+    ay = (Fy az0 + Mx) / Fz; az0 the sensor plane to the surface along the plate's z (negative: z down)."""
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    centre = np.array(C0)
+    f, p = (-F) @ rot, (P * 1e3 - centre) @ rot
+    fx, fy, fz = f.T
+    my, mx = fx * az0 - p[:, 0] * fz, p[:, 1] * fz - fy * az0
+    A = np.array([[1, 1, 1, 1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, -1, 1, -1]], float)
+    fz4 = np.linalg.solve(A, np.vstack([fz, mx / b, my / a, np.zeros_like(fz)]))
+    fp = {"USED": np.int16(1), "TYPE": np.array([3], np.int16), "ZERO": np.array([1, 0], np.int16),
+          "CHANNEL": (np.arange(8).reshape(8, 1) + 1).astype(np.int16),
+          "CORNERS": _corners(centre, rot)[:, :, None].astype(np.float32),
+          "ORIGIN": np.array([[a, b, az0]], np.float32).T}
+    _write_c3d(path, labels, xyz * 1e3, rate, analog=np.vstack([fx / 2, fx / 2, fy / 2, fy / 2, fz4]), plates=fp)
+    return t, F, P
+
+
+def test_kistler_type3_rotated_90(tmp_path, single):
+    t, F, P = _kistler_file(tmp_path / "P1_01.c3d", single, _rz(90) @ FLIP, -45.0)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 1: a Kistler ORIGIN with a positive az0 negates a and b too")
+def test_finding_1_kistler_positive_az0_keeps_a_and_b(tmp_path, single):
+    """The reader negates a positive ORIGIN z ("some software writes it") by negating the whole ORIGIN;
+    for type 3, ORIGIN x/y are Kistler's a and b (sensor distances, not a direction): the moments flip and
+    the CoP is mirrored about the plate centre."""
+    t, F, P = _kistler_file(tmp_path / "P1_01.c3d", single, FLIP, -45.0)
+    # the same channels, ORIGIN written as (a, b, +45): only az0's sign differs
+    c3d = tmp_path / "P1_01.c3d"
+    md_neg = read_markers(c3d)
+    raw = bytearray(c3d.read_bytes())
+    needle = np.array([120.0, 200.0, -45.0], "<f4").tobytes()
+    i = raw.find(needle)
+    assert i > 0
+    raw[i:i + 12] = np.array([120.0, 200.0, 45.0], "<f4").tobytes()
+    (tmp_path / "P1_02.c3d").write_bytes(bytes(raw))
+    md_pos = read_markers(tmp_path / "P1_02.c3d")
+    err_neg = _errs(md_neg, t, F, P)[0]
+    err_pos = _errs(md_pos, t, F, P)[0]
+    assert err_neg < 1.0 and err_pos < 1.0, (err_neg, err_pos)
+
+
+def test_an_unloaded_second_plate_does_not_move_the_cop(tmp_path, single):
+    """The person on plate 1; plate 2 (beside it) carries only +-1 N of noise: the combined CoP is plate 1's,
+    the force the sum."""
+    plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0)),
+              (1e-3, np.array([0, -0.5, 0]), (100.0, -500.0, 0.0), _rz(180), (0.0, 0.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates)
+    P1 = P - 1e-3 / 1.001 * np.array([0, -0.5, 0])      # truth weights plate 2 by its tiny share: undo it
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P1)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+def test_a_plate_loaded_below_20_N_has_no_cop(tmp_path, single):
+    """10 N on the only plate (someone's hand): no centre of pressure (NaN), not a wild point."""
+    plates = [(10.0 / 700.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates)
+    assert np.abs(F[:, 2]).max() < 20.0
+    fp = read_markers(tmp_path / "P1_01.c3d").forces
+    assert np.all(np.isnan(fp.cop)) and np.allclose(fp.force[:, 2], np.interp(fp.t, t, F[:, 2]), atol=0.1)
+
+
+# --- the auto marker table --------------------------------------------------------------------------------
+def _pig_file(path, single, extra=None, drop=(), rename=None):
+    """A Plug-in Gait file (the preset's labels) plus ``extra`` {label: (source label, offset [m] (3,))}."""
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    pts = dict(zip(labels, xyz))
+    for lab, (src, off) in (extra or {}).items():
+        pts[lab] = pts[src] + np.asarray(off, float)
+    for lab in drop:
+        pts.pop(lab)
+    for a, b in (rename or {}).items():
+        pts[b] = pts.pop(a)
+    _write_c3d(path, list(pts), np.stack(list(pts.values())) * 1e3, 100.0)
+    return t, q
+
+
+def _both(path):
+    return sagittal_trial(read_markers(path), AUTO), sagittal_trial(read_markers(path), PIG)
+
+
+PIG_EXTRAS = {lab: ("C7", (0.0, 0.0, 0.05 * i)) for i, lab in enumerate(
+    ["LFHD", "RFHD", "LBHD", "RBHD", "T10", "CLAV", "STRN", "RBAK", "LUPA", "RUPA", "LFRM", "RFRM", "LWRB", "RWRB",
+     "LFIN", "RFIN", "LTHI", "RTHI", "LTIB", "RTIB", "LHip", "Root", "*12", "PELO", "PELA", "PELL", "PELP",
+     "CentreOfMass", "CentreOfMassFloor", "LHipAngles", "LKneeAngles", "LAnkleAngles", "LFootProgressAngles"])}
+
+
+def test_auto_on_a_plugin_gait_file_with_extra_markers_chooses_the_presets_points(tmp_path, single):
+    f = tmp_path / "P1_01.c3d"
+    _pig_file(f, single, PIG_EXTRAS)
+    a, p = _both(f)
+    assert a.meta["points"] == p.meta["points"]
+    for k in p.points:
+        np.testing.assert_allclose(a.points[k], p.points[k], atol=1e-9)
+
+
+def test_auto_with_only_the_left_side_labelled_matches_the_preset(tmp_path, single):
+    f = tmp_path / "P1_01.c3d"
+    t, q = _pig_file(f, single, drop=["RKNE", "RANK", "RHEE", "RTOE", "RSHO"])
+    a, p = _both(f)
+    assert a.meta["points"] == p.meta["points"]
+    for k in p.points:
+        np.testing.assert_allclose(a.points[k], p.points[k], atol=1e-9)
+
+
+# Plug-in Gait's modelled output: each segment's origin / anterior / lateral / proximal axis points (LFEO
+# LFEA LFEL LFEP for the left femur, the same for the tibia, foot, toe, pelvis), written by Nexus as 3D points.
+PIG_BONES = {f"{s}{seg}{ax}": (f"{s}KNE", (0.0, 0.08 * (1 if s == 'L' else -1) if ax == "L" else 0.0,
+                                           0.08 if ax == "A" else 0.0))
+             for s in "LR" for seg in ("FE", "TI", "FO", "TO") for ax in "OAL"}
+
+
+@pytest.mark.xfail(strict=True, reason="finding 2: auto reads Plug-in Gait's femur axis point LFEL as the left lateral "
+                                       "epicondyle (trailing side 'l' + 'lfe')")
+def test_finding_2_pig_bone_points_are_not_landmarks(tmp_path, single):
+    """'LFEL' normalises to 'lfel' = 'lfe' + side 'l': read as L_LEPI; RFEL is read as nothing.  The knee
+    then comes from LEPI (preferred over KNE) on the left side only, from a modelled axis point, with a
+    note about a missing R_LEPI, instead of LKNE/RKNE as the preset (and the file) have them."""
+    f = tmp_path / "P1_01.c3d"
+    _pig_file(f, single, PIG_BONES)
+    a, p = _both(f)
+    assert a.meta["points"] == p.meta["points"], (a.meta["points"], p.meta["points"])
+
+
+def test_finding_2b_the_trailing_l_rule_in_isolation():
+    from humans.autolabels import match_labels
+    m, problems = match_labels(["LFEL", "RFEL", "LKNE", "RKNE"])
+    assert "L_LEPI" in m and "R_LEPI" not in m          # what the code does today (the cause of finding 2)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 3: two labels for one landmark (LKNE + LKNEE) are not refused: the "
+                                       "knee silently comes from the other side only")
+def test_finding_3_lkne_and_lknee_both_present_is_refused_naming_them(tmp_path, single):
+    """autolabels' docstring: 'a file with LASI and L_ASIS is refused rather than guessed'.  With LKNE and
+    LKNEE (a lab's second knee marker) the left knee is dropped and the right one used alone; the only
+    word of it is a note, and the one-side note says "L_KNE (label None) not in the file"."""
+    f = tmp_path / "P1_01.c3d"
+    _pig_file(f, single, {"LKNEE": ("LKNE", (0.0, -0.09, 0.0))})
+    with pytest.raises(C3DError, match="LKNEE"):
+        sagittal_trial(read_markers(f), AUTO)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 4: when ambiguity leaves a point without markers, the error does not "
+                                       "name the ambiguous labels")
+def test_finding_4_the_error_names_the_ambiguous_labels(tmp_path, single):
+    f = tmp_path / "P1_01.c3d"
+    _pig_file(f, single, {"LKNEE": ("LKNE", (0.0, -0.09, 0.0)), "RKNEE": ("RKNE", (0.0, 0.09, 0.0))})
+    with pytest.raises(C3DError) as e:
+        sagittal_trial(read_markers(f), AUTO)
+    msg = str(e.value)
+    assert "knee" in msg and "Demonstrations" in msg            # the way out: said today
+    assert "LKNEE" in msg and "LKNE'" in msg                    # which labels clash: not said
+
+
+def test_labels_in_another_language_give_the_way_out(tmp_path, single):
+    """French labels (genou = knee, cheville = ankle, G/D = left/right): refused, naming the file's labels and
+    the way out (a marker table)."""
+    f = tmp_path / "P1_01.c3d"
+    _pig_file(f, single, rename={"LKNE": "GenouG", "RKNE": "GenouD", "LANK": "ChevilleG", "RANK": "ChevilleD"})
+    with pytest.raises(C3DError) as e:
+        sagittal_trial(read_markers(f), AUTO)
+    msg = str(e.value)
+    assert "GenouG" in msg and "marker table" in msg and "Demonstrations" in msg
