@@ -286,3 +286,77 @@ def test_labels_in_another_language_give_the_way_out(tmp_path, single):
         sagittal_trial(read_markers(f), AUTO)
     msg = str(e.value)
     assert "GenouG" in msg and "marker table" in msg and "Demonstrations" in msg
+
+
+# --- sagittal_heading ---------------------------------------------------------------------------------------
+def _turned_file(path, single, yaw=0.0, toe_out=None, drop=()):
+    """The Plug-in Gait file, the whole lab turned by ``yaw`` deg about the vertical; ``toe_out``
+    {side: deg}: that foot's heel and toe markers turned about its ankle marker (outwards positive)."""
+    t, q = _at(single, 100.0)
+    labels, xyz = _lab(q)
+    pts = dict(zip(labels, xyz))
+    for side, deg in (toe_out or {}).items():
+        r = _rz(deg if side == "L" else -deg)
+        for lab in (f"{side}HEE", f"{side}TOE"):
+            pts[lab] = pts[f"{side}ANK"] + (pts[lab] - pts[f"{side}ANK"]) @ r.T
+    for lab in drop:
+        pts.pop(lab)
+    r = _rz(yaw)
+    _write_c3d(path, list(pts), np.stack([v @ r.T for v in pts.values()]) * 1e3, 100.0)
+    return t, q
+
+
+@pytest.mark.parametrize("yaw", [45.0, 90.0, 180.0, -135.0])
+def test_a_participant_facing_off_the_lab_axis_gives_the_true_angles(tmp_path, single, yaw):
+    f = tmp_path / "P1_01.c3d"
+    t, q = _turned_file(f, single, yaw)
+    s = sagittal_trial(read_markers(f), PIG)
+    assert _angle_err_deg(s, t, q, 100.0) < 0.5
+    assert s.meta["heading_deg"] < 46.0
+
+
+def _heading_case(tmp_path, single, **kw):
+    f = tmp_path / "P1_01.c3d"
+    t, q = _turned_file(f, single, **kw)
+    s = sagittal_trial(read_markers(f), PIG)
+    return s, _angle_err_deg(s, t, q, 100.0)
+
+
+def test_symmetric_toe_out_cancels(tmp_path, single):
+    s, err = _heading_case(tmp_path, single, toe_out={"L": 15.0, "R": 15.0})
+    assert s.meta["heading_deg"] < 1.0 and err < 0.5, (s.meta["heading_deg"], err)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 5: one foot turned out 30 deg turns the sagittal plane by 15 deg "
+                                       "(heading = the mean of the two feet)")
+def test_finding_5_one_foot_turned_out_does_not_turn_the_sagittal_plane(tmp_path, single):
+    """The participant faces +x (pelvis, knees, trunk all along x); only the left foot is turned out 30 deg.
+    The heading is the mean heel-to-toe direction: 15 deg, the sagittal plane turned with it (the note
+    says 'faces 15 deg off', which is not so).  The pelvis (ASIS L - R) or the knee's forward travel gives
+    the facing direction independent of the feet."""
+    s, err = _heading_case(tmp_path, single, toe_out={"L": 30.0})
+    assert s.meta["heading_deg"] < 3.0, (s.meta["heading_deg"], err)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 6: foot markers missing on one side: the foot vector runs from the "
+                                       "two ankles' mean to one foot's landmarks, the heading 14-32 deg off")
+@pytest.mark.parametrize("kw", [dict(drop=["RHEE", "RTOE"]),                                  # feet straight
+                                dict(toe_out={"L": 12.0, "R": 12.0}, drop=["RHEE", "RTOE"]),  # usual toe-out
+                                dict(toe_out={"L": 12.0, "R": 12.0}, drop=["RTOE"])])         # one toe marker lost
+def test_finding_6_feet_of_one_side_missing(tmp_path, single, kw):
+    """The participant faces +x; the right heel/toe markers are missing (both ankles present).  _points3d
+    averages each foot landmark over the sides it has (the left only) but the ankle over both, so the
+    'heel to toe' vector has the half ankle spacing (~ 0.1 m) across it: heading 14 deg with straight
+    feet, 25 deg with 12 deg toe-out, 32 deg with only RTOE lost; angles 0.9 / 2.7 / 4.7 deg off; the
+    note says the participant faces that far off.  Right: each side's landmarks against its own ankle."""
+    s, err = _heading_case(tmp_path, single, **kw)
+    assert s.meta["heading_deg"] < 3.0 and err < 0.5, (s.meta["heading_deg"], err)
+
+
+@pytest.mark.xfail(strict=True, reason="finding 7: the 'from one side only' note is written twice per trial")
+def test_finding_7_one_side_note_once(tmp_path, single):
+    f = tmp_path / "P1_01.c3d"
+    _turned_file(f, single, drop=["RANK"])
+    s = sagittal_trial(read_markers(f), PIG)
+    notes = [n for n in s.notes if "one side only" in n]
+    assert len(notes) == 1, notes
