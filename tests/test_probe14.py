@@ -42,7 +42,7 @@ def _channels(F, P, t, rate, centre, rot, origin, ratio):
 
 
 def _plates_file(path, single, plates, rate=100.0, ratio=1, scale=-0.1, ascale=None, aoffset=None, cal=None,
-                 typ=2):
+                 typ=2, munit=None, unsigned=False):
     """``plates``: [(share of the reaction, CoP shift [m] (3,), centre [mm], rot, origin)]; the reaction split
     between plates.  ``cal``: a 6 x 6 calibration matrix (type 4: physical = cal @ stored volts)."""
     t, q = _at(single, rate)
@@ -66,8 +66,24 @@ def _plates_file(path, single, plates, rate=100.0, ratio=1, scale=-0.1, ascale=N
           "ORIGIN": np.array([o for *_, o in plates], np.float32).T}
     if cal is not None:
         fp["CAL_MATRIX"] = np.stack([cal] * len(plates), axis=2).astype(np.float32)
+    groups = None
+    if unsigned:                                 # ANALOG:FORMAT UNSIGNED: words 0..65535, OFFSET 32768
+        sc = np.tile([0.05] * 3 + [20.0] * 3, len(plates))
+        u = np.round(phys / sc[:, None] + 32768.0)
+        assert u.min() >= 0 and u.max() <= 65535
+        stored = np.where(u > 32767, u - 65536, u)           # the same 16 bits, as the writer's int16
+        groups = {"ANALOG": {"USED": np.int16(nch), "RATE": np.float32(rate * ratio), "GEN_SCALE": np.float32(1.0),
+                             "LABELS": [f"Ch{i + 1}" for i in range(nch)], "DESCRIPTIONS": [" "] * nch,
+                             "UNITS": ["V"] * nch, "SCALE": sc.astype(np.float32),
+                             "OFFSET": np.full(nch, -32768, np.int16), "FORMAT": "UNSIGNED"}}
+    if munit is not None:                        # moment channels in ``munit`` = (name, N mm -> it)
+        stored = stored * np.tile([1, 1, 1] + [munit[1]] * 3, len(plates))[:, None]
+        groups = {"ANALOG": {"USED": np.int16(nch), "RATE": np.float32(rate * ratio), "GEN_SCALE": np.float32(1.0),
+                             "LABELS": [f"Ch{i + 1}" for i in range(nch)], "DESCRIPTIONS": [" "] * nch,
+                             "UNITS": (["N"] * 3 + [munit[0]] * 3) * len(plates),
+                             "SCALE": np.ones(nch, np.float32), "OFFSET": np.zeros(nch, np.int16)}}
     _write_c3d(path, labels, xyz * 1e3, rate, scale=scale, analog=stored, ratio=ratio, analog_scale=sc,
-               analog_offset=off, plates=fp)
+               analog_offset=off, plates=fp, groups=groups)
     # truth: forces add, CoP = Fz-weighted mean (all plates at one height)
     Ft = sum(f for f, _ in truths)
     Pt = sum(p * f[:, 2:3] for f, p in truths) / Ft[:, 2:3]
@@ -102,6 +118,26 @@ def test_own_plates_force_and_cop_match_the_truth(tmp_path, single, name, plates
     t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, **kw)
     err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
     assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+@pytest.mark.parametrize("munit", [("Nmm", 1.0), ("Nm", 1e-3), ("N.m", 1e-3), ("N m", 1e-3), pytest.param(
+    ("N-m", 1e-3), marks=pytest.mark.xfail(strict=True, reason="finding 8: moment unit 'N-m' not understood: taken as "
+                                                               "N mm silently, CoP 484 mm off")),
+    pytest.param(("N-mm", 1.0), id="N-mm")])
+def test_moment_channel_units(tmp_path, single, munit):
+    """Moment channels in N m (ANALOG:UNITS, spelled as labs write it) in a millimetre file."""
+    plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, munit=munit)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+def test_unsigned_int16_analog(tmp_path, single):
+    """ANALOG:FORMAT UNSIGNED in an int16 file, OFFSET 32768 (stored as the int16 -32768)."""
+    plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, scale=0.1, unsigned=True)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 2.0 and ferr < 0.5, (err, cov, ferr)
 
 
 CAL = np.eye(6) + np.random.default_rng(14).normal(0, 0.2, (6, 6))
