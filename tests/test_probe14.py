@@ -283,10 +283,16 @@ def test_finding_2_pig_bone_points_are_not_landmarks(tmp_path, single):
     assert a.meta["points"] == p.meta["points"], (a.meta["points"], p.meta["points"])
 
 
-def test_finding_2b_the_trailing_l_rule_in_isolation():
+@pytest.mark.xfail(strict=True, reason="finding 2: a trailing 'l' is taken as the left side in all-caps labels")
+@pytest.mark.parametrize("labels,wrong", [
+    (["LFEL", "RFEL"], "L_LEPI"),             # PiG femur lateral axis points: 'lfe' + 'l'
+    (["LMALL", "RMALL"], "L_LMAL"),           # 'left/right malleolus': LMALL read as 'lmal' + 'l', RMALL as nothing
+    (["HEEL"], "L_HEEL"),                     # a one-sided set's unsided heel: 'hee' + 'l'
+])
+def test_finding_2b_trailing_l_readings(labels, wrong):
     from humans.autolabels import match_labels
-    m, problems = match_labels(["LFEL", "RFEL", "LKNE", "RKNE"])
-    assert "L_LEPI" in m and "R_LEPI" not in m          # what the code does today (the cause of finding 2)
+    m, _ = match_labels(labels)
+    assert wrong not in m, m
 
 
 @pytest.mark.xfail(strict=True, reason="finding 3: two labels for one landmark (LKNE + LKNEE) are not refused: the "
