@@ -11,7 +11,8 @@ import pytest
 
 from humans.c3d import C3DError, read_markers
 from humans.markers import load_marker_table
-from humans.reader import sagittal_trial
+from humans.anthropometry import pendulum_from_subject
+from humans.reader import fit_subject_pendulum, sagittal_trial
 from humans.synthetic import synthetic_forces, synthetic_pendulum_trials
 from tests.test_probe11 import PIG, SUBJ, _angle_err_deg, _at, _corners, _lab, _write_c3d
 
@@ -393,6 +394,8 @@ def test_finding_6_feet_of_one_side_missing(tmp_path, single, kw):
     note says the participant faces that far off.  Right: each side's landmarks against its own ankle."""
     s, err = _heading_case(tmp_path, single, **kw)
     assert s.meta["heading_deg"] < 3.0 and err < 0.5, (s.meta["heading_deg"], err)
+    # RTOE lost with 12 deg toe-out: thigh 0.409 m for 0.439 (-7 %), foot 0.321 m for 0.272 (+18 %)
+    np.testing.assert_allclose(fit_subject_pendulum(SUBJ, [s]).l, pendulum_from_subject(SUBJ)["l"], rtol=0.01)
 
 
 @pytest.mark.xfail(strict=True, reason="finding 7: the 'from one side only' note is written twice per trial")
