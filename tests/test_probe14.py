@@ -43,7 +43,7 @@ def _channels(F, P, t, rate, centre, rot, origin, ratio):
 
 
 def _plates_file(path, single, plates, rate=100.0, ratio=1, scale=-0.1, ascale=None, aoffset=None, cal=None,
-                 typ=2, munit=None, unsigned=False):
+                 typ=2, munit=None, unsigned=False, metres=False):
     """``plates``: [(share of the reaction, CoP shift [m] (3,), centre [mm], rot, origin)]; the reaction split
     between plates.  ``cal``: a 6 x 6 calibration matrix (type 4: physical = cal @ stored volts)."""
     t, q = _at(single, rate)
@@ -83,8 +83,10 @@ def _plates_file(path, single, plates, rate=100.0, ratio=1, scale=-0.1, ascale=N
                              "LABELS": [f"Ch{i + 1}" for i in range(nch)], "DESCRIPTIONS": [" "] * nch,
                              "UNITS": (["N"] * 3 + [munit[0]] * 3) * len(plates),
                              "SCALE": np.ones(nch, np.float32), "OFFSET": np.zeros(nch, np.int16)}}
-    _write_c3d(path, labels, xyz * 1e3, rate, scale=scale, analog=stored, ratio=ratio, analog_scale=sc,
-               analog_offset=off, plates=fp, groups=groups)
+    if metres:                                   # POINT:UNITS m: points, CORNERS and ORIGIN in metres
+        fp["CORNERS"], fp["ORIGIN"] = fp["CORNERS"] / 1e3, fp["ORIGIN"] / 1e3
+    _write_c3d(path, labels, xyz * (1.0 if metres else 1e3), rate, scale=scale, analog=stored, ratio=ratio,
+               analog_scale=sc, analog_offset=off, plates=fp, groups=groups, units="m" if metres else "mm")
     # truth: forces add, CoP = Fz-weighted mean (all plates at one height)
     Ft = sum(f for f, _ in truths)
     Pt = sum(p * f[:, 2:3] for f, p in truths) / Ft[:, 2:3]
@@ -129,6 +131,15 @@ def test_moment_channel_units(tmp_path, single, munit):
     """Moment channels in N m (ANALOG:UNITS, spelled as labs write it) in a millimetre file."""
     plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
     t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, munit=munit)
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
+
+
+@pytest.mark.parametrize("munit", [("Nm", 1e-3), ("Nmm", 1.0), ("V", 1e-3)])
+def test_a_metre_file_with_origin_and_moment_units(tmp_path, single, munit):
+    """POINT:UNITS m, ORIGIN (x, y, z) in m, moments in N m, N mm, or unlabelled (N x POINT:UNITS = N m)."""
+    plates = [(1.0, np.zeros(3), C0, _rz(90) @ FLIP, (12.0, -7.0, -40.0))]
+    t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, munit=munit, metres=True)
     err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
     assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
 
