@@ -321,14 +321,18 @@ def test_finding_3_lkne_and_lknee_both_present_is_refused_naming_them(tmp_path, 
 
 @pytest.mark.xfail(strict=True, reason="finding 4: when ambiguity leaves a point without markers, the error does not "
                                        "name the ambiguous labels")
-def test_finding_4_the_error_names_the_ambiguous_labels(tmp_path, single):
+@pytest.mark.parametrize("extra,point,clash", [
+    ({"LKNEE": ("LKNE", (0.0, -0.09, 0.0)), "RKNEE": ("RKNE", (0.0, 0.09, 0.0))}, "knee", ("LKNEE", "LKNE'")),
+    ({"L.ASIS": ("LASI", (0.0, 0.0, 0.01))}, "hip", ("L.ASIS", "LASI'")),      # autolabels' own example
+])
+def test_finding_4_the_error_names_the_ambiguous_labels(tmp_path, single, extra, point, clash):
     f = tmp_path / "P1_01.c3d"
-    _pig_file(f, single, {"LKNEE": ("LKNE", (0.0, -0.09, 0.0)), "RKNEE": ("RKNE", (0.0, 0.09, 0.0))})
+    _pig_file(f, single, extra)
     with pytest.raises(C3DError) as e:
         sagittal_trial(read_markers(f), AUTO)
     msg = str(e.value)
-    assert "knee" in msg and "Demonstrations" in msg            # the way out: said today
-    assert "LKNEE" in msg and "LKNE'" in msg                    # which labels clash: not said
+    assert point in msg and "Demonstrations" in msg             # the way out: said today
+    assert all(c in msg for c in clash), msg                    # which labels clash: not said
 
 
 def test_labels_in_another_language_give_the_way_out(tmp_path, single):
