@@ -420,3 +420,31 @@ def test_finding_7_one_side_note_once(tmp_path, single):
     s = sagittal_trial(read_markers(f), PIG)
     notes = [n for n in s.notes if "one side only" in n]
     assert len(notes) == 1, notes
+
+
+def test_a_kistler_and_an_amti_plate_in_one_file(tmp_path, single):
+    """Plate 1 type 3 (8 channels), plate 2 type 2 (6 channels, CHANNEL rows 7-8 zero), one foot on each."""
+    rate, a, b, az0 = 100.0, 120.0, 200.0, -45.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    F1, P1, F2, P2 = 0.6 * F, P + [0, 0.15, 0], 0.4 * F, P - [0, 0.15, 0]
+    c1, c2 = np.array([100.0, 300.0, 0.0]), np.array([100.0, -300.0, 0.0])
+    r1, r2 = _rz(90) @ FLIP, _rz(180)
+    f, p = (-F1) @ r1, (P1 * 1e3 - c1) @ r1
+    fx, fy, fz = f.T
+    my, mx = fx * az0 - p[:, 0] * fz, p[:, 1] * fz - fy * az0
+    A = np.array([[1, 1, 1, 1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, -1, 1, -1]], float)
+    fz4 = np.linalg.solve(A, np.vstack([fz, mx / b, my / a, np.zeros_like(fz)]))
+    ch2, _ = _channels(F2, P2, t, rate, c2, r2, (5.0, -3.0, -40.0), 1)
+    chan = np.zeros((8, 2), np.int16)
+    chan[:, 0] = np.arange(1, 9)
+    chan[:6, 1] = np.arange(9, 15)
+    fp = {"USED": np.int16(2), "TYPE": np.array([3, 2], np.int16), "ZERO": np.array([1, 0], np.int16),
+          "CHANNEL": chan, "CORNERS": np.stack([_corners(c1, r1), _corners(c2, r2)], axis=2).astype(np.float32),
+          "ORIGIN": np.array([[a, b, az0], [5.0, -3.0, -40.0]], np.float32).T}
+    analog = np.vstack([fx / 2, fx / 2, fy / 2, fy / 2, fz4, ch2])
+    _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, rate, analog=analog, plates=fp)
+    Ft, Pt = F1 + F2, (P1 * F1[:, 2:3] + P2 * F2[:, 2:3]) / (F1 + F2)[:, 2:3]
+    err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, Ft, Pt)
+    assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
