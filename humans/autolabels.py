@@ -4,13 +4,15 @@ Labs name the same landmark in many ways: Plug-in Gait ``LASI`` / ``LKNE`` / ``L
 sets ``R.ASIS`` / ``R.Knee.Lat`` / ``R.Toe.Tip`` / ``V.Sacral``, Qualisys' IOR/CAST sets ``L_IAS`` /
 ``L_FLE`` / ``L_FAL`` / ``L_FCC`` / ``L_FM1``, and ``r_knee_lat``, ``KneeLat_R``, ``Left ASIS`` and so on.
 A label is read as side + landmark word: letters only, in lower case (separators ``. _ - :`` and spaces
-dropped, a subject prefix ``Name:`` dropped), the side a leading or trailing ``l`` / ``r`` / ``left`` /
-``right``; the landmark word one of :data:`WORDS` (this module's list, from the marker-set conventions
-named above).  Single landmarks (C7, the sacrum) have no side.
+dropped, a subject prefix ``Name:`` dropped), the side a leading ``l`` / ``r`` / ``left`` / ``right``, or a
+trailing one set off as a word (after a separator or a change to upper case: ``knee_r``, ``HeelL``; the
+last letter of ``LFEL`` or ``HEEL`` is no side); the landmark word one of :data:`WORDS` (this module's
+list, from the marker-set conventions named above).  Single landmarks (C7, the sacrum) have no side.
 
 What this cannot know, so the caller says it (:func:`match_labels` returns it): which labels were
 taken for which landmark, and the labels two landmarks (or two spellings of one) both claim: a file
-with ``LASI`` and ``L_ASIS`` is refused rather than guessed.  A lab whose names this does not read
+with ``LASI`` and ``L_ASIS`` (or ``LKNE`` and ``LKNEE``) is refused rather than guessed, naming them
+(:meth:`humans.markers.MarkerTable.for_labels`).  A lab whose names this does not read
 writes a marker table instead (docs/method.md, "Demonstrations").
 """
 from __future__ import annotations
@@ -53,6 +55,18 @@ def normalise(label: str) -> str:
     return re.sub(r"[^0-9a-z]", "", label.rsplit(":", 1)[-1].lower())
 
 
+def _trailing_side(label: str, side: str) -> bool:
+    """Whether ``label`` ends with the side word ``side`` set off as a word: after a separator (``knee_r``,
+    ``Heel.L``, ``ASIS left``) or a change to upper case (``HeelL``, ``KneeLatR``, ``HeelLeft``); never the
+    last letter of an all-caps or all-lower word (Plug-in Gait's ``LFEL`` is a femur axis point, ``HEEL``
+    a heel, ``LMALL`` no right-left pair)."""
+    raw = re.sub(r"[^0-9A-Za-z._\- ]", "", label.rsplit(":", 1)[-1]).rstrip(" ._-")
+    if len(raw) <= len(side) or raw[-len(side):].lower() != side:
+        return False
+    before, first = raw[-len(side) - 1], raw[-len(side)]
+    return before in "._- " or (before.islower() and first.isupper())
+
+
 def _read(label: str) -> list[str]:
     """The landmarks (this tool's names, ``L_``/``R_`` for bilateral ones) ``label`` can be read as."""
     n = normalise(label)
@@ -60,7 +74,8 @@ def _read(label: str) -> list[str]:
     if _WORD_OF.get(n) in SINGLE:
         out.append(_WORD_OF[n])
     for side, s in _SIDES:
-        for word in (n[len(side):] if n.startswith(side) else None, n[:-len(side)] if n.endswith(side) else None):
+        for word in (n[len(side):] if n.startswith(side) else None,
+                     n[:-len(side)] if n.endswith(side) and _trailing_side(label, side) else None):
             lm = _WORD_OF.get(word) if word else None
             if lm and lm not in SINGLE and f"{s}_{lm}" not in out:
                 out.append(f"{s}_{lm}")

@@ -391,7 +391,7 @@ def _read_plates(c, path: Path, unit: str, notes: list):
         return None
     poly = _param(c, "FORCE_PLATFORM", "FPCOPPOLY")
     if all(int(t) in _OWN_TYPES for t in types[:n]) and not (poly is not None and np.any(np.asarray(poly, float) != 0)):
-        plates = _own_plates(c, unit, a, path)
+        plates = _own_plates(c, unit, a, path, notes)
     else:                                 # type 1, a Kistler CoP polynomial: ezc3d's conventions
         bad = _ezc3d_offset_problem(c, types[:n], chan, a.shape[0])
         if bad:
@@ -450,7 +450,7 @@ def _geometry(c, n: int, path):
     return corners, origin
 
 
-def _own_plates(c, unit: str, a: np.ndarray | None = None, path="") -> list:
+def _own_plates(c, unit: str, a: np.ndarray | None = None, path="", notes: list | None = None) -> list:
     """Plates of types 2 (Fx Fy Fz Mx My Mz), 4 (the same through FORCE_PLATFORM:CAL_MATRIX) and 3 (Kistler:
     fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)) from the spec-scaled analog channels ``a``:
     [(ground reaction (S, 3) [N], centre of pressure (S, 3) [m])] in the lab.  The C3D conventions, as ezc3d
@@ -471,7 +471,9 @@ def _own_plates(c, unit: str, a: np.ndarray | None = None, path="") -> list:
         t = int(types[i])
         ch = a[chan[:_CHANNELS[t], i] - 1]
         o = origin[:, i].copy()
-        if o[2] > 0:
+        if t == 3:                     # Kistler: a, b are the sensors' offsets (magnitudes), az0 below the surface
+            o[2] = -abs(o[2])
+        elif o[2] > 0:
             o = -o
         if t == 3:
             fz = ch[4:8]
@@ -488,10 +490,13 @@ def _own_plates(c, unit: str, a: np.ndarray | None = None, path="") -> list:
                     raise C3DError(f"{path}: force plate {i + 1} is type 4 but FORCE_PLATFORM:CAL_MATRIX is not a "
                                    "6 x 6 matrix per plate") from None
             else:
-                mu = [units[k - 1].lower().replace(".", "").replace("*", "").replace(" ", "")
-                      if k - 1 < len(units) else "" for k in chan[3:6, i]]
+                mu = [units[k - 1].lower().replace(".", "").replace("*", "").replace(" ", "").replace("-", "")
+                      .replace("·", "") if k - 1 < len(units) else "" for k in chan[3:6, i]]
                 if mu[0] in _MOMENT_UNITS and len(set(mu)) == 1:
                     d = np.vstack([d[:3], d[3:] * (_MOMENT_UNITS[mu[0]] / to_m)])
+                elif any(u not in ("", "v", "mv") for u in mu) and notes is not None:
+                    notes.append(f"{path}: force plate {i + 1}'s moment channels' units {sorted(set(mu))} are not "
+                                 f"N mm or N m: read as N x POINT:UNITS ({unit})")
             f = d[:3]
             m = d[3:] + np.cross(f.T, o).T
         cr = corners[:, :, i]

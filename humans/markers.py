@@ -91,19 +91,28 @@ class MarkerTable:
     def label(self, landmark: str) -> str | None:
         return self.labels.get(landmark)
 
-    def for_labels(self, file_labels, path: str = "") -> tuple["MarkerTable", list[str]]:
+    def for_labels(self, file_labels, path: str = "", error=ValueError) -> tuple["MarkerTable", list[str]]:
         """This table for a file with ``file_labels``: itself, or for an ``auto_labels`` table the labels
-        matched by name (:func:`humans.autolabels.match_labels`) and notes saying what was taken (and
-        what was ambiguous, left out)."""
+        matched by name (:func:`humans.autolabels.match_labels`) and a note saying what was taken.  Labels
+        that name one landmark twice (``LKNE`` and ``LKNEE``) raise ``error`` naming them: refused, not
+        guessed."""
         if not self.auto_labels or self.labels:          # a table of labels, or one matched already
             return self, []
         from dataclasses import replace
         from .autolabels import match_labels
         labels, problems = match_labels(file_labels)
         where = f"{path}: " if path else ""
+        if problems:
+            def said(problem: str) -> str:                # the point a landmark serves, for the reader
+                core = problem.split(" ", 1)[0].split("_", 1)[-1]
+                uses = [pt for pt, alts in POINTS.items() if any(core in a.split("+") for a in alts)]
+                uses += ["hip"] if core in ("ASIS", "PSIS", "SACR") else []
+                return problem + (f" (the {' and '.join(dict.fromkeys(uses))})" if uses else "")
+            raise error(f"{where}the auto marker table cannot tell these labels apart: "
+                        f"{'; '.join(said(x) for x in problems)}: write a marker table naming the ones to use "
+                        "(docs/method.md \"Demonstrations\")")
         notes = [where + "labels matched by name: " + (", ".join(f"{k} = {v!r}" for k, v in sorted(labels.items()))
                                                        or "none")]
-        notes += [f"{where}ambiguous, not used: {p}" for p in problems]
         return replace(self, labels=labels), notes
 
     def missing_hint(self) -> str:

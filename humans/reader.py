@@ -86,10 +86,16 @@ def _sides(md: MarkerData, table: MarkerTable, landmark: str) -> list[str]:
     return [n for n in names if table.labels.get(n) in md.points]
 
 
+def _note(md: MarkerData, text: str) -> None:
+    """``text`` in the recording's notes once (select_points runs for each step that needs the points)."""
+    if text not in md.notes:
+        md.notes.append(text)
+
+
 def select_points(md: MarkerData, table: MarkerTable) -> dict:
     """For each point the pendulum needs, the alternative used and its markers (tool names):
     {point: (alternative, [markers])}; refuses a recording in which no alternative is complete."""
-    table = table.for_labels(md.points, md.path)[0]
+    table = table.for_labels(md.points, md.path, C3DError)[0]
     if table.require_all:
         for name, label in table.labels.items():
             if label not in md.points:
@@ -118,7 +124,7 @@ def select_points(md: MarkerData, table: MarkerTable) -> dict:
             for a in out[point][0].split("+"):
                 if a not in ("C7", "SACR", "ASIS+PSIS") and len(_sides(md, table, a)) == 1:
                     missing = [n for n in _names(a) if n not in _sides(md, table, a)]
-                    md.notes.append(f"{md.path}: the {point} from one side only ({_sides(md, table, a)[0]}): "
+                    _note(md, f"{md.path}: the {point} from one side only ({_sides(md, table, a)[0]}): "
                                     + ", ".join(f"{n} (label {table.labels.get(n)!r})" for n in missing)
                                     + " not in the file")
         if point in out and point != "foot":      # a preferred alternative the table names but the file lacks: said
@@ -126,7 +132,7 @@ def select_points(md: MarkerData, table: MarkerTable) -> dict:
                        if any(n in table.labels for n in _names(a))]
             if skipped:
                 labels = [repr(table.labels[n]) for a in skipped for n in _names(a) if n in table.labels]
-                md.notes.append(f"{md.path}: the {point} from {out[point][0]}: the table's preferred "
+                _note(md, f"{md.path}: the {point} from {out[point][0]}: the table's preferred "
                                 f"{', '.join(skipped)} ({', '.join(labels)}) not complete in the file")
         if point not in out:
             tried = "; ".join(f"{a} (labels {', '.join(repr(table.labels[n]) for n in _names(a) if n in table.labels) or 'none in the table'})"
@@ -150,7 +156,7 @@ def prepare_markers(md: MarkerData, table: MarkerTable) -> dict:
     k = md.n_frames
     if k < 0.75 * md.rate:
         raise C3DError(f"{md.path}: {k} frames is too short for a stand-up (needs >= 0.75 s)")
-    table = table.for_labels(md.points, md.path)[0]
+    table = table.for_labels(md.points, md.path, C3DError)[0]
     chosen = select_points(md, table)
     names = list(dict.fromkeys([n for _, ns in chosen.values() for n in ns] + _sides(md, table, "C7")))
     if table.require_all:
@@ -352,7 +358,7 @@ def _max_rise(z) -> tuple[float, int, int]:
 def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> SagittalTrial:
     """Checked, filled and filtered markers -> sagittal joint centres (L/R averaged) of one recording, on
     the analysis grid (``ANALYSIS_RATE_HZ``)."""
-    table, matched = (table or load_marker_table()).for_labels(md.points, md.path)
+    table, matched = (table or load_marker_table()).for_labels(md.points, md.path, C3DError)
     m = prepare_markers(md, table)
     chosen = select_points(md, table)
     used = {n: m[n] for _, ns in chosen.values() for n in ns}

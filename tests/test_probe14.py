@@ -123,9 +123,7 @@ def test_own_plates_force_and_cop_match_the_truth(tmp_path, single, name, plates
     assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
 
 
-@pytest.mark.parametrize("munit", [("Nmm", 1.0), ("Nm", 1e-3), ("N.m", 1e-3), ("N m", 1e-3), pytest.param(
-    ("N-m", 1e-3), marks=pytest.mark.xfail(strict=True, reason="finding 8: moment unit 'N-m' not understood: taken as "
-                                                               "N mm silently, CoP 484 mm off")),
+@pytest.mark.parametrize("munit", [("Nmm", 1.0), ("Nm", 1e-3), ("N.m", 1e-3), ("N m", 1e-3), ("N-m", 1e-3),
     pytest.param(("N-mm", 1.0), id="N-mm")])
 def test_moment_channel_units(tmp_path, single, munit):
     """Moment channels in N m (ANALOG:UNITS, spelled as labs write it) in a millimetre file."""
@@ -191,7 +189,6 @@ def test_kistler_type3_rotated_90(tmp_path, single):
     assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1: a Kistler ORIGIN with a positive az0 negates a and b too")
 def test_finding_1_kistler_positive_az0_keeps_a_and_b(tmp_path, single):
     """The reader negates a positive ORIGIN z ("some software writes it") by negating the whole ORIGIN;
     for type 3, ORIGIN x/y are Kistler's a and b (sensor distances, not a direction): the moments flip and
@@ -283,8 +280,6 @@ PIG_BONES = {f"{s}{seg}{ax}": (f"{s}KNE", (0.0, 0.08 * (1 if s == 'L' else -1) i
              for s in "LR" for seg in ("FE", "TI", "FO", "TO") for ax in "OAL"}
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: auto reads Plug-in Gait's femur axis point LFEL as the left lateral "
-                                       "epicondyle (trailing side 'l' + 'lfe')")
 def test_finding_2_pig_bone_points_are_not_landmarks(tmp_path, single):
     """'LFEL' normalises to 'lfel' = 'lfe' + side 'l': read as L_LEPI; RFEL is read as nothing.  The knee
     then comes from LEPI (preferred over KNE) on the left side only, from a modelled axis point, with a
@@ -295,7 +290,6 @@ def test_finding_2_pig_bone_points_are_not_landmarks(tmp_path, single):
     assert a.meta["points"] == p.meta["points"], (a.meta["points"], p.meta["points"])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 2: a trailing 'l' is taken as the left side in all-caps labels")
 @pytest.mark.parametrize("labels,wrong", [
     (["LFEL", "RFEL"], "L_LEPI"),             # PiG femur lateral axis points: 'lfe' + 'l'
     (["LMALL", "RMALL"], "L_LMAL"),           # 'left/right malleolus': LMALL read as 'lmal' + 'l', RMALL as nothing
@@ -307,8 +301,6 @@ def test_finding_2b_trailing_l_readings(labels, wrong):
     assert wrong not in m, m
 
 
-@pytest.mark.xfail(strict=True, reason="finding 3: two labels for one landmark (LKNE + LKNEE) are not refused: the "
-                                       "knee silently comes from the other side only")
 def test_finding_3_lkne_and_lknee_both_present_is_refused_naming_them(tmp_path, single):
     """autolabels' docstring: 'a file with LASI and L_ASIS is refused rather than guessed'.  With LKNE and
     LKNEE (a lab's second knee marker) the left knee is dropped and the right one used alone; the only
@@ -319,8 +311,6 @@ def test_finding_3_lkne_and_lknee_both_present_is_refused_naming_them(tmp_path, 
         sagittal_trial(read_markers(f), AUTO)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 4: when ambiguity leaves a point without markers, the error does not "
-                                       "name the ambiguous labels")
 @pytest.mark.parametrize("extra,point,clash", [
     ({"LKNEE": ("LKNE", (0.0, -0.09, 0.0)), "RKNEE": ("RKNE", (0.0, 0.09, 0.0))}, "knee", ("LKNEE", "LKNE'")),
     ({"L.ASIS": ("LASI", (0.0, 0.0, 0.01))}, "hip", ("L.ASIS", "LASI'")),      # autolabels' own example
@@ -413,7 +403,6 @@ def test_finding_6_feet_of_one_side_missing(tmp_path, single, kw):
     np.testing.assert_allclose(fit_subject_pendulum(SUBJ, [s]).l, pendulum_from_subject(SUBJ)["l"], rtol=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 7: the 'from one side only' note is written twice per trial")
 def test_finding_7_one_side_note_once(tmp_path, single):
     f = tmp_path / "P1_01.c3d"
     _turned_file(f, single, drop=["RANK"])
