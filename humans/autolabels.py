@@ -95,6 +95,15 @@ def match_labels(labels) -> tuple[dict, list[str]]:
             continue
         for lm in reads:
             claims.setdefault(lm, []).append(label)
+    # "toe": Plug-in Gait's second metatarsal head, unless the file names that otherwise too (L_MT2 and
+    # L_TOE, this tool's own names): then the toe tip
+    for side in ("L", "R"):
+        ls = claims.get(f"{side}_MT2", [])
+        toes = [x for x in ls if normalise(x) in {f"{w}toe" for w, s in _SIDES if s == side}
+                | {f"toe{w}" for w, s in _SIDES if s == side}]
+        if len(ls) > 1 and len(toes) == 1 and f"{side}_TOE" not in claims:
+            ls.remove(toes[0])
+            claims[f"{side}_TOE"] = toes
     out = {}
     for lm, ls in claims.items():
         if len(ls) > 1:

@@ -101,3 +101,11 @@ def test_auto_gives_the_labs_own_tables_target(tmp_path, preset, fmt):
     assert sorted(auto.trials) == sorted(own.trials)
     np.testing.assert_allclose(auto.target.mean, own.target.mean, rtol=1e-9, atol=1e-12)
     assert any("labels matched by name" in n for n in auto.notes)
+
+
+def test_toe_is_the_second_metatarsal_unless_the_file_names_that_too():
+    """Plug-in Gait's LTOE sits on the second metatarsal head; in a file that also has L_MT2 (this tool's
+    own names) L_TOE is the toe tip."""
+    assert match_labels(["LTOE", "RTOE"])[0] == {"L_MT2": "LTOE", "R_MT2": "RTOE"}
+    got, problems = match_labels(["L_MT2", "L_TOE", "R_MT2", "R_TOE"])
+    assert got == {"L_MT2": "L_MT2", "L_TOE": "L_TOE", "R_MT2": "R_MT2", "R_TOE": "R_TOE"} and problems == []
