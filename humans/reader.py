@@ -49,7 +49,7 @@ from .pelvis import harrington_hjc
 __all__ = ["SagittalTrial", "prepare_markers", "sagittal_trial", "fit_subject_pendulum", "read_markers_csv",
            "read_subject_table", "read_subject_rows", "trial_files", "SubjectPendulum", "SubjectTableError",
            "MAX_MARKER_SPEED", "MIN_HIP_RISE", "ANALYSIS_RATE_HZ", "RATE_RANGE_HZ", "select_points", "lab_axes",
-           "sagittal_heading", "HEADING_NOTE_DEG",
+           "sagittal_heading", "lateral_axis", "HEADING_NOTE_DEG",
            "TRIAL_SUFFIXES", "subject_from_meta", "check_subject_meta"]
 
 log = logging.getLogger(__name__)
@@ -233,12 +233,20 @@ def _mean(m: dict, names: list[str]):
 
 
 def _points3d(m: dict, chosen: dict, up) -> dict:
-    """Lab positions (K, 3) of ankle, knee, hip, shoulder and each foot landmark (sides averaged)."""
+    """Lab positions (K, 3) of ankle, knee, hip, shoulder and each foot landmark (sides averaged; a foot
+    landmark of one side only is taken against that side's own ankle, then put on the ankles' mean: a
+    side's missing heel or toe must not turn the foot by half the ankles' spacing)."""
     out = {}
+    ankle = chosen.get("ankle", ("", []))[1]
+    own = {n[0]: m[n] for n in ankle if n[:2] in ("L_", "R_")}
     for point, (alt, names) in chosen.items():
         if point == "foot":
             for lm in alt.split("+"):
-                out["foot_" + lm] = _mean(m, [n for n in names if n.endswith(lm)])
+                ns = [n for n in names if n.endswith(lm)]
+                if ankle and all(n[0] in own for n in ns):
+                    out["foot_" + lm] = _mean(m, ankle) + sum(m[n] - own[n[0]] for n in ns) / len(ns)
+                else:
+                    out["foot_" + lm] = _mean(m, ns)
         elif alt == "ASIS+PSIS":
             back = [n for n in names if not n.endswith("ASIS")]            # L/R PSIS, or the sacrum
             hjc = harrington_hjc(m["L_ASIS"], m["R_ASIS"], _mean(m, back), up)
@@ -302,13 +310,35 @@ def lab_axes(path, p3: dict, table: MarkerTable, markers: dict) -> tuple:
 HEADING_NOTE_DEG = 10.0
 
 
-def sagittal_heading(p3: dict, vcol: int, fcol: int, fsign: float) -> tuple[np.ndarray, float]:
-    """(forward unit vector (3,), its angle [deg] from the lab axis ``fsign`` * ``fcol``) of a trial: the
-    horizontal direction of the heel-to-toe vector (median over frames, the two feet averaged, so their
-    toe-out cancels), signed along the forward axis.  The sagittal plane is this and the vertical: a
-    participant not facing a lab axis is not projected onto one (at 30 deg off that shortened the
-    thigh by 6 % and bent the angles by 4 deg)."""
+def lateral_axis(m: dict, chosen: dict) -> tuple[np.ndarray | None, str]:
+    """(right-minus-left vector (3,), median over frames, and what it is of) of the first left/right pair
+    among the hip's markers (the pelvis: ASIS, trochanters or hip centres), else the ankles'; (None, "")
+    when neither point has both sides."""
+    for point in ("hip", "ankle"):
+        names = chosen.get(point, ("", []))[1]
+        for lm in dict.fromkeys(n[2:] for n in names if n[:2] in ("L_", "R_")):
+            if f"L_{lm}" in names and f"R_{lm}" in names:
+                return np.median(m[f"R_{lm}"] - m[f"L_{lm}"], axis=0), f"{point} ({lm})"
+    return None, ""
+
+
+def sagittal_heading(p3: dict, vcol: int, fcol: int, fsign: float, lateral=None, vsign: float = 1.0
+                     ) -> tuple[np.ndarray, float]:
+    """(forward unit vector (3,), its angle [deg] from the lab axis ``fsign`` * ``fcol``) of a trial,
+    signed along the forward axis: perpendicular to the body's ``lateral`` axis (right minus left,
+    :func:`lateral_axis`: the pelvis) in the horizontal plane when given, else the horizontal direction of
+    the heel-to-toe vector (median over frames, the two feet averaged, so their toe-out cancels).  The
+    sagittal plane is this and the vertical: a participant not facing a lab axis is not projected onto
+    one (at 30 deg off that shortened the thigh by 6 % and bent the angles by 4 deg), and a foot turned
+    out alone does not turn the plane when the pelvis gives it."""
     foot = np.median(_foot_vector(p3), axis=0)
+    if lateral is not None:
+        up = np.zeros(3)
+        up[vcol] = vsign
+        lat = np.asarray(lateral, float).copy()
+        lat[vcol] = 0.0
+        if np.linalg.norm(lat) > 0.05:               # a pair at least 5 cm apart across the body
+            foot = np.cross(up, lat)
     h = foot.copy()
     h[vcol] = 0.0
     norm = float(np.linalg.norm(h))
@@ -378,10 +408,12 @@ def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> Sagittal
         which = "C7" if "C7" in m else "the shoulder"
         raise C3DError(f"{md.path}: {which} rises to {top_h:.3g} m, not a human height (0.9..2.3 m): wrong units?")
 
-    fwd, heading = sagittal_heading(p3, vcol, fcol, fsign)
+    lateral, lat_from = lateral_axis(m, chosen)
+    fwd, heading = sagittal_heading(p3, vcol, fcol, fsign, lateral, vsign)
     if heading > HEADING_NOTE_DEG:
         notes.append(f"{md.path}: the participant faces {heading:.0f} deg off the lab's {_axis_name(fcol, fsign)} "
-                     "axis (heel to toe): the sagittal plane is taken along the feet")
+                     f"axis ({'across the ' + lat_from if lat_from else 'heel to toe'}): the sagittal plane is "
+                     "taken along it")
 
     def sag(p):
         return np.column_stack([p @ fwd, vsign * p[:, vcol]])

@@ -375,8 +375,6 @@ def test_symmetric_toe_out_cancels(tmp_path, single):
     assert s.meta["heading_deg"] < 1.0 and err < 0.5, (s.meta["heading_deg"], err)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: one foot turned out 30 deg turns the sagittal plane by 15 deg "
-                                       "(heading = the mean of the two feet)")
 def test_finding_5_one_foot_turned_out_does_not_turn_the_sagittal_plane(tmp_path, single):
     """The participant faces +x (pelvis, knees, trunk all along x); only the left foot is turned out 30 deg.
     The heading is the mean heel-to-toe direction: 15 deg, the sagittal plane turned with it (the note
@@ -386,8 +384,6 @@ def test_finding_5_one_foot_turned_out_does_not_turn_the_sagittal_plane(tmp_path
     assert s.meta["heading_deg"] < 3.0, (s.meta["heading_deg"], err)
 
 
-@pytest.mark.xfail(strict=True, reason="finding 6: foot markers missing on one side: the foot vector runs from the "
-                                       "two ankles' mean to one foot's landmarks, the heading 14-32 deg off")
 @pytest.mark.parametrize("kw", [dict(drop=["RHEE", "RTOE"]),                                  # feet straight
                                 dict(toe_out={"L": 12.0, "R": 12.0}, drop=["RHEE", "RTOE"]),  # usual toe-out
                                 dict(toe_out={"L": 12.0, "R": 12.0}, drop=["RTOE"])])         # one toe marker lost
