@@ -300,11 +300,13 @@ class RiccatiSolver:
             lz = np.array(_vector_or(lam_x0, nw, 0.0, "lam_x0"), dtype=float)
         return z, lam, y, lz
 
-    def _finish(self, z, lam, y, lz, gout, stats) -> tuple[dict, dict]:
+    def _finish(self, z, lam, y, lz, gout, stats, prob: "Prepared | None" = None) -> tuple[dict, dict]:
         st = dict(zip(_STATS, np.asarray(stats).tolist()))
         code = int(st["status"])
         st.update(iter_count=int(st["iter_count"]), status_code=code, return_status=STATUS.get(code, f"status {code}"),
                   success=code in (0, 8), t_wall_total=st["t_total"], t_wall_evaluations=st["t_eval"])
+        if not st["success"] and prob is not None:
+            st["worst_row"] = self.worst_row(gout, prob)
         # CasADi's row order: per stage the gap rows (the core's lam, negated), then the path rows; the last
         # point's path rows (the same as lam_g[gap_rows] = -lam, lam_g[path_rows] = y, without index arrays)
         N, nx, ng = self.N, self.nx, self.ng
@@ -324,7 +326,7 @@ class RiccatiSolver:
         gout, stats = np.zeros(self.nr), np.zeros(len(_STATS))
         self._fn(self._dims, _ptr(self._jmask), *prob.pointers, _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
                  _ptr(gout), _ptr(self._opts()), _ptr(stats))
-        sol, self._local.stats = self._finish(z, lam, y, lz, gout, stats)
+        sol, self._local.stats = self._finish(z, lam, y, lz, gout, stats, prob)
         return sol
 
     def solve_batch(self, x0s, lbx=None, ubx=None, lbg=None, ubg=None, p=None, threads: int = 0,
@@ -349,9 +351,35 @@ class RiccatiSolver:
                     _ptr(Z), _ptr(L), _ptr(Y), _ptr(LZ), _ptr(G), _ptr(self._opts()), _ptr(ST))
         nw, nl, ny, nr, ns = self.nw, L.size // n, Y.size // n, self.nr, len(_STATS)
         out = [self._finish(Z[i * nw:(i + 1) * nw], L[i * nl:(i + 1) * nl], Y[i * ny:(i + 1) * ny],
-                            LZ[i * nw:(i + 1) * nw], G[i * nr:(i + 1) * nr], ST[i * ns:(i + 1) * ns]) for i in range(n)]
+                            LZ[i * nw:(i + 1) * nw], G[i * nr:(i + 1) * nr], ST[i * ns:(i + 1) * ns], prob)
+               for i in range(n)]
         self._local.stats = out[-1][1]
         return out
+
+    def worst_row(self, g, problem: "Prepared", tol: float = 1e-6) -> str:
+        """The row of the constraints ``g`` (CasADi's layout: per stage the gap rows x_k+1 - F_k, then the
+        path rows; the last point's path rows) furthest from its bounds in ``problem``, in words (what a
+        failed solve's stats give as "worst_row"); or that every row holds to ``tol``."""
+        g = np.asarray(g, dtype=float).ravel()
+        gap, path = g[self._gap_rows], g[self._path_rows]
+        lbp, ubp = problem.arrays[4], problem.arrays[5]
+        with np.errstate(invalid="ignore"):
+            exc = np.maximum(lbp - path, path - ubp)
+        exc = np.where(np.isnan(path), np.inf, exc)
+        agap = np.where(np.isnan(gap), np.inf, np.abs(gap))
+        jg = int(np.argmax(agap)) if agap.size else -1
+        jp = int(np.argmax(exc)) if exc.size else -1
+        worst_gap = agap[jg] if jg >= 0 else 0.0
+        worst_path = exc[jp] if jp >= 0 else 0.0
+        if not (max(worst_gap, worst_path) > tol):
+            return (f"every row holds to {tol:g} at the last point: not an infeasibility of the rows (the "
+                    "objective's or the multipliers' conditions were not met)")
+        if worst_gap >= worst_path:
+            k, c = divmod(jg, self.nx)
+            return f"the dynamics x_{k + 1}[{c}] = F(x_{k}, u_{k})[{c}]: off by {worst_gap:.3g}"
+        k, r = divmod(jp, self.ng) if self.ng else (self.N, jp)
+        return (f"path row {r} of point {k}: g = {path[jp]:.6g}, bounds [{lbp[jp]:g}, {ubp[jp]:g}]: violated by "
+                f"{worst_path:.3g}")
 
     def where(self, i: int) -> str:
         """Variable ``i`` of the stage-wise vector, in words: "x_k[c]" or "u_k[c]"."""

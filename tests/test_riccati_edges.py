@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 
 import ocp.riccati as riccati
 from test_probe13 import StageOCP, acrobot, mpc
@@ -53,3 +54,28 @@ def test_the_line_search_failure_text_does_not_call_the_problem_infeasible():
     assert text.startswith("Line_Search_Failed") and "no feasibility restoration" in text
     assert "may be feasible" in text
     assert riccati.STATUS[10].startswith("Numerical_Error") and riccati.STATUS[4].startswith("Invalid_Number")
+
+
+@pytest.mark.parametrize("case", ["torque_limit", "path_rows"])
+def test_a_failed_solve_names_the_row_furthest_from_its_bounds(case):
+    """An infeasible problem is reported with the constraint that cannot be met: a failed solve's stats
+    carry "worst_row", the row furthest from its bounds at the last point, checked here against the
+    returned g by hand (the cart-pole whose 1 N cannot reach upright: the dynamics or the end; two path
+    rows of point 5 that cannot both hold: one of them)."""
+    from test_probe13 import cartpole, many_rows
+    if case == "torque_limit":
+        o, x0, lbx, ubx, lbg, ubg, p = cartpole(u_max=1.0)
+    else:
+        o, x0, lbx, ubx, lbg, ubg, p = many_rows()
+        lbg, ubg = lbg.copy(), ubg.copy()
+        lbg[o.gi(5, 0)] = 2.9
+        lbg[o.gi(5, 4)], ubg[o.gi(5, 4)] = -3.0, -2.95
+    r = o.solve(x0, lbx, ubx, lbg, ubg, p)
+    assert not r["success"]
+    said = r["stats"]["worst_row"]
+    g = r["g"]
+    exc = np.maximum(np.asarray(lbg) - g, g - np.asarray(ubg))       # gap rows: bounds 0, 0
+    worst = float(np.max(exc))
+    assert worst > 1e-6 and f"{worst:.3g}" in said, (said, worst)
+    if case == "path_rows":
+        assert said.startswith("path row ") and "of point 5" in said, said
