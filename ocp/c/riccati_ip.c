@@ -139,6 +139,18 @@ static void sip_safe_slack(int n, const double *x, double *lo, double *hi, const
   }
 }
 
+/* v pushed into its bounds [lo, hi] (those it has: hl, hu) by push relative to each bound (at most push
+ * of the interval): Ipopt's bound_push rule, for the starting point, the slacks and a re-start */
+static double sip_pushed(double v, double lo, double hi, int hl, int hu, double push) {
+  if (hl && hu) {
+    double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
+    if (v < lo + pl) v = lo + pl;
+    if (v > hi - pu) v = hi - pu;
+  } else if (hl) { double pl = push * fmax(1.0, fabs(lo)); if (v < lo + pl) v = lo + pl; }
+  else if (hu) { double pu = push * fmax(1.0, fabs(hi)); if (v > hi - pu) v = hi - pu; }
+  return v;
+}
+
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
               const double *lbg, const double *ubg, double *z, double *lam, double *y, double *lam_z,
               double *g_out, const double *opts, double *stats) {
@@ -304,27 +316,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     }
     W->fix_idx = fix_idx;
     /* the starting point: fixed at their value, the rest pushed into their bounds (Ipopt's rule) */
-    for (int i = 0; i < nw; i++) {
-      if (fixed[i]) { z[i] = lbz[i]; continue; }
-      double lo = lbz[i], hi = ubz[i];
-      if (hlz[i] && huz[i]) {
-        double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
-        if (z[i] < lo + pl) z[i] = lo + pl;
-        if (z[i] > hi - pu) z[i] = hi - pu;
-      } else if (hlz[i]) { double pl = push * fmax(1.0, fabs(lo)); if (z[i] < lo + pl) z[i] = lo + pl; }
-      else if (huz[i]) { double pu = push * fmax(1.0, fabs(hi)); if (z[i] > hi - pu) z[i] = hi - pu; }
-    }
+    for (int i = 0; i < nw; i++)
+      z[i] = fixed[i] ? lbz[i] : sip_pushed(z[i], lbz[i], ubz[i], hlz[i], huz[i], push);
     if (sip_eval(W, z)) { status = SIP_EVAL_ERROR; goto done; }
-    for (int i = 0; i < ngt; i++) {
-      double v = W->g[i], lo = lbg[i], hi = ubg[i];
-      if (hls[i] && hus[i]) {
-        double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
-        if (v < lo + pl) v = lo + pl;
-        if (v > hi - pu) v = hi - pu;
-      } else if (hls[i]) { double pl = push * fmax(1.0, fabs(lo)); if (v < lo + pl) v = lo + pl; }
-      else if (hus[i]) { double pu = push * fmax(1.0, fabs(hi)); if (v > hi - pu) v = hi - pu; }
-      s[i] = v;
-    }
+    for (int i = 0; i < ngt; i++) s[i] = sip_pushed(W->g[i], lbg[i], ubg[i], hls[i], hus[i], push);
     /* multipliers */
     for (int i = 0; i < nw; i++) {
       double lz = warm ? lam_z[i] : 0.0;
@@ -621,14 +616,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
           nfilt = 0;
           delta_last = 0.0;
           for (int i = 0; i < ngt; i++) {
-            double v = W->g[i], lo = lbg[i], hi = ubg[i];
-            if (hls[i] && hus[i]) {
-              double pl = fmin(push * fmax(1.0, fabs(lo)), push * (hi - lo)), pu = fmin(push * fmax(1.0, fabs(hi)), push * (hi - lo));
-              if (v < lo + pl) v = lo + pl;
-              if (v > hi - pu) v = hi - pu;
-            } else if (hls[i]) { double pl = push * fmax(1.0, fabs(lo)); if (v < lo + pl) v = lo + pl; }
-            else if (hus[i]) { double pu = push * fmax(1.0, fabs(hi)); if (v > hi - pu) v = hi - pu; }
-            s[i] = v;
+            s[i] = sip_pushed(W->g[i], lbg[i], ubg[i], hls[i], hus[i], push);
             vls[i] = hls[i] ? mu / (s[i] - lbg[i]) : 0.0;
             vus[i] = hus[i] ? mu / (ubg[i] - s[i]) : 0.0;
             if (hls[i] || hus[i]) y[i] = vus[i] - vls[i];
