@@ -249,27 +249,33 @@ def test_force_plates_as_labs_write_them_give_the_true_centre_of_pressure(tmp_pa
     assert covered == 1.0 and err < 1.0, err
 
 
-def test_a_kistler_type_3_plate_gives_the_true_centre_of_pressure(tmp_path, single):
-    """Type 3 (Kistler: fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)), channels made by the Kistler
-    manual's equations inverted here: Mx = b (fz1 + fz2 - fz3 - fz4), My = a (-fz1 + fz2 + fz3 - fz4),
-    ax = (Fx az0 - My) / Fz, ay = (Fy az0 + Mx) / Fz."""
-    rate, a, b, az0 = 100.0, 120.0, 200.0, -45.0
+def _kistler_file(path, single, rot, az0, a=120.0, b=200.0, rate=100.0, centre=(100.0, 0.0, 0.0)):
+    """Type 3 (fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)) from the Kistler manual's equations inverted:
+    Mx = b (fz1 + fz2 - fz3 - fz4), My = a (-fz1 + fz2 + fz3 - fz4), ax = (Fx az0 - My) / Fz,
+    ay = (Fy az0 + Mx) / Fz; az0 the sensor plane to the surface along the plate's z (negative: z down)."""
     t, q = _at(single, rate)
     labels, xyz = _lab(q)
     F, P = synthetic_forces(SUBJ, t, q)
-    centre = np.array([100.0, 0, 0])
-    f, p = (-F) @ Z_DOWN, (P * 1e3 - centre) @ Z_DOWN
+    centre = np.array(centre)
+    f, p = (-F) @ rot, (P * 1e3 - centre) @ rot
     fx, fy, fz = f.T
     my, mx = fx * az0 - p[:, 0] * fz, p[:, 1] * fz - fy * az0
     A = np.array([[1, 1, 1, 1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, -1, 1, -1]], float)
     fz4 = np.linalg.solve(A, np.vstack([fz, mx / b, my / a, np.zeros_like(fz)]))
     fp = {"USED": np.int16(1), "TYPE": np.array([3], np.int16), "ZERO": np.array([1, 0], np.int16),
           "CHANNEL": (np.arange(8).reshape(8, 1) + 1).astype(np.int16),
-          "CORNERS": _corners(centre, Z_DOWN)[:, :, None].astype(np.float32),
+          "CORNERS": _corners(centre, rot)[:, :, None].astype(np.float32),
           "ORIGIN": np.array([[a, b, az0]], np.float32).T}
-    channels = np.vstack([fx / 2, fx / 2, fy / 2, fy / 2, fz4])
-    f3 = _write_c3d(tmp_path / "P1_01.c3d", labels, xyz * 1e3, rate, analog=channels, plates=fp)
-    err, covered = _cop_err_mm(read_markers(f3), t, P)
+    _write_c3d(path, labels, xyz * 1e3, rate, analog=np.vstack([fx / 2, fx / 2, fy / 2, fy / 2, fz4]), plates=fp)
+    return t, F, P
+
+
+def test_a_kistler_type_3_plate_gives_the_true_centre_of_pressure(tmp_path, single):
+    """Type 3 (Kistler: fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)), channels made by the Kistler
+    manual's equations inverted here: Mx = b (fz1 + fz2 - fz3 - fz4), My = a (-fz1 + fz2 + fz3 - fz4),
+    ax = (Fx az0 - My) / Fz, ay = (Fy az0 + Mx) / Fz."""
+    t, F, P = _kistler_file(tmp_path / "P1_01.c3d", single, Z_DOWN, -45.0)
+    err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
     assert covered == 1.0 and err < 1.0, err
 
 

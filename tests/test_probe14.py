@@ -14,7 +14,7 @@ from humans.markers import load_marker_table
 from humans.anthropometry import pendulum_from_subject
 from humans.reader import fit_subject_pendulum, sagittal_trial
 from humans.synthetic import synthetic_forces, synthetic_pendulum_trials
-from tests.test_probe11 import PIG, SUBJ, _angle_err_deg, _at, _corners, _lab, _write_c3d
+from tests.test_probe11 import PIG, SUBJ, _angle_err_deg, _at, _corners, _kistler_file, _lab, _write_c3d
 
 AUTO = load_marker_table("auto")
 
@@ -160,27 +160,6 @@ def test_type4_non_diagonal_calibration_matrix(tmp_path, single):
     t, F, P = _plates_file(tmp_path / "P1_01.c3d", single, plates, cal=CAL, typ=4)
     err, cov, ferr = _errs(read_markers(tmp_path / "P1_01.c3d"), t, F, P)
     assert cov == 1.0 and err < 1.0 and ferr < 0.5, (err, cov, ferr)
-
-
-def _kistler_file(path, single, rot, az0, a=120.0, b=200.0, rate=100.0):
-    """Type 3 (fx12 fx34 fy14 fy23 fz1..fz4, ORIGIN = (a, b, az0)) from the Kistler manual's equations inverted:
-    Mx = b (fz1 + fz2 - fz3 - fz4), My = a (-fz1 + fz2 + fz3 - fz4), ax = (Fx az0 - My) / Fz,
-    ay = (Fy az0 + Mx) / Fz; az0 the sensor plane to the surface along the plate's z (negative: z down)."""
-    t, q = _at(single, rate)
-    labels, xyz = _lab(q)
-    F, P = synthetic_forces(SUBJ, t, q)
-    centre = np.array(C0)
-    f, p = (-F) @ rot, (P * 1e3 - centre) @ rot
-    fx, fy, fz = f.T
-    my, mx = fx * az0 - p[:, 0] * fz, p[:, 1] * fz - fy * az0
-    A = np.array([[1, 1, 1, 1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, -1, 1, -1]], float)
-    fz4 = np.linalg.solve(A, np.vstack([fz, mx / b, my / a, np.zeros_like(fz)]))
-    fp = {"USED": np.int16(1), "TYPE": np.array([3], np.int16), "ZERO": np.array([1, 0], np.int16),
-          "CHANNEL": (np.arange(8).reshape(8, 1) + 1).astype(np.int16),
-          "CORNERS": _corners(centre, rot)[:, :, None].astype(np.float32),
-          "ORIGIN": np.array([[a, b, az0]], np.float32).T}
-    _write_c3d(path, labels, xyz * 1e3, rate, analog=np.vstack([fx / 2, fx / 2, fy / 2, fy / 2, fz4]), plates=fp)
-    return t, F, P
 
 
 def test_kistler_type3_rotated_90(tmp_path, single):
