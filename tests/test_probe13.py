@@ -724,7 +724,8 @@ def test_a_tolerance_below_the_barrier_floor_converges_or_is_refused():
     assert r["success"], r["status"]
 
 
-def test_an_unbounded_problem_ends_promptly_as_diverging():
+def unbounded():
+    """min sum u_k with u free and x_k+1 = x_k + u_k (x_0 = 1), 5 stages: unbounded below."""
     x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
     pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
     st = ca.Function("unbounded_stage", [x, u, pk, pg], [u[0], x + u, ca.SX(0, 1)])
@@ -732,7 +733,11 @@ def test_an_unbounded_problem_ends_promptly_as_diverging():
     o = StageOCP(st, te, 5)
     lbx, ubx, lbg, ubg = o.bounds()
     lbx[o.xi(0)] = ubx[o.xi(0)] = 1.0
-    r, i = both((o, np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.0])))
+    return o, np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.0])
+
+
+def test_an_unbounded_problem_ends_promptly_as_diverging():
+    r, i = both(unbounded())
     assert i["status"] == "Diverging_Iterates"
     assert not r["success"]
     assert r["iter"] <= 200 and not r["status"].startswith("Maximum_Iterations"), (r["status"], r["iter"])

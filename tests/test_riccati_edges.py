@@ -3,12 +3,11 @@ probe13"): the barrier re-starts on a line-search failure (never on a solve that
 the divergence test, the honest Line_Search_Failed text.  The problems are tests/test_probe13.py's."""
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
 import ocp.riccati as riccati
-from test_probe13 import StageOCP, acrobot, mpc
+from test_probe13 import acrobot, mpc, unbounded
 
 
 def test_a_solve_that_finds_every_step_never_restarts():
@@ -37,14 +36,8 @@ def test_the_acrobot_needs_a_restart_and_then_meets_its_constraints():
 
 def test_an_unbounded_problem_is_diverging_with_its_own_code():
     """min sum u_k with u free and x_k+1 = x_k + u_k (x_0 = 1): unbounded below; ends with status 9."""
-    x, u = ca.SX.sym("x", 1), ca.SX.sym("u", 1)
-    pk, pg = ca.SX.sym("pk", 1), ca.SX.sym("pg", 1)
-    st = ca.Function("edges_unb_stage", [x, u, pk, pg], [u[0], x + u, ca.SX(0, 1)])
-    te = ca.Function("edges_unb_term", [x, pk, pg], [0 * x[0], ca.SX(0, 1)])
-    o = StageOCP(st, te, 5)
-    lbx, ubx, lbg, ubg = o.bounds()
-    lbx[o.xi(0)] = ubx[o.xi(0)] = 1.0
-    r = o.solve(np.zeros(o.nw), lbx, ubx, lbg, ubg, o.params([0.0]))
+    o, *prob = unbounded()
+    r = o.solve(*prob)
     assert r["stats"]["status_code"] == 9 and r["status"].startswith("Diverging_Iterates")
     assert np.max(np.abs(r["x"])) > 1e20
 
