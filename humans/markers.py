@@ -42,7 +42,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["MARKERS", "MarkerTable", "load_marker_table", "MARKERS_TOML", "PRESETS", "LANDMARKS", "POINTS",
-           "FOOT_LANDMARKS", "MarkerTableError", "AXES", "strip_label_prefixes"]
+           "FOOT_LANDMARKS", "MarkerTableError", "AXES", "strip_label_prefixes", "alternative_landmarks"]
 
 MARKERS_TOML = Path(__file__).resolve().parent / "markers.toml"
 PRESETS = {"paper": MARKERS_TOML, "plugin_gait": MARKERS_TOML.parent / "markers" / "plugin_gait.toml",
@@ -58,6 +58,11 @@ FOOT_LANDMARKS = ("HEEL", "MT1", "MT2", "MT5", "TOE")
 #: the points the pendulum needs and the alternatives each may come from
 POINTS = {"ankle": ("LMAL", "ANK"), "knee": ("LEPI", "KNE"), "hip": ("GTRO", "HJC", "ASIS+PSIS"),
           "shoulder": ("ACRO", "SHO"), "foot": FOOT_LANDMARKS}
+def alternative_landmarks(alt: str) -> tuple[str, ...]:
+    """The landmarks an alternative of a point is made of (``ASIS+PSIS``: the sacrum may stand for PSIS)."""
+    return ("ASIS", "PSIS", "SACR") if alt == "ASIS+PSIS" else tuple(alt.split("+"))
+
+
 #: lab axes: a column of the file's coordinates, with a sign; "auto": found from the data
 AXES = ("x", "y", "z", "-x", "-y", "-z", "auto")
 _LAB_KEYS = {"vertical_axis": (str, "z"), "forward_axis": (str, None), "frame_rate_hz": (float, None),
@@ -105,9 +110,8 @@ class MarkerTable:
         if problems:
             def said(problem: str) -> str:                # the point a landmark serves, for the reader
                 core = problem.split(" ", 1)[0].split("_", 1)[-1]
-                uses = [pt for pt, alts in POINTS.items() if any(core in a.split("+") for a in alts)]
-                uses += ["hip"] if core in ("ASIS", "PSIS", "SACR") else []
-                return problem + (f" (the {' and '.join(dict.fromkeys(uses))})" if uses else "")
+                uses = [pt for pt, alts in POINTS.items() if any(core in alternative_landmarks(a) for a in alts)]
+                return problem + (f" (the {' and '.join(uses)})" if uses else "")
             raise error(f"{where}the auto marker table cannot tell these labels apart: "
                         f"{'; '.join(said(x) for x in problems)}: write a marker table naming the ones to use "
                         "(docs/method.md \"Demonstrations\")")

@@ -43,7 +43,7 @@ from hoap3.userfiles import read_user_text
 
 from .anthropometry import DEMPSTER_WINTER, FOOT, Subject, support_from_foot_length
 from .c3d import C3DError, MarkerData
-from .markers import MarkerTable, load_marker_table
+from .markers import MarkerTable, alternative_landmarks, load_marker_table
 from .pelvis import harrington_hjc
 
 __all__ = ["SagittalTrial", "prepare_markers", "sagittal_trial", "fit_subject_pendulum", "read_markers_csv",
@@ -144,7 +144,7 @@ def select_points(md: MarkerData, table: MarkerTable) -> dict:
 
 
 def _names(alt: str) -> list[str]:
-    parts = ["ASIS", "PSIS", "SACR"] if alt == "ASIS+PSIS" else [alt]
+    parts = alternative_landmarks(alt)
     return [n for p in parts for n in ([p] if p in ("C7", "SACR") else [f"L_{p}", f"R_{p}"])]
 
 
