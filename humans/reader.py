@@ -331,15 +331,15 @@ def sagittal_heading(p3: dict, vcol: int, fcol: int, fsign: float, lateral=None,
     sagittal plane is this and the vertical: a participant not facing a lab axis is not projected onto
     one (at 30 deg off that shortened the thigh by 6 % and bent the angles by 4 deg), and a foot turned
     out alone does not turn the plane when the pelvis gives it."""
-    foot = np.median(_foot_vector(p3), axis=0)
-    if lateral is not None:
+    lat = None if lateral is None else np.asarray(lateral, float).copy()
+    if lat is not None:
+        lat[vcol] = 0.0
+    if lat is not None and np.linalg.norm(lat) > 0.05:     # a pair at least 5 cm apart across the body
         up = np.zeros(3)
         up[vcol] = vsign
-        lat = np.asarray(lateral, float).copy()
-        lat[vcol] = 0.0
-        if np.linalg.norm(lat) > 0.05:               # a pair at least 5 cm apart across the body
-            foot = np.cross(up, lat)
-    h = foot.copy()
+        h = np.cross(up, lat)
+    else:
+        h = np.median(_foot_vector(p3), axis=0)
     h[vcol] = 0.0
     norm = float(np.linalg.norm(h))
     axis = np.zeros(3)
@@ -349,9 +349,9 @@ def sagittal_heading(p3: dict, vcol: int, fcol: int, fsign: float, lateral=None,
     h /= norm
     if h @ axis < 0:
         h = -h
-    lat = h.copy()
-    lat[fcol] = 0.0
-    return h, float(np.degrees(np.arctan2(np.linalg.norm(lat), abs(h[fcol]))))
+    across = h.copy()
+    across[fcol] = 0.0
+    return h, float(np.degrees(np.arctan2(np.linalg.norm(across), abs(h[fcol]))))
 
 
 @dataclass
