@@ -53,6 +53,12 @@ def test_the_auto_table_file_checks(tmp_path):
     p.write_text('auto_labels = "yes"\n')
     with pytest.raises(MarkerTableError, match="auto_labels = 'yes' must be true or false"):
         load_marker_table(p)
+    p.write_text('auto_labels = true\nrequire_all_labels = true\n[points]\nankle=["ANK"]\n')
+    with pytest.raises(MarkerTableError, match="auto_labels = true and require_all_labels = true"):
+        load_marker_table(p)
+    p.write_text('auto_labels = true\n')
+    with pytest.raises(MarkerTableError, match=r"auto_labels = true needs \[points\]"):
+        load_marker_table(p)
     assert load_marker_table("auto").auto_labels
 
 
