@@ -76,7 +76,8 @@ class OCPConfig:
     #                                     some problems; solver "riccati" or "auto", trapezoidal only); 0: off
     solver: str = "ipopt"               # "ipopt"; "fatrop" (ocp.fatrop) or "riccati" (ocp.riccati, the project's
     #                                     own Riccati interior-point method): the default structure only, else a
-    #                                     ProblemError naming what it lacks; "auto": riccati where it applies
+    #                                     ProblemError naming what it lacks; "auto": riccati where it applies,
+    #                                     Ipopt where it does not or where riccati fails (extra["fallback"])
 
     def __post_init__(self):
         check_ocp_config(self, ENV_COMPILED)        # a ValueError naming the field (ocp/config_checks.py)
@@ -91,6 +92,13 @@ class OCPConfig:
 
     def point_s(self) -> np.ndarray:
         return np.linspace(0.0, 1.0, self.n_points)
+
+
+def _fallback_note(res: StandupResult) -> dict:
+    """What a failed stage-wise solve of solver "auto" left before Ipopt re-solved the problem: the
+    result's ``extra["fallback"]`` (the stage-wise solver, its status and message, its wall time)."""
+    return {"solver": res.extra.get("solver", "riccati"), "status": res.status, "message": res.message,
+            "wall_time_s": res.wall_time}
 
 
 def _own_copy(w: dict) -> dict:
@@ -656,13 +664,17 @@ class StandupOCP:
         precheck(problem, self.config.chair)
         self._select(problem)
         backend = self._stage_backend()
+        t0 = time.perf_counter()
+        fallback = None
         if backend:
             from .fatrop import _solve_stagewise          # prechecked above
-            return _solve_stagewise(self, problem, backend, verify=verify, multistart=starts, seed=seed,
-                                    amplitude_deg=amplitude_deg,
-                                    workers=self.config.workers if workers is None else workers)
+            res = _solve_stagewise(self, problem, backend, verify=verify, multistart=starts, seed=seed,
+                                   amplitude_deg=amplitude_deg,
+                                   workers=self.config.workers if workers is None else workers)
+            if res.success or self.config.solver != "auto":
+                return res
+            fallback = _fallback_note(res)                # no start succeeded: "auto" runs them with Ipopt
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
-        t0 = time.perf_counter()
         bumps = self.start_bumps(starts, amplitude_deg, seed)
         bounds, pv = self._bounds(problem), self.parameters(problem)
         guesses = [self.initial_guess(problem, b) for b in bumps]
@@ -686,6 +698,8 @@ class StandupOCP:
         best.extra["multistart"] = runs
         best.extra["multistart_best_start"] = best_k
         best.extra["multistart_workers"] = workers
+        if fallback:
+            best.extra["fallback"] = fallback
         if best.success:                      # the next warm start continues from the best one
             self._warm = _own_copy(best.extra["w"])
         return best
@@ -730,11 +744,15 @@ class StandupOCP:
         precheck(problem, self.config.chair)
         self._select(problem)
         backend = self._stage_backend()
+        t0 = time.perf_counter()
+        fallback = None
         if backend:
             from .fatrop import _solve_stagewise          # prechecked above
-            return _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify,
-                                    initial_guess=initial_guess)
-        t0 = time.perf_counter()
+            res = _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify,
+                                   initial_guess=initial_guess)
+            if res.success or self.config.solver != "auto":
+                return res
+            fallback = _fallback_note(res)                # "auto": Ipopt (its restoration phase) takes over
         bounds = self._bounds(problem)
         lbx, ubx, lbg, ubg = bounds
         pv = self.parameters(problem)
@@ -759,6 +777,8 @@ class StandupOCP:
             x0 = self.initial_guess(problem) if initial_guess is None else self._point(initial_guess, "initial_guess")
             sol, stats, _ = _call(self.solver, dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         res = self._result(problem, sol, stats, time.perf_counter() - t0, bounds, pv)
+        if fallback:
+            res.extra["fallback"] = fallback
         if res.success:
             self._warm = _own_copy(res.extra["w"])
         if verify:

@@ -107,7 +107,7 @@ SCHEMA: dict[tuple[str, str], Field] = {
                             choices=("no", "yes", "cached")),
     ("ocp", "solver"): _F("choice", "the NLP solver: ipopt; fatrop or riccati (the project's own Riccati interior-point "
                           "method; both the default structure only: trapezoidal, fixed time, no chair, the reward KL "
-                          "alone); auto (riccati where it applies, else ipopt)",
+                          "alone); auto (riccati where it applies, ipopt elsewhere and where riccati fails)",
                           choices=SOLVERS),
     ("ocp", "coarse_intervals"): _F("int", "riccati: a cold solve first on this coarser grid (mesh sequencing; 0: off; "
                                     "else 2 .. n_intervals - 1)", lo=0),

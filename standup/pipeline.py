@@ -448,8 +448,17 @@ def stage_solve(ctx: RunContext, problem):
              + (f" from {o['starts']} starting points" if o["starts"] > 1 else ""))
     res = _solve(ocp, problem, o)
     ctx.step(f"OCP: {res.message}; KL {res.kl:.5f}, {res.nit} iterations, {res.wall_time:.3f} s; worst violation "
-             f"between nodes {res.extra['fine_grid_max_violation']:.3g}" + _starts_text(res) + _sequence_text(res))
+             f"between nodes {res.extra['fine_grid_max_violation']:.3g}" + _starts_text(res) + _sequence_text(res)
+             + _fallback_text(res))
     return res
+
+
+def _fallback_text(res) -> str:
+    """What solver "auto" did when its riccati solve failed ([ocp] solver = "auto"), for the step line."""
+    fb = res.extra.get("fallback")
+    if not fb:
+        return ""
+    return f"; solved by Ipopt after {fb['solver']} failed ({fb['status'].split(' (')[0]}, {fb['wall_time_s']:.3f} s)"
 
 
 def _sequence_text(res) -> str:
