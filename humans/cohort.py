@@ -22,7 +22,7 @@ from hoap3.signals import smooth_derivatives
 from ocp.reward import RewardWeights
 from .anthropometry import COHORT, Subject
 from .c3d import C3DError, MarkerData, read_markers
-from .markers import MarkerTable, MarkerTableError, load_marker_table
+from .markers import MarkerTable, MarkerTableError, labels_matched_note, load_marker_table
 from .profiles import (S_GRID, SubjectProfile, TargetProfile, subject_profile, target_profile, trial_dynamics,
                        trial_profile)
 from .reader import (TRIAL_SUFFIXES, SubjectTableError, check_subject_meta, fit_subject_pendulum, read_markers_csv,
@@ -77,29 +77,25 @@ def _refuse_duplicate_trials(files: dict) -> None:
             seen[digest] = path
 
 
-_MATCHED = ": labels matched by name: "
+def _labels_matched(tr) -> tuple[str | None, tuple | None]:
+    """(the note an ``auto`` table's match wrote in this trial's notes, the match as a key) from the
+    trial's metadata (``meta["labels_matched"]``, landmark -> label); (None, None) without a match."""
+    labels = tr.meta.get("labels_matched")
+    if labels is None:
+        return None, None
+    return labels_matched_note(tr.path, labels), tuple(sorted(labels.items()))
 
 
-def _matched_once(notes: list) -> list:
-    """The notes with the auto table's "labels matched by name" said once per distinct match (with the
-    number of files and the first of them), where the first of them stood."""
-    groups: dict = {}
+def _matched_once(notes: list, matched: dict) -> list:
+    """``notes`` with each distinct match of the auto table (a key of ``matched``, standing in ``notes``
+    where its first file's note stood) said once, with the number of files and the first of them."""
+    out = []
     for n in notes:
-        if _MATCHED in n:
-            path, what = n.split(_MATCHED, 1)
-            groups.setdefault(what, []).append(path)
-    out, said = [], set()
-    for n in notes:
-        if _MATCHED not in n:
-            out.append(n)
-            continue
-        what = n.split(_MATCHED, 1)[1]
-        if what in said:
-            continue
-        said.add(what)
-        paths = groups[what]
-        where = paths[0] if len(paths) == 1 else f"{paths[0]} and {len(paths) - 1} more file(s)"
-        out.append(f"{where}{_MATCHED}{what}")
+        if isinstance(n, tuple):
+            paths = matched[n]
+            where = paths[0] if len(paths) == 1 else f"{paths[0]} and {len(paths) - 1} more file(s)"
+            n = labels_matched_note(where, dict(n))
+        out.append(n)
     return out
 
 
@@ -254,6 +250,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
     _refuse_duplicate_trials(files)
     used = {f for fs in files.values() for f in fs}        # (before the exports of one trial are dropped)
     profiles, pendulums, trials_out, notes, segs, plates, rises_out = [], {}, {}, [], {}, {}, {}
+    matched = {}                        # the auto table's distinct matches -> their files, in order
     notes.extend(_one_file_per_trial(files))
     descs = set()
     for f in sorted(folder.iterdir()):        # a recording of a subject the table does not list is said, not lost
@@ -265,7 +262,14 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             md = read_trial_file(f, table)
             check_subject_meta(subj, md)
             sag.append(sagittal_trial(md, table))
-            notes.extend(sag[-1].notes)
+            said, key = _labels_matched(sag[-1])
+            for n in sag[-1].notes:
+                if key is None or n != said:
+                    notes.append(n)
+                else:                                     # said once per distinct match, at its first file
+                    if key not in matched:
+                        notes.append(key)
+                    matched.setdefault(key, []).append(sag[-1].path)
             descs.add(sag[-1].description)
         pend = fit_subject_pendulum(subj, sag)
         pendulums[subj.id] = pend
@@ -317,7 +321,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             progress(subj.id, len(tps))
     if not label:
         label = SYNTHETIC_LABEL if any("SYNTHETIC" in d for d in descs) else f"recorded trials in {folder}"
-    notes = _matched_once(notes)
+    notes = _matched_once(notes, matched)
     return CohortResult(target_profile(profiles, label=label), profiles, pendulums, time.perf_counter() - t0, label,
                         trials_out, notes, segs, plates, rises_out)
 

@@ -42,7 +42,8 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["MARKERS", "MarkerTable", "load_marker_table", "MARKERS_TOML", "PRESETS", "LANDMARKS", "POINTS",
-           "FOOT_LANDMARKS", "MarkerTableError", "AXES", "strip_label_prefixes", "alternative_landmarks"]
+           "FOOT_LANDMARKS", "MarkerTableError", "AXES", "strip_label_prefixes", "alternative_landmarks",
+           "labels_matched_note"]
 
 MARKERS_TOML = Path(__file__).resolve().parent / "markers.toml"
 PRESETS = {"paper": MARKERS_TOML, "plugin_gait": MARKERS_TOML.parent / "markers" / "plugin_gait.toml",
@@ -115,9 +116,7 @@ class MarkerTable:
             raise error(f"{where}the auto marker table cannot tell these labels apart: "
                         f"{'; '.join(said(x) for x in problems)}: write a marker table naming the ones to use "
                         "(docs/method.md \"Demonstrations\")")
-        notes = [where + "labels matched by name: " + (", ".join(f"{k} = {v!r}" for k, v in sorted(labels.items()))
-                                                       or "none")]
-        return replace(self, labels=labels), notes
+        return replace(self, labels=labels), [labels_matched_note(path, labels)]
 
     def missing_hint(self) -> str:
         """What to say after "labels in the file: ..." when this table's markers are not in a file."""
@@ -126,6 +125,14 @@ class MarkerTable:
                     "table for this lab's names, docs/method.md \"Demonstrations\")")
         return (" (another lab's names: the marker table \"auto\" matches common ones by name, or write a table "
                 "for them, docs/method.md \"Demonstrations\")")
+
+
+def labels_matched_note(where: str, labels: dict) -> str:
+    """The note saying which labels the ``auto`` table took for which landmark (``labels``: landmark ->
+    label, as :meth:`MarkerTable.for_labels` matched them) in ``where`` (a file, or "a and 2 more
+    file(s)"): written here only, for one file and for the cohort's files that share a mapping."""
+    return ((f"{where}: " if where else "") + "labels matched by name: "
+            + (", ".join(f"{k} = {v!r}" for k, v in sorted(labels.items())) or "none"))
 
 
 def _check_points(path, pts) -> dict:

@@ -445,6 +445,8 @@ def sagittal_trial(md: MarkerData, table: MarkerTable | None = None) -> Sagittal
         cop = (f.t, f.cop @ fwd, vsign * f.force[:, vcol])
     meta = dict(md.meta, vertical=_axis_name(vcol, vsign), forward=_axis_name(fcol, fsign), heading_deg=heading,
                 points={k: v[0] for k, v in chosen.items()}, rate_in=md.rate)
+    if matched:                       # the auto table's match (landmark -> label), said in ``notes`` too
+        meta["labels_matched"] = dict(table.labels)
     return SagittalTrial(pts, rate, md.path, md.description, notes, meta, cop)
 
 

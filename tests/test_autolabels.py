@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 from humans.autolabels import match_labels, normalise
-from humans.cohort import process_folder
+from humans.cohort import process_folder, read_trial_file
 from humans.markers import MarkerTableError, load_marker_table
-from humans.synthetic import write_lab_session
+from humans.reader import sagittal_trial
+from humans.synthetic import synthetic_pendulum_trials, write_lab_session
+from test_probe11 import SUBJ, _at, _lab, _write_c3d
 
 
 def test_plug_in_gait_labels():
@@ -115,3 +117,32 @@ def test_toe_is_the_second_metatarsal_unless_the_file_names_that_too():
     assert match_labels(["LTOE", "RTOE"])[0] == {"L_MT2": "LTOE", "R_MT2": "RTOE"}
     got, problems = match_labels(["L_MT2", "L_TOE", "R_MT2", "R_TOE"])
     assert got == {"L_MT2": "L_MT2", "L_TOE": "L_TOE", "R_MT2": "R_MT2", "R_TOE": "R_TOE"} and problems == []
+
+
+@pytest.mark.parametrize("folder", ["lab", "lab: labels matched by name: x"])
+def test_the_match_is_said_once_per_distinct_mapping_from_the_trials_metadata(tmp_path, folder):
+    """Three C3D files under Plug-in Gait's labels, the third with ``L_KNE`` for ``LKNE``: two distinct matches,
+    each said once (the first with "and 1 more file(s)"), in the order of their first files; each trial's
+    match is in its metadata.  A folder whose name holds the note's own words changes nothing (the notes
+    were grouped by splitting their text at those words: the two files' notes were then said apart)."""
+    lab = tmp_path / folder
+    lab.mkdir()
+    files = []
+    for i, tr in enumerate(synthetic_pendulum_trials(SUBJ.id, 3, np.random.default_rng(7))):
+        t, q = _at(tr, 100.0)
+        labels, xyz = _lab(q)
+        if i == 2:
+            labels = ["L_KNE" if x == "LKNE" else x for x in labels]
+        files.append((_write_c3d(lab / f"P1_0{i + 1}.c3d", labels, xyz * 1e3, 100.0), labels))
+    (lab / "subjects.csv").write_text(f"id,mass_kg,height_m\nP1,{SUBJ.mass},{SUBJ.height}\n")
+
+    def text(labels):                                 # the mapping as the note writes it: sorted, repr'd
+        return ", ".join(f"{k} = {v!r}" for k, v in sorted(match_labels(labels)[0].items()))
+    (f1, pig), _, (f3, own) = files
+    assert text(pig) != text(own) and "L_KNE = 'L_KNE'" in text(own)
+    res = process_folder(lab, table="auto")
+    said = [n for n in res.notes if "labels matched by name" in n]
+    assert said == [f"{f1} and 1 more file(s): labels matched by name: {text(pig)}",
+                    f"{f3}: labels matched by name: {text(own)}"], said
+    auto = load_marker_table("auto")
+    assert sagittal_trial(read_trial_file(f3, auto), auto).meta["labels_matched"] == match_labels(own)[0]
