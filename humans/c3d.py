@@ -390,13 +390,20 @@ def _read_plates(c, path: Path, unit: str, notes: list):
                      "are): the force plates are left out")
         return None
     poly = _param(c, "FORCE_PLATFORM", "FPCOPPOLY")
+    zero = _zero_frames(c, path, notes)
     if all(int(t) in _OWN_TYPES for t in types[:n]) and not (poly is not None and np.any(np.asarray(poly, float) != 0)):
+        if zero is not None:
+            a = _zeroed(c, unit, a, types, chan, n, zero, path, notes)
         plates = _own_plates(c, unit, a, path, notes)
     else:                                 # type 1, a Kistler CoP polynomial: ezc3d's conventions
         bad = _ezc3d_offset_problem(c, types[:n], chan, a.shape[0])
         if bad:
             notes.append(f"{path}: {bad}: the force plates are left out")
             return None
+        if zero is not None:              # ezc3d 1.7.2 computes these plates from the raw channels, no baseline
+            notes.append(f"{path}: FORCE_PLATFORM:ZERO = {zero[0]}, {zero[1]} is not applied: ezc3d computes this "
+                         "plate type (1, or a Kistler CoP polynomial) and subtracts no baseline; the forces are read "
+                         "as the file holds them")
         try:
             import ezc3d
             plates = _ezc3d_plates(ezc3d.c3d(str(path), extract_forceplat_data=True), unit)
@@ -404,6 +411,66 @@ def _read_plates(c, path: Path, unit: str, notes: list):
             raise C3DError(f"{path}: its FORCE_PLATFORM parameters cannot be used ({exc})") from None
         plates = [(f[:a.shape[1]], p[:a.shape[1]]) for f, p in plates]        # a long file's padding left out
     return _forces(c, plates, str(path))
+
+
+def _zero_frames(c, path, notes: list) -> tuple[int, int] | None:
+    """FORCE_PLATFORM:ZERO as (first, last) 1-based frames of the file (counted from its first frame) whose
+    analog samples' mean is the baseline of each plate channel (the C3D spec), or None: absent, 0, 0 or
+    1, 0 (no baseline); 0, N is 1, N (the spec: there is no frame 0).  A range that is reversed, reaches
+    outside the recording or is not two whole numbers is not guessed at: ignored, said in ``notes``."""
+    v = _param(c, "FORCE_PLATFORM", "ZERO")
+    if v is None:
+        return None
+    try:
+        z = np.asarray(v, float).ravel()
+    except (TypeError, ValueError):
+        z = np.array([np.nan])
+    shown = ", ".join(str(x) for x in np.asarray(v).ravel()[:4])
+    if z.size != 2 or not np.all(np.isfinite(z) & (z == np.round(z))):
+        notes.append(f"{path}: FORCE_PLATFORM:ZERO = {shown} is not two frame numbers (first, last): ignored, no "
+                     "baseline subtracted from the force plates")
+        return None
+    first, last = int(z[0]), int(z[1])
+    if (first, last) in ((0, 0), (1, 0)):
+        return None
+    first = 1 if first == 0 else first
+    k = c["data"]["points"].shape[2]
+    start = int(c["header"]["points"]["first_frame"]) + 1
+    numbered = f" (frames 1..{k}, counted from the file's first frame, {start} in its header)" if start != 1 \
+        else f" (frames 1..{k})"
+    if last < first:
+        notes.append(f"{path}: FORCE_PLATFORM:ZERO = {shown} is a reversed range of frames: ignored, no baseline "
+                     "subtracted from the force plates")
+        return None
+    if first < 1 or last > k:
+        notes.append(f"{path}: FORCE_PLATFORM:ZERO = {shown} names frames outside the recording{numbered}: ignored, "
+                     "no baseline subtracted from the force plates")
+        return None
+    return first, last
+
+
+def _zeroed(c, unit: str, a: np.ndarray, types, chan, n: int, zero: tuple[int, int], path, notes: list) -> np.ndarray:
+    """The analog channels ``a`` (C, S) with the plates' channels less their mean over the analog samples of
+    frames ``zero`` (:func:`_zero_frames`); the other channels (EMG ...) as they are.  The spec asks for an
+    unloaded plate over those frames, which the data cannot tell from an offset: a baseline as large as a
+    load (>= ``PLATE_LOADED_N``; a participant already on the plate, in data already zeroed?) is subtracted
+    all the same and said in ``notes`` with its size."""
+    from .trc import PLATE_LOADED_N
+    ratio = max(1, a.shape[1] // max(1, c["data"]["points"].shape[2]))
+    rows = sorted({int(ch) - 1 for i in range(n) for ch in chan[:_CHANNELS[int(types[i])], i]})
+    base = np.zeros((a.shape[0], 1))
+    base[rows, 0] = a[rows, (zero[0] - 1) * ratio:zero[1] * ratio].mean(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        carried = [float(np.linalg.norm(f[0])) for f, _ in _own_plates(c, unit, base, path)]
+    for i, f in enumerate(carried):
+        if f >= PLATE_LOADED_N:
+            notes.append(f"{path}: force plate {i + 1}: its baseline over FORCE_PLATFORM:ZERO frames {zero[0]}..{zero[1]} "
+                         f"is a force of {f:.0f} N, subtracted as the C3D spec says: right for an offset of the empty "
+                         "plate; if a participant was on it then (data already zeroed), its forces and CoP are wrong: "
+                         "set ZERO to 0, 0")
+    out = a.copy()
+    out[rows] -= base[rows]
+    return out
 
 
 def _plate_channels(c, n: int, path):

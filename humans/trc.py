@@ -39,7 +39,7 @@ from hoap3.userfiles import read_user_text
 from .c3d import C3DError, MarkerData, zero_gaps
 from .markers import strip_label_prefixes
 
-__all__ = ["read_trc", "write_trc", "ForcePlateData", "read_grf", "write_grf", "TRC_UNITS"]
+__all__ = ["read_trc", "write_trc", "ForcePlateData", "read_grf", "write_grf", "TRC_UNITS", "PLATE_LOADED_N"]
 
 TRC_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
@@ -267,7 +267,11 @@ class ForcePlateData:
 _GRF = re.compile(r"^(?:(\w+?)_)?ground_force_(?:(\w+?)_)?([vp])([xyz])$", re.IGNORECASE)
 
 
-def combine_plates(t, plates: list, path: str, vertical: int, min_force: float = 20.0) -> ForcePlateData:
+#: N: a plate with less vertical force than this carries nobody (its CoP is not placed; combine_plates)
+PLATE_LOADED_N = 20.0
+
+
+def combine_plates(t, plates: list, path: str, vertical: int, min_force: float = PLATE_LOADED_N) -> ForcePlateData:
     """One force and centre of pressure from several plates [(force (K,3), cop (K,3))]: forces add, the CoP
     is the vertical-force-weighted mean (a plate with < ``min_force`` N under it does not count)."""
     force = sum(f for f, _ in plates)

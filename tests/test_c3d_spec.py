@@ -1,6 +1,6 @@
 """C3D force plates and labels by the C3D spec, beyond probe 11's findings (fixc3d): ANALOG:FORMAT UNSIGNED,
 moment channels in N mm in a file in metres, a type-1 plate through ezc3d in centimetres, a negative offset
-on the ezc3d path, two subjects' prefixed labels, unset PROCESSING values said.
+on the ezc3d path, FORCE_PLATFORM:ZERO's baseline, two subjects' prefixed labels, unset PROCESSING values said.
 
 Files are written by probe 11's independent C3D writer (tests/test_probe11.py ``_write_c3d``); plate channels
 are made here from the synthetic ground reaction by hand (force ON the plate, moments about the centre)."""
@@ -26,8 +26,8 @@ def _analog_group(nch, rate, scale, offset, units, fmt=None):
     return g
 
 
-def _fp(n_ch, corners, origin, typ=2):
-    return {"USED": np.int16(1), "TYPE": np.array([typ], np.int16), "ZERO": np.array([1, 0], np.int16),
+def _fp(n_ch, corners, origin, typ=2, zero=(1, 0)):
+    return {"USED": np.int16(1), "TYPE": np.array([typ], np.int16), "ZERO": np.array(zero, np.int16),
             "CHANNEL": (np.arange(n_ch).reshape(n_ch, 1) + 1).astype(np.int16),
             "CORNERS": corners[:, :, None].astype(np.float32), "ORIGIN": np.asarray(origin, np.float32).reshape(3, 1)}
 
@@ -72,7 +72,7 @@ def test_moment_channels_in_newton_millimetres_in_a_file_in_metres(tmp_path, sin
     assert covered == 1.0 and err < 1.0, err
 
 
-def _type1_file(path, single, offset=0, fmt=None, scale=-0.1):
+def _type1_file(path, single, offset=0, fmt=None, scale=-0.1, zero=(1, 0)):
     """A type-1 plate (Fx Fy Fz on the plate, CoPx CoPy from the surface centre, Tz; plate axes) in cm."""
     rate = 100.0
     t, q = _at(single, rate)
@@ -87,7 +87,7 @@ def _type1_file(path, single, offset=0, fmt=None, scale=-0.1):
     analog[2] += offset                                                     # stored = physical + OFFSET
     grp = {"ANALOG": _analog_group(6, rate, np.ones(6), off, ["N"] * 3 + ["cm"] * 2 + ["Ncm"], fmt=fmt)}
     _write_c3d(path, labels, xyz * 100.0, rate, units="cm", analog=analog, scale=scale,
-               plates=_fp(6, _corners(centre, Z_DOWN, 30.0, 20.0), (0, 0, 0), typ=1), groups=grp)
+               plates=_fp(6, _corners(centre, Z_DOWN, 30.0, 20.0), (0, 0, 0), typ=1, zero=zero), groups=grp)
     return t, F, P
 
 
@@ -207,3 +207,99 @@ def test_the_stored_samples_and_ezc3d_s_corrected_values_agree(tmp_path, single,
     np.testing.assert_allclose(mine, fallback, atol=1e-6 * max(1.0, np.abs(mine).max()))
     err, covered = _cop_err_mm(read_markers(tmp_path / "P1_01.c3d"), t, P)
     assert covered == 1.0 and err < 1.0, err
+
+
+# --- FORCE_PLATFORM:ZERO: the baseline of an unloaded plate -------------------------------------------------
+#: a constant amplifier offset on every plate channel: Fx Fy Fz [N] ON the plate, Mx My Mz [N mm], plate axes
+_OFFSET = np.array([5.0, -3.0, 40.0, 2000.0, -1500.0, 300.0])
+#: that offset as the reaction on the person in the lab: Z_DOWN maps the plate's (5, -3, 40) to (5, 3, -40) ON
+#: the plate, the reaction is minus that
+_OFFSET_REACTION = np.array([-5.0, -3.0, 40.0])
+
+
+def _zero_file(path, single, zero, unloaded=10, first_frame=1):
+    """An AMTI plate (z down, the transducer 40 mm below the surface) under the synthetic reaction, nobody on it
+    in the first ``unloaded`` frames (the channels there read the offset alone), every channel + ``_OFFSET``,
+    FORCE_PLATFORM:ZERO = ``zero``.  Returns (t, the reaction F, its CoP P): the truth."""
+    rate = 100.0
+    t, q = _at(single, rate)
+    labels, xyz = _lab(q)
+    F, P = synthetic_forces(SUBJ, t, q)
+    F[:unloaded] = 0.0
+    centre, origin = np.array([100.0, 0.0, 0.0]), (0.5, -0.3, -40.0)
+    analog = _plate(F, P, t, rate, centre, Z_DOWN, origin, 1) + _OFFSET[:, None]
+    _write_c3d(path, labels, xyz * 1e3, rate, analog=analog, first_frame=first_frame,
+               plates=_fp(6, _corners(centre, Z_DOWN), origin, zero=zero))
+    return t, F, P
+
+
+@pytest.mark.parametrize("zero", [(1, 10), (0, 10), (3, 8)])      # 0, 10: the spec's 1..10 (no frame 0)
+def test_force_platform_zero_removes_the_baseline_of_the_unloaded_frames(tmp_path, single, zero):
+    t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, zero)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    np.testing.assert_allclose(md.forces.force, F, atol=1e-3)        # 0 N in frames 1..10, the truth after
+    truth = P[10:] * 1e3
+    assert np.max(np.abs(md.forces.cop[10:] * 1e3 - truth)) < 1e-3 and np.isnan(md.forces.cop[:10]).all()
+    # the baseline's size is said: |(-5, -3, 40)| = sqrt(25 + 9 + 1600) = 40.4 N, as much as a light load
+    lo, hi = (1 if zero[0] == 0 else zero[0]), zero[1]
+    assert [n for n in md.notes if "ZERO" in n] == [
+        f"{tmp_path / 'P1_01.c3d'}: force plate 1: its baseline over FORCE_PLATFORM:ZERO frames {lo}..{hi} is a "
+        "force of 40 N, subtracted as the C3D spec says: right for an offset of the empty plate; if a participant "
+        "was on it then (data already zeroed), its forces and CoP are wrong: set ZERO to 0, 0"], md.notes
+
+
+def test_without_zero_the_offset_stays_in_the_force_and_the_cop(tmp_path, single):
+    """The same file with ZERO = 0, 0 (no baseline): the force is the truth + the offset's reaction, the CoP
+    millimetres off: what ZERO's frames are for."""
+    t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, (0, 0))
+    md = read_markers(tmp_path / "P1_01.c3d")
+    np.testing.assert_allclose(md.forces.force - F, np.tile(_OFFSET_REACTION, (len(t), 1)), atol=1e-3)
+    assert np.max(np.abs(md.forces.cop[10:] - P[10:])) * 1e3 > 2.0
+    assert not any("ZERO" in n for n in md.notes), md.notes
+
+
+def test_ezc3d_does_not_apply_zero(tmp_path, single):
+    """ezc3d 1.7.2's force-platform filter subtracts no ZERO baseline (so this project's is not a second
+    one): its force on the unloaded plate is the offset, ON the plate in the lab, (5, 3, -40) N."""
+    import ezc3d
+    _zero_file(tmp_path / "P1_01.c3d", single, (1, 10))
+    c = ezc3d.c3d(str(tmp_path / "P1_01.c3d"), extract_forceplat_data=True)
+    np.testing.assert_allclose(c["data"]["platform"][0]["force"][:, :10].T, np.tile(-_OFFSET_REACTION, (10, 1)),
+                               atol=1e-3)
+
+
+@pytest.mark.parametrize("zero, first, said", [
+    ((10, 1), 1, "FORCE_PLATFORM:ZERO = 10, 1 is a reversed range of frames: ignored"),
+    ((5,), 1, "FORCE_PLATFORM:ZERO = 5 is not two frame numbers (first, last): ignored"),
+    ((1, 5000), 1, "FORCE_PLATFORM:ZERO = 1, 5000 names frames outside the recording (frames 1..{k}): ignored"),
+    ((-3, 5), 1, "FORCE_PLATFORM:ZERO = -3, 5 names frames outside the recording (frames 1..{k}): ignored"),
+    ((300, 310), 300, "FORCE_PLATFORM:ZERO = 300, 310 names frames outside the recording (frames 1..{k}, counted "
+                      "from the file's first frame, 300 in its header): ignored"),
+])
+def test_a_zero_range_that_cannot_be_used_is_ignored_and_said(tmp_path, single, zero, first, said):
+    t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, zero, first_frame=first)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    said = said.format(k=len(t))
+    assert any(n.startswith(f"{tmp_path / 'P1_01.c3d'}: {said}") and "no baseline subtracted" in n
+               for n in md.notes), md.notes
+    np.testing.assert_allclose(md.forces.force - F, np.tile(_OFFSET_REACTION, (len(t), 1)), atol=1e-3)
+
+
+def test_a_zero_range_while_the_plate_is_loaded_is_said(tmp_path, single):
+    """ZERO over frames 50..60, the participant on the plate: the spec's baseline is subtracted (the force is
+    the truth less its mean there) and said with its size, |mean F over those frames + the offset's|."""
+    t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, (50, 60))
+    md = read_markers(tmp_path / "P1_01.c3d")
+    np.testing.assert_allclose(md.forces.force, F - F[49:60].mean(axis=0), atol=1e-3)
+    size = np.linalg.norm(F[49:60].mean(axis=0) + _OFFSET_REACTION)
+    assert size > 500
+    assert any(f"force plate 1: its baseline over FORCE_PLATFORM:ZERO frames 50..60 is a force of {size:.0f} N" in n
+               for n in md.notes), md.notes
+
+
+def test_zero_on_a_plate_ezc3d_computes_is_said_not_applied(tmp_path, single):
+    t, F, P = _type1_file(tmp_path / "P1_01.c3d", single, zero=(1, 10))
+    md = read_markers(tmp_path / "P1_01.c3d")
+    assert any("FORCE_PLATFORM:ZERO = 1, 10 is not applied: ezc3d computes this plate type" in n
+               for n in md.notes), md.notes
+    np.testing.assert_allclose(md.forces.force, F, atol=1e-3)         # (this file has no offset to remove)
