@@ -132,16 +132,29 @@ def _one_file_per_trial(files: dict) -> list:
 def _forces_on_the_trc_clock(md: MarkerData, path: Path) -> None:
     """A TRC's Time starts at ``first_time`` (a trimmed trial: 0.2 s) and a .mot beside it is on the same
     clock (OpenSim reads them together): the plate's time is shifted with the markers', which the analysis
-    counts from the first frame.  A .mot that does not cover the recording's time span is said."""
+    counts from the first frame.  A .mot that does not cover the recording's time span is said; one as long
+    as the recording but starting a frame or more before or after it (a TRC timed Frame# / DataRate, its
+    first frame at 1 / DataRate, against a .mot from 0; or a .mot re-zeroed) is said with the offset, both
+    files named, and read on the same clock all the same: which file's clock is off the data cannot tell."""
     t0 = float(md.meta.get("first_time", 0.0))           # a CSV has no time column: its first frame is 0 s
     f = md.forces
     span = (t0, t0 + (md.n_frames - 1) / md.rate)
     tf = (float(f.t[0]), float(f.t[-1]))
     tol = 1.0 / md.rate
     where = f"{path.name}'s frames ({span[0]:g}..{span[1]:g} s{', its Time column' if 'first_time' in md.meta else ''})"
+    offset = tf[0] - span[0]
     if tf[0] > span[1] or tf[1] < span[0]:
         md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) does not overlap {where}: not on the same "
                         "clock? the plate cannot be matched in time")
+    elif abs((tf[1] - tf[0]) - (span[1] - span[0])) < tol and abs(offset) >= 0.5 * tol:
+        n = abs(offset) * md.rate
+        frames = f"{n:.0f}" if abs(n - round(n)) < 0.01 else f"{n:.3g}"
+        md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) covers only part of {where}: as long as the "
+                        f"recording but starting {abs(offset):g} s ({frames} TRC frame(s) at {md.rate:g} Hz) "
+                        f"{'before' if offset < 0 else 'after'} it: the two files' clocks may be that far apart (a TRC "
+                        "timed Frame#/DataRate, its first frame at 1/DataRate, or a .mot re-zeroed); read on the same "
+                        f"clock (OpenSim's), not shifted: if the two start together, make {Path(f.path).name}'s time "
+                        f"column and {path.name}'s Time agree")
     elif tf[0] > span[0] + tol or tf[1] < span[1] - tol:
         md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) covers only part of {where}; read on the "
                         "same clock (OpenSim's)")

@@ -202,6 +202,38 @@ def test_a_mot_that_cannot_be_matched_in_time_is_said(tmp_path, start, said):
     assert any(said in n and "P1_01.mot" in n for n in md.notes), md.notes
 
 
+@pytest.mark.parametrize("trc0, mot0, said", [
+    (0.01, 0.0, "starting 0.01 s (1 TRC frame(s) at 100 Hz) before it"),     # Time = Frame#/DataRate; .mot from 0
+    (0.0, 0.02, "starting 0.02 s (2 TRC frame(s) at 100 Hz) after it"),
+    (0.2, 0.0, "starting 0.2 s (20 TRC frame(s) at 100 Hz) before it"),        # a trimmed TRC, its .mot re-zeroed
+])
+def test_a_mot_as_long_as_the_trc_but_frames_apart_is_said_not_shifted(tmp_path, trc0, mot0, said):
+    """The .mot has as many rows as the TRC at the same rate, its first at ``mot0``, the TRC's first frame at
+    ``trc0``: the same samples on two clocks a frame or more apart, or two windows of one clock; the data
+    cannot tell, so the note names both files and the offset, and the .mot stays on the shared clock (its
+    time less the TRC's first time: mot0 - trc0 + k / 100)."""
+    t, q = _trial()
+    _trc_from(tmp_path / "P1_01.trc", t, q, trc0)
+    _mot(tmp_path / "P1_01.mot", _two_plates("ground_force_", "X")[:7], _grf_rows(mot0 + t))
+    md = read_trial_file(tmp_path / "P1_01.trc", PIG)
+    notes = [n for n in md.notes if "P1_01.mot" in n]
+    assert len(notes) == 1 and notes[0].startswith(f"{tmp_path / 'P1_01.mot'}: its time ("), notes
+    assert said in notes[0] and "P1_01.trc's frames" in notes[0] and "not shifted" in notes[0], notes
+    np.testing.assert_allclose(md.forces.t, mot0 - trc0 + t, atol=1e-9)
+
+
+def test_a_mot_sampled_faster_over_the_same_frames_is_not_said(tmp_path):
+    """A 1000 Hz .mot over the TRC's 100 Hz frames, ten samples a frame from the first frame's time (0.01 s:
+    Frame#/DataRate): it ends 0.009 s after the last frame and starts with it: the same clock, nothing said."""
+    t, q = _trial()
+    _trc_from(tmp_path / "P1_01.trc", t, q, 0.01)
+    _mot(tmp_path / "P1_01.mot", _two_plates("ground_force_", "X")[:7],
+         _grf_rows(0.01 + np.arange(10 * len(t)) / 1000.0))
+    md = read_trial_file(tmp_path / "P1_01.trc", PIG)
+    assert not any("P1_01.mot" in n for n in md.notes), md.notes
+    assert md.forces.t[0] == pytest.approx(0.0, abs=1e-9)
+
+
 # --- finding 16: a C3D and its export ---------------------------------------------------------------------
 def test_a_c3d_and_its_trc_export_the_c3d_is_used_and_said(tmp_path):
     lab = tmp_path / "lab"
