@@ -22,7 +22,7 @@ from hoap3.signals import smooth_derivatives
 from ocp.reward import RewardWeights
 from .anthropometry import COHORT, Subject
 from .c3d import C3DError, MarkerData, read_markers
-from .markers import MarkerTable, MarkerTableError, load_marker_table
+from .markers import MarkerTable, MarkerTableError, labels_matched_note, load_marker_table
 from .profiles import (S_GRID, SubjectProfile, TargetProfile, subject_profile, target_profile, trial_dynamics,
                        trial_profile)
 from .reader import (TRIAL_SUFFIXES, SubjectTableError, check_subject_meta, fit_subject_pendulum, read_markers_csv,
@@ -77,29 +77,25 @@ def _refuse_duplicate_trials(files: dict) -> None:
             seen[digest] = path
 
 
-_MATCHED = ": labels matched by name: "
+def _labels_matched(tr) -> tuple[str | None, tuple | None]:
+    """(the note an ``auto`` table's match wrote in this trial's notes, the match as a key) from the
+    trial's metadata (``meta["labels_matched"]``, landmark -> label); (None, None) without a match."""
+    labels = tr.meta.get("labels_matched")
+    if labels is None:
+        return None, None
+    return labels_matched_note(tr.path, labels), tuple(sorted(labels.items()))
 
 
-def _matched_once(notes: list) -> list:
-    """The notes with the auto table's "labels matched by name" said once per distinct match (with the
-    number of files and the first of them), where the first of them stood."""
-    groups: dict = {}
+def _matched_once(notes: list, matched: dict) -> list:
+    """``notes`` with each distinct match of the auto table (a key of ``matched``, standing in ``notes``
+    where its first file's note stood) said once, with the number of files and the first of them."""
+    out = []
     for n in notes:
-        if _MATCHED in n:
-            path, what = n.split(_MATCHED, 1)
-            groups.setdefault(what, []).append(path)
-    out, said = [], set()
-    for n in notes:
-        if _MATCHED not in n:
-            out.append(n)
-            continue
-        what = n.split(_MATCHED, 1)[1]
-        if what in said:
-            continue
-        said.add(what)
-        paths = groups[what]
-        where = paths[0] if len(paths) == 1 else f"{paths[0]} and {len(paths) - 1} more file(s)"
-        out.append(f"{where}{_MATCHED}{what}")
+        if isinstance(n, tuple):
+            paths = matched[n]
+            where = paths[0] if len(paths) == 1 else f"{paths[0]} and {len(paths) - 1} more file(s)"
+            n = labels_matched_note(where, dict(n))
+        out.append(n)
     return out
 
 
@@ -136,16 +132,29 @@ def _one_file_per_trial(files: dict) -> list:
 def _forces_on_the_trc_clock(md: MarkerData, path: Path) -> None:
     """A TRC's Time starts at ``first_time`` (a trimmed trial: 0.2 s) and a .mot beside it is on the same
     clock (OpenSim reads them together): the plate's time is shifted with the markers', which the analysis
-    counts from the first frame.  A .mot that does not cover the recording's time span is said."""
+    counts from the first frame.  A .mot that does not cover the recording's time span is said; one as long
+    as the recording but starting a frame or more before or after it (a TRC timed Frame# / DataRate, its
+    first frame at 1 / DataRate, against a .mot from 0; or a .mot re-zeroed) is said with the offset, both
+    files named, and read on the same clock all the same: which file's clock is off the data cannot tell."""
     t0 = float(md.meta.get("first_time", 0.0))           # a CSV has no time column: its first frame is 0 s
     f = md.forces
     span = (t0, t0 + (md.n_frames - 1) / md.rate)
     tf = (float(f.t[0]), float(f.t[-1]))
     tol = 1.0 / md.rate
     where = f"{path.name}'s frames ({span[0]:g}..{span[1]:g} s{', its Time column' if 'first_time' in md.meta else ''})"
+    offset = tf[0] - span[0]
     if tf[0] > span[1] or tf[1] < span[0]:
         md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) does not overlap {where}: not on the same "
                         "clock? the plate cannot be matched in time")
+    elif abs((tf[1] - tf[0]) - (span[1] - span[0])) < tol and abs(offset) >= 0.5 * tol:
+        n = abs(offset) * md.rate
+        frames = f"{n:.0f}" if abs(n - round(n)) < 0.01 else f"{n:.3g}"
+        md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) covers only part of {where}: as long as the "
+                        f"recording but starting {abs(offset):g} s ({frames} TRC frame(s) at {md.rate:g} Hz) "
+                        f"{'before' if offset < 0 else 'after'} it: the two files' clocks may be that far apart (a TRC "
+                        "timed Frame#/DataRate, its first frame at 1/DataRate, or a .mot re-zeroed); read on the same "
+                        f"clock (OpenSim's), not shifted: if the two start together, make {Path(f.path).name}'s time "
+                        f"column and {path.name}'s Time agree")
     elif tf[0] > span[0] + tol or tf[1] < span[1] - tol:
         md.notes.append(f"{f.path}: its time ({tf[0]:g}..{tf[1]:g} s) covers only part of {where}; read on the "
                         "same clock (OpenSim's)")
@@ -254,6 +263,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
     _refuse_duplicate_trials(files)
     used = {f for fs in files.values() for f in fs}        # (before the exports of one trial are dropped)
     profiles, pendulums, trials_out, notes, segs, plates, rises_out = [], {}, {}, [], {}, {}, {}
+    matched = {}                        # the auto table's distinct matches -> their files, in order
     notes.extend(_one_file_per_trial(files))
     descs = set()
     for f in sorted(folder.iterdir()):        # a recording of a subject the table does not list is said, not lost
@@ -265,7 +275,14 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             md = read_trial_file(f, table)
             check_subject_meta(subj, md)
             sag.append(sagittal_trial(md, table))
-            notes.extend(sag[-1].notes)
+            said, key = _labels_matched(sag[-1])
+            for n in sag[-1].notes:
+                if key is None or n != said:
+                    notes.append(n)
+                else:                                     # said once per distinct match, at its first file
+                    if key not in matched:
+                        notes.append(key)
+                    matched.setdefault(key, []).append(sag[-1].path)
             descs.add(sag[-1].description)
         pend = fit_subject_pendulum(subj, sag)
         pendulums[subj.id] = pend
@@ -317,7 +334,7 @@ def process_folder(folder, subjects: list[Subject] | None = None, table=None,
             progress(subj.id, len(tps))
     if not label:
         label = SYNTHETIC_LABEL if any("SYNTHETIC" in d for d in descs) else f"recorded trials in {folder}"
-    notes = _matched_once(notes)
+    notes = _matched_once(notes, matched)
     return CohortResult(target_profile(profiles, label=label), profiles, pendulums, time.perf_counter() - t0, label,
                         trials_out, notes, segs, plates, rises_out)
 
