@@ -450,24 +450,27 @@ def _zero_frames(c, path, notes: list) -> tuple[int, int] | None:
 
 
 def _zeroed(c, unit: str, a: np.ndarray, types, chan, n: int, zero: tuple[int, int], path, notes: list) -> np.ndarray:
-    """The analog channels ``a`` (C, S) with the plates' channels less their mean over the analog samples of
+    """The analog channels ``a`` (C, S) with each plate's channels less their mean over the analog samples of
     frames ``zero`` (:func:`_zero_frames`); the other channels (EMG ...) as they are.  The spec asks for an
-    unloaded plate over those frames, which the data cannot tell from an offset: a baseline as large as a
-    load (>= ``PLATE_LOADED_N``; a participant already on the plate, in data already zeroed?) is subtracted
-    all the same and said in ``notes`` with its size."""
+    unloaded plate over those frames, which the data cannot tell from an offset: a plate whose baseline is a
+    force as large as a load (>= ``PLATE_LOADED_N``: a participant already on it, or data already zeroed
+    with someone standing there) keeps its channels as they are, said in ``notes`` with the baseline's
+    size (subtracting it would take the participant's weight out of every frame)."""
     from .trc import PLATE_LOADED_N
     ratio = max(1, a.shape[1] // max(1, c["data"]["points"].shape[2]))
-    rows = sorted({int(ch) - 1 for i in range(n) for ch in chan[:_CHANNELS[int(types[i])], i]})
+    plate_rows = [[int(ch) - 1 for ch in chan[:_CHANNELS[int(types[i])], i]] for i in range(n)]
+    rows = sorted({r for pr in plate_rows for r in pr})
     base = np.zeros((a.shape[0], 1))
     base[rows, 0] = a[rows, (zero[0] - 1) * ratio:zero[1] * ratio].mean(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         carried = [float(np.linalg.norm(f[0])) for f, _ in _own_plates(c, unit, base, path)]
     for i, f in enumerate(carried):
-        if f >= PLATE_LOADED_N:
+        if not f < PLATE_LOADED_N:                   # NaN too: nothing subtracted
             notes.append(f"{path}: force plate {i + 1}: its baseline over FORCE_PLATFORM:ZERO frames {zero[0]}..{zero[1]} "
-                         f"is a force of {f:.0f} N, subtracted as the C3D spec says: right for an offset of the empty "
-                         "plate; if a participant was on it then (data already zeroed), its forces and CoP are wrong: "
-                         "set ZERO to 0, 0")
+                         f"is a force of {f:.0f} N (>= {PLATE_LOADED_N:g} N): a load, not the offset of an empty "
+                         "plate (a participant on it then?): not subtracted; for a baseline, set ZERO to frames "
+                         "when the plate was empty")
+            base[plate_rows[i], 0] = 0.0
     out = a.copy()
     out[rows] -= base[rows]
     return out

@@ -211,13 +211,14 @@ def test_the_stored_samples_and_ezc3d_s_corrected_values_agree(tmp_path, single,
 
 # --- FORCE_PLATFORM:ZERO: the baseline of an unloaded plate -------------------------------------------------
 #: a constant amplifier offset on every plate channel: Fx Fy Fz [N] ON the plate, Mx My Mz [N mm], plate axes
-_OFFSET = np.array([5.0, -3.0, 40.0, 2000.0, -1500.0, 300.0])
-#: that offset as the reaction on the person in the lab: Z_DOWN maps the plate's (5, -3, 40) to (5, 3, -40) ON
+#: (|(5, -3, 12)| = 13.3 N: below PLATE_LOADED_N, 20 N, an offset not a load)
+_OFFSET = np.array([5.0, -3.0, 12.0, 2000.0, -1500.0, 300.0])
+#: that offset as the reaction on the person in the lab: Z_DOWN maps the plate's (5, -3, 12) to (5, 3, -12) ON
 #: the plate, the reaction is minus that
-_OFFSET_REACTION = np.array([-5.0, -3.0, 40.0])
+_OFFSET_REACTION = np.array([-5.0, -3.0, 12.0])
 
 
-def _zero_file(path, single, zero, unloaded=10, first_frame=1):
+def _zero_file(path, single, zero, unloaded=10, first_frame=1, offset=_OFFSET):
     """An AMTI plate (z down, the transducer 40 mm below the surface) under the synthetic reaction, nobody on it
     in the first ``unloaded`` frames (the channels there read the offset alone), every channel + ``_OFFSET``,
     FORCE_PLATFORM:ZERO = ``zero``.  Returns (t, the reaction F, its CoP P): the truth."""
@@ -227,7 +228,7 @@ def _zero_file(path, single, zero, unloaded=10, first_frame=1):
     F, P = synthetic_forces(SUBJ, t, q)
     F[:unloaded] = 0.0
     centre, origin = np.array([100.0, 0.0, 0.0]), (0.5, -0.3, -40.0)
-    analog = _plate(F, P, t, rate, centre, Z_DOWN, origin, 1) + _OFFSET[:, None]
+    analog = _plate(F, P, t, rate, centre, Z_DOWN, origin, 1) + offset[:, None]
     _write_c3d(path, labels, xyz * 1e3, rate, analog=analog, first_frame=first_frame,
                plates=_fp(6, _corners(centre, Z_DOWN), origin, zero=zero))
     return t, F, P
@@ -240,12 +241,22 @@ def test_force_platform_zero_removes_the_baseline_of_the_unloaded_frames(tmp_pat
     np.testing.assert_allclose(md.forces.force, F, atol=1e-3)        # 0 N in frames 1..10, the truth after
     truth = P[10:] * 1e3
     assert np.max(np.abs(md.forces.cop[10:] * 1e3 - truth)) < 1e-3 and np.isnan(md.forces.cop[:10]).all()
-    # the baseline's size is said: |(-5, -3, 40)| = sqrt(25 + 9 + 1600) = 40.4 N, as much as a light load
-    lo, hi = (1 if zero[0] == 0 else zero[0]), zero[1]
+    assert not any("ZERO" in n for n in md.notes), md.notes         # an offset, removed: nothing to say
+
+
+def test_a_baseline_as_large_as_a_load_is_not_subtracted_and_said(tmp_path, single):
+    """The same empty frames 1..10 with an offset of (5, -3, 40) N (|.| = sqrt(25 + 9 + 1600) = 40.4 N, above
+    PLATE_LOADED_N): the data cannot tell it from a participant's load, which subtracting would take out of
+    every frame: the channels are kept as they are (the force is the truth + the offset's reaction) and the
+    baseline's size is said."""
+    big = np.array([5.0, -3.0, 40.0, 2000.0, -1500.0, 300.0])
+    t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, (1, 10), offset=big)
+    md = read_markers(tmp_path / "P1_01.c3d")
+    np.testing.assert_allclose(md.forces.force - F, np.tile([-5.0, -3.0, 40.0], (len(t), 1)), atol=1e-3)
     assert [n for n in md.notes if "ZERO" in n] == [
-        f"{tmp_path / 'P1_01.c3d'}: force plate 1: its baseline over FORCE_PLATFORM:ZERO frames {lo}..{hi} is a "
-        "force of 40 N, subtracted as the C3D spec says: right for an offset of the empty plate; if a participant "
-        "was on it then (data already zeroed), its forces and CoP are wrong: set ZERO to 0, 0"], md.notes
+        f"{tmp_path / 'P1_01.c3d'}: force plate 1: its baseline over FORCE_PLATFORM:ZERO frames 1..10 is a force of "
+        "40 N (>= 20 N): a load, not the offset of an empty plate (a participant on it then?): not subtracted; for "
+        "a baseline, set ZERO to frames when the plate was empty"], md.notes
 
 
 def test_without_zero_the_offset_stays_in_the_force_and_the_cop(tmp_path, single):
@@ -260,7 +271,7 @@ def test_without_zero_the_offset_stays_in_the_force_and_the_cop(tmp_path, single
 
 def test_ezc3d_does_not_apply_zero(tmp_path, single):
     """ezc3d 1.7.2's force-platform filter subtracts no ZERO baseline (so this project's is not a second
-    one): its force on the unloaded plate is the offset, ON the plate in the lab, (5, 3, -40) N."""
+    one): its force on the unloaded plate is the offset, ON the plate in the lab, (5, 3, -12) N."""
     import ezc3d
     _zero_file(tmp_path / "P1_01.c3d", single, (1, 10))
     c = ezc3d.c3d(str(tmp_path / "P1_01.c3d"), extract_forceplat_data=True)
@@ -285,12 +296,13 @@ def test_a_zero_range_that_cannot_be_used_is_ignored_and_said(tmp_path, single, 
     np.testing.assert_allclose(md.forces.force - F, np.tile(_OFFSET_REACTION, (len(t), 1)), atol=1e-3)
 
 
-def test_a_zero_range_while_the_plate_is_loaded_is_said(tmp_path, single):
-    """ZERO over frames 50..60, the participant on the plate: the spec's baseline is subtracted (the force is
-    the truth less its mean there) and said with its size, |mean F over those frames + the offset's|."""
+def test_a_zero_range_while_the_plate_is_loaded_is_not_subtracted_and_said(tmp_path, single):
+    """ZERO over frames 50..60, the participant on the plate: subtracting that baseline would take the load out
+    of every frame; the channels are kept (the force is the truth + the offset's reaction) and the baseline is
+    said with its size, |mean F over those frames + the offset's|."""
     t, F, P = _zero_file(tmp_path / "P1_01.c3d", single, (50, 60))
     md = read_markers(tmp_path / "P1_01.c3d")
-    np.testing.assert_allclose(md.forces.force, F - F[49:60].mean(axis=0), atol=1e-3)
+    np.testing.assert_allclose(md.forces.force - F, np.tile(_OFFSET_REACTION, (len(t), 1)), atol=1e-3)
     size = np.linalg.norm(F[49:60].mean(axis=0) + _OFFSET_REACTION)
     assert size > 500
     assert any(f"force plate 1: its baseline over FORCE_PLATFORM:ZERO frames 50..60 is a force of {size:.0f} N" in n
