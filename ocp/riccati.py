@@ -82,17 +82,20 @@ _OPT_ORDER = ("tol", "max_iter", "mu_init", "bound_push", "warm", "mult_bound_pu
 _STATS = ("iter_count", "status", "objective", "inf_pr", "inf_du", "complementarity", "mu", "regularisation",
           "t_eval", "t_total", "n_regularised", "n_soc", "fixed_residual", "alpha_at_failure",
           "t_factor", "t_schur", "t_solve", "t_line_search", "n_eval", "n_eval_fg", "n_eval_hess",
-          "n_restarts")
+          "n_restarts", "n_restoration")
 #: the C core's status codes
 STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Line_Search_Failed (no acceptable step "
-          "was found from this point and this solver has no feasibility restoration phase: the problem may be "
-          "feasible (try another start or mu_init 1), or locally infeasible)", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "
+          "was found from a point that meets the constraints to tol, where no feasibility restoration runs: the "
+          "problem may be feasible (try another start or mu_init 1))", 3: "Fixed_Variable_Unreachable (a fixed state cannot be met "
           "from the others: infeasible)", 4: "Invalid_Number_Detected (an evaluation gave NaN or inf)",
           5: "Invalid_Input (a bound is NaN, or a lower bound above its upper one, or inconsistent dimensions)",
           6: "Out_Of_Memory", 7: "Regularisation_Failed (the Hessian could not be made positive definite)",
           8: "Solved_To_Acceptable_Level",
           9: "Diverging_Iterates (a variable passed 1e20 in magnitude: the problem may be unbounded)",
-          10: "Numerical_Error (a number the solver computed became NaN or inf; every evaluation was finite)"}   # success, as CasADi counts Ipopt's (docs/solvers.md, "Endings")
+          10: "Numerical_Error (a number the solver computed became NaN or inf; every evaluation was finite)",
+          11: "Restoration_Failed (the feasibility restoration phase found no point the filter accepts: it ended "
+          "at a local minimum of the constraint violation, or its line search failed: locally infeasible; "
+          "worst_row names the row furthest from its bounds)"}   # success, as CasADi counts Ipopt's (docs/solvers.md, "Endings")
 
 
 def stage_ip_functions(stage: ca.Function, terminal: ca.Function) -> list[ca.Function]:

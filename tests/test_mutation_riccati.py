@@ -404,7 +404,8 @@ _STATS_C = {"iter_count": "S_ITER", "status": "S_STATUS", "objective": "S_OBJ", 
             "t_eval": "S_T_EVAL", "t_total": "S_T_TOTAL", "n_regularised": "S_N_REG", "n_soc": "S_N_SOC",
             "fixed_residual": "S_WORST", "alpha_at_failure": "S_LS_FAIL", "t_factor": "S_T_FACTOR",
             "t_schur": "S_T_SCHUR", "t_solve": "S_T_SOLVE", "t_line_search": "S_T_LS", "n_eval": "S_N_EVAL",
-            "n_eval_fg": "S_N_FG", "n_eval_hess": "S_N_HESS", "n_restarts": "S_N_RESTART"}
+            "n_eval_fg": "S_N_FG", "n_eval_hess": "S_N_HESS", "n_restarts": "S_N_RESTART",
+             "n_restoration": "S_N_RESTO"}
 _OPTS_C = {"tol": "O_TOL", "max_iter": "O_MAXIT", "mu_init": "O_MU_INIT", "bound_push": "O_PUSH", "warm": "O_WARM",
            "mult_bound_push": "O_MULT_PUSH", "fixed_penalty": "O_RHO", "acceptable_tol": "O_ACC_TOL",
            "acceptable_iter": "O_ACC_ITER", "mu_min": "O_MU_MIN", "mu_linear_decrease_factor": "O_KAPPA_MU",

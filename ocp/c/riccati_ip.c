@@ -7,7 +7,8 @@
  * with the slacks and bound multipliers eliminated, inertia correction (delta_w added to the
  * Hessian until the recursion's factorisations are positive definite), the fraction-to-the-boundary
  * rule, a filter line search with a second-order correction, Ipopt's bound relaxation, Compare_le
- * and tiny-step rule.  No global state: one call, one workspace, thread-safe; sip_solve_batch runs
+ * and tiny-step rule, and Ipopt's feasibility restoration phase on the gap rows (sip_restore) when the
+ * line search fails from an infeasible point.  No global state: one call, one workspace, thread-safe; sip_solve_batch runs
  * many starts on pthreads.
  */
 /* ---- the interior-point method ---------------------------------------------------------------- */
@@ -149,6 +150,402 @@ static double sip_pushed(double v, double lo, double hi, int hl, int hu, double 
   } else if (hl) { double pl = push * fmax(1.0, fabs(lo)); if (v < lo + pl) v = lo + pl; }
   else if (hu) { double pu = push * fmax(1.0, fabs(hi)); if (v > hi - pu) v = hi - pu; }
   return v;
+}
+
+/* ---- the feasibility restoration phase -------------------------------------------------------- */
+/* Ipopt's (Waechter & Biegler 2006, section 3.3) on the gap rows: from the point z_R where the line
+ * search failed, the interior-point method minimises
+ *     rho sum (p + n) + zeta/2 ||D_R (z - z_R)||^2,   zeta = sqrt(mu_R), D_R = min(1, 1/|z_R|)
+ *     s.t. F_k(z_k) - x_k+1 - p_k + n_k = 0,  g - s = 0,  the bounds of z and s,  p, n >= 0
+ * until a point acceptable to the original filter (augmented with z_R) that has reduced the
+ * infeasibility by SIP_RESTO_KAPPA is found.  The elastic variables enter the gap rows linearly with
+ * bounds only: condensed, e_k = n_k - p_k is an extra input of stage k (x_k+1 = F_k + e_k) with a
+ * diagonal Hessian, so the step is one Riccati recursion with nu + nx inputs (B extended by I); the
+ * fixed later states are all Schur rows there (the elastic inputs reach every one).  The path rows
+ * keep their slacks (no elastic variables: an infeasibility of the path rows alone is not restored).
+ * Its own filter line search, no second-order correction, mu_R monotone from max(mu, ||c||_inf). */
+#define SIP_RESTO_RHO 1000.0        /* Ipopt's resto_penalty_parameter */
+#define SIP_RESTO_KAPPA 0.9         /* Ipopt's required_infeasibility_reduction */
+
+typedef struct {                    /* what the restoration takes from the regular iterations */
+  const unsigned char *fixed, *hlz, *huz, *hls, *hus;
+  double *lbz, *ubz, *lbg, *ubg;    /* the relaxed bounds (the safe slack may move them) */
+  double mu, mu_min, tol, rho_fix, theta_max, kappa_mu, theta_mu;
+  const double *filt;               /* the original filter, augmented with the restoration's start */
+  int nfilt, maxit;
+} sip_orig;
+
+/* the elastic n >= 0 of a row whose residual c is taken by p - n = c at the minimum of
+ * rho (p + n) - mu ln p - mu ln n (p(c) = n(-c)); the root of 2 rho n^2 + 2 (rho c - mu) n - mu c */
+static double sip_elastic(double c, double mu, double rho) {
+  double B = 2.0 * (rho * c - mu), D = sqrt(B * B + 8.0 * rho * mu * c);
+  return B >= 0.0 ? 2.0 * mu * c / (B + D) : (-B + D) / (4.0 * rho);
+}
+
+/* phi_R, the restoration problem's barrier objective, at (z, s, p, n) */
+static double sip_resto_phi(const sip_ws *W, const sip_orig *O, const double *z, const double *s, const double *pe,
+                            const double *ne, const double *zR, const double *DR, double mu) {
+  double ph = 0.0, zeta = sqrt(mu);
+  for (int i = 0; i < W->nlam; i++) ph += SIP_RESTO_RHO * (pe[i] + ne[i]) - mu * log(pe[i]) - mu * log(ne[i]);
+  for (int i = 0; i < W->nw; i++) { double d = DR[i] * (z[i] - zR[i]); ph += 0.5 * zeta * d * d; }
+  return ph + barrier(W->nw, z, O->lbz, O->ubz, O->hlz, O->huz, mu) + barrier(W->ngt, s, O->lbg, O->ubg, O->hls, O->hus, mu);
+}
+
+/* theta_R: the l1 norm of the restoration problem's rows at (z, s, p, n) */
+static double sip_resto_theta(const sip_ws *W, const double *z, const double *Fv, const double *gv, const double *s,
+                              const double *pe, const double *ne) {
+  double t = 0.0;
+  int nx = W->nx, nz = W->nz;
+  for (int k = 0; k < W->N; k++)
+    for (int i = 0; i < nx; i++) t += fabs(Fv[k * nx + i] - z[(k + 1) * nz + i] - pe[k * nx + i] + ne[k * nx + i]);
+  for (int i = 0; i < W->ngt; i++) t += fabs(gv[i] - s[i]);
+  return t;
+}
+
+/* the multipliers v of x >= 0 (n of them) along their steps, kept within Ipopt's kappa_Sigma band */
+static void sip_mult_update_pos(int n, const double *x, double *v, const double *dv, double alpha, double mu) {
+  for (int i = 0; i < n; i++) v[i] = fmin(fmax(v[i] + alpha * dv[i], mu / (1e10 * x[i])), 1e10 * mu / x[i]);
+}
+
+/* The restoration phase from (z, s) (W evaluated there); lam, y, vlz .. vus are its own multipliers
+ * while it runs.  0: a point acceptable to the original problem was found (z, s and the bound
+ * multipliers its, lam = 0 and y from the slacks' multipliers, W evaluated at z); otherwise a status:
+ * SIP_RESTO_FAIL (its own problem solved, or its line search failed, with the original problem not
+ * acceptable: locally infeasible), SIP_MAXITER, SIP_EVAL_ERROR, SIP_REG_FAIL, SIP_NO_MEMORY,
+ * SIP_NUMERICAL.  *iter, *n_resto count its iterations. */
+static int sip_restore(sip_ws *W, const sip_orig *O, double *z, double *s, double *lam, double *y, double *vlz,
+                       double *vuz, double *vls, double *vus, int *iter, int *n_resto, int *n_reg, double *t_factor) {
+  int N = W->N, nx = W->nx, nu = W->nu, nz = W->nz, ng = W->ng, ngN = W->ngN, nw = W->nw, ngt = W->ngt, nlam = W->nlam;
+  int nur = nu + nx, nzr = nz + nx, nwr = N * nzr + nx, mr = W->m + W->m_implied;
+  const unsigned char *fixed = O->fixed, *hlz = O->hlz, *huz = O->huz, *hls = O->hls, *hus = O->hus;
+  double *lbz = O->lbz, *ubz = O->ubz, *lbg = O->lbg, *ubg = O->ubg;
+  const double rho = SIP_RESTO_RHO;
+  sip_ws Rv = *W, *R = &Rv;           /* the extended system's workspace (W's evaluations, its own arrays) */
+  R->nu = nur; R->nz = nzr; R->nw = nwr; R->m = mr; R->m_implied = 0; R->schur_ready = 0; R->t_schur = 0.0;
+  R->t_solve = 0.0;
+  double *mem = NULL, *filt = NULL;
+  int *imem = NULL, status = SIP_RESTO_FAIL, nfilt = 0, cap_filt = SIP_FILTER;
+  unsigned char *fixr = NULL;
+  double *pe, *ne, *vpe, *vne, *dpe, *dne, *dvpe, *dvne, *zR, *DR, *zt, *st, *pt, *nt, *Ft, *gt;
+  double *gpz, *gps, *sig, *dvlz, *dvuz, *dvls, *dvus, *dy, *ds, *dz, *rtmp, *Sp, *Sn, *rp, *rn;
+  for (int pass = 0; pass < 2; pass++) {
+    size_t used = 0;
+#define TAKE(ptr, n) do { ptr = mem ? mem + used : NULL; used += (size_t)(n); } while (0)
+    TAKE(R->JF, (size_t)N * nx * nzr); TAKE(R->Hm, (size_t)N * nzr * nzr + nx * nx); TAKE(R->q, nwr); TAKE(R->b, nlam);
+    TAKE(R->P, (size_t)(N + 1) * nx * nx); TAKE(R->K, (size_t)N * nur * nx); TAKE(R->Lr, (size_t)N * nur * nur);
+    TAKE(R->p, (size_t)(N + 1) * nx); TAKE(R->kff, (size_t)N * nur); TAKE(R->L0, nx * nx);
+    TAKE(R->t1, nx * nx + nx * nzr); TAKE(R->t2, nx * nx + nx * nzr); TAKE(R->dz, nwr); TAKE(R->dlam, nlam);
+    TAKE(R->hp, (size_t)(N + 1) * nx * (mr > 0 ? mr : 1)); TAKE(R->hk, (size_t)N * nur * (mr > 0 ? mr : 1));
+    TAKE(R->M, (size_t)mr * mr); TAKE(R->nuv, 2 * (size_t)mr + 2); TAKE(R->Dz, (size_t)nwr * mr);
+    TAKE(pe, nlam); TAKE(ne, nlam); TAKE(vpe, nlam); TAKE(vne, nlam); TAKE(dpe, nlam); TAKE(dne, nlam);
+    TAKE(dvpe, nlam); TAKE(dvne, nlam); TAKE(Sp, nlam); TAKE(Sn, nlam); TAKE(rp, nlam); TAKE(rn, nlam);
+    TAKE(zR, nw); TAKE(DR, nw); TAKE(zt, nw); TAKE(st, ngt); TAKE(pt, nlam); TAKE(nt, nlam); TAKE(Ft, nlam);
+    TAKE(gt, ngt); TAKE(gpz, nw); TAKE(gps, ngt); TAKE(sig, ngt); TAKE(dvlz, nw); TAKE(dvuz, nw);
+    TAKE(dvls, ngt); TAKE(dvus, ngt); TAKE(dy, ngt); TAKE(ds, ngt); TAKE(dz, nw); TAKE(rtmp, 2 * (size_t)ngt);
+#undef TAKE
+    if (pass == 0 && !(mem = calloc(used + 1, sizeof(double)))) return SIP_NO_MEMORY;
+  }
+  imem = calloc((size_t)2 * (mr > 0 ? mr : 1) + nzr + 1 + (size_t)nx * nzr, sizeof(int));
+  fixr = calloc(nwr, 1);
+  filt = malloc(sizeof(double) * 2 * (size_t)cap_filt);
+  if (!imem || !fixr || !filt) { status = SIP_NO_MEMORY; goto out; }
+  R->fix_idx = imem; R->perm = imem + (mr > 0 ? mr : 1); R->jcol = R->perm + (mr > 0 ? mr : 1); R->jrow = R->jcol + nzr + 1;
+  {                                   /* the pattern of (A B I), the fixed mask and the Schur rows in z_R's layout */
+    int e = 0, a = 0;
+    for (int c = 0; c < nzr; c++) {
+      R->jcol[c] = e;
+      if (c < nz) for (int j = W->jcol[c]; j < W->jcol[c + 1]; j++) R->jrow[e++] = W->jrow[j];
+      else R->jrow[e++] = c - nz;
+    }
+    R->jcol[nzr] = e;
+    for (int i = 0; i < nw; i++) {
+      int k = i / nz, c = i % nz, ir = k * nzr + c;
+      fixr[ir] = fixed[i];
+      if (fixed[i] && k >= 1 && c < nx) R->fix_idx[a++] = ir;
+    }
+  }
+  /* the start: z_R, the elastic variables at their minimum for the rows' residuals, the bound
+   * multipliers on the central path of mu_R, the rows' multipliers zero (Ipopt's) */
+  if (sip_eval(W, z)) { status = SIP_EVAL_ERROR; goto out; }
+  double th_R = theta_of(W, z, W->F, W->g, s), cmax = 0.0;
+  for (int k = 0; k < N; k++)
+    for (int i = 0; i < nx; i++) cmax = fmax(cmax, fabs(W->F[k * nx + i] - z[(k + 1) * nz + i]));
+  for (int i = 0; i < ngt; i++) cmax = fmax(cmax, fabs(W->g[i] - s[i]));
+  double mu = fmax(O->mu, cmax), tau = fmax(0.99, 1.0 - mu), delta_last = 0.0;
+  for (int i = 0; i < nw; i++) {
+    zR[i] = z[i];
+    DR[i] = fixed[i] ? 0.0 : fmin(1.0, 1.0 / fabs(z[i]));
+    vlz[i] = hlz[i] ? mu / (z[i] - lbz[i]) : 0.0;
+    vuz[i] = huz[i] ? mu / (ubz[i] - z[i]) : 0.0;
+  }
+  for (int i = 0; i < ngt; i++) {
+    vls[i] = hls[i] ? mu / (s[i] - lbg[i]) : 0.0;
+    vus[i] = hus[i] ? mu / (ubg[i] - s[i]) : 0.0;
+    y[i] = vus[i] - vls[i];
+  }
+  for (int k = 0; k < N; k++)
+    for (int i = 0; i < nx; i++) {
+      double c = W->F[k * nx + i] - z[(k + 1) * nz + i];
+      int r = k * nx + i;
+      ne[r] = sip_elastic(c, mu, rho); pe[r] = sip_elastic(-c, mu, rho);
+      vpe[r] = mu / pe[r]; vne[r] = mu / ne[r]; lam[r] = 0.0;
+    }
+  double thR0 = sip_resto_theta(W, z, W->F, W->g, s, pe, ne);
+  double theta_max = 1e4 * fmax(1.0, thR0), theta_min = 1e-4 * fmax(1.0, thR0);
+  for (int j = 0; ; j++) {
+    if (j > 0) {                      /* acceptable to the original problem: back to the regular iterations */
+      double th = theta_of(W, z, W->F, W->g, s), fo = 0.0;
+      for (int k = 0; k <= N; k++) fo += W->f[k];
+      double ph = fo + barrier(nw, z, lbz, ubz, hlz, huz, O->mu) + barrier(ngt, s, lbg, ubg, hls, hus, O->mu);
+      int ok = th <= SIP_RESTO_KAPPA * th_R && th <= O->theta_max && isfinite(ph);
+      for (int f = 0; f < O->nfilt && ok; f++)
+        if (th >= O->filt[2 * f] && ph >= O->filt[2 * f + 1]) ok = 0;
+      if (ok) { status = SIP_SOLVED; break; }
+    }
+    /* the restoration problem's optimality error (Ipopt's scaled test) */
+    double zeta = sqrt(mu), inf_du = 0.0, inf_pr = 0.0, compl0 = 0.0, complmu = 0.0;
+    double sum_m = 0.0, n_m = 0.0, sum_v = 0.0, n_v = 0.0;
+    for (int i = 0; i < nw; i++) gpz[i] = zeta * DR[i] * DR[i] * (z[i] - zR[i]);
+    for (int k = 0; k < N; k++) {
+      mtv(nx, nz, W->JF + (size_t)k * nx * nz, nx, lam + k * nx, gpz + k * nz, 1.0);
+      for (int i = 0; i < nx; i++) gpz[(k + 1) * nz + i] -= lam[k * nx + i];
+    }
+    for (int k = 0; k < N; k++) mtv(ng, nz, W->Jg + (size_t)k * ng * nz, ng, y + k * ng, gpz + k * nz, 1.0);
+    mtv(ngN, nx, W->Jg + (size_t)N * ng * nz, ngN, y + N * ng, gpz + N * nz, 1.0);
+    for (int i = 0; i < nw; i++) {
+      if (fixed[i]) continue;
+      inf_du = fmax(inf_du, fabs(gpz[i] - vlz[i] + vuz[i]));
+      sum_v += vlz[i] + vuz[i]; n_v += hlz[i] + huz[i];
+      if (hlz[i]) { double c = (z[i] - lbz[i]) * vlz[i]; compl0 = fmax(compl0, c); complmu = fmax(complmu, fabs(c - mu)); }
+      if (huz[i]) { double c = (ubz[i] - z[i]) * vuz[i]; compl0 = fmax(compl0, c); complmu = fmax(complmu, fabs(c - mu)); }
+    }
+    for (int i = 0; i < ngt; i++) {
+      if (hls[i] || hus[i]) inf_du = fmax(inf_du, fabs(-y[i] - vls[i] + vus[i]));
+      sum_v += vls[i] + vus[i]; n_v += hls[i] + hus[i]; sum_m += fabs(y[i]); n_m += 1;
+      inf_pr = fmax(inf_pr, fabs(W->g[i] - s[i]));
+      if (hls[i]) { double c = (s[i] - lbg[i]) * vls[i]; compl0 = fmax(compl0, c); complmu = fmax(complmu, fabs(c - mu)); }
+      if (hus[i]) { double c = (ubg[i] - s[i]) * vus[i]; compl0 = fmax(compl0, c); complmu = fmax(complmu, fabs(c - mu)); }
+    }
+    for (int k = 0; k < N; k++)
+      for (int i = 0; i < nx; i++) {
+        int r = k * nx + i;
+        inf_du = fmax(inf_du, fmax(fabs(rho - lam[r] - vpe[r]), fabs(rho + lam[r] - vne[r])));
+        inf_pr = fmax(inf_pr, fabs(W->F[r] - z[(k + 1) * nz + i] - pe[r] + ne[r]));
+        sum_v += vpe[r] + vne[r]; n_v += 2; sum_m += fabs(lam[r]); n_m += 1;
+        double cp = pe[r] * vpe[r], cn = ne[r] * vne[r];
+        compl0 = fmax(compl0, fmax(cp, cn)); complmu = fmax(complmu, fmax(fabs(cp - mu), fabs(cn - mu)));
+      }
+    double sd = fmax(100.0, (sum_m + sum_v) / fmax(1.0, n_m + n_v)) / 100.0, sc = fmax(100.0, sum_v / fmax(1.0, n_v)) / 100.0;
+    double E0 = fmax(inf_du / sd, fmax(inf_pr, compl0 / sc));
+    if (!isfinite(E0)) { status = SIP_NUMERICAL; break; }
+    /* its own problem solved (a minimum of the infeasibility that the original problem does not accept):
+     * locally infeasible */
+    if (E0 <= O->tol && mu <= O->mu_min) { status = SIP_RESTO_FAIL; break; }
+    if (*iter >= O->maxit) { status = SIP_MAXITER; break; }
+    for (;;) {                        /* mu_R: the monotone rule of the regular iterations */
+      double Emu = fmax(inf_du / sd, fmax(inf_pr, complmu / sc));
+      if (Emu > 10.0 * mu || mu <= O->mu_min) break;
+      double mnew = fmax(O->mu_min, fmin(O->kappa_mu * mu, pow(mu, O->theta_mu)));
+      if (mnew >= mu) break;
+      mu = mnew; tau = fmax(0.99, 1.0 - mu); nfilt = 0; zeta = sqrt(mu);
+      complmu = 0.0;
+      for (int i = 0; i < nw; i++) {
+        if (hlz[i]) complmu = fmax(complmu, fabs((z[i] - lbz[i]) * vlz[i] - mu));
+        if (huz[i]) complmu = fmax(complmu, fabs((ubz[i] - z[i]) * vuz[i] - mu));
+      }
+      for (int i = 0; i < ngt; i++) {
+        if (hls[i]) complmu = fmax(complmu, fabs((s[i] - lbg[i]) * vls[i] - mu));
+        if (hus[i]) complmu = fmax(complmu, fabs((ubg[i] - s[i]) * vus[i] - mu));
+      }
+      for (int r = 0; r < nlam; r++) complmu = fmax(complmu, fmax(fabs(pe[r] * vpe[r] - mu), fabs(ne[r] * vne[r] - mu)));
+    }
+    /* the step: the Hessian of its Lagrangian (sigma 0: f is not its objective) plus the proximity term */
+    if (sip_hess(W, z, lam, y, 0.0)) { status = SIP_EVAL_ERROR; break; }
+    for (int i = 0; i < nw; i++) {
+      gpz[i] = zeta * DR[i] * DR[i] * (z[i] - zR[i]);
+      if (hlz[i]) gpz[i] -= mu / (z[i] - lbz[i]);
+      if (huz[i]) gpz[i] += mu / (ubz[i] - z[i]);
+    }
+    for (int i = 0; i < ngt; i++) {
+      gps[i] = (hls[i] ? -mu / (s[i] - lbg[i]) : 0.0) + (hus[i] ? mu / (ubg[i] - s[i]) : 0.0);
+      sig[i] = (hls[i] ? vls[i] / (s[i] - lbg[i]) : 0.0) + (hus[i] ? vus[i] / (ubg[i] - s[i]) : 0.0);
+    }
+    for (int r = 0; r < nlam; r++) {
+      Sp[r] = vpe[r] / pe[r]; Sn[r] = vne[r] / ne[r];
+      rp[r] = rho - lam[r] - mu / pe[r]; rn[r] = rho + lam[r] - mu / ne[r];
+    }
+    for (int k = 0; k < N; k++) {     /* (A B I) and the rows' residuals */
+      const double *J = W->JF + (size_t)k * nx * nz;
+      double *Jr = R->JF + (size_t)k * nx * nzr;
+      memcpy(Jr, J, sizeof(double) * nx * nz);
+      memset(Jr + nx * nz, 0, sizeof(double) * nx * nx);
+      for (int i = 0; i < nx; i++) {
+        int r = k * nx + i;
+        Jr[nx * nz + i + i * nx] = 1.0;
+        R->b[r] = W->F[r] - z[(k + 1) * nz + i] - pe[r] + ne[r];
+      }
+    }
+    double tf0 = sip_now(), delta = 0.0;
+    int ok = 0;
+    for (int attempt = 0; attempt < 60; attempt++) {
+      for (int k = 0; k <= N; k++) {
+        int n_ = k < N ? nz : nx, g_ = k < N ? ng : ngN, ld = k < N ? nzr : nx;
+        double *Hm = R->Hm + (size_t)k * nzr * nzr;
+        const double *Hk = W->H + (size_t)k * nz * nz, *J = W->Jg + (size_t)k * ng * nz;
+        memset(Hm, 0, sizeof(double) * ld * ld);
+        for (int c = 0; c < n_; c++)
+          for (int r = 0; r < n_; r++) Hm[r + c * ld] = Hk[r + c * n_];
+        for (int r = 0; r < g_; r++) {
+          double sg = sig[k * ng + r] + delta;
+          if (sg == 0.0) continue;
+          for (int a = 0; a < n_; a++) {
+            double va = sg * J[r + a * g_];
+            if (va == 0.0) continue;
+            for (int b = 0; b < n_; b++) Hm[b + a * ld] += va * J[r + b * g_];
+          }
+        }
+        for (int i = 0; i < n_; i++) {
+          int gi = k * nz + i;
+          double d = 0.0;
+          if (fixed[gi]) d = (k >= 1 && i < nx) ? O->rho_fix : 0.0;
+          else {
+            if (hlz[gi]) d += vlz[gi] / (z[gi] - lbz[gi]);
+            if (huz[gi]) d += vuz[gi] / (ubz[gi] - z[gi]);
+            d += zeta * DR[gi] * DR[gi] + delta;
+          }
+          Hm[i + i * ld] += d;
+        }
+        if (k < N)                    /* the elastic input's Hessian: 1 / (1/Sigma_p + 1/Sigma_n) */
+          for (int i = 0; i < nx; i++) { int r = k * nx + i; Hm[nz + i + (nz + i) * ld] = 1.0 / (1.0 / Sp[r] + 1.0 / Sn[r]); }
+      }
+      if (sip_factor(R, fixr) == 0) { ok = 1; R->schur_ready = 0; break; }
+      if (delta == 0.0) delta = delta_last == 0.0 ? 1e-4 : fmax(1e-20, delta_last / 3.0);
+      else delta *= (delta_last == 0.0 ? 100.0 : 8.0);
+      (*n_reg)++;
+      if (delta > 1e40) break;
+    }
+    *t_factor += sip_now() - tf0;
+    if (!ok) { status = SIP_REG_FAIL; break; }
+    delta_last = delta > 0.0 ? delta : delta_last;
+    for (int i = 0; i < ngt; i++) sig[i] += delta;
+    sip_rhs(W, gpz, gps, sig, W->g, s, rtmp);         /* the z part of q into W->q, then z_R's layout */
+    for (int i = 0; i < nw; i++) R->q[(i / nz) * nzr + i % nz] = W->q[i];
+    for (int k = 0; k < N; k++)
+      for (int i = 0; i < nx; i++) {
+        int r = k * nx + i;
+        double D = 1.0 / Sp[r] + 1.0 / Sn[r];
+        R->q[k * nzr + nz + i] = (rn[r] / Sn[r] - rp[r] / Sp[r]) / D - lam[r];
+      }
+    double fw = 0.0;
+    sip_step(R, fixr, &fw);
+    if (!isfinite(fw)) { status = SIP_NUMERICAL; break; }
+    for (int i = 0; i < nw; i++) dz[i] = fixed[i] ? 0.0 : R->dz[(i / nz) * nzr + i % nz];
+    for (int r = 0; r < nlam; r++) {  /* the elastic variables' steps from the rows' new multipliers */
+      double dl = R->dlam[r] - lam[r];
+      R->dlam[r] = dl;
+      dpe[r] = (dl - rp[r]) / Sp[r];
+      dne[r] = (-dl - rn[r]) / Sn[r];
+      dvpe[r] = mu / pe[r] - vpe[r] - Sp[r] * dpe[r];
+      dvne[r] = mu / ne[r] - vne[r] - Sn[r] * dne[r];
+    }
+    sip_slack_step(W, dz, W->g, s, ds);
+    for (int i = 0; i < ngt; i++) dy[i] = sig[i] * ds[i] + gps[i] - y[i];
+    for (int i = 0; i < nw; i++) {
+      dvlz[i] = hlz[i] ? mu / (z[i] - lbz[i]) - vlz[i] - vlz[i] / (z[i] - lbz[i]) * dz[i] : 0.0;
+      dvuz[i] = huz[i] ? mu / (ubz[i] - z[i]) - vuz[i] + vuz[i] / (ubz[i] - z[i]) * dz[i] : 0.0;
+    }
+    for (int i = 0; i < ngt; i++) {
+      dvls[i] = hls[i] ? mu / (s[i] - lbg[i]) - vls[i] - vls[i] / (s[i] - lbg[i]) * ds[i] : 0.0;
+      dvus[i] = hus[i] ? mu / (ubg[i] - s[i]) - vus[i] + vus[i] / (ubg[i] - s[i]) * ds[i] : 0.0;
+    }
+    double amax = fmin(frac_to_boundary(nw, z, dz, lbz, ubz, hlz, huz, tau),
+                       frac_to_boundary(ngt, s, ds, lbg, ubg, hls, hus, tau));
+    double adual = fmin(fmin(frac_mult(nw, vlz, dvlz, hlz, tau), frac_mult(nw, vuz, dvuz, huz, tau)),
+                        fmin(frac_mult(ngt, vls, dvls, hls, tau), frac_mult(ngt, vus, dvus, hus, tau)));
+    for (int r = 0; r < nlam; r++) {
+      if (dpe[r] < 0.0) amax = fmin(amax, -tau * pe[r] / dpe[r]);
+      if (dne[r] < 0.0) amax = fmin(amax, -tau * ne[r] / dne[r]);
+      if (dvpe[r] < 0.0) adual = fmin(adual, -tau * vpe[r] / dvpe[r]);
+      if (dvne[r] < 0.0) adual = fmin(adual, -tau * vne[r] / dvne[r]);
+    }
+    /* its filter line search (on theta_R, phi_R) */
+    double th0 = sip_resto_theta(W, z, W->F, W->g, s, pe, ne), phi0 = sip_resto_phi(W, O, z, s, pe, ne, zR, DR, mu);
+    double dphi = 0.0;
+    for (int i = 0; i < nw; i++) if (!fixed[i]) dphi += gpz[i] * dz[i];
+    for (int i = 0; i < ngt; i++) dphi += gps[i] * ds[i];
+    for (int r = 0; r < nlam; r++) dphi += (rho - mu / pe[r]) * dpe[r] + (rho - mu / ne[r]) * dne[r];
+    double alpha = amax, alpha_min = 1e-5;
+    if (dphi < 0) {
+      alpha_min = fmin(1e-5, 1e-8 * th0 / (-dphi));
+      if (th0 <= theta_min) alpha_min = fmin(alpha_min, pow(th0, 1.1) / pow(-dphi, 2.3));
+    }
+    alpha_min = fmax(0.05 * alpha_min, 1e-16);
+    int accepted = 0, ftype = 0;
+    while (alpha >= alpha_min) {
+      int sw = dphi < 0 && th0 <= theta_min && alpha * pow(-dphi, 2.3) > pow(th0, 1.1);
+      for (int i = 0; i < nw; i++) zt[i] = fixed[i] ? z[i] : z[i] + alpha * dz[i];
+      for (int i = 0; i < ngt; i++) st[i] = s[i] + alpha * ds[i];
+      for (int r = 0; r < nlam; r++) { pt[r] = pe[r] + alpha * dpe[r]; nt[r] = ne[r] + alpha * dne[r]; }
+      double ft;
+      if (sip_eval_fg(W, zt, &ft, Ft, gt) == 0) {
+        double ph = sip_resto_phi(W, O, zt, st, pt, nt, zR, DR, mu), th = sip_resto_theta(W, zt, Ft, gt, st, pt, nt);
+        int v = isfinite(ph) && isfinite(th) && th <= theta_max;
+        for (int f = 0; f < nfilt && v; f++)
+          if (th >= filt[2 * f] && ph >= filt[2 * f + 1]) v = 0;
+        if (v) v = sw ? sip_le(ph, phi0 + 1e-8 * alpha * dphi, phi0)
+                      : sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);
+        if (v) { accepted = 1; ftype = sw; break; }
+      }
+      alpha *= 0.5;
+    }
+    if (!accepted) { status = SIP_RESTO_FAIL; break; }
+    if (!ftype) {
+      double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
+      int j2 = 0;
+      for (int f = 0; f < nfilt; f++)
+        if (!(filt[2 * f] >= a && filt[2 * f + 1] >= bb)) { filt[2 * j2] = filt[2 * f]; filt[2 * j2 + 1] = filt[2 * f + 1]; j2++; }
+      nfilt = j2;
+      if (nfilt == cap_filt) {
+        double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
+        if (!more) { status = SIP_NO_MEMORY; break; }
+        filt = more;
+        cap_filt *= 2;
+      }
+      filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
+    }
+    memcpy(z, zt, sizeof(double) * nw);
+    memcpy(s, st, sizeof(double) * ngt);
+    memcpy(pe, pt, sizeof(double) * nlam);
+    memcpy(ne, nt, sizeof(double) * nlam);
+    sip_safe_slack(nw, z, lbz, ubz, hlz, huz, mu);
+    sip_safe_slack(ngt, s, lbg, ubg, hls, hus, mu);
+    for (int r = 0; r < nlam; r++) lam[r] += alpha * R->dlam[r];
+    for (int i = 0; i < ngt; i++) y[i] += alpha * dy[i];
+    sip_mult_update(nw, z, lbz, ubz, hlz, huz, vlz, vuz, dvlz, dvuz, adual, mu);
+    sip_mult_update(ngt, s, lbg, ubg, hls, hus, vls, vus, dvls, dvus, adual, mu);
+    sip_mult_update_pos(nlam, pe, vpe, dvpe, adual, mu);
+    sip_mult_update_pos(nlam, ne, vne, dvne, adual, mu);
+    (*iter)++; (*n_resto)++;
+    if (sip_eval(W, z)) { status = SIP_EVAL_ERROR; break; }
+  }
+  if (status == SIP_SOLVED) {
+    /* back: the rows' multipliers zero, the bound multipliers the restoration's unless one is above
+     * 1e3 (then all 1: Ipopt's bound_mult_reset_threshold), y from the slacks' */
+    double vmax = 0.0;
+    for (int i = 0; i < nw; i++) vmax = fmax(vmax, fmax(vlz[i], vuz[i]));
+    for (int i = 0; i < ngt; i++) vmax = fmax(vmax, fmax(vls[i], vus[i]));
+    if (vmax > 1e3) {
+      for (int i = 0; i < nw; i++) { vlz[i] = hlz[i] ? 1.0 : 0.0; vuz[i] = huz[i] ? 1.0 : 0.0; }
+      for (int i = 0; i < ngt; i++) { vls[i] = hls[i] ? 1.0 : 0.0; vus[i] = hus[i] ? 1.0 : 0.0; }
+    }
+    for (int r = 0; r < nlam; r++) lam[r] = 0.0;
+    for (int i = 0; i < ngt; i++) y[i] = (hls[i] || hus[i]) ? vus[i] - vls[i] : 0.0;
+    status = 0;
+  }
+out:
+  W->t_schur += R->t_schur; W->t_solve += R->t_solve;
+  free(mem); free(imem); free(fixr); free(filt);
+  return status;
 }
 
 int sip_solve(const int *dims, const double *jmask, const double *pk, const double *pg, const double *lbz, const double *ubz,
@@ -343,7 +740,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     filt = malloc(sizeof(double) * 2 * (size_t)cap_filt);
     if (!filt) { status = SIP_NO_MEMORY; goto done; }
     double delta_last = 0.0, inf_pr = 0, inf_du = 0, compl_inf = 0;
-    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0, n_restart = 0, n_fixbad = 0;
+    int iter = 0, n_reg = 0, n_soc = 0, acc_count = 0, n_restart = 0, n_fixbad = 0, n_resto = 0;
     double tau = fmax(0.99, 1.0 - mu);
     for (iter = 0; ; iter++) {
       /* residuals and the convergence test (Ipopt's scaled test, s_max = 100) */
@@ -426,7 +823,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         }
       }
       /* the Hessian at (z, lam, y) */
-      if (sip_hess(W, z, lam, y)) { status = SIP_EVAL_ERROR; break; }
+      if (sip_hess(W, z, lam, y, 1.0)) { status = SIP_EVAL_ERROR; break; }
       /* barrier gradients and Sigmas */
       for (int i = 0; i < nw; i++) {
         gradphi_z[i] = W->grad[i];
@@ -605,8 +1002,10 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
          * stops progress toward a tight tol is solved to that level, not a failure (Ipopt's
          * ACCEPTABLE_POINT_REACHED) */
         if (E0 <= (acc_tol > 0 ? acc_tol : 1e-6) && inf_pr <= 1e-2 && compl0 <= 1e-2) { status = SIP_ACCEPTABLE; break; }
-        if (n_fixbad > 0) { status = SIP_FIXED_INFEASIBLE; break; }   /* no step toward the fixed rows either */
-        if (n_restart < SIP_RESTARTS) {
+        /* no step toward the fixed rows either: the restoration phase (below), whose elastic inputs reach
+         * every fixed state, when the point is infeasible */
+        if (n_fixbad > 0 && !(inf_pr > tol)) { status = SIP_FIXED_INFEASIBLE; break; }
+        if (n_restart < SIP_RESTARTS && n_fixbad == 0) {
           /* the cheapest restoration: the barrier re-started from this point (mu raised, the filter
            * emptied, the slacks re-pushed into their bounds, the bound multipliers put on the new central
            * path mu / distance): a bounded number of times; never when a step is found */
@@ -628,6 +1027,26 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
           double th = theta_of(W, z, W->F, W->g, s);
           theta_max = 1e4 * fmax(1.0, th); theta_min = 1e-4 * fmax(1.0, th);
           continue;
+        }
+        if (inf_pr > tol) {
+          /* the re-starts spent and the point infeasible: the restoration phase, the filter augmented
+           * with this point (Ipopt's) */
+          double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
+          if (nfilt == cap_filt) {
+            double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
+            if (!more) { status = SIP_NO_MEMORY; break; }
+            filt = more;
+            cap_filt *= 2;
+          }
+          filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
+          sip_orig O = {fixed, hlz, huz, hls, hus, lz_r, uz_r, lg_r, ug_r, mu, mu_min, tol, rho, theta_max, kappa_mu,
+                        theta_mu, filt, nfilt, maxit};
+          int rs = sip_restore(W, &O, z, s, lam, y, vlz, vuz, vls, vus, &iter, &n_resto, &n_reg, &t_factor);
+          if (rs == 0) continue;
+          /* a failed restoration that began where the fixed rows' linearisation could not be met: the
+           * fixed state is unreachable (the more telling ending) */
+          status = rs == SIP_RESTO_FAIL && n_fixbad > 0 ? SIP_FIXED_INFEASIBLE : rs;
+          stats[S_LS_FAIL] = alpha; break;
         }
         status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break;
       }
@@ -686,7 +1105,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
     for (int i = 0; i < nw; i++) lam_z[i] = fixed[i] ? -gz[i] : vuz[i] - vlz[i];
     stats[S_ITER] = iter;
     stats[S_INF_PR] = inf_pr; stats[S_INF_DU] = inf_du; stats[S_COMPL] = compl_inf; stats[S_MU] = mu;
-    stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc; stats[S_N_RESTART] = n_restart;
+    stats[S_N_REG] = n_reg; stats[S_N_SOC] = n_soc; stats[S_N_RESTART] = n_restart; stats[S_N_RESTO] = n_resto;
   }
 done:
   if (!written) {                                         /* nothing computed: no numbers that look like a result */

@@ -31,13 +31,14 @@
 #define SIP_N_OPTS 13
 enum { O_TOL, O_MAXIT, O_MU_INIT, O_PUSH, O_WARM, O_MULT_PUSH, O_RHO, O_ACC_TOL, O_ACC_ITER, O_MU_MIN, O_KAPPA_MU,
        O_THETA_MU, O_RELAX };
-#define SIP_N_STATS 22
+#define SIP_N_STATS 23
 enum { S_ITER, S_STATUS, S_OBJ, S_INF_PR, S_INF_DU, S_COMPL, S_MU, S_REG, S_T_EVAL, S_T_TOTAL, S_N_REG, S_N_SOC,
-       S_WORST, S_LS_FAIL, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS, S_N_EVAL, S_N_FG, S_N_HESS, S_N_RESTART };
+       S_WORST, S_LS_FAIL, S_T_FACTOR, S_T_SCHUR, S_T_SOLVE, S_T_LS, S_N_EVAL, S_N_FG, S_N_HESS, S_N_RESTART,
+       S_N_RESTO };
 /* status */
 enum { SIP_SOLVED = 0, SIP_MAXITER = 1, SIP_LS_FAIL = 2, SIP_FIXED_INFEASIBLE = 3, SIP_EVAL_ERROR = 4,
        SIP_BAD_INPUT = 5, SIP_NO_MEMORY = 6, SIP_REG_FAIL = 7, SIP_ACCEPTABLE = 8, SIP_DIVERGING = 9,
-       SIP_NUMERICAL = 10 };
+       SIP_NUMERICAL = 10, SIP_RESTO_FAIL = 11 };
 /* a variable of magnitude above this: the iterates diverge (Ipopt's diverging_iterates_tol) */
 #define SIP_DIVERGING_TOL 1e20
 
@@ -182,11 +183,11 @@ static int sip_eval_fg(sip_ws *W, const double *z, double *fobj, double *Ft, dou
   return (isfinite(tot) && sip_finite(Ft, N * nx) && sip_finite(gt, W->ngt)) ? 0 : -1;
 }
 
-/* the Hessian of the Lagrangian, stage blocks, at z with multipliers lam (gap) and y (path) */
-static int sip_hess(sip_ws *W, const double *z, const double *lam, const double *y) {
+/* the Hessian of the Lagrangian, stage blocks, at z with multipliers lam (gap) and y (path), the
+ * objective's weighted by sigma (1; 0 in the restoration phase, whose objective is not f) */
+static int sip_hess(sip_ws *W, const double *z, const double *lam, const double *y, double sigma) {
   double t0 = sip_now();
   int nz = W->nz, nx = W->nx, ng = W->ng, N = W->N;
-  double sigma = 1.0;
   for (int k = 0; k < N; k++) {
     W->arg[0] = z + k * nz; W->arg[1] = z + k * nz + nx; W->arg[2] = W->pk + k * W->npk; W->arg[3] = W->pg;
     W->arg[4] = &sigma; W->arg[5] = lam + k * nx; W->arg[6] = y + k * ng;
