@@ -523,7 +523,7 @@ def test_infeasible_problems_end_without_success_promptly(case):
     r, i = both(prob)
     assert time.perf_counter() - t0 < 20
     assert not r["success"] and not i["success"], (r["status"], i["status"])
-    assert r["status"].startswith(("Line_Search_Failed", "Fixed_Variable_Unreachable")), r["status"]
+    assert r["status"].startswith(("Restoration_Failed", "Line_Search_Failed", "Fixed_Variable_Unreachable")), r["status"]
     assert violation(r, *prob[2:6]) > 1e-3
 
 
@@ -668,10 +668,10 @@ def test_a_tight_tolerance_on_a_large_cost_converges_with_finite_multipliers():
     assert abs(r["f"] - i["f"]) <= 1e-6 * abs(i["f"])
 
 
-@pytest.mark.xfail(strict=True, reason="finding 1 (b): the same missing restoration phase with via-points: x_5, "
-                   "x_10, x_15 fixed at the free optimum (feasible, same optimum); Ipopt enters restoration at "
-                   "iteration 5 and solves it, riccati ends Line_Search_Failed at iteration 4 (inf_du 5e4)")
 def test_via_points_at_the_optimum_are_solved():
+    """Finding 1 (b), fixed by the restoration phase: x_5, x_10, x_15 fixed at the free optimum (feasible,
+    same optimum); Ipopt enters restoration at iteration 5 and solves it; riccati ended Line_Search_Failed
+    at iteration 4 (inf_du 5e4) before it had a restoration phase."""
     prob, free = _cartpole_with_via_points([5, 10, 15])
     r, i = both(prob)
     assert i["success"], i["status"]

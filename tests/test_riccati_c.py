@@ -352,7 +352,7 @@ HOSTILE = {
     "no_fixed": ({"Solve_Succeeded"}, lambda N: {"fixed_end": False, "lbx": None}),
     "max_iter_0": ({"Maximum_Iterations_Exceeded"}, lambda N: {"options": {"max_iter": 0}}),
     "max_iter_1": ({"Maximum_Iterations_Exceeded"}, lambda N: {"options": {"max_iter": 1}}),
-    "tol_tiny": ({"Maximum_Iterations_Exceeded", "Solve_Succeeded", "Line_Search_Failed"},
+    "tol_tiny": ({"Maximum_Iterations_Exceeded", "Solve_Succeeded", "Line_Search_Failed", "Restoration_Failed"},
                  lambda N: {"options": {"tol": 1e-300, "max_iter": 40}}),
     "empty_path_bounds": ({"Solve_Succeeded"}, lambda N: {"u_max": np.inf}),
     "huge_bounds": ({"Solve_Succeeded"}, lambda N: {"box": False, "huge": 1e300}),
@@ -360,7 +360,8 @@ HOSTILE = {
     "huge_path_bounds": ({"Solve_Succeeded"}, lambda N: {"u_max": 1e20}),
     "tiny_width_bound": ({"Solve_Succeeded"}, lambda N: {"width": 1e-10}),
     "tiny_width_path": ({"Solve_Succeeded"}, lambda N: {"path_width": 1e-13}),
-    "infeasible_path": ({"Line_Search_Failed", "Maximum_Iterations_Exceeded", "Regularisation_Failed"},
+    "infeasible_path": ({"Line_Search_Failed", "Maximum_Iterations_Exceeded", "Regularisation_Failed",
+                         "Restoration_Failed"},
                         lambda N: {"u_max": 1e-3, "options": {"max_iter": 200}}),
 }
 
@@ -642,3 +643,14 @@ def test_a_split_of_another_N_is_refused(built, tmp_path):
     b = built("di")
     with pytest.raises(ValueError, match=r"split must give \(PK \(1 x 7\), pg\): it gives PK 1 x 5 for N = 6"):
         riccati.RiccatiSolver(b.lib, 6, 2, 1, 1, _split(4))
+
+
+def test_the_restoration_phase_is_clean(built, tmp_path):
+    """An end the force limit cannot reach (the double integrator with |u| <= 1e-3, HOSTILE's
+    infeasible_path): the line search fails, the feasibility restoration phase (its own workspace, the
+    extended recursion) runs under the sanitizers and ends Restoration_Failed."""
+    b = built("di")
+    s, call = _hostile_call(b, 10, {"u_max": 1e-3, "options": {"max_iter": 200}})
+    status, out = check_case(b, *record(s, **call), tmp_path)
+    assert _status(out) == "Restoration_Failed", riccati.STATUS[status]
+    assert out[13][riccati._STATS.index("n_restoration")] >= 1
