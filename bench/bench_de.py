@@ -25,7 +25,12 @@ build once, cold solves (median of ``--reps``), and the ratio of the fastest DE'
 taking its turn like the variants; the speed-up is quoted against it (else against ``python/immediate``,
 the same algorithm and evaluations with the original evaluation path).  ``--quick``: only the python
 and the batch variants.  ``--coarse K`` (riccati): also the OCP by mesh sequencing from K intervals
-(docs/solvers.md, "Mesh sequencing"), its solves beside the plain one's, its own ratio.  Writes the numbers to ``--out`` (JSON).
+(docs/solvers.md, "Mesh sequencing"), its solves beside the plain one's, its own ratio.  ``--loose-tol TOL``:
+also the OCP at tolerance TOL (``OCPConfig.tol``; by mesh sequencing when ``--coarse`` is given), its turns
+beside the others, its KL against the plain solve's and the fastest DE's, its own ratio: the comparison with
+DE asks for "a KL no worse", which a looser tolerance than the default 1e-8 still gives (at 1e-4 the KL is
+3.4e-4 above the tight optimum's, a plan still strictly inside every bound; docs/solvers.md, "What the
+tolerance costs").  Writes the numbers to ``--out`` (JSON).
 """
 from __future__ import annotations
 
@@ -174,8 +179,15 @@ def main(argv=None):
                     help="the OCP's solver (OCPConfig.solver; fatrop, riccati: the default structure, docs/solvers.md)")
     ap.add_argument("--coarse", type=int, default=0, help="also the OCP by mesh sequencing from this many intervals "
                                                           "(OCPConfig.coarse_intervals; riccati), its turns beside the plain one")
+    ap.add_argument("--loose-tol", type=float, default=0.0,
+                    help="also the OCP at this tolerance (OCPConfig.tol; sequenced from --coarse intervals when given)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
+    if args.loose_tol:
+        try:
+            OCPConfig(solver=args.solver, tol=args.loose_tol)
+        except ValueError as exc:
+            ap.error(f"--loose-tol {args.loose_tol}: {exc}")
     if args.coarse and args.solver != "riccati":
         ap.error("--coarse: mesh sequencing is riccati's (--solver riccati)")
     why = coarse_intervals_problem(args.coarse, OCPConfig().n_intervals, args.solver, "trapezoidal")
@@ -201,6 +213,10 @@ def main(argv=None):
     seq = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.coarse)) if args.coarse else None
     if seq is not None:
         seq.solve(prob, verify=False)                   # its coarse grid's solver built
+    loose = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.coarse, tol=args.loose_tol)) \
+        if args.loose_tol else None
+    if loose is not None:
+        loose.solve(prob, verify=False)
     names = [n for n in VARIANTS if (n in args.variants if args.variants else not args.quick or n in QUICK)]
     if "python/immediate" not in names and not args.original:
         ap.error("the speed-up is quoted against --original DIR or the python/immediate variant: give one")
@@ -210,7 +226,7 @@ def main(argv=None):
           f"{args.maxiter} generations), seeds {args.seeds}; the variants take turns, one OCP cold solve after "
           "each DE run", flush=True)
     rows = {n: [] for n in names}
-    ocp_runs, seq_runs = [], []
+    ocp_runs, seq_runs, loose_runs = [], [], []
     for seed in args.seeds:
         for name in names:
             rows[name].append(original_run(args.original, seed, args.maxiter) if name == "original"
@@ -222,10 +238,14 @@ def main(argv=None):
             ocp_runs.append(ocp_cold(ocp, prob))
             if seq is not None:
                 seq_runs.append(ocp_cold(seq, prob))
+            if loose is not None:
+                loose_runs.append(ocp_cold(loose, prob))
     while len(ocp_runs) < args.reps:
         ocp_runs.append(ocp_cold(ocp, prob))
         if seq is not None:
             seq_runs.append(ocp_cold(seq, prob))
+        if loose is not None:
+            loose_runs.append(ocp_cold(loose, prob))
     report["de"] = {n: summary(rows[n]) for n in names}
     for name, v in report["de"].items():
         print(f"  {name:17s} median {v['median_wall_s']:6.2f} s (cpu {v['median_cpu_s']:6.2f} s), "
@@ -264,6 +284,16 @@ def main(argv=None):
                                    "success": all(s.success for s in sols), "solves": len(sols)}
         report["ratio_de_over_ocp_sequenced"] = de[fastest]["median_wall_s"] / med(walls)
         report["ocp_sequenced_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
+    if loose is not None:
+        walls, cpus, sols = ([o[i] for o in loose_runs] for i in range(3))
+        report["ocp_loose"] = {"tol": args.loose_tol, "coarse_intervals": args.coarse, "cold_solve_median_s": med(walls),
+                               "cold_solve_cpu_median_s": med(cpus), "iterations": sols[0].nit,
+                               "sequence": {k: v for k, v in sols[0].extra.get("sequence", {}).items() if k != "core_time"},
+                               "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
+                               "max_violation": max(s.max_violation for s in sols),
+                               "success": all(s.success for s in sols), "solves": len(sols)}
+        report["ratio_de_over_ocp_loose"] = de[fastest]["median_wall_s"] / med(walls)
+        report["ocp_loose_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
     print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median (cpu "
           f"{report['de_speedup_vs_original_cpu']:.1f}x) | OCP vs fastest DE: {report['ratio_de_over_ocp']:.0f}x (cpu "
           f"{report['ratio_de_over_ocp_cpu']:.0f}x; vs the original DE: "
@@ -276,6 +306,13 @@ def main(argv=None):
               f"{q['cold_solve_median_s'] * 1e3:.2f} ms, {q['iterations']} iterations ({q['sequence']['iterations']} "
               f"on the coarse grid), KL {q['kl']:.7f} ({q['kl_minus_plain']:+.1e} vs the plain solve) | fastest DE / "
               f"it: {report['ratio_de_over_ocp_sequenced']:.0f}x, KL no worse {report['ocp_sequenced_kl_no_worse']}")
+    if loose is not None:
+        q = report["ocp_loose"]
+        how = f"by mesh sequencing from {args.coarse} intervals" if args.coarse else "plain"
+        print(f"== OCP at tol {args.loose_tol:g} ({how}): cold solve median {q['cold_solve_median_s'] * 1e3:.2f} ms, "
+              f"{q['iterations']} iterations, KL {q['kl']:.7f} ({q['kl_minus_plain']:+.1e} vs the plain solve at the "
+              f"default tol), worst violation {q['max_violation']:.1e}, success {q['success']} | fastest DE / it: "
+              f"{report['ratio_de_over_ocp_loose']:.0f}x, KL no worse {report['ocp_loose_kl_no_worse']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(args.out, json.dumps(report, indent=1))
     print(f"wrote {args.out}")

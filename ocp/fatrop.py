@@ -62,6 +62,13 @@ RICCATI_OPTIONS: dict = {}
 #: floor mu_min (min(tol, 1e-4) / 10: the refined point is a converged point's), the start pushed into
 #: the bounds as a warm start's (ocp.riccati.WARM_OPTIONS)
 SEQUENCE_COARSE_TOL = 1e-4
+#: ... and where the fine grid's tolerance is loose, the coarse grid's solve ends at the first point that
+#: passes the core's acceptable test at this many times the fine tolerance (at most SEQUENCE_COARSE_ACCEPTABLE_MAX;
+#: only when that is looser than its own tolerance): a fine solve to tol 1e-4 needs no tighter start
+#: (docs/solvers.md, "Mesh sequencing": from 10 intervals at tol 1e-4, 6 coarse iterations instead of 13,
+#: the fine grid's 4 unchanged)
+SEQUENCE_COARSE_ACCEPTABLE = 100.0
+SEQUENCE_COARSE_ACCEPTABLE_MAX = 0.1
 
 
 def supported(ocp: StandupOCP, backend: str = "fatrop") -> str | None:
@@ -457,9 +464,13 @@ class FatropOCP:
             if self._coarse is None and self._coarse_note is None:
                 tol = max(self.options["tol"], SEQUENCE_COARSE_TOL)
                 ccfg = replace(cfg, n_intervals=nc, coarse_intervals=0, tol=tol)
+                opts = {**self.options, "tol": tol}
+                acc = min(SEQUENCE_COARSE_ACCEPTABLE * self.options["tol"], SEQUENCE_COARSE_ACCEPTABLE_MAX)
+                if acc > tol and not self.options.get("acceptable_tol"):     # (a user's own acceptable test wins)
+                    opts.update(acceptable_tol=acc, acceptable_iter=1)
                 try:
                     oc = StandupOCP(ccfg, problem.model, problem.objective, problem.constraints)
-                    self._coarse = FatropOCP(oc, options={**self.options, "tol": tol}, compiled=ccfg.compiled,
+                    self._coarse = FatropOCP(oc, options=opts, compiled=ccfg.compiled,
                                              cache_dir=ccfg.cache_dir, backend="riccati")
                 except (RuntimeError, ProblemError) as exc:
                     self._coarse_note = f"no coarse grid: {exc}"

@@ -184,7 +184,7 @@ class RiccatiSolver:
         self.warm = bool(warm)
         self._lib = ctypes.CDLL(str(library))
         fn = self._lib.sip_solve
-        dp = ctypes.POINTER(ctypes.c_double)
+        dp = ctypes.c_void_p                     # double *: the arrays' addresses (_ptr), the arrays kept alive by the caller
         fn.argtypes = [ctypes.POINTER(ctypes.c_int)] + [dp] * 14
         fn.restype = ctypes.c_int
         self._fn = fn
@@ -198,7 +198,7 @@ class RiccatiSolver:
         if split.size2_out(0) != N + 1 or split.n_out() != 2:
             raise ValueError(f"riccati: split must give (PK ({self.npk} x {N + 1}), pg): it gives PK "
                              f"{split.size1_out(0)} x {split.size2_out(0)} for N = {N} stages")
-        self._split = split
+        self._split, self._n_p = split, split.size1_in(0)
         self._dims = (ctypes.c_int * 7)(N, nx, nu, ng, ng, self.npk, self.npg)
         self.nw = N * (nx + nu) + nx
         self.nr = N * (nx + ng) + ng
@@ -319,16 +319,16 @@ class RiccatiSolver:
         blocks[:, nx:] = y[:N * ng].reshape(N, ng)
         lam_g[N * (nx + ng):] = y[N * ng:]
         return ({"x": z, "f": np.array([st["objective"]]), "g": gout, "lam_x": lz, "lam_g": lam_g,
-                 "lam_p": np.zeros(self._split.size1_in(0))}, st)
+                 "lam_p": np.zeros(self._n_p)}, st)
 
     def __call__(self, x0=None, lbx=None, ubx=None, lbg=None, ubg=None, p=None, lam_x0=None, lam_g0=None,
                  problem: "Prepared | None" = None) -> dict:
         """Solve from ``x0`` (``problem``: :meth:`prepare`'s result instead of lbx, ubx, lbg, ubg, p)."""
         prob = self._prepared(problem, lbx, ubx, lbg, ubg, p)
         z, lam, y, lz = (np.ascontiguousarray(a) for a in self._start(x0, lam_x0, lam_g0))
-        gout, stats = np.zeros(self.nr), np.zeros(len(_STATS))
+        gout, stats, opts = np.zeros(self.nr), np.zeros(len(_STATS)), self._opts()   # (alive through the call)
         self._fn(self._dims, _ptr(self._jmask), *prob.pointers, _ptr(z), _ptr(lam), _ptr(y), _ptr(lz),
-                 _ptr(gout), _ptr(self._opts()), _ptr(stats))
+                 _ptr(gout), _ptr(opts), _ptr(stats))
         sol, self._local.stats = self._finish(z, lam, y, lz, gout, stats, prob)
         return sol
 
@@ -348,10 +348,10 @@ class RiccatiSolver:
         starts = [self._start(x0, None if lam_x0s is None else lam_x0s[i], None if lam_g0s is None else lam_g0s[i])
                   for i, x0 in enumerate(x0s)]
         Z, L, Y, LZ = (np.ascontiguousarray(np.concatenate([s[j] for s in starts])) for j in range(4))
-        G, ST = np.zeros(n * self.nr), np.zeros(n * len(_STATS))
+        G, ST, opts = np.zeros(n * self.nr), np.zeros(n * len(_STATS)), self._opts()   # (alive through the call)
         threads = min(n, threads or os.cpu_count() or 1)
         self._batch(self._dims, _ptr(self._jmask), *prob.pointers, ctypes.c_int(n), ctypes.c_int(threads),
-                    _ptr(Z), _ptr(L), _ptr(Y), _ptr(LZ), _ptr(G), _ptr(self._opts()), _ptr(ST))
+                    _ptr(Z), _ptr(L), _ptr(Y), _ptr(LZ), _ptr(G), _ptr(opts), _ptr(ST))
         nw, nl, ny, nr, ns = self.nw, L.size // n, Y.size // n, self.nr, len(_STATS)
         out = [self._finish(Z[i * nw:(i + 1) * nw], L[i * nl:(i + 1) * nl], Y[i * ny:(i + 1) * ny],
                             LZ[i * nw:(i + 1) * nw], G[i * nr:(i + 1) * nr], ST[i * ns:(i + 1) * ns], prob)
@@ -470,8 +470,10 @@ def check_options(options: dict) -> dict:
     return out
 
 
-def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+def _ptr(a: np.ndarray) -> int:
+    """The address of a C-contiguous float64 array's data, for a ``double *`` argument (``c_void_p``; a
+    third of ``data_as``'s cost, 32 of them a solve); the caller keeps ``a`` alive through the call."""
+    return a.ctypes.data
 
 
 def _vector_or(v, n: int, fill: float, what: str) -> np.ndarray:

@@ -76,6 +76,33 @@ def test_the_coarse_solver_is_built_once_at_the_coarse_tolerance(problem):
     assert by_fatrop._coarse_solver(problem) is None and "sequence" not in by_fatrop.solve(problem)
 
 
+def test_a_loose_fine_tolerance_stops_the_coarse_grid_at_an_acceptable_point(problem):
+    """The coarse grid's acceptable test at 100 x the fine tolerance, at most 0.1, only where that is looser
+    than its own tolerance max(tol, 1e-4): tol 1e-8 and 1e-6 leave it off; tol 1e-5 / 1e-4 / 1e-2 give
+    1e-3 / 1e-2 / 0.1 (one acceptable point ends it); a user's own acceptable_tol is kept.  At tol 1e-4
+    the sequenced solve stops its coarse grid earlier than a coarse solve to 1e-4 and ends where the
+    plain solve at tol 1e-4 does, to that tolerance."""
+    from ocp.fatrop import FatropOCP, fatrop_for
+
+    def coarse_opts(tol, options=None):
+        o = _ocp(coarse_intervals=NC, tol=tol)
+        fo = FatropOCP(o, options=options, backend="riccati") if options else fatrop_for(o, problem, "riccati")
+        return fo._coarse_solver(problem).options
+
+    for tol in (1e-8, 1e-6):
+        assert not coarse_opts(tol)["acceptable_tol"] and coarse_opts(tol)["acceptable_iter"] == 0
+    for tol, acc in ((1e-5, 1e-3), (1e-4, 1e-2), (1e-2, 0.1)):
+        got = coarse_opts(tol)
+        assert got["acceptable_tol"] == pytest.approx(acc, rel=1e-12) and got["acceptable_iter"] == 1, tol
+    assert coarse_opts(1e-4, {"acceptable_tol": 0.5, "acceptable_iter": 3})["acceptable_tol"] == 0.5
+    plain4 = _ocp(tol=1e-4).solve(problem, verify=False)
+    coarse4 = _ocp(n_intervals=NC, tol=1e-4).solve(problem, verify=False)
+    seq = _ocp(coarse_intervals=NC, tol=1e-4).solve(problem, verify=False)
+    assert seq.success and plain4.success and coarse4.success
+    assert seq.extra["sequence"]["iterations"] < coarse4.nit
+    assert abs(seq.kl - plain4.kl) < 1e-4 * max(1.0, plain4.kl)
+
+
 def test_no_coarse_grid_falls_back_with_the_reason(problem, plain, monkeypatch):
     """A coarse FatropOCP that cannot be built (planted: its constructor raises as a missing library
     does): the plain cold solve's answer, the record says why, once (the note is kept)."""

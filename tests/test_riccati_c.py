@@ -202,7 +202,8 @@ def record(solver: riccati.RiccatiSolver, call_real=True, **call) -> tuple[list,
 
     def fake(dims, *ptrs):
         seen["dims"] = list(dims)
-        seen["arrays"] = [np.ctypeslib.as_array(p, shape=(n,)).copy() if n else np.zeros(0)
+        dp = ctypes.POINTER(ctypes.c_double)          # (RiccatiSolver passes the addresses as ints: c_void_p)
+        seen["arrays"] = [np.ctypeslib.as_array(ctypes.cast(p, dp), shape=(n,)).copy() if n else np.zeros(0)
                           for p, n in zip(ptrs, sizes)]
         return real(dims, *ptrs) if call_real else 0
     solver._fn = fake
@@ -326,6 +327,9 @@ def test_good_problems_are_clean_and_equal_ctypes(built, tmp_path, name, N):
         lbg[-1], ubg[-1] = 0.1, 2.0
         call = dict(x0=np.zeros(nw), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=np.r_[np.zeros(N + 1), 0.3, 0.0])
     dims, arrays = record(s, **call)
+    # what the core was handed is the solver's own (the addresses go as ints: a temporary freed before the
+    # call once handed it zeros for its options)
+    assert np.array_equal(arrays[12], s._opts()) and np.array_equal(arrays[3], np.asarray(call["lbx"], dtype=float))
     status, out = check_case(b, dims, arrays, tmp_path)
     assert status == 0, riccati.STATUS[status]
     if name == "nu0":                                         # no freedom: x_k = 0.7^k, clipped by nothing
