@@ -26,7 +26,8 @@ taking its turn like the variants; the speed-up is quoted against it (else again
 the same algorithm and evaluations with the original evaluation path).  ``--quick``: only the python
 and the batch variants.  ``--coarse K`` (riccati): also the OCP by mesh sequencing from K intervals
 (docs/solvers.md, "Mesh sequencing"), its solves beside the plain one's, its own ratio.  ``--loose-tol TOL``:
-also the OCP at tolerance TOL (``OCPConfig.tol``; by mesh sequencing when ``--coarse`` is given), its turns
+also the OCP at tolerance TOL (``OCPConfig.tol``; by mesh sequencing from ``--loose-coarse`` intervals, default
+``--coarse``'s), its turns
 beside the others, its KL against the plain solve's and the fastest DE's, its own ratio: the comparison with
 DE asks for "a KL no worse", which a looser tolerance than the default 1e-8 still gives (at 1e-4 the KL is
 3.4e-4 above the tight optimum's, a plan still strictly inside every bound; docs/solvers.md, "What the
@@ -181,13 +182,20 @@ def main(argv=None):
                                                           "(OCPConfig.coarse_intervals; riccati), its turns beside the plain one")
     ap.add_argument("--loose-tol", type=float, default=0.0,
                     help="also the OCP at this tolerance (OCPConfig.tol; sequenced from --coarse intervals when given)")
+    ap.add_argument("--loose-coarse", type=int, default=None,
+                    help="the --loose-tol OCP's coarse grid (default --coarse; 0: plain)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "bench_de.json")
     args = ap.parse_args(argv)
+    if args.loose_coarse is None:
+        args.loose_coarse = args.coarse
     if args.loose_tol:
         try:
             OCPConfig(solver=args.solver, tol=args.loose_tol)
         except ValueError as exc:
             ap.error(f"--loose-tol {args.loose_tol}: {exc}")
+        why = coarse_intervals_problem(args.loose_coarse, OCPConfig().n_intervals, args.solver, "trapezoidal")
+        if why:
+            ap.error(f"--loose-coarse {args.loose_coarse}: {why}")
     if args.coarse and args.solver != "riccati":
         ap.error("--coarse: mesh sequencing is riccati's (--solver riccati)")
     why = coarse_intervals_problem(args.coarse, OCPConfig().n_intervals, args.solver, "trapezoidal")
@@ -213,7 +221,8 @@ def main(argv=None):
     seq = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.coarse)) if args.coarse else None
     if seq is not None:
         seq.solve(prob, verify=False)                   # its coarse grid's solver built
-    loose = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.coarse, tol=args.loose_tol)) \
+    loose = StandupOCP.for_problem(prob, OCPConfig(solver=args.solver, coarse_intervals=args.loose_coarse,
+                                                   tol=args.loose_tol)) \
         if args.loose_tol else None
     if loose is not None:
         loose.solve(prob, verify=False)
@@ -286,7 +295,7 @@ def main(argv=None):
         report["ocp_sequenced_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
     if loose is not None:
         walls, cpus, sols = ([o[i] for o in loose_runs] for i in range(3))
-        report["ocp_loose"] = {"tol": args.loose_tol, "coarse_intervals": args.coarse, "cold_solve_median_s": med(walls),
+        report["ocp_loose"] = {"tol": args.loose_tol, "coarse_intervals": args.loose_coarse, "cold_solve_median_s": med(walls),
                                "cold_solve_cpu_median_s": med(cpus), "iterations": sols[0].nit,
                                "sequence": {k: v for k, v in sols[0].extra.get("sequence", {}).items() if k != "core_time"},
                                "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
@@ -308,7 +317,7 @@ def main(argv=None):
               f"it: {report['ratio_de_over_ocp_sequenced']:.0f}x, KL no worse {report['ocp_sequenced_kl_no_worse']}")
     if loose is not None:
         q = report["ocp_loose"]
-        how = f"by mesh sequencing from {args.coarse} intervals" if args.coarse else "plain"
+        how = f"by mesh sequencing from {args.loose_coarse} intervals" if args.loose_coarse else "plain"
         print(f"== OCP at tol {args.loose_tol:g} ({how}): cold solve median {q['cold_solve_median_s'] * 1e3:.2f} ms, "
               f"{q['iterations']} iterations, KL {q['kl']:.7f} ({q['kl_minus_plain']:+.1e} vs the plain solve at the "
               f"default tol), worst violation {q['max_violation']:.1e}, success {q['success']} | fastest DE / it: "

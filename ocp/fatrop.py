@@ -538,31 +538,57 @@ class FatropOCP:
         """A coarse grid's (nc intervals) stage-wise primal-dual solution on this grid: the node states
         and the multipliers interpolated linearly in s (the gap rows' at the intervals' midpoints); the
         multipliers of rows and bounds that a point's weight scales (the path rows, the bounds, the
-        acceleration rows u_k = theta''_k+1) scaled by the ratio of the steps."""
+        acceleration rows u_k = theta''_k+1) scaled by the ratio of the steps.  (The gathers and the
+        interpolation matrices are made once per nc: two products and six index operations a call.)"""
+        if self._refine_maps is None or self._refine_maps[0] != nc:
+            self._refine_maps = (nc, *self._refine_plan(nc))
+        _, node_rows, mid_rows, nodes_map, mid_map, scale_nodes, scale_mid, pos = self._refine_maps
+        zc, lxc, lgc = (np.asarray(sol[k], dtype=float) for k in ("x", "lam_x", "lam_g"))
+        both = np.concatenate([zc, lxc, lgc])
+        nodes = both[node_rows] @ nodes_map          # X (nx), LX (nx), Y (ng) rows at the fine nodes
+        nodes /= scale_nodes
+        mids = both[mid_rows] @ mid_map              # LU (n), L (nx) rows at the fine intervals' midpoints
+        mids /= scale_mid
+        z, lam_x, lam_g = np.empty(pos["nw"]), np.empty(pos["nw"]), np.empty(pos["nr"])
+        nx, n = 3 * self._n, self._n
+        X, LX, Y = nodes[:nx], nodes[nx:2 * nx], nodes[2 * nx:]
+        z[pos["x"]] = X.ravel(order="F")
+        z[pos["u"]] = X[2 * n:, 1:].ravel(order="F")
+        lam_x[pos["x"]] = LX.ravel(order="F")
+        lam_x[pos["u"]] = mids[:n].ravel(order="F")
+        lam_g[pos["gap"]] = mids[n:].ravel(order="F")
+        lam_g[pos["path"]] = Y.ravel(order="F")
+        return z, lam_x, lam_g
+
+    def _refine_plan(self, nc: int):
+        """For :meth:`_refine` from nc coarse intervals: the rows of (coarse z, lam_x, lam_g) that are
+        interpolated at the nodes and at the midpoints, the two interpolation matrices (coarse values
+        (.., nc + 1) or (.., nc) @ map -> fine (.., N + 1) or (.., N)), the rows' divisors (the step ratio or 1) and
+        where each interpolated row lands in the fine vectors."""
         n, N, ng = self._n, self._N, self._ng
         nx, nz, nr = 3 * n, 4 * n, 3 * n + ng
         r = N / nc
-        if self._refine_maps is None or self._refine_maps[0] != nc:
-            s_c, s_f = np.linspace(0.0, 1.0, nc + 1), np.linspace(0.0, 1.0, N + 1)
-            m_c, m_f = (s_c[:-1] + s_c[1:]) / 2, (s_f[:-1] + s_f[1:]) / 2
-            # linear interpolation as matrices (coarse values (.., nc + 1) @ map -> fine (.., N + 1))
-            nodes_map = np.array([np.interp(s_f, s_c, e) for e in np.eye(nc + 1)])
-            mid_map = np.array([np.interp(m_f, m_c, e) for e in np.eye(nc)])
-            self._refine_maps = (nc, nodes_map, mid_map)
-        _, nodes_map, mid_map = self._refine_maps
-        zc, lxc, lgc = (np.asarray(sol[k], dtype=float) for k in ("x", "lam_x", "lam_g"))
-        Z, LZ = zc[:nc * nz].reshape(nz, nc, order="F"), lxc[:nc * nz].reshape(nz, nc, order="F")
-        L = lgc[:nc * nr].reshape(nr, nc, order="F")
-        Xf = np.column_stack([Z[:nx], zc[nc * nz:]]) @ nodes_map          # the node states (nx, N + 1)
-        LXf = np.column_stack([LZ[:nx], lxc[nc * nz:]]) @ nodes_map / r   # their bounds' multipliers
-        LUf = LZ[nx:] @ mid_map / r                                          # the controls' (the intervals')
-        Lf = L[:nx] @ mid_map                                                # the gap rows' (the intervals')
-        Lf[2 * n:] /= r
-        Yf = np.column_stack([L[nx:], lgc[nc * nr:]]) @ nodes_map / r     # the path rows'
-        z = np.r_[np.vstack([Xf[:, :N], Xf[2 * n:, 1:]]).reshape(-1, order="F"), Xf[:, N]]
-        lam_x = np.r_[np.vstack([LXf[:, :N], LUf]).reshape(-1, order="F"), LXf[:, N]]
-        lam_g = np.r_[np.vstack([Lf, Yf[:, :N]]).reshape(-1, order="F"), Yf[:, N]]
-        return z, lam_x, lam_g
+        nwc = nc * nz + nx
+        s_c, s_f = np.linspace(0.0, 1.0, nc + 1), np.linspace(0.0, 1.0, N + 1)
+        m_c, m_f = (s_c[:-1] + s_c[1:]) / 2, (s_f[:-1] + s_f[1:]) / 2
+        nodes_map = np.array([np.interp(s_f, s_c, e) for e in np.eye(nc + 1)])
+        mid_map = np.array([np.interp(m_f, m_c, e) for e in np.eye(nc)])
+        k = np.arange(nc + 1)
+        state = np.minimum(k, nc)[None, :] * nz + np.arange(nx)[:, None]          # x_k's rows in z / lam_x
+        path = np.where(k < nc, k * nr + nx, nc * nr)[None, :] + np.arange(ng)[:, None]
+        node_rows = np.vstack([state, nwc + state, 2 * nwc + path])                # X, LX, Y
+        kc = np.arange(nc)
+        mid_rows = np.vstack([nwc + kc[None, :] * nz + nx + np.arange(n)[:, None],  # LU (the controls' bounds)
+                              2 * nwc + kc[None, :] * nr + np.arange(nx)[:, None]])  # L (the gap rows)
+        scale_nodes = np.r_[np.ones(nx), np.full(nx, r), np.full(ng, r)][:, None]      # (divisors)
+        scale_mid = np.r_[np.full(n, r), np.ones(2 * n), np.full(n, r)][:, None]
+        kf = np.arange(N + 1)
+        pos = {"nw": N * nz + nx, "nr": N * nr + ng,
+               "x": (kf[None, :] * nz + np.arange(nx)[:, None]).ravel(order="F"),
+               "u": (np.arange(N)[None, :] * nz + nx + np.arange(n)[:, None]).ravel(order="F"),
+               "gap": (np.arange(N)[None, :] * nr + np.arange(nx)[:, None]).ravel(order="F"),
+               "path": (np.where(kf < N, kf * nr + nx, N * nr)[None, :] + np.arange(ng)[:, None]).ravel(order="F")}
+        return node_rows, mid_rows, nodes_map, mid_map, scale_nodes, scale_mid, pos
 
     @_leased
     def solve_warm(self, problem: StandupProblem, start: dict | None = None) -> dict:
