@@ -382,8 +382,10 @@ def _static_need(problem):
 
 @pytest.mark.xfail(strict=True, reason="finding 6 (low, maybe local optima): riccati and Ipopt do not always end at "
                    "the same point from the same start: fatip3 with u_max = 1.02 x the static need, 10 intervals: "
-                   "Ipopt Solve_Succeeded (KL 0.507, 208 iterations), riccati Line_Search_Failed (150); also chain4 "
-                   "unlifted (Ipopt KL 0.0081916, riccati 0.0080116: bench/probe12_reproducers.py, 12 s cold)")
+                   "Ipopt Solve_Succeeded (KL 0.507, 208 iterations), riccati Restoration_Failed since session 12 (its "
+                   "restoration has no elastic variables on the path rows, the torque limits; Line_Search_Failed in "
+                   "150 before; solver 'auto' hands it to Ipopt); also chain4 unlifted (Ipopt KL 0.0081916, riccati "
+                   "0.0080116: bench/probe12_reproducers.py, 12 s cold)")
 def test_riccati_and_ipopt_agree_near_the_torque_margin():
     from ocp.problem import hoap3_problem
     s, target = _target()
