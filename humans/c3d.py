@@ -455,17 +455,28 @@ def _zeroed(c, unit: str, a: np.ndarray, types, chan, n: int, zero: tuple[int, i
     unloaded plate over those frames, which the data cannot tell from an offset: a plate whose baseline is a
     force as large as a load (>= ``PLATE_LOADED_N``: a participant already on it, or data already zeroed
     with someone standing there) keeps its channels as they are, said in ``notes`` with the baseline's
-    size (subtracting it would take the participant's weight out of every frame)."""
+    size (subtracting it would take the participant's weight out of every frame).  A missing (NaN) sample is
+    left out of its channel's mean; a plate with a channel that has no finite sample there keeps its
+    channels as they are, said."""
     from .trc import PLATE_LOADED_N
     ratio = max(1, a.shape[1] // max(1, c["data"]["points"].shape[2]))
     plate_rows = [[int(ch) - 1 for ch in chan[:_CHANNELS[int(types[i])], i]] for i in range(n)]
     rows = sorted({r for pr in plate_rows for r in pr})
     base = np.zeros((a.shape[0], 1))
-    base[rows, 0] = a[rows, (zero[0] - 1) * ratio:zero[1] * ratio].mean(axis=1)
+    seg = a[rows, (zero[0] - 1) * ratio:zero[1] * ratio]
+    finite = np.isfinite(seg).any(axis=1)
+    # a missing (NaN) sample is left out of its channel's mean; a channel with none finite has no baseline
+    base[np.asarray(rows)[finite], 0] = [float(np.mean(r[np.isfinite(r)])) for r in seg[finite]]
     with np.errstate(invalid="ignore", divide="ignore"):
         carried = [float(np.linalg.norm(f[0])) for f, _ in _own_plates(c, unit, base, path)]
     for i, f in enumerate(carried):
-        if not f < PLATE_LOADED_N:                   # NaN too: nothing subtracted
+        empty = [r + 1 for r in plate_rows[i] if not finite[rows.index(r)]]
+        if empty:
+            notes.append(f"{path}: force plate {i + 1}: analog channel{'s' if len(empty) > 1 else ''} "
+                         f"{', '.join(map(str, empty))} {'have' if len(empty) > 1 else 'has'} no finite sample in "
+                         f"FORCE_PLATFORM:ZERO frames {zero[0]}..{zero[1]}: no baseline, not subtracted")
+            base[plate_rows[i], 0] = 0.0
+        elif not f < PLATE_LOADED_N:                 # NaN too: nothing subtracted
             notes.append(f"{path}: force plate {i + 1}: its baseline over FORCE_PLATFORM:ZERO frames {zero[0]}..{zero[1]} "
                          f"is a force of {f:.0f} N (>= {PLATE_LOADED_N:g} N): a load, not the offset of an empty "
                          "plate (a participant on it then?): not subtracted; for a baseline, set ZERO to frames "

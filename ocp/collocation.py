@@ -672,6 +672,7 @@ class StandupOCP:
                                    amplitude_deg=amplitude_deg,
                                    workers=self.config.workers if workers is None else workers)
             if res.success or self.config.solver != "auto":
+                self._auto_warm(res)
                 return res
             fallback = _fallback_note(res)                # no start succeeded: "auto" runs them with Ipopt
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
@@ -702,6 +703,8 @@ class StandupOCP:
             best.extra["fallback"] = fallback
         if best.success:                      # the next warm start continues from the best one
             self._warm = _own_copy(best.extra["w"])
+            if fallback:
+                self._stage_warm(problem, backend, best)
         return best
 
     def _worker_solver(self, i: int):
@@ -751,6 +754,7 @@ class StandupOCP:
             res = _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify,
                                    initial_guess=initial_guess)
             if res.success or self.config.solver != "auto":
+                self._auto_warm(res)
                 return res
             fallback = _fallback_note(res)                # "auto": Ipopt (its restoration phase) takes over
         bounds = self._bounds(problem)
@@ -781,9 +785,25 @@ class StandupOCP:
             res.extra["fallback"] = fallback
         if res.success:
             self._warm = _own_copy(res.extra["w"])
+            if fallback:
+                self._stage_warm(problem, backend, res)
         if verify:
             res.extra.update(self.verify(problem, res))
         return res
+
+    def _auto_warm(self, res: StandupResult) -> None:
+        """Solver "auto", a stage-wise solve that succeeded: also the next Ipopt fallback's warm start
+        (``warm_start=True`` is this OCP's last successful solution, whichever solver found it)."""
+        if res.success and self.config.solver == "auto":
+            self._warm = _own_copy(res.extra["w"])
+
+    def _stage_warm(self, problem: StandupProblem, backend: str, res: StandupResult) -> None:
+        """Solver "auto", Ipopt's fallback solve succeeded: its solution is the stage-wise solver's next
+        ``warm_start=True`` too (its primal point, as a warm start from Ipopt's ``extra["w"]`` takes)."""
+        from .fatrop import fatrop_for
+        fo = fatrop_for(self, problem, backend)
+        parts, _ = self._unpack(res.extra["w"]["x"])
+        fo._warm = {"x": fo._stage_point(parts)}
 
     def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv,
                 evaluation: dict | None = None) -> StandupResult:

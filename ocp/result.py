@@ -48,7 +48,16 @@ class StandupResult:
                 "wall_time_s": self.wall_time, "duration_s": self.duration,
                 "violations": {k: str(v) for k, v in self.violations.items()},
                 **{k: v for k, v in self.extra.items() if isinstance(v, (int, float, str, bool))},
-                **_sequence_summary(self.extra.get("sequence"))}
+                **_sequence_summary(self.extra.get("sequence")), **_fallback_summary(self.extra.get("fallback"))}
+
+
+def _fallback_summary(fb) -> dict:
+    """Solver "auto"'s failed stage-wise attempt before Ipopt (``extra["fallback"]``) as flat summary keys:
+    the solver, its status and its wall time (none when there was no fallback)."""
+    if not isinstance(fb, dict):
+        return {}
+    return {"fallback_solver": str(fb.get("solver", "")), "fallback_status": str(fb.get("status", "")),
+            "fallback_wall_time_s": float(fb.get("wall_time_s", float("nan")))}
 
 
 def _sequence_summary(seq) -> dict:

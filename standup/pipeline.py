@@ -458,7 +458,8 @@ def _fallback_text(res) -> str:
     fb = res.extra.get("fallback")
     if not fb:
         return ""
-    return f"; solved by Ipopt after {fb['solver']} failed ({fb['status'].split(' (')[0]}, {fb['wall_time_s']:.3f} s)"
+    what = f"{fb['solver']} failed ({fb['status'].split(' (')[0]}, {fb['wall_time_s']:.3f} s)"
+    return f"; solved by Ipopt after {what}" if res.success else f"; Ipopt tried after {what}, and failed too"
 
 
 def _sequence_text(res) -> str:

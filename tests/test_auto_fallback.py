@@ -49,7 +49,7 @@ def test_the_solve_step_line_says_ipopt_took_over():
     from types import SimpleNamespace
 
     from standup.pipeline import _fallback_text
-    res = SimpleNamespace(extra={"fallback": {"solver": "riccati", "status": "Line_Search_Failed (no acceptable step)",
+    res = SimpleNamespace(success=True, extra={"fallback": {"solver": "riccati", "status": "Line_Search_Failed (no acceptable step)",
                                               "message": "", "wall_time_s": 0.0421}})
     assert _fallback_text(res) == "; solved by Ipopt after riccati failed (Line_Search_Failed, 0.042 s)"
     assert _fallback_text(SimpleNamespace(extra={})) == ""

@@ -1,7 +1,7 @@
 """Probe 15: today's changes attacked (solver "auto"'s Ipopt fallback, riccati's feasibility restoration,
 mesh sequencing's acceptable coarse stop and refinement, FORCE_PLATFORM:ZERO).
 
-Each test is a finding; references are computed independently of the code under test (a fresh OCP's
+Each test is a finding, fixed (the comment above it says what it was); references are computed independently of the code under test (a fresh OCP's
 own solve, the returned rows' own maximum, the channels' truth as written)."""
 from __future__ import annotations
 
@@ -22,8 +22,7 @@ def fast(default_problem):
 # ---- solver "auto": the fallback to Ipopt -------------------------------------------------------------
 
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="finding 1: after a fallback, warm_start=True starts riccati cold (its own "
-                   "last point, none), not from the OCP's last successful solution (Ipopt's), as documented")
+# fixed, was finding 1: after a fallback, warm_start=True starts riccati cold (its own last point, none), not from the OCP's last successful solution (Ipopt's), as documented
 def test_a_warm_start_after_a_fallback_starts_from_ipopts_solution(fast):
     from ocp.collocation import OCPConfig, StandupOCP
     nxt = fast.with_(duration=0.52)
@@ -39,7 +38,22 @@ def test_a_warm_start_after_a_fallback_starts_from_ipopts_solution(fast):
 
 
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="finding 2: the solve's step line says 'solved by Ipopt' when Ipopt failed too")
+def test_a_successful_riccati_solve_is_the_next_ipopt_fallbacks_warm_start(default_problem, fast):
+    """Finding 1's other half: under "auto", riccati solves the default problem; a warm start of the 0.5 s
+    problem that riccati cannot solve goes to Ipopt from that solution (warm_start=True: the last successful
+    one), as a fresh OCP given it explicitly does."""
+    from ocp.collocation import OCPConfig, StandupOCP
+    o = StandupOCP.for_problem(fast, OCPConfig(solver="auto"))
+    a = o.solve(default_problem, verify=False)
+    assert a.success and a.extra["solver"] == "riccati"
+    b = o.solve(fast, warm_start=True, verify=False)
+    ref = StandupOCP.for_problem(fast, OCPConfig(solver="auto")).solve(fast, warm_start=a.extra["w"], verify=False)
+    assert b.extra["solver"] == ref.extra["solver"] and b.success == ref.success
+    assert b.nit == ref.nit and b.kl == pytest.approx(ref.kl, rel=1e-9, abs=1e-12)
+
+
+@needs_cc
+# fixed, was finding 2: the solve's step line says 'solved by Ipopt' when Ipopt failed too
 def test_the_step_line_does_not_say_solved_when_ipopt_failed_too(fast):
     from ocp.collocation import OCPConfig, StandupOCP
     from standup.pipeline import _fallback_text
@@ -50,8 +64,7 @@ def test_the_step_line_does_not_say_solved_when_ipopt_failed_too(fast):
 
 
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="finding 3: results.json's OCP summary (StandupResult.summary) drops "
-                   "extra['fallback'] (a dict): a run's record does not say riccati failed and Ipopt took over")
+# fixed, was finding 3: results.json's OCP summary (StandupResult.summary) drops extra['fallback'] (a dict): a run's record does not say riccati failed and Ipopt took over
 def test_the_summary_records_the_fallback(fast):
     from ocp.collocation import OCPConfig, StandupOCP
     r = StandupOCP.for_problem(fast, OCPConfig(solver="auto")).solve(fast, verify=False)
@@ -67,8 +80,7 @@ def test_the_summary_records_the_fallback(fast):
 # ---- riccati's restoration phase ------------------------------------------------------------------------
 
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="finding 4: after a failed (or cut off) restoration, stats inf_pr is the "
-                   "point's where the restoration began, not the point returned")
+# fixed, was finding 4: after a failed (or cut off) restoration, stats inf_pr is the point's where the restoration began, not the point returned
 @pytest.mark.parametrize("max_iter", [8, 15, 3000])
 def test_inf_pr_after_a_restoration_is_the_returned_points(max_iter):
     import sys
@@ -106,8 +118,7 @@ def _zero_file_with_nan(path, nan_at):
     return F
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5: one NaN analog sample inside the ZERO frames makes the baseline "
-                   "NaN: the offset is kept and the note calls it a load of 'nan N (>= 20 N)'")
+# fixed, was finding 5: one NaN analog sample inside the ZERO frames makes the baseline NaN: the offset is kept and the note calls it a load of 'nan N (>= 20 N)'
 def test_a_nan_sample_in_the_zero_frames_leaves_the_others_to_make_the_baseline(tmp_path):
     from humans.c3d import read_markers
     F = _zero_file_with_nan(tmp_path / "P1_01.c3d", (2, 3))      # Fz's 4th sample (frame 4)
@@ -119,8 +130,7 @@ def test_a_nan_sample_in_the_zero_frames_leaves_the_others_to_make_the_baseline(
     np.testing.assert_allclose(f[ok], F[ok], atol=1e-3)          # the offset removed: the truth
 
 
-@pytest.mark.xfail(strict=True, reason="finding 5 (b): a plate channel with no finite sample in the ZERO frames is "
-                   "said as a load of 'nan N', not as a baseline that cannot be computed")
+# fixed, was finding 5 (b): a plate channel with no finite sample in the ZERO frames is said as a load of 'nan N', not as a baseline that cannot be computed
 def test_a_channel_with_no_finite_sample_in_the_zero_frames_is_said_so(tmp_path):
     from humans.c3d import read_markers
     _zero_file_with_nan(tmp_path / "P1_01.c3d", (2, slice(0, 10)))

@@ -1043,6 +1043,12 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
                         theta_mu, filt, nfilt, maxit};
           int rs = sip_restore(W, &O, z, s, lam, y, vlz, vuz, vls, vus, &iter, &n_resto, &n_reg, &t_factor);
           if (rs == 0) continue;
+          if (rs != SIP_EVAL_ERROR && rs != SIP_NO_MEMORY) {   /* W at the point returned: its inf_pr, not the start's */
+            inf_pr = 0.0;
+            for (int k = 0; k < N; k++)
+              for (int i = 0; i < nx; i++) inf_pr = fmax(inf_pr, fabs(W->F[k * nx + i] - z[(k + 1) * nz + i]));
+            for (int i = 0; i < ngt; i++) inf_pr = fmax(inf_pr, fabs(W->g[i] - s[i]));
+          }
           /* a failed restoration that began where the fixed rows' linearisation could not be met: the
            * fixed state is unreachable (the more telling ending) */
           status = rs == SIP_RESTO_FAIL && n_fixbad > 0 ? SIP_FIXED_INFEASIBLE : rs;
