@@ -668,10 +668,13 @@ class StandupOCP:
         fallback = None
         if backend:
             from .fatrop import _solve_stagewise          # prechecked above
-            res = _solve_stagewise(self, problem, backend, verify=verify, multistart=starts, seed=seed,
+            auto = self.config.solver == "auto"          # (a result Ipopt replaces is not verified)
+            res = _solve_stagewise(self, problem, backend, verify=verify and not auto, multistart=starts, seed=seed,
                                    amplitude_deg=amplitude_deg,
                                    workers=self.config.workers if workers is None else workers)
-            if res.success or self.config.solver != "auto":
+            if res.success or not auto:
+                if verify and auto:
+                    res.extra.update(self.verify(problem, res))
                 self._auto_warm(res)
                 return res
             fallback = _fallback_note(res)                # no start succeeded: "auto" runs them with Ipopt
@@ -751,9 +754,12 @@ class StandupOCP:
         fallback = None
         if backend:
             from .fatrop import _solve_stagewise          # prechecked above
-            res = _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify,
+            auto = self.config.solver == "auto"          # (a result Ipopt replaces is not verified)
+            res = _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify and not auto,
                                    initial_guess=initial_guess)
-            if res.success or self.config.solver != "auto":
+            if res.success or not auto:
+                if verify and auto:
+                    res.extra.update(self.verify(problem, res))
                 self._auto_warm(res)
                 return res
             fallback = _fallback_note(res)                # "auto": Ipopt (its restoration phase) takes over

@@ -53,3 +53,22 @@ def test_the_solve_step_line_says_ipopt_took_over():
                                               "message": "", "wall_time_s": 0.0421}})
     assert _fallback_text(res) == "; solved by Ipopt after riccati failed (Line_Search_Failed, 0.042 s)"
     assert _fallback_text(SimpleNamespace(extra={})) == ""
+
+
+def test_auto_verifies_the_result_it_returns_only(fast, default_problem, monkeypatch):
+    """verify=True: the riccati result that Ipopt replaces is not verified (10-20 ms for nothing); the one
+    returned is, whichever solver made it."""
+    calls = []
+    real = StandupOCP.verify
+
+    def counting(self, problem, res, *a, **k):
+        calls.append(res.extra.get("solver"))
+        return real(self, problem, res, *a, **k)
+    monkeypatch.setattr(StandupOCP, "verify", counting)
+    o = StandupOCP.for_problem(fast, OCPConfig(solver="auto"))
+    res = o.solve(fast)
+    assert res.success and res.extra["solver"] == "ipopt" and calls == ["ipopt"]
+    assert "fine_grid_max_violation" in res.extra
+    calls.clear()
+    ok = o.solve(default_problem)
+    assert ok.extra["solver"] == "riccati" and calls == ["riccati"] and "fine_grid_max_violation" in ok.extra
