@@ -86,6 +86,77 @@ static int sip_le(double a, double b, double base) {
   return a - b <= 10.0 * DBL_EPSILON * fabs(base);
 }
 
+/* the filter (nfilt pairs (theta, phi)) rejects (th, ph): a pair dominates it */
+static int sip_filter_rejects(const double *filt, int nfilt, double th, double ph) {
+  for (int j = 0; j < nfilt; j++)
+    if (th >= filt[2 * j] && ph >= filt[2 * j + 1]) return 1;
+  return 0;
+}
+
+/* the filter augmented with the margins of (th0, phi0), the entries it dominates dropped, its capacity
+ * doubled when full: 0, or -1 out of memory */
+static int sip_filter_add(double **filt, int *nfilt, int *cap, double th0, double phi0) {
+  double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0, *f = *filt;
+  int j2 = 0;
+  for (int j = 0; j < *nfilt; j++)                     /* drop the entries the new one dominates */
+    if (!(f[2 * j] >= a && f[2 * j + 1] >= bb)) { f[2 * j2] = f[2 * j]; f[2 * j2 + 1] = f[2 * j + 1]; j2++; }
+  *nfilt = j2;
+  if (*nfilt == *cap) {
+    double *more = *cap < INT_MAX / 4 ? realloc(f, sizeof(double) * 4 * (size_t)*cap) : NULL;
+    if (!more) return -1;
+    *filt = f = more;
+    *cap *= 2;
+  }
+  f[2 * *nfilt] = a; f[2 * *nfilt + 1] = bb; (*nfilt)++;
+  return 0;
+}
+
+/* the line search's smallest step (Ipopt's alpha_min, with its safety factor 0.05) for the directional
+ * derivative dphi of the barrier objective at infeasibility th0 */
+static double sip_alpha_min(double th0, double dphi, double theta_min) {
+  double a = 1e-5;
+  if (dphi < 0) {
+    a = fmin(1e-5, 1e-8 * th0 / (-dphi));
+    if (th0 <= theta_min) a = fmin(a, pow(th0, 1.1) / pow(-dphi, 2.3));
+  }
+  return fmax(0.05 * a, 1e-16);
+}
+
+/* the switching condition: the step alpha promises enough decrease of phi for the Armijo test */
+static int sip_switching(double alpha, double dphi, double th0, double theta_min) {
+  return dphi < 0 && th0 <= theta_min && alpha * pow(-dphi, 2.3) > pow(th0, 1.1);
+}
+
+/* a trial (th, ph) the filter took in: acceptable against the current point (th0, phi0), by Armijo
+ * (switching; armijo = 1e-8 alpha dphi) or by progress in one of the two, up to rounding of the values
+ * compared (Ipopt's Compare_le: a large constant in the objective must not make every step fail on its
+ * last digits) */
+static int sip_acceptable(int switching, double th, double ph, double th0, double phi0, double armijo) {
+  if (switching) return sip_le(ph, phi0 + armijo, phi0);
+  return sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);
+}
+
+/* the largest |d v - mu| over the bounds (hl, hu) of x (n): d the distance to the bound, v its multiplier */
+static double sip_compl_dev(int n, const double *x, const double *lo, const double *hi, const unsigned char *hl,
+                            const unsigned char *hu, const double *vl, const double *vu, double mu) {
+  double c = 0.0;
+  for (int i = 0; i < n; i++) {
+    if (hl[i]) c = fmax(c, fabs((x[i] - lo[i]) * vl[i] - mu));
+    if (hu[i]) c = fmax(c, fabs((hi[i] - x[i]) * vu[i] - mu));
+  }
+  return c;
+}
+
+/* the bound multipliers' Newton steps (dvl, dvu) for the primal step dx of x (n) at mu */
+static void sip_bound_mult_steps(int n, const double *x, const double *dx, const double *lo, const double *hi,
+                                 const unsigned char *hl, const unsigned char *hu, const double *vl, const double *vu,
+                                 double mu, double *dvl, double *dvu) {
+  for (int i = 0; i < n; i++) {
+    dvl[i] = hl[i] ? mu / (x[i] - lo[i]) - vl[i] - vl[i] / (x[i] - lo[i]) * dx[i] : 0.0;
+    dvu[i] = hu[i] ? mu / (hi[i] - x[i]) - vu[i] + vu[i] / (hi[i] - x[i]) * dx[i] : 0.0;
+  }
+}
+
 /* the filter's verdict on the trial point (zt, st): 1 accepted.  phit, tht: its barrier objective
  * and infeasibility (NaN when an evaluation failed: the step is shortened) */
 static int sip_trial(sip_ws *W, const double *zt, const double *st, const double *lbz, const double *ubz,
@@ -100,13 +171,8 @@ static int sip_trial(sip_ws *W, const double *zt, const double *st, const double
   double th = theta_of(W, zt, Ft, gt, st);
   if (!isfinite(ph) || !isfinite(th)) return 0;
   *phit = ph; *tht = th;
-  if (th > theta_max) return 0;
-  for (int j = 0; j < nfilt; j++)
-    if (th >= filt[2 * j] && ph >= filt[2 * j + 1]) return 0;
-  /* comparisons up to rounding of the values compared (Ipopt's Compare_le: a large constant in the
-   * objective must not make every step fail on its last digits) */
-  if (switching) return sip_le(ph, phi0 + 1e-8 * adphi, phi0);  /* Armijo on the barrier objective */
-  return sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);   /* progress in one */
+  if (th > theta_max || sip_filter_rejects(filt, nfilt, th, ph)) return 0;
+  return sip_acceptable(switching, th, ph, th0, phi0, 1e-8 * adphi);
 }
 
 /* the bound multipliers of x (n) along their steps (alpha), then kept within [mu / (1e10 d),
@@ -297,9 +363,8 @@ static int sip_restore(sip_ws *W, const sip_orig *O, double *z, double *s, doubl
       double th = theta_of(W, z, W->F, W->g, s), fo = 0.0;
       for (int k = 0; k <= N; k++) fo += W->f[k];
       double ph = fo + barrier(nw, z, lbz, ubz, hlz, huz, O->mu) + barrier(ngt, s, lbg, ubg, hls, hus, O->mu);
-      int ok = th <= SIP_RESTO_KAPPA * th_R && th <= O->theta_max && isfinite(ph);
-      for (int f = 0; f < O->nfilt && ok; f++)
-        if (th >= O->filt[2 * f] && ph >= O->filt[2 * f + 1]) ok = 0;
+      int ok = th <= SIP_RESTO_KAPPA * th_R && th <= O->theta_max && isfinite(ph) &&
+               !sip_filter_rejects(O->filt, O->nfilt, th, ph);
       if (ok) { status = SIP_SOLVED; break; }
     }
     /* the restoration problem's optimality error (Ipopt's scaled test) */
@@ -348,15 +413,8 @@ static int sip_restore(sip_ws *W, const sip_orig *O, double *z, double *s, doubl
       double mnew = fmax(O->mu_min, fmin(O->kappa_mu * mu, pow(mu, O->theta_mu)));
       if (mnew >= mu) break;
       mu = mnew; tau = fmax(0.99, 1.0 - mu); nfilt = 0; zeta = sqrt(mu);
-      complmu = 0.0;
-      for (int i = 0; i < nw; i++) {
-        if (hlz[i]) complmu = fmax(complmu, fabs((z[i] - lbz[i]) * vlz[i] - mu));
-        if (huz[i]) complmu = fmax(complmu, fabs((ubz[i] - z[i]) * vuz[i] - mu));
-      }
-      for (int i = 0; i < ngt; i++) {
-        if (hls[i]) complmu = fmax(complmu, fabs((s[i] - lbg[i]) * vls[i] - mu));
-        if (hus[i]) complmu = fmax(complmu, fabs((ubg[i] - s[i]) * vus[i] - mu));
-      }
+      complmu = fmax(sip_compl_dev(nw, z, lbz, ubz, hlz, huz, vlz, vuz, mu),
+                     sip_compl_dev(ngt, s, lbg, ubg, hls, hus, vls, vus, mu));
       for (int r = 0; r < nlam; r++) complmu = fmax(complmu, fmax(fabs(pe[r] * vpe[r] - mu), fabs(ne[r] * vne[r] - mu)));
     }
     /* the step: the Hessian of its Lagrangian (sigma 0: f is not its objective) plus the proximity term */
@@ -450,14 +508,8 @@ static int sip_restore(sip_ws *W, const sip_orig *O, double *z, double *s, doubl
     }
     sip_slack_step(W, dz, W->g, s, ds);
     for (int i = 0; i < ngt; i++) dy[i] = sig[i] * ds[i] + gps[i] - y[i];
-    for (int i = 0; i < nw; i++) {
-      dvlz[i] = hlz[i] ? mu / (z[i] - lbz[i]) - vlz[i] - vlz[i] / (z[i] - lbz[i]) * dz[i] : 0.0;
-      dvuz[i] = huz[i] ? mu / (ubz[i] - z[i]) - vuz[i] + vuz[i] / (ubz[i] - z[i]) * dz[i] : 0.0;
-    }
-    for (int i = 0; i < ngt; i++) {
-      dvls[i] = hls[i] ? mu / (s[i] - lbg[i]) - vls[i] - vls[i] / (s[i] - lbg[i]) * ds[i] : 0.0;
-      dvus[i] = hus[i] ? mu / (ubg[i] - s[i]) - vus[i] + vus[i] / (ubg[i] - s[i]) * ds[i] : 0.0;
-    }
+    sip_bound_mult_steps(nw, z, dz, lbz, ubz, hlz, huz, vlz, vuz, mu, dvlz, dvuz);
+    sip_bound_mult_steps(ngt, s, ds, lbg, ubg, hls, hus, vls, vus, mu, dvls, dvus);
     double amax = fmin(frac_to_boundary(nw, z, dz, lbz, ubz, hlz, huz, tau),
                        frac_to_boundary(ngt, s, ds, lbg, ubg, hls, hus, tau));
     double adual = fmin(fmin(frac_mult(nw, vlz, dvlz, hlz, tau), frac_mult(nw, vuz, dvuz, huz, tau)),
@@ -474,45 +526,23 @@ static int sip_restore(sip_ws *W, const sip_orig *O, double *z, double *s, doubl
     for (int i = 0; i < nw; i++) if (!fixed[i]) dphi += gpz[i] * dz[i];
     for (int i = 0; i < ngt; i++) dphi += gps[i] * ds[i];
     for (int r = 0; r < nlam; r++) dphi += (rho - mu / pe[r]) * dpe[r] + (rho - mu / ne[r]) * dne[r];
-    double alpha = amax, alpha_min = 1e-5;
-    if (dphi < 0) {
-      alpha_min = fmin(1e-5, 1e-8 * th0 / (-dphi));
-      if (th0 <= theta_min) alpha_min = fmin(alpha_min, pow(th0, 1.1) / pow(-dphi, 2.3));
-    }
-    alpha_min = fmax(0.05 * alpha_min, 1e-16);
+    double alpha = amax, alpha_min = sip_alpha_min(th0, dphi, theta_min);
     int accepted = 0, ftype = 0;
     while (alpha >= alpha_min) {
-      int sw = dphi < 0 && th0 <= theta_min && alpha * pow(-dphi, 2.3) > pow(th0, 1.1);
+      int sw = sip_switching(alpha, dphi, th0, theta_min);
       for (int i = 0; i < nw; i++) zt[i] = fixed[i] ? z[i] : z[i] + alpha * dz[i];
       for (int i = 0; i < ngt; i++) st[i] = s[i] + alpha * ds[i];
       for (int r = 0; r < nlam; r++) { pt[r] = pe[r] + alpha * dpe[r]; nt[r] = ne[r] + alpha * dne[r]; }
       double ft;
       if (sip_eval_fg(W, zt, &ft, Ft, gt) == 0) {
         double ph = sip_resto_phi(W, O, zt, st, pt, nt, zR, DR, mu), th = sip_resto_theta(W, zt, Ft, gt, st, pt, nt);
-        int v = isfinite(ph) && isfinite(th) && th <= theta_max;
-        for (int f = 0; f < nfilt && v; f++)
-          if (th >= filt[2 * f] && ph >= filt[2 * f + 1]) v = 0;
-        if (v) v = sw ? sip_le(ph, phi0 + 1e-8 * alpha * dphi, phi0)
-                      : sip_le(th, (1 - 1e-5) * th0, th0) || sip_le(ph, phi0 - 1e-8 * th0, phi0);
-        if (v) { accepted = 1; ftype = sw; break; }
+        if (isfinite(ph) && isfinite(th) && th <= theta_max && !sip_filter_rejects(filt, nfilt, th, ph) &&
+            sip_acceptable(sw, th, ph, th0, phi0, 1e-8 * alpha * dphi)) { accepted = 1; ftype = sw; break; }
       }
       alpha *= 0.5;
     }
     if (!accepted) { status = SIP_RESTO_FAIL; break; }
-    if (!ftype) {
-      double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
-      int j2 = 0;
-      for (int f = 0; f < nfilt; f++)
-        if (!(filt[2 * f] >= a && filt[2 * f + 1] >= bb)) { filt[2 * j2] = filt[2 * f]; filt[2 * j2 + 1] = filt[2 * f + 1]; j2++; }
-      nfilt = j2;
-      if (nfilt == cap_filt) {
-        double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
-        if (!more) { status = SIP_NO_MEMORY; break; }
-        filt = more;
-        cap_filt *= 2;
-      }
-      filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
-    }
+    if (!ftype && sip_filter_add(&filt, &nfilt, &cap_filt, th0, phi0)) { status = SIP_NO_MEMORY; break; }
     memcpy(z, zt, sizeof(double) * nw);
     memcpy(s, st, sizeof(double) * ngt);
     memcpy(pe, pt, sizeof(double) * nlam);
@@ -812,15 +842,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         mu = mnew;
         tau = fmax(0.99, 1.0 - mu);
         nfilt = 0;
-        complmu = 0.0;
-        for (int i = 0; i < nw; i++) {
-          if (hlz[i]) complmu = fmax(complmu, fabs((z[i] - lbz[i]) * vlz[i] - mu));
-          if (huz[i]) complmu = fmax(complmu, fabs((ubz[i] - z[i]) * vuz[i] - mu));
-        }
-        for (int i = 0; i < ngt; i++) {
-          if (hls[i]) complmu = fmax(complmu, fabs((s[i] - lbg[i]) * vls[i] - mu));
-          if (hus[i]) complmu = fmax(complmu, fabs((ubg[i] - s[i]) * vus[i] - mu));
-        }
+        complmu = fmax(sip_compl_dev(nw, z, lbz, ubz, hlz, huz, vlz, vuz, mu),
+                       sip_compl_dev(ngt, s, lbg, ubg, hls, hus, vls, vus, mu));
       }
       /* the Hessian at (z, lam, y) */
       if (sip_hess(W, z, lam, y, 1.0)) { status = SIP_EVAL_ERROR; break; }
@@ -914,14 +937,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       sip_slack_step(W, W->dz, W->g, s, W->ds);
       for (int i = 0; i < ngt; i++) dy[i] = sig_s[i] * W->ds[i] + gradphi_s[i] - y[i];
       for (int i = 0; i < nlam; i++) W->dlam[i] -= lam[i];
-      for (int i = 0; i < nw; i++) {
-        dvlz[i] = hlz[i] ? mu / (z[i] - lbz[i]) - vlz[i] - vlz[i] / (z[i] - lbz[i]) * W->dz[i] : 0.0;
-        dvuz[i] = huz[i] ? mu / (ubz[i] - z[i]) - vuz[i] + vuz[i] / (ubz[i] - z[i]) * W->dz[i] : 0.0;
-      }
-      for (int i = 0; i < ngt; i++) {
-        dvls[i] = hls[i] ? mu / (s[i] - lbg[i]) - vls[i] - vls[i] / (s[i] - lbg[i]) * W->ds[i] : 0.0;
-        dvus[i] = hus[i] ? mu / (ubg[i] - s[i]) - vus[i] + vus[i] / (ubg[i] - s[i]) * W->ds[i] : 0.0;
-      }
+      sip_bound_mult_steps(nw, z, W->dz, lbz, ubz, hlz, huz, vlz, vuz, mu, dvlz, dvuz);
+      sip_bound_mult_steps(ngt, s, W->ds, lbg, ubg, hls, hus, vls, vus, mu, dvls, dvus);
       double amax = fmin(frac_to_boundary(nw, z, W->dz, lbz, ubz, hlz, huz, tau),
                          frac_to_boundary(ngt, s, W->ds, lbg, ubg, hls, hus, tau));
       double adual = fmin(fmin(frac_mult(nw, vlz, dvlz, hlz, tau), frac_mult(nw, vuz, dvuz, huz, tau)),
@@ -935,12 +952,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       double dphi = 0.0;
       for (int i = 0; i < nw; i++) if (!fixed[i]) dphi += gradphi_z[i] * W->dz[i];
       for (int i = 0; i < ngt; i++) dphi += gradphi_s[i] * W->ds[i];
-      double alpha = amax, alpha_min = 1e-5;
-      if (dphi < 0) {
-        alpha_min = fmin(1e-5, 1e-8 * th0 / (-dphi));
-        if (th0 <= theta_min) alpha_min = fmin(alpha_min, pow(th0, 1.1) / pow(-dphi, 2.3));
-      }
-      alpha_min = fmax(0.05 * alpha_min, 1e-16);
+      double alpha = amax, alpha_min = sip_alpha_min(th0, dphi, theta_min);
       /* a tiny step (Ipopt's tiny_step_tol): the iterate cannot move by more than rounding; take it */
       int tiny = 0;
       {
@@ -957,7 +969,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
       }
       while (!accepted && alpha >= alpha_min) {
         double phit, tht;
-        int sw = dphi < 0 && th0 <= theta_min && alpha * pow(-dphi, 2.3) > pow(th0, 1.1);
+        int sw = sip_switching(alpha, dphi, th0, theta_min);
         for (int i = 0; i < nw; i++) zt[i] = fixed[i] ? z[i] : z[i] + alpha * W->dz[i];
         for (int i = 0; i < ngt; i++) st[i] = s[i] + alpha * W->ds[i];
         int verdict = sip_trial(W, zt, st, lbz, ubz, lbg, ubg, hlz, huz, hls, hus, mu, Ft, gt, filt, nfilt,
@@ -1030,15 +1042,8 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         }
         if (inf_pr > tol) {
           /* the re-starts spent and the point infeasible: the restoration phase, the filter augmented
-           * with this point (Ipopt's) */
-          double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
-          if (nfilt == cap_filt) {
-            double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
-            if (!more) { status = SIP_NO_MEMORY; break; }
-            filt = more;
-            cap_filt *= 2;
-          }
-          filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
+           * with this point (Ipopt's; the entries it dominates dropped, which changes no verdict) */
+          if (sip_filter_add(&filt, &nfilt, &cap_filt, th0, phi0)) { status = SIP_NO_MEMORY; break; }
           sip_orig O = {fixed, hlz, huz, hls, hus, lz_r, uz_r, lg_r, ug_r, mu, mu_min, tol, rho, theta_max, kappa_mu,
                         theta_mu, filt, nfilt, maxit};
           int rs = sip_restore(W, &O, z, s, lam, y, vlz, vuz, vls, vus, &iter, &n_resto, &n_reg, &t_factor);
@@ -1056,20 +1061,7 @@ int sip_solve(const int *dims, const double *jmask, const double *pk, const doub
         }
         status = SIP_LS_FAIL; stats[S_LS_FAIL] = alpha; break;
       }
-      if (!ftype) {                                        /* augment the filter */
-        double a = (1 - 1e-5) * th0, bb = phi0 - 1e-8 * th0;
-        int j2 = 0;
-        for (int j = 0; j < nfilt; j++)                    /* drop the entries the new one dominates */
-          if (!(filt[2 * j] >= a && filt[2 * j + 1] >= bb)) { filt[2 * j2] = filt[2 * j]; filt[2 * j2 + 1] = filt[2 * j + 1]; j2++; }
-        nfilt = j2;
-        if (nfilt == cap_filt) {
-          double *more = cap_filt < INT_MAX / 4 ? realloc(filt, sizeof(double) * 4 * (size_t)cap_filt) : NULL;
-          if (!more) { status = SIP_NO_MEMORY; break; }
-          filt = more;
-          cap_filt *= 2;
-        }
-        filt[2 * nfilt] = a; filt[2 * nfilt + 1] = bb; nfilt++;
-      }
+      if (!ftype && sip_filter_add(&filt, &nfilt, &cap_filt, th0, phi0)) { status = SIP_NO_MEMORY; break; }
       /* the update: the accepted primal point (z_t, s_t), the multipliers along their steps */
       double ap = alpha;
       memcpy(z, zt, sizeof(double) * nw);
