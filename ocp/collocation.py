@@ -666,18 +666,12 @@ class StandupOCP:
         backend = self._stage_backend()
         t0 = time.perf_counter()
         fallback = None
-        if backend:
-            from .fatrop import _solve_stagewise          # prechecked above
-            auto = self.config.solver == "auto"          # (a result Ipopt replaces is not verified)
-            res = _solve_stagewise(self, problem, backend, verify=verify and not auto, multistart=starts, seed=seed,
-                                   amplitude_deg=amplitude_deg,
-                                   workers=self.config.workers if workers is None else workers)
-            if res.success or not auto:
-                if verify and auto:
-                    res.extra.update(self.verify(problem, res))
-                self._auto_warm(res)
+        if backend:                                       # (no start succeeded under "auto": Ipopt runs them)
+            res, fallback = self._stagewise_first(problem, backend, verify, multistart=starts, seed=seed,
+                                                  amplitude_deg=amplitude_deg,
+                                                  workers=self.config.workers if workers is None else workers)
+            if res is not None:
                 return res
-            fallback = _fallback_note(res)                # no start succeeded: "auto" runs them with Ipopt
         by = "kl" if all(isinstance(t, RewardKL) for t in problem.objective) else "objective"
         bumps = self.start_bumps(starts, amplitude_deg, seed)
         bounds, pv = self._bounds(problem), self.parameters(problem)
@@ -702,12 +696,7 @@ class StandupOCP:
         best.extra["multistart"] = runs
         best.extra["multistart_best_start"] = best_k
         best.extra["multistart_workers"] = workers
-        if fallback:
-            best.extra["fallback"] = fallback
-        if best.success:                      # the next warm start continues from the best one
-            self._warm = _own_copy(best.extra["w"])
-            if fallback:
-                self._stage_warm(problem, backend, best)
+        self._keep_ipopts(problem, backend, best, fallback)   # the next warm start continues from the best one
         return best
 
     def _worker_solver(self, i: int):
@@ -752,17 +741,11 @@ class StandupOCP:
         backend = self._stage_backend()
         t0 = time.perf_counter()
         fallback = None
-        if backend:
-            from .fatrop import _solve_stagewise          # prechecked above
-            auto = self.config.solver == "auto"          # (a result Ipopt replaces is not verified)
-            res = _solve_stagewise(self, problem, backend, warm_start=warm_start, verify=verify and not auto,
-                                   initial_guess=initial_guess)
-            if res.success or not auto:
-                if verify and auto:
-                    res.extra.update(self.verify(problem, res))
-                self._auto_warm(res)
+        if backend:                                       # (a failure under "auto": Ipopt takes over)
+            res, fallback = self._stagewise_first(problem, backend, verify, warm_start=warm_start,
+                                                  initial_guess=initial_guess)
+            if res is not None:
                 return res
-            fallback = _fallback_note(res)                # "auto": Ipopt (its restoration phase) takes over
         bounds = self._bounds(problem)
         lbx, ubx, lbg, ubg = bounds
         pv = self.parameters(problem)
@@ -787,29 +770,42 @@ class StandupOCP:
             x0 = self.initial_guess(problem) if initial_guess is None else self._point(initial_guess, "initial_guess")
             sol, stats, _ = _call(self.solver, dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=pv))
         res = self._result(problem, sol, stats, time.perf_counter() - t0, bounds, pv)
-        if fallback:
-            res.extra["fallback"] = fallback
-        if res.success:
-            self._warm = _own_copy(res.extra["w"])
-            if fallback:
-                self._stage_warm(problem, backend, res)
+        self._keep_ipopts(problem, backend, res, fallback)
         if verify:
             res.extra.update(self.verify(problem, res))
         return res
 
-    def _auto_warm(self, res: StandupResult) -> None:
-        """Solver "auto", a stage-wise solve that succeeded: also the next Ipopt fallback's warm start
+    def _stagewise_first(self, problem: StandupProblem, backend: str, verify: bool, **kw):
+        """A solve (or multi-start) through the stage-wise ``backend`` (``ocp.fatrop._solve_stagewise``'s
+        keywords ``kw``; the problem prechecked): (its result, None) to return; or, solver "auto" and it
+        failed, (None, what it left for the Ipopt result's ``extra["fallback"]``).  Under "auto" only the
+        result returned is verified, and a success is also the next Ipopt fallback's warm start
         (``warm_start=True`` is this OCP's last successful solution, whichever solver found it)."""
-        if res.success and self.config.solver == "auto":
+        from .fatrop import _solve_stagewise
+        auto = self.config.solver == "auto"
+        res = _solve_stagewise(self, problem, backend, verify=verify and not auto, **kw)
+        if auto and not res.success:
+            return None, _fallback_note(res)
+        if auto:
+            if verify:
+                res.extra.update(self.verify(problem, res))
             self._warm = _own_copy(res.extra["w"])
+        return res, None
 
-    def _stage_warm(self, problem: StandupProblem, backend: str, res: StandupResult) -> None:
-        """Solver "auto", Ipopt's fallback solve succeeded: its solution is the stage-wise solver's next
-        ``warm_start=True`` too (its primal point, as a warm start from Ipopt's ``extra["w"]`` takes)."""
-        from .fatrop import fatrop_for
-        fo = fatrop_for(self, problem, backend)
-        parts, _ = self._unpack(res.extra["w"]["x"])
-        fo._warm = {"x": fo._stage_point(parts)}
+    def _keep_ipopts(self, problem: StandupProblem, backend: str | None, res: StandupResult, fallback) -> None:
+        """An Ipopt result: ``fallback`` (a failed stage-wise attempt's, or None) in its extra; a success
+        the next ``warm_start=True``, and, after a fallback, the stage-wise solver's next one too (its
+        primal point, as a warm start from Ipopt's ``extra["w"]`` takes)."""
+        if fallback:
+            res.extra["fallback"] = fallback
+        if not res.success:
+            return
+        self._warm = _own_copy(res.extra["w"])
+        if fallback:
+            from .fatrop import fatrop_for
+            fo = fatrop_for(self, problem, backend)
+            parts, _ = self._unpack(res.extra["w"]["x"])
+            fo._warm = {"x": fo._stage_point(parts)}
 
     def _result(self, problem: StandupProblem, sol: dict, stats: dict, wall: float, bounds, pv,
                 evaluation: dict | None = None) -> StandupResult:
