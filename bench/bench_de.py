@@ -166,6 +166,21 @@ def ocp_cold(ocp, prob):
     return time.perf_counter() - t0, time.process_time() - c0, r
 
 
+def other_ocp(report: dict, key: str, runs: list, fields: dict, de: dict) -> None:
+    """report["ocp_<key>"] for the cold solves ``runs`` of another OCP than the plain one (``fields`` its
+    settings), its KL against the plain solve's, the fastest DE's (``de``) median wall time over its own
+    and whether its KL is no worse than that DE's best."""
+    walls, cpus, sols = ([o[i] for o in runs] for i in range(3))
+    report[f"ocp_{key}"] = {**fields, "cold_solve_median_s": med(walls), "cold_solve_cpu_median_s": med(cpus),
+                            "iterations": sols[0].nit,
+                            "sequence": {k: v for k, v in sols[0].extra.get("sequence", {}).items() if k != "core_time"},
+                            "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
+                            "max_violation": max(s.max_violation for s in sols),
+                            "success": all(s.success for s in sols), "solves": len(sols)}
+    report[f"ratio_de_over_ocp_{key}"] = de["median_wall_s"] / med(walls)
+    report[f"ocp_{key}_kl_no_worse"] = bool(sols[0].kl <= de["best_kl"])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
@@ -284,25 +299,10 @@ def main(argv=None):
     report["ratio_de_over_ocp_cpu"] = de[fastest]["median_cpu_s"] / ocp_cpu
     report["ocp_kl_no_worse"] = bool(report["ocp"]["kl"] <= de[fastest]["best_kl"])
     report["ocp_kl_no_worse_than_any_de_run"] = bool(report["ocp"]["kl"] <= min(v["best_kl"] for v in de.values()))
-    if seq is not None:
-        walls, cpus, sols = ([o[i] for o in seq_runs] for i in range(3))
-        report["ocp_sequenced"] = {"coarse_intervals": args.coarse, "cold_solve_median_s": med(walls),
-                                   "cold_solve_cpu_median_s": med(cpus), "iterations": sols[0].nit,
-                                   "sequence": {k: v for k, v in sols[0].extra["sequence"].items() if k != "core_time"},
-                                   "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
-                                   "success": all(s.success for s in sols), "solves": len(sols)}
-        report["ratio_de_over_ocp_sequenced"] = de[fastest]["median_wall_s"] / med(walls)
-        report["ocp_sequenced_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
-    if loose is not None:
-        walls, cpus, sols = ([o[i] for o in loose_runs] for i in range(3))
-        report["ocp_loose"] = {"tol": args.loose_tol, "coarse_intervals": args.loose_coarse, "cold_solve_median_s": med(walls),
-                               "cold_solve_cpu_median_s": med(cpus), "iterations": sols[0].nit,
-                               "sequence": {k: v for k, v in sols[0].extra.get("sequence", {}).items() if k != "core_time"},
-                               "kl": sols[0].kl, "kl_minus_plain": sols[0].kl - report["ocp"]["kl"],
-                               "max_violation": max(s.max_violation for s in sols),
-                               "success": all(s.success for s in sols), "solves": len(sols)}
-        report["ratio_de_over_ocp_loose"] = de[fastest]["median_wall_s"] / med(walls)
-        report["ocp_loose_kl_no_worse"] = bool(sols[0].kl <= de[fastest]["best_kl"])
+    for key, runs, fields in (("sequenced", seq_runs, {"coarse_intervals": args.coarse}),
+                              ("loose", loose_runs, {"tol": args.loose_tol, "coarse_intervals": args.loose_coarse})):
+        if runs:
+            other_ocp(report, key, runs, fields, de[fastest])
     print(f"== fastest DE: {fastest}, {report['de_speedup_vs_original']:.1f}x the original's median (cpu "
           f"{report['de_speedup_vs_original_cpu']:.1f}x) | OCP vs fastest DE: {report['ratio_de_over_ocp']:.0f}x (cpu "
           f"{report['ratio_de_over_ocp_cpu']:.0f}x; vs the original DE: "
