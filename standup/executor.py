@@ -355,26 +355,26 @@ class Executor:
         results = [None] * len(chunks)
         futs = {}
         try:
-            for k, ch in enumerate(chunks):
-                futs[pool.submit(_run_chunk, fn, has_common, common, ch)] = k
-            done = 0
-            for f in cf.as_completed(futs):
-                k = futs[f]
-                try:
-                    value = f.result()
-                except BrokenProcessPool:
-                    # a dead worker breaks the whole pool: every unfinished chunk fails, in any order, so
-                    # which item killed it is not known; name the items that had not finished
-                    left = [ch for j, ch in enumerate(chunks) if results[j] is None]
-                    spans = ", ".join(f"{ch[0][0]}" if len(ch) == 1 else f"{ch[0][0]}-{ch[-1][0]}" for ch in left[:8])
-                    more = f" and {len(left) - 8} more chunks" if len(left) > 8 else ""
-                    first = left[0][0][0]
-                    raise WorkerDied(f"a worker process died (killed, out of memory or a crash in C code) while "
-                                     f"running one of the unfinished items {spans}{more} (first: "
-                                     f"{_text(items[first])})") from None
-                done += self._collect(k, value, chunks, results, items)
-                if progress:
-                    progress(done, len(items))
+            try:
+                for k, ch in enumerate(chunks):
+                    futs[pool.submit(_run_chunk, fn, has_common, common, ch)] = k
+                done = 0
+                for f in cf.as_completed(futs):
+                    k = futs[f]
+                    done += self._collect(k, f.result(), chunks, results, items)
+                    if progress:
+                        progress(done, len(items))
+            except BrokenProcessPool:
+                # a dead worker breaks the whole pool (seen by a chunk's result, or by the submission of a
+                # later chunk when it died early): every unfinished chunk fails, in any order, so which item
+                # killed it is not known; name the items that had not finished
+                left = [ch for j, ch in enumerate(chunks) if results[j] is None]
+                spans = ", ".join(f"{ch[0][0]}" if len(ch) == 1 else f"{ch[0][0]}-{ch[-1][0]}" for ch in left[:8])
+                more = f" and {len(left) - 8} more chunks" if len(left) > 8 else ""
+                first = left[0][0][0]
+                raise WorkerDied(f"a worker process died (killed, out of memory or a crash in C code) while "
+                                 f"running one of the unfinished items {spans}{more} (first: "
+                                 f"{_text(items[first])})") from None
         except BaseException:
             self._kill()
             raise

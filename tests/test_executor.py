@@ -110,6 +110,20 @@ def test_a_worker_that_dies_is_reported(executors, kind):
     assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
 
 
+def test_a_pool_broken_before_a_chunk_is_submitted_is_a_dead_worker(executors):
+    """A worker that dies while the chunks are still being submitted breaks the pool under the submission
+    (``submit`` raises, no future does): that is the same dead worker, said by name, and the next map works.
+    Made deterministic by breaking the pool first (CI once saw the race: BrokenProcessPool escaped)."""
+    from concurrent.futures.process import BrokenProcessPool
+    ex = executors["processes"]
+    f = ex._processes().submit(die_on_three, 3)
+    with pytest.raises(BrokenProcessPool):
+        f.result()
+    with pytest.raises(WorkerDied, match="a worker process died .* unfinished items 0"):
+        ex.map(square, list(range(4)))
+    assert ex.map(square, [1, 2, 3]) == [1, 4, 9]
+
+
 def _closed_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
